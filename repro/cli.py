@@ -1,0 +1,76 @@
+"""The ``repro`` command line: a thin shell over library functions.
+
+Every command turns bad input into one line on stderr and exit status 2 (click's usage-error
+convention); library code raises :class:`repro.params.ParamsError` or :class:`click.UsageError`.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+
+from repro import __version__
+from repro.params import ParamsError, load_params
+
+
+def friendly_errors(func: Callable[..., Any]) -> Callable[..., Any]:
+    """Turn the library's input errors into one line and exit status 2, never a traceback."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except ParamsError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+
+    return wrapper
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="repro")
+def main() -> None:
+    """Reproduce, in simulation, Bassan, Talebi, Patel & Moallem: "Real-Time Vibration Control
+    of an Industrial Manipulator Mounted on a Compliant Base" (PUMA 560 on a spring-supported
+    platform, computed-torque control, PD and neural-network vibration dampers)."""
+
+
+@main.command("params")
+@click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--json", "as_json", is_flag=True, help="Print the resolved parameters as JSON.")
+@friendly_errors
+def params_cmd(file: Path | None, as_json: bool) -> None:
+    """Validate a parameter FILE (default experiments/base.toml) and print every resolved
+    parameter with its value, unit and source."""
+    p = load_params(file)
+    if as_json:
+        click.echo(p.to_json())
+        return
+    rows = p.rows()
+    click.echo(format_table(rows, ["name", "value", "unit", "source"]))
+
+
+def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
+    """Plain-text table; long cells are shortened to ``width`` characters."""
+
+    def cell(v: Any) -> str:
+        s = json.dumps(v) if isinstance(v, list) else str(v)
+        return s if len(s) <= width else s[: width - 3] + "..."
+
+    cells = [[cell(r[c]) for c in columns] for r in rows]
+    widths = [max([len(c)] + [len(row[i]) for row in cells]) for i, c in enumerate(columns)]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)).rstrip(),
+             "  ".join("-" * w for w in widths)]
+    lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip()
+              for row in cells]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,349 @@
+"""Typed, validated parameter sets with units and provenance.
+
+Every number the simulation uses is declared here once (name, unit, shape, bounds) and given a
+value and a source in ``experiments/base.toml``. An experiment file may ``inherits = "base.toml"``
+and override single values with plain numbers; the source of an overridden value becomes that
+file. Loading never raises anything but :class:`ParamsError`, whose message is one line naming
+the file and the key.
+
+TOML form of one entry in a complete file::
+
+    [platform]
+    mass = { value = 30.0, unit = "kg", source = "assumed: ..." }
+
+and in an inheriting file: ``mass = 33.0`` (the unit is the declared one).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: Folder of the experiment files shipped with the package's repository.
+EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+#: The complete reference parameter set.
+BASE_FILE = EXPERIMENTS_DIR / "base.toml"
+
+#: Top-level keys of a parameter file that are not parameter groups.
+RESERVED_KEYS = frozenset({"inherits", "description"})
+
+
+class ParamsError(ValueError):
+    """A parameter file is missing, malformed or holds an invalid value (one-line message)."""
+
+
+def _spec(unit: str, doc: str, shape: tuple[int, ...] = (), kind: str = "float",
+          min: float | None = None, max: float | None = None, positive: bool = False,
+          choices: tuple[str, ...] = ()) -> Any:
+    return field(metadata={"unit": unit, "doc": doc, "shape": shape, "kind": kind, "min": min,
+                           "max": max, "positive": positive, "choices": choices})
+
+
+@dataclass(frozen=True)
+class Gravity:
+    """Gravity (acts along world -z)."""
+
+    g: float = _spec("m/s^2", "gravitational acceleration", positive=True)
+
+
+@dataclass(frozen=True)
+class Platform:
+    """The spring-supported X-shaped platform (paper section II, eq. 1: K, delta = [gamma alpha beta])."""
+
+    mass: float = _spec("kg", "mass of the platform body", positive=True)
+    inertia: np.ndarray = _spec("kg m^2", "principal inertia about the platform COM, world axes at "
+                                "rest (x, y, z)", shape=(3,), min=0.0)
+    com_height: float = _spec("m", "height of the platform COM above the rotation centre (frame {0})")
+    stiffness: np.ndarray = _spec("N/m, N m/rad, N m/rad", "diagonal K of eq. 1 for gamma, alpha, "
+                                  "beta", shape=(3,), positive=True)
+    damping_ratio: np.ndarray = _spec("-", "modal damping ratio of gamma, alpha, beta at the rest "
+                                      "pose", shape=(3,), min=0.0, max=1.0)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """PUMA 560 links (standard DH) and the parts of the arm fixed to the platform."""
+
+    dh_a: np.ndarray = _spec("m", "DH link length a_i", shape=(6,))
+    dh_d: np.ndarray = _spec("m", "DH link offset d_i", shape=(6,))
+    dh_alpha: np.ndarray = _spec("rad", "DH link twist alpha_i", shape=(6,))
+    mass: np.ndarray = _spec("kg", "link masses", shape=(6,), min=0.0)
+    com: np.ndarray = _spec("m", "link COM in the DH link frame i", shape=(6, 3))
+    inertia: np.ndarray = _spec("kg m^2", "principal link inertia about its COM, DH link frame i "
+                                "axes (Ixx, Iyy, Izz)", shape=(6, 3), min=0.0)
+    torque_limit: np.ndarray = _spec("N m", "motor torque limit (saturation) per joint", shape=(6,),
+                                     positive=True)
+    joint_lower: np.ndarray = _spec("rad", "lower joint limit", shape=(6,))
+    joint_upper: np.ndarray = _spec("rad", "upper joint limit", shape=(6,))
+    mount_offset: np.ndarray = _spec("m", "position of the arm's base (DH frame 0 before d_1) "
+                                     "relative to frame {0}, platform at rest", shape=(3,))
+    pedestal_mass: float = _spec("kg", "mass of the arm's pedestal and waist, rigid with the "
+                                 "platform", min=0.0)
+    pedestal_com_height: float = _spec("m", "height of the pedestal COM above the arm's base")
+    pedestal_inertia: np.ndarray = _spec("kg m^2", "principal pedestal inertia about its COM",
+                                         shape=(3,), min=0.0)
+    rest_pose: np.ndarray = _spec("rad", "joint angles theta at the start of a run (static "
+                                  "equilibrium)", shape=(6,))
+
+
+@dataclass(frozen=True)
+class Controller:
+    """Computed-torque controller (eq. 2) and its model of the arm."""
+
+    kp: np.ndarray = _spec("1/s^2", "position gain Kp of eq. 2 (diagonal)", shape=(6,), min=0.0)
+    kv: np.ndarray = _spec("1/s", "velocity gain Kv of eq. 2 (diagonal)", shape=(6,), min=0.0)
+    model_mass_scale: np.ndarray = _spec("-", "controller-model link mass / plant link mass "
+                                         "(section III: parameter uncertainty)", shape=(6,),
+                                         min=0.0)
+    model_inertia_scale: np.ndarray = _spec("-", "controller-model link inertia / plant link "
+                                            "inertia", shape=(6,), min=0.0)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Time discretisation of the closed loop."""
+
+    sample_rate: float = _spec("Hz", "controller sampling rate (zero-order hold between samples)",
+                               positive=True)
+    substeps: int = _spec("-", "integrator steps per sample (h = Ts / substeps)", kind="int",
+                          positive=True)
+    integrator: str = _spec("-", "time integrator", kind="str", choices=("RK44", "RK67",
+                                                                         "GeneralizedAlpha"))
+
+
+@dataclass(frozen=True)
+class Params:
+    """The resolved parameter set. ``sources`` maps every dotted name to where its value came from."""
+
+    gravity: Gravity
+    platform: Platform
+    arm: Arm
+    controller: Controller
+    simulation: Simulation
+    sources: dict[str, str] = field(default_factory=dict, compare=False)
+    files: tuple[str, ...] = field(default=(), compare=False)
+
+    def replace(self, **changes: Any) -> Params:
+        """Copy with dotted-name overrides, e.g. ``replace(**{"platform.mass": 33.0})``.
+
+        Values are validated as if read from a file; sources say "override".
+        """
+        raw = self.to_dict()
+        sources = dict(self.sources)
+        for name, value in changes.items():
+            group, _, key = name.partition(".")
+            if group not in raw or key not in raw[group]:
+                raise ParamsError(f"override: {name}: unknown parameter")
+            raw[group][key] = _to_plain(value)
+            sources[name] = "override"
+        return _build(raw, sources, "override", self.files)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Plain nested dict of values (lists for arrays), JSON-serialisable."""
+        return {g.name: {f.name: _to_plain(getattr(getattr(self, g.name), f.name))
+                         for f in dataclasses.fields(g.type_cls)}
+                for g in _groups()}
+
+    def rows(self) -> list[dict[str, Any]]:
+        """One row per parameter: name, value, unit, source, doc."""
+        out = []
+        for g in _groups():
+            obj = getattr(self, g.name)
+            for f in dataclasses.fields(g.type_cls):
+                name = f"{g.name}.{f.name}"
+                out.append({"name": name, "value": _to_plain(getattr(obj, f.name)),
+                            "unit": f.metadata["unit"], "source": self.sources.get(name, ""),
+                            "doc": f.metadata["doc"]})
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.rows(), indent=2)
+
+
+@dataclass(frozen=True)
+class _Group:
+    name: str
+    type_cls: type
+
+
+def _groups() -> list[_Group]:
+    return [_Group(f.name, _GROUP_TYPES[f.name]) for f in dataclasses.fields(Params)
+            if f.name in _GROUP_TYPES]
+
+
+_GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm": Arm,
+                                 "controller": Controller, "simulation": Simulation}
+
+
+def _to_plain(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ParamsError(f"{path}: file not found") from None
+    except OSError as e:
+        raise ParamsError(f"{path}: cannot read ({e.strerror})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ParamsError(f"{path}: invalid TOML ({e})") from None
+
+
+def _collect(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict, dict, tuple[str, ...]]:
+    """Read ``path`` and its ``inherits`` chain. Returns raw values, sources and file list."""
+    path = path.resolve()
+    if path in chain:
+        raise ParamsError(f"{path}: inherits: circular inheritance")
+    data = _read_toml(path)
+    values: dict[str, dict[str, Any]] = {}
+    sources: dict[str, str] = {}
+    files: tuple[str, ...] = ()
+    parent = data.get("inherits")
+    if parent is not None:
+        if not isinstance(parent, str):
+            raise ParamsError(f"{path}: inherits: must be a file name (string)")
+        values, sources, files = _collect(path.parent / parent, chain + (path,))
+    files = files + (str(path),)
+    for gname, gdata in data.items():
+        if gname in RESERVED_KEYS:
+            continue
+        if gname not in _GROUP_TYPES:
+            raise ParamsError(f"{path}: {gname}: unknown parameter group "
+                              f"(known: {', '.join(_GROUP_TYPES)})")
+        if not isinstance(gdata, dict):
+            raise ParamsError(f"{path}: {gname}: must be a table of parameters")
+        fields_ = {f.name: f for f in dataclasses.fields(_GROUP_TYPES[gname])}
+        for key, entry in gdata.items():
+            name = f"{gname}.{key}"
+            if key not in fields_:
+                raise ParamsError(f"{path}: {name}: unknown parameter")
+            unit = fields_[key].metadata["unit"]
+            if isinstance(entry, dict):
+                extra = set(entry) - {"value", "unit", "source"}
+                if extra or "value" not in entry:
+                    raise ParamsError(f"{path}: {name}: an entry table needs 'value' and may "
+                                      f"have only 'unit' and 'source'")
+                if "unit" in entry and entry["unit"] != unit:
+                    raise ParamsError(f"{path}: {name}: unit {entry['unit']!r} is not the "
+                                      f"declared unit {unit!r}")
+                value = entry["value"]
+                source = entry.get("source", str(path))
+                if not isinstance(source, str) or not source.strip():
+                    raise ParamsError(f"{path}: {name}: source must be a non-empty string")
+            else:
+                value, source = entry, str(path)
+            values.setdefault(gname, {})[key] = value
+            sources[name] = source
+    return values, sources, files
+
+
+def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any:
+    kind, shape = meta["kind"], meta["shape"]
+    if kind == "str":
+        if not isinstance(value, str):
+            raise ParamsError(f"{where}: {name}: expected a string, got {value!r}")
+        if meta["choices"] and value not in meta["choices"]:
+            raise ParamsError(f"{where}: {name}: {value!r} is not one of "
+                              f"{', '.join(meta['choices'])}")
+        return value
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ParamsError(f"{where}: {name}: expected an integer, got {value!r}")
+        arr = np.array(value)
+    else:
+        try:
+            arr = np.array(value, dtype=float)
+        except (TypeError, ValueError):
+            raise ParamsError(f"{where}: {name}: expected numbers, got {value!r}") from None
+        if _has_bool(value):
+            raise ParamsError(f"{where}: {name}: expected numbers, got {value!r}")
+    if arr.shape != shape:
+        want = "a number" if shape == () else f"an array of shape {shape}"
+        raise ParamsError(f"{where}: {name}: expected {want}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ParamsError(f"{where}: {name}: must be finite")
+    if meta["positive"] and not np.all(arr > 0):
+        raise ParamsError(f"{where}: {name}: must be > 0, got {value!r}")
+    if meta["min"] is not None and not np.all(arr >= meta["min"]):
+        raise ParamsError(f"{where}: {name}: must be >= {meta['min']}, got {value!r}")
+    if meta["max"] is not None and not np.all(arr <= meta["max"]):
+        raise ParamsError(f"{where}: {name}: must be <= {meta['max']}, got {value!r}")
+    if kind == "int":
+        return int(value)
+    if shape == ():
+        return float(arr)
+    arr.setflags(write=False)
+    return arr
+
+
+def _has_bool(value: Any) -> bool:
+    if isinstance(value, bool):
+        return True
+    if isinstance(value, list):
+        return any(_has_bool(v) for v in value)
+    return False
+
+
+def _build(values: dict, sources: dict, where: str, files: tuple[str, ...]) -> Params:
+    groups = {}
+    for gname, cls in _GROUP_TYPES.items():
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            name = f"{gname}.{f.name}"
+            if f.name not in values.get(gname, {}):
+                raise ParamsError(f"{where}: {name}: missing (no value in this file or the "
+                                  f"files it inherits)")
+            kwargs[f.name] = _check_value(name, f.metadata, values[gname][f.name],
+                                          sources.get(name, where))
+        groups[gname] = cls(**kwargs)
+    params = Params(**groups, sources=sources, files=files)
+    _check_relations(params, where)
+    return params
+
+
+def _check_relations(p: Params, where: str) -> None:
+    """Checks that involve more than one value."""
+    a = p.arm
+    if np.any(a.joint_lower >= a.joint_upper):
+        raise ParamsError(f"{where}: arm.joint_lower: must be below arm.joint_upper")
+    if np.any(a.rest_pose < a.joint_lower) or np.any(a.rest_pose > a.joint_upper):
+        raise ParamsError(f"{where}: arm.rest_pose: outside the joint limits")
+    # Principal inertias of a rigid body obey the triangle inequality (with a little slack
+    # for published data that are rounded, e.g. PUMA link 1: diag(0, 0.35, 0)).
+    for name, inertias in (("platform.inertia", [p.platform.inertia]),
+                           ("arm.pedestal_inertia", [a.pedestal_inertia])):
+        for inertia in inertias:
+            ixx, iyy, izz = inertia
+            if ixx + iyy < izz or iyy + izz < ixx or ixx + izz < iyy:
+                raise ParamsError(f"{where}: {name}: violates the triangle inequality of "
+                                  f"principal inertias")
+    ts = 1.0 / p.simulation.sample_rate
+    if not math.isfinite(ts / p.simulation.substeps):
+        raise ParamsError(f"{where}: simulation.substeps: invalid step")
+
+
+def load_params(path: str | Path | None = None) -> Params:
+    """Load and validate a parameter file (default: ``experiments/base.toml``)."""
+    path = Path(path) if path is not None else BASE_FILE
+    values, sources, files = _collect(path)
+    return _build(values, sources, str(path), files)
+
+
+def units() -> dict[str, str]:
+    """Declared unit of every dotted parameter name."""
+    return {f"{g.name}.{f.name}": f.metadata["unit"] for g in _groups()
+            for f in dataclasses.fields(g.type_cls)}
