@@ -55,12 +55,13 @@ class Gravity:
 
 @dataclass(frozen=True)
 class Platform:
-    """The spring-supported X-shaped platform (paper section II, eq. 1: K, delta = [gamma alpha beta])."""
+    """The spring-supported X-shaped platform (section II, eq. 1: K, delta = [gamma alpha beta])."""
 
     mass: float = _spec("kg", "mass of the platform body", positive=True)
     inertia: np.ndarray = _spec("kg m^2", "principal inertia about the platform COM, world axes at "
                                 "rest (x, y, z)", shape=(3,), min=0.0)
-    com_height: float = _spec("m", "height of the platform COM above the rotation centre (frame {0})")
+    com_height: float = _spec("m", "height of the platform COM above the rotation centre "
+                              "(frame {0})")
     stiffness: np.ndarray = _spec("N/m, N m/rad, N m/rad", "diagonal K of eq. 1 for gamma, alpha, "
                                   "beta", shape=(3,), positive=True)
     damping_ratio: np.ndarray = _spec("-", "modal damping ratio of gamma, alpha, beta at the rest "
@@ -120,7 +121,7 @@ class Simulation:
 
 @dataclass(frozen=True)
 class Params:
-    """The resolved parameter set. ``sources`` maps every dotted name to where its value came from."""
+    """The resolved parameter set; ``sources`` maps every dotted name to its value's origin."""
 
     gravity: Gravity
     platform: Platform

@@ -1,0 +1,466 @@
+"""The plant of eq. 1: a PUMA 560 on a spring-supported platform, simulated with Exudyn.
+
+The system is one Exudyn ``ObjectKinematicTree`` in minimal coordinates
+``q = [gamma, alpha, beta, theta_1 .. theta_6]`` (m, rad): a vertical prismatic joint gamma and
+two revolute joints alpha, beta with zero link lengths (paper section II, Fig. 3), each with a
+linear spring and light damping, the platform (with the arm's pedestal) on the third base link,
+then the six PUMA 560 joints in standard DH.
+
+Frames follow section IV.A: the platform frame {3} is oriented so that a point (Sx, 0, Sz) of
+{3} is at eq. 6 in the world frame {0}. That is, alpha turns about world -y, beta about the
+(turned) -x axis, and at rest {3}'s x axis is world y and its z axis world -x.
+
+Exudyn stays behind this module: nothing else imports it. The module also holds a plain-numpy
+description of the same tree (:class:`Tree`) with its kinematics, mass matrix and gravity forces,
+an implementation independent of Exudyn's, used for the static equilibrium, the damping
+coefficients, the linearised natural frequencies, the energy and the tests.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from repro.params import Params
+
+#: Names of the plant's generalized coordinates, in order (units m, rad x 8).
+COORDINATES = ("gamma", "alpha", "beta", "theta1", "theta2", "theta3", "theta4", "theta5",
+               "theta6")
+N_BASE = 3  # deflection coordinates gamma, alpha, beta
+N_ARM = 6
+
+
+def rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def rot_y(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+_ROT = {"x": rot_x, "y": rot_y, "z": rot_z}
+_AXIS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
+         "z": np.array([0.0, 0.0, 1.0])}
+# Turning joint alpha's frame by pi about z makes Exudyn's RevoluteY turn about world -y and the
+# following RevoluteX about -x, as eq. 6 requires; the arm's first joint turns back by pi.
+_FLIP = rot_z(math.pi).round(15)
+
+
+@dataclass(frozen=True)
+class Tree:
+    """Numpy description of a serial kinematic tree in Exudyn's convention.
+
+    Joint i's frame is ``parent * Trans(offsets[i]) * rotations[i] * motion(q_i)``; link i's mass
+    properties are given in joint i's frame. ``joints[i]`` is "P" or "R" plus the axis letter.
+    """
+
+    joints: tuple[str, ...]
+    rotations: np.ndarray   # (n,3,3) constant joint transformations
+    offsets: np.ndarray     # (n,3) m, in the parent joint frame
+    masses: np.ndarray      # (n,) kg
+    coms: np.ndarray        # (n,3) m, in joint frame i
+    inertias: np.ndarray    # (n,3,3) kg m^2 about the COM, joint frame i axes
+    gravity: np.ndarray     # (3,) m/s^2, world
+    stiffness: np.ndarray   # (n,) N/m or N m/rad, springs referenced to q = 0
+    damping: np.ndarray     # (n,) N s/m or N m s/rad
+
+    @property
+    def n(self) -> int:
+        return len(self.joints)
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """World rotation (n,3,3), origin (n,3) and joint axis (n,3) of every joint frame."""
+        n = self.n
+        rots = np.empty((n, 3, 3))
+        origins = np.empty((n, 3))
+        axes = np.empty((n, 3))
+        r_par, p_par = np.eye(3), np.zeros(3)
+        for i, (kind, ax) in enumerate(self.joints):
+            r0 = r_par @ self.rotations[i]
+            p0 = p_par + r_par @ self.offsets[i]
+            axes[i] = r0 @ _AXIS[ax]
+            if kind == "P":
+                rots[i], origins[i] = r0, p0 + axes[i] * q[i]
+            else:
+                rots[i], origins[i] = r0 @ _ROT[ax](q[i]), p0
+            r_par, p_par = rots[i], origins[i]
+        return rots, origins, axes
+
+    def com_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                    np.ndarray]:
+        """World COM positions (n,3), COM linear Jacobians (n,3,n), angular Jacobians (n,3,n)
+        and world link rotations (n,3,3)."""
+        rots, origins, axes = self.frames(q)
+        n = self.n
+        coms = origins + np.einsum("nij,nj->ni", rots, self.coms)
+        jv = np.zeros((n, 3, n))
+        jw = np.zeros((n, 3, n))
+        for j, (kind, _) in enumerate(self.joints):
+            # a serial chain: joint j moves links j..n-1
+            if kind == "P":
+                jv[j:, :, j] = axes[j]
+            else:
+                jv[j:, :, j] = np.cross(axes[j], coms[j:] - origins[j])
+                jw[j:, :, j] = axes[j]
+        return coms, jv, jw, rots
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """M(q) of eq. 1, (n,n), from sum_i m_i Jv' Jv + Jw' R I R' Jw."""
+        _, jv, jw, rots = self.com_jacobians(q)
+        inertia_world = rots @ self.inertias @ rots.transpose(0, 2, 1)
+        m = np.einsum("i,iak,ial->kl", self.masses, jv, jv)
+        m += np.einsum("iak,iab,ibl->kl", jw, inertia_world, jw)
+        return 0.5 * (m + m.T)
+
+    def gravity_forces(self, q: np.ndarray) -> np.ndarray:
+        """Generalized gravity force on the right-hand side of the EOM, (n,) N or N m."""
+        _, jv, _, _ = self.com_jacobians(q)
+        return np.einsum("i,iak,a->k", self.masses, jv, self.gravity)
+
+    def potential_energy(self, q: np.ndarray) -> float:
+        """Gravity plus spring energy (J); zero of gravity at z = 0."""
+        coms, _, _, _ = self.com_jacobians(q)
+        grav = -float(np.sum(self.masses * (coms @ self.gravity)))
+        return grav + 0.5 * float(np.sum(self.stiffness * q * q))
+
+    def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
+        """1/2 qd' M(q) qd (J)."""
+        return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
+
+    def point_world(self, q: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
+        """World position (m) of a point given in joint frame ``link``."""
+        rots, origins, _ = self.frames(q)
+        return origins[link] + rots[link] @ local
+
+    @property
+    def total_mass(self) -> float:
+        return float(np.sum(self.masses))
+
+
+def _dh_link_in_joint_frame(a: float, d: float, alpha: float, com: np.ndarray,
+                            inertia_diag: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Standard DH link data (link frame i, at the end of Rz Tz Tx Rx) in the tree's joint frame
+    i (right after Rz(theta_i)): COM and inertia tensor."""
+    r = rot_x(alpha)
+    return np.array([a, 0.0, d]) + r @ com, r @ np.diag(inertia_diag) @ r.T
+
+
+def _composite(bodies: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[float, np.ndarray,
+                                                                           np.ndarray]:
+    """Mass, COM and inertia about the COM of rigid bodies given as (m, com, I_com)."""
+    m = sum(b[0] for b in bodies)
+    com = sum(b[0] * b[1] for b in bodies) / m
+    inertia = np.zeros((3, 3))
+    for mi, ci, ii in bodies:
+        r = ci - com
+        inertia += ii + mi * (float(r @ r) * np.eye(3) - np.outer(r, r))
+    return m, com, inertia
+
+
+def build_tree(params: Params, locked_arm: bool = False) -> Tree:
+    """The plant's tree from the parameters: 9 joints, or 3 with the arm rigidly locked at
+    ``params.arm.rest_pose`` (for the natural frequencies "with the arm at rest")."""
+    pf, arm = params.platform, params.arm
+    pedestal_com = arm.mount_offset + np.array([0.0, 0.0, arm.pedestal_com_height])
+    # The platform link's frame is _FLIP-ed with respect to world axes at rest.
+    platform_body = (pf.mass, _FLIP.T @ np.array([0.0, 0.0, pf.com_height]),
+                     _FLIP.T @ np.diag(pf.inertia) @ _FLIP)
+    pedestal_body = (arm.pedestal_mass, _FLIP.T @ pedestal_com,
+                     _FLIP.T @ np.diag(arm.pedestal_inertia) @ _FLIP)
+
+    joints = ["Pz", "Ry", "Rx"]
+    rotations = [np.eye(3), _FLIP, np.eye(3)]
+    offsets = [np.zeros(3)] * 3
+    masses, coms, inertias = [0.0, 0.0], [np.zeros(3)] * 2, [np.zeros((3, 3))] * 2
+
+    arm_links = []
+    for i in range(N_ARM):
+        c, inertia = _dh_link_in_joint_frame(arm.dh_a[i], arm.dh_d[i], arm.dh_alpha[i],
+                                             arm.com[i], arm.inertia[i])
+        arm_links.append((arm.mass[i], c, inertia))
+    # joint i+1 sits at (a_i, 0, d_i) in joint frame i, turned by Rx(alpha_i)
+    arm_rot = [_FLIP.T] + [rot_x(arm.dh_alpha[i]) for i in range(N_ARM - 1)]
+    arm_off = [_FLIP.T @ arm.mount_offset] + [np.array([arm.dh_a[i], 0.0, arm.dh_d[i]])
+                                              for i in range(N_ARM - 1)]
+
+    if locked_arm:
+        # Express every arm link in the platform link's frame at the rest pose and merge.
+        full = build_tree(params)
+        q = np.concatenate([np.zeros(N_BASE), arm.rest_pose])
+        rots, origins, _ = full.frames(q)
+        bodies = [platform_body, pedestal_body]
+        for i in range(N_ARM):
+            k = N_BASE + i
+            # platform frame at q_base = 0 is _FLIP with origin 0
+            r_rel = _FLIP.T @ rots[k]
+            m_i, c_i, i_i = arm_links[i]
+            bodies.append((m_i, _FLIP.T @ (origins[k] + rots[k] @ c_i), r_rel @ i_i @ r_rel.T))
+        m, c, inertia = _composite(bodies)
+        masses.append(m)
+        coms.append(c)
+        inertias.append(inertia)
+    else:
+        m, c, inertia = _composite([platform_body, pedestal_body])
+        masses.append(m)
+        coms.append(c)
+        inertias.append(inertia)
+        joints += ["Rz"] * N_ARM
+        rotations += arm_rot
+        offsets += arm_off
+        for m_i, c_i, i_i in arm_links:
+            masses.append(m_i)
+            coms.append(c_i)
+            inertias.append(i_i)
+
+    n = len(joints)
+    stiffness = np.zeros(n)
+    stiffness[:N_BASE] = pf.stiffness
+    tree = Tree(joints=tuple(joints), rotations=np.array(rotations), offsets=np.array(offsets),
+                masses=np.array(masses), coms=np.array(coms), inertias=np.array(inertias),
+                gravity=np.array([0.0, 0.0, -params.gravity.g]), stiffness=stiffness,
+                damping=np.zeros(n))
+    return replace(tree, damping=_damping_coefficients(params, tree))
+
+
+def _damping_coefficients(params: Params, tree: Tree) -> np.ndarray:
+    """Viscous coefficients c_i = 2 zeta_i sqrt(K_i M_ii) of the spring joints, with M_ii the
+    diagonal of the mass matrix at the rest pose (arm included); zero on the arm joints."""
+    q = np.zeros(tree.n)
+    if tree.n > N_BASE:
+        q[N_BASE:] = params.arm.rest_pose
+    m_diag = np.diag(tree.mass_matrix(q))[:N_BASE]
+    c = np.zeros(tree.n)
+    c[:N_BASE] = 2.0 * params.platform.damping_ratio * np.sqrt(params.platform.stiffness * m_diag)
+    return c
+
+
+def static_deflection(tree: Tree, theta: np.ndarray, tol: float = 1e-13,
+                      max_iter: int = 50) -> np.ndarray:
+    """Deflections delta = [gamma, alpha, beta] (m, rad) at which the springs carry gravity with
+    the arm held at ``theta`` (rad): K delta = Q_gravity(delta, theta). Newton's method."""
+    delta = np.zeros(N_BASE)
+
+    def residual(d: np.ndarray) -> np.ndarray:
+        q = np.concatenate([d, theta])
+        return tree.gravity_forces(q)[:N_BASE] - tree.stiffness[:N_BASE] * d
+
+    for _ in range(max_iter):
+        r = residual(delta)
+        scale = tree.stiffness[:N_BASE]
+        if np.all(np.abs(r) <= tol * scale):
+            return delta
+        jac = np.empty((N_BASE, N_BASE))
+        for k in range(N_BASE):
+            h = 1e-7
+            e = np.zeros(N_BASE)
+            e[k] = h
+            jac[:, k] = (residual(delta + e) - residual(delta - e)) / (2 * h)
+        delta = delta - np.linalg.solve(jac, r)
+    raise RuntimeError("static deflection: Newton iteration did not converge")
+
+
+def natural_frequencies(tree: Tree, theta: np.ndarray | None = None) -> tuple[np.ndarray,
+                                                                              np.ndarray]:
+    """Undamped natural frequencies (Hz, ascending) and mode shapes of the deflections,
+    linearised about the static equilibrium with the arm locked (a ``locked_arm`` tree, or a
+    full tree with the arm at ``theta``). Stiffness includes gravity's geometric stiffness."""
+    theta = np.zeros(0) if tree.n == N_BASE else np.asarray(theta, dtype=float)
+    delta0 = static_deflection(tree, theta)
+    q0 = np.concatenate([delta0, theta])
+    m = tree.mass_matrix(q0)[:N_BASE, :N_BASE]
+    k = np.empty((N_BASE, N_BASE))
+    h = 1e-6
+    for j in range(N_BASE):
+        e = np.zeros(tree.n)
+        e[j] = h
+        f_plus = tree.gravity_forces(q0 + e)[:N_BASE] - tree.stiffness[:N_BASE] * (q0 + e)[:N_BASE]
+        f_minus = (tree.gravity_forces(q0 - e)[:N_BASE]
+                   - tree.stiffness[:N_BASE] * (q0 - e)[:N_BASE])
+        k[:, j] = -(f_plus - f_minus) / (2 * h)
+    k = 0.5 * (k + k.T)
+    # generalized symmetric eigenproblem via Cholesky of M
+    chol = np.linalg.cholesky(m)
+    li = np.linalg.inv(chol)
+    w2, v = np.linalg.eigh(li @ k @ li.T)
+    shapes = li.T @ v
+    return np.sqrt(w2) / (2 * math.pi), shapes
+
+
+# --------------------------------------------------------------------------------------------
+# Exudyn
+
+
+@dataclass
+class SampleLog:
+    """States at the sample instants t_k = k Ts and the torque held over [t_k, t_k+1)."""
+
+    t: np.ndarray    # (N+1,) s
+    q: np.ndarray    # (N+1, n) m, rad
+    qd: np.ndarray   # (N+1, n) m/s, rad/s
+    u: np.ndarray    # (N+1, 6) N m, saturated joint torques applied after t_k (last row repeats)
+
+
+#: Called at every sample with (k, t, q, qd); returns the 6 arm joint torques (N m) to hold.
+SampleCallback = Callable[[int, float, np.ndarray, np.ndarray], np.ndarray]
+
+
+class ExudynPlant:
+    """The plant as an Exudyn system with a zero-order hold on the arm's joint torques.
+
+    Torques requested by the controller are saturated at ``params.arm.torque_limit`` and held
+    constant between samples. The integrator steps h = Ts / substeps so that samples fall exactly
+    on steps (explicit RK44 is then 4th order despite the torque jumps).
+    """
+
+    def __init__(self, params: Params, tree: Tree | None = None, damping: bool = True,
+                 springs: bool = True, gravity: bool = True) -> None:
+        import exudyn as exu  # imported here: only this class needs it
+        import exudyn.itemInterface as items
+
+        self._exu = exu
+        self._items = items
+        self.params = params
+        self.tree = tree if tree is not None else build_tree(params)
+        self.n = self.tree.n
+        self.torque_limit = np.asarray(params.arm.torque_limit, dtype=float)
+        self.sample_time = 1.0 / params.simulation.sample_rate
+        self.substeps = params.simulation.substeps
+        t = self.tree
+        self._sc = exu.SystemContainer()
+        mbs = self._sc.AddSystem()
+        self._mbs = mbs
+        self._node = mbs.AddNode(items.NodeGenericODE2(referenceCoordinates=[0.0] * self.n,
+                                                     initialCoordinates=[0.0] * self.n,
+                                                     initialCoordinates_t=[0.0] * self.n,
+                                                     numberOfODE2Coordinates=self.n))
+        joint_types = {"Pz": exu.JointType.PrismaticZ, "Rx": exu.JointType.RevoluteX,
+                       "Ry": exu.JointType.RevoluteY, "Rz": exu.JointType.RevoluteZ}
+        rot_list = exu.Matrix3DList()
+        off_list = exu.Vector3DList()
+        inertia_list = exu.Matrix3DList()
+        com_list = exu.Vector3DList()
+        for i in range(self.n):
+            rot_list.Append(t.rotations[i])
+            off_list.Append(t.offsets[i])
+            inertia_list.Append(t.inertias[i])
+            com_list.Append(t.coms[i])
+        self._tree_obj = mbs.AddObject(items.ObjectKinematicTree(
+            nodeNumber=self._node,
+            jointTypes=[joint_types[j] for j in t.joints],
+            linkParents=list(range(-1, self.n - 1)),
+            jointTransformations=rot_list,
+            jointOffsets=off_list,
+            linkInertiasCOM=inertia_list,
+            linkCOMs=com_list,
+            linkMasses=list(t.masses),
+            gravity=list(t.gravity) if gravity else [0.0, 0.0, 0.0],
+            # springs as the tree's P/D "control" with zero offsets: force -K q - D qd
+            jointPControlVector=list(t.stiffness) if springs else [0.0] * self.n,
+            jointDControlVector=list(t.damping) if damping else [0.0] * self.n,
+            jointPositionOffsetVector=[0.0] * self.n,
+            jointVelocityOffsetVector=[0.0] * self.n,
+            jointForceVector=[0.0] * self.n,
+        ))
+        mbs.Assemble()
+        s = exu.SimulationSettings()
+        s.timeIntegration.verboseMode = 0
+        s.solution.file.write = False
+        s.solution.sensors.writePeriod = 1e10
+        s.show.computationTime = False
+        s.show.statistics = False
+        s.timeIntegration.explicit.computeEndOfStepAccelerations = False
+        self._settings = s
+        integrators = {"RK44": exu.DynamicSolverType.RK44, "RK67": exu.DynamicSolverType.RK67,
+                       "GeneralizedAlpha": exu.DynamicSolverType.GeneralizedAlpha}
+        self._solver_type = integrators[params.simulation.integrator]
+
+    def run(self, q0: np.ndarray, qd0: np.ndarray, n_samples: int,
+            on_sample: SampleCallback, substeps: int | None = None) -> SampleLog:
+        """Integrate ``n_samples`` sample periods from (q0, qd0), calling ``on_sample`` at every
+        sample instant (including t = 0 and the last one, whose torque is not applied)."""
+        exu = self._exu
+        mbs = self._mbs
+        substeps = substeps or self.substeps
+        ts = self.sample_time
+        n = self.n
+        t_log = np.arange(n_samples + 1) * ts
+        q_log = np.empty((n_samples + 1, n))
+        qd_log = np.empty((n_samples + 1, n))
+        u_log = np.empty((n_samples + 1, N_ARM))
+        force = np.zeros(n)
+        limit = self.torque_limit
+        tree_obj = self._tree_obj
+        node = self._node
+        coord = exu.OutputVariableType.Coordinates
+        coord_t = exu.OutputVariableType.Coordinates_t
+        state = {"k": 0}
+
+        def sample(k: float, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+            q_log[k], qd_log[k] = q, qd
+            u = np.clip(on_sample(k, t, q_log[k], qd_log[k]), -limit, limit)
+            u_log[k] = u
+            if n > N_BASE:  # a locked-arm tree has no arm joints to drive
+                force[N_BASE:] = u
+                mbs.SetObjectParameter(tree_obj, "jointForceVector", force)
+
+        h = ts / substeps
+
+        def pre_step(mbs_: object, t_end: float) -> bool:
+            # Exudyn calls this before each step with the time at the step's END; the state is
+            # still that of the step's start. A step starting at a sample instant samples.
+            k = state["k"]
+            if k < n_samples and abs(t_end - h - k * ts) < 0.25 * h:
+                sample(k, k * ts, mbs.GetNodeOutput(node, coord),
+                       mbs.GetNodeOutput(node, coord_t))
+                state["k"] = k + 1
+            return True
+
+        mbs.systemData.SetODE2Coordinates(list(q0), exu.ConfigurationType.Initial)
+        mbs.systemData.SetODE2Coordinates_t(list(qd0), exu.ConfigurationType.Initial)
+        s = self._settings
+        s.timeIntegration.endTime = n_samples * ts
+        s.timeIntegration.numberOfSteps = n_samples * substeps
+        mbs.SetPreStepUserFunction(pre_step)
+        try:
+            mbs.SolveDynamic(s, solverType=self._solver_type)
+        finally:
+            mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
+        # the final state: sample it without applying its torque
+        if state["k"] == n_samples:
+            q_end = np.array(mbs.GetNodeOutput(node, coord))
+            qd_end = np.array(mbs.GetNodeOutput(node, coord_t))
+            q_log[n_samples], qd_log[n_samples] = q_end, qd_end
+            u_log[n_samples] = np.clip(on_sample(n_samples, n_samples * ts, q_end, qd_end),
+                                       -limit, limit)
+        return SampleLog(t=t_log, q=q_log, qd=qd_log, u=u_log)
+
+    def point_world(self, q: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
+        """World position (m) of a point fixed in ``link``'s joint frame, evaluated by Exudyn
+        (for cross-checks of :meth:`Tree.point_world`)."""
+        exu = self._exu
+        mbs = self._mbs
+        sensor = mbs.AddSensor(self._items.SensorKinematicTree(objectNumber=self._tree_obj,
+                                                       linkNumber=link,
+                                                       localPosition=list(local),
+                                                       storeInternal=False, writeToFile=False,
+                                                       outputVariableType=exu.OutputVariableType.
+                                                       Position))
+        mbs.Assemble()
+        mbs.systemData.SetODE2Coordinates(list(q), exu.ConfigurationType.Current)
+        return np.array(mbs.GetSensorValues(sensor))
+
+
+def platform_point_local(sx: float, sz: float) -> np.ndarray:
+    """A point (Sx, 0, Sz) of the paper's platform frame {3} (eq. 4) in the coordinates of the
+    plant's platform link (joint frame 2): at rest it is at world (-Sz, Sx, 0)."""
+    return _FLIP.T @ np.array([-sz, sx, 0.0])
