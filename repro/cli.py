@@ -56,6 +56,35 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
     click.echo(format_table(rows, ["name", "value", "unit", "source"]))
 
 
+@main.command("bench")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3),
+              help="Timed runs; the median wall time is reported.")
+@click.option("--substeps", type=click.IntRange(min=1),
+              help="Integrator steps per 64 Hz sample (default: the parameter file's).")
+@friendly_errors
+def bench_cmd(param_file: Path | None, runs: int, substeps: int | None) -> None:
+    """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
+    joint-2/3 bench motion) and compare it with a run at a 4x finer step."""
+    from repro.bench import run_bench
+
+    p = load_params(param_file)
+    click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs", err=True)
+    r = run_bench(p, runs=runs, substeps=substeps,
+                  progress=lambda msg: click.echo(f"  {msg}", err=True))
+    h = r.sample_time / r.substeps
+    click.echo(f"integrator step        {h * 1e3:.3f} ms ({r.substeps} per sample, "
+               f"{p.simulation.integrator})")
+    click.echo(f"wall time per run      {r.wall_median:.3f} s (median of {r.runs}; "
+               f"min {min(r.wall_times):.3f}, max {max(r.wall_times):.3f})")
+    click.echo(f"real-time factor       {r.real_time_factor:.1f}x (target >= 100x)")
+    click.echo(f"max joint-angle error  {r.max_joint_error:.2e} rad vs {r.refine}x finer step "
+               f"(target <= 1e-6)")
+    click.echo(f"controller per sample  {r.controller_time_median * 1e6:.1f} us median, "
+               f"{r.controller_time_max * 1e6:.1f} us max (budget {r.sample_time * 1e3:.1f} ms)")
+
+
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
     """Plain-text table; long cells are shortened to ``width`` characters."""
 

@@ -120,6 +120,63 @@ class Simulation:
 
 
 @dataclass(frozen=True)
+class Bench:
+    """The benchmark motion of ``repro bench``: minimum-jerk moves of joints 2 and 3."""
+
+    move: np.ndarray = _spec("rad", "displacement of each joint from the rest pose at the far end "
+                             "of a move", shape=(6,))
+    move_time: float = _spec("s", "duration of one move (out or back)", positive=True)
+    moves: int = _spec("-", "number of moves (alternately out and back)", kind="int",
+                       positive=True)
+    duration: float = _spec("s", "simulated time of one benchmark run", positive=True)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """Rope (string-potentiometer) sensors under the platform, their read-out and the
+    sensor-placement study (paper section IV.A-B, eq. 4-12)."""
+
+    sx: np.ndarray = _spec("m", "S_xi of eq. 4: x of sensor i's point in platform frame {3}",
+                           shape=(3,))
+    sz: np.ndarray = _spec("m", "S_zi of eq. 4: z of sensor i's point in platform frame {3}",
+                           shape=(3,))
+    estimator: str = _spec("-", "deflection estimate the controllers use: exact (eq. 12, the "
+                           "paper's layout form), newton (exact inverse of eq. 6, any layout), "
+                           "linear (eq. 9), true (bypass sensing)", kind="str",
+                           choices=("exact", "newton", "linear", "true"))
+    adc_bits: int = _spec("-", "A/D converter resolution; 0 = ideal converter (no quantisation, "
+                          "no clipping)", kind="int", min=0, max=24)
+    position_full_scale: float = _spec("m", "position channel A/D range: +- this about the "
+                                       "calibrated zero (delta = 0)", positive=True)
+    position_noise_std: float = _spec("m", "std of white Gaussian noise on each position "
+                                      "reading, before the A/D", min=0.0)
+    offset: np.ndarray = _spec("m", "residual offset of each position reading after zeroing at "
+                               "delta = 0", shape=(3,))
+    velocity_source: str = _spec("-", "how m_dot is obtained: measured (the transducer's velocity "
+                                 "output) or differentiated (backward difference of the position "
+                                 "readings + first-order low-pass)", kind="str",
+                                 choices=("measured", "differentiated"))
+    velocity_full_scale: float = _spec("m/s", "velocity channel A/D range: +- this",
+                                       positive=True)
+    velocity_noise_std: float = _spec("m/s", "std of white Gaussian noise on each measured "
+                                      "velocity reading, before the A/D", min=0.0)
+    velocity_filter_cutoff: float = _spec("Hz", "cut-off of the first-order low-pass after the "
+                                          "differentiator (velocity_source = differentiated)",
+                                          positive=True)
+    arm_half_length: float = _spec("m", "half-length of each arm of the X-shaped platform "
+                                   "(sensors allowed on the arms)", positive=True)
+    platform_radius: float = _spec("m", "radius of the disk sensors may occupy in the "
+                                   "unconstrained placement study", positive=True)
+    seed: int = _spec("-", "seed of the sensor-noise generator (and of the placement Monte "
+                      "Carlo)", kind="int", min=0)
+    placement_samples: int = _spec("-", "Monte Carlo samples per layout in the placement study",
+                                   kind="int", positive=True)
+    placement_deflection: np.ndarray = _spec("m, rad, rad", "true gamma, alpha, beta of the "
+                                             "placement Monte Carlo drawn uniformly within +- "
+                                             "these", shape=(3,), min=0.0)
+
+
+@dataclass(frozen=True)
 class Params:
     """The resolved parameter set; ``sources`` maps every dotted name to its value's origin."""
 
@@ -128,6 +185,8 @@ class Params:
     arm: Arm
     controller: Controller
     simulation: Simulation
+    sensors: Sensors
+    bench: Bench
     sources: dict[str, str] = field(default_factory=dict, compare=False)
     files: tuple[str, ...] = field(default=(), compare=False)
 
@@ -180,7 +239,9 @@ def _groups() -> list[_Group]:
 
 
 _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm": Arm,
-                                 "controller": Controller, "simulation": Simulation}
+                                 "controller": Controller, "simulation": Simulation,
+                                 "sensors": Sensors,
+                                 "bench": Bench}
 
 
 def _to_plain(v: Any) -> Any:

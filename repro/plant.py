@@ -18,7 +18,11 @@ coefficients, the linearised natural frequencies, the energy and the tests.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import math
+import os
+import sys
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -54,6 +58,15 @@ _AXIS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
 # Turning joint alpha's frame by pi about z makes Exudyn's RevoluteY turn about world -y and the
 # following RevoluteX about -x, as eq. 6 requires; the arm's first joint turns back by pi.
 _FLIP = rot_z(math.pi).round(15)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a x b for one vector a (3,) and rows b (m,3); np.cross is slow on small arrays."""
+    out = np.empty_like(b)
+    out[:, 0] = a[1] * b[:, 2] - a[2] * b[:, 1]
+    out[:, 1] = a[2] * b[:, 0] - a[0] * b[:, 2]
+    out[:, 2] = a[0] * b[:, 1] - a[1] * b[:, 0]
+    return out
 
 
 @dataclass(frozen=True)
@@ -110,7 +123,7 @@ class Tree:
             if kind == "P":
                 jv[j:, :, j] = axes[j]
             else:
-                jv[j:, :, j] = np.cross(axes[j], coms[j:] - origins[j])
+                jv[j:, :, j] = _cross(axes[j], coms[j:] - origins[j])
                 jw[j:, :, j] = axes[j]
         return coms, jv, jw, rots
 
@@ -300,6 +313,17 @@ def natural_frequencies(tree: Tree, theta: np.ndarray | None = None) -> tuple[np
 # Exudyn
 
 
+def _import_exudyn():  # noqa: ANN202 - returns the exudyn module
+    """Import Exudyn, preferring its 'fast' build (no range checks, about 25 % faster here);
+    REPRO_EXUDYN_CHECKED=1 selects the range-checked build, for debugging a model."""
+    if "exudyn" not in sys.modules and os.environ.get("REPRO_EXUDYN_CHECKED") != "1":
+        sys.exudynFast = True  # read by exudyn/__init__.py; falls back without AVX2
+    with contextlib.redirect_stdout(io.StringIO()):  # it announces the fast build on stdout
+        import exudyn
+        import exudyn.itemInterface
+    return exudyn
+
+
 @dataclass
 class SampleLog:
     """States at the sample instants t_k = k Ts and the torque held over [t_k, t_k+1)."""
@@ -324,8 +348,8 @@ class ExudynPlant:
 
     def __init__(self, params: Params, tree: Tree | None = None, damping: bool = True,
                  springs: bool = True, gravity: bool = True) -> None:
-        import exudyn as exu  # imported here: only this class needs it
-        import exudyn.itemInterface as items
+        exu = _import_exudyn()  # imported here: only this class needs it
+        items = exu.itemInterface
 
         self._exu = exu
         self._items = items

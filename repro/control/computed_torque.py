@@ -1,0 +1,37 @@
+"""Rigid-body computed-torque (inverse dynamics) control, eq. 2 of the paper."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from repro.control.base import Reference, SampledMeasurement
+from repro.params import Params
+from repro.puma import ArmModel, rnea
+
+
+class ComputedTorque:
+    """u_c = M(theta) v + h2(theta, theta_dot), v = theta_dd_des + Kv E_dot + Kp E (eq. 2),
+    E = theta_des - theta, with M and h2 from the controller's fixed-base model of the arm.
+
+    One RNEA evaluation gives M v + h2 at once, without forming M.
+    """
+
+    def __init__(self, model: ArmModel, kp: np.ndarray, kv: np.ndarray) -> None:
+        self.model = model
+        self.kp = np.asarray(kp, dtype=float)
+        self.kv = np.asarray(kv, dtype=float)
+
+    @classmethod
+    def from_params(cls, params: Params) -> ComputedTorque:
+        """The controller with the parameter set's gains and its (mismatched) arm model."""
+        return cls(ArmModel.controller_model(params), params.controller.kp, params.controller.kv)
+
+    def reset(self) -> None:
+        """Computed torque has no internal state."""
+
+    def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
+        """u_c (6,) in N m."""
+        e = reference.theta - measurement.theta
+        e_dot = reference.theta_dot - measurement.theta_dot
+        v = reference.theta_ddot + self.kv * e_dot + self.kp * e
+        return rnea(self.model, measurement.theta, measurement.theta_dot, v)
