@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 import click
+import numpy as np
 
 from repro import __version__
 from repro.params import ParamsError, load_params
@@ -83,6 +84,54 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None) -> None:
                f"(target <= 1e-6)")
     click.echo(f"controller per sample  {r.controller_time_median * 1e6:.1f} us median, "
                f"{r.controller_time_max * 1e6:.1f} us max (budget {r.sample_time * 1e3:.1f} ms)")
+
+
+@main.command("plant")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@friendly_errors
+def plant_cmd(param_file: Path | None) -> None:
+    """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients and
+    the platform's natural frequencies with the arm at rest (locked)."""
+    from repro.plant import describe_plant
+
+    p = load_params(param_file)
+    d = describe_plant(p)
+    click.echo(f"total mass on the springs   {d.total_mass:.2f} kg")
+    click.echo(f"static deflection at rest   gamma {d.static_delta[0] * 1e3:.4f} mm, "
+               f"alpha {d.static_delta[1] * 1e3:.4f} mrad, beta {d.static_delta[2] * 1e3:.4f} mrad")
+    click.echo(f"  -m g / K_gamma            {d.analytic_sag * 1e3:.4f} mm")
+    click.echo("natural frequencies (arm locked at rest): "
+               + ", ".join(f"{f:.3f} Hz" for f in d.frequencies))
+    click.echo("damping coefficients        gamma {:.1f} N s/m, alpha {:.1f} N m s/rad, "
+               "beta {:.1f} N m s/rad".format(*d.damping))
+
+
+@main.command("reproduce")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@click.pass_context
+@friendly_errors
+def reproduce_cmd(ctx: click.Context, param_file: Path | None) -> None:
+    """Run everything that exists so far: the plant's summary and the rigid-body-control-only
+    baseline (computed torque, u_d = 0) on the fast joint-2/3 bench motion. Later stages
+    (experiments, figures 6-10, report) join this command as they are built."""
+    from repro.simulate import simulate
+    from repro.trajectories import bench_motion
+
+    p = load_params(param_file)
+    click.echo("== plant ==")
+    ctx.invoke(plant_cmd, param_file=param_file)
+    click.echo("== rigid-body control only (eq. 2, u_d = 0), bench motion ==")
+    r = simulate(p, bench_motion(p), p.bench.duration)
+    err = r.joint_error
+    rms = np.sqrt(np.mean(err**2, axis=0))
+    after = r.t >= bench_motion(p).motion_time
+    click.echo("RMS joint error (mrad)       " + ", ".join(f"{1e3 * v:.3f}" for v in rms))
+    swing = r.delta[after] - r.delta[after].mean(axis=0)
+    click.echo(f"vibration after the motion  gamma {1e3 * np.max(np.abs(swing[:, 0])):.4f} mm, "
+               f"alpha {1e3 * np.max(np.abs(swing[:, 1])):.4f} mrad, "
+               f"beta {1e3 * np.max(np.abs(swing[:, 2])):.4f} mrad (peak)")
 
 
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:

@@ -309,6 +309,28 @@ def natural_frequencies(tree: Tree, theta: np.ndarray | None = None) -> tuple[np
     return np.sqrt(w2) / (2 * math.pi), shapes
 
 
+@dataclass(frozen=True)
+class PlantSummary:
+    """Headline numbers of the plant for a parameter set."""
+
+    total_mass: float          # kg carried by the springs
+    static_delta: np.ndarray   # (3,) gamma m, alpha rad, beta rad at the rest pose
+    analytic_sag: float        # m, -m g / K_gamma
+    frequencies: np.ndarray    # (3,) Hz, arm locked at the rest pose
+    damping: np.ndarray        # (3,) N s/m, N m s/rad, N m s/rad
+
+
+def describe_plant(params: Params) -> PlantSummary:
+    """Total mass, static sag, natural frequencies and damping coefficients of the plant."""
+    tree = build_tree(params)
+    freqs, _ = natural_frequencies(build_tree(params, locked_arm=True))
+    return PlantSummary(total_mass=tree.total_mass,
+                        static_delta=static_deflection(tree, params.arm.rest_pose),
+                        analytic_sag=-tree.total_mass * params.gravity.g
+                        / params.platform.stiffness[0],
+                        frequencies=freqs, damping=tree.damping[:N_BASE])
+
+
 # --------------------------------------------------------------------------------------------
 # Exudyn
 

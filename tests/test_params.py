@@ -1,0 +1,121 @@
+"""The parameter set: provenance of every value and one-line errors on bad input."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from repro.cli import main
+from repro.params import BASE_FILE, ParamsError, load_params, units
+
+
+def write(tmp_path, text, name="exp.toml"):
+    base = tmp_path / "base.toml"
+    base.write_text(BASE_FILE.read_text())
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_every_parameter_has_a_value_a_unit_and_a_source():
+    p = load_params()
+    rows = p.rows()
+    assert len(rows) == len(units())
+    raw = tomllib.loads(BASE_FILE.read_text())
+    for row in rows:
+        group, key = row["name"].split(".")
+        entry = raw[group][key]
+        # the reference file states unit and source explicitly, and the unit is the declared one
+        assert isinstance(entry, dict), row["name"]
+        assert entry["unit"] == row["unit"], row["name"]
+        assert len(entry["source"]) > 10, row["name"]
+        src = entry["source"].lower()
+        assert any(w in src for w in ("paper", "assumed", "corke", "wang", "issue", "chosen",
+                                      "standard", "explicit")), row["name"]
+
+
+def test_inheriting_file_overrides_one_value_and_records_its_source(tmp_path):
+    path = write(tmp_path, 'inherits = "base.toml"\n[platform]\nmass = 33.0\n')
+    p = load_params(path)
+    assert p.platform.mass == 33.0
+    assert p.sources["platform.mass"] == str(path.resolve())
+    assert p.platform.stiffness[0] == load_params().platform.stiffness[0]
+    assert "assumed" in p.sources["platform.stiffness"]
+
+
+def test_arrays_are_read_only():
+    p = load_params()
+    with pytest.raises(ValueError):
+        p.platform.stiffness[0] = 1.0
+
+
+def test_replace_validates_like_a_file():
+    p = load_params()
+    q = p.replace(**{"platform.mass": 40.0})
+    assert q.platform.mass == 40.0 and q.sources["platform.mass"] == "override"
+    with pytest.raises(ParamsError, match="platform.mass"):
+        p.replace(**{"platform.mass": -1.0})
+    with pytest.raises(ParamsError, match="unknown parameter"):
+        p.replace(**{"platform.colour": 1.0})
+
+
+@pytest.mark.parametrize("text, key, words", [
+    ('inherits = "base.toml"\n[platform]\ncolour = 3\n', "platform.colour", "unknown parameter"),
+    ('inherits = "base.toml"\n[spaceship]\nmass = 3\n', "spaceship", "unknown parameter group"),
+    ('inherits = "base.toml"\n[platform]\nmass = "heavy"\n', "platform.mass", "expected numbers"),
+    ('inherits = "base.toml"\n[platform]\nmass = -30.0\n', "platform.mass", "must be > 0"),
+    ('inherits = "base.toml"\n[platform]\nstiffness = [1.0, 2.0]\n', "platform.stiffness",
+     "shape"),
+    ('inherits = "base.toml"\n[platform]\nstiffness = [1.0, -2.0, 3.0]\n', "platform.stiffness",
+     "must be > 0"),
+    ('inherits = "base.toml"\n[arm]\nmass = [0, 17.4, -4.8, 0.82, 0.34, 0.09]\n', "arm.mass",
+     ">= 0"),
+    ('inherits = "base.toml"\n[simulation]\nsubsteps = 2.5\n', "simulation.substeps",
+     "integer"),
+    ('inherits = "base.toml"\n[simulation]\nintegrator = "Euler"\n', "simulation.integrator",
+     "not one of"),
+    ('inherits = "base.toml"\n[platform]\nmass = { value = 30.0, unit = "lb" }\n',
+     "platform.mass", "declared unit"),
+    ('inherits = "base.toml"\n[platform]\nmass = true\n', "platform.mass", "expected numbers"),
+    ('inherits = "nothere.toml"\n', "nothere.toml", "file not found"),
+    ('[platform]\nmass = 30.0\n', "missing", "missing"),
+    ('inherits = "base.toml"\n[platform\nmass = 3\n', "exp.toml", "invalid TOML"),
+])
+def test_bad_input_gives_one_line_naming_file_and_key(tmp_path, text, key, words):
+    path = write(tmp_path, text)
+    with pytest.raises(ParamsError) as info:
+        load_params(path)
+    msg = str(info.value)
+    assert "\n" not in msg
+    assert key in msg and words in msg
+    assert ".toml" in msg  # names the file
+    # and the CLI turns it into exit status 2 with that line, not a traceback
+    result = CliRunner().invoke(main, ["params", str(path)])
+    assert result.exit_code == 2
+    assert "Traceback" not in result.output
+    assert result.output.strip().splitlines() == [f"error: {msg}"]
+
+
+def test_missing_file_exits_2():
+    result = CliRunner().invoke(main, ["params", "no/such/file.toml"])
+    assert result.exit_code == 2
+    assert "file not found" in result.output
+
+
+def test_params_table_and_json():
+    result = CliRunner().invoke(main, ["params"])
+    assert result.exit_code == 0
+    lines = result.output.splitlines()
+    assert lines[0].split() == ["name", "value", "unit", "source"]
+    assert any(line.startswith("platform.mass") and "kg" in line for line in lines)
+    result = CliRunner().invoke(main, ["params", "--json"])
+    rows = json.loads(result.output)
+    by_name = {r["name"]: r for r in rows}
+    assert by_name["simulation.sample_rate"]["value"] == 64.0
+    assert by_name["simulation.sample_rate"]["unit"] == "Hz"
+    assert "IV.B" in by_name["simulation.sample_rate"]["source"]
+    assert np.allclose(by_name["arm.mass"]["value"], load_params().arm.mass)

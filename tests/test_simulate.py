@@ -1,0 +1,117 @@
+"""The 64 Hz closed loop with computed torque (eq. 2): equilibrium, tracking, zero-order hold."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from repro.control.base import Reference, SampledMeasurement
+from repro.control.computed_torque import ComputedTorque
+from repro.params import load_params
+from repro.plant import N_BASE, ExudynPlant
+from repro.puma import ArmModel, mass_matrix
+from repro.simulate import closed_loop_equilibrium, simulate
+from repro.trajectories import Hold, MinimumJerkMoves, bench_motion, minimum_jerk
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+def test_run_starts_at_the_closed_loop_equilibrium_and_stays(params):
+    r = simulate(params, Hold(params.arm.rest_pose), 2.0)
+    assert np.max(np.abs(r.q - r.q[0])) < 1e-10
+    assert np.max(np.abs(r.qd)) < 1e-9
+    # the mismatched model leaves a steady joint error; its sign follows the model's
+    # under-estimated gravity: joint 2 sags below its target (theta_2 < theta_2,des)
+    assert r.joint_error[0, 1] > 1e-4
+
+
+def test_perfect_model_has_no_steady_error_on_a_stiff_base(params):
+    stiff = params.replace(**{"controller.model_mass_scale": [1.0] * 6,
+                              "controller.model_inertia_scale": [1.0] * 6,
+                              "platform.stiffness": [5e8, 6e7, 6e7]})
+    # springs 10^4 stiffer (modes near 400 Hz): small enough steps for RK44
+    r = simulate(stiff, Hold(stiff.arm.rest_pose), 0.5, substeps=256)
+    assert np.max(np.abs(r.joint_error)) < 1e-6
+
+
+def test_tracking_error_follows_the_error_dynamics_design(params):
+    """With a perfect model on a near-rigid base, eq. 2 makes theta'' = v: the joint error of a
+    step follows the sampled double integrator exactly."""
+    stiff = params.replace(**{"controller.model_mass_scale": [1.0] * 6,
+                              "controller.model_inertia_scale": [1.0] * 6,
+                              "platform.stiffness": [5e8, 6e7, 6e7]})
+    plant = ExudynPlant(stiff)
+    ct = ComputedTorque.from_params(stiff)
+    target = np.array(stiff.arm.rest_pose) + np.array([0, 0.01, 0, 0, 0, 0])
+    q0 = closed_loop_equilibrium(plant.tree, ct, Reference(np.array(stiff.arm.rest_pose),
+                                                           np.zeros(6), np.zeros(6)))
+    log = plant.run(q0, np.zeros(plant.n), 64, substeps=256,
+                    on_sample=lambda k, t, q, qd: ct.step(
+                        SampledMeasurement(t, q[N_BASE:], qd[N_BASE:]),
+                        Reference(target, np.zeros(6), np.zeros(6))))
+    e = target[1] - log.q[:, N_BASE + 1]
+    # exact sampled-data prediction: theta'' = v is held over each sample, so
+    # e_k+1 = e_k + Ts e'_k + Ts^2/2 a_k, e'_k+1 = e'_k + Ts a_k, a_k = -(Kp e_k + Kv e'_k)
+    kp, kv, ts = stiff.controller.kp[1], stiff.controller.kv[1], 1.0 / 64.0
+    pred = np.empty_like(e)
+    x, xd = 0.01, 0.0
+    for k in range(len(e)):
+        pred[k] = x
+        a = -(kp * x + kv * xd)
+        x, xd = x + ts * xd + 0.5 * ts**2 * a, xd + ts * a
+    # what is left is the base's residual compliance (1e4 times the reference springs)
+    assert np.max(np.abs(e - pred)) < 1e-3 * 0.01
+    # and the continuous design, E'' + Kv E' + Kp E = 0, is close to it at 64 Hz
+    wn = np.sqrt(kp)
+    design = 0.01 * (1 + wn * log.t) * np.exp(-wn * log.t)  # critically damped
+    assert np.max(np.abs(e - design)) < 0.06 * 0.01
+
+
+def test_torques_are_held_between_samples_and_saturated(params):
+    r = simulate(params, bench_motion(params), 1.0)
+    assert np.all(np.abs(r.u) <= params.arm.torque_limit + 1e-12)
+    # applied = requested where not saturated
+    ok = np.abs(r.u_c) < params.arm.torque_limit
+    assert np.array_equal(r.u[ok], r.u_c[ok])
+    assert np.allclose(np.diff(r.t), 1.0 / 64.0, rtol=0, atol=1e-12)
+
+
+def test_computed_torque_is_eq2(params):
+    model = ArmModel.controller_model(params)
+    ct = ComputedTorque.from_params(params)
+    rng = np.random.default_rng(4)
+    theta, theta_dot = rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6)
+    ref = Reference(rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6), rng.uniform(-1, 1, 6))
+    u = ct.step(SampledMeasurement(0.0, theta, theta_dot), ref)
+    v = (ref.theta_ddot + params.controller.kv * (ref.theta_dot - theta_dot)
+         + params.controller.kp * (ref.theta - theta))
+    from repro.puma import bias_torques
+    expected = mass_matrix(model, theta) @ v + bias_torques(model, theta, theta_dot)
+    assert np.allclose(u, expected, rtol=0, atol=1e-10)
+
+
+def test_bench_motion_is_smooth_and_returns(params):
+    m = bench_motion(params)
+    assert isinstance(m, MinimumJerkMoves)
+    ts = np.linspace(0, m.motion_time + 1, 4001)
+    refs = [m(t) for t in ts]
+    acc = np.array([r.theta_ddot for r in refs])
+    pos = np.array([r.theta for r in refs])
+    # continuous acceleration: no jump larger than what one grid step of a smooth curve gives
+    assert np.max(np.abs(np.diff(acc, axis=0))) < 0.1
+    assert np.allclose(pos[-1], params.arm.rest_pose)  # 4 moves: out, back, out, back
+    assert np.all(pos >= params.arm.joint_lower) and np.all(pos <= params.arm.joint_upper)
+    # derivatives are consistent with the positions
+    vel = np.array([r.theta_dot for r in refs])
+    fd = np.gradient(pos, ts, axis=0)
+    assert np.max(np.abs(fd - vel)) < 1e-3
+    value, ds, dds = minimum_jerk(0.5)
+    assert value == pytest.approx(0.5) and ds == pytest.approx(1.875) and dds == pytest.approx(0)
+
+
+def test_compute_time_is_measured(params):
+    r = simulate(params, bench_motion(params), 0.5)
+    assert np.all(r.compute_time > 0) and np.all(r.compute_time < 1.0 / 64.0)
