@@ -490,6 +490,28 @@ class ExudynPlant:
                                        -limit, limit)
         return SampleLog(t=t_log, q=q_log, qd=qd_log, u=u_log)
 
+    def mass_matrix_and_forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray,
+                                                                             np.ndarray]:
+        """Exudyn's own M(q) and right-hand side (gravity, springs, damping, Coriolis and
+        centrifugal forces; no joint torques) at a state, for cross-checks with :class:`Tree`."""
+        exu = self._exu
+        mbs = self._mbs
+        mbs.SetObjectParameter(self._tree_obj, "jointForceVector", [0.0] * self.n)
+        mbs.systemData.SetODE2Coordinates(list(q), exu.ConfigurationType.Initial)
+        mbs.systemData.SetODE2Coordinates_t(list(qd), exu.ConfigurationType.Initial)
+        s = exu.SimulationSettings()
+        s.timeIntegration.verboseMode = 0
+        s.solution.file.write = False
+        s.timeIntegration.solverType = exu.DynamicSolverType.RK44
+        solver = exu.MainSolverExplicit()
+        solver.InitializeSolver(mbs, s)
+        solver.ComputeMassMatrix(mbs)
+        m = np.array(solver.GetSystemMassMatrix())
+        solver.ComputeODE2RHS(mbs)
+        rhs = np.array(solver.GetSystemResidual())
+        solver.FinalizeSolver(mbs, s)
+        return m, rhs
+
     def point_world(self, q: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
         """World position (m) of a point fixed in ``link``'s joint frame, evaluated by Exudyn
         (for cross-checks of :meth:`Tree.point_world`)."""

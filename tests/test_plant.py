@@ -171,3 +171,49 @@ def test_torques_saturate_at_the_motor_limits(params, tree):
     q0 = equilibrium(tree, params.arm.rest_pose)
     log = ExudynPlant(params).run(q0, np.zeros(tree.n), 2, lambda k, t, q, qd: np.full(6, 1e4))
     assert np.array_equal(log.u[0], params.arm.torque_limit)
+
+
+def _coriolis_from_christoffel(tree, q, qd, h=1e-5):
+    """C(q, qd) qd from Christoffel symbols of the numpy tree's M (4th-order differences)."""
+    n = tree.n
+    dm = np.empty((n, n, n))  # dm[k] = dM/dq_k
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        dm[k] = (8 * (tree.mass_matrix(q + e) - tree.mass_matrix(q - e))
+                 - (tree.mass_matrix(q + 2 * e) - tree.mass_matrix(q - 2 * e))) / (12 * h)
+    # c_i = sum_jk (dM_ij/dq_k - 1/2 dM_jk/dq_i) qd_j qd_k
+    return (np.einsum("kij,j,k->i", dm, qd, qd) - 0.5 * np.einsum("ijk,j,k->i", dm, qd, qd))
+
+
+def test_exudyn_dynamics_agree_with_the_numpy_tree(params, tree):
+    """Exudyn's C++ kinematic tree (Featherstone's algorithms) against the Jacobian-based numpy
+    model of the same tree: M, gravity, springs, damping and velocity terms."""
+    plant = ExudynPlant(params)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        q = np.concatenate([rng.uniform(-0.05, 0.05, N_BASE), rng.uniform(-2, 2, 6)])
+        m_exu, rhs_exu = plant.mass_matrix_and_forces(q, np.zeros(tree.n))
+        assert np.allclose(m_exu, tree.mass_matrix(q), rtol=0, atol=1e-12)
+        static = tree.gravity_forces(q) - tree.stiffness * q
+        assert np.allclose(rhs_exu, static, rtol=0, atol=1e-9)
+        qd = rng.uniform(-1.5, 1.5, tree.n)
+        _, rhs_exu = plant.mass_matrix_and_forces(q, qd)
+        expected = static - tree.damping * qd - _coriolis_from_christoffel(tree, q, qd)
+        assert np.allclose(rhs_exu, expected, rtol=0, atol=1e-7)
+
+
+def test_controller_model_is_the_plant_arm_on_a_fixed_base(params, tree):
+    """The controller's DH/RNEA model (repro.puma) and the plant's tree describe the same arm:
+    with the platform at its zero, M_theta_theta and the gravity torques agree."""
+    from repro.puma import ArmModel, gravity_torques, mass_matrix
+
+    model = ArmModel.from_params(params)
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        theta = rng.uniform(-2, 2, 6)
+        q = np.concatenate([np.zeros(N_BASE), theta])
+        assert np.allclose(mass_matrix(model, theta), tree.mass_matrix(q)[N_BASE:, N_BASE:],
+                           rtol=0, atol=1e-12)
+        assert np.allclose(gravity_torques(model, theta), -tree.gravity_forces(q)[N_BASE:],
+                           rtol=0, atol=1e-11)
