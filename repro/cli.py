@@ -134,6 +134,125 @@ def reproduce_cmd(ctx: click.Context, param_file: Path | None) -> None:
                f"beta {1e3 * np.max(np.abs(swing[:, 2])):.4f} mrad (peak)")
 
 
+@main.command("identify-signs")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="Where sign_matrix.json is written.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="Where the evidence figure is written.")
+@click.option("--pulse-scale", type=click.FloatRange(min=0, min_open=True), default=1.0,
+              show_default=True, help="Multiply the identification pulses by this.")
+@friendly_errors
+def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
+                       pulse_scale: float) -> None:
+    """Identify the sign matrix of eq. 14 the paper's way: pulse each joint from the rest pose
+    and record the direction of each deflection and deflection rate; compare with eq. 15."""
+    from repro.control.signs import SIGNALS, compare_with_paper, identify_signs
+    from repro.fileio import atomic_write_text
+    from repro.plot_signs import plot_sign_identification
+
+    p = load_params(param_file)
+    click.echo("identify-signs: 6 pulses from the rest pose ...", err=True)
+    ident = identify_signs(p, pulse_scale=pulse_scale)
+    header = ["", *SIGNALS]
+
+    def matrix_rows(m: np.ndarray, names: list[str]) -> list[dict[str, Any]]:
+        return [dict(zip(header, [names[i], *(f"{int(v):+d}" for v in row)], strict=True))
+                for i, row in enumerate(m)]
+
+    joints = [f"u{j + 1}" for j in range(6)]
+    click.echo(f"identified signs (read {ident.read_time * 1e3:.1f} ms after the pulse starts):")
+    click.echo(format_table(matrix_rows(ident.matrix, joints), header))
+    click.echo("\nresponse per N m at the read instant (m or rad, and per s):")
+    click.echo(format_table([dict(zip(header, [joints[i], *(f"{v:+.2e}" for v in row)],
+                                      strict=True)) for i, row in enumerate(ident.response)],
+                            header))
+    click.echo("\nquasi-static signs (new equilibrium under a sustained torque):")
+    qs_header = ["", *SIGNALS[:3]]
+    click.echo(format_table([dict(zip(qs_header, [joints[i], *(f"{int(v):+d}" for v in row)],
+                                      strict=True)) for i, row in enumerate(ident.quasi_static)],
+                            qs_header))
+    click.echo("\nused by the dampers (rows of joints 2 and 3 only, section V) vs eq. 15:")
+    rows = compare_with_paper(ident.used, p.damper.paper_sign_matrix)
+    click.echo(format_table(rows, ["joint", "signal", "identified", "paper", "agree"]))
+    agree = sum(r["agree"] for r in rows)
+    click.echo(f"{agree} of {len(rows)} entries agree with eq. 15")
+    out = atomic_write_text(data_dir / "sign_matrix.json", ident.to_json())
+    fig = plot_sign_identification(ident, fig_dir / "sign_identification.png")
+    click.echo(f"wrote {out} and {fig}")
+
+
+@main.command("calibrate-nn")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@friendly_errors
+def calibrate_nn_cmd(param_file: Path | None) -> None:
+    """Calibrate the NN damper's eta K1 and eta K2 on their own target (free decay after a
+    joint-2 torque pulse at rest, stability on the bench motion; never the paper's T1/T2) and
+    print the grid."""
+    from repro.calibration import calibrate_nn, choose
+
+    p = load_params(param_file)
+    points = calibrate_nn(p, progress=lambda msg: click.echo(f"  {msg}", err=True))
+    rows = [{"eta K1": pt.k1, "eta K2": pt.k2, "status": pt.status,
+             "residual / no damper": f"{pt.residual_ratio:.3f}",
+             "stable at 2x": pt.stable_doubled, "stable on motion": pt.stable_on_motion}
+            for pt in points]
+    click.echo(format_table(rows, list(rows[0])))
+    best = choose(points)
+    click.echo(f"chosen: eta K1 = {best.k1:g}, eta K2 = {best.k2:g} (residual vibration "
+               f"{best.residual_ratio:.3f} of the undamped decay); set nn.eta = 1, nn.k1, nn.k2")
+
+
+@main.command("simulate")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@click.option("--damper", type=click.Choice(["none", "pd", "nn"]), default="none",
+              show_default=True, help="u_d: none (rigid-body control only), pd (eq. 13), nn.")
+@click.option("--kdp", type=float, help="K_dp of eq. 13 (default: the parameter file's).")
+@click.option("--kdv", type=float, help="K_dv of eq. 13 (default: the parameter file's).")
+@click.option("--trajectory", default="bench", show_default=True,
+              help="Desired motion: bench (the benchmark's joint-2/3 moves) or hold.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+              help="Simulated time in s (default: bench.duration).")
+@friendly_errors
+def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: float | None,
+                 trajectory: str, duration: float | None) -> None:
+    """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
+    numbers: status, residual vibration, joint error and controller time per sample."""
+    from repro.control.factory import make_damper
+    from repro.simulate import simulate
+    from repro.trajectories import Hold, bench_motion
+
+    p = load_params(param_file)
+    changes = {k: v for k, v in (("damper.kdp", kdp), ("damper.kdv", kdv)) if v is not None}
+    if changes:
+        p = p.replace(**changes)
+    motions = {"bench": lambda: bench_motion(p), "hold": lambda: Hold(np.array(p.arm.rest_pose))}
+    if trajectory not in motions:
+        raise click.BadParameter(f"unknown trajectory {trajectory!r} "
+                                 f"(known: {', '.join(motions)})", param_hint="--trajectory")
+    motion = motions[trajectory]()
+    r = simulate(p, motion, duration or p.bench.duration, damper=make_damper(p, damper))
+    end = getattr(motion, "motion_time", 0.0)
+    after = r.t >= end
+    click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))
+    if np.any(after):
+        swing = r.delta[after] - r.delta[after].mean(axis=0)
+        rms = np.sqrt(np.mean(swing**2, axis=0))
+        click.echo(f"residual vibration (RMS after t = {end:g} s)  gamma {1e3 * rms[0]:.4f} mm, "
+                   f"alpha {1e3 * rms[1]:.4f} mrad, beta {1e3 * rms[2]:.4f} mrad")
+    err = np.sqrt(np.mean(r.joint_error**2, axis=0))
+    click.echo("RMS joint error (mrad)      " + ", ".join(f"{1e3 * v:.3f}" for v in err))
+    click.echo(f"max |u_d| (N m)             {np.max(np.abs(r.u_d)):.3f}")
+    for key, values in r.damper_state.items():
+        click.echo(f"{key:28s}{values[-1]:.4g} (final)")
+    ct = r.compute_time
+    click.echo(f"controller time per sample  {np.median(ct) * 1e6:.0f} us median, "
+               f"{np.max(ct) * 1e6:.0f} us max, budget {1e6 / p.simulation.sample_rate:.0f} us")
+
+
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
     """Plain-text table; long cells are shortened to ``width`` characters."""
 
@@ -148,6 +267,47 @@ def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60
     lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip()
               for row in cells]
     return "\n".join(lines)
+
+
+@main.command("placement")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@click.option("--samples", type=click.IntRange(min=1),
+              help="Monte Carlo samples per layout (default: sensors.placement_samples).")
+@click.option("--seed", type=click.IntRange(min=0),
+              help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
+@click.option("--out", "out_dir", default=".", show_default=True,
+              type=click.Path(file_okay=False, path_type=Path),
+              help="Directory under which data/placement.csv, data/placement.txt and "
+                   "figures/placement.png are written.")
+@friendly_errors
+def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None,
+                  out_dir: Path) -> None:
+    """Sensor-placement study of section IV.A: minimise cond(A) of eq. 10 with the rope sensors
+    on one half of each arm of the X, anywhere on the arms, or anywhere within the platform's
+    radius, with lengths in m and in mm; Monte Carlo the RMS error of gamma, alpha, beta for
+    the paper's layout and each optimum; print the table and say under which constraints the
+    paper's optimum Sx1 = Sz2 = Sz3 = Sx3 = 0 is optimal."""
+    from repro.placement import placement_study, write_study
+    from repro.plot_placement import FIGURE_NAME, plot_placement
+
+    p = load_params(param_file)
+    with click.progressbar(length=1, label="placement study", file=sys.stderr) as bar:
+
+        def progress(done: int, total: int, label: str) -> None:
+            bar.length = total
+            bar.update(done - bar.pos)
+            bar.label = label
+
+        study = placement_study(p, samples=samples, seed=seed, progress=progress)
+    rows = study.display_rows()
+    click.echo(format_table(rows, list(rows[0])))
+    click.echo("")
+    for line in study.verdicts:
+        click.echo(line)
+    table, summary = write_study(study, out_dir / "data")
+    figure = plot_placement(study.table, out_dir / "figures" / FIGURE_NAME)
+    click.echo(f"wrote {table}, {summary}, {figure}", err=True)
 
 
 if __name__ == "__main__":

@@ -117,6 +117,11 @@ class Simulation:
                           positive=True)
     integrator: str = _spec("-", "time integrator", kind="str", choices=("RK44", "RK67",
                                                                          "GeneralizedAlpha"))
+    unstable_deflection: np.ndarray = _spec("m, rad, rad", "a run whose |delta - delta(0)| "
+                                            "exceeds these is stopped as unstable", shape=(3,),
+                                            positive=True)
+    unstable_joint_error: float = _spec("rad", "a run whose |theta_des - theta| exceeds this on "
+                                        "any joint is stopped as unstable", positive=True)
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,83 @@ class Sensors:
 
 
 @dataclass(frozen=True)
+class Damper:
+    """The PD damper of eq. 13 and the sign matrix of eq. 14/15 (used by the NN damper too)."""
+
+    kdp: float = _spec("N m/[delta]", "K_dp of eq. 13, per unit of delta in delta_units", min=0.0)
+    kdv: float = _spec("N m s/[delta]", "K_dv of eq. 13, per unit of delta_dot in delta_units",
+                       min=0.0)
+    delta_units: str = _spec("-", "units the dampers' gains act on: SI (m, rad) or mm-mrad "
+                             "(mm, mrad)", kind="str", choices=("SI", "mm-mrad"))
+    sign_source: str = _spec("-", "sign matrix used by PD and NN: identified (repro "
+                             "identify-signs) or paper (eq. 15 as printed)", kind="str",
+                             choices=("identified", "paper"))
+    paper_sign_matrix: np.ndarray = _spec("-", "eq. 15: rows u1..u6, columns gamma, alpha, beta, "
+                                          "gamma_dot, alpha_dot, beta_dot", shape=(6, 6),
+                                          min=-1.0, max=1.0)
+    deflection_reference: str = _spec("-", "what the dampers regulate: initial-rest (delta from "
+                                      "the sensors' zero at the start) or high-pass (delta minus "
+                                      "its slow, quasi-static part)", kind="str",
+                                      choices=("initial-rest", "high-pass"))
+    highpass_cutoff: float = _spec("Hz", "cut-off of the first-order high-pass of "
+                                   "deflection_reference = high-pass", positive=True)
+    identify_pulse_acceleration: float = _spec("rad/s^2", "size of the identification pulse on "
+                                               "joint j: M_jj(rest) times this (so every joint "
+                                               "turns by about the same small angle)",
+                                               positive=True)
+    identify_pulse_time: float = _spec("s", "duration of the identification pulse",
+                                       positive=True)
+    identify_read_time: float = _spec("s", "time after the pulse's start at which the sign of "
+                                      "the response is read", positive=True)
+    identify_window: float = _spec("s", "length of the recorded response (evidence figure)",
+                                   positive=True)
+
+
+@dataclass(frozen=True)
+class NeuralNet:
+    """The online neural damper of section III.A."""
+
+    hidden: int = _spec("-", "hidden neurons (section III.A: 6)", kind="int", positive=True)
+    activation: str = _spec("-", "hidden-layer sigmoid: tanh (bipolar) or logistic", kind="str",
+                            choices=("tanh", "logistic"))
+    eta: float = _spec("1/s", "learning rate of w_dot = -eta (dJ/dw)' (applied as eta Ts per "
+                       "sample)", min=0.0)
+    k1: np.ndarray = _spec("N m/[delta]^2", "diagonal K1 of J (weights delta)", shape=(3,),
+                           min=0.0)
+    k2: np.ndarray = _spec("N m s^2/[delta]^2", "diagonal K2 of J (weights delta_dot)",
+                           shape=(3,), min=0.0)
+    input_scale: np.ndarray = _spec("1/[delta], s/[delta]", "network input = input_scale * "
+                                    "[delta, delta_dot] (in delta_units)", shape=(6,),
+                                    positive=True)
+    init_std: float = _spec("-", "std of the seeded Gaussian initial weights", min=0.0)
+    seed: int = _spec("-", "seed of the initial weights", kind="int", min=0)
+
+
+@dataclass(frozen=True)
+class Trajectories:
+    """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
+    :mod:`repro.trajectories`)."""
+
+    t1_move: np.ndarray = _spec("rad", "T1: displacement of each joint from the rest pose at the "
+                                "far end of the out move", shape=(6,))
+    t1_fast_move_time: float = _spec("s", "T1-fast: duration of the out and of the back move "
+                                     "(minimum jerk)", positive=True)
+    t1_slow_move_time: float = _spec("s", "T1-slow: duration of the out and of the back move "
+                                     "(minimum jerk)", positive=True)
+    t1_dwell: float = _spec("s", "T1: pause at the far end between the out and back moves",
+                            min=0.0)
+    t2_radius: float = _spec("m", "T2: radius of the circular contour in the arm's x-z plane",
+                             positive=True)
+    t2_centre_direction: float = _spec("rad", "T2: direction of the circle's centre seen from its "
+                                       "start, the rest pose's end-effector position (angle in "
+                                       "the x-z plane from +x towards +z)")
+    t2_sweep: float = _spec("rad", "T2: angle swept about the centre, a non-zero multiple of "
+                            "2 pi (+ = from +x towards +z)")
+    t2_duration: float = _spec("s", "T2: time to traverse the contour (minimum-jerk angle)",
+                               positive=True)
+
+
+@dataclass(frozen=True)
 class Params:
     """The resolved parameter set; ``sources`` maps every dotted name to its value's origin."""
 
@@ -186,7 +268,10 @@ class Params:
     controller: Controller
     simulation: Simulation
     sensors: Sensors
+    damper: Damper
+    nn: NeuralNet
     bench: Bench
+    trajectories: Trajectories
     sources: dict[str, str] = field(default_factory=dict, compare=False)
     files: tuple[str, ...] = field(default=(), compare=False)
 
@@ -240,8 +325,9 @@ def _groups() -> list[_Group]:
 
 _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm": Arm,
                                  "controller": Controller, "simulation": Simulation,
-                                 "sensors": Sensors,
-                                 "bench": Bench}
+                                 "sensors": Sensors, "damper": Damper, "nn": NeuralNet,
+                                 "bench": Bench,
+                                 "trajectories": Trajectories}
 
 
 def _to_plain(v: Any) -> Any:
@@ -403,6 +489,12 @@ def load_params(path: str | Path | None = None) -> Params:
     path = Path(path) if path is not None else BASE_FILE
     values, sources, files = _collect(path)
     return _build(values, sources, str(path), files)
+
+
+def load_params_from_dict(values: dict[str, dict[str, Any]],
+                          sources: dict[str, str] | None = None) -> Params:
+    """Validate a plain nested dict of values (the form of :meth:`Params.to_dict`)."""
+    return _build(values, dict(sources or {}), "config", ())
 
 
 def units() -> dict[str, str]:

@@ -356,8 +356,9 @@ class SampleLog:
     u: np.ndarray    # (N+1, 6) N m, saturated joint torques applied after t_k (last row repeats)
 
 
-#: Called at every sample with (k, t, q, qd); returns the 6 arm joint torques (N m) to hold.
-SampleCallback = Callable[[int, float, np.ndarray, np.ndarray], np.ndarray]
+#: Called at every sample with (k, t, q, qd); returns the 6 arm joint torques (N m) to hold, or
+#: None to stop the run.
+SampleCallback = Callable[[int, float, np.ndarray, np.ndarray], np.ndarray | None]
 
 
 class ExudynPlant:
@@ -431,9 +432,15 @@ class ExudynPlant:
         self._solver_type = integrators[params.simulation.integrator]
 
     def run(self, q0: np.ndarray, qd0: np.ndarray, n_samples: int,
-            on_sample: SampleCallback, substeps: int | None = None) -> SampleLog:
+            on_sample: SampleCallback, substeps: int | None = None,
+            on_step: Callable[[float, np.ndarray], None] | None = None) -> SampleLog:
         """Integrate ``n_samples`` sample periods from (q0, qd0), calling ``on_sample`` at every
-        sample instant (including t = 0 and the last one, whose torque is not applied)."""
+        sample instant (including t = 0 and the last one, whose torque is not applied).
+
+        If ``on_sample`` returns None the run stops there: the log ends with that sample (its
+        torque row is zero, nothing was applied after it). ``on_step(t_start, torques)``, if
+        given, sees the torques Exudyn applies over every integration step (for tests).
+        """
         exu = self._exu
         mbs = self._mbs
         substeps = substeps or self.substeps
@@ -442,34 +449,44 @@ class ExudynPlant:
         t_log = np.arange(n_samples + 1) * ts
         q_log = np.empty((n_samples + 1, n))
         qd_log = np.empty((n_samples + 1, n))
-        u_log = np.empty((n_samples + 1, N_ARM))
+        u_log = np.zeros((n_samples + 1, N_ARM))
         force = np.zeros(n)
         limit = self.torque_limit
         tree_obj = self._tree_obj
         node = self._node
         coord = exu.OutputVariableType.Coordinates
         coord_t = exu.OutputVariableType.Coordinates_t
-        state = {"k": 0}
+        state = {"k": 0, "stopped": False}
 
-        def sample(k: float, t: float, q: np.ndarray, qd: np.ndarray) -> None:
+        def sample(k: int, q: np.ndarray, qd: np.ndarray) -> bool:
             q_log[k], qd_log[k] = q, qd
-            u = np.clip(on_sample(k, t, q_log[k], qd_log[k]), -limit, limit)
+            requested = on_sample(k, k * ts, q_log[k], qd_log[k])
+            if requested is None:
+                state["stopped"] = True
+                return False
+            u = np.clip(requested, -limit, limit)
             u_log[k] = u
             if n > N_BASE:  # a locked-arm tree has no arm joints to drive
                 force[N_BASE:] = u
                 mbs.SetObjectParameter(tree_obj, "jointForceVector", force)
+            return True
 
         h = ts / substeps
 
         def pre_step(mbs_: object, t_end: float) -> bool:
             # Exudyn calls this before each step with the time at the step's END; the state is
             # still that of the step's start. A step starting at a sample instant samples.
+            # Returning False stops the solver (after this step; its result is discarded).
             k = state["k"]
+            go_on = True
             if k < n_samples and abs(t_end - h - k * ts) < 0.25 * h:
-                sample(k, k * ts, mbs.GetNodeOutput(node, coord),
-                       mbs.GetNodeOutput(node, coord_t))
                 state["k"] = k + 1
-            return True
+                go_on = sample(k, mbs.GetNodeOutput(node, coord),
+                               mbs.GetNodeOutput(node, coord_t))
+            if on_step is not None and go_on:
+                on_step(t_end - h, np.array(mbs.GetObjectParameter(tree_obj,
+                                                                   "jointForceVector")))
+            return go_on
 
         mbs.systemData.SetODE2Coordinates(list(q0), exu.ConfigurationType.Initial)
         mbs.systemData.SetODE2Coordinates_t(list(qd0), exu.ConfigurationType.Initial)
@@ -481,13 +498,14 @@ class ExudynPlant:
             mbs.SolveDynamic(s, solverType=self._solver_type)
         finally:
             mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
+        if state["stopped"]:
+            last = state["k"]  # rows 0 .. last-1 hold samples
+            return SampleLog(t=t_log[:last], q=q_log[:last], qd=qd_log[:last], u=u_log[:last])
         # the final state: sample it without applying its torque
-        if state["k"] == n_samples:
-            q_end = np.array(mbs.GetNodeOutput(node, coord))
-            qd_end = np.array(mbs.GetNodeOutput(node, coord_t))
-            q_log[n_samples], qd_log[n_samples] = q_end, qd_end
-            u_log[n_samples] = np.clip(on_sample(n_samples, n_samples * ts, q_end, qd_end),
-                                       -limit, limit)
+        sample(n_samples, np.array(mbs.GetNodeOutput(node, coord)),
+               np.array(mbs.GetNodeOutput(node, coord_t)))
+        if state["stopped"]:
+            u_log[n_samples] = 0.0
         return SampleLog(t=t_log, q=q_log, qd=qd_log, u=u_log)
 
     def mass_matrix_and_forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray,

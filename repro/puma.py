@@ -357,3 +357,110 @@ def _mass_matrix(links: tuple[tuple[float, ...], ...], q: list[float]) -> list[l
 def mass_matrix(model: ArmModel, q: ArrayLike) -> np.ndarray:
     """(6, 6) joint-space inertia ``M(q)``, kg m^2 (symmetric positive definite); ``q`` rad."""
     return np.array(_mass_matrix(model._links, _as6(q, "q")))
+
+
+# ---------------------------------------------------------------------------------------------
+# Inverse kinematics in the arm's vertical plane (trajectory T2, paper section V)
+# ---------------------------------------------------------------------------------------------
+
+def _check_planar_structure(model: ArmModel) -> None:
+    """The closed form below holds for the PUMA 560's DH structure only: twists (pi/2, 0,
+    -pi/2, pi/2, -pi/2, 0), a_1 = d_2 = 0 and a spherical wrist at the end-effector origin
+    (a_4 = a_5 = a_6 = d_5 = d_6 = 0), so that the origin does not depend on theta_4..6."""
+    want = np.array([math.pi / 2, 0.0, -math.pi / 2, math.pi / 2, -math.pi / 2, 0.0])
+    if (np.max(np.abs(model.dh_alpha - want)) > 1e-12 or model.dh_a[0] != 0.0
+            or model.dh_d[1] != 0.0 or np.any(model.dh_a[3:] != 0.0)
+            or np.any(model.dh_d[4:] != 0.0)):
+        raise ValueError("inverse_kinematics_xz: the model is not of the PUMA 560's structure "
+                         "(twists pi/2, 0, -pi/2, pi/2, -pi/2, 0; a1 = d2 = 0; spherical wrist)")
+
+
+def _forearm(model: ArmModel) -> tuple[float, float, float]:
+    """Upper-arm length a_2, forearm length L = |(a_3, d_4)| from elbow axis to wrist centre, and
+    the forearm's angle phi = atan2(d_4, a_3) from the direction theta_2 + theta_3 (m, m, rad)."""
+    a2, a3, d4 = float(model.dh_a[1]), float(model.dh_a[2]), float(model.dh_d[3])
+    return a2, math.hypot(a3, d4), math.atan2(d4, a3)
+
+
+def planar_position(model: ArmModel, theta2: ArrayLike, theta3: ArrayLike
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """End-effector origin (x, z) in m in the arm's vertical plane: with theta_1 = 0 the base
+    frame's x and z (then y = -d_3), for any theta_4..6. Vectorised over arrays of angles (rad).
+
+    x = a2 c2 + L cos(theta2 + theta3 + phi),  z = d1 + a2 s2 + L sin(theta2 + theta3 + phi).
+    """
+    _check_planar_structure(model)
+    a2, length, phi = _forearm(model)
+    t2 = np.asarray(theta2, dtype=float)
+    t23 = t2 + np.asarray(theta3, dtype=float) + phi
+    return (a2 * np.cos(t2) + length * np.cos(t23),
+            float(model.dh_d[0]) + a2 * np.sin(t2) + length * np.sin(t23))
+
+
+def inverse_kinematics_xz(model: ArmModel, x: ArrayLike, z: ArrayLike, elbow: float = 1.0
+                          ) -> tuple[np.ndarray, np.ndarray]:
+    """theta_2, theta_3 (rad) that put the end-effector origin at (x, z) (m) of the arm's
+    vertical plane (the base frame's x-z plane when theta_1 = 0), analytically.
+
+    A two-link problem: the upper arm a_2 and the forearm L = |(a_3, d_4)| at the fixed angle
+    phi = atan2(d_4, a_3). ``elbow`` = +1 takes sin(theta_3 + phi) >= 0 (the PUMA's "elbow up",
+    which contains the zero pose), -1 the other branch. Vectorised; raises ``ValueError`` for a
+    point out of reach. Angles are returned in (-pi, pi] before any joint-limit check.
+    """
+    _check_planar_structure(model)
+    if elbow not in (1.0, -1.0):
+        raise ValueError(f"inverse_kinematics_xz: elbow must be +1 or -1, got {elbow!r}")
+    a2, length, phi = _forearm(model)
+    rx = np.asarray(x, dtype=float)
+    rz = np.asarray(z, dtype=float) - float(model.dh_d[0])
+    r2 = rx * rx + rz * rz
+    cos_e = (r2 - a2 * a2 - length * length) / (2.0 * a2 * length)
+    if np.any(np.abs(cos_e) > 1.0 + 1e-12) or not np.all(np.isfinite(cos_e)):
+        raise ValueError("inverse_kinematics_xz: point out of reach (distance from the shoulder "
+                         f"outside [{abs(a2 - length):.4f}, {a2 + length:.4f}] m)")
+    cos_e = np.clip(cos_e, -1.0, 1.0)
+    sin_e = elbow * np.sqrt(1.0 - cos_e * cos_e)
+    elbow_angle = np.arctan2(sin_e, cos_e)  # theta_3 + phi
+    theta2 = np.arctan2(rz, rx) - np.arctan2(length * sin_e, a2 + length * cos_e)
+    theta3 = elbow_angle - phi
+    # wrap into (-pi, pi]
+    theta2 = np.pi - np.mod(np.pi - theta2, 2.0 * np.pi)
+    theta3 = np.pi - np.mod(np.pi - theta3, 2.0 * np.pi)
+    return theta2, theta3
+
+
+def inverse_kinematics_xz_rates(model: ArmModel, theta2: ArrayLike, theta3: ArrayLike,
+                                xz_dot: ArrayLike, xz_ddot: ArrayLike
+                                ) -> tuple[np.ndarray, np.ndarray]:
+    """Joint rates (rad/s) and accelerations (rad/s^2) of joints 2 and 3, shape (..., 2), that
+    give the planar end-effector velocity ``xz_dot`` (m/s) and acceleration ``xz_ddot``
+    (m/s^2), shape (..., 2), at the angles theta_2, theta_3 (rad).
+
+    theta_dot = J^-1 p_dot and theta_ddot = J^-1 (p_ddot - J_dot theta_dot) with the planar
+    Jacobian J of :func:`planar_position`; singular where sin(theta_3 + phi) = 0 (arm stretched
+    or folded), reported as ``ValueError``.
+    """
+    _check_planar_structure(model)
+    a2, length, phi = _forearm(model)
+    t2 = np.asarray(theta2, dtype=float)
+    t23 = t2 + np.asarray(theta3, dtype=float) + phi
+    pd = np.asarray(xz_dot, dtype=float)
+    pdd = np.asarray(xz_ddot, dtype=float)
+    s2, c2, s23, c23 = np.sin(t2), np.cos(t2), np.sin(t23), np.cos(t23)
+    # J = [[-a2 s2 - L s23, -L s23], [a2 c2 + L c23, L c23]]; det = a2 L sin(theta3 + phi)
+    j11, j12 = -a2 * s2 - length * s23, -length * s23
+    j21, j22 = a2 * c2 + length * c23, length * c23
+    det = j11 * j22 - j12 * j21
+    if np.any(np.abs(det) < 1e-9 * a2 * length):
+        raise ValueError("inverse_kinematics_xz_rates: singular arm pose (sin(theta3 + phi) = 0)")
+
+    def solve(b0: np.ndarray, b1: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return (j22 * b0 - j12 * b1) / det, (-j21 * b0 + j11 * b1) / det
+
+    w2, w3 = solve(pd[..., 0], pd[..., 1])
+    w23 = w2 + w3
+    # J_dot theta_dot: the centripetal terms -a2 w2^2 e(theta2) - L w23^2 e(theta23 + phi)
+    b0 = pdd[..., 0] + a2 * w2 * w2 * c2 + length * w23 * w23 * c23
+    b1 = pdd[..., 1] + a2 * w2 * w2 * s2 + length * w23 * w23 * s23
+    a2dd, a3dd = solve(b0, b1)
+    return np.stack([w2, w3], axis=-1), np.stack([a2dd, a3dd], axis=-1)

@@ -1,22 +1,30 @@
 """The closed loop: plant (eq. 1) + controllers sampled at 64 Hz with a zero-order hold.
 
-With the computed-torque controller alone (u_d = 0) this is the paper's "rigid body control
-only" baseline (section V). The run starts from the closed loop's static equilibrium: the
-springs carry the weight, and the arm rests where the controller's torque balances gravity
-(with a mismatched model that is not exactly at theta_des).
+u = u_c + u_d (section III): computed torque (eq. 2) plus an optional vibration damper (PD,
+eq. 13, or the neural damper of section III.A). The dampers see the rope sensors' estimate of
+the deflections (eq. 9/12), never the plant's true state, unless ``sensors.estimator = "true"``.
+With u_d = 0 this is the paper's "rigid body control only" baseline (section V).
+
+The run starts from the closed loop's static equilibrium: the springs carry the weight, and the
+arm rests where the controller's torque balances gravity (with a mismatched model that is not
+exactly at theta_des). A run whose state leaves the stated physical bounds
+(``simulation.unstable_*``) or turns non-finite stops there with status "unstable".
 """
 
 from __future__ import annotations
 
+import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from repro.control.base import Controller, Reference, SampledMeasurement
+from repro.control.base import Controller, Damper, Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
 from repro.params import Params
-from repro.plant import N_BASE, ExudynPlant, Tree
+from repro.plant import N_ARM, N_BASE, ExudynPlant, Tree
+from repro.sensors import RopeSensors
 from repro.trajectories import JointTrajectory
 
 
@@ -30,8 +38,17 @@ class ClosedLoopResult:
     theta_des: np.ndarray      # (N+1, 6) rad
     theta_dot_des: np.ndarray  # (N+1, 6) rad/s
     u_c: np.ndarray            # (N+1, 6) N m, computed torque requested (eq. 2)
+    u_d: np.ndarray            # (N+1, 6) N m, damper torque requested
     u: np.ndarray              # (N+1, 6) N m, applied after saturation, held over the sample
-    compute_time: np.ndarray   # (N+1,) s, controller wall time per sample
+    m: np.ndarray              # (N+1, 3) m, rope sensor readings m1..m3 (eq. 8)
+    m_dot: np.ndarray          # (N+1, 3) m/s
+    delta_hat: np.ndarray      # (N+1, 3) estimated gamma (m), alpha, beta (rad)
+    delta_dot_hat: np.ndarray  # (N+1, 3)
+    damper_state: dict[str, np.ndarray]  # logged damper scalars, each (N+1,)
+    compute_time: np.ndarray   # (N+1,) s, controllers' wall time per sample
+    status: str                # "ok" or "unstable"
+    reason: str                # why a run is unstable ("" when ok)
+    stop_time: float           # s, time of the last sample (the instability's, if any)
     params: Params = field(repr=False)
 
     @property
@@ -40,9 +57,17 @@ class ClosedLoopResult:
         return self.q[:, :N_BASE]
 
     @property
+    def delta_dot(self) -> np.ndarray:
+        return self.qd[:, :N_BASE]
+
+    @property
     def theta(self) -> np.ndarray:
         """(N+1, 6) joint angles, rad."""
         return self.q[:, N_BASE:]
+
+    @property
+    def theta_dot(self) -> np.ndarray:
+        return self.qd[:, N_BASE:]
 
     @property
     def joint_error(self) -> np.ndarray:
@@ -79,36 +104,95 @@ def closed_loop_equilibrium(tree: Tree, controller: Controller, reference: Refer
 
 
 def simulate(params: Params, trajectory: JointTrajectory, duration: float,
-             controller: Controller | None = None, substeps: int | None = None,
-             plant: ExudynPlant | None = None) -> ClosedLoopResult:
+             controller: Controller | None = None, damper: Damper | None = None,
+             sensors: RopeSensors | None = None, substeps: int | None = None,
+             plant: ExudynPlant | None = None,
+             disturbance: Callable[[float], np.ndarray] | None = None) -> ClosedLoopResult:
     """Run the 64 Hz closed loop for ``duration`` s (rounded to whole samples).
 
     ``controller`` defaults to computed torque (eq. 2) with the parameter set's gains and
-    model; ``plant`` may be passed to reuse an Exudyn system between runs.
+    model, ``sensors`` to the parameter set's rope sensors; ``damper`` (u_d) to none. ``plant``
+    may be passed to reuse an Exudyn system between runs. ``disturbance(t) -> (6,)`` N m is
+    added to the torques (used to identify the sign matrix).
     """
     plant = plant if plant is not None else ExudynPlant(params)
     controller = controller if controller is not None else ComputedTorque.from_params(params)
+    sensors = sensors if sensors is not None else RopeSensors.from_params(params)
     ts = 1.0 / params.simulation.sample_rate
     n_samples = int(round(duration / ts))
-    theta_des = np.empty((n_samples + 1, 6))
-    theta_dot_des = np.empty((n_samples + 1, 6))
-    u_c = np.empty((n_samples + 1, 6))
-    compute_time = np.empty(n_samples + 1)
+    rows = n_samples + 1
+    theta_des = np.zeros((rows, 6))
+    theta_dot_des = np.zeros((rows, 6))
+    u_c = np.zeros((rows, 6))
+    u_d = np.zeros((rows, 6))
+    m = np.zeros((rows, 3))
+    m_dot = np.zeros((rows, 3))
+    delta_hat = np.zeros((rows, 3))
+    delta_dot_hat = np.zeros((rows, 3))
+    compute_time = np.zeros(rows)
+    damper_log: dict[str, np.ndarray] = {}
+    bound_delta = params.simulation.unstable_deflection.tolist()
+    bound_error = params.simulation.unstable_joint_error
+    outcome = {"reason": ""}
 
     controller.reset()
     q0 = closed_loop_equilibrium(plant.tree, controller, trajectory(0.0))
+    delta0 = q0[:N_BASE].tolist()
     controller.reset()
+    sensors.reset()
+    if damper is not None:
+        damper.reset()
 
-    def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        start = time.perf_counter()
+    def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         ref = trajectory(t)
-        u = controller.step(SampledMeasurement(t, q[N_BASE:], qd[N_BASE:]), ref)
+        theta_des[k], theta_dot_des[k] = ref.theta, ref.theta_dot
+        reason = _instability(q, qd, delta0, ref.theta.tolist(), bound_delta, bound_error)
+        if reason:
+            outcome["reason"] = f"{reason} at t = {t:.4f} s"
+            for values in damper_log.values():  # the last state the damper had
+                values[k] = values[k - 1] if k > 0 else 0.0
+            return None
+        start = time.perf_counter()
+        readings, d_hat, dd_hat = sensors.measure(q[:N_BASE], qd[:N_BASE])
+        meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], d_hat, dd_hat)
+        u = controller.step(meas, ref)
+        if damper is not None:
+            u_d[k] = damper.step(meas, ref)
         compute_time[k] = time.perf_counter() - start
-        theta_des[k], theta_dot_des[k], u_c[k] = ref.theta, ref.theta_dot, u
-        return u
+        u_c[k] = u
+        m[k], m_dot[k], delta_hat[k], delta_dot_hat[k] = (readings.m, readings.m_dot, d_hat,
+                                                           dd_hat)
+        if damper is not None:
+            for key, value in damper.state().items():
+                damper_log.setdefault(key, np.zeros(rows))[k] = value
+        total = u + u_d[k]
+        if disturbance is not None:
+            total = total + disturbance(t)
+        return total
 
     log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample, substeps=substeps)
-    return ClosedLoopResult(t=log.t, q=log.q, qd=log.qd, theta_des=theta_des,
-                            theta_dot_des=theta_dot_des, u_c=u_c, u=log.u,
-                            compute_time=compute_time, params=params)
+    n = len(log.t)
+    return ClosedLoopResult(
+        t=log.t, q=log.q, qd=log.qd, theta_des=theta_des[:n], theta_dot_des=theta_dot_des[:n],
+        u_c=u_c[:n], u_d=u_d[:n], u=log.u, m=m[:n], m_dot=m_dot[:n], delta_hat=delta_hat[:n],
+        delta_dot_hat=delta_dot_hat[:n],
+        damper_state={key: v[:n] for key, v in damper_log.items()},
+        compute_time=compute_time[:n], status="unstable" if outcome["reason"] else "ok",
+        reason=outcome["reason"], stop_time=float(log.t[-1]), params=params)
 
+
+def _instability(q: np.ndarray, qd: np.ndarray, delta0: list[float], theta_des: list[float],
+                 bound_delta: list[float], bound_error: float) -> str:
+    """Why the sampled state is outside the physical bounds ("" if it is not). Plain floats:
+    this runs at every sample and numpy's overhead on 9-vectors would dominate it."""
+    qs, qds = q.tolist(), qd.tolist()
+    if not (all(map(math.isfinite, qs)) and all(map(math.isfinite, qds))):
+        return "non-finite state"
+    for i, name in enumerate(("gamma", "alpha", "beta")):
+        if abs(qs[i] - delta0[i]) > bound_delta[i]:
+            return f"deflection {name} beyond its bound"
+    for j in range(N_ARM):
+        err = abs(theta_des[j] - qs[N_BASE + j])
+        if err > bound_error:
+            return f"joint {j + 1} error {err:.3f} rad beyond bound"
+    return ""

@@ -1,18 +1,40 @@
-"""Desired joint motions theta_d(t) for the closed loop (paper Fig. 6; T1 and T2 come later).
+"""Desired joint motions theta_d(t) for the closed loop (paper section V, Fig. 6).
 
 A trajectory is a callable ``t -> Reference`` (rad, rad/s, rad/s^2) with continuous
-acceleration, so that eq. 2's feed-forward term never jumps.
+acceleration, so that eq. 2's feed-forward term never jumps. The experiments' trajectories
+(:func:`make_trajectory`) also tell when their motion ends (``motion_time``, s); after it they
+hold still.
+
+- T1 (Figs. 7 and 8): joints 2 and 3, the joints that dominate the platform's vibration
+  (section V), move out from the rest pose by ``trajectories.t1_move``, dwell and move back, each
+  move a minimum-jerk quintic. "T1-slow" and "T1-fast" follow the same path at different speeds
+  (section V: rigid-body control suffices for the slow one and degrades on the fast one).
+- T2 (Figs. 9 and 10): the end-effector origin goes once round a circle in the arm's vertical
+  x-z plane that starts and ends at the rest pose's end-effector position (so no approach move is
+  needed), its angle about the centre a minimum-jerk function of time; joints 2 and 3 follow by
+  the analytic inverse kinematics of :func:`repro.puma.inverse_kinematics_xz`, the other joints
+  stay at the rest pose.
+
+Fig. 6's curves are not available: shapes, sizes and durations are the assumptions of the
+``[trajectories]`` parameter group, with their reasons in ``experiments/base.toml``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
 
 from repro.control.base import Reference
 from repro.params import Params
+from repro.puma import (
+    ArmModel,
+    inverse_kinematics_xz,
+    inverse_kinematics_xz_rates,
+    planar_position,
+)
 
 
 class JointTrajectory(Protocol):
@@ -38,6 +60,11 @@ class Hold:
     def __call__(self, t: float) -> Reference:
         z = np.zeros(6)
         return Reference(np.array(self.theta, dtype=float), z, z)
+
+    @property
+    def motion_time(self) -> float:
+        """No motion: 0 s."""
+        return 0.0
 
 
 @dataclass(frozen=True)
@@ -76,3 +103,232 @@ def bench_motion(params: Params) -> MinimumJerkMoves:
     b = params.bench
     return MinimumJerkMoves(start=np.array(params.arm.rest_pose), move=np.array(b.move),
                             move_time=b.move_time, moves=b.moves)
+
+
+# ---------------------------------------------------------------------------------------------
+# T1: minimum-jerk segments through joint-space waypoints
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class MinimumJerkPath:
+    """Minimum-jerk segments through joint-space waypoints (rad), then hold at the last one.
+
+    Segment k goes from ``waypoints[k]`` to ``waypoints[k + 1]`` in ``durations[k]`` s (a
+    repeated waypoint is a dwell). Velocity and acceleration are zero at every waypoint, so the
+    acceleration is continuous across segments.
+    """
+
+    waypoints: np.ndarray  # (n + 1, 6) rad
+    durations: np.ndarray  # (n,) s
+    _ends: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        w = np.array(self.waypoints, dtype=float)
+        d = np.array(self.durations, dtype=float)
+        if w.ndim != 2 or w.shape[1] != 6 or len(w) < 2 or d.shape != (len(w) - 1,):
+            raise ValueError("MinimumJerkPath: need waypoints (n+1, 6) and durations (n,), n >= 1")
+        if not np.all(d > 0.0):
+            raise ValueError("MinimumJerkPath: durations must be > 0")
+        for name, arr in (("waypoints", w), ("durations", d)):
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+        object.__setattr__(self, "_ends", np.cumsum(d))
+
+    def __call__(self, t: float) -> Reference:
+        k = int(np.searchsorted(self._ends, t, side="right"))
+        if k >= len(self.durations):
+            z = np.zeros(6)
+            return Reference(self.waypoints[-1].copy(), z, z)
+        k = max(k, 0)
+        length = float(self.durations[k])
+        start = float(self._ends[k]) - length
+        value, ds, dds = minimum_jerk((t - start) / length)
+        move = self.waypoints[k + 1] - self.waypoints[k]
+        return Reference(self.waypoints[k] + value * move, ds / length * move,
+                         dds / length**2 * move)
+
+    @property
+    def motion_time(self) -> float:
+        """Time (s) at which the last segment ends."""
+        return float(self._ends[-1])
+
+
+def t1(params: Params, speed: str) -> MinimumJerkPath:
+    """Trajectory T1 (section V, Fig. 6a), ``speed`` "slow" or "fast": out from the rest pose by
+    ``trajectories.t1_move`` (rad), dwell ``t1_dwell`` s, back, each move taking
+    ``t1_slow_move_time`` or ``t1_fast_move_time`` s."""
+    tr = params.trajectories
+    times = {"slow": tr.t1_slow_move_time, "fast": tr.t1_fast_move_time}
+    if speed not in times:
+        raise ValueError(f"T1 speed must be 'slow' or 'fast', got {speed!r}")
+    rest = np.array(params.arm.rest_pose, dtype=float)
+    far = rest + np.asarray(tr.t1_move, dtype=float)
+    move_time = times[speed]
+    if tr.t1_dwell > 0.0:
+        path = MinimumJerkPath(np.array([rest, far, far, rest]),
+                               np.array([move_time, tr.t1_dwell, move_time]))
+    else:
+        path = MinimumJerkPath(np.array([rest, far, rest]), np.array([move_time, move_time]))
+    _check_joint_limits(params, path, f"T1-{speed}")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# T2: a closed contour in the x-z plane, by inverse kinematics
+# ---------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class CircleContour:
+    """A circle in the arm's vertical plane (x, z in m; the base frame's x-z when theta_1 = 0)
+    traversed from the angle ``start_angle`` (rad, about the centre, from +x towards +z) through
+    ``sweep`` rad in ``duration`` s with a minimum-jerk time law: at rest at both ends, continuous
+    acceleration."""
+
+    centre: np.ndarray  # (2,) m
+    radius: float       # m
+    start_angle: float  # rad
+    sweep: float        # rad; +-2 pi k closes the contour
+    duration: float     # s
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position (m), velocity (m/s) and acceleration (m/s^2) in the plane, each (2,)."""
+        s, ds, dds = minimum_jerk(t / self.duration)
+        phi = self.start_angle + self.sweep * s
+        w = self.sweep * ds / self.duration
+        wd = self.sweep * dds / self.duration**2
+        e = np.array([math.cos(phi), math.sin(phi)])
+        e_perp = np.array([-e[1], e[0]])
+        r = self.radius
+        return (np.asarray(self.centre) + r * e, r * w * e_perp, r * wd * e_perp - r * w * w * e)
+
+
+@dataclass(frozen=True)
+class ContourTrajectory:
+    """Joint-space trajectory whose end-effector origin follows a planar ``contour`` (T2).
+
+    Joints 2 and 3 come from :func:`repro.puma.inverse_kinematics_xz` on the elbow branch of
+    ``rest``; theta_dot and theta_ddot from the planar Jacobian and its derivative. Joint 1 and
+    the wrist stay at ``rest`` (the end-effector origin does not depend on the wrist).
+    """
+
+    model: ArmModel
+    rest: np.ndarray  # (6,) rad
+    contour: CircleContour
+    _elbow: float = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        rest = np.array(self.rest, dtype=float)
+        rest.setflags(write=False)
+        object.__setattr__(self, "rest", rest)
+        # the IK branch of the rest pose: the sign of sin(theta3 + phi), phi = atan2(d4, a3)
+        phi = math.atan2(float(self.model.dh_d[3]), float(self.model.dh_a[2]))
+        object.__setattr__(self, "_elbow", 1.0 if math.sin(rest[2] + phi) >= 0 else -1.0)
+
+    def __call__(self, t: float) -> Reference:
+        p, pd, pdd = self.contour(t)
+        t2, t3 = inverse_kinematics_xz(self.model, p[0], p[1], elbow=self._elbow)
+        theta = self.rest.copy()
+        # the branch of the angle nearest the rest pose: continuous along any contour that stays
+        # within +-pi of it, whatever the rest pose's own wrapping
+        theta[1] = self.rest[1] + _wrap(float(t2) - self.rest[1])
+        theta[2] = self.rest[2] + _wrap(float(t3) - self.rest[2])
+        rates, accels = inverse_kinematics_xz_rates(self.model, theta[1], theta[2], pd, pdd)
+        theta_dot = np.zeros(6)
+        theta_ddot = np.zeros(6)
+        theta_dot[1:3] = rates
+        theta_ddot[1:3] = accels
+        return Reference(theta, theta_dot, theta_ddot)
+
+    @property
+    def motion_time(self) -> float:
+        """Time (s) at which the contour's traversal ends."""
+        return self.contour.duration
+
+    def desired_xz(self, times: np.ndarray) -> np.ndarray:
+        """(N, 2) desired end-effector (x, z) in the arm's vertical plane, m (Fig. 10's desired
+        path; base frame x-z when theta_1 = 0)."""
+        return np.array([self.contour(float(t))[0] for t in np.atleast_1d(times)])
+
+
+def _wrap(a: float) -> float:
+    """Angle wrapped into (-pi, pi]."""
+    return math.pi - (math.pi - a) % (2.0 * math.pi)
+
+
+def t2(params: Params) -> ContourTrajectory:
+    """Trajectory T2 (section V, Fig. 6b): one closed circle of ``trajectories.t2_radius`` m in
+    the arm's x-z plane, starting and ending at the rest pose's end-effector position, its centre
+    in the direction ``t2_centre_direction`` from there, swept through ``t2_sweep`` rad in
+    ``t2_duration`` s; raises ``ValueError`` if it leaves the workspace or the joint limits."""
+    tr = params.trajectories
+    if abs(tr.t2_sweep) < 1e-9 or abs(math.remainder(tr.t2_sweep, 2 * math.pi)) > 1e-9:
+        raise ValueError(f"T2: trajectories.t2_sweep = {tr.t2_sweep} rad does not close the "
+                         f"contour (need a non-zero multiple of 2 pi)")
+    model = ArmModel.from_params(params)
+    rest = np.array(params.arm.rest_pose, dtype=float)
+    x0, z0 = planar_position(model, rest[1], rest[2])
+    direction = tr.t2_centre_direction
+    centre = np.array([float(x0), float(z0)]) + tr.t2_radius * np.array(
+        [math.cos(direction), math.sin(direction)])
+    contour = CircleContour(centre=centre, radius=tr.t2_radius, start_angle=direction + math.pi,
+                            sweep=tr.t2_sweep, duration=tr.t2_duration)
+    traj = ContourTrajectory(model=model, rest=rest, contour=contour)
+    try:
+        _check_joint_limits(params, traj, "T2")
+    except ValueError as e:  # out of reach or singular on the way
+        raise ValueError(f"T2: {e}") from None
+    return traj
+
+
+# ---------------------------------------------------------------------------------------------
+# Lookup and sampling
+# ---------------------------------------------------------------------------------------------
+
+class Trajectory(JointTrajectory, Protocol):
+    """A trajectory of the experiments: callable, and tells when its motion ends."""
+
+    @property
+    def motion_time(self) -> float: ...
+
+
+#: Names accepted by :func:`make_trajectory`.
+TRAJECTORY_NAMES = ("T1-slow", "T1-fast", "T2", "hold")
+
+
+def make_trajectory(params: Params, name: str) -> Trajectory:
+    """The trajectory called ``name`` (one of :data:`TRAJECTORY_NAMES`) for a parameter set.
+
+    "hold" stays at the rest pose (motion_time 0). Raises ``ValueError`` for an unknown name.
+    """
+    if name == "T1-slow":
+        return t1(params, "slow")
+    if name == "T1-fast":
+        return t1(params, "fast")
+    if name == "T2":
+        return t2(params)
+    if name == "hold":
+        return Hold(np.array(params.arm.rest_pose, dtype=float))
+    raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORY_NAMES)})")
+
+
+def sample(trajectory: JointTrajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+    """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6)."""
+    refs = [trajectory(float(t)) for t in np.atleast_1d(times)]
+    return (np.array([r.theta for r in refs]), np.array([r.theta_dot for r in refs]),
+            np.array([r.theta_ddot for r in refs]))
+
+
+def _check_joint_limits(params: Params, trajectory: Trajectory, name: str,
+                        samples: int = 1001) -> None:
+    """Raise ``ValueError`` if the trajectory leaves the joint limits (checked on a fine grid;
+    the moves are monotonic or smooth, so the grid's extremes are the true ones to ~1e-6)."""
+    times = np.linspace(0.0, trajectory.motion_time, samples)
+    theta, _, _ = sample(trajectory, times)
+    lower, upper = params.arm.joint_lower, params.arm.joint_upper
+    bad = np.flatnonzero(np.any(theta < lower, axis=0) | np.any(theta > upper, axis=0))
+    if bad.size:
+        j = int(bad[0])
+        raise ValueError(f"{name}: joint {j + 1} leaves its limits [{lower[j]:.4f}, "
+                         f"{upper[j]:.4f}] rad (reaches {theta[:, j].min():.4f} .. "
+                         f"{theta[:, j].max():.4f})")

@@ -34,8 +34,8 @@ def test_every_parameter_has_a_value_a_unit_and_a_source():
         assert entry["unit"] == row["unit"], row["name"]
         assert len(entry["source"]) > 10, row["name"]
         src = entry["source"].lower()
-        assert any(w in src for w in ("paper", "assumed", "corke", "wang", "issue", "chosen",
-                                      "standard", "explicit")), row["name"]
+        assert any(w in src for w in ("paper", "assumed", "calibrated", "corke", "wang", "issue",
+                                      "chosen", "standard", "explicit")), row["name"]
 
 
 def test_inheriting_file_overrides_one_value_and_records_its_source(tmp_path):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -15,6 +15,10 @@ class SampledMeasurement:
     t: float                  # s
     theta: np.ndarray         # (6,) rad, joint encoders
     theta_dot: np.ndarray     # (6,) rad/s
+    # the deflection estimate the dampers use (from the rope sensors, eq. 9/12, unless a
+    # config bypasses them); gamma m, alpha and beta rad
+    delta: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    delta_dot: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
 
 @dataclass(frozen=True)
@@ -33,4 +37,12 @@ class Controller(Protocol):
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         """Joint torques (6,) in N m to hold until the next sample."""
+        ...
+
+
+class Damper(Controller, Protocol):
+    """A vibration damper (u_d of section III): a controller with loggable internal state."""
+
+    def state(self) -> dict[str, float]:
+        """Scalars to log after each step (e.g. the NN's weight norm)."""
         ...

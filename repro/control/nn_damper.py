@@ -1,0 +1,113 @@
+"""The online neural-network damper of section III.A.
+
+A two-layer network Phi: 6 inputs (delta, delta_dot, scaled), ``hidden`` sigmoidal neurons and
+2 linear outputs, u_d on joints 2 and 3. It is trained at every sample by steepest descent,
+w_dot = -eta (dJ/dw)', on J = 1/2 (delta' K1 delta + delta_dot' K2 delta_dot) with the plant's
+Jacobian replaced by its sign (Saerens & Soquet):
+
+    dJ/dw = (delta' K1 SGN(d delta/du) + delta_dot' K2 SGN(d delta_dot/du)) dPhi/dw.
+
+Where the paper is silent (documented in experiments/base.toml, group nn): the update is the
+Euler step w <- w - eta Ts (dJ/dw)' at each sample, taken with the current sample's delta and
+the current input's dPhi/dw before the output is computed; hidden and output biases start at
+zero and the weights are seeded Gaussians, so the untrained net outputs zero torque at rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from repro.control.base import Reference, SampledMeasurement
+from repro.control.deflection import DeflectionReference
+from repro.params import NeuralNet as NNParams
+
+#: The joints the dampers drive: 2 and 3 (section V), as 0-based indices.
+DAMPED_JOINTS = (1, 2)
+
+
+class Network:
+    """Phi(x) = W2 sigma(W1 x + b1) + b2 and its gradients (backpropagation)."""
+
+    def __init__(self, n_in: int, n_hidden: int, n_out: int, activation: str,
+                 init_std: float, seed: int) -> None:
+        rng = np.random.default_rng(seed)
+        self.activation = activation
+        self.w1 = rng.normal(0.0, init_std, (n_hidden, n_in))
+        self.b1 = np.zeros(n_hidden)
+        self.w2 = rng.normal(0.0, init_std, (n_out, n_hidden))
+        self.b2 = np.zeros(n_out)
+
+    def _sigma(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Activation and its derivative."""
+        if self.activation == "tanh":
+            h = np.tanh(z)
+            return h, 1.0 - h * h
+        h = 1.0 / (1.0 + np.exp(-z))
+        return h, h * (1.0 - h)
+
+    def forward(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Output y, hidden activations h and their derivatives dh/dz."""
+        h, dh = self._sigma(self.w1 @ x + self.b1)
+        return self.w2 @ h + self.b2, h, dh
+
+    def weights(self) -> np.ndarray:
+        """All weights and biases as one vector w."""
+        return np.concatenate([self.w1.ravel(), self.b1, self.w2.ravel(), self.b2])
+
+    def set_weights(self, w: np.ndarray) -> None:
+        i = 0
+        for name in ("w1", "b1", "w2", "b2"):
+            a = getattr(self, name)
+            setattr(self, name, np.array(w[i:i + a.size]).reshape(a.shape))
+            i += a.size
+
+    def output_gradient(self, x: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """e' dPhi/dw as a weight vector (backpropagation of the output error e)."""
+        _, h, dh = self.forward(x)
+        dz = (self.w2.T @ e) * dh
+        return np.concatenate([np.outer(dz, x).ravel(), dz, np.outer(e, h).ravel(), e])
+
+
+class NNDamper:
+    """The online neural damper: ``step`` trains once, then returns u_d (6,) in N m."""
+
+    def __init__(self, nn: NNParams, sign_matrix: np.ndarray, reference: DeflectionReference,
+                 sample_time: float) -> None:
+        self.params = nn
+        s = np.asarray(sign_matrix, dtype=float)
+        rows = list(DAMPED_JOINTS)
+        # SGN(d delta/du) and SGN(d delta_dot/du): 3 x 2 (deflections x damped joints)
+        self.sgn_delta = s[rows, :3].T
+        self.sgn_delta_dot = s[rows, 3:].T
+        self.reference = reference
+        self.sample_time = sample_time
+        self.reset()
+
+    def reset(self) -> None:
+        nn = self.params
+        self.net = Network(6, nn.hidden, len(DAMPED_JOINTS), nn.activation, nn.init_std,
+                           nn.seed)
+        self.reference.reset()
+        self._last_cost = 0.0
+
+    def cost_gradient_signal(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
+        """delta' K1 SGN(d delta/du) + delta_dot' K2 SGN(d delta_dot/du): (2,)."""
+        return ((self.params.k1 * delta) @ self.sgn_delta
+                + (self.params.k2 * delta_dot) @ self.sgn_delta_dot)
+
+    def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
+        delta, delta_dot = self.reference(measurement.delta, measurement.delta_dot)
+        x = self.params.input_scale * np.concatenate([delta, delta_dot])
+        e = self.cost_gradient_signal(delta, delta_dot)
+        grad = self.net.output_gradient(x, e)
+        self.net.set_weights(self.net.weights() - self.params.eta * self.sample_time * grad)
+        self._last_cost = 0.5 * float(delta @ (self.params.k1 * delta)
+                                      + delta_dot @ (self.params.k2 * delta_dot))
+        y, _, _ = self.net.forward(x)
+        u = np.zeros(6)
+        u[list(DAMPED_JOINTS)] = y
+        return u
+
+    def state(self) -> dict[str, float]:
+        return {"nn_weight_norm": float(np.linalg.norm(self.net.weights())),
+                "nn_cost": self._last_cost}

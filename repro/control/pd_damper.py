@@ -1,0 +1,31 @@
+"""The PD damper of eq. 13: u_d = S_g (-K_dp delta - K_dv delta_dot)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from repro.control.base import Reference, SampledMeasurement
+from repro.control.deflection import DeflectionReference
+
+
+class PDDamper:
+    """u_d (6,) = S (6x6) @ [-K_dp delta; -K_dv delta_dot] (eq. 13), delta in the configured
+    units; S's columns are gamma, alpha, beta, gamma_dot, alpha_dot, beta_dot (eq. 14/15)."""
+
+    def __init__(self, kdp: float, kdv: float, sign_matrix: np.ndarray,
+                 reference: DeflectionReference) -> None:
+        self.kdp, self.kdv = float(kdp), float(kdv)
+        self.sign_matrix = np.array(sign_matrix, dtype=float)
+        if self.sign_matrix.shape != (6, 6):
+            raise ValueError(f"sign matrix must be 6x6, got {self.sign_matrix.shape}")
+        self.reference = reference
+
+    def reset(self) -> None:
+        self.reference.reset()
+
+    def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
+        delta, delta_dot = self.reference(measurement.delta, measurement.delta_dot)
+        return self.sign_matrix @ np.concatenate([-self.kdp * delta, -self.kdv * delta_dot])
+
+    def state(self) -> dict[str, float]:
+        return {}

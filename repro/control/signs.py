@@ -1,0 +1,171 @@
+"""The sign matrix of eq. 14, identified the paper's way: move the robot, watch the deflections.
+
+Section V: "The matrix S_g is obtained by simply moving the robot and noticing the direction of
+the deflection variables with respect to the corresponding joint torques." Here each joint in
+turn gets a short torque pulse on top of the computed-torque controller holding the rest pose
+(a run that starts at the closed loop's static equilibrium, so without the pulse nothing moves);
+the sign of each deflection's and deflection rate's response is read shortly after the pulse's
+start (``damper.identify_read_time``): the immediate effect of u on delta, the plant Jacobian
+that Saerens & Soquet's sign rule stands for. Rows other than joints 2 and 3 are then set to
+zero, as the paper did. For comparison, the quasi-static signs (the new equilibrium under a
+sustained torque step) are computed too: they can differ from the immediate ones, because once
+the joint has moved, gravity acting on the displaced arm, not the reaction torque, sets the tilt.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from repro.control.base import Reference, SampledMeasurement
+from repro.control.computed_torque import ComputedTorque
+from repro.control.nn_damper import DAMPED_JOINTS
+from repro.params import Params
+from repro.plant import N_BASE, ExudynPlant
+from repro.puma import mass_matrix
+from repro.trajectories import Hold
+
+#: Column labels of eq. 14/15.
+SIGNALS = ("gamma", "alpha", "beta", "gamma_dot", "alpha_dot", "beta_dot")
+#: A response below this fraction of the row's largest counts as no response (sign 0).
+RELATIVE_ZERO = 1e-6
+#: A quasi-static response below this fraction of the largest one (any joint) counts as none:
+#: such entries are second-order effects whose sign changes with the pulse size.
+QUASI_STATIC_ZERO = 1e-2
+
+
+@dataclass(frozen=True)
+class SignIdentification:
+    """Evidence and result of the identification."""
+
+    matrix: np.ndarray        # (6, 6) signs of the immediate response, every joint
+    used: np.ndarray          # (6, 6) rows other than joints 2, 3 set to zero (section V)
+    response: np.ndarray      # (6, 6) response read at read_time per N m of pulse
+    quasi_static: np.ndarray  # (6, 3) signs of the static deflection change under a torque step
+    quasi_static_response: np.ndarray  # (6, 3) per N m
+    t: np.ndarray             # (n,) s
+    delta: np.ndarray         # (6, n, 3) deflection change after a pulse on joint j
+    delta_dot: np.ndarray     # (6, n, 3)
+    pulse_torque: np.ndarray  # (6,) N m, the pulse on each joint
+    pulse_time: float         # s
+    read_time: float          # s
+
+    def to_json(self) -> str:
+        return json.dumps({
+            "columns": list(SIGNALS), "rows": [f"u{j + 1}" for j in range(6)],
+            "identified_signs": self.matrix.tolist(), "used_signs": self.used.tolist(),
+            "response_per_Nm_at_read_time": self.response.tolist(),
+            "quasi_static_signs": self.quasi_static.tolist(),
+            "quasi_static_response_per_Nm": self.quasi_static_response.tolist(),
+            "pulse_torque_Nm": self.pulse_torque.tolist(), "pulse_time_s": self.pulse_time,
+            "read_time_s": self.read_time}, indent=2)
+
+
+def _signs(values: np.ndarray) -> np.ndarray:
+    scale = np.max(np.abs(values), axis=-1, keepdims=True)
+    out = np.sign(values)
+    out[np.abs(values) <= RELATIVE_ZERO * np.maximum(scale, 1e-300)] = 0.0
+    return out
+
+
+def _quasi_static_signs(static: np.ndarray) -> np.ndarray:
+    out = np.sign(static)
+    out[np.abs(static) < QUASI_STATIC_ZERO * np.max(np.abs(static))] = 0.0
+    return out
+
+
+def identify_signs(params: Params, pulse_scale: float = 1.0) -> SignIdentification:
+    """Pulse each joint from the rest pose and read the signs of the deflections' response.
+
+    The pulse on joint j is M_jj(rest) * ``damper.identify_pulse_acceleration`` * pulse_scale
+    (M from the controller's model: what an experimenter would know)."""
+    from repro.simulate import closed_loop_equilibrium, simulate  # simulate imports us
+
+    d = params.damper
+    ct = ComputedTorque.from_params(params)
+    pulses = (np.diag(mass_matrix(ct.model, params.arm.rest_pose))
+              * d.identify_pulse_acceleration * pulse_scale)
+    true_state = params.replace(**{"sensors.estimator": "true"})
+    plant = ExudynPlant(true_state)
+    hold = Hold(np.array(params.arm.rest_pose))
+    ts = 1.0 / params.simulation.sample_rate
+    k_read = int(round(d.identify_read_time / ts))
+    responses, delta, delta_dot = np.zeros((6, 6)), [], []
+    t = None
+    for j in range(6):
+        def disturbance(time: float, j: int = j) -> np.ndarray:
+            u = np.zeros(6)
+            if time < d.identify_pulse_time - 1e-12:
+                u[j] = pulses[j]
+            return u
+
+        r = simulate(true_state, hold, d.identify_window, plant=plant, disturbance=disturbance)
+        if r.status != "ok":
+            raise RuntimeError(f"sign identification: pulse on joint {j + 1}: {r.reason}")
+        dd = r.delta - r.delta[0]
+        delta.append(dd)
+        delta_dot.append(r.delta_dot)
+        responses[j] = np.concatenate([dd[k_read], r.delta_dot[k_read]]) / pulses[j]
+        t = r.t
+
+    # quasi-static: the closed loop's new equilibrium under a sustained torque on joint j
+    ref = hold(0.0)
+    q_rest = closed_loop_equilibrium(plant.tree, ct, ref)
+    static = np.zeros((6, 3))
+    for j in range(6):
+        stepped = _WithExtraTorque(ct, j, pulses[j])
+        q = closed_loop_equilibrium(plant.tree, stepped, ref)
+        static[j] = (q[:N_BASE] - q_rest[:N_BASE]) / pulses[j]
+
+    signs = np.concatenate([_signs(responses[:, :3]), _signs(responses[:, 3:])], axis=1)
+    used = np.zeros_like(signs)
+    used[list(DAMPED_JOINTS)] = signs[list(DAMPED_JOINTS)]
+    return SignIdentification(matrix=signs, used=used, response=responses,
+                              quasi_static=_quasi_static_signs(static),
+                              quasi_static_response=static,
+                              t=np.asarray(t), delta=np.array(delta),
+                              delta_dot=np.array(delta_dot), pulse_torque=pulses,
+                              pulse_time=d.identify_pulse_time, read_time=k_read * ts)
+
+
+class _WithExtraTorque:
+    """A controller plus a constant torque on one joint (for the quasi-static signs)."""
+
+    def __init__(self, inner: ComputedTorque, joint: int, torque: float) -> None:
+        self.inner, self.joint, self.torque = inner, joint, torque
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
+        u = self.inner.step(measurement, reference).copy()
+        u[self.joint] += self.torque
+        return u
+
+
+@functools.lru_cache(maxsize=8)
+def _identified_for(config_json: str) -> np.ndarray:
+    from repro.params import load_params_from_dict
+
+    return identify_signs(load_params_from_dict(json.loads(config_json))).used
+
+
+def sign_matrix(params: Params) -> np.ndarray:
+    """The sign matrix the dampers use: identified (default) or the paper's eq. 15."""
+    if params.damper.sign_source == "paper":
+        return np.array(params.damper.paper_sign_matrix)
+    return _identified_for(json.dumps(params.to_dict(), sort_keys=True)).copy()
+
+
+def compare_with_paper(identified: np.ndarray, paper: np.ndarray) -> list[dict[str, object]]:
+    """Entry-by-entry comparison of the rows of joints 2 and 3 with eq. 15."""
+    rows = []
+    for j in DAMPED_JOINTS:
+        for c, name in enumerate(SIGNALS):
+            rows.append({"joint": j + 1, "signal": name, "identified": int(identified[j, c]),
+                         "paper": int(paper[j, c]),
+                         "agree": bool(identified[j, c] == paper[j, c])})
+    return rows

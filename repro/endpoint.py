@@ -1,0 +1,82 @@
+"""End-point (end-effector) position in the world frame, with and without the base deflection
+(paper section V: "End-point calculations were performed using the kinematic model for the PUMA
+560 and including the compliant base"; Fig. 10).
+
+All positions are in the plant's world frame {0} (origin at the platform's rotation centre,
+z up) in m, and mean the origin of the arm's DH frame 6 (no tool).
+
+- :func:`end_effector_world` uses the plant's own kinematic tree (:func:`repro.plant.build_tree`,
+  joint frame 8 = joint theta_6), so fed the true deflection delta = [gamma, alpha, beta] (m,
+  rad, rad) it is the plant's true end point, and fed the sensed estimate delta_hat it is the
+  end point as the sensors see it.
+- :func:`desired_end_effector_world` is the "no-deflection" end point of the desired joint
+  angles: the fixed-base PUMA model (:func:`repro.puma.end_effector_position`) with the arm's
+  base where it is when the platform is at rest, ``params.arm.mount_offset`` with its axes
+  along the world's. With delta = 0 both functions agree (to rounding).
+
+The deflection moves the arm rigidly with the platform: p = [0, 0, gamma] + Ry(-alpha) Rx(-beta)
+p_0 with p_0 the undeflected end point (alpha about world -y, then beta about the turned -x
+axis, as in :mod:`repro.plant`); the tests check this against the tree. Note that the static
+sag under the arm's weight (delta of about 17 mm, 7 and 8 mrad with the reference parameters)
+alone puts the true end point about 2 cm from the undeflected one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from repro.params import Params
+from repro.plant import N_BASE, Tree, build_tree
+from repro.puma import ArmModel, end_effector_position
+
+#: Index of the tree's joint frame of theta_6 (after gamma, alpha, beta, theta_1..theta_5).
+EE_LINK = N_BASE + 5
+
+
+def _ee_local(params: Params) -> np.ndarray:
+    """DH frame 6's origin in joint frame 6 (right after Rz(theta_6)): Tz(d_6) Tx(a_6)."""
+    return np.array([float(params.arm.dh_a[5]), 0.0, float(params.arm.dh_d[5])])
+
+
+def _rows(x: np.ndarray, width: int, name: str) -> np.ndarray:
+    arr = np.asarray(x, dtype=float)
+    if arr.shape[-1:] != (width,) or arr.ndim > 2:
+        raise ValueError(f"{name}: expected shape ({width},) or (N, {width}), got {arr.shape}")
+    return np.atleast_2d(arr)
+
+
+def end_effector_world(params: Params, delta: np.ndarray, theta: np.ndarray,
+                       tree: Tree | None = None) -> np.ndarray:
+    """End-effector position (m) in the world frame, base deflection included.
+
+    ``delta`` (3,) or (N, 3): gamma (m), alpha, beta (rad), true or estimated; ``theta`` (6,) or
+    (N, 6) joint angles (rad). Returns (3,) or (N, 3). ``tree`` may pass a prebuilt
+    ``build_tree(params)`` to save rebuilding it.
+    """
+    single = np.ndim(delta) == 1 and np.ndim(theta) == 1
+    d = _rows(delta, N_BASE, "delta")
+    th = _rows(theta, 6, "theta")
+    if len(d) != len(th) and 1 not in (len(d), len(th)):
+        raise ValueError(f"delta and theta: {len(d)} and {len(th)} rows do not match")
+    n = max(len(d), len(th))  # one row of either is used for every row of the other
+    d = np.broadcast_to(d, (n, N_BASE))
+    th = np.broadcast_to(th, (n, 6))
+    tree = tree if tree is not None else build_tree(params)
+    local = _ee_local(params)
+    # at 64 Hz a run has a few hundred to a few thousand samples: the tree's own per-sample
+    # kinematics is fast enough and is, by construction, the plant's
+    out = np.array([tree.point_world(np.concatenate([di, ti]), EE_LINK, local)
+                    for di, ti in zip(d, th, strict=True)])
+    return out[0] if single else out
+
+
+def desired_end_effector_world(params: Params, theta: np.ndarray,
+                               model: ArmModel | None = None) -> np.ndarray:
+    """End-effector position (m) in the world frame of joint angles ``theta`` (6,) or (N, 6)
+    (rad) on the undeflected base: the arm's base at ``params.arm.mount_offset``, axes along the
+    world's. Returns (3,) or (N, 3)."""
+    th = _rows(theta, 6, "theta")
+    model = model if model is not None else ArmModel.from_params(params)
+    offset = np.asarray(params.arm.mount_offset, dtype=float)
+    out = np.array([end_effector_position(model, ti) for ti in th]) + offset
+    return out[0] if np.ndim(theta) == 1 else out

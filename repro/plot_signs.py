@@ -1,0 +1,39 @@
+"""Evidence figure of the sign identification (repro identify-signs): responses to the pulses."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+from repro.control.nn_damper import DAMPED_JOINTS  # noqa: E402
+from repro.control.signs import SignIdentification  # noqa: E402
+
+_LABELS = (("gamma", "mm"), ("alpha", "mrad"), ("beta", "mrad"))
+
+
+def plot_sign_identification(ident: SignIdentification, path: str | Path) -> Path:
+    """Deflection changes after a pulse on joints 2 and 3, the read instant marked."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig, axes = plt.subplots(2, 3, figsize=(9, 4.5), sharex=True, constrained_layout=True)
+    for row, j in enumerate(DAMPED_JOINTS):
+        for col, (name, unit) in enumerate(_LABELS):
+            ax = axes[row, col]
+            y = 1e3 * ident.delta[j, :, col]
+            ax.plot(ident.t, y, lw=1.0)
+            ax.axvline(ident.read_time, color="k", ls=":", lw=0.8)
+            ax.axvspan(0, ident.pulse_time, color="0.9")
+            sign = int(ident.matrix[j, col])
+            ax.set_title(f"pulse on joint {j + 1} ({ident.pulse_torque[j]:.1f} N m): "
+                         f"{name}, sign {sign:+d}", fontsize=8)
+            ax.set_ylabel(f"change of {name} ({unit})")
+            ax.grid(alpha=0.4)
+    for ax in axes[-1]:
+        ax.set_xlabel("time (s)")
+    fig.savefig(path, dpi=120, metadata={"Software": None})
+    plt.close(fig)
+    return path

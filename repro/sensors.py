@@ -1,0 +1,565 @@
+"""The three rope (string-potentiometer) sensors and deflection estimation (paper section IV.A,
+eq. 4-12).
+
+Geometry. Sensor i sits at the point (S_xi, 0, S_zi) of platform frame {3} (eq. 4). Its world
+position is eq. 6; the platform frame is built so that this is exact::
+
+    0S_i = R_y(-alpha) R_x(-beta) (-S_zi, S_xi, 0) + (0, 0, gamma)
+
+so at rest sensor i is at world (x0, y0) = (-S_zi, S_xi) (eq. 7). The rope sensors hang vertically
+from the fixed table and read the z component of 0S_i (eq. 6 exact, eq. 8 linearised).
+
+Order. Deflections are ``delta = [gamma, alpha, beta]`` (m, rad, rad) everywhere, as in eq. 1;
+only :func:`design_matrix` keeps eq. 9/10's column order ``[alpha, beta, gamma]``.
+
+Read-out model (what :class:`RopeSensors` simulates, once per 64 Hz sample):
+
+* position ``m_i = ADC(z_i(delta) + offset_i + n_i)``, n_i white Gaussian of std
+  ``sensors.position_noise_std``. The readings are zeroed at the calibration pose delta = 0, which
+  removes each string pot's mounting offset; ``sensors.offset`` is what remains after zeroing.
+* ADC: bipolar, ``adc_bits`` over +-full scale, rounding to the nearest code (zero reads zero,
+  quantisation error uniform in +-LSB/2) and clipping at the ends of the range, as a real card
+  saturates. ``adc_bits = 0`` is an ideal converter.
+* velocity (the paper: "each sensor provides position and velocity information"), selected by
+  ``sensors.velocity_source``: ``measured`` = the transducer's own velocity output,
+  ``ADC(dz_i/dt + noise)`` on its own range and noise; ``differentiated`` = backward difference
+  of the quantised position readings followed by a first-order low-pass (cut-off
+  ``sensors.velocity_filter_cutoff``), both discretised at the sample rate.
+
+Estimators (``sensors.estimator``): ``exact`` = eq. 12 (arcsin; needs the paper's layout form
+S_x1 = S_z2 = S_z3 = S_x3 = 0), ``newton`` = the exact inverse of eq. 6 for any layout (Newton
+from the linear estimate), ``linear`` = the inverse of A (eq. 9), ``true`` = bypass the sensors.
+Rates: the exact estimators invert the reading Jacobian at the estimated pose,
+``delta_dot = J(delta)^-1 m_dot`` (eq. 6 differentiated); ``linear`` uses ``A^-1 m_dot``.
+
+Bad layouts and unreachable readings raise :class:`LayoutError` / :class:`EstimationError`
+(both ``ValueError``), with a one-line message; no estimator returns NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from repro.params import Params, ParamsError, Sensors
+
+#: Names of the deflection components, in the code's order (eq. 1).
+DELTA_NAMES = ("gamma", "alpha", "beta")
+#: Units of the deflection components.
+DELTA_UNITS = ("m", "rad", "rad")
+#: Estimators selectable in ``sensors.estimator``.
+ESTIMATORS = ("exact", "newton", "linear", "true")
+
+# Numerical tolerances (not physical parameters).
+_ZERO_TOL = 1e-12        # m: a coordinate this small counts as zero for eq. 12's layout form
+_COLLINEAR_TOL = 1e-9    # triangle area / longest side^2 below this: the sensors are collinear
+_MAX_COND = 1e12         # cond(A) above this: A is numerically singular
+_NEWTON_TOL = 1e-13      # relative step size at which Newton has converged
+_NEWTON_MAX_ITER = 30
+
+
+class SensorError(ValueError):
+    """Sensing failed: a bad layout or readings no platform pose can produce (one-line message)."""
+
+
+class LayoutError(SensorError, ParamsError):
+    """The sensor layout cannot be used (collinear sensors, singular A, wrong form for eq. 12).
+
+    Also a :class:`~repro.params.ParamsError`, because a layout is normally a parameter value
+    (``sensors.sx``, ``sensors.sz``), so the CLI reports it as bad input.
+    """
+
+
+class EstimationError(SensorError):
+    """The readings cannot be inverted (arcsin argument out of range, Newton not converging)."""
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "[" + ", ".join(f"{x:.6g}" for x in np.asarray(v, dtype=float).ravel()) + "]"
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Positions of the three sensors in platform frame {3} (eq. 4), m.
+
+    ``sx[i]``, ``sz[i]`` are S_x(i+1), S_z(i+1). Construction only checks shapes and finiteness;
+    :meth:`check` rejects layouts from which the deflections cannot be recovered.
+    """
+
+    sx: np.ndarray
+    sz: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("sx", "sz"):
+            try:
+                arr = np.array(getattr(self, name), dtype=float)
+            except (TypeError, ValueError):
+                raise LayoutError(f"sensors.{name}: expected 3 numbers") from None
+            if arr.shape != (3,):
+                raise LayoutError(f"sensors.{name}: expected 3 numbers, got shape {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise LayoutError(f"sensors.{name}: must be finite, got {_fmt(arr)}")
+            arr.setflags(write=False)
+            object.__setattr__(self, name, arr)
+
+    @classmethod
+    def from_config(cls, config: Sensors) -> Layout:
+        """The layout of a ``sensors`` parameter group."""
+        return cls(config.sx, config.sz)
+
+    @classmethod
+    def paper(cls, sz1: float, sx2: float) -> Layout:
+        """The paper's optimal form S_x1 = S_z2 = S_z3 = S_x3 = 0 (section IV.A), m."""
+        return cls([0.0, sx2, 0.0], [sz1, 0.0, 0.0])
+
+    def scaled(self, factor: float) -> Layout:
+        """The same layout with lengths multiplied by ``factor`` (e.g. 1000: m -> mm)."""
+        return Layout(self.sx * factor, self.sz * factor)
+
+    def is_paper_form(self) -> bool:
+        """True if S_x1 = S_z2 = S_z3 = S_x3 = 0 and S_z1, S_x2 != 0 (eq. 11-12 apply)."""
+        zeros = np.abs([self.sx[0], self.sz[1], self.sz[2], self.sx[2]])
+        return bool(np.all(zeros <= _ZERO_TOL) and abs(self.sz[0]) > _ZERO_TOL
+                    and abs(self.sx[1]) > _ZERO_TOL)
+
+    def rest_positions(self) -> np.ndarray:
+        """World (x0, y0) of each sensor with the platform at rest, shape (3, 2), m (eq. 7)."""
+        return np.column_stack([-self.sz, self.sx])
+
+    def check(self) -> None:
+        """Raise :class:`LayoutError` unless the three sensors determine gamma, alpha, beta."""
+        if self.__dict__.get("_valid"):  # the layout is immutable: check it once
+            return
+        p = np.column_stack([self.sz, self.sx])
+        sides = [np.sum((p[i] - p[j]) ** 2) for i, j in ((0, 1), (1, 2), (0, 2))]
+        longest = max(sides)
+        # det A = twice the signed area of the sensors' triangle (eq. 10): collinear <=> singular.
+        area = 0.5 * abs(np.linalg.det(design_matrix(self)))
+        if longest == 0.0 or area <= _COLLINEAR_TOL * longest:
+            raise LayoutError(f"sensors.sx, sensors.sz: the three sensors are collinear "
+                              f"(sx = {_fmt(self.sx)} m, sz = {_fmt(self.sz)} m), so A of eq. 10 "
+                              f"is singular and the deflections cannot be recovered")
+        cond = condition_number(self)
+        if cond > _MAX_COND:
+            raise LayoutError(f"sensors.sx, sensors.sz: A of eq. 10 is numerically singular "
+                              f"(cond = {cond:.3g}) for sx = {_fmt(self.sx)} m, "
+                              f"sz = {_fmt(self.sz)} m")
+        object.__setattr__(self, "_valid", True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Readings (eq. 6-8) and the matrix A (eq. 10)
+
+
+def _split(delta: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    d = np.asarray(delta, dtype=float)
+    if d.shape[-1:] != (3,):
+        raise SensorError(f"deflections must have a last axis of length 3 [gamma, alpha, beta], "
+                          f"got shape {d.shape}")
+    return d[..., 0:1], d[..., 1:2], d[..., 2:3]
+
+
+def sensor_positions(layout: Layout, delta: Any) -> np.ndarray:
+    """World position of each sensor point, eq. 6, shape (..., 3 sensors, 3 xyz), m.
+
+    ``delta`` = [gamma, alpha, beta] (m, rad, rad), any leading shape.
+    """
+    g, a, b = _split(delta)
+    sx, sz = layout.sx, layout.sz
+    x = np.sin(a) * np.sin(b) * sx - np.cos(a) * sz
+    y = np.cos(b) * sx + np.zeros_like(a)  # broadcast to the leading shape
+    z = -np.cos(a) * np.sin(b) * sx - np.sin(a) * sz + g
+    return np.stack([x, y, z], axis=-1)
+
+
+def exact_readings(layout: Layout, delta: Any) -> np.ndarray:
+    """Noise-free readings m_i = z of eq. 6, shape (..., 3), m."""
+    g, a, b = _split(delta)
+    return -np.cos(a) * np.sin(b) * layout.sx - np.sin(a) * layout.sz + g
+
+
+def linear_readings(layout: Layout, delta: Any) -> np.ndarray:
+    """Small-deflection readings of eq. 8, m_i = -S_zi alpha - S_xi beta + gamma, m."""
+    g, a, b = _split(delta)
+    return -layout.sz * a - layout.sx * b + g
+
+
+def readings_jacobian(layout: Layout, delta: Any) -> np.ndarray:
+    """dm/d delta of eq. 6, shape (..., 3 readings, 3 [gamma, alpha, beta]) (1, m/rad, m/rad).
+
+    At delta = 0 it equals A of eq. 10 with its columns reordered to [gamma, alpha, beta].
+    """
+    g, a, b = _split(delta)
+    sx, sz = layout.sx, layout.sz
+    ca = np.cos(a)
+    jac = np.empty(a.shape[:-1] + (3, 3))
+    jac[..., 0] = 1.0
+    jac[..., 1] = np.sin(a) * np.sin(b) * sx - ca * sz
+    jac[..., 2] = -ca * np.cos(b) * sx
+    return jac
+
+
+def exact_reading_rates(layout: Layout, delta: Any, delta_dot: Any) -> np.ndarray:
+    """Noise-free dm/dt = J(delta) delta_dot (eq. 6 differentiated), shape (..., 3), m/s."""
+    jac = readings_jacobian(layout, delta)
+    return np.einsum("...ij,...j->...i", jac, np.asarray(delta_dot, dtype=float))
+
+
+def design_matrix(layout: Layout) -> np.ndarray:
+    """A of eq. 10 (columns in eq. 9's order [alpha, beta, gamma]): rows [-S_zi, -S_xi, 1]."""
+    return np.column_stack([-layout.sz, -layout.sx, np.ones(3)])
+
+
+def condition_number(layout: Layout, length_scale: float = 1.0, angle_scale: float = 1.0) -> float:
+    """2-norm condition number of A (eq. 10); ``inf`` for a singular A.
+
+    ``length_scale`` is the length unit's size in m^-1 (1: m, 1000: mm) and ``angle_scale`` the
+    angle unit's size in rad^-1 (1: rad, 180/pi: deg): cond(A) depends on both (section IV.A).
+    """
+    a = design_matrix(layout.scaled(length_scale))
+    # A in other units: lengths scale the S entries, angle units scale alpha and beta's columns.
+    a[:, :2] /= angle_scale
+    s = np.linalg.svd(a, compute_uv=False)
+    return float(s[0] / s[2]) if s[2] > 0.0 else math.inf
+
+
+def _reorder(x_abg: np.ndarray) -> np.ndarray:
+    """[alpha, beta, gamma] (eq. 9) -> [gamma, alpha, beta]."""
+    return x_abg[..., [2, 0, 1]]
+
+
+# ---------------------------------------------------------------------------------------------
+# Estimators
+
+
+def _readings(m: Any, name: str = "readings") -> np.ndarray:
+    arr = np.asarray(m, dtype=float)
+    if arr.shape[-1:] != (3,):
+        raise SensorError(f"{name} must have a last axis of length 3, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise EstimationError(f"{name} are not finite: {_fmt(arr.reshape(-1)[:6])}")
+    return arr
+
+
+def estimate_linear(layout: Layout, m: Any) -> np.ndarray:
+    """delta = [gamma, alpha, beta] from readings m by the inverse of A (eq. 9), any layout."""
+    layout.check()
+    inv = np.linalg.inv(design_matrix(layout))
+    return _reorder(_readings(m) @ inv.T)
+
+
+def rates_linear(layout: Layout, m_dot: Any) -> np.ndarray:
+    """delta_dot from reading rates by A^-1 (eq. 9 differentiated), m/s, rad/s, rad/s."""
+    return estimate_linear(layout, _readings(m_dot, "reading rates"))
+
+
+def _check_arcsin(arg: np.ndarray, what: str) -> None:
+    bad = ~(np.abs(arg) <= 1.0)
+    if np.any(bad):
+        worst = float(np.asarray(arg)[bad].flat[0])
+        raise EstimationError(f"eq. 12: the arcsin argument {what} = {worst:.6g} is outside "
+                              f"[-1, 1]; no platform pose gives these readings")
+
+
+def estimate_eq12(layout: Layout, m: Any) -> np.ndarray:
+    """delta from readings by eq. 12 (exact for eq. 6), for the paper's layout form only.
+
+    gamma = m3, alpha = asin((m3 - m1)/S_z1), beta = asin((gamma - m2)/(S_x2 cos alpha)).
+    """
+    if not layout.is_paper_form():
+        raise LayoutError(f"sensors.sx, sensors.sz: eq. 12 needs the paper's layout form "
+                          f"Sx1 = Sz2 = Sz3 = Sx3 = 0 with Sz1, Sx2 != 0, got sx = "
+                          f"{_fmt(layout.sx)} m, sz = {_fmt(layout.sz)} m (use the 'newton' "
+                          f"or 'linear' estimator)")
+    m = _readings(m)
+    m1, m2, m3 = m[..., 0], m[..., 1], m[..., 2]
+    gamma = m3
+    arg_a = (m3 - m1) / layout.sz[0]
+    _check_arcsin(arg_a, "(m3 - m1)/Sz1")
+    alpha = np.arcsin(arg_a)
+    cos_a = np.cos(alpha)
+    if np.any(cos_a == 0.0):
+        raise EstimationError("eq. 12: alpha = +-90 deg, beta is undetermined")
+    arg_b = (gamma - m2) / (layout.sx[1] * cos_a)
+    _check_arcsin(arg_b, "(gamma - m2)/(Sx2 cos alpha)")
+    return np.stack([gamma, alpha, np.arcsin(arg_b)], axis=-1)
+
+
+def estimate_newton(layout: Layout, m: Any) -> np.ndarray:
+    """delta from readings by solving eq. 6 exactly (Newton from the eq. 9 estimate), any layout.
+
+    Keeps the principal branch |alpha|, |beta| < 90 deg, the branch eq. 12's arcsin returns.
+    """
+    m = _readings(m)
+    x = estimate_linear(layout, m)
+    for _ in range(_NEWTON_MAX_ITER):
+        r = exact_readings(layout, x) - m
+        try:
+            dx = np.linalg.solve(readings_jacobian(layout, x), r[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            raise EstimationError("exact estimate: the reading Jacobian of eq. 6 is singular at "
+                                  "the current pose (tilt of 90 deg?)") from None
+        x = x - dx
+        if not np.all(np.isfinite(x)) or np.any(np.abs(x[..., 1:]) >= math.pi / 2):
+            break
+        if np.all(np.abs(dx) <= _NEWTON_TOL * (1.0 + np.abs(x))):
+            return x
+    raise EstimationError("exact estimate: no platform pose with |alpha|, |beta| < 90 deg "
+                          "reproduces these readings (Newton on eq. 6 did not converge)")
+
+
+def rates_exact(layout: Layout, delta: Any, m_dot: Any) -> np.ndarray:
+    """delta_dot = J(delta)^-1 m_dot at the estimated pose (eq. 6 differentiated)."""
+    layout.check()
+    m_dot = _readings(m_dot, "reading rates")
+    try:
+        return np.linalg.solve(readings_jacobian(layout, delta), m_dot[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        raise EstimationError("rate estimate: the reading Jacobian of eq. 6 is singular at the "
+                              "estimated pose") from None
+
+
+def estimate(layout: Layout, m: Any, m_dot: Any, method: str) -> tuple[np.ndarray, np.ndarray]:
+    """(delta, delta_dot) from position and rate readings by ``method`` (exact/newton/linear)."""
+    if method == "linear":
+        return estimate_linear(layout, m), rates_linear(layout, m_dot)
+    if method == "exact":
+        delta = estimate_eq12(layout, m)
+    elif method == "newton":
+        delta = estimate_newton(layout, m)
+    else:
+        raise SensorError(f"unknown estimator {method!r} (known: exact, newton, linear)")
+    return delta, rates_exact(layout, delta, m_dot)
+
+
+# ---------------------------------------------------------------------------------------------
+# Noise and A/D conversion
+
+
+@dataclass(frozen=True)
+class Adc:
+    """Bipolar A/D channel: ``bits`` over +-``full_scale``; ``bits = 0`` is ideal."""
+
+    bits: int
+    full_scale: float
+
+    @property
+    def step(self) -> float:
+        """One LSB in the channel's unit (0 for an ideal converter)."""
+        return 0.0 if self.bits == 0 else 2.0 * self.full_scale / 2**self.bits
+
+    def convert(self, x: np.ndarray) -> np.ndarray:
+        """Round to the nearest code and clip to the range [-full_scale, full_scale - LSB]."""
+        if self.bits == 0:
+            return np.asarray(x, dtype=float)
+        half = 2 ** (self.bits - 1)
+        code = np.clip(np.round(np.asarray(x) / self.step), -half, half - 1)
+        return code * self.step
+
+
+def corrupt(x: np.ndarray, rng: np.random.Generator, noise_std: float, adc: Adc,
+            offset: Any = 0.0) -> np.ndarray:
+    """``adc(x + offset + noise_std * N(0, 1))``; always draws one normal per element."""
+    x = np.asarray(x, dtype=float)
+    # Draw even when noise_std = 0 so that the generator's stream does not depend on it.
+    noise = rng.standard_normal(x.shape)
+    return adc.convert(x + offset + noise_std * noise)
+
+
+def effective_noise_std(noise_std: float, adc: Adc) -> float:
+    """Std of one reading's error: Gaussian noise plus uniform quantisation error LSB^2/12."""
+    return math.sqrt(noise_std**2 + adc.step**2 / 12.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The sampled sensor system used by the closed loop
+
+
+@dataclass(frozen=True)
+class Readings:
+    """One sample: rope readings ``m`` (m) and rates ``m_dot`` (m/s), sensors 1-3.
+
+    ``delta`` and ``delta_dot`` are the true deflections they were read from, kept for logging
+    and for the ``true`` estimator; controllers must not use them otherwise.
+    """
+
+    m: np.ndarray
+    m_dot: np.ndarray
+    delta: np.ndarray
+    delta_dot: np.ndarray
+
+
+# Single-sample kernels on plain floats for the 64 Hz loop: numpy's per-call overhead on
+# 3-vectors would dominate a closed loop that must run much faster than real time. They
+# compute the same equations as the vectorised functions above (the tests compare them).
+
+
+def _z1(sx: tuple[float, ...], sz: tuple[float, ...], g: float, a: float,
+        b: float) -> list[float]:
+    ca_sb, sa = math.cos(a) * math.sin(b), math.sin(a)
+    return [g - ca_sb * sx[i] - sa * sz[i] for i in range(3)]
+
+
+def _jac1(sx: tuple[float, ...], sz: tuple[float, ...], a: float,
+          b: float) -> list[list[float]]:
+    ca, sa, sb, cb = math.cos(a), math.sin(a), math.sin(b), math.cos(b)
+    return [[1.0, sa * sb * sx[i] - ca * sz[i], -ca * cb * sx[i]] for i in range(3)]
+
+
+def _solve1(j: list[list[float]], r: list[float], what: str) -> list[float]:
+    """Solve the 3x3 system j x = r (Cramer's rule)."""
+    (a, b, c), (d, e, f), (g, h, k) = j
+    co = (e * k - f * h, f * g - d * k, d * h - e * g)
+    det = a * co[0] + b * co[1] + c * co[2]
+    if det == 0.0 or not math.isfinite(det):
+        raise EstimationError(f"{what}: the reading Jacobian of eq. 6 is singular at the "
+                              f"estimated pose")
+    r0, r1, r2 = r
+    x0 = r0 * co[0] + r1 * (c * h - b * k) + r2 * (b * f - c * e)
+    x1 = r0 * co[1] + r1 * (a * k - c * g) + r2 * (c * d - a * f)
+    x2 = r0 * co[2] + r1 * (b * g - a * h) + r2 * (a * e - b * d)
+    return [x0 / det, x1 / det, x2 / det]
+
+
+def _asin1(arg: float, what: str) -> float:
+    if not abs(arg) <= 1.0:
+        raise EstimationError(f"eq. 12: the arcsin argument {what} = {arg:.6g} is outside "
+                              f"[-1, 1]; no platform pose gives these readings")
+    return math.asin(arg)
+
+
+class RopeSensors:
+    """The three rope sensors on the card, sampled once per control period (64 Hz).
+
+    Call :meth:`reset` at the start of a run (restarts the seeded noise and the velocity
+    filter), then once per sample ``readings = read(delta, delta_dot)`` and
+    ``delta_hat, delta_dot_hat = estimate(readings)``. Same seed, same readings.
+    """
+
+    def __init__(self, config: Sensors, sample_rate: float, seed: int | None = None) -> None:
+        self.config = config
+        self.layout = Layout.from_config(config)
+        self.layout.check()
+        if config.estimator == "exact" and not self.layout.is_paper_form():
+            estimate_eq12(self.layout, np.zeros(3))  # raises the LayoutError explaining why
+        if config.estimator not in ESTIMATORS:
+            raise SensorError(f"sensors.estimator: unknown {config.estimator!r}")
+        if not sample_rate > 0:
+            raise SensorError(f"sample rate must be > 0 Hz, got {sample_rate!r}")
+        self.sample_time = 1.0 / sample_rate
+        self.seed = config.seed if seed is None else seed
+        self.position_adc = Adc(config.adc_bits, config.position_full_scale)
+        self.velocity_adc = Adc(config.adc_bits, config.velocity_full_scale)
+        # Exact discretisation of the first-order lag 1/(tau s + 1) for a signal held over Ts.
+        self._lag = 1.0 - math.exp(-2.0 * math.pi * config.velocity_filter_cutoff
+                                   * self.sample_time)
+        self._sx = tuple(float(v) for v in self.layout.sx)
+        self._sz = tuple(float(v) for v in self.layout.sz)
+        self._offset = tuple(float(v) for v in config.offset)
+        # eq. 9 inverse with its rows reordered to [gamma, alpha, beta]
+        inv = np.linalg.inv(design_matrix(self.layout))[[2, 0, 1]]
+        self._inv = tuple(tuple(float(v) for v in row) for row in inv)
+        self.reset()
+
+    @classmethod
+    def from_params(cls, params: Params, seed: int | None = None) -> RopeSensors:
+        """Sensors of a parameter set, sampled at ``simulation.sample_rate``."""
+        return cls(params.sensors, params.simulation.sample_rate, seed)
+
+    def reset(self) -> None:
+        """Restart the noise generator from the seed and clear the differentiator."""
+        self._rng = np.random.default_rng(self.seed)
+        self._previous_m: list[float] | None = None
+        self._velocity = [0.0, 0.0, 0.0]
+
+    def read(self, delta: Any, delta_dot: Any) -> Readings:
+        """Sample the sensors at the true deflections ``delta`` (m, rad, rad) and rates."""
+        delta = np.array(delta, dtype=float)
+        delta_dot = np.array(delta_dot, dtype=float)
+        if delta.shape != (3,) or delta_dot.shape != (3,):
+            raise SensorError(f"read: delta and delta_dot must have shape (3,), got "
+                              f"{delta.shape} and {delta_dot.shape}")
+        g, a, b = delta.tolist()
+        rates = delta_dot.tolist()
+        if not all(math.isfinite(v) for v in (g, a, b, *rates)):
+            raise SensorError(f"read: non-finite deflections {_fmt(delta)}, {_fmt(delta_dot)}")
+        c = self.config
+        z = _z1(self._sx, self._sz, g, a, b)
+        jac = _jac1(self._sx, self._sz, a, b)
+        zdot = [sum(jac[i][k] * rates[k] for k in range(3)) for i in range(3)]
+        # One draw of 6 normals per sample (positions, then velocities), whatever is used.
+        noise = self._rng.standard_normal(6).tolist()
+        m = self._convert([z[i] + self._offset[i] + c.position_noise_std * noise[i]
+                           for i in range(3)], self.position_adc)
+        if c.velocity_source == "measured":
+            m_dot = self._convert([zdot[i] + c.velocity_noise_std * noise[3 + i]
+                                   for i in range(3)], self.velocity_adc)
+        else:
+            # Backward difference (zero on the first sample: the run starts at rest), then the
+            # low-pass that keeps the differentiated quantisation steps out of the controller.
+            prev = self._previous_m
+            diff = ([0.0] * 3 if prev is None
+                    else [(m[i] - prev[i]) / self.sample_time for i in range(3)])
+            self._velocity = [v + self._lag * (d - v) for v, d in zip(self._velocity, diff,
+                                                                      strict=True)]
+            m_dot = list(self._velocity)
+        self._previous_m = m
+        return Readings(m=np.array(m), m_dot=np.array(m_dot), delta=delta, delta_dot=delta_dot)
+
+    @staticmethod
+    def _convert(x: list[float], adc: Adc) -> list[float]:
+        """:meth:`Adc.convert` on three floats (same rounding: half to even)."""
+        if adc.bits == 0:
+            return x
+        half, step = 2 ** (adc.bits - 1), adc.step
+        return [min(max(round(v / step), -half), half - 1) * step for v in x]
+
+    def estimate(self, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
+        """(delta_hat, delta_dot_hat) by the configured estimator; ``true`` returns the truth."""
+        method = self.config.estimator
+        if method == "true":
+            return readings.delta.copy(), readings.delta_dot.copy()
+        m, m_dot = readings.m.tolist(), readings.m_dot.tolist()
+        if not all(math.isfinite(v) for v in m + m_dot):
+            raise EstimationError(f"readings are not finite: {_fmt(readings.m)}, "
+                                  f"{_fmt(readings.m_dot)}")
+        if method == "linear":
+            inv = self._inv
+            return (np.array([sum(inv[j][i] * m[i] for i in range(3)) for j in range(3)]),
+                    np.array([sum(inv[j][i] * m_dot[i] for i in range(3)) for j in range(3)]))
+        if method == "exact":  # eq. 12
+            gamma = m[2]
+            alpha = _asin1((m[2] - m[0]) / self._sz[0], "(m3 - m1)/Sz1")
+            cos_a = math.cos(alpha)
+            if cos_a == 0.0:
+                raise EstimationError("eq. 12: alpha = +-90 deg, beta is undetermined")
+            beta = _asin1((gamma - m[1]) / (self._sx[1] * cos_a), "(gamma - m2)/(Sx2 cos alpha)")
+            x = [gamma, alpha, beta]
+        else:
+            x = self._newton(m)
+        x_dot = _solve1(_jac1(self._sx, self._sz, x[1], x[2]), m_dot, "rate estimate")
+        return np.array(x), np.array(x_dot)
+
+    def _newton(self, m: list[float]) -> list[float]:
+        """:func:`estimate_newton` for one sample."""
+        inv = self._inv
+        x = [sum(inv[j][i] * m[i] for i in range(3)) for j in range(3)]
+        for _ in range(_NEWTON_MAX_ITER):
+            z = _z1(self._sx, self._sz, *x)
+            dx = _solve1(_jac1(self._sx, self._sz, x[1], x[2]),
+                         [z[i] - m[i] for i in range(3)], "exact estimate")
+            x = [x[i] - dx[i] for i in range(3)]
+            if not all(math.isfinite(v) for v in x) or max(abs(x[1]), abs(x[2])) >= math.pi / 2:
+                break
+            if all(abs(dx[i]) <= _NEWTON_TOL * (1.0 + abs(x[i])) for i in range(3)):
+                return x
+        raise EstimationError("exact estimate: no platform pose with |alpha|, |beta| < 90 deg "
+                              "reproduces these readings (Newton on eq. 6 did not converge)")
+
+    def measure(self, delta: Any, delta_dot: Any) -> tuple[Readings, np.ndarray, np.ndarray]:
+        """``read`` then ``estimate``: (readings, delta_hat, delta_dot_hat)."""
+        readings = self.read(delta, delta_dot)
+        return (readings, *self.estimate(readings))
