@@ -108,30 +108,32 @@ def plant_cmd(param_file: Path | None) -> None:
 
 
 @main.command("reproduce")
-@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
-              help="Parameter file (default experiments/base.toml).")
+@click.option("--jobs", "-j", default=2, show_default=True, type=click.IntRange(min=1),
+              help="Runs computed in parallel.")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store and study tables.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="Where the figures go.")
+@click.option("--force", is_flag=True, help="Recompute runs even if stored.")
 @click.pass_context
 @friendly_errors
-def reproduce_cmd(ctx: click.Context, param_file: Path | None) -> None:
-    """Run everything that exists so far: the plant's summary and the rigid-body-control-only
-    baseline (computed torque, u_d = 0) on the fast joint-2/3 bench motion. Later stages
-    (experiments, figures 6-10, report) join this command as they are built."""
-    from repro.simulate import simulate
-    from repro.trajectories import bench_motion
+def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
+                  force: bool) -> None:
+    """Everything: the plant's summary, the sign identification, the sensor-placement study,
+    every experiment (stored runs are reused), and the figures."""
+    from repro.experiment import experiment_names
 
-    p = load_params(param_file)
     click.echo("== plant ==")
-    ctx.invoke(plant_cmd, param_file=param_file)
-    click.echo("== rigid-body control only (eq. 2, u_d = 0), bench motion ==")
-    r = simulate(p, bench_motion(p), p.bench.duration)
-    err = r.joint_error
-    rms = np.sqrt(np.mean(err**2, axis=0))
-    after = r.t >= bench_motion(p).motion_time
-    click.echo("RMS joint error (mrad)       " + ", ".join(f"{1e3 * v:.3f}" for v in rms))
-    swing = r.delta[after] - r.delta[after].mean(axis=0)
-    click.echo(f"vibration after the motion  gamma {1e3 * np.max(np.abs(swing[:, 0])):.4f} mm, "
-               f"alpha {1e3 * np.max(np.abs(swing[:, 1])):.4f} mrad, "
-               f"beta {1e3 * np.max(np.abs(swing[:, 2])):.4f} mrad (peak)")
+    ctx.invoke(plant_cmd)
+    click.echo("\n== sign matrix (eq. 14), identified ==")
+    ctx.invoke(identify_signs_cmd, data_dir=data_dir, fig_dir=fig_dir, quiet=True)
+    click.echo("\n== sensor placement (section IV.A) ==")
+    ctx.invoke(placement_cmd, data_dir=data_dir, fig_dir=fig_dir)
+    click.echo("\n== experiments ==")
+    names = experiment_names()
+    ctx.invoke(run_cmd, experiments=tuple(names), jobs=jobs, data_dir=data_dir, force=force)
+    click.echo("\n== figures ==")
+    ctx.invoke(fig6_cmd, fig_dir=fig_dir)
 
 
 @main.command("identify-signs")
@@ -143,9 +145,10 @@ def reproduce_cmd(ctx: click.Context, param_file: Path | None) -> None:
               show_default=True, help="Where the evidence figure is written.")
 @click.option("--pulse-scale", type=click.FloatRange(min=0, min_open=True), default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
+@click.option("--quiet", is_flag=True, help="Print only the comparison with eq. 15.")
 @friendly_errors
 def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
-                       pulse_scale: float) -> None:
+                       pulse_scale: float, quiet: bool) -> None:
     """Identify the sign matrix of eq. 14 the paper's way: pulse each joint from the rest pose
     and record the direction of each deflection and deflection rate; compare with eq. 15."""
     from repro.control.signs import SIGNALS, compare_with_paper, identify_signs
@@ -162,15 +165,16 @@ def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
                 for i, row in enumerate(m)]
 
     joints = [f"u{j + 1}" for j in range(6)]
-    click.echo(f"identified signs (read {ident.read_time * 1e3:.1f} ms after the pulse starts):")
-    click.echo(format_table(matrix_rows(ident.matrix, joints), header))
-    click.echo("\nresponse per N m at the read instant (m or rad, and per s):")
-    click.echo(format_table([dict(zip(header, [joints[i], *(f"{v:+.2e}" for v in row)],
+    echo = (lambda *a, **k: None) if quiet else click.echo
+    echo(f"identified signs (read {ident.read_time * 1e3:.1f} ms after the pulse starts):")
+    echo(format_table(matrix_rows(ident.matrix, joints), header))
+    echo("\nresponse per N m at the read instant (m or rad, and per s):")
+    echo(format_table([dict(zip(header, [joints[i], *(f"{v:+.2e}" for v in row)],
                                       strict=True)) for i, row in enumerate(ident.response)],
                             header))
-    click.echo("\nquasi-static signs (new equilibrium under a sustained torque):")
+    echo("\nquasi-static signs (new equilibrium under a sustained torque):")
     qs_header = ["", *SIGNALS[:3]]
-    click.echo(format_table([dict(zip(qs_header, [joints[i], *(f"{int(v):+d}" for v in row)],
+    echo(format_table([dict(zip(qs_header, [joints[i], *(f"{int(v):+d}" for v in row)],
                                       strict=True)) for i, row in enumerate(ident.quasi_static)],
                             qs_header))
     click.echo("\nused by the dampers (rows of joints 2 and 3 only, section V) vs eq. 15:")
@@ -213,7 +217,7 @@ def calibrate_nn_cmd(param_file: Path | None) -> None:
 @click.option("--kdp", type=float, help="K_dp of eq. 13 (default: the parameter file's).")
 @click.option("--kdv", type=float, help="K_dv of eq. 13 (default: the parameter file's).")
 @click.option("--trajectory", default="bench", show_default=True,
-              help="Desired motion: bench (the benchmark's joint-2/3 moves) or hold.")
+              help="Desired motion: bench (the benchmark's moves), T1-fast, T1-slow, T2, hold.")
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True),
               help="Simulated time in s (default: bench.duration).")
 @friendly_errors
@@ -223,17 +227,19 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     numbers: status, residual vibration, joint error and controller time per sample."""
     from repro.control.factory import make_damper
     from repro.simulate import simulate
-    from repro.trajectories import Hold, bench_motion
+    from repro.trajectories import bench_motion, make_trajectory
 
     p = load_params(param_file)
     changes = {k: v for k, v in (("damper.kdp", kdp), ("damper.kdv", kdv)) if v is not None}
     if changes:
         p = p.replace(**changes)
-    motions = {"bench": lambda: bench_motion(p), "hold": lambda: Hold(np.array(p.arm.rest_pose))}
-    if trajectory not in motions:
-        raise click.BadParameter(f"unknown trajectory {trajectory!r} "
-                                 f"(known: {', '.join(motions)})", param_hint="--trajectory")
-    motion = motions[trajectory]()
+    if trajectory == "bench":
+        motion = bench_motion(p)
+    else:
+        try:
+            motion = make_trajectory(p, trajectory)
+        except ValueError as e:
+            raise click.BadParameter(f"{e} or bench", param_hint="--trajectory") from None
     r = simulate(p, motion, duration or p.bench.duration, damper=make_damper(p, damper))
     end = getattr(motion, "motion_time", 0.0)
     after = r.t >= end
@@ -251,6 +257,109 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     ct = r.compute_time
     click.echo(f"controller time per sample  {np.median(ct) * 1e6:.0f} us median, "
                f"{np.max(ct) * 1e6:.0f} us max, budget {1e6 / p.simulation.sample_rate:.0f} us")
+
+
+@main.command("run")
+@click.argument("experiments", nargs=-1, required=True)
+@click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
+              help="Runs computed in parallel (separate processes).")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@click.option("--force", is_flag=True, help="Recompute runs even if stored.")
+@friendly_errors
+def run_cmd(experiments: tuple[str, ...], jobs: int, data_dir: Path, force: bool) -> None:
+    """Run the runs of EXPERIMENTS (names such as fig7, or paths of experiment files) that are
+    not stored yet, and print their status and key numbers."""
+    from repro.experiment import experiment_configs, load_experiment, run_configs
+    from repro.store import RunStore
+
+    loaded = [load_experiment(e) for e in experiments]  # all errors before any work
+    configs = {}
+    for exp in loaded:
+        for label, config in experiment_configs(exp).items():
+            configs[f"{exp.name}/{label}"] = config
+    store = RunStore(data_dir)
+    with _progress(f"{len(configs)} runs") as progress:
+        runs = run_configs(configs, store, jobs=jobs, force=force, progress=progress)
+    rows = [_run_row(name, stored) for name, stored in runs.items()]
+    click.echo(format_table(rows, list(rows[0])))
+
+
+@main.command("runs")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@friendly_errors
+def runs_cmd(data_dir: Path) -> None:
+    """List the stored runs: label, status, duration, wall time and key numbers."""
+    from repro.store import RunStore
+
+    store = RunStore(data_dir)
+    summaries = store.list_runs()
+    if not summaries:
+        click.echo(f"no runs stored in {data_dir}")
+        return
+    rows = []
+    for s_ in summaries:
+        row = {"key": s_.key[:12], "label": s_.label, "status": s_.status,
+               "simulated (s)": f"{s_.duration:.2f}", "wall (s)": f"{s_.wall_time:.2f}",
+               "current code": "yes" if s_.current_code else "no"}
+        rows.append(row)
+    click.echo(format_table(rows, list(rows[0])))
+
+
+def _run_row(name: str, stored: Any) -> dict[str, Any]:
+    """One line of key numbers of a stored run."""
+    frame = stored.frame()
+    run = stored.metadata["config"]["run"]
+    after = frame["t"] >= run["motion_time"]
+    row: dict[str, Any] = {"run": name, "status": stored.status}
+    for c in ("m2", "m3"):
+        x = frame[c][after]
+        row[f"{c} residual RMS (mm)"] = (f"{1e3 * float(np.sqrt(np.mean((x - x.mean())**2))):.4f}"
+                                         if len(x) else "-")
+    err = np.sqrt(np.mean([(frame[f"theta_des{j}"] - frame[f"theta{j}"]) ** 2
+                           for j in (2, 3)]))
+    row["RMS joint 2/3 error (mrad)"] = f"{1e3 * float(err):.3f}"
+    row["reason"] = stored.metadata.get("reason", "")
+    return row
+
+
+class _progress:
+    """A click progress bar fed by ``progress(done, total, message)`` callbacks (stderr)."""
+
+    def __init__(self, label: str) -> None:
+        self.label = label
+        self.bar: Any = None
+        self.shown = 0
+
+    def __enter__(self) -> Callable[[int, int, str], None]:
+        def update(done: int, total: int, message: str) -> None:
+            if self.bar is None:
+                self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr,
+                                             show_eta=True, show_pos=True)
+                self.bar.__enter__()
+            self.bar.update(done - self.shown, current_item=message)
+            self.shown = done
+
+        return update
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.__exit__(*exc)
+
+
+@main.command("fig6")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="Where the figure goes.")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@friendly_errors
+def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
+    """Draw Fig. 6: the trajectories T1 (slow, fast) and T2."""
+    from repro.figures.fig6 import draw_fig6
+
+    paths = draw_fig6(load_params(param_file), fig_dir)
+    click.echo("wrote " + ", ".join(str(p) for p in paths))
 
 
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
@@ -276,13 +385,13 @@ def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
 @click.option("--seed", type=click.IntRange(min=0),
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
-@click.option("--out", "out_dir", default=".", show_default=True,
-              type=click.Path(file_okay=False, path_type=Path),
-              help="Directory under which data/placement.csv, data/placement.txt and "
-                   "figures/placement.png are written.")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="Where placement.csv and placement.txt are written.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="Where placement.png is written.")
 @friendly_errors
 def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None,
-                  out_dir: Path) -> None:
+                  data_dir: Path, fig_dir: Path) -> None:
     """Sensor-placement study of section IV.A: minimise cond(A) of eq. 10 with the rope sensors
     on one half of each arm of the X, anywhere on the arms, or anywhere within the platform's
     radius, with lengths in m and in mm; Monte Carlo the RMS error of gamma, alpha, beta for
@@ -305,8 +414,8 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
     click.echo("")
     for line in study.verdicts:
         click.echo(line)
-    table, summary = write_study(study, out_dir / "data")
-    figure = plot_placement(study.table, out_dir / "figures" / FIGURE_NAME)
+    table, summary = write_study(study, data_dir)
+    figure = plot_placement(study.table, fig_dir / FIGURE_NAME)
     click.echo(f"wrote {table}, {summary}, {figure}", err=True)
 
 

@@ -32,7 +32,7 @@ EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
 BASE_FILE = EXPERIMENTS_DIR / "base.toml"
 
 #: Top-level keys of a parameter file that are not parameter groups.
-RESERVED_KEYS = frozenset({"inherits", "description"})
+RESERVED_KEYS = frozenset({"inherits", "description", "experiment", "runs"})
 
 
 class ParamsError(ValueError):

@@ -17,9 +17,10 @@ def run(*args):
 def test_help_lists_the_commands():
     r = run("--help")
     assert r.exit_code == 0
-    for cmd in ("params", "plant", "bench", "reproduce"):
+    commands = ("params", "plant", "bench", "reproduce", "run", "runs", "fig6", "placement",
+                "identify-signs", "calibrate-nn", "simulate")
+    for cmd in commands:
         assert re.search(rf"^\s+{cmd}\s", r.output, re.M), cmd
-    for cmd in ("params", "plant", "bench", "reproduce"):
         assert run(cmd, "--help").exit_code == 0
 
 
@@ -51,8 +52,18 @@ def test_bench_prints_real_time_factor_and_error():
     assert err < 1e-6  # accuracy is deterministic, unlike speed: it is asserted
 
 
-def test_reproduce_runs_the_baseline():
-    r = run("reproduce")
+def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
+    data, figs = tmp_path / "data", tmp_path / "figures"
+    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs))
     assert r.exit_code == 0, r.output
-    assert "rigid-body control only" in r.output
-    assert "RMS joint error" in r.output
+    for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
+                    "== figures =="):
+        assert section in r.output
+    assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
+    assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
+    runs = sorted(data.glob("*.parquet"))
+    assert len(runs) >= 5
+    mtimes = [p.stat().st_mtime_ns for p in runs]
+    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs))
+    assert r.exit_code == 0
+    assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes

@@ -97,7 +97,8 @@ def test_monte_carlo_matches_the_linear_theory_and_is_seeded():
 
 def test_placement_command_writes_table_summary_and_figure(tmp_path):
     r = CliRunner().invoke(main, ["placement", "--samples", "300", "--seed", "7",
-                                  "--out", str(tmp_path)])
+                                  "--data-dir", str(tmp_path / "data"),
+                                  "--fig-dir", str(tmp_path / "figures")])
     assert r.exit_code == 0, r.output
     assert "paper" in r.output and "half-arms, lengths in m" in r.output
     table = pd.read_csv(tmp_path / "data" / "placement.csv")
@@ -121,6 +122,7 @@ def test_placement_command_writes_table_summary_and_figure(tmp_path):
 def test_placement_command_rejects_a_collinear_layout(tmp_path):
     f = tmp_path / "bad.toml"
     f.write_text(f'inherits = "{BASE_FILE}"\n[sensors]\nsx = [0.0, 0.0, 0.0]\n')
-    r = CliRunner().invoke(main, ["placement", "--params", str(f), "--out", str(tmp_path)])
+    r = CliRunner().invoke(main, ["placement", "--params", str(f), "--data-dir",
+                                  str(tmp_path / "data"), "--fig-dir", str(tmp_path)])
     assert r.exit_code == 2
     assert "collinear" in r.output and "Traceback" not in r.output
