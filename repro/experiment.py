@@ -321,18 +321,6 @@ def run_experiment(experiment: Experiment, store: RunStore | None = None, jobs: 
                        progress=progress)
 
 
-def experiment_frames(experiment: Experiment, store: RunStore) -> dict[str, pd.DataFrame]:
-    """The stored data of every run of an experiment (raises if a run is missing)."""
-    frames = {}
-    for label, config in experiment_configs(experiment).items():
-        stored = store.get(config)
-        if stored is None:
-            raise LookupError(f"{experiment.name}: run {label!r} is not stored; run "
-                              f"'repro run {experiment.name}' first")
-        frames[label] = stored.frame()
-    return frames
-
-
 def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, StoredRun]:
     """The stored runs (data and metadata) of an experiment, by label (raises if missing)."""
     out = {}
@@ -343,6 +331,11 @@ def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, Stored
                               f"'repro run {experiment.name}' first")
         out[label] = stored
     return out
+
+
+def experiment_frames(experiment: Experiment, store: RunStore) -> dict[str, pd.DataFrame]:
+    """The stored data of every run of an experiment (raises if a run is missing)."""
+    return {label: stored.frame() for label, stored in experiment_runs(experiment, store).items()}
 
 
 def default_store(root: str | Path = "data") -> RunStore:
