@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: test reproduce bench lint clean
+.PHONY: test reproduce figures bench lint update-baselines clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -18,11 +18,21 @@ test: $(STAMP)
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce
 
+figures: $(STAMP)
+	$(BIN)/repro fig6
+	for n in 7 8 9 10; do $(BIN)/repro fig$$n || exit 1; done
+
 bench: $(STAMP)
 	$(BIN)/repro bench
+
+# Regenerate the figure gates' committed references (data/reference/, figures/baseline/) on
+# purpose, after a change that is meant to change the figures; commit the result.
+update-baselines: $(STAMP)
+	$(BIN)/python -m repro.figure_gates update
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf data/*.parquet figures/*.png figures/*.pdf figures/*.svg
+	rm -rf data/*.parquet data/*.csv data/*.txt data/*.json data/*.key figures/*.png figures/*.pdf \
+	       figures/*.svg REPORT.md

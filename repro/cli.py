@@ -30,6 +30,9 @@ def friendly_errors(func: Callable[..., Any]) -> Callable[..., Any]:
         except ParamsError as e:
             click.echo(f"error: {e}", err=True)
             sys.exit(2)
+        except LookupError as e:  # a stored run that is needed is missing
+            click.echo(f"error: {e.args[0] if e.args else e}", err=True)
+            sys.exit(2)
 
     return wrapper
 
@@ -115,25 +118,54 @@ def plant_cmd(param_file: Path | None) -> None:
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
               show_default=True, help="Where the figures go.")
 @click.option("--force", is_flag=True, help="Recompute runs even if stored.")
+@click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
+              show_default=True, help="Where the report is written.")
 @click.pass_context
 @friendly_errors
 def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
-                  force: bool) -> None:
+                  force: bool, report: Path) -> None:
     """Everything: the plant's summary, the sign identification, the sensor-placement study,
-    every experiment (stored runs are reused), and the figures."""
+    every experiment (stored runs are reused), figures 6-10, the claims and REPORT.md."""
     from repro.experiment import experiment_names
 
     click.echo("== plant ==")
     ctx.invoke(plant_cmd)
-    click.echo("\n== sign matrix (eq. 14), identified ==")
-    ctx.invoke(identify_signs_cmd, data_dir=data_dir, fig_dir=fig_dir, quiet=True)
-    click.echo("\n== sensor placement (section IV.A) ==")
-    ctx.invoke(placement_cmd, data_dir=data_dir, fig_dir=fig_dir)
+    from repro.study_cache import is_current, mark_current
+
+    p = load_params()
+    studies = (
+        ("sign matrix (eq. 14), identified", "sign_matrix",
+         [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
+         lambda: ctx.invoke(identify_signs_cmd, data_dir=data_dir, fig_dir=fig_dir,
+                            quiet=True)),
+        ("sensor placement (section IV.A)", "placement",
+         [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
+         lambda: ctx.invoke(placement_cmd, data_dir=data_dir, fig_dir=fig_dir)),
+    )
+    for title, name, outputs, run_study in studies:
+        click.echo(f"\n== {title} ==")
+        stamp = data_dir / f"{name}.key"
+        config = {"study": name, "params": p.to_dict()}
+        if not force and is_current(stamp, config, outputs):
+            click.echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
+            continue
+        run_study()
+        mark_current(stamp, config)
     click.echo("\n== experiments ==")
     names = experiment_names()
     ctx.invoke(run_cmd, experiments=tuple(names), jobs=jobs, data_dir=data_dir, force=force)
     click.echo("\n== figures ==")
     ctx.invoke(fig6_cmd, fig_dir=fig_dir)
+    from repro.figures.results import draw_all
+    from repro.store import RunStore
+
+    store = RunStore(data_dir)
+    for path in draw_all(store, fig_dir):
+        click.echo(f"wrote {path}")
+    click.echo("\n== the paper's claims ==")
+    ctx.invoke(check_cmd, data_dir=data_dir)
+    click.echo("\n== report ==")
+    ctx.invoke(report_cmd, data_dir=data_dir, fig_dir=fig_dir, out=report)
 
 
 @main.command("identify-signs")
@@ -360,6 +392,96 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
     paths = draw_fig6(load_params(param_file), fig_dir)
     click.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _figure_command(n: int) -> click.Command:
+    @click.command(f"fig{n}")
+    @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+                  default="data", show_default=True, help="The run store.")
+    @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
+                  default="figures", show_default=True, help="Where the figure goes.")
+    @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
+                  help="Runs computed in parallel, if any are missing.")
+    @friendly_errors
+    def command(data_dir: Path, fig_dir: Path, jobs: int) -> None:
+        from repro.experiment import experiment_runs, load_experiment, run_experiment
+        from repro.figures.results import draw_figure, experiment_name
+        from repro.store import RunStore
+
+        exp = load_experiment(experiment_name(n))
+        store = RunStore(data_dir)
+        with _progress(f"{exp.name} runs") as progress:
+            run_experiment(exp, store, jobs=jobs, progress=progress)
+        paths = draw_figure(n, experiment_runs(exp, store), fig_dir)
+        click.echo("wrote " + ", ".join(str(p) for p in paths))
+
+    command.help = (f"Run what is missing of experiment fig{n}, then draw Fig. {n} from the "
+                    "stored runs (PNG and SVG).")
+    return command
+
+
+for _n in (7, 8, 9, 10):
+    main.add_command(_figure_command(_n))
+
+
+@main.command("check")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@click.option("--claims", "claims_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Claims file (default experiments/claims.toml).")
+@friendly_errors
+def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
+    """Check the paper's claims on the stored runs: claim, criterion, measured value,
+    threshold and verdict (run the experiments first: repro reproduce)."""
+    from repro.claims import TABLE_COLUMNS, check_claims
+    from repro.store import RunStore
+
+    results, rows = check_claims(RunStore(data_dir), claims_file)
+    click.echo(format_table(rows, TABLE_COLUMNS, width=70))
+    passed = sum(1 for r in rows if r["verdict"] == "pass")
+    click.echo(f"{passed} of {len(rows)} claims pass")
+
+
+@main.command("report")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="The figures the report links to.")
+@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
+              default="REPORT.md", show_default=True, help="The report's path.")
+@friendly_errors
+def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
+    """Write REPORT.md: the reproduction's claims table, figures, assumed parameters,
+    deviations and environment, from the stored runs (never simulates)."""
+    from repro.report import write_report
+    from repro.store import RunStore
+
+    click.echo(f"wrote {write_report(out, RunStore(data_dir), fig_dir)}")
+
+
+@main.command("compare")
+@click.argument("figure", type=click.IntRange(7, 10))
+@click.argument("csv_files", nargs=-1, required=True,
+                type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
+              show_default=True, help="Where the overlay figure goes.")
+@friendly_errors
+def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_dir: Path) -> None:
+    """Overlay digitized curves of the published FIGURE (CSV files; format in
+    repro/compare.py and REPORT.md) on the reproduced ones and score them: RMS difference
+    after alignment, peak amplitude ratio, dominant frequency, decay rate."""
+    from repro.compare import compare_figure
+    from repro.experiment import experiment_runs, load_experiment
+    from repro.figures.results import experiment_name
+    from repro.store import RunStore
+
+    runs = experiment_runs(load_experiment(experiment_name(figure)), RunStore(data_dir))
+    comparison = compare_figure(figure, list(csv_files), runs, fig_dir)
+    rows = [score.row() for score in comparison.scores]
+    click.echo(format_table(rows, list(rows[0])))
+    click.echo("wrote " + ", ".join(str(p) for p in comparison.paths))
 
 
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:

@@ -133,13 +133,21 @@ def config_hash(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()
 
 
+#: Modules that only read stored runs (plotting, analysis, reporting, the command line) or
+#: only build configurations (whose changes change the config hash anyway): editing them must
+#: not invalidate the store. Everything else (a new module too) counts as simulation code.
+_NOT_SIMULATION = frozenset({"figures", "metrics.py", "claims.py", "report.py", "compare.py",
+                             "figure_gates.py", "cli.py", "cli_studies.py", "plot_placement.py",
+                             "plot_signs.py", "bench.py"})
+
+
 def code_version() -> str:
-    """sha256 (hex) over the relative paths and contents of the package's ``.py`` files, so any
-    change of the code recomputes the runs. The plotting package ``repro/figures`` is left out:
-    plotting never feeds a run."""
+    """sha256 (hex) over the relative paths and contents of the package's simulation ``.py``
+    files, so a change of the simulation code recomputes the runs; the modules in
+    :data:`_NOT_SIMULATION` never feed a run and are left out."""
     h = hashlib.sha256()
     files = sorted(p for p in _PACKAGE_DIR.rglob("*.py")
-                   if "figures" not in p.relative_to(_PACKAGE_DIR).parts[:1])
+                   if p.relative_to(_PACKAGE_DIR).parts[0] not in _NOT_SIMULATION)
     for path in files:
         rel = path.relative_to(_PACKAGE_DIR).as_posix()
         data = path.read_bytes()

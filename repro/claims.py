@@ -1,0 +1,398 @@
+"""The paper's claims (sections III.A and V), checked on the stored runs.
+
+``experiments/claims.toml`` lists each claim: the sentence, the operational criterion (a metric
+of :mod:`repro.metrics` on named runs of an experiment, a time window, a statistic, a comparison
+and a threshold) and why that threshold. :func:`evaluate_claims` measures every claim on the
+runs and gives a verdict from the data alone: "pass", "fail", or "n/a" when the data cannot
+answer (a window beyond a stable run's end, a metric that is not defined). A failing claim is
+reported as failing. What an unstable run means is the claim's own ``if_unstable``; an unstable
+or failed reference run, or a failed run, fails the claim.
+
+:func:`check_claims` reads the runs from the store (never simulates) and returns the table rows
+(claim, criterion, measured, threshold, verdict) that ``repro check`` prints.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import tomllib
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from repro import metrics as mt
+from repro.metrics import RunData, as_run
+from repro.params import EXPERIMENTS_DIR, ParamsError
+
+#: The committed claims file.
+CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
+#: Possible verdicts.
+VERDICTS = ("pass", "fail", "n/a")
+#: Comparison operators of the criteria.
+OPS: dict[str, Callable[[float, float], bool]] = {
+    "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
+#: Metric name -> (display unit, factor from SI, description for the criterion text).
+METRICS: dict[str, tuple[str, float, str]] = {
+    "residual_rms": ("mm", 1e3, "residual RMS"),
+    "oscillation_rms": ("mm", 1e3, "RMS high-passed at {cutoff:g} Hz"),
+    "settling_time": ("s", 1.0, "settling time after the motion"),
+    "joint_error_rms": ("mrad", 1e3, "RMS joint error theta_d - theta"),
+    "endpoint_error_rms": ("mm", 1e3, "RMS X-Z end-point error"),
+}
+_KEYS = {"id", "figure", "section", "sentence", "experiment", "metric", "signals", "run",
+         "reference", "statistic", "window", "op", "threshold", "combine", "if_unstable", "why",
+         "cutoff", "band_reference", "band_fraction", "band_noise_factor"}
+_REQUIRED = ("id", "figure", "section", "sentence", "experiment", "metric", "signals", "run",
+             "statistic", "window", "op", "threshold", "why")
+
+
+class ClaimsError(ParamsError):
+    """The claims file is malformed (one-line message naming the file and the claim)."""
+
+
+@dataclass(frozen=True)
+class Window:
+    """A time window: ``start`` s after the motion's end (``from_motion_end``) or after t = 0,
+    lasting ``length`` s, or to the run's end if ``length`` is None."""
+
+    start: float = 0.0
+    from_motion_end: bool = False
+    length: float | None = None
+
+    def bounds(self, run: RunData) -> tuple[float, float]:
+        """[start, stop] in s for ``run`` (its own motion end; its last sample for run_end)."""
+        start = self.start + (run.motion_time if self.from_motion_end else 0.0)
+        stop = run.end_time if self.length is None else start + self.length
+        return start, stop
+
+    def text(self) -> str:
+        origin = "motion end" if self.from_motion_end else "0"
+        start = origin if self.start == 0 else f"{origin} + {self.start:g} s"
+        stop = "run end" if self.length is None else f"+{self.length:g} s"
+        return f"[{start}, {stop}]"
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper and its operational criterion (see ``experiments/claims.toml``)."""
+
+    id: str
+    figure: int
+    section: str
+    sentence: str
+    experiment: str
+    metric: str
+    signals: tuple[str | int, ...]
+    run: str
+    statistic: str                  # "ratio" or "value"
+    window: Window
+    op: str
+    threshold: float
+    why: str
+    reference: str | None = None
+    combine: str = "all"
+    if_unstable: str = "fail"
+    cutoff: float = 1.0             # Hz, oscillation_rms
+    band_reference: str | None = None
+    band_fraction: float = 0.1
+    band_noise_factor: float = 2.0
+
+    @property
+    def unit(self) -> str:
+        """Unit of the compared statistic ("-" for a ratio)."""
+        return "-" if self.statistic == "ratio" else METRICS[self.metric][0]
+
+    def runs_needed(self) -> tuple[str, ...]:
+        labels = [self.run, self.reference, self.band_reference]
+        return tuple(dict.fromkeys(x for x in labels if x))
+
+    def criterion(self) -> str:
+        """The criterion in words, e.g. "residual RMS (...) of m2, m3 over [motion end, +2 s]:
+        kdp8 / kd0 >= 0.8 on each"."""
+        what = METRICS[self.metric][2].format(cutoff=self.cutoff)
+        sig = ", ".join(_signal_name(s) for s in self.signals)
+        if self.metric == "settling_time":
+            band = (f"band max({self.band_fraction:g} x peak envelope of {self.band_reference}, "
+                    f"{self.band_noise_factor:g} x reading noise)")
+            head = f"{what} of {sig} ({band})"
+        elif self.metric == "endpoint_error_rms":
+            head = f"{what} over {self.window.text()}"
+        else:
+            head = f"{what} of {sig} over {self.window.text()}"
+        lhs = f"{self.run} / {self.reference}" if self.statistic == "ratio" else self.run
+        each = {"all": " on each", "any": " on at least one"}[self.combine]
+        if len(self.signals) == 1:
+            each = ""
+        return f"{head}: {lhs} {self.op} {self.threshold_text()}{each}"
+
+    def threshold_text(self) -> str:
+        return f"{self.threshold:g}" + ("" if self.unit == "-" else f" {self.unit}")
+
+
+@dataclass(frozen=True)
+class ClaimResult:
+    """A claim's measurement: the statistic per signal, the raw metric values behind it
+    (display units), the verdict and a note (why n/a or fail when not from the numbers)."""
+
+    claim: Claim
+    values: dict[str, float] = field(default_factory=dict)
+    raw: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    verdict: str = "n/a"
+    note: str = ""
+
+    def measured(self) -> str:
+        """The measured statistic per signal, e.g. "m2 0.973, m3 0.987" (plus the note)."""
+        unit = "" if self.claim.unit == "-" else f" {self.claim.unit}"
+        text = ", ".join(f"{k} {_fmt(v)}{unit}" for k, v in self.values.items())
+        if self.note:
+            text = f"{text} ({self.note})" if text else self.note
+        return text
+
+    def details(self) -> str:
+        """The raw metric values behind the statistic, in display units."""
+        unit = METRICS[self.claim.metric][0]
+        parts = []
+        for k, vals in self.raw.items():
+            if self.claim.metric == "settling_time":
+                text = f"t_s {_fmt(vals[0])} s"
+                if len(vals) > 1:
+                    text += f" (band {_fmt(vals[1])} mm)"
+            elif self.claim.statistic == "ratio":
+                text = (f"{self.claim.run} {_fmt(vals[0])} {unit}, "
+                        f"{self.claim.reference} {_fmt(vals[1])} {unit}")
+            else:
+                text = f"{_fmt(vals[0])} {unit}"
+            parts.append(f"{k}: {text}")
+        return "; ".join(parts)
+
+    def row(self) -> dict[str, str]:
+        """One row of the claims table."""
+        return {"claim": self.claim.id, "figure": str(self.claim.figure),
+                "section": self.claim.section, "sentence": self.claim.sentence,
+                "criterion": self.claim.criterion(), "measured": self.measured(),
+                "threshold": f"{self.claim.op} {self.claim.threshold_text()}",
+                "verdict": self.verdict, "details": self.details(), "why": self.claim.why}
+
+
+def _fmt(v: float) -> str:
+    if math.isinf(v):
+        return "inf" if v > 0 else "-inf"
+    if math.isnan(v):
+        return "nan"
+    return f"{v:.3g}"
+
+
+def _signal_name(s: str | int) -> str:
+    if isinstance(s, int):
+        return f"joint {s}"
+    return "X-Z" if s == "xz" else s
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the file
+# ---------------------------------------------------------------------------------------------
+
+def load_claims(path: str | Path | None = None) -> list[Claim]:
+    """Read and validate the claims file (default ``experiments/claims.toml``)."""
+    path = Path(path) if path is not None else CLAIMS_FILE
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ClaimsError(f"{path}: file not found") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ClaimsError(f"{path}: invalid TOML ({e})") from None
+    entries = data.get("claims")
+    if not isinstance(entries, list) or not entries:
+        raise ClaimsError(f"{path}: claims: expected at least one [[claims]] table")
+    claims = [_parse_claim(e, f"{path}: claims[{i}]") for i, e in enumerate(entries)]
+    ids = [c.id for c in claims]
+    dupes = sorted({i for i in ids if ids.count(i) > 1})
+    if dupes:
+        raise ClaimsError(f"{path}: claims: duplicate id {dupes[0]!r}")
+    return claims
+
+
+def _parse_claim(e: Any, at: str) -> Claim:
+    if not isinstance(e, dict):
+        raise ClaimsError(f"{at}: expected a table")
+    unknown = sorted(set(e) - _KEYS)
+    if unknown:
+        raise ClaimsError(f"{at}.{unknown[0]}: unknown key")
+    for key in _REQUIRED:
+        if key not in e:
+            raise ClaimsError(f"{at}.{key}: missing")
+    at = f"{at} ({e['id']})"
+    if e["metric"] not in METRICS:
+        raise ClaimsError(f"{at}.metric: unknown metric {e['metric']!r} "
+                          f"(known: {', '.join(METRICS)})")
+    if e["statistic"] not in ("ratio", "value"):
+        raise ClaimsError(f"{at}.statistic: must be 'ratio' or 'value'")
+    if e["statistic"] == "ratio" and not e.get("reference"):
+        raise ClaimsError(f"{at}.reference: a ratio needs a reference run")
+    if e["op"] not in OPS:
+        raise ClaimsError(f"{at}.op: must be one of {', '.join(OPS)}")
+    if e.get("combine", "all") not in ("all", "any"):
+        raise ClaimsError(f"{at}.combine: must be 'all' or 'any'")
+    if e.get("if_unstable", "fail") not in ("pass", "fail"):
+        raise ClaimsError(f"{at}.if_unstable: must be 'pass' or 'fail'")
+    signals = e["signals"]
+    if not isinstance(signals, list) or not signals:
+        raise ClaimsError(f"{at}.signals: expected a non-empty list")
+    for key in ("threshold", "cutoff", "band_fraction", "band_noise_factor"):
+        v = e.get(key, 1.0)
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ClaimsError(f"{at}.{key}: expected a number")
+    if e["metric"] == "settling_time" and not e.get("band_reference"):
+        raise ClaimsError(f"{at}.band_reference: a settling time needs the run that sets its "
+                          f"band")
+    return Claim(id=str(e["id"]), figure=int(e["figure"]), section=str(e["section"]),
+                 sentence=str(e["sentence"]), experiment=str(e["experiment"]),
+                 metric=e["metric"], signals=tuple(signals), run=str(e["run"]),
+                 statistic=e["statistic"], window=_parse_window(e["window"], f"{at}.window"),
+                 op=e["op"], threshold=float(e["threshold"]), why=str(e["why"]),
+                 reference=e.get("reference"), combine=e.get("combine", "all"),
+                 if_unstable=e.get("if_unstable", "fail"), cutoff=float(e.get("cutoff", 1.0)),
+                 band_reference=e.get("band_reference"),
+                 band_fraction=float(e.get("band_fraction", 0.1)),
+                 band_noise_factor=float(e.get("band_noise_factor", 2.0)))
+
+
+def _parse_window(w: Any, at: str) -> Window:
+    if not isinstance(w, dict) or "start" not in w:
+        raise ClaimsError(f"{at}: expected {{ start = ..., length = ... | stop = 'run_end' }}")
+    start = w["start"]
+    if start == "motion_end":
+        offset, from_end = float(w.get("offset", 0.0)), True
+    elif isinstance(start, int | float) and not isinstance(start, bool):
+        offset, from_end = float(start), False
+    else:
+        raise ClaimsError(f"{at}.start: 'motion_end' or a time in s")
+    if "length" in w:
+        length = w["length"]
+        if isinstance(length, bool) or not isinstance(length, int | float) or length <= 0:
+            raise ClaimsError(f"{at}.length: a positive time in s")
+        return Window(offset, from_end, float(length))
+    if w.get("stop") != "run_end":
+        raise ClaimsError(f"{at}: needs length (s) or stop = 'run_end'")
+    return Window(offset, from_end, None)
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation
+# ---------------------------------------------------------------------------------------------
+
+def _metric(claim: Claim, run: RunData, signal: str | int, band: float = math.nan) -> float:
+    """The claim's metric of one signal of ``run`` in SI units."""
+    start, stop = claim.window.bounds(run)
+    if claim.metric == "residual_rms":
+        return mt.residual_rms(run, str(signal), start, stop)
+    if claim.metric == "oscillation_rms":
+        return mt.oscillation_rms(run, str(signal), start, stop, claim.cutoff)
+    if claim.metric == "settling_time":
+        return mt.settling_time(run, str(signal), start, band)
+    if claim.metric == "joint_error_rms":
+        return mt.joint_error_rms(run, int(signal), start, stop)
+    if claim.metric == "endpoint_error_rms":
+        return mt.endpoint_error_rms(run, start, stop)
+    raise AssertionError(claim.metric)
+
+
+def settling_band(claim: Claim, run: RunData, band_run: RunData, signal: str) -> float:
+    """The settling band (m) of a settling-time claim for one sensor: ``band_fraction`` times
+    the band reference's largest post-motion envelope, at least ``band_noise_factor`` times the
+    reading's noise std (:func:`repro.metrics.reading_noise_rms`)."""
+    peak = mt.peak_envelope(band_run, signal, band_run.motion_time)
+    noise = mt.reading_noise_rms(run.config)
+    return max(claim.band_fraction * peak, claim.band_noise_factor * noise)
+
+
+def evaluate_claim(claim: Claim, runs: Mapping[str, Mapping[str, Any]]) -> ClaimResult:
+    """Measure one claim on ``runs[experiment][label]`` (StoredRun, RunData or DataFrame)."""
+    exp_runs = runs.get(claim.experiment)
+    if exp_runs is None:
+        return ClaimResult(claim, note=f"experiment {claim.experiment!r} not run")
+    missing = [lb for lb in claim.runs_needed() if lb not in exp_runs]
+    if missing:
+        return ClaimResult(claim, note=f"no run {', '.join(map(repr, missing))} in "
+                                       f"{claim.experiment}")
+    data = {lb: as_run(exp_runs[lb], lb) for lb in claim.runs_needed()}
+    run = data[claim.run]
+    others = [data[lb] for lb in claim.runs_needed() if lb != claim.run]
+    for other in others:
+        if other.status != "ok":
+            return ClaimResult(claim, verdict="fail",
+                               note=f"reference {other.label} {other.stop_note}")
+    if run.status == "failed":
+        return ClaimResult(claim, verdict="fail", note=f"{run.label} {run.stop_note}")
+    if run.status == "unstable":
+        return ClaimResult(claim, verdict=claim.if_unstable, note=f"{run.label} "
+                           f"{run.stop_note}; an unstable run {claim.if_unstable}s this claim")
+    for r in data.values():
+        _, stop = claim.window.bounds(r)
+        if stop > r.end_time + 1e-9:
+            return ClaimResult(claim, note=f"window ends at {stop:g} s, after run {r.label} "
+                                           f"(t_end = {r.end_time:g} s)")
+    unit_factor = METRICS[claim.metric][1]
+    values: dict[str, float] = {}
+    raw: dict[str, tuple[float, ...]] = {}
+    for signal in claim.signals:
+        name = _signal_name(signal)
+        band = math.nan
+        if claim.metric == "settling_time":
+            band = settling_band(claim, run, data[claim.band_reference], str(signal))
+        value = _metric(claim, run, signal, band)
+        if claim.statistic == "ratio":
+            ref = _metric(claim, data[claim.reference], signal)
+            values[name] = value / ref if ref > 0 else math.nan
+            raw[name] = (value * unit_factor, ref * unit_factor)
+        else:
+            values[name] = value
+            raw[name] = (value,) if math.isnan(band) else (value, band * 1e3)
+    if any(math.isnan(v) for v in values.values()):
+        return ClaimResult(claim, values, raw, "n/a", "metric not defined on this data")
+    test = OPS[claim.op]
+    ok = [test(v, claim.threshold) for v in values.values()]
+    passed = all(ok) if claim.combine == "all" else any(ok)
+    return ClaimResult(claim, values, raw, "pass" if passed else "fail")
+
+
+def evaluate_claims(claims: Iterable[Claim], runs: Mapping[str, Mapping[str, Any]]
+                    ) -> list[ClaimResult]:
+    """:func:`evaluate_claim` of every claim."""
+    return [evaluate_claim(c, runs) for c in claims]
+
+
+def claims_rows(results: Iterable[ClaimResult]) -> list[dict[str, str]]:
+    """The claims table: one dict per claim with keys claim, figure, section, sentence,
+    criterion, measured, threshold, verdict, details, why."""
+    return [r.row() for r in results]
+
+
+#: The columns ``repro check`` prints.
+TABLE_COLUMNS = ["claim", "criterion", "measured", "threshold", "verdict"]
+
+
+def collect_runs(experiments: Iterable[str], store: Any = None) -> dict[str, dict[str, RunData]]:
+    """The stored runs of the named experiments, ``{experiment: {label: RunData}}``; raises
+    ``LookupError`` if a run is not stored (never simulates)."""
+    from repro.experiment import experiment_runs, load_experiment
+    from repro.store import RunStore
+
+    store = store if store is not None else RunStore()
+    out: dict[str, dict[str, RunData]] = {}
+    for name in dict.fromkeys(experiments):
+        stored = experiment_runs(load_experiment(name), store)
+        out[name] = {label: RunData.from_stored(s, label) for label, s in stored.items()}
+    return out
+
+
+def check_claims(store: Any = None, path: str | Path | None = None
+                 ) -> tuple[list[ClaimResult], list[dict[str, str]]]:
+    """Evaluate the claims file on the stored runs of ``store`` (default ``data/``): returns
+    the results and the table rows (:data:`TABLE_COLUMNS` and more)."""
+    claims = load_claims(path)
+    runs = collect_runs([c.experiment for c in claims], store)
+    results = evaluate_claims(claims, runs)
+    return results, claims_rows(results)

@@ -1,0 +1,82 @@
+"""Fig. 7-9 of the paper: rope sensors 2 and 3 over time, two runs per figure (section V).
+
+Panel (a) is sensor 2, panel (b) sensor 3, both as the reading's change from its value at
+t = 0, in mm: the closed loop's static equilibrium at the start, taken noise-free
+(:func:`repro.metrics.start_value`) so that one noise sample does not offset the curve. The
+line styles follow the captions (:mod:`repro.figures.fig7` ... ``fig9`` hold each figure's
+lines). A dotted vertical line marks the end of the trajectory's motion; an unstable run ends
+with a red cross where it was stopped.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from matplotlib.figure import Figure
+
+from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
+from repro.figures.style import FORMATS, new_figure, save_figure, style
+from repro.metrics import RunData, as_runs, relative_reading
+
+#: Panels: (panel, sensor column, title).
+PANELS = (("a", "m2", "(a) Sensor 2"), ("b", "m3", "(b) Sensor 3"))
+X_NAME = "t (s)"
+
+
+def y_name(column: str) -> str:
+    """Axis label of a sensor panel, with its unit and reference."""
+    return f"{column} - {column}(0) (mm)"
+
+
+def sensor_curves(figure: int, lines: tuple[Line, ...], runs: Mapping[str, Any]) -> list[Curve]:
+    """The plotted curves: per panel and line, t (s) and the reading relative to t = 0 (mm)."""
+    runs = as_runs(runs)
+    require_runs(figure, lines, runs)
+    out = []
+    for panel, column, _ in PANELS:
+        for line in lines:
+            run = runs[line.run]
+            y = relative_reading(run, column) * 1e3  # m -> mm
+            out.append(Curve(panel=panel, line=line.run, x=run.t, y=y, x_name=X_NAME,
+                             y_name=y_name(column), status=run.status, note=run.stop_note))
+    return out
+
+
+def plot_sensor_figure(figure: int, title: str, lines: tuple[Line, ...],
+                       runs: Mapping[str, Any]) -> Figure:
+    """The figure (call inside :func:`repro.figures.style.style`): (a) sensor 2 above (b)
+    sensor 3, on the same time span."""
+    runs = as_runs(runs)
+    curves = {c.key: c for c in sensor_curves(figure, lines, runs)}
+    fig = new_figure()
+    axes = fig.subplots(2, 1)
+    motion_end = max(runs[ln.run].motion_time for ln in lines)
+    for ax, (panel, column, panel_title) in zip(axes, PANELS, strict=True):
+        for line in lines:
+            run: RunData = runs[line.run]
+            c = curves[f"{panel}/{line.run}"]
+            ax.plot(c.x, c.y, label=legend_label(line, run), **line.style)
+            mark_stop(ax, run, c.x, c.y)
+        if motion_end > 0:
+            ax.axvline(motion_end, color="0.5", linestyle=":", linewidth=0.8,
+                       label="end of motion")
+        ax.set_title(panel_title)
+        ax.set_xlabel(X_NAME)
+        ax.set_ylabel(y_name(column))
+        ax.legend(loc="upper right")
+    t_end = max((float(runs[ln.run].t[-1]) for ln in lines if len(runs[ln.run].t)), default=0.0)
+    for ax in axes:
+        ax.set_xlim(0.0, t_end or None)
+    fig.suptitle(title)
+    return fig
+
+
+def draw_sensor_figure(name: str, figure: int, title: str, lines: tuple[Line, ...],
+                       runs: Mapping[str, Any], out_dir: str | Path,
+                       formats: tuple[str, ...] = FORMATS) -> list[Path]:
+    """Draw and save as ``<out_dir>/<name>.<format>``; returns the paths."""
+    with style():
+        fig = plot_sensor_figure(figure, title, lines, runs)
+        return save_figure(fig, out_dir, name, formats)

@@ -1,0 +1,498 @@
+"""``REPORT.md``: the reproduction's ReScience-style report, written from the stored runs.
+
+The title is marked from the claims' verdicts: [Re] when every claim passes, [~Re] when some
+do, [¬Re] when none does. The report holds what was reproduced and how, the figures (relative
+links), the claims table, every assumed or calibrated parameter with its reason, the deviations
+from the paper with what the data shows about them (computed here, so the numbers follow the
+runs), the known modelling deviations, the environment and how to rerun. Writing the report
+never simulates: the runs must be stored (``repro run`` or ``repro reproduce``).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import sys
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from repro import metrics as mt
+from repro.claims import ClaimResult, evaluate_claims, load_claims, settling_band
+from repro.fileio import atomic_write_text
+from repro.metrics import RunData
+from repro.params import Params, load_params
+
+TITLE = ("Real-Time Vibration Control of an Industrial Manipulator Mounted on a Compliant "
+         "Base")
+AUTHORS = "H. Bassan, H.A. Talebi, R.V. Patel and M. Moallem"
+#: Figures linked from the report, in order, with a one-line description.
+FIGURE_FILES = (
+    ("fig6", "Fig. 6: the trajectories T1 (slow and fast) and T2."),
+    ("fig7", "Fig. 7: T1 (fast), sensors 2 and 3; dashed Kdp = Kdv = 0, solid Kdp = 8, Kdv = 0."),
+    ("fig8", "Fig. 8: T1 (fast), sensors 2 and 3; solid NN damper, dashed inverse dynamics "
+             "(Kdp = Kdv = 0)."),
+    ("fig9", "Fig. 9: T2, sensors 2 and 3; solid NN damper, dashed inverse dynamics (Kdp = 4, "
+             "Kdv = 0.25)."),
+    ("fig10", "Fig. 10: T2 end point in the X-Z plane; desired (solid), with NN (dash), "
+              "without NN (+); panel (c), not in the paper, the end-point error over time."),
+)
+#: Known modelling deviations from the paper's test-bed (fixed, not measured).
+KNOWN_DEVIATIONS = (
+    "No motor or armature inertia, gear friction or joint flexibility: the plant's PUMA 560 is "
+    "the rigid-link model of Corke & Armstrong-Helouvry (1994) driven by ideal torques, "
+    "saturated at the motors' limits.",
+    "Lateral platform motions are neglected, as in the paper (section II): the base has only "
+    "the heave gamma and the two tilts alpha, beta.",
+    "The platform's mass, inertia, springs and damping are not in the paper; they are assumed "
+    "(table below) for a steel X on four coil springs carrying a PUMA 560, so the platform's "
+    "natural frequencies, and with them every vibration in Fig. 7-10, are the model's, not the "
+    "test-bed's.",
+    "The trajectories T1 and T2 are assumed (Fig. 6's curves are not in our copy of the paper), "
+    "as are the units the dampers' gains act on and the NN's learning gains (calibrated on "
+    "their own target, never on Fig. 7-10).",
+    "The controller's model of the arm differs from the plant by assumed 5 % mass and inertia "
+    "errors (section III's 'uncertainties in the dynamic parameters').",
+)
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    """Everything the report is written from."""
+
+    runs: Mapping[str, Mapping[str, RunData]]   # {experiment: {label: run}}
+    results: list[ClaimResult]
+    params: Params
+    figures_dir: Path
+    report_dir: Path
+    environment: Mapping[str, str]
+
+
+def reproduction_mark(results: Iterable[ClaimResult]) -> str:
+    """[Re] if every claim passes, [~Re] if some do, [¬Re] if none does."""
+    verdicts = [r.verdict for r in results]
+    passed = sum(v == "pass" for v in verdicts)
+    if verdicts and passed == len(verdicts):
+        return "[Re]"
+    return "[~Re]" if passed else "[¬Re]"
+
+
+def environment() -> dict[str, str]:
+    """Python, platform, the recorded packages' versions (:func:`repro.store.package_versions`),
+    matplotlib and click, and the git commit."""
+    from repro.store import git_commit, package_versions
+
+    env = {"python": sys.version.split()[0], "platform": platform.platform()}
+    env.update(package_versions())
+    for name in ("matplotlib", "click"):
+        try:
+            env[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            env[name] = "not installed"
+    env["git commit"] = git_commit()
+    return env
+
+
+# ---------------------------------------------------------------------------------------------
+# Sections
+# ---------------------------------------------------------------------------------------------
+
+def _cell(text: Any) -> str:
+    """A markdown table cell: pipes escaped, newlines flattened."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _table(header: list[str], rows: Iterable[Iterable[Any]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(_cell(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def _value(v: Any) -> str:
+    if isinstance(v, list):
+        flat = np.asarray(v, dtype=float).ravel() if v and not isinstance(v[0], str) else v
+        return "[" + ", ".join(f"{x:g}" if isinstance(x, float) else str(x) for x in flat) + "]"
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+def _claims_section(results: list[ClaimResult]) -> str:
+    rows = []
+    for r in results:
+        c = r.claim
+        rows.append([f"`{c.id}` (Fig. {c.figure}, sec. {c.section})", f"\"{c.sentence}\"",
+                     c.criterion(), r.measured(), f"{c.op} {c.threshold_text()}",
+                     f"**{r.verdict}**"])
+    out = [_table(["claim", "sentence", "criterion", "measured", "threshold", "verdict"], rows)]
+    out.append("\nWhy each criterion and threshold (from `experiments/claims.toml`), and the "
+               "raw values behind each statistic:\n")
+    for r in results:
+        out.append(f"- `{r.claim.id}`: {r.claim.why} Raw values: {r.details() or 'none'}.")
+    return "\n".join(out)
+
+
+def _assumed_section(params: Params) -> str:
+    rows = [[f"`{row['name']}`", _value(row["value"]), row["unit"], row["source"]]
+            for row in params.rows()
+            if row["source"].startswith(("assumed", "calibrated"))]
+    return _table(["parameter", "value", "unit", "reason"], rows)
+
+
+def _runs_section(runs: Mapping[str, Mapping[str, RunData]]) -> str:
+    rows = []
+    for exp, by_label in runs.items():
+        for label, r in by_label.items():
+            run = r.config.get("run", {})
+            rows.append([exp, label, run.get("damper", "?"), _value(run.get("kdp", math.nan)),
+                         _value(run.get("kdv", math.nan)), run.get("trajectory", "?"),
+                         f"{r.motion_time:g}", f"{r.end_time:g}",
+                         r.status + (f" ({r.reason})" if r.reason else "")])
+    return _table(["experiment", "run", "damper", "Kdp", "Kdv", "trajectory",
+                   "motion ends (s)", "last sample (s)", "status"], rows)
+
+
+def _figures_section(figures_dir: Path, report_dir: Path) -> str:
+    out = []
+    for stem, caption in FIGURE_FILES:
+        png = figures_dir / f"{stem}.png"
+        rel = Path(os.path.relpath(png, report_dir)).as_posix()
+        svg = Path(os.path.relpath(figures_dir / f"{stem}.svg", report_dir)).as_posix()
+        if png.exists():
+            out.append(f"![{caption}]({rel})\n\n*{caption}* ([SVG]({svg}))\n")
+        else:
+            out.append(f"- {caption} Not drawn yet: `{rel}` is missing (run `repro {stem}`).\n")
+    return "\n".join(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Deviations: what the data shows (numbers computed from the runs)
+# ---------------------------------------------------------------------------------------------
+
+def _runs_of(result: ClaimResult, runs: Mapping[str, Mapping[str, RunData]]
+             ) -> dict[str, RunData]:
+    by_label = runs.get(result.claim.experiment, {})
+    return {lb: by_label[lb] for lb in result.claim.runs_needed() if lb in by_label}
+
+
+def _noise_note(result: ClaimResult, involved: Mapping[str, RunData]) -> str:
+    """A caveat if a compared sensor RMS is within twice the reading noise."""
+    c = result.claim
+    if c.metric not in ("residual_rms", "oscillation_rms") or not involved:
+        return ""
+    noise = max(mt.reading_noise_rms(r.config) for r in involved.values()) * 1e3  # mm
+    if noise <= 0:
+        return ""
+    low = [f"{c.run if i == 0 else c.reference} on {k} ({v:.3g} mm)"
+           for k, vals in result.raw.items() for i, v in enumerate(vals) if v < 2 * noise]
+    if not low:
+        return ""
+    return (f"Near the noise floor: {', '.join(low)} within twice the rope reading's noise "
+            f"std ({noise:.3g} mm), so the ratio measures sensor noise as much as vibration "
+            f"and is pulled towards 1.")
+
+
+def _damper_share(run: RunData, joint: int) -> tuple[float, float, float]:
+    """RMS damper torque (N m), its share of the RMS computed torque (%), and the mean damper
+    torque over the run's last second (N m), for one joint."""
+    ud, uc = run.column(f"u_d{joint}"), run.column(f"u_c{joint}")
+    rms_d = float(np.sqrt(np.mean(ud**2)))
+    rms_c = float(np.sqrt(np.mean(uc**2)))
+    last = run.t >= run.end_time - 1.0
+    return rms_d, (100 * rms_d / rms_c if rms_c > 0 else math.nan), float(np.mean(ud[last]))
+
+
+def _final_joint_offset(run: RunData, joint: int) -> float:
+    """Mean tracking error theta_d - theta (mrad) of a joint over the run's last second."""
+    last = run.t >= run.end_time - 1.0
+    err = run.column(f"theta_des{joint}") - run.column(f"theta{joint}")
+    return float(np.mean(err[last])) * 1e3
+
+
+def _weak_damper_note(involved: Mapping[str, RunData]) -> str:
+    """A caveat if a PD run with non-zero gains added under 1 % of the computed torque."""
+    weak = []
+    for r in involved.values():
+        spec = r.config.get("run", {})
+        if spec.get("damper") != "pd" or not (spec.get("kdp") or spec.get("kdv")):
+            continue
+        if "u_d2" not in r.frame.columns or not len(r.t):
+            continue
+        shares = [_damper_share(r, j)[1] for j in (2, 3)]
+        if max(shares) < 1.0:
+            weak.append(f"`{r.label}`'s PD torque is only {shares[0]:.2g} / {shares[1]:.2g} % "
+                        f"of the computed torque on joints 2 / 3")
+    if not weak:
+        return ""
+    return ("; ".join(weak) + " (the gains act on delta in the units of damper.delta_units), "
+            "so the PD damper barely acts at all.")
+
+
+def damper_summary(run: RunData) -> str:
+    """How much torque a damper run added on joints 2 and 3, against the computed torque."""
+    if not len(run.t) or "u_d2" not in run.frame.columns:
+        return ""
+    parts = []
+    for j in (2, 3):
+        rms_d, share, last = _damper_share(run, j)
+        parts.append(f"joint {j} RMS u_d {rms_d:.3g} N m ({share:.2g} % of the RMS computed "
+                     f"torque), mean over the last second {last:+.3g} N m")
+    text = "; ".join(parts) + "."
+    if "nn_weight_norm" in run.frame.columns:
+        w = run.column("nn_weight_norm")
+        text += f" NN weight norm {w[0]:.3g} at the start, {w[-1]:.3g} at the end."
+    return text
+
+
+def _vibration_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+    """Likely causes of a failed vibration claim, from the measured numbers."""
+    c = result.claim
+    out = []
+    run = involved.get(c.run)
+    if c.statistic == "ratio":
+        worse = [k for k, v in result.values.items() if v > 1.0]
+        if worse and run is not None and run.config.get("run", {}).get("damper") == "nn":
+            out.append(f"On {', '.join(worse)} the NN run vibrates more than `{c.reference}` "
+                       f"(ratio above 1): likely cause, the damper's learned torque excites "
+                       f"the platform there instead of damping it (the sign matrix and the "
+                       f"calibrated learning gains K1, K2 are this model's).")
+        elif not worse:
+            out.append("The damper reduces the vibration, but by less than the criterion "
+                       "asks.")
+    if c.metric == "settling_time" and c.band_reference and c.band_reference in involved:
+        ref = involved[c.band_reference]
+        if run is not None and ref is not run:
+            times = []
+            for sig in c.signals:
+                band = settling_band(c, run, ref, str(sig))
+                times.append(f"{sig} {mt.settling_time(ref, str(sig), ref.motion_time, band):.3g}"
+                             f" s")
+            out.append(f"`{ref.label}` settles into the same band in {', '.join(times)}.")
+    return out
+
+
+def _tracking_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+    run = involved.get(result.claim.run)
+    if run is None or "u_d2" not in run.frame.columns:
+        return []
+    worse = [k for k, v in result.values.items() if v > result.claim.threshold]
+    shares = []
+    for k in worse:
+        j = int(k.split()[-1])
+        shares.append(f"{k}: {_damper_share(run, j)[1]:.2g} %")
+    if not shares:
+        return []
+    return [f"Likely cause: computed torque (eq. 2) sees the damper's torque as an unmodelled "
+            f"disturbance, and the damper's RMS torque is a sizeable share of the computed "
+            f"torque ({', '.join(shares)})."]
+
+
+def _endpoint_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+    out = []
+    errs = {}
+    for r in involved.values():
+        if not len(r.t):
+            continue
+        err = mt.endpoint_error(r) * 1e3
+        during, after = r.t <= r.motion_time, r.t > r.motion_time
+        errs[r.label] = (float(np.sqrt(np.mean(err[during] ** 2))),
+                         float(np.sqrt(np.mean(err[after] ** 2))) if np.any(after) else math.nan)
+        x0 = r.column("x_ee")[0] - r.column("x_ee_des")[0]
+        z0 = r.column("z_ee")[0] - r.column("z_ee_des")[0]
+        out.append(f"`{r.label}`: end-point error RMS {errs[r.label][0]:.3g} mm during the "
+                   f"motion, {errs[r.label][1]:.3g} mm after it (static offset at t = 0 of "
+                   f"{math.hypot(x0, z0) * 1e3:.3g} mm removed).")
+    c = result.claim
+    run = involved.get(c.run)
+    if c.run in errs and c.reference in errs and run is not None:
+        (d_run, a_run), (d_ref, a_ref) = errs[c.run], errs[c.reference]
+        if a_run > a_ref:
+            offs = {lb: [_final_joint_offset(involved[lb], j) for j in (2, 3)]
+                    for lb in (c.run, c.reference)}
+            text = (f"After the motion the joints settle off their targets: mean theta_d - "
+                    f"theta over the last second {offs[c.run][0]:+.3g} / {offs[c.run][1]:+.3g} "
+                    f"mrad (joints 2 / 3) with `{c.run}`, {offs[c.reference][0]:+.3g} / "
+                    f"{offs[c.reference][1]:+.3g} mrad with `{c.reference}`")
+            if "u_d2" in run.frame.columns:
+                last = [_damper_share(run, j)[2] for j in (2, 3)]
+                text += (f"; `{c.run}`'s damper still applies {last[0]:+.3g} / {last[1]:+.3g} "
+                         f"N m then, which the computed torque, having no integral action, "
+                         f"balances only with a joint error")
+            out.append(text + ".")
+        if d_run > d_ref:
+            out.append(f"During the motion `{c.run}`'s error is larger too: its torque "
+                       f"disturbs the computed-torque tracking more than it removes "
+                       f"vibration.")
+    return out
+
+
+def deviation_notes(results: Iterable[ClaimResult],
+                    runs: Mapping[str, Mapping[str, RunData]]) -> list[str]:
+    """One paragraph per claim that is not reproduced, with what the data shows and the likely
+    cause, and a caveat for passing claims whose numbers sit at the sensor noise floor."""
+    notes = []
+    for r in results:
+        involved = _runs_of(r, runs)
+        c = r.claim
+        noise = _noise_note(r, involved)
+        weak = _weak_damper_note(involved)
+        if r.verdict == "pass":
+            caveats = " ".join(x for x in (noise, weak) if x)
+            if caveats:
+                notes.append(f"- `{c.id}` passes, with a caveat. {caveats}")
+            continue
+        head = (f"- `{c.id}` ({r.verdict}): measured {r.measured()} against "
+                f"{c.op} {c.threshold_text()}.")
+        obs = [x for x in (noise, weak) if x]
+        for x in involved.values():
+            if x.status != "ok":
+                obs.append(f"Run `{x.label}` is {x.stop_note}: the instability itself is the "
+                           f"result here, not a crash.")
+        if r.verdict == "fail" and all(x.status == "ok" for x in involved.values()):
+            if c.metric == "endpoint_error_rms":
+                obs += _endpoint_cause(r, involved)
+            elif c.metric == "joint_error_rms":
+                obs += _tracking_cause(r, involved)
+            else:
+                obs += _vibration_cause(r, involved)
+        notes.append(" ".join([head, *obs]))
+    return notes
+
+
+def damper_notes(runs: Mapping[str, Mapping[str, RunData]]) -> list[str]:
+    """:func:`damper_summary` of every damper run (PD with a non-zero gain, or NN), once per
+    distinct run."""
+    seen = set()
+    out = []
+    for exp, by_label in runs.items():
+        for label, r in by_label.items():
+            spec = r.config.get("run", {})
+            key = (label, spec.get("trajectory"), spec.get("damper"), spec.get("kdp"),
+                   spec.get("kdv"))
+            active = spec.get("damper") == "nn" or (spec.get("damper") == "pd" and (
+                spec.get("kdp", 0) or spec.get("kdv", 0)))
+            if key in seen or not active:
+                continue
+            seen.add(key)
+            text = damper_summary(r)
+            if text:
+                out.append(f"- `{label}` ({exp}, {spec.get('trajectory')}): {text}")
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The report
+# ---------------------------------------------------------------------------------------------
+
+def render_report(inputs: ReportInputs) -> str:
+    """The report's markdown."""
+    results = inputs.results
+    mark = reproduction_mark(results)
+    passed = sum(r.verdict == "pass" for r in results)
+    scope = {"[Re]": "full", "[~Re]": "partial", "[¬Re]": "failed"}[mark]
+    figs = _figures_section(inputs.figures_dir, inputs.report_dir)
+    notes = deviation_notes(results, inputs.runs)
+    env_rows = [[k, v] for k, v in inputs.environment.items()]
+    sections = [
+        f"# {mark} {TITLE}",
+        f"A simulation reproduction of {AUTHORS}, \"{TITLE}\". Result: **{scope} "
+        f"reproduction**, {passed} of {len(results)} claims reproduced (the claims table "
+        f"below decides the mark: [Re] all, [~Re] some, [¬Re] none).",
+        "## What was reproduced and how",
+        "The paper's test-bed (a PUMA 560 on an X-shaped platform supported by four springs) is "
+        "replaced by a simulation; every number the simulation uses is in "
+        "`experiments/base.toml` with its unit and source.\n\n"
+        "- Plant (section II, eq. 1): an Exudyn kinematic tree in minimal coordinates, the "
+        "platform's heave gamma and tilts alpha, beta on linear springs with light damping, "
+        "then the six joints of the PUMA 560 (standard DH, Corke & Armstrong-Helouvry 1994 "
+        "link parameters), gravity on.\n"
+        "- Sensing (section IV.A): three vertical rope sensors read the z of three platform "
+        "points (eq. 8) with Gaussian noise and 12-bit quantisation; the deflections are "
+        "recovered by eq. 12 and sampled at 64 Hz.\n"
+        "- Control (sections III and V): computed torque (eq. 2) on a rigid fixed-base model "
+        "with 5 % parameter errors, plus either the PD damper of eq. 13 with the sign matrix of "
+        "eq. 14/15 or the online neural damper of section III.A (6 sigmoid hidden neurons, 2 "
+        "linear outputs on joints 2 and 3, steepest descent on J with the sign of the plant "
+        "Jacobian), at 64 Hz with zero-order hold.\n"
+        "- Experiments (section V): one file per figure (`experiments/fig7.toml` ... "
+        "`fig10.toml`) names the runs; each run is simulated once and stored as a Parquet file "
+        "with its full configuration and provenance. Figures, claims and this report are "
+        "computed from the stored runs only.\n\n"
+        "Runs used here:\n\n" + _runs_section(inputs.runs),
+        "## Figures",
+        "Sensor readings are plotted relative to their value at t = 0 (the noise-free reading "
+        "of the closed loop's static equilibrium at the start), in mm. An unstable run ends "
+        "with a red cross.\n\n"
+        + figs,
+        "## The paper's claims, checked",
+        "Each claim is the paper's sentence, an operational criterion on the stored data, the "
+        "measured value and a verdict from the data. Thresholds were fixed by the reasoning "
+        "given, before the results, and are not tuned; a failing claim is reported as "
+        "failing.\n\n" + _claims_section(results),
+        "## Deviations from the paper and their likely causes",
+        "For each claim that was not reproduced, what the data shows and the likely cause; "
+        "for passing claims, caveats (numbers computed from the runs when this report was "
+        "written):\n\n"
+        + ("\n".join(notes) if notes else "- Every claim was reproduced, without caveats.")
+        + "\n\nWhat the dampers did (torque on joints 2 and 3, the only joints they drive):"
+        "\n\n" + ("\n".join(damper_notes(inputs.runs)) or "- No damper run.")
+        + "\n\nKnown modelling deviations (by construction):\n\n"
+        + "\n".join(f"- {d}" for d in KNOWN_DEVIATIONS),
+        "## Assumed and calibrated parameters",
+        "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
+        "reason for its value (`repro params` prints them all):\n\n"
+        + _assumed_section(inputs.params),
+        "## Environment",
+        _table(["item", "version"], env_rows),
+        "## How to rerun",
+        "```\n"
+        "make reproduce            # every experiment, figures 6-10, the claims and this report\n"
+        "repro run fig8            # one experiment (stored runs are reused)\n"
+        "repro fig8                # redraw one figure from the stored runs\n"
+        "repro check               # the claims table\n"
+        "repro report              # this file\n"
+        "repro compare 8 a.csv ... # overlay digitized published curves and score them\n"
+        "make update-baselines     # regenerate the CI figure references on purpose\n"
+        "```\n\n"
+        "Comparison with the published curves (`repro compare FIGURE CSV...`): one CSV file per "
+        "digitized line (e.g. from WebPlotDigitizer), two columns with a header naming them, "
+        "`t_s,value_mm` for Fig. 7-9 (time in s, the sensor reading relative to its start in "
+        "mm) or `x_m,z_m` for Fig. 10 (world X and Z in m). Optional comment lines name the "
+        "panel and line, e.g. `# panel: a` (sensor 2; b = sensor 3) and `# line: nn`; "
+        "otherwise they are read from the file name `<anything>_<panel>_<line>.csv`, e.g. "
+        "`fig8_a_nn.csv`. Lines are the run labels of the figure's experiment (and `desired` "
+        "for Fig. 10). See `repro/compare.py`.",
+    ]
+    return "\n\n".join(sections) + "\n"
+
+
+def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
+                  report_path: str | Path = "REPORT.md", claims_file: str | Path | None = None,
+                  params: Params | None = None) -> ReportInputs:
+    """Gather the report's inputs from the stored runs (raises ``LookupError`` if a run the
+    claims or figures need is not stored)."""
+    from repro.claims import collect_runs
+    from repro.figures.results import FIGURES, experiment_name
+
+    claims = load_claims(claims_file)
+    names = [experiment_name(n) for n in FIGURES] + [c.experiment for c in claims]
+    runs = collect_runs(names, store)
+    return ReportInputs(runs=runs, results=evaluate_claims(claims, runs),
+                        params=params if params is not None else load_params(),
+                        figures_dir=Path(figures_dir),
+                        report_dir=Path(report_path).resolve().parent,
+                        environment=environment())
+
+
+def write_report(path: str | Path = "REPORT.md", store: Any = None,
+                 figures_dir: str | Path = "figures",
+                 claims_file: str | Path | None = None, params: Params | None = None) -> Path:
+    """Write ``REPORT.md`` (atomically) from the runs in ``store`` (default ``data/``), linking
+    the figures in ``figures_dir`` relative to the report; returns its path. Never simulates:
+    raises ``LookupError`` if a run is missing."""
+    path = Path(path)
+    inputs = report_inputs(store, Path(figures_dir).resolve(), path, claims_file, params)
+    return atomic_write_text(path, render_report(inputs))
