@@ -45,7 +45,7 @@ def main() -> None:
     platform, computed-torque control, PD and neural-network vibration dampers)."""
 
 
-@main.command("params")
+@main.command("params", short_help="Validate a parameter file; print values, units and sources.")
 @click.argument("file", required=False, type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--json", "as_json", is_flag=True, help="Print the resolved parameters as JSON.")
 @friendly_errors
@@ -67,11 +67,19 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
               help="Timed runs; the median wall time is reported.")
 @click.option("--substeps", type=click.IntRange(min=1),
               help="Integrator steps per 64 Hz sample (default: the parameter file's).")
+@click.option("--sweep", is_flag=True, help="Instead: sweep points per second on 1 and 2 "
+              "workers (as repro bench-sweep).")
 @friendly_errors
-def bench_cmd(param_file: Path | None, runs: int, substeps: int | None) -> None:
+def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: bool) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
     joint-2/3 bench motion) and compare it with a run at a 4x finer step."""
     from repro.bench import run_bench
+
+    if sweep:
+        from repro.cli_studies import echo_bench_sweep
+
+        echo_bench_sweep(param_file=param_file)
+        return
 
     p = load_params(param_file)
     click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs", err=True)
@@ -89,7 +97,7 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None) -> None:
                f"{r.controller_time_max * 1e6:.1f} us max (budget {r.sample_time * 1e3:.1f} ms)")
 
 
-@main.command("plant")
+@main.command("plant", short_help="The plant (eq 1): mass, static sag, frequencies.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
 @friendly_errors
@@ -168,7 +176,8 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
     ctx.invoke(report_cmd, data_dir=data_dir, fig_dir=fig_dir, out=report)
 
 
-@main.command("identify-signs")
+@main.command("identify-signs",
+              short_help="Identify the sign matrix (eq 14) by pulsing the joints.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
@@ -380,7 +389,7 @@ class _progress:
             self.bar.__exit__(*exc)
 
 
-@main.command("fig6")
+@main.command("fig6", short_help="Draw Fig 6: the trajectories T1 (slow, fast) and T2.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
               show_default=True, help="Where the figure goes.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
@@ -395,7 +404,7 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
 
 def _figure_command(n: int) -> click.Command:
-    @click.command(f"fig{n}")
+    @click.command(f"fig{n}", short_help=f"Draw Fig {n} from stored runs (runs what is missing).")
     @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
                   default="data", show_default=True, help="The run store.")
     @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
@@ -422,6 +431,13 @@ def _figure_command(n: int) -> click.Command:
 
 for _n in (7, 8, 9, 10):
     main.add_command(_figure_command(_n))
+
+
+def _register_studies() -> None:
+    from repro.cli_studies import STUDY_COMMANDS  # sweep, montecarlo, sensitivity (issue 7)
+
+    for command in STUDY_COMMANDS:
+        main.add_command(command)
 
 
 @main.command("check")
@@ -540,6 +556,8 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
     figure = plot_placement(study.table, fig_dir / FIGURE_NAME)
     click.echo(f"wrote {table}, {summary}, {figure}", err=True)
 
+
+_register_studies()
 
 if __name__ == "__main__":
     main()

@@ -16,6 +16,7 @@ temporary name in the same directory, flushed to disk and renamed over the final
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
@@ -138,7 +139,8 @@ def config_hash(config: Mapping[str, Any]) -> str:
 #: not invalidate the store. Everything else (a new module too) counts as simulation code.
 _NOT_SIMULATION = frozenset({"figures", "metrics.py", "claims.py", "report.py", "compare.py",
                              "figure_gates.py", "cli.py", "cli_studies.py", "plot_placement.py",
-                             "plot_signs.py", "bench.py"})
+                             "plot_signs.py", "bench.py", "study_cache.py", "sweep.py",
+                             "montecarlo.py", "sensitivity.py", "executors.py"})
 
 
 def code_version() -> str:
@@ -165,6 +167,7 @@ def run_key(config_hash_: str, code_version_: str) -> str:
 # Provenance
 # ---------------------------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=1)
 def package_versions() -> dict[str, str]:
     """Installed versions of :data:`PACKAGES` ("not installed" where missing)."""
     out = {}
@@ -176,6 +179,7 @@ def package_versions() -> dict[str, str]:
     return out
 
 
+@functools.lru_cache(maxsize=1)
 def git_commit() -> str:
     """``git rev-parse HEAD`` of the package's repository (suffix "-dirty" if tracked files
     differ from it), or "unknown"."""

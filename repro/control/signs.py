@@ -14,7 +14,6 @@ the joint has moved, gravity acting on the displaced arm, not the reaction torqu
 
 from __future__ import annotations
 
-import functools
 import json
 from dataclasses import dataclass
 
@@ -146,18 +145,36 @@ class _WithExtraTorque:
         return u
 
 
-@functools.lru_cache(maxsize=8)
-def _identified_for(config_json: str) -> np.ndarray:
+_IDENTIFIED: dict[str, np.ndarray] = {}
+
+
+def _identified_for(key_json: str, config_json: str) -> np.ndarray:
+    """Identify once per distinct ``key_json`` in this process (``config_json``: any full
+    parameter set with that key)."""
     from repro.params import load_params_from_dict
 
-    return identify_signs(load_params_from_dict(json.loads(config_json))).used
+    if key_json not in _IDENTIFIED:
+        if len(_IDENTIFIED) >= 32:  # bounded: a long study varying the plant
+            _IDENTIFIED.clear()
+        _IDENTIFIED[key_json] = identify_signs(load_params_from_dict(json.loads(config_json))).used
+    return _IDENTIFIED[key_json]
+
+
+#: The parameter groups the identification depends on (besides damper.identify_*): the
+#: dampers' own gains, the NN, the sensors (read noise-free here) and the trajectories do not
+#: change it, so a gain sweep identifies the signs once.
+_IDENTIFICATION_GROUPS = ("gravity", "platform", "arm", "controller", "simulation")
 
 
 def sign_matrix(params: Params) -> np.ndarray:
     """The sign matrix the dampers use: identified (default) or the paper's eq. 15."""
     if params.damper.sign_source == "paper":
         return np.array(params.damper.paper_sign_matrix)
-    return _identified_for(json.dumps(params.to_dict(), sort_keys=True)).copy()
+    full = params.to_dict()
+    key = {g: full[g] for g in _IDENTIFICATION_GROUPS}
+    key["damper"] = {k: v for k, v in full["damper"].items() if k.startswith("identify_")}
+    return _identified_for(json.dumps(key, sort_keys=True), json.dumps(full, sort_keys=True)
+                           ).copy()
 
 
 def compare_with_paper(identified: np.ndarray, paper: np.ndarray) -> list[dict[str, object]]:

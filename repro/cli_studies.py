@@ -1,0 +1,371 @@
+"""Command-line studies of issue 7: ``repro sweep pd-gains``, ``repro montecarlo``,
+``repro sensitivity`` and the sweep's scaling benchmark (``repro bench-sweep``; the same report
+as ``repro bench --sweep`` through :func:`echo_bench_sweep`).
+
+Standalone click commands, registered on the main group by ``repro.cli``::
+
+    from repro.cli_studies import STUDY_COMMANDS
+    for command in STUDY_COMMANDS:
+        main.add_command(command)
+
+Every study computes only the runs that are not stored yet (``--force`` recomputes them all,
+``--retry-failed`` the failed ones), on ``--jobs N`` local processes (``--jobs 1``: in this
+process) or on a Dask cluster (``--address tcp://HOST:PORT``; ``--address local`` starts a
+local one), shows progress with counts and an ETA on stderr, and writes its tables to
+``--data-dir`` and its figures to ``--fig-dir``.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+import click
+
+from repro.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
+from repro.params import ParamsError
+
+_TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
+
+
+# ---------------------------------------------------------------------------------------------
+# Shared options and helpers
+
+
+def _executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
+    func = click.option("--address", metavar="URL",
+                        help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
+                             "of --jobs single-threaded workers; needs pip install "
+                             "'repro[dask]'.")(func)
+    func = click.option("--jobs", "-j", type=click.IntRange(min=1), default=default_jobs,
+                        show_default="CPUs available",
+                        help="Local worker processes (1: compute in this process).")(func)
+    func = click.option("--retry-failed", is_flag=True,
+                        help="Recompute points stored as failed.")(func)
+    func = click.option("--force", is_flag=True,
+                        help="Recompute every point, even if stored.")(func)
+    func = click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
+                        default="figures", show_default=True, help="Where figures go.")(func)
+    func = click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+                        default="data", show_default=True,
+                        help="The run store and the study's tables.")(func)
+    return func
+
+
+def _study_errors(func: Callable[..., Any]) -> Callable[..., Any]:
+    """One clear line instead of a traceback (as ``repro.cli.friendly_errors``, not imported
+    here so that ``repro.cli`` can import this module at its top): bad input and unreachable
+    clusters exit 2, points left uncomputed (lost workers) exit 1."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except ParamsError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except LookupError as e:
+            click.echo(f"error: {e}", err=True)
+            sys.exit(1)
+
+    return wrapper
+
+
+def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
+    """``repro.cli.format_table`` (imported when called: no import cycle)."""
+    from repro.cli import format_table as table
+
+    return table(rows, columns, width)
+
+
+@contextmanager
+def _executor(jobs: int, address: str | None) -> Iterator[Executor]:
+    try:
+        executor = make_executor(jobs, address)
+    except RuntimeError as e:  # the dask extra is missing
+        click.echo(f"error: {e}", err=True)
+        sys.exit(2)
+    except (OSError, TimeoutError, ValueError) as e:
+        click.echo(f"error: --address: cannot connect to the Dask scheduler at {address}: {e}",
+                   err=True)
+        sys.exit(2)
+    warn_notes(executor)
+    try:
+        yield executor
+    finally:
+        executor.close()
+
+
+class StudyProgress:
+    """Progress of a study on stderr: counts, failures, rate and ETA. On a terminal one line
+    is rewritten in place; in a log a line is printed at most every ``interval`` s."""
+
+    def __init__(self, label: str, interval: float = 5.0) -> None:
+        self.label = label
+        self.interval = interval
+        self.tty = sys.stderr.isatty()
+        self._last = 0.0
+        self._shown = False
+
+    def __call__(self, state: ProgressState) -> None:
+        now = time.monotonic()
+        final = state.done >= state.total
+        if not (self.tty or final or now - self._last >= self.interval or state.done == 0):
+            return
+        self._last = now
+        line = f"{self.label}: {state.format()}"
+        if self.tty:
+            click.echo(f"\r{line}\x1b[K", err=True, nl=final)
+        else:
+            click.echo(line, err=True)
+        self._shown = True
+
+
+def _wrote(paths: list[Path]) -> None:
+    click.echo("wrote " + ", ".join(str(p) for p in paths), err=True)
+
+
+def _print_claims(claims: list[Any]) -> None:
+    rows = [{"claim": c.id, "trajectory": c.trajectory, "verdict": c.verdict.upper(),
+             "measured": c.measured} for c in claims]
+    if rows:
+        click.echo(format_table(rows, list(rows[0]), width=140))
+
+
+# ---------------------------------------------------------------------------------------------
+# repro sweep pd-gains
+
+
+@click.group("sweep", context_settings={"help_option_names": ["-h", "--help"]})
+def sweep_group() -> None:
+    """Parameter sweeps over the controllers' gains."""
+
+
+@sweep_group.command("pd-gains")
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/sweep.toml).")
+@click.option("--trajectory", "-t", "trajectories", multiple=True,
+              type=click.Choice(_TRAJECTORIES),
+              help="Trajectory to sweep (repeat for several; default: the study file's, "
+                   "T1-fast).")
+@click.option("--per-decade", type=click.IntRange(min=1),
+              help="Grid points per decade of gain (default: the study file's, 1).")
+@click.option("--kdp-range", type=(float, float), metavar="MIN MAX",
+              help="K_dp from MIN to MAX > 0, log-spaced, plus 0 (damper.delta_units).")
+@click.option("--kdv-range", type=(float, float), metavar="MIN MAX",
+              help="K_dv from MIN to MAX > 0, log-spaced, plus 0.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+              help="Simulated time per run in s (default: the study file's per trajectory).")
+@click.option("--tag", default="", metavar="NAME",
+              help="Suffix of the output file names (sweep_pd_<trajectory>_NAME.*), to keep "
+                   "a refined grid's tables and maps beside the default ones.")
+@_executor_options
+@_study_errors
+def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
+                 per_decade: int | None, kdp_range: tuple[float, float] | None,
+                 kdv_range: tuple[float, float] | None, duration: float | None, tag: str,
+                 data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
+                 address: str | None) -> None:
+    """Sweep the PD damper's gains (K_dp, K_dv of eq. 13) over a log grid: one stored run per
+    point, maps of residual vibration, joint error and stability, the best PD point, the NN on
+    the same axes, and the claims of sections III.A and V (experiments/claims_sweep.toml)."""
+    from repro.figures.sweep_maps import draw_sweep_maps
+    from repro.store import RunStore
+    from repro.sweep import (
+        SWEEP_FILE,
+        load_sweep_spec,
+        pd_gain_sweep,
+        summary_lines,
+        write_sweep_tables,
+    )
+
+    if tag and not tag.replace("-", "").replace("_", "").isalnum():
+        raise click.BadParameter("letters, digits, - and _ only", param_hint="--tag")
+    spec = load_sweep_spec(study_file or SWEEP_FILE, per_decade=per_decade,
+                           kdp_range=kdp_range, kdv_range=kdv_range,
+                           trajectories=trajectories or None, duration=duration)
+    click.echo(f"sweep pd-gains: {len(spec.kdp)} x {len(spec.kdv)} gains on "
+               f"{', '.join(spec.trajectories)} ({spec.points} runs)", err=True)
+    with _executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        study = pd_gain_sweep(spec, RunStore(data_dir), executor, force=force,
+                              retry_failed=retry_failed, progress=StudyProgress("sweep"))
+    rep = study.report
+    click.echo(f"{len(rep.computed)} computed, {len(rep.cached)} stored before, "
+               f"{len(rep.failed)} failed", err=True)
+    for line in summary_lines(study):
+        click.echo(line)
+    _print_claims([c for r in study.results.values() for c in r.claims])
+    _wrote(write_sweep_tables(study, data_dir, tag)
+           + draw_sweep_maps(list(study.results.values()), fig_dir, tag=tag))
+
+
+# ---------------------------------------------------------------------------------------------
+# repro montecarlo
+
+
+@click.command("montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/montecarlo.toml).")
+@click.option("--samples", "-n", type=click.IntRange(min=1),
+              help="Perturbed plants (default: the study file's, 8).")
+@click.option("--seed", type=click.IntRange(min=0), help="Seed of the perturbations.")
+@click.option("--kdp", type=click.FloatRange(min=0), help="PD gain K_dp (with --kdv; default: "
+              "the best point of the nominal sweep).")
+@click.option("--kdv", type=click.FloatRange(min=0), help="PD gain K_dv (with --kdp).")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+              help="Simulated time per run in s (default: the study file's).")
+@_executor_options
+@_study_errors
+def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | None,
+                   kdp: float | None, kdv: float | None, duration: float | None,
+                   data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
+                   address: str | None) -> None:
+    """Robustness Monte Carlo: the NN damper vs the best PD gains vs rigid-body control alone on
+    plants with perturbed platform stiffness and mass, an end-effector payload, controller-model
+    mismatch and sensor noise; distributions as a figure, summary table (CSV and printed)."""
+    from repro.figures.montecarlo_plots import draw_montecarlo
+    from repro.montecarlo import (
+        MONTECARLO_FILE,
+        load_montecarlo_spec,
+        run_montecarlo,
+        summary_lines,
+        write_montecarlo_tables,
+    )
+    from repro.store import RunStore
+
+    if (kdp is None) != (kdv is None):
+        raise click.UsageError("give both --kdp and --kdv, or neither (best sweep point)")
+    gains = (kdp, kdv) if kdp is not None and kdv is not None else None
+    spec = load_montecarlo_spec(study_file or MONTECARLO_FILE, samples=samples, seed=seed,
+                                pd_gains=gains, duration=duration)
+    click.echo(f"montecarlo: {spec.samples} samples x 3 controllers on {spec.trajectory}",
+               err=True)
+    with _executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        result = run_montecarlo(spec, RunStore(data_dir), executor, force=force,
+                                retry_failed=retry_failed,
+                                progress=StudyProgress("montecarlo"),
+                                sweep_progress=StudyProgress("sweep (for the best PD gains)"))
+    table = result.summary.copy()
+    for col in table.columns:
+        if table[col].dtype.kind == "f":
+            table[col] = table[col].map(lambda v: f"{v:.4g}")
+    click.echo(format_table(table.to_dict("records"), list(table.columns), width=80))
+    for line in summary_lines(result):
+        click.echo(line)
+    _wrote(write_montecarlo_tables(result, data_dir) + draw_montecarlo(result, fig_dir))
+
+
+# ---------------------------------------------------------------------------------------------
+# repro sensitivity
+
+
+@click.command("sensitivity", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/sensitivity.toml).")
+@click.option("--factor", "factors", multiple=True,
+              help="Vary only this factor (repeat for several): platform_frequency, "
+                   "damping_ratio, servo_bandwidth, servo_damping, move_time_scale.")
+@click.option("--no-pairs", is_flag=True, help="Skip the two-factor maps.")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+              help="Simulated time per run in s (default: the study file's).")
+@_executor_options
+@_study_errors
+def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs: bool,
+                    duration: float | None, data_dir: Path, fig_dir: Path, force: bool,
+                    retry_failed: bool, jobs: int, address: str | None) -> None:
+    """Claim map over the assumed parameters: vary the platform's natural frequency and damping
+    ratio, the servo gains of eq. 2 and the trajectory speed one at a time (and in pairs), check
+    the sweep claims at each setting, and say whether each verdict is robust or hinges on an
+    assumption."""
+    from repro.figures.sensitivity_plots import draw_sensitivity
+    from repro.sensitivity import (
+        SENSITIVITY_FILE,
+        load_sensitivity_spec,
+        run_sensitivity,
+        sensitivity_configs,
+        write_sensitivity_tables,
+    )
+    from repro.store import RunStore
+
+    spec = load_sensitivity_spec(study_file or SENSITIVITY_FILE, factors=factors or None,
+                                 pairs=not no_pairs, duration=duration)
+    n = len(sensitivity_configs(spec))
+    click.echo(f"sensitivity: {len(spec.factors)} factors on {spec.trajectory} ({n} runs)",
+               err=True)
+    with _executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        result = run_sensitivity(spec, RunStore(data_dir), executor, force=force,
+                                 retry_failed=retry_failed,
+                                 progress=StudyProgress("sensitivity"))
+    t = result.table
+    rows = [{"setting": r.setting, "claim": r.claim, "verdict": r.verdict.upper(),
+             "measured": r.measured} for r in t.itertuples()]
+    click.echo(format_table(rows, ["setting", "claim", "verdict", "measured"], width=110))
+    click.echo("")
+    for line in result.summary:
+        click.echo(line)
+    _wrote(write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir))
+
+
+# ---------------------------------------------------------------------------------------------
+# Scaling benchmark
+
+
+def echo_bench_sweep(points: int = 8, repeats: int = 3, workers: tuple[int, ...] = (1, 2),
+                     duration: float = 8.0, param_file: Path | None = None) -> None:
+    """Print the sweep scaling benchmark (``repro bench --sweep`` calls this)."""
+    from repro.params import load_params
+    from repro.sweep import bench_sweep
+
+    if 1 not in workers:
+        workers = (1, *workers)
+    click.echo(f"bench --sweep: {points} T1-fast points of {duration:g} s, {repeats} repeats, "
+               f"warm workers, results stored", err=True)
+    b = bench_sweep(load_params(param_file), workers=workers, points=points, repeats=repeats,
+                    duration=duration, progress=lambda m: click.echo(f"  {m}", err=True))
+    rows = [{"workers": "in-process", "points/s (median)": f"{_median(b.serial_rates):.2f}",
+             "repeats": ", ".join(f"{r:.2f}" for r in b.serial_rates), "start-up (s)": "-"}]
+    for n in sorted(b.rates):
+        rows.append({"workers": str(n), "points/s (median)": f"{b.median(n):.2f}",
+                     "repeats": ", ".join(f"{r:.2f}" for r in b.rates[n]),
+                     "start-up (s)": f"{b.startup[n]:.1f}"})
+    click.echo(format_table(rows, list(rows[0])))
+    most = max(b.rates)
+    click.echo(f"speed-up {most} workers / 1 worker: {b.speedup:.2f}x (target >= 1.8x on 2 "
+               f"workers)")
+
+
+def _median(values: tuple[float, ...]) -> float:
+    import statistics
+
+    return statistics.median(values)
+
+
+@click.command("bench-sweep", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--points", type=click.IntRange(min=2), default=8, show_default=True,
+              help="Sweep points per timed repeat.")
+@click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True,
+              help="Timed repeats; the median is reported.")
+@click.option("--workers", "-w", multiple=True, type=click.IntRange(min=1),
+              help="Worker counts to time (repeat; default 1 and 2).")
+@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=8.0,
+              show_default=True, help="Simulated time per point, s.")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@_study_errors
+def bench_sweep_cmd(points: int, repeats: int, workers: tuple[int, ...], duration: float,
+                    param_file: Path | None) -> None:
+    """Points per second of a sweep on 1 and 2 worker processes (median of repeats) and the
+    speed-up; the same report as ``repro bench --sweep``."""
+    echo_bench_sweep(points, repeats, workers or (1, 2), duration, param_file)
+
+
+#: The commands to register on the main group (``main.add_command``).
+STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd)

@@ -1,0 +1,532 @@
+"""Where study points are computed: in this process, on a local process pool, or on a Dask
+cluster; and the resumable runner that stores every point as it completes.
+
+A *point* is one closed-loop run given by its plain-dict config (:func:`repro.experiment.
+run_config`). Workers receive only that dict, build the model themselves
+(:func:`repro.experiment.execute_run`) and send back the columns; the store
+(:class:`repro.store.RunStore`) is written only by the client process, one atomic file per
+point as soon as it arrives. So a study killed at any moment (even by SIGKILL) loses at most
+the points in flight, and restarting it recomputes only what is not stored.
+
+Executors (:func:`make_executor`):
+
+- ``--jobs 1``: :class:`SerialExecutor`, in this process.
+- ``--jobs N`` (default): :class:`ProcessExecutor`, N spawned worker processes. A worker that
+  dies (e.g. a crash inside the simulator) breaks the pool; the points that were in flight are
+  then re-run one by one in fresh single-worker pools, so the culprit is recorded as failed and
+  the others are computed normally.
+- ``--address tcp://HOST:PORT``: :class:`DaskExecutor` on a running ``dask.distributed``
+  scheduler (optional extra ``pip install -e .[dask]``); ``--address local`` starts a
+  ``LocalCluster`` of N single-threaded worker processes.
+
+Threads: every worker computes one point at a time on one thread (``OMP_NUM_THREADS=1`` etc.,
+:data:`THREAD_ENV`), because the model's linear algebra is 9x9 and extra BLAS threads only
+oversubscribe the cores the other workers use.
+
+Running a big study on a cluster (the same code version must be installed on every machine;
+a worker whose code differs from the client's returns results that are refused, see
+:func:`run_points`)::
+
+    # on the scheduler machine
+    dask scheduler --host 0.0.0.0 --port 8786
+    # on each worker machine, one single-threaded worker per core
+    OMP_NUM_THREADS=1 dask worker tcp://SCHEDULER:8786 --nworkers auto --nthreads 1
+    # on the client, where the store (data/) lives
+    repro sweep pd-gains --address tcp://SCHEDULER:8786 --per-decade 4
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import os
+import socket
+import time
+import warnings
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass, field
+from multiprocessing import get_context
+from typing import Any
+
+import numpy as np
+
+from repro.experiment import RunOutcome, execute_run
+from repro.store import RunStore, StoredRun
+
+#: Environment pinning the numerical libraries to one thread in worker processes.
+THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+              "NUMEXPR_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
+
+Config = Mapping[str, Any]
+Item = tuple[str, Config]
+
+
+# ---------------------------------------------------------------------------------------------
+# What a worker returns
+
+
+@dataclass
+class TaskResult:
+    """A computed point: the run's outcome and who computed it with which code."""
+
+    outcome: RunOutcome
+    code_version: str
+    worker: str          # host:pid
+
+
+@dataclass
+class TaskFailure:
+    """A point that produced no outcome. ``record``: True if the failure belongs to the point
+    (an exception in the task, a worker that died computing it alone, a task that killed dask
+    workers repeatedly): it is stored as "failed" with ``reason``. False for a failure of the
+    infrastructure (lost connection, cancelled): nothing is stored, the next run retries it."""
+
+    reason: str
+    record: bool = True
+
+
+@functools.lru_cache(maxsize=1)
+def _worker_code_version() -> str:
+    from repro.store import code_version
+
+    return code_version()
+
+
+def run_task(config: Config) -> TaskResult:
+    """The task every executor runs: simulate one point from its plain dict (in a worker)."""
+    outcome = execute_run(config)
+    return TaskResult(outcome, _worker_code_version(), f"{socket.gethostname()}:{os.getpid()}")
+
+
+Task = Callable[[Config], TaskResult]
+
+
+@contextlib.contextmanager
+def single_threaded_env() -> Iterator[None]:
+    """Set :data:`THREAD_ENV` in ``os.environ`` inside the block (spawned workers inherit it
+    and read it before numpy loads its BLAS); the previous values are restored afterwards."""
+    old = {k: os.environ.get(k) for k in THREAD_ENV}
+    os.environ.update(THREAD_ENV)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+# ---------------------------------------------------------------------------------------------
+# Executors
+
+
+class Executor:
+    """Computes points. Use as a context manager to keep workers alive across calls of
+    :meth:`map` (e.g. to time warm workers); :meth:`map` also works outside one."""
+
+    name = "executor"
+
+    @property
+    def workers(self) -> int:
+        """Points computed at the same time."""
+        return 1
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Release the workers."""
+
+    def map(self, items: Iterable[Item], task: Task = run_task
+            ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        """Run ``task`` on every (key, config); yield (key, result) as each completes."""
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"
+
+
+class SerialExecutor(Executor):
+    """In this process, one point after the other (``--jobs 1``)."""
+
+    name = "serial"
+
+    def map(self, items: Iterable[Item], task: Task = run_task
+            ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        for key, config in items:
+            try:
+                result: TaskResult | TaskFailure = task(config)
+            except Exception as e:  # noqa: BLE001 - the point fails, the study goes on
+                result = TaskFailure(f"{type(e).__name__}: {e}")
+            yield key, result
+
+
+class ProcessExecutor(Executor):
+    """A pool of ``jobs`` spawned processes (each imports and builds its own Exudyn system).
+
+    At most ``2 * jobs`` points are handed to the pool at once, so that the workers never wait
+    for the client (which stores results between submissions) and, if a worker dies, only those
+    points are suspects: they are re-run one at a time in fresh single-worker pools.
+    """
+
+    name = "process pool"
+
+    def __init__(self, jobs: int) -> None:
+        if jobs < 1:
+            raise ValueError("jobs must be >= 1")
+        self.jobs = jobs
+        self._pool: ProcessPoolExecutor | None = None
+
+    @property
+    def workers(self) -> int:
+        return self.jobs
+
+    def _new_pool(self, workers: int) -> ProcessPoolExecutor:
+        with single_threaded_env():
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+            # start the workers now, while the environment is pinned
+            for f in [pool.submit(os.getpid) for _ in range(workers)]:
+                f.result()
+        return pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def _discard_pool(self) -> None:
+        if self._pool is not None:
+            with contextlib.suppress(Exception):
+                self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
+
+    def _isolated(self, config: Config, task: Task) -> TaskResult | TaskFailure:
+        pool = self._new_pool(1)
+        try:
+            return pool.submit(task, dict(config)).result()
+        except BrokenProcessPool:
+            return TaskFailure("worker process died while computing this point alone "
+                               "(e.g. a crash inside the simulator)")
+        except Exception as e:  # noqa: BLE001
+            return TaskFailure(f"{type(e).__name__}: {e}")
+        finally:
+            with contextlib.suppress(Exception):
+                pool.shutdown(wait=False, cancel_futures=True)
+
+    def map(self, items: Iterable[Item], task: Task = run_task
+            ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        queue: deque[Item] = deque(items)
+        suspects: deque[Item] = deque()
+        window = 2 * self.jobs
+        while queue or suspects:
+            if suspects:
+                key, config = suspects.popleft()
+                yield key, self._isolated(config, task)
+                continue
+            if self._pool is None:
+                self._pool = self._new_pool(self.jobs)
+            inflight: dict[Future, Item] = {}
+            broken = False
+            while (queue or inflight) and not broken:
+                while queue and len(inflight) < window:
+                    key, config = queue.popleft()
+                    inflight[self._pool.submit(task, dict(config))] = (key, config)
+                done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                for future in done:
+                    key, config = inflight.pop(future)
+                    try:
+                        result: TaskResult | TaskFailure = future.result()
+                    except BrokenProcessPool:
+                        broken = True
+                        suspects.append((key, config))
+                        continue
+                    except Exception as e:  # noqa: BLE001 - e.g. the result did not unpickle
+                        result = TaskFailure(f"{type(e).__name__}: {e}")
+                    yield key, result
+            if broken:
+                suspects.extend(inflight.values())
+                self._discard_pool()
+
+
+class DaskExecutor(Executor):
+    """Points as tasks on a ``dask.distributed`` cluster.
+
+    ``address``: a scheduler (``tcp://HOST:PORT``), or ``"local"`` for a ``LocalCluster`` of
+    ``n_workers`` single-threaded processes on 127.0.0.1 (closed with the executor). Each task
+    gets the point's plain dict; the results come back to this process, which stores them.
+    Workers with more than one thread are reported in :attr:`notes` (start them with
+    ``--nthreads 1``); dask's nanny already sets ``OMP_NUM_THREADS=1`` in its workers.
+    """
+
+    name = "dask"
+
+    def __init__(self, address: str, n_workers: int = 2, timeout: float = 30.0) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise RuntimeError("the Dask executor needs the optional extra: "
+                               "pip install -e '.[dask]'") from None
+        self.address = address
+        self.notes: list[str] = []
+        self._cluster = None
+        if address == "local":
+            self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
+                                         processes=True, host="127.0.0.1",
+                                         dashboard_address=None, env=dict(THREAD_ENV))
+            self.client = Client(self._cluster, timeout=timeout)
+        else:
+            self.client = Client(address, timeout=timeout)
+        threads = self._threads()
+        many = {w: n for w, n in threads.items() if n > 1}
+        if many:
+            self.notes.append(f"{len(many)} dask worker(s) run more than one thread; start "
+                              f"them with --nthreads 1 (one point per core)")
+        with contextlib.suppress(Exception):
+            self.client.run(_pin_threads)
+
+    def _threads(self) -> dict[str, int]:
+        info = self.client.scheduler_info()
+        return {w: int(i.get("nthreads", 1)) for w, i in info.get("workers", {}).items()}
+
+    @property
+    def workers(self) -> int:
+        return max(1, sum(self._threads().values()))
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            self.client.close()
+        if self._cluster is not None:
+            with contextlib.suppress(Exception):
+                self._cluster.close()
+            self._cluster = None
+
+    def describe(self) -> str:
+        return f"dask at {self.address} ({self.workers} worker threads)"
+
+    def map(self, items: Iterable[Item], task: Task = run_task
+            ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        from distributed import as_completed
+        from distributed.scheduler import KilledWorker
+
+        queue: deque[Item] = deque(items)
+        # a bounded window keeps the scheduler's memory small for very large studies
+        window = max(8, 4 * self.workers)
+        pending: dict[Any, Item] = {}
+        ready = as_completed()
+
+        def submit() -> None:
+            while queue and len(pending) < window:
+                key, config = queue.popleft()
+                future = self.client.submit(task, dict(config), pure=False)
+                pending[future] = (key, config)
+                ready.add(future)
+
+        submit()
+        for future in ready:
+            key, _ = pending.pop(future)
+            try:
+                result: TaskResult | TaskFailure = future.result()
+            except KilledWorker as e:
+                result = TaskFailure(f"KilledWorker: the point killed dask workers repeatedly "
+                                     f"({e})")
+            except (OSError, TimeoutError, CancelledError) as e:
+                # the connection, not the point (dask's FutureCancelledError is a
+                # CancelledError): nothing stored, the next run retries it
+                result = TaskFailure(f"{type(e).__name__}: {e}", record=False)
+            except Exception as e:  # noqa: BLE001 - an exception raised by the task itself
+                result = TaskFailure(f"{type(e).__name__}: {e}")
+            future.release()
+            yield key, result
+            submit()
+
+
+def _pin_threads() -> None:
+    """On a dask worker: pin the numerical libraries' threads for anything it spawns."""
+    os.environ.update(THREAD_ENV)
+
+
+def make_executor(jobs: int = 1, address: str | None = None) -> Executor:
+    """Serial for ``jobs`` 1, a process pool for more, Dask if ``address`` is given
+    (``"local"`` starts a LocalCluster of ``jobs`` workers)."""
+    if address:
+        return DaskExecutor(address, n_workers=max(1, jobs))
+    if jobs <= 1:
+        return SerialExecutor()
+    return ProcessExecutor(jobs)
+
+
+def default_jobs() -> int:
+    """The CPUs this process may use (the default of ``--jobs``)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ---------------------------------------------------------------------------------------------
+# The resumable runner
+
+
+@dataclass
+class ProgressState:
+    """Where a study is: points done of total (including those found stored), how they went."""
+
+    total: int
+    done: int = 0
+    cached: int = 0
+    failed: int = 0
+    unstable: int = 0
+    lost: int = 0
+    elapsed: float = 0.0     # s since the computing started
+    message: str = ""
+
+    @property
+    def computed(self) -> int:
+        return self.done - self.cached
+
+    @property
+    def rate(self) -> float:
+        """Points computed per second so far."""
+        return self.computed / self.elapsed if self.elapsed > 0 and self.computed else 0.0
+
+    @property
+    def eta(self) -> float:
+        """Seconds to go at the rate so far (NaN before the first computed point)."""
+        left = self.total - self.done
+        if left == 0:
+            return 0.0
+        return left / self.rate if self.rate > 0 else float("nan")
+
+    def format(self) -> str:
+        """E.g. ``12/49 points (5 stored before), 1 failed, 3 unstable, 2.9 points/s,
+        ETA 0:13``."""
+        parts = [f"{self.done}/{self.total} points"]
+        if self.cached:
+            parts[0] += f" ({self.cached} stored before)"
+        for n, what in ((self.failed, "failed"), (self.unstable, "unstable"),
+                        (self.lost, "lost")):
+            if n:
+                parts.append(f"{n} {what}")
+        if self.rate > 0:
+            parts.append(f"{self.rate:.2f} points/s")
+        eta = self.eta
+        parts.append("ETA " + (format_duration(eta) if eta == eta else "?"))
+        return ", ".join(parts)
+
+
+def format_duration(seconds: float) -> str:
+    """``h:mm:ss`` or ``m:ss``."""
+    s = int(round(seconds))
+    h, rest = divmod(s, 3600)
+    m, s = divmod(rest, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m}:{s:02d}"
+
+
+@dataclass
+class PointsReport:
+    """What :func:`run_points` did. ``runs``: the stored run of every point that has one, by
+    label; ``computed`` / ``cached``: labels computed now / found stored; ``failed``: labels
+    whose stored run is "failed" (now or before); ``lost``: points left without a result
+    (infrastructure failures), with the reason."""
+
+    runs: dict[str, StoredRun]
+    computed: list[str] = field(default_factory=list)
+    cached: list[str] = field(default_factory=list)
+    failed: list[str] = field(default_factory=list)
+    lost: dict[str, str] = field(default_factory=dict)
+    elapsed: float = 0.0
+    executor: str = ""
+
+
+def run_points(configs: Mapping[str, Config], store: RunStore,
+               executor: Executor | None = None, *, force: bool = False,
+               retry_failed: bool = False,
+               progress: Callable[[ProgressState], None] | None = None,
+               task: Task = run_task) -> PointsReport:
+    """Ensure every config (by label) has a stored run; compute the missing ones on
+    ``executor`` (serial by default) and store each as soon as it completes.
+
+    Stored points are reused (all recomputed with ``force``; stored "failed" ones with
+    ``retry_failed``). Identical configs under several labels are computed once. A point whose
+    task fails is stored as "failed" with the reason and the others go on; a result computed
+    by a worker with another code version than the store's is refused (lost, not stored).
+    """
+    executor = executor if executor is not None else SerialExecutor()
+    report = PointsReport(runs={}, executor=executor.describe())
+    todo: dict[str, list[str]] = {}
+    first: dict[str, Config] = {}
+    for label, config in configs.items():
+        hit = None if force else store.get(config)
+        if hit is not None and not (retry_failed and hit.status == "failed"):
+            report.runs[label] = hit
+            report.cached.append(label)
+            continue
+        key = store.key_for(config)
+        todo.setdefault(key, []).append(label)
+        first.setdefault(key, config)
+    state = ProgressState(total=len(report.runs) + len(todo), done=len(report.runs),
+                          cached=len(report.runs))
+    for label, stored in report.runs.items():
+        if stored.status == "failed":
+            report.failed.append(label)
+            state.failed += 1
+        state.unstable += stored.status == "unstable"
+    start = time.perf_counter()
+    if progress:
+        progress(state)
+    items = [(key, first[key]) for key in todo]
+    for key, result in executor.map(items, task):
+        labels = todo[key]
+        config = first[key]
+        if isinstance(result, TaskResult) and result.code_version != store.code_version:
+            result = TaskFailure(f"worker {result.worker} runs another code version "
+                                 f"({result.code_version[:12]} != {store.code_version[:12]}); "
+                                 f"install the same repro on every worker", record=False)
+        if isinstance(result, TaskFailure):
+            if result.record:
+                outcome = RunOutcome({"t": np.zeros(0)}, "failed", result.reason,
+                                     float("nan"))
+            else:
+                for label in labels:
+                    report.lost[label] = result.reason
+                state.lost += 1
+                state.done += 1
+                state.elapsed = time.perf_counter() - start
+                state.message = f"{labels[0]}: lost ({result.reason})"
+                if progress:
+                    progress(state)
+                continue
+        else:
+            outcome = result.outcome
+        store.put(config, outcome.columns, status=outcome.status, reason=outcome.reason,
+                  wall_time=outcome.wall_time, label=labels[0])
+        stored = store.get(config)
+        if stored is None:  # pragma: no cover - the store just wrote it
+            raise RuntimeError(f"{labels[0]}: stored run not found after writing it")
+        for label in labels:
+            report.runs[label] = stored
+        report.computed.extend(labels)
+        if outcome.status == "failed":
+            report.failed.extend(labels)
+            state.failed += 1
+        state.unstable += outcome.status == "unstable"
+        state.done += 1
+        state.elapsed = time.perf_counter() - start
+        state.message = f"{labels[0]}: {outcome.status}"
+        if progress:
+            progress(state)
+    report.elapsed = time.perf_counter() - start
+    return report
+
+
+def warn_notes(executor: Executor) -> None:
+    """Emit the executor's notes (e.g. multi-threaded dask workers) as warnings."""
+    for note in getattr(executor, "notes", []):
+        warnings.warn(note, stacklevel=2)

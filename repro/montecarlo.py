@@ -1,0 +1,357 @@
+"""Robustness Monte Carlo (issue 7): the NN damper (section III.A), the best PD gains of eq. 13
+(from the nominal sweep, :mod:`repro.sweep`) and rigid-body control alone (u_d = 0), on plants
+perturbed about the assumed parameters.
+
+Each sample draws (``experiments/montecarlo.toml``, every range with its reason): the platform's
+spring rates (each +-20 %) and mass (+-20 %, inertia with it), a payload on the end effector
+(0-1 kg at link 6's centre of mass, declared to the controller, whose model of it
+has link 6's relative error), the controller model's link
+masses (x 0.9-1.1 on links 2-6, the "uncertainties in the dynamic parameters" of section III),
+the sensor noise level (x 0.5-2) and seeds (noise realisation, NN initial weights). The three
+controllers run on the same perturbed plant with the same seeds, so their differences are
+paired. Every run is a stored point (cache and resume as for the sweep).
+
+Outputs: one row per (sample, controller) with its perturbations and measures
+(:func:`repro.sweep.point_metrics`), a summary per controller (stable fraction, median and
+10-90 % range of residual vibration and joint error) and the paired comparisons (how often the
+NN beats the best PD and rigid control, and the claims of ``experiments/claims_sweep.toml``
+evaluated per sample).
+
+A large study on a cluster: ``repro montecarlo --samples 500 --address tcp://SCHEDULER:8786``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from repro.executors import Executor, PointsReport, ProgressState, run_points
+from repro.experiment import Experiment, RunSpec, run_config
+from repro.fileio import atomic_write_text
+from repro.params import EXPERIMENTS_DIR, Params, ParamsError
+from repro.store import RunStore
+from repro.sweep import (
+    SweepResult,
+    best_pd_gains,
+    evaluate_sweep_claims,
+    load_sweep_claims,
+    load_sweep_spec,
+    pd_gain_sweep,
+    point_metrics,
+    read_study_file,
+)
+
+MONTECARLO_FILE = EXPERIMENTS_DIR / "montecarlo.toml"
+#: The controllers compared, in display order: damper name -> description.
+CONTROLLERS = {"nn": "NN damper", "pd": "best PD (eq. 13)", "none": "rigid only"}
+_RANGES = ("platform_stiffness_scale", "platform_mass_scale", "payload_mass",
+           "model_mass_factor", "noise_scale")
+
+
+@dataclass(frozen=True)
+class MonteCarloSpec:
+    """The study: nominal parameters, N samples from ``seed``, the trajectory and its simulated
+    duration (s), the uniform ranges (``noise_scale`` log-uniform) and the PD gains (None: the
+    best point of the nominal sweep)."""
+
+    params: Params
+    samples: int
+    seed: int
+    trajectory: str
+    duration: float
+    ranges: dict[str, tuple[float, float]]
+    vary_nn_seed: bool = True
+    pd_gains: tuple[float, float] | None = None
+    path: Path = MONTECARLO_FILE
+
+
+def load_montecarlo_spec(path: str | Path = MONTECARLO_FILE, *, samples: int | None = None,
+                         seed: int | None = None, pd_gains: tuple[float, float] | None = None,
+                         duration: float | None = None) -> MonteCarloSpec:
+    """The study of a file (default ``experiments/montecarlo.toml``) with optional overrides."""
+    params, v, path = read_study_file(path, "montecarlo")
+    where = f"{path}: montecarlo"
+    ranges = {}
+    raw = v.get("ranges", {})
+    for name in _RANGES:
+        r = raw.get(name)
+        if (not isinstance(r, list) or len(r) != 2
+                or not all(isinstance(x, int | float) for x in r) or not 0 <= r[0] <= r[1]):
+            raise ParamsError(f"{where}.ranges.{name}: expected [low, high] with 0 <= low <= "
+                              f"high")
+        ranges[name] = (float(r[0]), float(r[1]))
+    if ranges["noise_scale"][0] <= 0:
+        raise ParamsError(f"{where}.ranges.noise_scale: low must be > 0 (log-uniform)")
+    n = samples if samples is not None else v.get("samples")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ParamsError(f"{where}.samples: expected an integer >= 1, got {n!r}")
+    s = seed if seed is not None else v.get("seed")
+    if isinstance(s, bool) or not isinstance(s, int) or s < 0:
+        raise ParamsError(f"{where}.seed: expected an integer >= 0, got {s!r}")
+    gains = pd_gains
+    if gains is None and v.get("pd_gains", "sweep") != "sweep":
+        g = v["pd_gains"]
+        if not (isinstance(g, list) and len(g) == 2):
+            raise ParamsError(f"{where}.pd_gains: \"sweep\" or [kdp, kdv]")
+        gains = (float(g[0]), float(g[1]))
+    dur = duration if duration is not None else v.get("duration")
+    if isinstance(dur, bool) or not isinstance(dur, int | float) or not dur > 0:
+        raise ParamsError(f"{where}.duration: expected a positive number of s")
+    return MonteCarloSpec(params=params, samples=n, seed=s,
+                          trajectory=str(v.get("trajectory", "T1-fast")), duration=float(dur),
+                          ranges=ranges, vary_nn_seed=bool(v.get("vary_nn_seed", True)),
+                          pd_gains=gains, path=path)
+
+
+# ---------------------------------------------------------------------------------------------
+# Samples
+
+
+def draw_sample(spec: MonteCarloSpec, i: int) -> dict[str, Any]:
+    """The perturbations of sample ``i`` (from ``default_rng([seed, i])``, independent of N)."""
+    rng = np.random.default_rng([spec.seed, i])
+    r = spec.ranges
+
+    def uniform(name: str, size: int | None = None) -> Any:
+        lo, hi = r[name]
+        return rng.uniform(lo, hi, size)
+
+    lo, hi = r["noise_scale"]
+    return {
+        "sample": i,
+        "stiffness_scale": uniform("platform_stiffness_scale", 3).tolist(),
+        "mass_scale": float(uniform("platform_mass_scale")),
+        "payload_kg": float(uniform("payload_mass")),
+        "model_mass_factor": uniform("model_mass_factor", 5).tolist(),
+        "noise_scale": float(math.exp(rng.uniform(math.log(lo), math.log(hi)))),
+        "sensor_seed": int(rng.integers(0, 2**31 - 1)),
+        "nn_seed": int(rng.integers(0, 2**31 - 1)),
+    }
+
+
+def perturbed_params(params: Params, draw: Mapping[str, Any], vary_nn_seed: bool = True
+                     ) -> Params:
+    """The nominal parameters with one sample's perturbations applied."""
+    p = params
+    mass = np.array(p.arm.mass, dtype=float)
+    payload = float(draw["payload_kg"])
+    scale = np.array(p.controller.model_mass_scale, dtype=float)
+    scale[1:] = scale[1:] * np.asarray(draw["model_mass_factor"], dtype=float)
+    # the payload is declared to the controller: its model carries it with link 6's relative
+    # error (model mass = scale6 * (m6 + payload)); an undeclared payload of 1 kg already
+    # sags the wrist (joint 5) beyond the instability bound under computed torque (servo
+    # stiffness Kp M55 of about 0.3 N m/rad), a failure of eq. 2 unrelated to the dampers
+    mass[5] += payload
+    changes: dict[str, Any] = {
+        "platform.stiffness": (np.asarray(p.platform.stiffness)
+                               * np.asarray(draw["stiffness_scale"])).tolist(),
+        "platform.mass": p.platform.mass * draw["mass_scale"],
+        "platform.inertia": (np.asarray(p.platform.inertia) * draw["mass_scale"]).tolist(),
+        "arm.mass": mass.tolist(),
+        "controller.model_mass_scale": scale.tolist(),
+        "sensors.position_noise_std": p.sensors.position_noise_std * draw["noise_scale"],
+        "sensors.velocity_noise_std": p.sensors.velocity_noise_std * draw["noise_scale"],
+        "sensors.seed": int(draw["sensor_seed"]),
+    }
+    if vary_nn_seed:
+        changes["nn.seed"] = int(draw["nn_seed"])
+    return p.replace(**changes)
+
+
+def montecarlo_configs(spec: MonteCarloSpec, pd_gains: tuple[float, float]
+                       ) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
+    """The run configs (keys ``mc<i>/<controller>``) and the draws of every sample."""
+    configs: dict[str, dict[str, Any]] = {}
+    draws = []
+    for i in range(spec.samples):
+        draw = draw_sample(spec, i)
+        draws.append(draw)
+        params = perturbed_params(spec.params, draw, spec.vary_nn_seed)
+        exp = Experiment(name="montecarlo", path=spec.path, figure=0, title="Monte Carlo",
+                         params=params, runs=())
+        for ctrl in CONTROLLERS:
+            kdp, kdv = pd_gains if ctrl == "pd" else (0.0, 0.0)
+            run = RunSpec(label=f"mc{i}-{ctrl}", damper=ctrl, kdp=kdp, kdv=kdv,
+                          trajectory=spec.trajectory, duration=spec.duration,
+                          seed=int(draw["sensor_seed"]), source="repro montecarlo (issue 7)")
+            configs[f"mc{i}/{ctrl}"] = run_config(exp, run)
+    return configs, draws
+
+
+# ---------------------------------------------------------------------------------------------
+# The study
+
+
+@dataclass
+class MonteCarloResult:
+    """``samples``: one row per (sample, controller): perturbations, status, vibration (m),
+    joint error (rad); ``summary``: one row per controller; ``paired``: one row per paired
+    comparison or claim; ``pd_gains``: the PD point used."""
+
+    spec: MonteCarloSpec
+    pd_gains: tuple[float, float]
+    samples: pd.DataFrame
+    summary: pd.DataFrame
+    paired: pd.DataFrame
+    report: PointsReport
+
+
+def run_montecarlo(spec: MonteCarloSpec | None = None, store: RunStore | None = None,
+                   executor: Executor | None = None, *, force: bool = False,
+                   retry_failed: bool = False,
+                   progress: Callable[[ProgressState], None] | None = None,
+                   sweep_progress: Callable[[ProgressState], None] | None = None
+                   ) -> MonteCarloResult:
+    """Run (what is not stored of) the study and summarise it. Without PD gains in ``spec``
+    the nominal sweep on the study's trajectory is run (or read) first for its best point."""
+    spec = spec if spec is not None else load_montecarlo_spec()
+    store = store if store is not None else RunStore()
+    gains = spec.pd_gains
+    if gains is None:
+        sweep = pd_gain_sweep(load_sweep_spec(trajectories=[spec.trajectory]), store,
+                              executor, progress=sweep_progress)
+        gains = best_pd_gains(sweep, spec.trajectory)
+    configs, draws = montecarlo_configs(spec, gains)
+    report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
+                        progress=progress)
+    if report.lost:
+        label, reason = next(iter(report.lost.items()))
+        raise LookupError(f"{len(report.lost)} run(s) not computed (e.g. {label}: {reason}); "
+                          f"run the study again to compute them")
+    rows = []
+    for draw in draws:
+        i = draw["sample"]
+        for ctrl in CONTROLLERS:
+            m = point_metrics(report.runs[f"mc{i}/{ctrl}"])
+            rows.append({"sample": i, "controller": ctrl,
+                         "stiffness_scale_gamma": draw["stiffness_scale"][0],
+                         "stiffness_scale_alpha": draw["stiffness_scale"][1],
+                         "stiffness_scale_beta": draw["stiffness_scale"][2],
+                         "mass_scale": draw["mass_scale"], "payload_kg": draw["payload_kg"],
+                         **{f"model_mass_factor_{j + 2}": f
+                            for j, f in enumerate(draw["model_mass_factor"])},
+                         "noise_scale": draw["noise_scale"],
+                         "sensor_seed": draw["sensor_seed"], "nn_seed": draw["nn_seed"],
+                         "status": m.status, "reason": m.reason, "vibration_m": m.vibration,
+                         "joint_error_rad": m.joint_error, "noise_floor_m": m.noise_floor,
+                         "key": m.key})
+    samples = pd.DataFrame(rows)
+    return MonteCarloResult(spec=spec, pd_gains=gains, samples=samples,
+                            summary=summarise(samples), paired=paired(samples, spec, gains),
+                            report=report)
+
+
+def _q(x: pd.Series, q: float) -> float:
+    x = x.dropna()
+    return float(x.quantile(q)) if len(x) else math.nan
+
+
+def summarise(samples: pd.DataFrame) -> pd.DataFrame:
+    """Per controller: runs, stable fraction, vibration (mm) and joint error (mrad) median,
+    10 % and 90 % quantiles over the stable runs."""
+    rows = []
+    for ctrl, name in CONTROLLERS.items():
+        s = samples[samples.controller == ctrl]
+        ok = s[s.status == "ok"]
+        stops = (s[s.status != "ok"].reason.str.replace(r" at t = .*", "", regex=True)
+                 .str.replace(r" [-+.\deE]+ rad", "", regex=True))
+        rows.append({"controller": name, "runs": len(s),
+                     "stable": f"{len(ok)}/{len(s)}",
+                     "not stable": "; ".join(f"{n} x {why}" for why, n
+                                             in stops.value_counts().items()),
+                     "vibration median (mm)": 1e3 * _q(ok.vibration_m, 0.5),
+                     "vibration p10 (mm)": 1e3 * _q(ok.vibration_m, 0.1),
+                     "vibration p90 (mm)": 1e3 * _q(ok.vibration_m, 0.9),
+                     "joint error median (mrad)": 1e3 * _q(ok.joint_error_rad, 0.5),
+                     "joint error p10 (mrad)": 1e3 * _q(ok.joint_error_rad, 0.1),
+                     "joint error p90 (mrad)": 1e3 * _q(ok.joint_error_rad, 0.9)})
+    return pd.DataFrame(rows)
+
+
+def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, float]
+           ) -> pd.DataFrame:
+    """Paired comparisons per sample and the sweep claims that need only these three runs
+    (``nn-damps-vs-rigid``; ``nn-beats-best-pd`` with the fixed nominal best PD point as the
+    grid): how many samples pass."""
+    wide = samples.pivot(index="sample", columns="controller",
+                         values=["vibration_m", "joint_error_rad", "status"])
+    vib, err, st = wide["vibration_m"], wide["joint_error_rad"], wide["status"]
+    both = (st["nn"] == "ok") & (st["pd"] == "ok") & (st["none"] == "ok")
+    n = len(wide)
+    rows = []
+    tol = load_sweep_spec().tracking_tolerance
+
+    def frac(mask: pd.Series, what: str, ratio: pd.Series) -> None:
+        r = ratio[both]
+        rows.append({"comparison": what, "samples": f"{int(mask[both].sum())}/{n}",
+                     "fraction": float(mask[both].sum()) / n if n else math.nan,
+                     "median ratio": float(r.median()) if len(r) else math.nan,
+                     "p10 ratio": _q(r, 0.1), "p90 ratio": _q(r, 0.9)})
+
+    frac(vib["nn"] < vib["pd"], "NN vibration < best PD", vib["nn"] / vib["pd"])
+    frac(vib["nn"] < vib["none"], "NN vibration < rigid only", vib["nn"] / vib["none"])
+    frac(vib["pd"] < vib["none"], "best PD vibration < rigid only", vib["pd"] / vib["none"])
+    frac(err["nn"] <= err["none"] * tol, f"NN joint error <= {tol:g}x rigid",
+         err["nn"] / err["none"])
+    # the claims, per sample, on a one-point "grid" (the fixed PD gains) and the references
+    claims = [c for c in load_sweep_claims() if c["id"] != "pd-gains-unstable"]
+    tally: dict[str, list[str]] = {c["id"]: [] for c in claims}
+    for _, g in samples.groupby("sample"):
+        r = _one_point_result(g, gains, spec.trajectory, tol)
+        for v in evaluate_sweep_claims(r, claims):
+            tally[v.id].append(v.verdict)
+    for cid, verdicts in tally.items():
+        passed = verdicts.count("pass")
+        rows.append({"comparison": f"claim {cid} passes", "samples": f"{passed}/{n}",
+                     "fraction": passed / n if n else math.nan, "median ratio": math.nan,
+                     "p10 ratio": math.nan, "p90 ratio": math.nan})
+    return pd.DataFrame(rows)
+
+
+def _one_point_result(g: pd.DataFrame, gains: tuple[float, float], trajectory: str,
+                      tolerance: float) -> SweepResult:
+    from repro.sweep import PointMetrics
+
+    def pm(ctrl: str) -> PointMetrics:
+        row = g[g.controller == ctrl].iloc[0]
+        return PointMetrics(row.status, row.reason, math.nan, math.nan, row.vibration_m,
+                            row.noise_floor_m, row.joint_error_rad, math.nan, math.nan, row.key)
+
+    pd_row = pm("pd")
+    table = pd.DataFrame([{"kdp": gains[0], "kdv": gains[1], "status": pd_row.status,
+                           "reason": pd_row.reason, "vibration_m": pd_row.vibration,
+                           "residual_m2_m": math.nan, "residual_m3_m": math.nan,
+                           "joint_error_rad": pd_row.joint_error, "stop_time_s": math.nan,
+                           "wall_time_s": math.nan, "key": pd_row.key}])
+    return SweepResult(trajectory=trajectory, kdp=np.array([gains[0]]),
+                       kdv=np.array([gains[1]]), table=table, nn=pm("nn"), rigid=pm("none"),
+                       tracking_tolerance=tolerance)
+
+
+def write_montecarlo_tables(result: MonteCarloResult, data_dir: str | Path) -> list[Path]:
+    """``montecarlo_samples.csv``, ``montecarlo_summary.csv`` and ``montecarlo_paired.csv``
+    under ``data_dir`` (atomic)."""
+    d = Path(data_dir)
+    return [atomic_write_text(d / "montecarlo_samples.csv", result.samples.to_csv(index=False)),
+            atomic_write_text(d / "montecarlo_summary.csv", result.summary.to_csv(index=False)),
+            atomic_write_text(d / "montecarlo_paired.csv", result.paired.to_csv(index=False))]
+
+
+def summary_lines(result: MonteCarloResult) -> list[str]:
+    """A few lines for the terminal and the report."""
+    s = result.spec
+    lines = [f"{s.samples} samples (seed {s.seed}) on {s.trajectory}, {s.duration:g} s each; "
+             f"best PD from the nominal sweep: K_dp = {result.pd_gains[0]:g}, "
+             f"K_dv = {result.pd_gains[1]:g}"]
+    for row in result.paired.to_dict("records"):
+        med = row["median ratio"]
+        extra = (f", median ratio {med:.2f} (p10 {row['p10 ratio']:.2f}, p90 "
+                 f"{row['p90 ratio']:.2f})" if med == med else "")
+        lines.append(f"{row['comparison']}: {row['samples']}{extra}")
+    return lines

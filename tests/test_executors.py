@@ -1,0 +1,270 @@
+"""Executors and the resumable runner (issue 7): serial, process pool and Dask LocalCluster give
+the same stored runs; a failing point is recorded and the rest go on; a crashing worker is
+isolated; a sweep killed by SIGKILL resumes without recomputing or losing finished points."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from repro.executors import (
+    THREAD_ENV,
+    ProcessExecutor,
+    ProgressState,
+    SerialExecutor,
+    TaskResult,
+    _worker_code_version,
+    format_duration,
+    make_executor,
+    run_points,
+    run_task,
+)
+from repro.experiment import RunOutcome
+from repro.params import BASE_FILE, load_params
+from repro.store import RunStore
+from repro.sweep import grid_configs
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _params():
+    # a short T1-fast (motion ends at 1 s) so that 2 s runs have a residual window
+    return load_params().replace(**{"trajectories.t1_fast_move_time": 0.4,
+                                    "trajectories.t1_dwell": 0.2})
+
+
+def _configs(kdp=(0.0, 100.0, 1.0e4), duration=1.0, with_bad=True):
+    configs = grid_configs(_params(), "T1-fast", duration, kdp, [0.0])
+    if with_bad:
+        bad = {"params": configs["T1-fast/none"]["params"],
+               "run": dict(configs["T1-fast/none"]["run"], label="bad", trajectory="nope")}
+        configs["bad"] = bad
+    return configs
+
+
+def _fake(config, code=None):
+    """A task that does not simulate: 3 samples, ok."""
+    outcome = RunOutcome({"t": np.arange(3.0)}, "ok", "", 0.0)
+    return TaskResult(outcome, code or _worker_code_version(), f"test:{os.getpid()}")
+
+
+def crash_task(config):
+    """Module-level (picklable by reference) task: the worker dies on the point labelled
+    'crash', as a segfault in the simulator would kill it."""
+    if config["run"]["label"] == "crash":
+        os._exit(3)
+    return _fake(config)
+
+
+def stale_task(config):
+    return _fake(config, code="0" * 64)
+
+
+def _frames(report):
+    return {k: s.frame() for k, s in report.runs.items()}
+
+
+def test_serial_and_process_pool_store_identical_runs_and_record_failures(tmp_path):
+    configs = _configs()
+    serial = run_points(configs, RunStore(tmp_path / "a"), SerialExecutor())
+    with ProcessExecutor(2) as pool:
+        parallel = run_points(configs, RunStore(tmp_path / "b"), pool)
+    assert sorted(serial.computed) == sorted(parallel.computed) == sorted(configs)
+    for report in (serial, parallel):
+        status = {k: s.status for k, s in report.runs.items()}
+        assert status["T1-fast/kdp0-kdv0"] == "ok" and status["bad"] == "failed"
+        assert status["T1-fast/kdp10000-kdv0"] == "unstable"  # stopped early, not crashed
+        assert report.failed == ["bad"]
+        reason = report.runs["bad"].metadata["reason"]
+        assert "nope" in reason and "ValueError" in reason
+    a, b = _frames(serial), _frames(parallel)
+    for k in configs:
+        assert a[k].equals(b[k]), k  # deterministic: same config, same numbers
+    assert len(a["T1-fast/kdp10000-kdv0"]) < len(a["T1-fast/kdp0-kdv0"])
+
+
+def test_stored_points_are_reused_and_failed_ones_retried_on_request(tmp_path):
+    configs = _configs(kdp=(0.0,))
+    store = RunStore(tmp_path)
+    first = run_points(configs, store)
+    assert sorted(first.computed) == sorted(configs)
+    again = run_points(configs, store)
+    assert again.computed == [] and sorted(again.cached) == sorted(configs)
+    assert again.failed == ["bad"]  # still reported
+    retry = run_points(configs, store, retry_failed=True)
+    assert retry.computed == ["bad"]
+    forced = run_points(configs, store, force=True)
+    assert sorted(forced.computed) == sorted(configs)
+
+
+def test_identical_configs_under_two_labels_are_computed_once(tmp_path):
+    configs = _configs(kdp=(0.0,), with_bad=False)
+    configs["alias"] = configs["T1-fast/none"]
+    report = run_points(configs, RunStore(tmp_path), task=_fake)
+    assert report.runs["alias"].path == report.runs["T1-fast/none"].path
+    assert len(list(tmp_path.glob("*.parquet"))) == len(configs) - 1
+
+
+def test_a_crashing_worker_fails_only_its_point(tmp_path):
+    configs = _configs(kdp=(0.0, 1.0, 2.0, 3.0), with_bad=False)
+    crash = dict(configs["T1-fast/kdp1-kdv0"])
+    crash["run"] = dict(crash["run"], label="crash")
+    configs["crash"] = crash
+    with ProcessExecutor(2) as pool:
+        report = run_points(configs, RunStore(tmp_path), pool, task=crash_task)
+    assert report.failed == ["crash"]
+    assert "worker process died" in report.runs["crash"].metadata["reason"]
+    assert all(report.runs[k].status == "ok" for k in configs if k != "crash")
+    assert not report.lost
+
+
+def test_results_of_another_code_version_are_refused(tmp_path):
+    configs = _configs(kdp=(0.0,), with_bad=False)
+    report = run_points(configs, RunStore(tmp_path), task=stale_task)
+    assert set(report.lost) == set(configs) and not report.runs
+    assert "another code version" in next(iter(report.lost.values()))
+    assert not list(tmp_path.glob("*.parquet"))
+
+
+def test_progress_counts_and_eta():
+    s = ProgressState(total=10, done=4, cached=2, failed=1, unstable=2, elapsed=4.0)
+    assert s.rate == pytest.approx(0.5) and s.eta == pytest.approx(12.0)
+    text = s.format()
+    assert text.startswith("4/10 points (2 stored before)") and "1 failed" in text
+    assert "2 unstable" in text and "ETA 0:12" in text
+    assert ProgressState(total=3).format().endswith("ETA ?")
+    assert format_duration(3725) == "1:02:05"
+
+
+def test_progress_callback_sees_every_point(tmp_path):
+    seen = []
+    configs = _configs(kdp=(0.0, 1.0), with_bad=False)
+    run_points(configs, RunStore(tmp_path), task=_fake,
+               progress=lambda st: seen.append((st.done, st.total, st.message)))
+    assert [d for d, _, _ in seen] == list(range(len(configs) + 1))
+    assert all(t == len(configs) for _, t, _ in seen)
+
+
+def test_make_executor():
+    assert isinstance(make_executor(1), SerialExecutor)
+    pool = make_executor(3)
+    assert isinstance(pool, ProcessExecutor) and pool.workers == 3
+    pool.close()
+
+
+def test_process_pool_workers_are_single_threaded():
+    with ProcessExecutor(2) as pool:
+        results = list(pool.map([("a", {}), ("b", {})], task=env_task))
+    for _, env in results:
+        assert all(env[k] == "1" for k in THREAD_ENV)
+    assert os.environ.get("OMP_NUM_THREADS") == _PARENT_OMP  # restored in the client
+
+
+_PARENT_OMP = os.environ.get("OMP_NUM_THREADS")
+
+
+def env_task(config):
+    return {k: os.environ.get(k) for k in THREAD_ENV}
+
+
+# ---------------------------------------------------------------------------------------------
+# Dask
+
+
+def test_dask_local_cluster_stores_the_same_runs(tmp_path):
+    distributed = pytest.importorskip(
+        "distributed", reason="dask[distributed] is not installed (pip install -e '.[dask]')")
+    from repro.executors import DaskExecutor
+
+    configs = _configs(kdp=(0.0, 1.0e4))
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None)
+    try:
+        with DaskExecutor(cluster.scheduler_address) as dask:
+            assert dask.workers == 2 and not dask.notes
+            threads = {w["nthreads"] for w in dask.client.scheduler_info()["workers"].values()}
+            assert threads == {1}
+            env = dask.client.run(lambda: os.environ.get("OMP_NUM_THREADS"))
+            assert set(env.values()) == {"1"}
+            report = run_points(configs, RunStore(tmp_path / "dask"), dask)
+    finally:
+        cluster.close()
+    serial = run_points(configs, RunStore(tmp_path / "serial"))
+    assert sorted(report.computed) == sorted(configs) and report.failed == ["bad"]
+    assert report.runs["T1-fast/kdp10000-kdv0"].status == "unstable"
+    for k in configs:
+        assert report.runs[k].frame().equals(serial.runs[k].frame()), k
+
+
+# ---------------------------------------------------------------------------------------------
+# Resume after SIGKILL
+
+
+SWEEP_STUDY = f'''params = "{BASE_FILE}"
+[sweep]
+trajectories = ["T1-fast"]
+kdp_min = 1.0
+kdp_max = 1000.0
+kdv_min = 10.0
+kdv_max = 10.0
+per_decade = 2
+include_zero = true
+tracking_tolerance = 1.5
+[sweep.duration]
+T1-fast = 1.0
+'''
+
+
+def test_sweep_killed_mid_way_resumes_without_recomputing(tmp_path):
+    from repro.sweep import load_sweep_spec, pd_gain_sweep
+
+    study = tmp_path / "sweep.toml"
+    study.write_text(SWEEP_STUDY)
+    data = tmp_path / "data"
+    total = load_sweep_spec(study).points
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    code = "from repro.cli_studies import sweep_group; sweep_group()"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", code, "pd-gains", "--study", str(study), "--jobs", "2",
+         "--data-dir", str(data), "--fig-dir", str(tmp_path / "figs")],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if len(list(data.glob("*.parquet"))) >= 4:
+                break
+            time.sleep(0.02)
+        assert proc.poll() is None, "the sweep finished before it could be killed"
+        os.killpg(proc.pid, signal.SIGKILL)  # the sweep and its worker processes
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    before = {p.name: p.stat().st_mtime_ns for p in data.glob("*.parquet")}
+    assert 0 < len(before) < total
+    report = pd_gain_sweep(load_sweep_spec(study), RunStore(data), SerialExecutor()).report
+    # nothing finished was recomputed or lost, everything else was computed once
+    assert len(report.cached) == len(before)
+    assert len(report.computed) == total - len(before)
+    after = {p.name: p.stat().st_mtime_ns for p in data.glob("*.parquet")}
+    assert all(after[name] == mtime for name, mtime in before.items())
+    assert len(after) == total
+    # an interrupted write leaves at most hidden temporary files, never a partial run file
+    assert all(p.name.startswith(".") for p in data.iterdir()
+               if p.is_file() and p.suffix != ".parquet")
+
+
+def test_run_task_reports_its_code_version():
+    cfg = _configs(kdp=(0.0,), with_bad=False)["T1-fast/none"]
+    result = run_task(cfg)
+    assert result.code_version == RunStore("unused").code_version
+    assert result.outcome.status == "ok"
