@@ -128,19 +128,19 @@ def plant_cmd(param_file: Path | None) -> None:
 @click.option("--force", is_flag=True, help="Recompute runs even if stored.")
 @click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
               show_default=True, help="Where the report is written.")
+@click.option("--sensitivity", is_flag=True,
+              help="Also the claim sensitivity map (about 600 runs: minutes).")
 @click.pass_context
 @friendly_errors
 def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
-                  force: bool, report: Path) -> None:
+                  force: bool, report: Path, sensitivity: bool) -> None:
     """Everything: the plant's summary, the sign identification, the sensor-placement study,
-    every experiment (stored runs are reused), figures 6-10, the claims and REPORT.md."""
+    every experiment (stored runs are reused), figures 6-10, the claims, the PD gain sweep and
+    the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md."""
     from repro.experiment import experiment_names
 
     click.echo("== plant ==")
     ctx.invoke(plant_cmd)
-    from repro.study_cache import is_current, mark_current
-
-    p = load_params()
     studies = (
         ("sign matrix (eq. 14), identified", "sign_matrix",
          [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
@@ -150,15 +150,7 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
          [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
          lambda: ctx.invoke(placement_cmd, data_dir=data_dir, fig_dir=fig_dir)),
     )
-    for title, name, outputs, run_study in studies:
-        click.echo(f"\n== {title} ==")
-        stamp = data_dir / f"{name}.key"
-        config = {"study": name, "params": p.to_dict()}
-        if not force and is_current(stamp, config, outputs):
-            click.echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
-            continue
-        run_study()
-        mark_current(stamp, config)
+    _run_studies(studies, data_dir, force)
     click.echo("\n== experiments ==")
     names = experiment_names()
     ctx.invoke(run_cmd, experiments=tuple(names), jobs=jobs, data_dir=data_dir, force=force)
@@ -172,6 +164,24 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
         click.echo(f"wrote {path}")
     click.echo("\n== the paper's claims ==")
     ctx.invoke(check_cmd, data_dir=data_dir)
+    from repro.cli_studies import montecarlo_cmd, pd_gains_cmd, sensitivity_cmd
+
+    studies = [
+        ("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd",
+         [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"],
+         lambda: ctx.invoke(pd_gains_cmd, data_dir=data_dir, fig_dir=fig_dir, jobs=jobs,
+                            force=force)),
+        ("beyond the paper: robustness Monte Carlo", "montecarlo",
+         [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
+         lambda: ctx.invoke(montecarlo_cmd, data_dir=data_dir, fig_dir=fig_dir, jobs=jobs,
+                            force=force)),
+    ]
+    if sensitivity:
+        studies.append(("beyond the paper: claim sensitivity map", "sensitivity",
+                        [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
+                        lambda: ctx.invoke(sensitivity_cmd, data_dir=data_dir,
+                                           fig_dir=fig_dir, jobs=jobs, force=force)))
+    _run_studies(studies, data_dir, force)
     click.echo("\n== report ==")
     ctx.invoke(report_cmd, data_dir=data_dir, fig_dir=fig_dir, out=report)
 
@@ -401,6 +411,23 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
     paths = draw_fig6(load_params(param_file), fig_dir)
     click.echo("wrote " + ", ".join(str(p) for p in paths))
+
+
+def _run_studies(studies: Any, data_dir: Path, force: bool) -> None:
+    """Run each (title, name, outputs, run) study unless its outputs are up to date with the
+    parameters and the simulation code (see repro.study_cache)."""
+    from repro.study_cache import is_current, mark_current
+
+    params = load_params().to_dict()
+    for title, name, outputs, run_study in studies:
+        click.echo(f"\n== {title} ==")
+        stamp = data_dir / f"{name}.key"
+        config = {"study": name, "params": params}
+        if not force and is_current(stamp, config, outputs):
+            click.echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
+            continue
+        run_study()
+        mark_current(stamp, config)
 
 
 def _figure_command(n: int) -> click.Command:

@@ -54,16 +54,20 @@ def test_bench_prints_real_time_factor_and_error():
 
 def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     data, figs = tmp_path / "data", tmp_path / "figures"
-    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs))
+    report = tmp_path / "REPORT.md"
+    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0, r.output
+    assert report.exists() and "claims" in report.read_text()
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
-                    "== figures =="):
+                    "== figures ==", "== the paper's claims ==", "PD gain sweep",
+                    "robustness Monte Carlo", "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
     assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
     runs = sorted(data.glob("*.parquet"))
     assert len(runs) >= 5
     mtimes = [p.stat().st_mtime_ns for p in runs]
-    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs))
+    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
+    assert r.output.count("up to date:") == 4  # signs, placement, sweep, Monte Carlo
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
