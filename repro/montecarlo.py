@@ -355,3 +355,60 @@ def summary_lines(result: MonteCarloResult) -> list[str]:
                  f"{row['p90 ratio']:.2f})" if med == med else "")
         lines.append(f"{row['comparison']}: {row['samples']}{extra}")
     return lines
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the written tables back (repro.report: never simulates)
+
+
+@dataclass(frozen=True)
+class MonteCarloTables:
+    """The tables :func:`write_montecarlo_tables` wrote, and what the stored runs tell about the
+    study (None where the run files are not in the data dir): the PD gains used, trajectory
+    and simulated duration (s)."""
+
+    samples: pd.DataFrame
+    summary: pd.DataFrame
+    paired: pd.DataFrame
+    pd_gains: tuple[float, float] | None = None
+    trajectory: str | None = None
+    duration: float | None = None
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.samples["sample"].nunique()) if len(self.samples) else 0
+
+
+MONTECARLO_TABLES = ("montecarlo_samples.csv", "montecarlo_summary.csv",
+                     "montecarlo_paired.csv")
+
+
+def read_montecarlo_tables(data_dir: str | Path) -> MonteCarloTables:
+    """The study's tables under ``data_dir``; the PD gains, trajectory and duration from the
+    metadata of a stored PD run if its file is in ``data_dir`` (the run store). Raises
+    ``FileNotFoundError`` if a table is missing."""
+    from repro.sweep import stored_run_config
+
+    d = Path(data_dir)
+    for name in MONTECARLO_TABLES:
+        if not (d / name).is_file():
+            raise FileNotFoundError(f"{d / name}: not found")
+    samples = pd.read_csv(d / MONTECARLO_TABLES[0],
+                          dtype={"controller": str, "status": str, "reason": str, "key": str})
+    summary = pd.read_csv(d / MONTECARLO_TABLES[1], dtype={"controller": str, "stable": str,
+                                                           "not stable": str})
+    paired = pd.read_csv(d / MONTECARLO_TABLES[2], dtype={"comparison": str, "samples": str})
+    for frame in (samples, summary, paired):
+        for col in frame.columns:
+            if not pd.api.types.is_numeric_dtype(frame[col]):
+                frame[col] = frame[col].fillna("")
+    gains, trajectory, duration = None, None, None
+    rows = samples[samples.controller == "pd"] if "controller" in samples else samples[:0]
+    for key in rows.get("key", []):
+        config = stored_run_config(d, key)
+        if config:
+            run = config["run"]
+            gains = (float(run["kdp"]), float(run["kdv"]))
+            trajectory, duration = str(run["trajectory"]), float(run["duration"])
+            break
+    return MonteCarloTables(samples, summary, paired, gains, trajectory, duration)

@@ -4,8 +4,12 @@ The title is marked from the claims' verdicts: [Re] when every claim passes, [~R
 do, [¬Re] when none does. The report holds what was reproduced and how, the figures (relative
 links), the claims table, every assumed or calibrated parameter with its reason, the deviations
 from the paper with what the data shows about them (computed here, so the numbers follow the
-runs), the known modelling deviations, the environment and how to rerun. Writing the report
-never simulates: the runs must be stored (``repro run`` or ``repro reproduce``).
+runs), the known modelling deviations, the studies beyond the paper (issue 7: the PD gain
+sweep, the robustness Monte Carlo and the claim sensitivity map, read from the tables and
+figures those studies wrote; a study not run is one line naming its command), the environment
+and how to rerun. Writing the report never simulates: the runs must be stored (``repro run`` or
+``repro reproduce``) and the studies run (``repro sweep pd-gains``, ``repro montecarlo``,
+``repro sensitivity``).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
 from repro import metrics as mt
 from repro.claims import ClaimResult, evaluate_claims, load_claims, settling_band
@@ -71,6 +76,9 @@ class ReportInputs:
     figures_dir: Path
     report_dir: Path
     environment: Mapping[str, str]
+    #: Where the studies of issue 7 wrote their tables (the run store's root); None: none
+    #: are reported.
+    data_dir: Path | None = None
 
 
 def reproduction_mark(results: Iterable[ClaimResult]) -> str:
@@ -384,6 +392,328 @@ def damper_notes(runs: Mapping[str, Mapping[str, RunData]]) -> list[str]:
 
 
 # ---------------------------------------------------------------------------------------------
+# Beyond the paper: the studies of issue 7 (read from their tables, never simulated)
+# ---------------------------------------------------------------------------------------------
+
+#: The studies' commands, as the report names them.
+SWEEP_COMMAND = "repro sweep pd-gains"
+MONTECARLO_COMMAND = "repro montecarlo"
+SENSITIVITY_COMMAND = "repro sensitivity"
+
+
+def _rel(path: Path, report_dir: Path) -> str:
+    return Path(os.path.relpath(Path(path).resolve(), report_dir)).as_posix()
+
+
+def _figure(png: Path, caption: str, report_dir: Path, command: str) -> str:
+    """A figure linked relative to the report (with its SVG if drawn), or one line saying it
+    is missing and which command draws it."""
+    rel = _rel(png, report_dir)
+    if not png.exists():
+        return f"- {caption} Not drawn here: `{rel}` is missing (run `{command}`)."
+    svg = png.with_suffix(".svg")
+    link = f" ([SVG]({_rel(svg, report_dir)}))" if svg.exists() else ""
+    return f"![{caption}]({rel})\n\n*{caption}*{link}"
+
+
+def _not_run(command: str, what: str) -> str:
+    return f"- Not run here: `{command}` (no {what})."
+
+
+def _unreadable(command: str, what: str, error: Exception) -> str:
+    return f"- Cannot read {what} ({_cell(error)}); run `{command}` again."
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    """A table number: ``digits`` significant digits, "n/a" for NaN; text as is."""
+    if isinstance(v, str):
+        return v
+    if v is None or v is pd.NA:
+        return "n/a"
+    if isinstance(v, bool | np.bool_):
+        return str(v)
+    if isinstance(v, int | np.integer):
+        return str(v)
+    if isinstance(v, float | np.floating):
+        return "n/a" if math.isnan(v) else f"{v:.{digits}g}"
+    return str(v)
+
+
+def _frame_table(frame: Any) -> str:
+    return _table([str(c) for c in frame.columns],
+                  [[_fmt(v) for v in row] for row in frame.itertuples(index=False)])
+
+
+def _gains(values: Iterable[float]) -> str:
+    return "{" + ", ".join(f"{v:g}" for v in values) + "}"
+
+
+def _mm(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{1e3 * x:.4f} mm"
+
+
+def _mrad(x: float) -> str:
+    return "n/a" if math.isnan(x) else f"{1e3 * x:.2f} mrad"
+
+
+def best_pd_criterion(r: Any) -> str:
+    """The best PD point's criterion (:meth:`repro.sweep.SweepResult.best`) in words."""
+    floor = r.rigid.noise_floor
+    noise = f"noise floor {1e3 * floor:.4f} mm removed" if floor == floor else (
+        "noise floor removed")
+    return (f"least residual vibration (RMS of rope sensors m2, m3 after the motion, {noise}) "
+            f"among stable points whose RMS joint-2/3 error is at most "
+            f"{r.tracking_tolerance:g}x rigid-only control's {_mrad(r.rigid.joint_error)}")
+
+
+def _nn_against_best(r: Any) -> str:
+    """The NN's values against the best PD point and rigid-only control, and the verdict of
+    ``nn-beats-best-pd`` as the sweep's claims table gives it."""
+    best = r.best()
+    nn, rigid = r.nn, r.rigid
+    text = (f"NN damper ({nn.status}): vibration {_mm(nn.vibration)}, joint error "
+            f"{_mrad(nn.joint_error)}")
+    if rigid.joint_error > 0:
+        text += f" ({nn.joint_error / rigid.joint_error:.2f}x rigid's)"
+    if best is not None and best.vibration_m > 0 and nn.vibration == nn.vibration:
+        ratio = nn.vibration / best.vibration_m
+        than = "less" if ratio < 1 else ("more" if ratio > 1 else "as much")
+        text += (f"; {ratio:.2f}x the best PD point's vibration: the NN vibrates {than} than "
+                 f"with the best PD gains")
+    elif best is None:
+        text += "; no PD point qualifies as best, so there is nothing to beat"
+    verdict = next((c.verdict for c in r.claims if c.id == "nn-beats-best-pd"), None)
+    if verdict is not None:
+        text += f" (claim `nn-beats-best-pd`: **{verdict}**)"
+    return (text + f". Rigid only: vibration {_mm(rigid.vibration)}, joint error "
+            f"{_mrad(rigid.joint_error)}.")
+
+
+def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
+                      report_dir: Path) -> str:
+    from repro.figures.sweep_maps import figure_name
+
+    best = r.best()
+    grid = (f"{len(r.kdp)} x {len(r.kdv)} grid, K_dp in {_gains(r.kdp)} and K_dv in "
+            f"{_gains(r.kdv)} ({r.delta_units} units of damper.delta_units), "
+            f"`{_rel(table, report_dir)}`")
+    if best is None:
+        best_text = f"none qualifies. Criterion: {best_pd_criterion(r)}."
+    else:
+        best_text = (f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: vibration "
+                     f"{_mm(best.vibration_m)}, joint error {_mrad(best.joint_error_rad)}. "
+                     f"Criterion: {best_pd_criterion(r)}.")
+    command = SWEEP_COMMAND + (f" --tag {tag}" if tag else "")
+    caption = (f"PD gain sweep on {r.trajectory}{f' (tag {tag})' if tag else ''}: residual "
+               f"vibration, RMS joint error and stability over (K_dp, K_dv), the best PD point "
+               f"and the NN's value.")
+    return "\n".join([
+        f"#### {r.trajectory}" + (f", tag `{tag}`" if tag else ""), "",
+        f"- Grid: {grid}.",
+        f"- Stability boundary: {r.boundary_text()}.",
+        f"- Best PD point: {best_text}",
+        f"- {_nn_against_best(r)}", "",
+        _figure(figures_dir / f"{figure_name(r.trajectory, tag)}.png", caption, report_dir,
+                command)])
+
+
+def sweep_claims_table(results: Iterable[Any], claims_file: str | Path | None = None) -> str:
+    """The sweep claims' table: claim, trajectory, criterion, measured, threshold, verdict (as
+    the sweep's claims file recorded them)."""
+    from repro.sweep import CLAIMS_FILE, load_sweep_claims
+
+    stated = {c["id"]: c for c in load_sweep_claims(claims_file or CLAIMS_FILE)}
+    rows = []
+    for r in results:
+        for c in r.claims:
+            paper = str(stated.get(c.id, {}).get("trajectory", c.trajectory))
+            where = c.trajectory if paper == c.trajectory else (
+                f"{c.trajectory} (stated for {paper})")
+            rows.append([f"`{c.id}` (sec. {c.section}): \"{c.quote}\"", where, c.criterion,
+                         c.measured, c.threshold, f"**{c.verdict}**"])
+    if not rows:
+        return "- No sweep claims recorded (the claims table is missing or empty)."
+    return _table(["claim", "trajectory", "criterion", "measured", "threshold", "verdict"],
+                  rows)
+
+
+def _sweep_tags(data_dir: Path | None) -> list[str]:
+    from repro.sweep import sweep_tags
+
+    return sweep_tags(data_dir) if data_dir is not None and Path(data_dir).is_dir() else []
+
+
+def sweep_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The PD gain sweep: per trajectory (and tag) the grid, stability boundary, best PD point
+    and its criterion, the NN against it, the map; then the sweep claims' table."""
+    from repro.sweep import read_sweep_tables, sweep_table_paths
+
+    what = "`sweep_pd_<trajectory>.csv` in the data directory"
+    tags = _sweep_tags(data_dir)
+    if not tags:
+        return _not_run(SWEEP_COMMAND, what)
+    out = []
+    for tag in tags:
+        command = SWEEP_COMMAND + (f" --tag {tag}" if tag else "")
+        try:
+            results = read_sweep_tables(data_dir, tag)
+        except (OSError, ValueError, KeyError) as e:
+            out.append(_unreadable(command, "the sweep's tables", e))
+            continue
+        paths = sweep_table_paths(data_dir, tag)
+        if tag:
+            out.append(f"A further sweep written with `--tag {tag}` (`{command}` with its own "
+                       f"grid options):")
+        for traj, r in results.items():
+            out.append(_sweep_trajectory(r, tag, paths[traj], figures_dir, report_dir))
+        out.append(f"Sweep claims{f' (tag `{tag}`)' if tag else ''} "
+                   f"(`experiments/claims_sweep.toml`, evaluated by "
+                   f"`repro.sweep.evaluate_sweep_claims`; verdicts as the data give them):\n\n"
+                   + sweep_claims_table(results.values()))
+    return "\n\n".join(out)
+
+
+def montecarlo_part(data_dir: Path | None, figures_dir: Path, report_dir: Path,
+                    sweep_best: Mapping[str, tuple[float, float]] | None = None) -> str:
+    """The robustness Monte Carlo: what was drawn, the summary table, the paired comparisons,
+    the figure. ``sweep_best``: the best PD point of the (untagged) sweep per trajectory, to
+    say whether the study used it."""
+    from repro.figures.montecarlo_plots import FIGURE_NAME
+    from repro.montecarlo import CONTROLLERS, read_montecarlo_tables
+
+    what = "`montecarlo_summary.csv` in the data directory"
+    if data_dir is None or not (Path(data_dir) / "montecarlo_summary.csv").is_file():
+        return _not_run(MONTECARLO_COMMAND, what)
+    try:
+        mc = read_montecarlo_tables(data_dir)
+    except (OSError, ValueError, KeyError) as e:
+        return _unreadable(MONTECARLO_COMMAND, "the Monte Carlo's tables", e)
+    on = f" on {mc.trajectory}" if mc.trajectory else ""
+    each = f", {mc.duration:g} s each" if mc.duration else ""
+    if mc.pd_gains is None:
+        gains = "gains not known here (their run files are not in the data directory)"
+    else:
+        gains = f"K_dp = {mc.pd_gains[0]:g}, K_dv = {mc.pd_gains[1]:g}"
+        best = (sweep_best or {}).get(mc.trajectory or "")
+        if best is None:
+            gains += " (by default the nominal sweep's best point; --kdp/--kdv override it)"
+        elif tuple(best) == tuple(mc.pd_gains):
+            gains += " (the best point of the sweep above)"
+        else:
+            gains += (f" (not the best point of the sweep above, K_dp = {best[0]:g}, K_dv = "
+                      f"{best[1]:g}: set by --kdp/--kdv, or the sweep was rerun since)")
+    head = (f"{mc.n_samples} perturbed plants x {len(CONTROLLERS)} controllers ("
+            f"{', '.join(CONTROLLERS.values())}){on}{each}; best PD fixed at {gains}. "
+            f"Each sample perturbs the "
+            f"platform's spring rates and mass, adds an end-effector payload, detunes the "
+            f"controller's model masses and scales the sensor noise, over the ranges of "
+            f"`experiments/montecarlo.toml`; the three controllers share each plant and its "
+            f"seeds. Tables: `{_rel(Path(data_dir) / 'montecarlo_summary.csv', report_dir)}`, "
+            f"`montecarlo_paired.csv`, `montecarlo_samples.csv`.")
+    caption = ("Robustness Monte Carlo: residual vibration and RMS joint error per controller "
+               "over the perturbed plants, and the paired ratios per sample.")
+    return "\n\n".join([
+        head,
+        "Summary per controller (vibration and joint error over the stable runs):\n\n"
+        + _frame_table(mc.summary),
+        "Paired comparisons per sample, and the sweep claims checked on each sample (the PD "
+        "grid reduced to the fixed best point):\n\n" + _frame_table(mc.paired),
+        _figure(figures_dir / f"{FIGURE_NAME}.png", caption, report_dir, MONTECARLO_COMMAND)])
+
+
+def sensitivity_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The claim map over the assumed parameters: robust or hinging on which assumption, the
+    study's own summary, the figures."""
+    from repro.figures.sensitivity_plots import FIGURE_NAME, PAIRS_FIGURE_NAME
+    from repro.sensitivity import read_sensitivity_tables, robustness
+
+    what = "`sensitivity.csv` and `sensitivity_summary.txt` in the data directory"
+    d = Path(data_dir) if data_dir is not None else None
+    if d is None or not ((d / "sensitivity.csv").is_file()
+                         and (d / "sensitivity_summary.txt").is_file()):
+        return _not_run(SENSITIVITY_COMMAND, what)
+    try:
+        table, lines = read_sensitivity_tables(d)
+        verdicts = robustness(table)
+    except (OSError, ValueError, KeyError, AttributeError) as e:
+        return _unreadable(SENSITIVITY_COMMAND, "the sensitivity study's tables", e)
+    robust = [v for v in verdicts if v["robust"]]
+    hinges = [v for v in verdicts if not v["robust"]]
+
+    def name(v: dict[str, Any]) -> str:
+        return f"`{v['claim']}` ({v['nominal']} at the nominal assumptions)"
+
+    statement = []
+    if robust:
+        statement.append("robust over every one-at-a-time setting: "
+                         + ", ".join(name(v) for v in robust))
+    if hinges:
+        statement.append("hinging on an assumption: " + "; ".join(
+            f"{name(v)} on {', '.join(v['differs'])}" for v in hinges))
+    rows = []
+    for v in verdicts:
+        flips = "; ".join(f"{f} = " + ", ".join(f"{x:g} ({vd})" for x, vd in vals)
+                          for f, vals in v["differs"].items())
+        rows.append([f"`{v['claim']}`", f"**{v['nominal']}**", v["settings"], flips or "none",
+                     "robust" if v["robust"] else f"hinges on {', '.join(v['differs'])}"])
+    n = {k: len(table[table.kind == k].setting.unique())
+         for k in ("nominal", "one-at-a-time", "pair")}
+    head = (f"The sweep claims checked at the nominal setting, {n['one-at-a-time']} "
+            f"one-at-a-time and {n['pair']} two-factor settings of the assumed parameters "
+            f"(`experiments/sensitivity.toml`; table `{_rel(d / 'sensitivity.csv', report_dir)}`"
+            f"). The reproduction's verdicts are "
+            + ("; ".join(statement) if statement else "not evaluated (no nominal setting)")
+            + ".")
+    out = [head]
+    if rows:
+        out.append(_table(["claim", "nominal verdict", "one-at-a-time settings",
+                           "verdict differs at", "over the assumptions"], rows))
+    out.append("The study's own summary (`sensitivity_summary.txt`):\n\n"
+               + ("\n".join(f"- {_cell(x)}" for x in lines) or "- (empty)"))
+    caption = ("Claim map: each claim's number against each assumed parameter, with its "
+               "threshold; settings marked pass / fail / n/a.")
+    out.append(_figure(figures_dir / f"{FIGURE_NAME}.png", caption, report_dir,
+                       SENSITIVITY_COMMAND))
+    pairs_png = figures_dir / f"{PAIRS_FIGURE_NAME}.png"
+    if pairs_png.exists() or (table.kind == "pair").any():
+        out.append(_figure(pairs_png, "Claim map over two assumed parameters at once.",
+                           report_dir, SENSITIVITY_COMMAND))
+    return "\n\n".join(out)
+
+
+def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The "Beyond the paper" section's body: the PD gain sweep, the robustness Monte Carlo
+    and the claim sensitivity map of issue 7, read from the tables the studies wrote in
+    ``data_dir`` and their figures in ``figures_dir`` (linked relative to ``report_dir``).
+    Never simulates; a study whose tables are missing is one line naming its command."""
+    where = f"`{_rel(Path(data_dir), report_dir)}/`" if data_dir is not None else "the data dir"
+    best = {}
+    if data_dir is not None and "" in _sweep_tags(data_dir):
+        from repro.sweep import read_sweep_tables
+
+        try:
+            for traj, r in read_sweep_tables(data_dir).items():
+                point = r.best()
+                best[traj] = (0.0, 0.0) if point is None else (float(point.kdp),
+                                                               float(point.kdv))
+        except (OSError, ValueError, KeyError):
+            best = {}
+    return "\n\n".join([
+        "The paper shows one gain pair per figure; these studies (issue 7) test its sentences "
+        "on many: a grid of PD gains with the NN on the same axes, perturbed plants, and the "
+        "claims' verdicts over the parameters the paper does not give. They are read from the "
+        f"tables the studies wrote in {where} (the report never simulates). Their claims are "
+        "not counted in the title's mark, which the paper's claims table above decides.",
+        "### PD gain sweep (`" + SWEEP_COMMAND + "`)",
+        sweep_part(data_dir, figures_dir, report_dir),
+        "### Robustness Monte Carlo (`" + MONTECARLO_COMMAND + "`)",
+        montecarlo_part(data_dir, figures_dir, report_dir, best),
+        "### Claim sensitivity map (`" + SENSITIVITY_COMMAND + "`)",
+        sensitivity_part(data_dir, figures_dir, report_dir),
+    ])
+
+
+# ---------------------------------------------------------------------------------------------
 # The report
 # ---------------------------------------------------------------------------------------------
 
@@ -441,6 +771,8 @@ def render_report(inputs: ReportInputs) -> str:
         "\n\n" + ("\n".join(damper_notes(inputs.runs)) or "- No damper run.")
         + "\n\nKnown modelling deviations (by construction):\n\n"
         + "\n".join(f"- {d}" for d in KNOWN_DEVIATIONS),
+        "## Beyond the paper",
+        studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## Assumed and calibrated parameters",
         "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
         "reason for its value (`repro params` prints them all):\n\n"
@@ -455,6 +787,9 @@ def render_report(inputs: ReportInputs) -> str:
         "repro check               # the claims table\n"
         "repro report              # this file\n"
         "repro compare 8 a.csv ... # overlay digitized published curves and score them\n"
+        "repro sweep pd-gains      # beyond the paper: the PD gain sweep and its claims\n"
+        "repro montecarlo          # the robustness Monte Carlo (after the sweep)\n"
+        "repro sensitivity         # the claim map over the assumed parameters (slow)\n"
         "make update-baselines     # regenerate the CI figure references on purpose\n"
         "```\n\n"
         "Comparison with the published curves (`repro compare FIGURE CSV...`): one CSV file per "
@@ -471,9 +806,11 @@ def render_report(inputs: ReportInputs) -> str:
 
 def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
                   report_path: str | Path = "REPORT.md", claims_file: str | Path | None = None,
-                  params: Params | None = None) -> ReportInputs:
+                  params: Params | None = None,
+                  data_dir: str | Path | None = None) -> ReportInputs:
     """Gather the report's inputs from the stored runs (raises ``LookupError`` if a run the
-    claims or figures need is not stored)."""
+    claims or figures need is not stored). ``data_dir``: where the studies of issue 7 wrote
+    their tables (default: the store's root, ``data/``)."""
     from repro.claims import collect_runs
     from repro.figures.results import FIGURES, experiment_name
 
@@ -484,15 +821,26 @@ def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
                         params=params if params is not None else load_params(),
                         figures_dir=Path(figures_dir),
                         report_dir=Path(report_path).resolve().parent,
-                        environment=environment())
+                        environment=environment(),
+                        data_dir=Path(data_dir) if data_dir is not None else _store_root(store))
+
+
+def _store_root(store: Any) -> Path:
+    """The run store's root (``RunStore.root``; ``data/`` for the default store)."""
+    from repro.store import DEFAULT_ROOT
+
+    return Path(getattr(store, "root", None) or DEFAULT_ROOT)
 
 
 def write_report(path: str | Path = "REPORT.md", store: Any = None,
                  figures_dir: str | Path = "figures",
-                 claims_file: str | Path | None = None, params: Params | None = None) -> Path:
+                 claims_file: str | Path | None = None, params: Params | None = None,
+                 data_dir: str | Path | None = None) -> Path:
     """Write ``REPORT.md`` (atomically) from the runs in ``store`` (default ``data/``), linking
-    the figures in ``figures_dir`` relative to the report; returns its path. Never simulates:
-    raises ``LookupError`` if a run is missing."""
+    the figures in ``figures_dir`` relative to the report; the "Beyond the paper" section reads
+    the studies' tables in ``data_dir`` (default: the store's root). Returns its path. Never
+    simulates: raises ``LookupError`` if a run is missing."""
     path = Path(path)
-    inputs = report_inputs(store, Path(figures_dir).resolve(), path, claims_file, params)
+    inputs = report_inputs(store, Path(figures_dir).resolve(), path, claims_file, params,
+                           data_dir)
     return atomic_write_text(path, render_report(inputs))

@@ -363,3 +363,46 @@ def thresholds(claim: Mapping[str, Any]) -> list[float]:
     if claim["id"] == "pd-gains-unstable":
         return [float(claim["error_growth"])]
     return [float(claim["max_ratio"])]
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the written tables back (repro.report: never simulates)
+
+
+def read_sensitivity_tables(data_dir: str | Path) -> tuple[pd.DataFrame, list[str]]:
+    """``sensitivity.csv`` and the lines of ``sensitivity_summary.txt`` under ``data_dir``
+    (as :func:`write_sensitivity_tables` wrote them). Raises ``FileNotFoundError`` if missing."""
+    d = Path(data_dir)
+    table = pd.read_csv(d / "sensitivity.csv",
+                        dtype={"setting": str, "kind": str, "claim": str, "verdict": str,
+                               "measured": str, "threshold": str})
+    for col in ("measured", "threshold"):
+        if col in table:
+            table[col] = table[col].fillna("")
+    lines = [x for x in (d / "sensitivity_summary.txt").read_text().splitlines() if x.strip()]
+    return table, lines
+
+
+def robustness(table: pd.DataFrame) -> list[dict[str, Any]]:
+    """Per claim of a ``sensitivity.csv`` table, in order: ``claim``, ``nominal`` verdict,
+    ``settings`` (one-at-a-time settings checked), ``differs`` (``{factor: [(value, verdict),
+    ...]}`` where the verdict differs from the nominal one) and ``robust`` (no one-at-a-time
+    setting differs), as :func:`summarise` decides (the pairs are in its text only)."""
+    factors = [f for f in FACTORS if f in table.columns]
+    out = []
+    for claim in dict.fromkeys(table.claim):
+        c = table[table.claim == claim]
+        nominal = c[c.kind == "nominal"]
+        if not len(nominal):
+            continue
+        nv = str(nominal.verdict.iloc[0])
+        one = c[c.kind == "one-at-a-time"]
+        differs = {}
+        for f in factors:
+            bad = one[one[f].notna() & (one.verdict != nv)]
+            if len(bad):
+                differs[f] = [(float(x), str(v)) for x, v in zip(bad[f], bad.verdict,
+                                                                 strict=True)]
+        out.append({"claim": claim, "nominal": nv, "settings": len(one), "differs": differs,
+                    "robust": not differs})
+    return out

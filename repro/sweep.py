@@ -705,3 +705,107 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
             rates[n] = timed(pool)
     return SweepBench(points=points, repeats=repeats, duration=duration, rates=rates,
                       serial_rates=serial_rates, startup=startup)
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading the written tables back (repro.report: never simulates)
+
+
+def _table_stem(path: Path) -> tuple[str, str]:
+    """(trajectory or "claims", tag) of a ``sweep_pd_<trajectory>[_<tag>].csv`` file."""
+    name, _, tag = path.stem[len("sweep_pd_"):].partition("_")
+    return name, tag
+
+
+def sweep_tags(data_dir: str | Path) -> list[str]:
+    """Tags of the sweeps whose tables :func:`write_sweep_tables` wrote under ``data_dir``
+    ("" for the untagged default), the default first."""
+    tags = {tag for name, tag in map(_table_stem, Path(data_dir).glob("sweep_pd_*.csv"))
+            if name != "claims"}
+    return sorted(tags, key=lambda t: (t != "", t))
+
+
+def sweep_table_paths(data_dir: str | Path, tag: str = "") -> dict[str, Path]:
+    """``{trajectory: path}`` of the per-trajectory tables of one sweep under ``data_dir``."""
+    out = {}
+    for path in sorted(Path(data_dir).glob("sweep_pd_*.csv")):
+        name, t = _table_stem(path)
+        if name != "claims" and t == tag:
+            out[name] = path
+    return out
+
+
+def stored_run_config(data_dir: str | Path, key: Any) -> dict[str, Any] | None:
+    """The config of the stored run ``<data_dir>/<key>.parquet`` (metadata only), or None if
+    that run file is not there or unreadable."""
+    from repro.store import StoreError, read_metadata
+
+    path = Path(data_dir) / f"{key}.parquet"
+    if not isinstance(key, str) or not key or not path.is_file():
+        return None
+    try:
+        return read_metadata(path).get("config")
+    except StoreError:
+        return None
+
+
+def read_sweep_tables(data_dir: str | Path, tag: str = "", *,
+                      tracking_tolerance: float | None = None,
+                      claims_file: str | Path = CLAIMS_FILE) -> dict[str, SweepResult]:
+    """The :class:`SweepResult` of each trajectory of the sweep :func:`write_sweep_tables`
+    wrote under ``data_dir`` (with ``tag``), with its claims from ``sweep_pd_claims[_<tag>].csv``
+    (criterion and section from ``claims_file``; ``value`` is NaN). Reads only the tables and,
+    where the run files are in ``data_dir`` (the run store), the references' metadata for the
+    noise floor and ``damper.delta_units`` (else NaN and "SI"). ``tracking_tolerance``: the best
+    point's criterion (default: ``experiments/sweep.toml``'s). Raises ``FileNotFoundError`` if no
+    table is there, ``ValueError`` if a table lacks its columns or reference rows."""
+    data_dir = Path(data_dir)
+    paths = sweep_table_paths(data_dir, tag)
+    if not paths:
+        raise FileNotFoundError(f"no sweep_pd_<trajectory>{'_' + tag if tag else ''}.csv in "
+                                f"{data_dir}")
+    tol = (tracking_tolerance if tracking_tolerance is not None
+           else load_sweep_spec().tracking_tolerance)
+    known = {c["id"]: c for c in load_sweep_claims(claims_file)}
+    text = {"status": str, "reason": str, "key": str, "damper": str}
+    claims_path = data_dir / f"sweep_pd_claims{'_' + tag if tag else ''}.csv"
+    claims = (pd.read_csv(claims_path, dtype=str, keep_default_na=False)
+              if claims_path.is_file() and claims_path.stat().st_size > 1 else pd.DataFrame())
+    out = {}
+    for traj, path in paths.items():
+        t = pd.read_csv(path, dtype=text)
+        missing = sorted((set(_TABLE) | {"damper"}) - set(t.columns))
+        if missing:
+            raise ValueError(f"{path}: missing column(s) {', '.join(missing)}")
+        t["reason"] = t["reason"].fillna("")
+        grid = t[t.damper == "pd"][_TABLE].reset_index(drop=True)
+
+        def ref(name: str, where: Path = path, table: pd.DataFrame = t) -> PointMetrics:
+            rows = table[table.damper == name]
+            if not len(rows):
+                raise ValueError(f"{where}: no {name!r} reference row")
+            row = rows.iloc[0]
+            config = stored_run_config(data_dir, row["key"])
+            floor = noise_floor(config) if config else math.nan
+            return PointMetrics(row["status"], row["reason"], float(row["residual_m2_m"]),
+                                float(row["residual_m3_m"]), float(row["vibration_m"]),
+                                floor, float(row["joint_error_rad"]),
+                                float(row["stop_time_s"]), float(row["wall_time_s"]),
+                                str(row["key"]))
+
+        nn, rigid = ref("nn"), ref("none")
+        config = stored_run_config(data_dir, rigid.key)
+        units = str(config["params"]["damper"].get("delta_units", "SI")) if config else "SI"
+        r = SweepResult(trajectory=traj, kdp=np.array(sorted(grid.kdp.unique()), float),
+                        kdv=np.array(sorted(grid.kdv.unique()), float), table=grid, nn=nn,
+                        rigid=rigid, tracking_tolerance=tol, delta_units=units)
+        if len(claims):
+            for c in claims[claims.trajectory == traj].to_dict("records"):
+                spec = known.get(c["id"], {})
+                r.claims.append(ClaimVerdict(
+                    id=c["id"], section=str(spec.get("section", "")),
+                    quote=c.get("quote", "") or str(spec.get("quote", "")),
+                    criterion=str(spec.get("criterion", "")), trajectory=traj,
+                    measured=c["measured"], threshold=c["threshold"], verdict=c["verdict"]))
+        out[traj] = r
+    return out

@@ -63,6 +63,7 @@ def test_report_sections(tmp_path):
     for heading in ("## What was reproduced and how", "## Figures",
                     "## The paper's claims, checked",
                     "## Deviations from the paper and their likely causes",
+                    "## Beyond the paper",
                     "## Assumed and calibrated parameters", "## Environment",
                     "## How to rerun"):
         assert heading in md
@@ -82,6 +83,9 @@ def test_report_sections(tmp_path):
         assert d in md
     assert "| numpy | 9.9 |" in md and "abc123" in md
     assert "make reproduce" in md and "t_s,value_mm" in md and "x_m,z_m" in md
+    # the studies beyond the paper: not run here (no data dir), each with its command
+    for command in ("repro sweep pd-gains", "repro montecarlo", "repro sensitivity"):
+        assert f"- Not run here: `{command}`" in md
 
 
 def test_deviations_are_computed_from_the_data(tmp_path):
