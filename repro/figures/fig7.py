@@ -6,15 +6,8 @@ the solid lines correspond to K_dp = 8, K_dv = 0."
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
-from typing import Any
-
-from matplotlib.figure import Figure
-
-from repro.figures.curves import Curve, Line
-from repro.figures.sensor_figure import draw_sensor_figure, plot_sensor_figure, sensor_curves
-from repro.figures.style import FORMATS
+from repro.figures.curves import Line
+from repro.figures.sensor_figure import SensorFigure
 
 FIGURE = 7
 #: File stem of the figure and the experiment (``experiments/fig7.toml``) whose runs it shows.
@@ -28,17 +21,5 @@ LINES = (
 )
 
 
-def curves(runs: Mapping[str, Any]) -> list[Curve]:
-    """The plotted curves (:func:`repro.figures.sensor_figure.sensor_curves`)."""
-    return sensor_curves(FIGURE, LINES, runs)
-
-
-def plot(runs: Mapping[str, Any]) -> Figure:
-    """The figure, from the experiment's stored runs by label."""
-    return plot_sensor_figure(FIGURE, TITLE, LINES, runs)
-
-
-def draw(runs: Mapping[str, Any], out_dir: str | Path,
-         formats: tuple[str, ...] = FORMATS) -> list[Path]:
-    """Draw and save as ``<out_dir>/fig7.<format>``; returns the paths."""
-    return draw_sensor_figure(FIGURE_NAME, FIGURE, TITLE, LINES, runs, out_dir, formats)
+_SPEC = SensorFigure(FIGURE, FIGURE_NAME, TITLE, LINES)
+curves, plot, draw = _SPEC.curves, _SPEC.plot, _SPEC.draw

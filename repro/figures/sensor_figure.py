@@ -80,3 +80,25 @@ def draw_sensor_figure(name: str, figure: int, title: str, lines: tuple[Line, ..
     with style():
         fig = plot_sensor_figure(figure, title, lines, runs)
         return save_figure(fig, out_dir, name, formats)
+
+
+class SensorFigure:
+    """One of Figs. 7-9: its number, file stem (also its experiment's name), title and the
+    caption's lines; ``curves``, ``plot`` and ``draw`` take the experiment's runs by label."""
+
+    def __init__(self, figure: int, name: str, title: str, lines: tuple[Line, ...]) -> None:
+        self.figure, self.name, self.title, self.lines = figure, name, title, lines
+
+    def curves(self, runs: Mapping[str, Any]) -> list[Curve]:
+        """The plotted curves (:func:`sensor_curves`)."""
+        return sensor_curves(self.figure, self.lines, runs)
+
+    def plot(self, runs: Mapping[str, Any]) -> Figure:
+        """The figure, from the experiment's stored runs by label."""
+        return plot_sensor_figure(self.figure, self.title, self.lines, runs)
+
+    def draw(self, runs: Mapping[str, Any], out_dir: str | Path,
+             formats: tuple[str, ...] = FORMATS) -> list[Path]:
+        """Draw and save as ``<out_dir>/<name>.<format>``; returns the paths."""
+        return draw_sensor_figure(self.name, self.figure, self.title, self.lines, runs, out_dir,
+                                  formats)
