@@ -6,8 +6,6 @@ convention); library code raises :class:`repro.params.ParamsError` or :class:`cl
 
 from __future__ import annotations
 
-import functools
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -17,24 +15,8 @@ import click
 import numpy as np
 
 from repro import __version__
-from repro.params import ParamsError, load_params
-
-
-def friendly_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """Turn the library's input errors into one line and exit status 2, never a traceback."""
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return func(*args, **kwargs)
-        except ParamsError as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(2)
-        except LookupError as e:  # a stored run that is needed is missing
-            click.echo(f"error: {e.args[0] if e.args else e}", err=True)
-            sys.exit(2)
-
-    return wrapper
+from repro.cli_common import format_table, friendly_errors
+from repro.params import load_params
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -525,22 +507,6 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
     rows = [score.row() for score in comparison.scores]
     click.echo(format_table(rows, list(rows[0])))
     click.echo("wrote " + ", ".join(str(p) for p in comparison.paths))
-
-
-def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
-    """Plain-text table; long cells are shortened to ``width`` characters."""
-
-    def cell(v: Any) -> str:
-        s = json.dumps(v) if isinstance(v, list) else str(v)
-        return s if len(s) <= width else s[: width - 3] + "..."
-
-    cells = [[cell(r[c]) for c in columns] for r in rows]
-    widths = [max([len(c)] + [len(row[i]) for row in cells]) for i, c in enumerate(columns)]
-    lines = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)).rstrip(),
-             "  ".join("-" * w for w in widths)]
-    lines += ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip()
-              for row in cells]
-    return "\n".join(lines)
 
 
 @main.command("placement")

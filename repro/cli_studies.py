@@ -17,7 +17,6 @@ local one), shows progress with counts and an ETA on stderr, and writes its tabl
 
 from __future__ import annotations
 
-import functools
 import sys
 import time
 from collections.abc import Callable, Iterator
@@ -27,8 +26,8 @@ from typing import Any
 
 import click
 
+from repro.cli_common import format_table, one_line_errors
 from repro.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
-from repro.params import ParamsError
 
 _TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
 
@@ -57,30 +56,9 @@ def _executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     return func
 
 
-def _study_errors(func: Callable[..., Any]) -> Callable[..., Any]:
-    """One clear line instead of a traceback (as ``repro.cli.friendly_errors``, not imported
-    here so that ``repro.cli`` can import this module at its top): bad input and unreachable
-    clusters exit 2, points left uncomputed (lost workers) exit 1."""
-
-    @functools.wraps(func)
-    def wrapper(*args: Any, **kwargs: Any) -> Any:
-        try:
-            return func(*args, **kwargs)
-        except ParamsError as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(2)
-        except LookupError as e:
-            click.echo(f"error: {e}", err=True)
-            sys.exit(1)
-
-    return wrapper
-
-
-def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:
-    """``repro.cli.format_table`` (imported when called: no import cycle)."""
-    from repro.cli import format_table as table
-
-    return table(rows, columns, width)
+#: One clear line instead of a traceback: bad input and unreachable clusters exit 2, points
+#: left uncomputed (lost workers: a LookupError) exit 1.
+_study_errors = one_line_errors(lookup_exit=1)
 
 
 @contextmanager

@@ -138,7 +138,8 @@ def config_hash(config: Mapping[str, Any]) -> str:
 #: only build configurations (whose changes change the config hash anyway): editing them must
 #: not invalidate the store. Everything else (a new module too) counts as simulation code.
 _NOT_SIMULATION = frozenset({"figures", "metrics.py", "claims.py", "report.py", "compare.py",
-                             "figure_gates.py", "cli.py", "cli_studies.py", "plot_placement.py",
+                             "figure_gates.py", "cli.py", "cli_studies.py", "cli_common.py",
+                             "plot_placement.py",
                              "plot_signs.py", "bench.py", "study_cache.py", "sweep.py",
                              "montecarlo.py", "sensitivity.py", "executors.py"})
 
