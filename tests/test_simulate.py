@@ -114,4 +114,7 @@ def test_bench_motion_is_smooth_and_returns(params):
 
 def test_compute_time_is_measured(params):
     r = simulate(params, bench_motion(params), 0.5)
-    assert np.all(r.compute_time > 0) and np.all(r.compute_time < 1.0 / 64.0)
+    # measured at every sample; its size is the benchmark's business (shared, noisy machines),
+    # only its order is checked: well inside the 15.6 ms budget of the original loop
+    assert np.all(r.compute_time > 0)
+    assert np.median(r.compute_time) < 0.1 / 64.0
