@@ -444,6 +444,14 @@ class PointsReport:
     elapsed: float = 0.0
     executor: str = ""
 
+    def raise_if_lost(self, what: str = "study") -> None:
+        """Raise :class:`LookupError` if some points have no result (lost workers): they are
+        not stored, so running the ``what`` again computes them."""
+        if self.lost:
+            label, reason = next(iter(self.lost.items()))
+            raise LookupError(f"{len(self.lost)} point(s) not computed (e.g. {label}: "
+                              f"{reason}); run the {what} again to compute them")
+
 
 def run_points(configs: Mapping[str, Config], store: RunStore,
                executor: Executor | None = None, *, force: bool = False,

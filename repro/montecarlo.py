@@ -220,10 +220,7 @@ def run_montecarlo(spec: MonteCarloSpec | None = None, store: RunStore | None = 
     configs, draws = montecarlo_configs(spec, gains)
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
-    if report.lost:
-        label, reason = next(iter(report.lost.items()))
-        raise LookupError(f"{len(report.lost)} run(s) not computed (e.g. {label}: {reason}); "
-                          f"run the study again to compute them")
+    report.raise_if_lost("study")
     rows = []
     for draw in draws:
         i = draw["sample"]

@@ -288,10 +288,7 @@ def run_sensitivity(spec: SensitivitySpec | None = None, store: RunStore | None 
     configs = sensitivity_configs(spec)
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
-    if report.lost:
-        label, reason = next(iter(report.lost.items()))
-        raise LookupError(f"{len(report.lost)} run(s) not computed (e.g. {label}: {reason}); "
-                          f"run the study again to compute them")
+    report.raise_if_lost("study")
     claims = {c["id"]: c for c in load_sweep_claims()}
     tol = load_sweep_spec().tracking_tolerance
     rows, results = [], {}

@@ -555,10 +555,7 @@ def pd_gain_sweep(spec: SweepSpec | None = None, store: RunStore | None = None,
     configs = sweep_configs(spec)
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
-    if report.lost:
-        label, reason = next(iter(report.lost.items()))
-        raise LookupError(f"{len(report.lost)} point(s) not computed (e.g. {label}: {reason}); "
-                          f"run the sweep again to compute them")
+    report.raise_if_lost("sweep")
     claims = load_sweep_claims()
     results = {}
     for traj in spec.trajectories:

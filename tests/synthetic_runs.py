@@ -94,3 +94,15 @@ def figure_runs(figure: int, **overrides) -> dict[str, RunData]:
         kw = {**kw, **overrides.get(label, {})}
         out[label] = run(label, **kw)
     return out
+
+
+def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.store.RunStore
+    """Store the synthetic runs of Figs. 7-10 under the configs of the shipped experiments."""
+    from repro.experiment import load_experiment, run_config
+
+    for n in (7, 8, 9, 10):
+        exp = load_experiment(f"fig{n}")
+        runs = figure_runs(n)
+        for spec in exp.runs:
+            cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
+            store.put(run_config(exp, spec), cols, label=spec.label)

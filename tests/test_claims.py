@@ -22,7 +22,7 @@ from repro.claims import (
     evaluate_claims,
     load_claims,
 )
-from repro.experiment import load_experiment, run_config
+from repro.experiment import load_experiment
 from repro.metrics import RunData
 from repro.params import load_params
 from repro.sensors import Adc, effective_noise_std
@@ -258,12 +258,7 @@ def test_failed_or_missing_or_short_runs():
 
 def test_check_claims_reads_the_store_and_returns_table_rows(tmp_path):
     store = RunStore(tmp_path / "data", code="test")
-    for n in (7, 8, 9, 10):
-        exp = load_experiment(f"fig{n}")
-        runs = syn.figure_runs(n)
-        for spec in exp.runs:
-            cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
-            store.put(run_config(exp, spec), cols, label=spec.label)
+    syn.store_figure_runs(store)
     results, rows = check_claims(store)
     assert len(rows) == len(CLAIMS)
     for row in rows:

@@ -12,7 +12,6 @@ import synthetic_runs as syn
 
 import repro.simulate
 from repro.claims import ClaimResult, evaluate_claims, load_claims
-from repro.experiment import load_experiment, run_config
 from repro.params import load_params
 from repro.report import (
     KNOWN_DEVIATIONS,
@@ -119,12 +118,7 @@ def test_write_report_from_the_store_without_simulating(tmp_path, monkeypatch):
 
     monkeypatch.setattr(repro.simulate, "simulate", forbidden)
     store = RunStore(tmp_path / "data", code="test")
-    for n in (7, 8, 9, 10):
-        exp = load_experiment(f"fig{n}")
-        runs = syn.figure_runs(n)
-        for spec in exp.runs:
-            cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
-            store.put(run_config(exp, spec), cols, label=spec.label)
+    syn.store_figure_runs(store)
     (tmp_path / "figures").mkdir()
     (tmp_path / "figures" / "fig8.png").write_bytes(b"png")
     out = write_report(tmp_path / "docs" / "REPORT.md", store, tmp_path / "figures")

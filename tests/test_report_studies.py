@@ -16,7 +16,6 @@ import synthetic_runs as syn
 
 import repro.simulate
 from repro.executors import PointsReport
-from repro.experiment import load_experiment, run_config
 from repro.montecarlo import (
     MonteCarloResult,
     load_montecarlo_spec,
@@ -345,12 +344,7 @@ def test_write_report_reads_the_studies_from_the_store_root(tmp_path, monkeypatc
 
     monkeypatch.setattr(repro.simulate, "simulate", forbidden)
     store = RunStore(tmp_path / "data", code="test")
-    for n in (7, 8, 9, 10):
-        exp = load_experiment(f"fig{n}")
-        runs = syn.figure_runs(n)
-        for spec in exp.runs:
-            cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
-            store.put(run_config(exp, spec), cols, label=spec.label)
+    syn.store_figure_runs(store)
     write_fake_sweep(store.root)
     write_fake_montecarlo(store.root)
     figs = _figures(tmp_path / "figures", "sweep_pd_T1-fast", "montecarlo")
