@@ -1,13 +1,13 @@
 """The ``repro`` command line: a thin shell over library functions.
 
 Every command turns bad input into one line on stderr and exit status 2 (click's usage-error
-convention); library code raises :class:`repro.params.ParamsError` or :class:`click.UsageError`.
+convention); library code raises :class:`repro.model.params.ParamsError` or
+:class:`click.UsageError`.
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -15,8 +15,14 @@ import click
 import numpy as np
 
 from repro import __version__
-from repro.cli_common import format_table, friendly_errors
-from repro.params import load_params
+from repro.cli_common import (
+    StudyProgress,
+    executor_options,
+    format_table,
+    friendly_errors,
+    open_executor,
+)
+from repro.model.params import load_params
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -55,7 +61,7 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
 def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: bool) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
     joint-2/3 bench motion) and compare it with a run at a 4x finer step."""
-    from repro.bench import run_bench
+    from repro.studies.bench import run_bench
 
     if sweep:
         from repro.cli_studies import echo_bench_sweep
@@ -86,7 +92,7 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
 def plant_cmd(param_file: Path | None) -> None:
     """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients and
     the platform's natural frequencies with the arm at rest (locked)."""
-    from repro.plant import describe_plant
+    from repro.model.plant import describe_plant
 
     p = load_params(param_file)
     d = describe_plant(p)
@@ -119,7 +125,7 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
     """Everything: the plant's summary, the sign identification, the sensor-placement study,
     every experiment (stored runs are reused), figures 6-10, the claims, the PD gain sweep and
     the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md."""
-    from repro.experiment import experiment_names
+    from repro.runs.experiment import experiment_names
 
     click.echo("== plant ==")
     ctx.invoke(plant_cmd)
@@ -139,7 +145,7 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
     click.echo("\n== figures ==")
     ctx.invoke(fig6_cmd, fig_dir=fig_dir)
     from repro.figures.results import draw_all
-    from repro.store import RunStore
+    from repro.runs.store import RunStore
 
     store = RunStore(data_dir)
     for path in draw_all(store, fig_dir):
@@ -184,9 +190,9 @@ def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
                        pulse_scale: float, quiet: bool) -> None:
     """Identify the sign matrix of eq. 14 the paper's way: pulse each joint from the rest pose
     and record the direction of each deflection and deflection rate; compare with eq. 15."""
-    from repro.control.signs import SIGNALS, compare_with_paper, identify_signs
+    from repro.figures.signs import plot_sign_identification
     from repro.fileio import atomic_write_text
-    from repro.plot_signs import plot_sign_identification
+    from repro.identify.signs import SIGNALS, compare_with_paper, identify_signs
 
     p = load_params(param_file)
     click.echo("identify-signs: 6 pulses from the rest pose ...", err=True)
@@ -228,7 +234,7 @@ def calibrate_nn_cmd(param_file: Path | None) -> None:
     """Calibrate the NN damper's eta K1 and eta K2 on their own target (free decay after a
     joint-2 torque pulse at rest, stability on the bench motion; never the paper's T1/T2) and
     print the grid."""
-    from repro.calibration import calibrate_nn, choose
+    from repro.identify.calibration import calibrate_nn, choose
 
     p = load_params(param_file)
     points = calibrate_nn(p, progress=lambda msg: click.echo(f"  {msg}", err=True))
@@ -259,8 +265,8 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
     numbers: status, residual vibration, joint error and controller time per sample."""
     from repro.control.factory import make_damper
-    from repro.simulate import simulate
-    from repro.trajectories import bench_motion, make_trajectory
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import bench_motion, make_trajectory
 
     p = load_params(param_file)
     changes = {k: v for k, v in (("damper.kdp", kdp), ("damper.kdv", kdv)) if v is not None}
@@ -294,27 +300,20 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
 
 @main.command("run")
 @click.argument("experiments", nargs=-1, required=True)
-@click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
-              help="Runs computed in parallel (separate processes).")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
-@click.option("--force", is_flag=True, help="Recompute runs even if stored.")
+@executor_options
 @friendly_errors
-def run_cmd(experiments: tuple[str, ...], jobs: int, data_dir: Path, force: bool) -> None:
+def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: bool,
+            retry_failed: bool, jobs: int, address: str | None) -> None:
     """Run the runs of EXPERIMENTS (names such as fig7, or paths of experiment files) that are
     not stored yet, and print their status and key numbers."""
-    from repro.experiment import experiment_configs, load_experiment, run_configs
-    from repro.store import RunStore
+    from repro.runs.experiment import load_experiment, run_experiments
+    from repro.runs.store import RunStore
 
     loaded = [load_experiment(e) for e in experiments]  # all errors before any work
-    configs = {}
-    for exp in loaded:
-        for label, config in experiment_configs(exp).items():
-            configs[f"{exp.name}/{label}"] = config
-    store = RunStore(data_dir)
-    with _progress(f"{len(configs)} runs") as progress:
-        runs = run_configs(configs, store, jobs=jobs, force=force, progress=progress)
-    rows = [_run_row(name, stored) for name, stored in runs.items()]
+    with open_executor(jobs, address) as executor:
+        report = run_experiments(loaded, RunStore(data_dir), executor, force=force,
+                                 retry_failed=retry_failed, progress=StudyProgress("runs"))
+    rows = [_run_row(name, stored) for name, stored in report.runs.items()]
     click.echo(format_table(rows, list(rows[0])))
 
 
@@ -324,7 +323,7 @@ def run_cmd(experiments: tuple[str, ...], jobs: int, data_dir: Path, force: bool
 @friendly_errors
 def runs_cmd(data_dir: Path) -> None:
     """List the stored runs: label, status, duration, wall time and key numbers."""
-    from repro.store import RunStore
+    from repro.runs.store import RunStore
 
     store = RunStore(data_dir)
     summaries = store.list_runs()
@@ -357,30 +356,6 @@ def _run_row(name: str, stored: Any) -> dict[str, Any]:
     return row
 
 
-class _progress:
-    """A click progress bar fed by ``progress(done, total, message)`` callbacks (stderr)."""
-
-    def __init__(self, label: str) -> None:
-        self.label = label
-        self.bar: Any = None
-        self.shown = 0
-
-    def __enter__(self) -> Callable[[int, int, str], None]:
-        def update(done: int, total: int, message: str) -> None:
-            if self.bar is None:
-                self.bar = click.progressbar(length=total, label=self.label, file=sys.stderr,
-                                             show_eta=True, show_pos=True)
-                self.bar.__enter__()
-            self.bar.update(done - self.shown, current_item=message)
-            self.shown = done
-
-        return update
-
-    def __exit__(self, *exc: object) -> None:
-        if self.bar is not None:
-            self.bar.__exit__(*exc)
-
-
 @main.command("fig6", short_help="Draw Fig 6: the trajectories T1 (slow, fast) and T2.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
               show_default=True, help="Where the figure goes.")
@@ -397,8 +372,8 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
 def _run_studies(studies: Any, data_dir: Path, force: bool) -> None:
     """Run each (title, name, outputs, run) study unless its outputs are up to date with the
-    parameters and the simulation code (see repro.study_cache)."""
-    from repro.study_cache import is_current, mark_current
+    parameters and the simulation code (see repro.studies.cache)."""
+    from repro.studies.cache import is_current, mark_current
 
     params = load_params().to_dict()
     for title, name, outputs, run_study in studies:
@@ -422,14 +397,14 @@ def _figure_command(n: int) -> click.Command:
                   help="Runs computed in parallel, if any are missing.")
     @friendly_errors
     def command(data_dir: Path, fig_dir: Path, jobs: int) -> None:
-        from repro.experiment import experiment_runs, load_experiment, run_experiment
         from repro.figures.results import draw_figure, experiment_name
-        from repro.store import RunStore
+        from repro.runs.experiment import experiment_runs, load_experiment, run_experiment
+        from repro.runs.store import RunStore
 
         exp = load_experiment(experiment_name(n))
         store = RunStore(data_dir)
-        with _progress(f"{exp.name} runs") as progress:
-            run_experiment(exp, store, jobs=jobs, progress=progress)
+        with open_executor(jobs, None) as executor:
+            run_experiment(exp, store, executor, progress=StudyProgress(f"{exp.name} runs"))
         paths = draw_figure(n, experiment_runs(exp, store), fig_dir)
         click.echo("wrote " + ", ".join(str(p) for p in paths))
 
@@ -458,8 +433,8 @@ def _register_studies() -> None:
 def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
     """Check the paper's claims on the stored runs: claim, criterion, measured value,
     threshold and verdict (run the experiments first: repro reproduce)."""
-    from repro.claims import TABLE_COLUMNS, check_claims
-    from repro.store import RunStore
+    from repro.analysis.claims import TABLE_COLUMNS, check_claims
+    from repro.runs.store import RunStore
 
     results, rows = check_claims(RunStore(data_dir), claims_file)
     click.echo(format_table(rows, TABLE_COLUMNS, width=70))
@@ -479,7 +454,7 @@ def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
     """Write REPORT.md: the reproduction's claims table, figures, assumed parameters,
     deviations and environment, from the stored runs (never simulates)."""
     from repro.report import write_report
-    from repro.store import RunStore
+    from repro.runs.store import RunStore
 
     click.echo(f"wrote {write_report(out, RunStore(data_dir), fig_dir)}")
 
@@ -498,9 +473,9 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
     repro/compare.py and REPORT.md) on the reproduced ones and score them: RMS difference
     after alignment, peak amplitude ratio, dominant frequency, decay rate."""
     from repro.compare import compare_figure
-    from repro.experiment import experiment_runs, load_experiment
     from repro.figures.results import experiment_name
-    from repro.store import RunStore
+    from repro.runs.experiment import experiment_runs, load_experiment
+    from repro.runs.store import RunStore
 
     runs = experiment_runs(load_experiment(experiment_name(figure)), RunStore(data_dir))
     comparison = compare_figure(figure, list(csv_files), runs, fig_dir)
@@ -528,8 +503,8 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
     radius, with lengths in m and in mm; Monte Carlo the RMS error of gamma, alpha, beta for
     the paper's layout and each optimum; print the table and say under which constraints the
     paper's optimum Sx1 = Sz2 = Sz3 = Sx3 = 0 is optimal."""
-    from repro.placement import placement_study, write_study
-    from repro.plot_placement import FIGURE_NAME, plot_placement
+    from repro.figures.placement import FIGURE_NAME, plot_placement
+    from repro.studies.placement import placement_study, write_study
 
     p = load_params(param_file)
     with click.progressbar(length=1, label="placement study", file=sys.stderr) as bar:

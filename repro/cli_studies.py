@@ -17,91 +17,28 @@ local one), shows progress with counts and an ETA on stderr, and writes its tabl
 
 from __future__ import annotations
 
-import sys
-import time
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
 import click
 
-from repro.cli_common import format_table, one_line_errors
-from repro.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
+from repro.cli_common import (
+    StudyProgress,
+    executor_options,
+    format_table,
+    one_line_errors,
+    open_executor,
+)
 
 _TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
 
 
 # ---------------------------------------------------------------------------------------------
-# Shared options and helpers
-
-
-def _executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
-    func = click.option("--address", metavar="URL",
-                        help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
-                             "of --jobs single-threaded workers; needs pip install "
-                             "'repro[dask]'.")(func)
-    func = click.option("--jobs", "-j", type=click.IntRange(min=1), default=default_jobs,
-                        show_default="CPUs available",
-                        help="Local worker processes (1: compute in this process).")(func)
-    func = click.option("--retry-failed", is_flag=True,
-                        help="Recompute points stored as failed.")(func)
-    func = click.option("--force", is_flag=True,
-                        help="Recompute every point, even if stored.")(func)
-    func = click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default="figures", show_default=True, help="Where figures go.")(func)
-    func = click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default="data", show_default=True,
-                        help="The run store and the study's tables.")(func)
-    return func
-
+# Shared helpers
 
 #: One clear line instead of a traceback: bad input and unreachable clusters exit 2, points
 #: left uncomputed (lost workers: a LookupError) exit 1.
 _study_errors = one_line_errors(lookup_exit=1)
-
-
-@contextmanager
-def _executor(jobs: int, address: str | None) -> Iterator[Executor]:
-    try:
-        executor = make_executor(jobs, address)
-    except RuntimeError as e:  # the dask extra is missing
-        click.echo(f"error: {e}", err=True)
-        sys.exit(2)
-    except (OSError, TimeoutError, ValueError) as e:
-        click.echo(f"error: --address: cannot connect to the Dask scheduler at {address}: {e}",
-                   err=True)
-        sys.exit(2)
-    warn_notes(executor)
-    try:
-        yield executor
-    finally:
-        executor.close()
-
-
-class StudyProgress:
-    """Progress of a study on stderr: counts, failures, rate and ETA. On a terminal one line
-    is rewritten in place; in a log a line is printed at most every ``interval`` s."""
-
-    def __init__(self, label: str, interval: float = 5.0) -> None:
-        self.label = label
-        self.interval = interval
-        self.tty = sys.stderr.isatty()
-        self._last = 0.0
-        self._shown = False
-
-    def __call__(self, state: ProgressState) -> None:
-        now = time.monotonic()
-        final = state.done >= state.total
-        if not (self.tty or final or now - self._last >= self.interval or state.done == 0):
-            return
-        self._last = now
-        line = f"{self.label}: {state.format()}"
-        if self.tty:
-            click.echo(f"\r{line}\x1b[K", err=True, nl=final)
-        else:
-            click.echo(line, err=True)
-        self._shown = True
 
 
 def _wrote(paths: list[Path]) -> None:
@@ -142,7 +79,7 @@ def sweep_group() -> None:
 @click.option("--tag", default="", metavar="NAME",
               help="Suffix of the output file names (sweep_pd_<trajectory>_NAME.*), to keep "
                    "a refined grid's tables and maps beside the default ones.")
-@_executor_options
+@executor_options
 @_study_errors
 def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
                  per_decade: int | None, kdp_range: tuple[float, float] | None,
@@ -153,8 +90,8 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
     point, maps of residual vibration, joint error and stability, the best PD point, the NN on
     the same axes, and the claims of sections III.A and V (experiments/claims_sweep.toml)."""
     from repro.figures.sweep_maps import draw_sweep_maps
-    from repro.store import RunStore
-    from repro.sweep import (
+    from repro.runs.store import RunStore
+    from repro.studies.sweep import (
         SWEEP_FILE,
         load_sweep_spec,
         pd_gain_sweep,
@@ -169,7 +106,7 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
                            trajectories=trajectories or None, duration=duration)
     click.echo(f"sweep pd-gains: {len(spec.kdp)} x {len(spec.kdv)} gains on "
                f"{', '.join(spec.trajectories)} ({spec.points} runs)", err=True)
-    with _executor(jobs, address) as executor:
+    with open_executor(jobs, address) as executor:
         click.echo(f"computing on {executor.describe()}", err=True)
         study = pd_gain_sweep(spec, RunStore(data_dir), executor, force=force,
                               retry_failed=retry_failed, progress=StudyProgress("sweep"))
@@ -198,7 +135,7 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
 @click.option("--kdv", type=click.FloatRange(min=0), help="PD gain K_dv (with --kdp).")
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True),
               help="Simulated time per run in s (default: the study file's).")
-@_executor_options
+@executor_options
 @_study_errors
 def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | None,
                    kdp: float | None, kdv: float | None, duration: float | None,
@@ -207,15 +144,15 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
     """Robustness Monte Carlo: the NN damper vs the best PD gains vs rigid-body control alone on
     plants with perturbed platform stiffness and mass, an end-effector payload, controller-model
     mismatch and sensor noise; distributions as a figure, summary table (CSV and printed)."""
-    from repro.figures.montecarlo_plots import draw_montecarlo
-    from repro.montecarlo import (
+    from repro.figures.montecarlo import draw_montecarlo
+    from repro.runs.store import RunStore
+    from repro.studies.montecarlo import (
         MONTECARLO_FILE,
         load_montecarlo_spec,
         run_montecarlo,
         summary_lines,
         write_montecarlo_tables,
     )
-    from repro.store import RunStore
 
     if (kdp is None) != (kdv is None):
         raise click.UsageError("give both --kdp and --kdv, or neither (best sweep point)")
@@ -224,7 +161,7 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
                                 pd_gains=gains, duration=duration)
     click.echo(f"montecarlo: {spec.samples} samples x 3 controllers on {spec.trajectory}",
                err=True)
-    with _executor(jobs, address) as executor:
+    with open_executor(jobs, address) as executor:
         click.echo(f"computing on {executor.describe()}", err=True)
         result = run_montecarlo(spec, RunStore(data_dir), executor, force=force,
                                 retry_failed=retry_failed,
@@ -253,7 +190,7 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
 @click.option("--no-pairs", is_flag=True, help="Skip the two-factor maps.")
 @click.option("--duration", type=click.FloatRange(min=0, min_open=True),
               help="Simulated time per run in s (default: the study file's).")
-@_executor_options
+@executor_options
 @_study_errors
 def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs: bool,
                     duration: float | None, data_dir: Path, fig_dir: Path, force: bool,
@@ -262,22 +199,22 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
     ratio, the servo gains of eq. 2 and the trajectory speed one at a time (and in pairs), check
     the sweep claims at each setting, and say whether each verdict is robust or hinges on an
     assumption."""
-    from repro.figures.sensitivity_plots import draw_sensitivity
-    from repro.sensitivity import (
+    from repro.figures.sensitivity import draw_sensitivity
+    from repro.runs.store import RunStore
+    from repro.studies.sensitivity import (
         SENSITIVITY_FILE,
         load_sensitivity_spec,
         run_sensitivity,
         sensitivity_configs,
         write_sensitivity_tables,
     )
-    from repro.store import RunStore
 
     spec = load_sensitivity_spec(study_file or SENSITIVITY_FILE, factors=factors or None,
                                  pairs=not no_pairs, duration=duration)
     n = len(sensitivity_configs(spec))
     click.echo(f"sensitivity: {len(spec.factors)} factors on {spec.trajectory} ({n} runs)",
                err=True)
-    with _executor(jobs, address) as executor:
+    with open_executor(jobs, address) as executor:
         click.echo(f"computing on {executor.describe()}", err=True)
         result = run_sensitivity(spec, RunStore(data_dir), executor, force=force,
                                  retry_failed=retry_failed,
@@ -299,8 +236,8 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
 def echo_bench_sweep(points: int = 8, repeats: int = 3, workers: tuple[int, ...] = (1, 2),
                      duration: float = 8.0, param_file: Path | None = None) -> None:
     """Print the sweep scaling benchmark (``repro bench --sweep`` calls this)."""
-    from repro.params import load_params
-    from repro.sweep import bench_sweep
+    from repro.model.params import load_params
+    from repro.studies.sweep import bench_sweep
 
     if 1 not in workers:
         workers = (1, *workers)

@@ -27,7 +27,7 @@ Scores (:class:`Score`), for Fig. 7-9: the RMS difference (mm) after time alignm
 within +-:data:`MAX_SHIFT` s that minimises it, reported as ``shift_s``: reproduced(t + shift)
 matches digitized(t)), the peak amplitude ratio (peak-to-peak of the digitized curve over that of
 the reproduced one on the same time span), the dominant frequency of each (Hz) and the decay
-rate of each after the motion (1/s, :func:`repro.metrics.decay_rate`). For Fig. 10: the RMS
+rate of each after the motion (1/s, :func:`repro.analysis.metrics.decay_rate`). For Fig. 10: the RMS
 distance (mm) from the digitized points to the reproduced path and the ratio of the paths'
 extents; frequency and decay do not apply (NaN).
 """
@@ -44,12 +44,12 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from repro import metrics as mt
+from repro.analysis import metrics as mt
+from repro.analysis.metrics import as_runs
 from repro.figures.curves import Curve
 from repro.figures.results import figure_curves, module
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.metrics import as_runs
-from repro.params import ParamsError
+from repro.model.params import ParamsError
 
 #: Largest time shift (s) tried when aligning a digitized curve: a digitizing offset of the time
 #: axis is a small fraction of the plotted span (1 % of 8 s = 0.08 s); below half a period of

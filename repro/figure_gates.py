@@ -36,11 +36,11 @@ import numpy as np
 import pandas as pd
 from PIL import Image
 
+from repro.analysis.metrics import RunData
 from repro.figures.curves import Curve, strip_text
 from repro.figures.results import FIGURES, experiment_name, figure_curves, module
 from repro.figures.style import style
 from repro.fileio import atomic_write_bytes, atomic_write_text
-from repro.metrics import RunData
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: Committed reference curves, one CSV per figure.
@@ -287,8 +287,8 @@ def regenerate_runs(store: Any = None, figures: Iterable[int] = FIGURES,
     """Simulate the runs of each figure's experiment into ``store`` (default: a temporary store,
     deleted afterwards, so nothing cached is reused) and return them, read into memory, by
     figure and label."""
-    from repro.experiment import load_experiment, run_experiment
-    from repro.store import RunStore
+    from repro.runs.experiment import load_experiment, run_experiment
+    from repro.runs.store import RunStore
 
     if store is None:
         with tempfile.TemporaryDirectory(prefix="repro-gate-runs-") as tmp:

@@ -27,11 +27,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro import metrics as mt
-from repro.claims import ClaimResult, evaluate_claims, load_claims, settling_band
+from repro.analysis import metrics as mt
+from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims, settling_band
+from repro.analysis.metrics import RunData
 from repro.fileio import atomic_write_text
-from repro.metrics import RunData
-from repro.params import Params, load_params
+from repro.model.params import Params, load_params
 
 TITLE = ("Real-Time Vibration Control of an Industrial Manipulator Mounted on a Compliant "
          "Base")
@@ -91,9 +91,10 @@ def reproduction_mark(results: Iterable[ClaimResult]) -> str:
 
 
 def environment() -> dict[str, str]:
-    """Python, platform, the recorded packages' versions (:func:`repro.store.package_versions`),
+    """Python, platform, the recorded packages' versions
+    (:func:`repro.runs.store.package_versions`),
     matplotlib and click, and the git commit."""
-    from repro.store import git_commit, package_versions
+    from repro.runs.store import git_commit, package_versions
 
     env = {"python": sys.version.split()[0], "platform": platform.platform()}
     env.update(package_versions())
@@ -457,7 +458,7 @@ def _mrad(x: float) -> str:
 
 
 def best_pd_criterion(r: Any) -> str:
-    """The best PD point's criterion (:meth:`repro.sweep.SweepResult.best`) in words."""
+    """The best PD point's criterion (:meth:`repro.studies.sweep.SweepResult.best`) in words."""
     floor = r.rigid.noise_floor
     noise = f"noise floor {1e3 * floor:.4f} mm removed" if floor == floor else (
         "noise floor removed")
@@ -520,7 +521,7 @@ def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
 def sweep_claims_table(results: Iterable[Any], claims_file: str | Path | None = None) -> str:
     """The sweep claims' table: claim, trajectory, criterion, measured, threshold, verdict (as
     the sweep's claims file recorded them)."""
-    from repro.sweep import CLAIMS_FILE, load_sweep_claims
+    from repro.studies.sweep import CLAIMS_FILE, load_sweep_claims
 
     stated = {c["id"]: c for c in load_sweep_claims(claims_file or CLAIMS_FILE)}
     rows = []
@@ -538,7 +539,7 @@ def sweep_claims_table(results: Iterable[Any], claims_file: str | Path | None = 
 
 
 def _sweep_tags(data_dir: Path | None) -> list[str]:
-    from repro.sweep import sweep_tags
+    from repro.studies.sweep import sweep_tags
 
     return sweep_tags(data_dir) if data_dir is not None and Path(data_dir).is_dir() else []
 
@@ -546,7 +547,7 @@ def _sweep_tags(data_dir: Path | None) -> list[str]:
 def sweep_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
     """The PD gain sweep: per trajectory (and tag) the grid, stability boundary, best PD point
     and its criterion, the NN against it, the map; then the sweep claims' table."""
-    from repro.sweep import read_sweep_tables, sweep_table_paths
+    from repro.studies.sweep import read_sweep_tables, sweep_table_paths
 
     what = "`sweep_pd_<trajectory>.csv` in the data directory"
     tags = _sweep_tags(data_dir)
@@ -568,7 +569,8 @@ def sweep_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> st
             out.append(_sweep_trajectory(r, tag, paths[traj], figures_dir, report_dir))
         out.append(f"Sweep claims{f' (tag `{tag}`)' if tag else ''} "
                    f"(`experiments/claims_sweep.toml`, evaluated by "
-                   f"`repro.sweep.evaluate_sweep_claims`; verdicts as the data give them):\n\n"
+                   f"`repro.studies.sweep.evaluate_sweep_claims`; verdicts as the data give "
+                   f"them):\n\n"
                    + sweep_claims_table(results.values()))
     return "\n\n".join(out)
 
@@ -578,8 +580,8 @@ def montecarlo_part(data_dir: Path | None, figures_dir: Path, report_dir: Path,
     """The robustness Monte Carlo: what was drawn, the summary table, the paired comparisons,
     the figure. ``sweep_best``: the best PD point of the (untagged) sweep per trajectory, to
     say whether the study used it."""
-    from repro.figures.montecarlo_plots import FIGURE_NAME
-    from repro.montecarlo import CONTROLLERS, read_montecarlo_tables
+    from repro.figures.montecarlo import FIGURE_NAME
+    from repro.studies.montecarlo import CONTROLLERS, read_montecarlo_tables
 
     what = "`montecarlo_summary.csv` in the data directory"
     if data_dir is None or not (Path(data_dir) / "montecarlo_summary.csv").is_file():
@@ -624,8 +626,8 @@ def montecarlo_part(data_dir: Path | None, figures_dir: Path, report_dir: Path,
 def sensitivity_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
     """The claim map over the assumed parameters: robust or hinging on which assumption, the
     study's own summary, the figures."""
-    from repro.figures.sensitivity_plots import FIGURE_NAME, PAIRS_FIGURE_NAME
-    from repro.sensitivity import read_sensitivity_tables, robustness
+    from repro.figures.sensitivity import FIGURE_NAME, PAIRS_FIGURE_NAME
+    from repro.studies.sensitivity import read_sensitivity_tables, robustness
 
     what = "`sensitivity.csv` and `sensitivity_summary.txt` in the data directory"
     d = Path(data_dir) if data_dir is not None else None
@@ -689,7 +691,7 @@ def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
     where = f"`{_rel(Path(data_dir), report_dir)}/`" if data_dir is not None else "the data dir"
     best = {}
     if data_dir is not None and "" in _sweep_tags(data_dir):
-        from repro.sweep import read_sweep_tables
+        from repro.studies.sweep import read_sweep_tables
 
         try:
             for traj, r in read_sweep_tables(data_dir).items():
@@ -811,7 +813,7 @@ def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
     """Gather the report's inputs from the stored runs (raises ``LookupError`` if a run the
     claims or figures need is not stored). ``data_dir``: where the studies of issue 7 wrote
     their tables (default: the store's root, ``data/``)."""
-    from repro.claims import collect_runs
+    from repro.analysis.claims import collect_runs
     from repro.figures.results import FIGURES, experiment_name
 
     claims = load_claims(claims_file)
@@ -827,7 +829,7 @@ def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
 
 def _store_root(store: Any) -> Path:
     """The run store's root (``RunStore.root``; ``data/`` for the default store)."""
-    from repro.store import DEFAULT_ROOT
+    from repro.runs.store import DEFAULT_ROOT
 
     return Path(getattr(store, "root", None) or DEFAULT_ROOT)
 

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from repro.metrics import RunData
+from repro.analysis.metrics import RunData
 
 RATE = 64.0
 CIRCLE_CENTRE = (0.45, 1.0)
@@ -96,9 +96,9 @@ def figure_runs(figure: int, **overrides) -> dict[str, RunData]:
     return out
 
 
-def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.store.RunStore
+def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.runs.store.RunStore
     """Store the synthetic runs of Figs. 7-10 under the configs of the shipped experiments."""
-    from repro.experiment import load_experiment, run_config
+    from repro.runs.experiment import load_experiment, run_config
 
     for n in (7, 8, 9, 10):
         exp = load_experiment(f"fig{n}")

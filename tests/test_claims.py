@@ -1,4 +1,5 @@
-"""Tests of repro.metrics (analytic signals) and repro.claims (the claims file, verdicts from the
+"""Tests of repro.analysis.metrics (analytic signals) and repro.analysis.claims (the claims file,
+verdicts from the
 data, unstable and failed runs, the table)."""
 
 from __future__ import annotations
@@ -13,8 +14,8 @@ import pandas as pd
 import pytest
 import synthetic_runs as syn
 
-from repro import metrics as mt
-from repro.claims import (
+from repro.analysis import metrics as mt
+from repro.analysis.claims import (
     TABLE_COLUMNS,
     ClaimsError,
     check_claims,
@@ -22,11 +23,11 @@ from repro.claims import (
     evaluate_claims,
     load_claims,
 )
-from repro.experiment import load_experiment
-from repro.metrics import RunData
-from repro.params import load_params
-from repro.sensors import Adc, effective_noise_std
-from repro.store import RunStore
+from repro.analysis.metrics import RunData
+from repro.model.params import load_params
+from repro.model.sensors import Adc, effective_noise_std
+from repro.runs.experiment import load_experiment
+from repro.runs.store import RunStore
 
 PAPER = Path("/work/shared/paper/000_3ed895351cba9a44.txt")
 CLAIMS = {c.id: c for c in load_claims()}
@@ -101,7 +102,7 @@ def test_dominant_frequency_and_decay_rate():
 
 def test_start_value_is_the_noise_free_reading_of_the_start_pose():
     p = load_params()
-    from repro.sensors import Layout, exact_readings
+    from repro.model.sensors import Layout, exact_readings
 
     delta = np.array([[-0.0166, 0.007, -0.008]] * 3)  # the static sag
     true = exact_readings(Layout(p.sensors.sx, p.sensors.sz), delta)

@@ -10,11 +10,11 @@ from repro.control.deflection import DeflectionReference
 from repro.control.factory import make_damper
 from repro.control.nn_damper import DAMPED_JOINTS, Network, NNDamper
 from repro.control.pd_damper import PDDamper
-from repro.control.signs import identify_signs, sign_matrix
-from repro.params import load_params
-from repro.plant import N_BASE, ExudynPlant
-from repro.simulate import simulate
-from repro.trajectories import Hold, bench_motion
+from repro.identify.signs import identify_signs, sign_matrix
+from repro.loop.simulate import simulate
+from repro.loop.trajectories import Hold, bench_motion
+from repro.model.params import load_params
+from repro.model.plant import N_BASE, ExudynPlant
 
 TS = 1.0 / 64.0
 REF = Reference(np.zeros(6), np.zeros(6), np.zeros(6))

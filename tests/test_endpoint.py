@@ -1,4 +1,5 @@
-"""Tests of repro.endpoint (section V, Fig. 10): the end point with the base deflection from the
+"""Tests of repro.model.endpoint (section V, Fig. 10): the end point with the base deflection from
+the
 plant's tree, without it from the controller-side PUMA model, in one world frame."""
 
 from __future__ import annotations
@@ -6,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.endpoint import desired_end_effector_world, end_effector_world
-from repro.params import load_params
-from repro.plant import build_tree, rot_x, rot_y
+from repro.model.endpoint import desired_end_effector_world, end_effector_world
+from repro.model.params import load_params
+from repro.model.plant import build_tree, rot_x, rot_y
 
 P = load_params()
 # an off-centre mount, so that a mix-up of the arm's base frame and the world frame shows

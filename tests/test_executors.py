@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from repro.executors import (
+from repro.loop.execute import RunOutcome
+from repro.model.params import BASE_FILE, load_params
+from repro.runs.executors import (
     THREAD_ENV,
     ProcessExecutor,
     ProgressState,
@@ -26,10 +28,8 @@ from repro.executors import (
     run_points,
     run_task,
 )
-from repro.experiment import RunOutcome
-from repro.params import BASE_FILE, load_params
-from repro.store import RunStore
-from repro.sweep import grid_configs
+from repro.runs.store import RunStore
+from repro.studies.sweep import grid_configs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -181,7 +181,7 @@ def env_task(config):
 def test_dask_local_cluster_stores_the_same_runs(tmp_path):
     distributed = pytest.importorskip(
         "distributed", reason="dask[distributed] is not installed (pip install -e '.[dask]')")
-    from repro.executors import DaskExecutor
+    from repro.runs.executors import DaskExecutor
 
     configs = _configs(kdp=(0.0, 1.0e4))
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
@@ -223,7 +223,7 @@ T1-fast = 1.0
 
 
 def test_sweep_killed_mid_way_resumes_without_recomputing(tmp_path):
-    from repro.sweep import load_sweep_spec, pd_gain_sweep
+    from repro.studies.sweep import load_sweep_spec, pd_gain_sweep
 
     study = tmp_path / "sweep.toml"
     study.write_text(SWEEP_STUDY)

@@ -8,17 +8,17 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.experiment import (
-    execute_run,
+from repro.loop.execute import execute_run
+from repro.model.params import BASE_FILE, ParamsError
+from repro.runs.executors import ProcessExecutor, SerialExecutor
+from repro.runs.experiment import (
     experiment_configs,
     experiment_frames,
     experiment_names,
     load_experiment,
-    run_configs,
     run_experiment,
 )
-from repro.params import BASE_FILE, ParamsError
-from repro.store import SIGNALS, RunStore
+from repro.runs.store import SIGNALS, RunStore
 
 SHORT = f'''inherits = "{BASE_FILE}"
 [experiment]
@@ -60,25 +60,31 @@ def test_run_store_cache_hit_miss_and_force(short, tmp_path):
     exp = load_experiment(short)
     store = RunStore(tmp_path / "data")
     calls = []
-    first = run_experiment(exp, store, progress=lambda d, t, m: calls.append(m))
+
+    def record(state):  # the computed runs' messages, "<label>: <status>"
+        if state.message:
+            calls.append(state.message.split("/", 1)[1])
+
+    first = run_experiment(exp, store, progress=record)
     assert len(calls) == 2 and all(r.status == "ok" for r in first.values())
     frames = experiment_frames(exp, store)
     assert set(frames["nn"].columns) <= set(SIGNALS) and "nn_weight_norm" in frames["nn"]
     assert len(frames["kd0"]) == 65  # 1 s at 64 Hz, both ends
     # identical request: nothing recomputed, same files
     calls.clear()
-    again = run_experiment(exp, store, progress=lambda d, t, m: calls.append(m))
+    again = run_experiment(exp, store, progress=record)
     assert calls == [] and {k: v.path for k, v in again.items()} == {
         k: v.path for k, v in first.items()}
     # a changed number recomputes that run only... here both share the parameter
     changed = short.parent / "changed.toml"
     changed.write_text(SHORT.replace('damper = "pd"', 'damper = "pd"\nkdp = 2.0'))
     calls.clear()
-    run_experiment(load_experiment(changed), store, progress=lambda d, t, m: calls.append(m))
+    run_experiment(load_experiment(changed), store,
+                   progress=record)
     assert len(calls) == 1 and calls[0].startswith("kd0")
     # --force recomputes
     calls.clear()
-    run_experiment(exp, store, force=True, progress=lambda d, t, m: calls.append(m))
+    run_experiment(exp, store, force=True, progress=record)
     assert len(calls) == 2
     # a user reads a run with pandas alone
     df = pd.read_parquet(first["kd0"].path)
@@ -87,8 +93,9 @@ def test_run_store_cache_hit_miss_and_force(short, tmp_path):
 
 def test_parallel_runs_equal_serial_runs(short, tmp_path):
     exp = load_experiment(short)
-    serial = run_configs(experiment_configs(exp), RunStore(tmp_path / "a"), jobs=1)
-    parallel = run_configs(experiment_configs(exp), RunStore(tmp_path / "b"), jobs=2)
+    serial = run_experiment(exp, RunStore(tmp_path / "a"), SerialExecutor())
+    with ProcessExecutor(2) as pool:
+        parallel = run_experiment(exp, RunStore(tmp_path / "b"), pool)
     for label in serial:
         a, b = serial[label].frame(), parallel[label].frame()
         assert a.equals(b)

@@ -8,11 +8,11 @@ import matplotlib
 import numpy as np
 import pytest
 
-import repro.plant
-import repro.simulate
+import repro.loop.simulate
+import repro.model.plant
 from repro.figures import style as figstyle
 from repro.figures.fig6 import FIGURE_NAME, draw_fig6, fig6_data, plot_fig6
-from repro.params import load_params
+from repro.model.params import load_params
 
 P = load_params()
 
@@ -69,8 +69,8 @@ def test_plotting_never_simulates(monkeypatch, tmp_path):
     def forbidden(*args, **kwargs):
         raise AssertionError("plotting must not simulate")
 
-    monkeypatch.setattr(repro.plant.ExudynPlant, "__init__", forbidden)
-    monkeypatch.setattr(repro.simulate, "simulate", forbidden)
+    monkeypatch.setattr(repro.model.plant.ExudynPlant, "__init__", forbidden)
+    monkeypatch.setattr(repro.loop.simulate, "simulate", forbidden)
     assert len(draw_fig6(P, tmp_path, formats=("png",))) == 1
 
 

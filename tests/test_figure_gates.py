@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 
 from repro import figure_gates as gates
+from repro.analysis.metrics import as_runs
 from repro.figures.results import FIGURES, figure_curves
-from repro.metrics import as_runs
 
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Every run of Fig. 7-10, simulated now (a few seconds)."""
-    from repro.store import RunStore
+    from repro.runs.store import RunStore
 
     return gates.regenerate_runs(RunStore(tmp_path_factory.mktemp("gate-runs")))
 

@@ -12,9 +12,8 @@ import pytest
 import synthetic_runs as syn
 from matplotlib.lines import Line2D
 
-import repro.plant
-import repro.simulate
-from repro.experiment import load_experiment, run_config
+import repro.loop.simulate
+import repro.model.plant
 from repro.figures import style as figstyle
 from repro.figures.curves import strip_text
 from repro.figures.results import (
@@ -26,7 +25,8 @@ from repro.figures.results import (
     module,
     plot_figure,
 )
-from repro.store import RunStore
+from repro.runs.experiment import load_experiment, run_config
+from repro.runs.store import RunStore
 
 
 def lines_by_label(ax):
@@ -164,10 +164,10 @@ def test_draw_from_stored_runs_png_svg_reproducible_never_simulating(tmp_path, m
     def forbidden(*args, **kwargs):
         raise AssertionError("plotting must not simulate")
 
-    monkeypatch.setattr(repro.plant.ExudynPlant, "__init__", forbidden)
-    monkeypatch.setattr(repro.simulate, "simulate", forbidden)
+    monkeypatch.setattr(repro.model.plant.ExudynPlant, "__init__", forbidden)
+    monkeypatch.setattr(repro.loop.simulate, "simulate", forbidden)
     stores = {n: _stored(tmp_path / f"s{n}", n) for n in FIGURES}
-    from repro.experiment import experiment_runs
+    from repro.runs.experiment import experiment_runs
 
     for n in FIGURES:
         runs = experiment_runs(load_experiment(experiment_name(n)), stores[n])

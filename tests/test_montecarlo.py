@@ -7,8 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.executors import SerialExecutor
-from repro.montecarlo import (
+from repro.model.params import BASE_FILE, ParamsError
+from repro.runs.executors import SerialExecutor
+from repro.runs.store import RunStore
+from repro.studies.montecarlo import (
     CONTROLLERS,
     draw_sample,
     load_montecarlo_spec,
@@ -18,8 +20,6 @@ from repro.montecarlo import (
     summary_lines,
     write_montecarlo_tables,
 )
-from repro.params import BASE_FILE, ParamsError
-from repro.store import RunStore
 
 
 @pytest.fixture()
@@ -102,7 +102,7 @@ def test_the_controllers_share_each_perturbed_plant():
 
 
 def test_tiny_study_end_to_end(tiny_study, tmp_path):
-    from repro.figures.montecarlo_plots import draw_montecarlo
+    from repro.figures.montecarlo import draw_montecarlo
 
     spec = load_montecarlo_spec(tiny_study)
     result = run_montecarlo(spec, RunStore(tmp_path / "data"), SerialExecutor())

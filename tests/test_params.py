@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.params import BASE_FILE, ParamsError, load_params, units
+from repro.model.params import BASE_FILE, ParamsError, load_params, units
 
 
 def write(tmp_path, text, name="exp.toml"):

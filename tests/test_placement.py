@@ -10,9 +10,9 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.params import BASE_FILE, load_params
-from repro.placement import monte_carlo, optimise_in_disk, optimise_on_arms, predicted_rms
-from repro.sensors import Layout, condition_number
+from repro.model.params import BASE_FILE, load_params
+from repro.model.sensors import Layout, condition_number
+from repro.studies.placement import monte_carlo, optimise_in_disk, optimise_on_arms, predicted_rms
 
 
 def paper_cond(a: float) -> float:

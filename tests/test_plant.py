@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from repro.params import load_params
-from repro.plant import (
+from repro.model.params import load_params
+from repro.model.plant import (
     N_BASE,
     ExudynPlant,
     build_tree,
@@ -204,9 +204,9 @@ def test_exudyn_dynamics_agree_with_the_numpy_tree(params, tree):
 
 
 def test_controller_model_is_the_plant_arm_on_a_fixed_base(params, tree):
-    """The controller's DH/RNEA model (repro.puma) and the plant's tree describe the same arm:
+    """The controller's DH/RNEA model (repro.model.puma) and the plant's tree describe the same arm:
     with the platform at its zero, M_theta_theta and the gravity torques agree."""
-    from repro.puma import ArmModel, gravity_torques, mass_matrix
+    from repro.model.puma import ArmModel, gravity_torques, mass_matrix
 
     model = ArmModel.from_params(params)
     rng = np.random.default_rng(6)

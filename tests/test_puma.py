@@ -1,4 +1,4 @@
-"""Tests of repro.puma: known PUMA 560 values and an independent Lagrangian implementation.
+"""Tests of repro.model.puma: known PUMA 560 values and an independent Lagrangian implementation.
 
 The reference implementation below builds M(q) from link Jacobians and h2(q, qd) from the
 Lagrangian (Christoffel symbols of dM/dq, gradient of the potential energy). The derivatives
@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.params import load_params
-from repro.puma import (
+from repro.model.params import load_params
+from repro.model.puma import (
     ArmModel,
     bias_torques,
     end_effector_position,

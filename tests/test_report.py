@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import synthetic_runs as syn
 
-import repro.simulate
-from repro.claims import ClaimResult, evaluate_claims, load_claims
-from repro.params import load_params
+import repro.loop.simulate
+from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims
+from repro.model.params import load_params
 from repro.report import (
     KNOWN_DEVIATIONS,
     ReportInputs,
@@ -21,7 +21,7 @@ from repro.report import (
     reproduction_mark,
     write_report,
 )
-from repro.store import RunStore
+from repro.runs.store import RunStore
 
 CLAIMS = load_claims()
 P = load_params()
@@ -116,7 +116,7 @@ def test_write_report_from_the_store_without_simulating(tmp_path, monkeypatch):
     def forbidden(*args, **kwargs):
         raise AssertionError("the report must not simulate")
 
-    monkeypatch.setattr(repro.simulate, "simulate", forbidden)
+    monkeypatch.setattr(repro.loop.simulate, "simulate", forbidden)
     store = RunStore(tmp_path / "data", code="test")
     syn.store_figure_runs(store)
     (tmp_path / "figures").mkdir()

@@ -14,9 +14,11 @@ import pandas as pd
 import pytest
 import synthetic_runs as syn
 
-import repro.simulate
-from repro.executors import PointsReport
-from repro.montecarlo import (
+import repro.loop.simulate
+from repro.report import render_report, studies_section, write_report
+from repro.runs.executors import PointsReport
+from repro.runs.store import RunStore
+from repro.studies.montecarlo import (
     MonteCarloResult,
     load_montecarlo_spec,
     montecarlo_configs,
@@ -24,18 +26,16 @@ from repro.montecarlo import (
     read_montecarlo_tables,
     write_montecarlo_tables,
 )
-from repro.montecarlo import summarise as mc_summarise
-from repro.report import render_report, studies_section, write_report
-from repro.sensitivity import (
+from repro.studies.montecarlo import summarise as mc_summarise
+from repro.studies.sensitivity import (
     SensitivityResult,
     load_sensitivity_spec,
     read_sensitivity_tables,
     robustness,
     write_sensitivity_tables,
 )
-from repro.sensitivity import summarise as sens_summarise
-from repro.store import RunStore
-from repro.sweep import (
+from repro.studies.sensitivity import summarise as sens_summarise
+from repro.studies.sweep import (
     PointMetrics,
     SweepResult,
     SweepStudy,
@@ -76,7 +76,7 @@ def _reference_keys(data: Path, trajectory: str = "T1-fast") -> dict[str, str]:
 
 def write_fake_sweep(data: Path, nn=GOOD_NN, trajectory: str = "T1-fast",
                      keys: dict[str, str] | None = None) -> SweepResult:
-    """A synthetic 4 x 2 sweep written by :func:`repro.sweep.write_sweep_tables`."""
+    """A synthetic 4 x 2 sweep written by :func:`repro.studies.sweep.write_sweep_tables`."""
     keys = keys or {"nn": "k", "none": "k"}
     table = pd.DataFrame([{"kdp": p, "kdv": v, "status": s,
                            "reason": "" if s == "ok" else "joint 2 error beyond bound",
@@ -119,7 +119,8 @@ def _mc_samples(keys: dict[tuple[int, str], str] | None = None) -> pd.DataFrame:
 
 def write_fake_montecarlo(data: Path, gains=(10.0, 10.0), store_pd_run: bool = True
                           ) -> MonteCarloResult:
-    """A synthetic 3-sample study written by :func:`repro.montecarlo.write_montecarlo_tables`
+    """A synthetic 3-sample study written by
+    :func:`repro.studies.montecarlo.write_montecarlo_tables`
     (with sample 0's PD run in the store, whose metadata gives the gains used)."""
     spec = load_montecarlo_spec(samples=1)
     keys = {}
@@ -138,7 +139,7 @@ def write_fake_montecarlo(data: Path, gains=(10.0, 10.0), store_pd_run: bool = T
 
 
 def write_fake_sensitivity(data: Path) -> SensitivityResult:
-    """A synthetic claim map written by :func:`repro.sensitivity.write_sensitivity_tables`:
+    """A synthetic claim map written by :func:`repro.studies.sensitivity.write_sensitivity_tables`:
     pd-gains-unstable the same everywhere, nn-damps-vs-rigid flipping at damping_ratio 0.1."""
     spec = load_sensitivity_spec(factors=["platform_frequency", "damping_ratio"], pairs=False)
     base = {f: math.nan for f in spec.factors}
@@ -342,7 +343,7 @@ def test_write_report_reads_the_studies_from_the_store_root(tmp_path, monkeypatc
     def forbidden(*args, **kwargs):
         raise AssertionError("the report must not simulate")
 
-    monkeypatch.setattr(repro.simulate, "simulate", forbidden)
+    monkeypatch.setattr(repro.loop.simulate, "simulate", forbidden)
     store = RunStore(tmp_path / "data", code="test")
     syn.store_figure_runs(store)
     write_fake_sweep(store.root)

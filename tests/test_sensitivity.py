@@ -10,9 +10,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from repro.executors import SerialExecutor
-from repro.params import BASE_FILE, ParamsError, load_params
-from repro.sensitivity import (
+from repro.model.params import BASE_FILE, ParamsError, load_params
+from repro.runs.executors import SerialExecutor
+from repro.runs.store import RunStore
+from repro.studies.sensitivity import (
     FACTORS,
     SensitivityResult,
     apply_factor,
@@ -24,7 +25,6 @@ from repro.sensitivity import (
     summarise,
     write_sensitivity_tables,
 )
-from repro.store import RunStore
 
 
 def test_factors_change_the_intended_parameters():
@@ -88,7 +88,7 @@ def test_summary_says_robust_or_hinges():
 
 
 def test_tiny_study_end_to_end(tmp_path):
-    from repro.figures.sensitivity_plots import draw_sensitivity
+    from repro.figures.sensitivity import draw_sensitivity
 
     params = tmp_path / "fast.toml"
     params.write_text(f'inherits = "{BASE_FILE}"\n[trajectories]\nt1_fast_move_time = 0.4\n'

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from repro.params import ParamsError, load_params
-from repro.sensors import (
+from repro.model.params import ParamsError, load_params
+from repro.model.sensors import (
     Adc,
     EstimationError,
     Layout,
@@ -324,7 +324,7 @@ def test_eq12_needs_the_paper_form_and_in_range_readings():
 
 
 def test_bad_layout_in_a_parameter_file_is_a_params_error(tmp_path):
-    from repro.params import BASE_FILE
+    from repro.model.params import BASE_FILE
 
     f = tmp_path / "bad.toml"
     f.write_text(f'inherits = "{BASE_FILE}"\n[sensors]\nsx = [0.0, 0.0, 0.0]\n'

@@ -7,11 +7,11 @@ import pytest
 
 from repro.control.base import Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
-from repro.params import load_params
-from repro.plant import N_BASE, ExudynPlant
-from repro.puma import ArmModel, mass_matrix
-from repro.simulate import closed_loop_equilibrium, simulate
-from repro.trajectories import Hold, MinimumJerkMoves, bench_motion, minimum_jerk
+from repro.loop.simulate import closed_loop_equilibrium, simulate
+from repro.loop.trajectories import Hold, MinimumJerkMoves, bench_motion, minimum_jerk
+from repro.model.params import load_params
+from repro.model.plant import N_BASE, ExudynPlant
+from repro.model.puma import ArmModel, mass_matrix
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_computed_torque_is_eq2(params):
     u = ct.step(SampledMeasurement(0.0, theta, theta_dot), ref)
     v = (ref.theta_ddot + params.controller.kv * (ref.theta_dot - theta_dot)
          + params.controller.kp * (ref.theta - theta))
-    from repro.puma import bias_torques
+    from repro.model.puma import bias_torques
     expected = mass_matrix(model, theta) @ v + bias_torques(model, theta, theta_dot)
     assert np.allclose(u, expected, rtol=0, atol=1e-10)
 

@@ -1,4 +1,4 @@
-"""Tests of repro.store: Parquet round trip with units and provenance, the cache key (config
+"""Tests of repro.runs.store: Parquet round trip with units and provenance, the cache key (config
 hash + code version), atomic writes under a killed writer, and input errors."""
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-import repro.store as store
-from repro.store import (
+import repro.runs.store as store
+from repro.runs.store import (
     SIGNALS,
     RunStore,
     StoreError,
@@ -122,13 +122,14 @@ def test_cache_hit_and_miss(tmp_path, monkeypatch):
 def test_code_version_follows_the_source_files(tmp_path, monkeypatch):
     pkg = tmp_path / "pkg"
     (pkg / "figures").mkdir(parents=True)
-    (pkg / "a.py").write_text("x = 1\n")
+    (pkg / "model").mkdir()
+    (pkg / "model" / "a.py").write_text("x = 1\n")
     (pkg / "figures" / "fig.py").write_text("y = 1\n")
     monkeypatch.setattr(store, "_PACKAGE_DIR", pkg)
     v1 = code_version()
     (pkg / "figures" / "fig.py").write_text("y = 2\n")  # plotting code does not key runs
     assert code_version() == v1
-    (pkg / "a.py").write_text("x = 2\n")
+    (pkg / "model" / "a.py").write_text("x = 2\n")
     assert code_version() != v1
     monkeypatch.undo()
     assert code_version() == code_version() and len(code_version()) == 64
@@ -176,7 +177,7 @@ def test_write_is_atomic_when_the_writer_is_killed(tmp_path):
     script = textwrap.dedent(f"""
         import sys, time
         import numpy as np
-        import repro.store as store
+        import repro.runs.store as store
         sys.path.insert(0, {str(Path(__file__).parent)!r})
         from test_store import columns, config
 

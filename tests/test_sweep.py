@@ -13,11 +13,11 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli_studies import sweep_group
-from repro.executors import SerialExecutor
-from repro.experiment import experiment_configs, load_experiment
-from repro.params import BASE_FILE, ParamsError, load_params
-from repro.store import RunStore
-from repro.sweep import (
+from repro.model.params import BASE_FILE, ParamsError, load_params
+from repro.runs.executors import SerialExecutor
+from repro.runs.experiment import experiment_configs, load_experiment
+from repro.runs.store import RunStore
+from repro.studies.sweep import (
     PointMetrics,
     SweepResult,
     evaluate_sweep_claims,

@@ -1,5 +1,5 @@
-"""Tests of repro.trajectories (T1, T2 of section V / Fig. 6) and the planar inverse kinematics
-of repro.puma: rest at both ends, derivatives consistent, continuous acceleration, joint and
+"""Tests of repro.loop.trajectories (T1, T2 of section V / Fig. 6) and the planar inverse kinematics
+of repro.model.puma: rest at both ends, derivatives consistent, continuous acceleration, joint and
 torque limits, the contour followed exactly, forward/inverse kinematics round trip."""
 
 from __future__ import annotations
@@ -9,8 +9,16 @@ import math
 import numpy as np
 import pytest
 
-from repro.params import load_params
-from repro.puma import (
+from repro.loop.trajectories import (
+    TRAJECTORY_NAMES,
+    Hold,
+    MinimumJerkMoves,
+    bench_motion,
+    make_trajectory,
+    sample,
+)
+from repro.model.params import load_params
+from repro.model.puma import (
     ArmModel,
     end_effector_position,
     inverse_kinematics_xz,
@@ -18,14 +26,6 @@ from repro.puma import (
     jacobian,
     planar_position,
     rnea,
-)
-from repro.trajectories import (
-    TRAJECTORY_NAMES,
-    Hold,
-    MinimumJerkMoves,
-    bench_motion,
-    make_trajectory,
-    sample,
 )
 
 P = load_params()

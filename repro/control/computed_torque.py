@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from repro.control.base import Reference, SampledMeasurement
-from repro.params import Params
-from repro.puma import ArmModel, rnea
+from repro.model.params import Params
+from repro.model.puma import ArmModel, rnea
 
 
 class ComputedTorque:

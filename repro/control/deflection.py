@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from repro.params import Damper as DamperParams
+from repro.model.params import Damper as DamperParams
 
 #: Factors from SI (m, rad, rad) to the dampers' delta units.
 UNIT_SCALE = {"SI": np.array([1.0, 1.0, 1.0]), "mm-mrad": np.array([1e3, 1e3, 1e3])}

@@ -6,8 +6,8 @@ from repro.control.base import Damper
 from repro.control.deflection import DeflectionReference
 from repro.control.nn_damper import NNDamper
 from repro.control.pd_damper import PDDamper
-from repro.control.signs import sign_matrix
-from repro.params import Params
+from repro.identify.signs import sign_matrix
+from repro.model.params import Params
 
 DAMPERS = ("none", "pd", "nn")
 

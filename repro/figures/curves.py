@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from repro.metrics import RunData
+from repro.analysis.metrics import RunData
 
 #: Colour and marker of the point where an unstable run stopped.
 UNSTABLE_STYLE = {"marker": "X", "color": "C3", "markersize": 7, "linestyle": "none",

@@ -6,7 +6,8 @@ Caption: "(a) With the neural network controller (dash). (b) Without neural netw
 Positions are the world frame's x and z (m) of the arm's DH frame 6 origin: desired = the
 desired joint angles on the undeflected base; reproduced = the plant's true end point (base
 deflection included, as the paper's "kinematic model ... including the compliant base"),
-shifted by its static offset from the desired one at t = 0 (:func:`repro.metrics.endpoint_xz`).
+shifted by its static offset from the desired one at t = 0
+(:func:`repro.analysis.metrics.endpoint_xz`).
 Panel (c) is not in the paper: the end-point error over time (mm), because millimetre
 deviations are hard to see on a 0.2 m contour.
 """
@@ -19,9 +20,9 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
+from repro.analysis.metrics import as_runs, endpoint_error, endpoint_xz
 from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.metrics import as_runs, endpoint_error, endpoint_xz
 
 FIGURE = 10
 #: File stem of the figure and the experiment (``experiments/fig10.toml``) whose runs it shows.

@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from repro.endpoint import desired_end_effector_world
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.params import Params
-from repro.trajectories import make_trajectory, sample
+from repro.loop.trajectories import make_trajectory, sample
+from repro.model.endpoint import desired_end_effector_world
+from repro.model.params import Params
 
 #: File stem of the figure.
 FIGURE_NAME = "fig6"

@@ -1,7 +1,7 @@
 """Fig. 7-10 by number: one entry point for the CLI, the report, the CI gates and the comparison.
 
 ``runs`` is always the figure's experiment's runs by label (``experiments/fig<n>.toml``), as
-:class:`repro.store.StoredRun`, :class:`repro.metrics.RunData` or bare DataFrames.
+:class:`repro.runs.store.StoredRun`, :class:`repro.analysis.metrics.RunData` or bare DataFrames.
 """
 
 from __future__ import annotations
@@ -57,8 +57,8 @@ def draw_all(store: Any = None, out_dir: str | Path = "figures",
              formats: tuple[str, ...] = FORMATS) -> list[Path]:
     """Draw Fig. 7-10 from the runs in ``store`` (default ``data/``); raises ``LookupError`` if
     a run is not stored (run the experiments first)."""
-    from repro.experiment import experiment_runs, load_experiment
-    from repro.store import RunStore
+    from repro.runs.experiment import experiment_runs, load_experiment
+    from repro.runs.store import RunStore
 
     store = store if store is not None else RunStore()
     paths: list[Path] = []

@@ -2,7 +2,7 @@
 
 Panel (a) is sensor 2, panel (b) sensor 3, both as the reading's change from its value at
 t = 0, in mm: the closed loop's static equilibrium at the start, taken noise-free
-(:func:`repro.metrics.start_value`) so that one noise sample does not offset the curve. The
+(:func:`repro.analysis.metrics.start_value`) so that one noise sample does not offset the curve. The
 line styles follow the captions (:mod:`repro.figures.fig7` ... ``fig9`` hold each figure's
 lines). A dotted vertical line marks the end of the trajectory's motion; an unstable run ends
 with a red cross where it was stopped.
@@ -16,9 +16,9 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
+from repro.analysis.metrics import RunData, as_runs, relative_reading
 from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.metrics import RunData, as_runs, relative_reading
 
 #: Panels: (panel, sensor column, title).
 PANELS = (("a", "m2", "(a) Sensor 2"), ("b", "m3", "(b) Sensor 3"))

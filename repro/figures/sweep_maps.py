@@ -5,7 +5,7 @@ The gain axes are categorical (one cell per grid value, 0 included), labelled wi
 ``damper.delta_units``. Unstable points are grey and marked "U" (with the time they were
 stopped on the stability map), failed points "F". The NN's value is drawn on each colour bar
 as a line and, on the vibration map, as the contour where PD equals it. Plotting never
-simulates: it reads a :class:`repro.sweep.SweepResult`.
+simulates: it reads a :class:`repro.studies.sweep.SweepResult`.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.figure import Figure
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.sweep import SweepResult
+from repro.studies.sweep import SweepResult
 
 
 def figure_name(trajectory: str, tag: str = "") -> str:

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from repro.params import Params, ParamsError, Sensors
+from repro.model.params import Params, ParamsError, Sensors
 
 #: Names of the deflection components, in the code's order (eq. 1).
 DELTA_NAMES = ("gamma", "alpha", "beta")
@@ -68,7 +68,7 @@ class SensorError(ValueError):
 class LayoutError(SensorError, ParamsError):
     """The sensor layout cannot be used (collinear sensors, singular A, wrong form for eq. 12).
 
-    Also a :class:`~repro.params.ParamsError`, because a layout is normally a parameter value
+    Also a :class:`~repro.model.params.ParamsError`, because a layout is normally a parameter value
     (``sensors.sx``, ``sensors.sz``), so the CLI reports it as bad input.
     """
 

@@ -22,10 +22,10 @@ import numpy as np
 
 from repro.control.base import Controller, Damper, Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
-from repro.params import Params
-from repro.plant import N_ARM, N_BASE, ExudynPlant, Tree
-from repro.sensors import RopeSensors
-from repro.trajectories import JointTrajectory
+from repro.loop.trajectories import JointTrajectory
+from repro.model.params import Params
+from repro.model.plant import N_ARM, N_BASE, ExudynPlant, Tree
+from repro.model.sensors import RopeSensors
 
 
 @dataclass

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from repro.params import Params
-from repro.plant import ExudynPlant
-from repro.simulate import simulate
-from repro.trajectories import bench_motion
+from repro.loop.simulate import simulate
+from repro.loop.trajectories import bench_motion
+from repro.model.params import Params
+from repro.model.plant import ExudynPlant
 
 
 @dataclass(frozen=True)

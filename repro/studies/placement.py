@@ -34,8 +34,8 @@ import pandas as pd
 from scipy.optimize import minimize
 
 from repro.fileio import atomic_write, atomic_write_text
-from repro.params import Params, Sensors
-from repro.sensors import (
+from repro.model.params import Params, Sensors
+from repro.model.sensors import (
     Adc,
     Layout,
     condition_number,

@@ -12,7 +12,8 @@ hold still.
 - T2 (Figs. 9 and 10): the end-effector origin goes once round a circle in the arm's vertical
   x-z plane that starts and ends at the rest pose's end-effector position (so no approach move is
   needed), its angle about the centre a minimum-jerk function of time; joints 2 and 3 follow by
-  the analytic inverse kinematics of :func:`repro.puma.inverse_kinematics_xz`, the other joints
+  the analytic inverse kinematics of :func:`repro.model.puma.inverse_kinematics_xz`, the other
+  joints
   stay at the rest pose.
 
 Fig. 6's curves are not available: shapes, sizes and durations are the assumptions of the
@@ -28,8 +29,8 @@ from typing import Protocol
 import numpy as np
 
 from repro.control.base import Reference
-from repro.params import Params
-from repro.puma import (
+from repro.model.params import Params
+from repro.model.puma import (
     ArmModel,
     inverse_kinematics_xz,
     inverse_kinematics_xz_rates,
@@ -206,7 +207,7 @@ class CircleContour:
 class ContourTrajectory:
     """Joint-space trajectory whose end-effector origin follows a planar ``contour`` (T2).
 
-    Joints 2 and 3 come from :func:`repro.puma.inverse_kinematics_xz` on the elbow branch of
+    Joints 2 and 3 come from :func:`repro.model.puma.inverse_kinematics_xz` on the elbow branch of
     ``rest``; theta_dot and theta_ddot from the planar Jacobian and its derivative. Joint 1 and
     the wrist stay at ``rest`` (the end-effector origin does not depend on the wrist).
     """

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from repro.control.factory import make_damper
-from repro.params import Params
-from repro.plant import ExudynPlant
-from repro.simulate import simulate
-from repro.trajectories import Hold, bench_motion
+from repro.loop.simulate import simulate
+from repro.loop.trajectories import Hold, bench_motion
+from repro.model.params import Params
+from repro.model.plant import ExudynPlant
 
 #: The calibration scenario (assumed): pulse on joint 2 at the rest pose, then free decay.
 PULSE_JOINT = 1             # joint 2, 0-based

@@ -1,10 +1,10 @@
 """Where study points are computed: in this process, on a local process pool, or on a Dask
 cluster; and the resumable runner that stores every point as it completes.
 
-A *point* is one closed-loop run given by its plain-dict config (:func:`repro.experiment.
+A *point* is one closed-loop run given by its plain-dict config (:func:`repro.runs.experiment.
 run_config`). Workers receive only that dict, build the model themselves
-(:func:`repro.experiment.execute_run`) and send back the columns; the store
-(:class:`repro.store.RunStore`) is written only by the client process, one atomic file per
+(:func:`repro.runs.experiment.execute_run`) and send back the columns; the store
+(:class:`repro.runs.store.RunStore`) is written only by the client process, one atomic file per
 point as soon as it arrives. So a study killed at any moment (even by SIGKILL) loses at most
 the points in flight, and restarting it recomputes only what is not stored.
 
@@ -53,8 +53,8 @@ from typing import Any
 
 import numpy as np
 
-from repro.experiment import RunOutcome, execute_run
-from repro.store import RunStore, StoredRun
+from repro.loop.execute import RunOutcome, execute_run
+from repro.runs.store import RunStore, StoredRun
 
 #: Environment pinning the numerical libraries to one thread in worker processes.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -90,7 +90,7 @@ class TaskFailure:
 
 @functools.lru_cache(maxsize=1)
 def _worker_code_version() -> str:
-    from repro.store import code_version
+    from repro.runs.store import code_version
 
     return code_version()
 

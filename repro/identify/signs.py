@@ -22,10 +22,10 @@ import numpy as np
 from repro.control.base import Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
 from repro.control.nn_damper import DAMPED_JOINTS
-from repro.params import Params
-from repro.plant import N_BASE, ExudynPlant
-from repro.puma import mass_matrix
-from repro.trajectories import Hold
+from repro.loop.trajectories import Hold
+from repro.model.params import Params
+from repro.model.plant import N_BASE, ExudynPlant
+from repro.model.puma import mass_matrix
 
 #: Column labels of eq. 14/15.
 SIGNALS = ("gamma", "alpha", "beta", "gamma_dot", "alpha_dot", "beta_dot")
@@ -81,7 +81,7 @@ def identify_signs(params: Params, pulse_scale: float = 1.0) -> SignIdentificati
 
     The pulse on joint j is M_jj(rest) * ``damper.identify_pulse_acceleration`` * pulse_scale
     (M from the controller's model: what an experimenter would know)."""
-    from repro.simulate import closed_loop_equilibrium, simulate  # simulate imports us
+    from repro.loop.simulate import closed_loop_equilibrium, simulate  # simulate imports us
 
     d = params.damper
     ct = ComputedTorque.from_params(params)
@@ -151,7 +151,7 @@ _IDENTIFIED: dict[str, np.ndarray] = {}
 def _identified_for(key_json: str, config_json: str) -> np.ndarray:
     """Identify once per distinct ``key_json`` in this process (``config_json``: any full
     parameter set with that key)."""
-    from repro.params import load_params_from_dict
+    from repro.model.params import load_params_from_dict
 
     if key_json not in _IDENTIFIED:
         if len(_IDENTIFIED) >= 32:  # bounded: a long study varying the plant

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 #: Folder of the experiment files shipped with the package's repository.
-EXPERIMENTS_DIR = Path(__file__).resolve().parent.parent / "experiments"
+EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
 #: The complete reference parameter set.
 BASE_FILE = EXPERIMENTS_DIR / "base.toml"
 
@@ -237,7 +237,7 @@ class NeuralNet:
 @dataclass(frozen=True)
 class Trajectories:
     """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
-    :mod:`repro.trajectories`)."""
+    :mod:`repro.loop.trajectories`)."""
 
     t1_move: np.ndarray = _spec("rad", "T1: displacement of each joint from the rest pose at the "
                                 "far end of the out move", shape=(6,))

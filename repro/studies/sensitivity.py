@@ -5,7 +5,7 @@ The paper gives no platform mass, spring rates, damping, servo gains (Kp, Kv of 
 trajectory speeds; ``experiments/base.toml`` assumes them. This study varies them one at a time
 (and pairs, for the cheap claims) over the plausible ranges of ``experiments/sensitivity.toml``
 and, at each setting, runs a PD gain grid (eq. 13) with the NN damper and rigid-body control
-alone, then checks the claims of ``experiments/claims_sweep.toml`` (:mod:`repro.sweep`). Its
+alone, then checks the claims of ``experiments/claims_sweep.toml`` (:mod:`repro.studies.sweep`). Its
 summary says, per claim, whether the verdict at the nominal assumptions survives every setting
 (robust) or flips somewhere (hinges on that assumption).
 
@@ -34,11 +34,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.executors import Executor, PointsReport, ProgressState, run_points
 from repro.fileio import atomic_write_text
-from repro.params import EXPERIMENTS_DIR, Params, ParamsError
-from repro.store import RunStore
-from repro.sweep import (
+from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
+from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
+from repro.runs.store import RunStore
+from repro.studies.sweep import (
     SweepResult,
     evaluate_sweep_claims,
     grid_configs,
@@ -356,7 +356,7 @@ def write_sensitivity_tables(result: SensitivityResult, data_dir: str | Path) ->
 
 
 def thresholds(claim: Mapping[str, Any]) -> list[float]:
-    """The threshold lines of a claim's number (:attr:`repro.sweep.ClaimVerdict.value`)."""
+    """The threshold lines of a claim's number (:attr:`repro.studies.sweep.ClaimVerdict.value`)."""
     if claim["id"] == "pd-gains-unstable":
         return [float(claim["error_growth"])]
     return [float(claim["max_ratio"])]

@@ -1,5 +1,6 @@
 """Robustness Monte Carlo (issue 7): the NN damper (section III.A), the best PD gains of eq. 13
-(from the nominal sweep, :mod:`repro.sweep`) and rigid-body control alone (u_d = 0), on plants
+(from the nominal sweep, :mod:`repro.studies.sweep`) and rigid-body control alone (u_d = 0), on
+plants
 perturbed about the assumed parameters.
 
 Each sample draws (``experiments/montecarlo.toml``, every range with its reason): the platform's
@@ -12,7 +13,7 @@ controllers run on the same perturbed plant with the same seeds, so their differ
 paired. Every run is a stored point (cache and resume as for the sweep).
 
 Outputs: one row per (sample, controller) with its perturbations and measures
-(:func:`repro.sweep.point_metrics`), a summary per controller (stable fraction, median and
+(:func:`repro.studies.sweep.point_metrics`), a summary per controller (stable fraction, median and
 10-90 % range of residual vibration and joint error) and the paired comparisons (how often the
 NN beats the best PD and rigid control, and the claims of ``experiments/claims_sweep.toml``
 evaluated per sample).
@@ -31,12 +32,12 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.executors import Executor, PointsReport, ProgressState, run_points
-from repro.experiment import Experiment, RunSpec, run_config
 from repro.fileio import atomic_write_text
-from repro.params import EXPERIMENTS_DIR, Params, ParamsError
-from repro.store import RunStore
-from repro.sweep import (
+from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
+from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
+from repro.runs.experiment import Experiment, RunSpec, run_config
+from repro.runs.store import RunStore
+from repro.studies.sweep import (
     SweepResult,
     best_pd_gains,
     evaluate_sweep_claims,
@@ -313,7 +314,7 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
 
 def _one_point_result(g: pd.DataFrame, gains: tuple[float, float], trajectory: str,
                       tolerance: float) -> SweepResult:
-    from repro.sweep import PointMetrics
+    from repro.studies.sweep import PointMetrics
 
     def pm(ctrl: str) -> PointMetrics:
         row = g[g.controller == ctrl].iloc[0]
@@ -384,7 +385,7 @@ def read_montecarlo_tables(data_dir: str | Path) -> MonteCarloTables:
     """The study's tables under ``data_dir``; the PD gains, trajectory and duration from the
     metadata of a stored PD run if its file is in ``data_dir`` (the run store). Raises
     ``FileNotFoundError`` if a table is missing."""
-    from repro.sweep import stored_run_config
+    from repro.studies.sweep import stored_run_config
 
     d = Path(data_dir)
     for name in MONTECARLO_TABLES:

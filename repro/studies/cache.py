@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from repro.fileio import atomic_write_text
-from repro.store import code_version, config_hash
+from repro.runs.store import code_version, config_hash
 
 
 def study_key(config: Mapping[str, Any]) -> str:

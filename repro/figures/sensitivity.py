@@ -1,6 +1,6 @@
 """The claim map over the assumed parameters (issue 7): for each claim and factor, the claim's
 number against the factor's value with its threshold, each setting marked pass / fail / n/a;
-and the two-factor maps. Reads a :class:`repro.sensitivity.SensitivityResult`.
+and the two-factor maps. Reads a :class:`repro.studies.sensitivity.SensitivityResult`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.sensitivity import FACTORS, SensitivityResult, nominal_value, thresholds
-from repro.sweep import load_sweep_claims
+from repro.studies.sensitivity import FACTORS, SensitivityResult, nominal_value, thresholds
+from repro.studies.sweep import load_sweep_claims
 
 FIGURE_NAME = "sensitivity"
 PAIRS_FIGURE_NAME = "sensitivity_pairs"

@@ -2,22 +2,22 @@
 PD point, the NN on the same axes, and the claims of sections III.A and V checked on it.
 
 Each grid point is one closed-loop run in the run store (same store, same cache as the
-experiments, :func:`repro.experiment.run_config` dicts with ``damper.kdp``/``kdv`` set), so a
+experiments, :func:`repro.runs.experiment.run_config` dicts with ``damper.kdp``/``kdv`` set), so a
 sweep that is interrupted resumes where it stopped, and a sweep already run is only re-read.
-Unstable points stop early (``repro.simulate``) and are mapped as unstable; a point whose run
-raises is stored as failed with its reason (:func:`repro.executors.run_points`).
+Unstable points stop early (``repro.loop.simulate``) and are mapped as unstable; a point whose run
+raises is stored as failed with its reason (:func:`repro.runs.executors.run_points`).
 
 The gains act on the deflections in ``damper.delta_units`` (SI by default, where the paper's
 K_dp = 4 or 8 and K_dv = 0.25 are tiny), hence a log-spaced grid from 0.1 to 1e4 plus 0. The
 study's numbers are in ``experiments/sweep.toml``; the claims in
 ``experiments/claims_sweep.toml``.
 
-Measures of one run (:func:`point_metrics`; local to the studies until ``repro.metrics`` is
+Measures of one run (:func:`point_metrics`; local to the studies until ``repro.analysis.metrics`` is
 merged): residual vibration of rope sensors m2 and m3 (eq. 8) after the motion, RMS about their
 mean, combined and with the sensor-noise floor removed (m); RMS joint-2/3 tracking error over
 the run (rad); status.
 
-A big sweep on a cluster (see :mod:`repro.executors` for starting the workers)::
+A big sweep on a cluster (see :mod:`repro.runs.executors` for starting the workers)::
 
     repro sweep pd-gains --per-decade 4 --trajectory T1-fast --trajectory T2 \\
         --address tcp://SCHEDULER:8786
@@ -40,7 +40,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.executors import (
+from repro.fileio import atomic_write_text
+from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
+from repro.runs.executors import (
     Executor,
     PointsReport,
     ProcessExecutor,
@@ -48,17 +50,15 @@ from repro.executors import (
     SerialExecutor,
     run_points,
 )
-from repro.experiment import Experiment, RunSpec, run_config
-from repro.fileio import atomic_write_text
-from repro.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
-from repro.store import RunStore, StoredRun
+from repro.runs.experiment import Experiment, RunSpec, run_config
+from repro.runs.store import RunStore, StoredRun
 
 #: The sweep's study file and the claims checked on it.
 SWEEP_FILE = EXPERIMENTS_DIR / "sweep.toml"
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims_sweep.toml"
 
 # ---------------------------------------------------------------------------------------------
-# Study files (shared by repro.montecarlo and repro.sensitivity)
+# Study files (shared by repro.studies.montecarlo and repro.studies.sensitivity)
 
 
 def read_study_file(path: str | Path, table: str) -> tuple[Params, dict[str, Any], Path]:
@@ -157,7 +157,7 @@ def load_sweep_spec(path: str | Path = SWEEP_FILE, *, per_decade: int | None = N
                     duration: float | None = None, params: Params | None = None) -> SweepSpec:
     """The sweep of a study file (default ``experiments/sweep.toml``) with optional overrides
     (``duration`` s replaces every trajectory's)."""
-    from repro.trajectories import TRAJECTORY_NAMES
+    from repro.loop.trajectories import TRAJECTORY_NAMES
 
     file_params, v, path = read_study_file(path, "sweep")
     where = f"{path}: sweep"
@@ -249,7 +249,7 @@ class PointMetrics:
 
 def noise_floor(config: Mapping[str, Any]) -> float:
     """Std (m) of one rope-sensor position reading's error: noise and A/D quantisation."""
-    from repro.sensors import Adc, effective_noise_std
+    from repro.model.sensors import Adc, effective_noise_std
 
     s = config["params"]["sensors"]
     return effective_noise_std(float(s["position_noise_std"]),
@@ -735,7 +735,7 @@ def sweep_table_paths(data_dir: str | Path, tag: str = "") -> dict[str, Path]:
 def stored_run_config(data_dir: str | Path, key: Any) -> dict[str, Any] | None:
     """The config of the stored run ``<data_dir>/<key>.parquet`` (metadata only), or None if
     that run file is not there or unreadable."""
-    from repro.store import StoreError, read_metadata
+    from repro.runs.store import StoreError, read_metadata
 
     path = Path(data_dir) / f"{key}.parquet"
     if not isinstance(key, str) or not key or not path.is_file():

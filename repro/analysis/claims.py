@@ -1,7 +1,8 @@
 """The paper's claims (sections III.A and V), checked on the stored runs.
 
 ``experiments/claims.toml`` lists each claim: the sentence, the operational criterion (a metric
-of :mod:`repro.metrics` on named runs of an experiment, a time window, a statistic, a comparison
+of :mod:`repro.analysis.metrics` on named runs of an experiment, a time window, a statistic, a
+comparison
 and a threshold) and why that threshold. :func:`evaluate_claims` measures every claim on the
 runs and gives a verdict from the data alone: "pass", "fail", or "n/a" when the data cannot
 answer (a window beyond a stable run's end, a metric that is not defined). A failing claim is
@@ -22,9 +23,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from repro import metrics as mt
-from repro.metrics import RunData, as_run
-from repro.params import EXPERIMENTS_DIR, ParamsError
+from repro.analysis import metrics as mt
+from repro.analysis.metrics import RunData, as_run
+from repro.model.params import EXPERIMENTS_DIR, ParamsError
 
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
@@ -302,7 +303,7 @@ def _metric(claim: Claim, run: RunData, signal: str | int, band: float = math.na
 def settling_band(claim: Claim, run: RunData, band_run: RunData, signal: str) -> float:
     """The settling band (m) of a settling-time claim for one sensor: ``band_fraction`` times
     the band reference's largest post-motion envelope, at least ``band_noise_factor`` times the
-    reading's noise std (:func:`repro.metrics.reading_noise_rms`)."""
+    reading's noise std (:func:`repro.analysis.metrics.reading_noise_rms`)."""
     peak = mt.peak_envelope(band_run, signal, band_run.motion_time)
     noise = mt.reading_noise_rms(run.config)
     return max(claim.band_fraction * peak, claim.band_noise_factor * noise)
@@ -377,8 +378,8 @@ TABLE_COLUMNS = ["claim", "criterion", "measured", "threshold", "verdict"]
 def collect_runs(experiments: Iterable[str], store: Any = None) -> dict[str, dict[str, RunData]]:
     """The stored runs of the named experiments, ``{experiment: {label: RunData}}``; raises
     ``LookupError`` if a run is not stored (never simulates)."""
-    from repro.experiment import experiment_runs, load_experiment
-    from repro.store import RunStore
+    from repro.runs.experiment import experiment_runs, load_experiment
+    from repro.runs.store import RunStore
 
     store = store if store is not None else RunStore()
     out: dict[str, dict[str, RunData]] = {}

@@ -47,7 +47,7 @@ STATUSES = ("ok", "unstable", "failed")
 #: Packages whose versions are recorded.
 PACKAGES = ("repro", "exudyn", "numpy", "scipy", "pandas", "pyarrow")
 
-_PACKAGE_DIR = Path(__file__).resolve().parent
+_PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 def _signal_table() -> list[tuple[str, str, str]]:
@@ -134,24 +134,23 @@ def config_hash(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()
 
 
-#: Modules that only read stored runs (plotting, analysis, reporting, the command line) or
-#: only build configurations (whose changes change the config hash anyway): editing them must
-#: not invalidate the store. Everything else (a new module too) counts as simulation code.
-_NOT_SIMULATION = frozenset({"figures", "metrics.py", "claims.py", "report.py", "compare.py",
-                             "figure_gates.py", "cli.py", "cli_studies.py", "cli_common.py",
-                             "plot_placement.py",
-                             "plot_signs.py", "bench.py", "study_cache.py", "sweep.py",
-                             "montecarlo.py", "sensitivity.py", "executors.py"})
+#: The packages whose code feeds a run: the model, the controllers and the closed loop (and, in
+#: them, how a run's columns are made). Everything else (storage, studies, analysis, figures,
+#: the command line) only builds configurations, whose changes change the config hash anyway,
+#: or reads stored runs: editing it must not invalidate the store.
+SIMULATION_PACKAGES = ("model", "control", "loop", "identify")
+
+
+def simulation_files() -> list[Path]:
+    """The ``.py`` files of :data:`SIMULATION_PACKAGES`, sorted."""
+    return sorted(p for pkg in SIMULATION_PACKAGES for p in (_PACKAGE_DIR / pkg).rglob("*.py"))
 
 
 def code_version() -> str:
-    """sha256 (hex) over the relative paths and contents of the package's simulation ``.py``
-    files, so a change of the simulation code recomputes the runs; the modules in
-    :data:`_NOT_SIMULATION` never feed a run and are left out."""
+    """sha256 (hex) over the relative paths and contents of :func:`simulation_files`, so a
+    change of the simulation code recomputes the runs and nothing else does."""
     h = hashlib.sha256()
-    files = sorted(p for p in _PACKAGE_DIR.rglob("*.py")
-                   if p.relative_to(_PACKAGE_DIR).parts[0] not in _NOT_SIMULATION)
-    for path in files:
+    for path in simulation_files():
         rel = path.relative_to(_PACKAGE_DIR).as_posix()
         data = path.read_bytes()
         h.update(f"{rel}\0{len(data)}\0".encode())
@@ -298,7 +297,7 @@ class RunStore:
         unknown = sorted(set(columns) - set(SIGNALS))
         if unknown:
             raise StoreError(f"unknown column(s) {', '.join(unknown)} (the known signals are "
-                             f"listed in repro.store.SIGNALS)")
+                             f"listed in repro.runs.store.SIGNALS)")
         if "t" not in columns:
             raise StoreError("a run needs a time column 't'")
         arrays = {}

@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from repro.params import Params
+from repro.model.params import Params
 
 #: Names of the plant's generalized coordinates, in order (units m, rad x 8).
 COORDINATES = ("gamma", "alpha", "beta", "theta1", "theta2", "theta3", "theta4", "theta5",

@@ -1,10 +1,11 @@
 """Metrics on stored runs: what the claims (paper section V, III.A) and the comparisons measure.
 
 A run is seen through :class:`RunData` (its frame of ``t`` and the signals of
-:data:`repro.store.SIGNALS`, its status and the time its trajectory's motion ends). Every metric
+:data:`repro.runs.store.SIGNALS`, its status and the time its trajectory's motion ends). Every
+metric
 is a plain function of a run and a time window, returns SI units (m, rad, s, Hz, 1/s) and never
 simulates. Windows are absolute times ``[start, stop]`` in s (both ends included); the claims
-file (:mod:`repro.claims`) places them relative to the motion's end.
+file (:mod:`repro.analysis.claims`) places them relative to the motion's end.
 
 Vibration is read from the rope sensors m1..m3 (eq. 8) as the paper's Fig. 7-9 show it. After
 the motion (T1 and T2 both end where they began) the reading's mean over the window is its
@@ -32,9 +33,9 @@ ENVELOPE_WINDOW = 0.5
 class RunData:
     """A stored run as the analysis sees it.
 
-    ``frame``: column ``t`` (s) and signals (SI units, :data:`repro.store.SIGNALS`); an unstable
-    run's frame ends at the instability, a failed run's is empty. ``motion_time`` (s): when the
-    trajectory's motion ends. ``duration`` (s): the simulated time requested. ``config``: the
+    ``frame``: column ``t`` (s) and signals (SI units, :data:`repro.runs.store.SIGNALS`); an
+    unstable run's frame ends at the instability, a failed run's is empty. ``motion_time`` (s):
+    when the trajectory's motion ends. ``duration`` (s): the simulated time requested. ``config``: the
     run's full config (``params`` and ``run``) when known.
     """
 
@@ -48,7 +49,7 @@ class RunData:
 
     @classmethod
     def from_stored(cls, stored: Any, label: str | None = None) -> RunData:
-        """From a :class:`repro.store.StoredRun` (its metadata's ``config.run`` and status)."""
+        """From a :class:`repro.runs.store.StoredRun` (its metadata's ``config.run`` and status)."""
         meta = stored.metadata
         config = meta.get("config", {})
         run = config.get("run", {})
@@ -64,7 +65,7 @@ class RunData:
         return self.frame["t"].to_numpy(dtype=float)
 
     def column(self, name: str) -> np.ndarray:
-        """One signal as a float array (SI unit of :data:`repro.store.SIGNALS`)."""
+        """One signal as a float array (SI unit of :data:`repro.runs.store.SIGNALS`)."""
         if name not in self.frame.columns:
             raise KeyError(f"run {self.label!r} has no column {name!r}")
         return self.frame[name].to_numpy(dtype=float)
@@ -128,7 +129,7 @@ def start_value(run: RunData, column: str) -> float:
     names = ("gamma", "alpha", "beta")
     if (column in ("m1", "m2", "m3") and "sx" in sensors and "sz" in sensors
             and all(n in run.frame.columns for n in names)):
-        from repro.sensors import Layout, exact_readings
+        from repro.model.sensors import Layout, exact_readings
 
         i = int(column[1]) - 1
         delta0 = [float(run.frame[n].iloc[0]) for n in names]
@@ -244,8 +245,8 @@ def peak_envelope(run: RunData, column: str, start: float,
 def reading_noise_rms(config: Mapping[str, Any]) -> float:
     """Std (m) of one rope-sensor position reading's error for a run's config: the Gaussian
     noise ``sensors.position_noise_std`` and the A/D's uniform quantisation error LSB^2/12
-    (:func:`repro.sensors.effective_noise_std`); 0 if the config has no sensor parameters."""
-    from repro.sensors import Adc, effective_noise_std
+    (:func:`repro.model.sensors.effective_noise_std`); 0 if the config has no sensor parameters."""
+    from repro.model.sensors import Adc, effective_noise_std
 
     sensors = config.get("params", {}).get("sensors", {})
     if not sensors:

@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
 from repro.control.nn_damper import DAMPED_JOINTS  # noqa: E402
-from repro.control.signs import SignIdentification  # noqa: E402
+from repro.identify.signs import SignIdentification  # noqa: E402
 
 _LABELS = (("gamma", "mm"), ("alpha", "mrad"), ("beta", "mrad"))
 

@@ -1,6 +1,6 @@
 """Distributions of the robustness Monte Carlo (issue 7): residual vibration and RMS joint
 error per controller (NN, best PD, rigid only) over the perturbed plants, and the paired
-ratios per sample. Reads a :class:`repro.montecarlo.MonteCarloResult`; never simulates.
+ratios per sample. Reads a :class:`repro.studies.montecarlo.MonteCarloResult`; never simulates.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.montecarlo import CONTROLLERS, MonteCarloResult
+from repro.studies.montecarlo import CONTROLLERS, MonteCarloResult
 
 FIGURE_NAME = "montecarlo"
 

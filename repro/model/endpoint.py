@@ -5,18 +5,19 @@
 All positions are in the plant's world frame {0} (origin at the platform's rotation centre,
 z up) in m, and mean the origin of the arm's DH frame 6 (no tool).
 
-- :func:`end_effector_world` uses the plant's own kinematic tree (:func:`repro.plant.build_tree`,
+- :func:`end_effector_world` uses the plant's own kinematic tree
+(:func:`repro.model.plant.build_tree`,
   joint frame 8 = joint theta_6), so fed the true deflection delta = [gamma, alpha, beta] (m,
   rad, rad) it is the plant's true end point, and fed the sensed estimate delta_hat it is the
   end point as the sensors see it.
 - :func:`desired_end_effector_world` is the "no-deflection" end point of the desired joint
-  angles: the fixed-base PUMA model (:func:`repro.puma.end_effector_position`) with the arm's
+  angles: the fixed-base PUMA model (:func:`repro.model.puma.end_effector_position`) with the arm's
   base where it is when the platform is at rest, ``params.arm.mount_offset`` with its axes
   along the world's. With delta = 0 both functions agree (to rounding).
 
 The deflection moves the arm rigidly with the platform: p = [0, 0, gamma] + Ry(-alpha) Rx(-beta)
 p_0 with p_0 the undeflected end point (alpha about world -y, then beta about the turned -x
-axis, as in :mod:`repro.plant`); the tests check this against the tree. Note that the static
+axis, as in :mod:`repro.model.plant`); the tests check this against the tree. Note that the static
 sag under the arm's weight (delta of about 17 mm, 7 and 8 mrad with the reference parameters)
 alone puts the true end point about 2 cm from the undeflected one.
 """
@@ -25,9 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.params import Params
-from repro.plant import N_BASE, Tree, build_tree
-from repro.puma import ArmModel, end_effector_position
+from repro.model.params import Params
+from repro.model.plant import N_BASE, Tree, build_tree
+from repro.model.puma import ArmModel, end_effector_position
 
 #: Index of the tree's joint frame of theta_6 (after gamma, alpha, beta, theta_1..theta_5).
 EE_LINK = N_BASE + 5

@@ -18,27 +18,25 @@ An experiment file (``experiments/fig7.toml`` ...) inherits the physical paramet
     source = "paper Fig. 7 caption"
 
 Data flow: file -> validated :class:`Experiment` -> one plain-dict config per run -> closed-loop
-simulation (:func:`execute_run`, which needs nothing but that dict, so it runs in any worker
-process) -> one Parquet file per run in the :class:`repro.store.RunStore`, keyed by the config
-and the code version: an identical request reuses the stored run.
+simulation (:func:`repro.loop.execute.execute_run`, which needs nothing but that dict) on any
+executor of :mod:`repro.runs.executors` (this process, a local process pool, Dask), the same
+runner as the studies' -> one Parquet file per run in the :class:`repro.runs.store.RunStore`,
+keyed by the config and the code version: an identical request reuses the stored run.
 """
 
 from __future__ import annotations
 
-import time
 import tomllib
-from collections.abc import Callable, Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from repro.params import EXPERIMENTS_DIR, Params, ParamsError, load_params, load_params_from_dict
-from repro.store import RunStore, StoredRun
+from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
+from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
+from repro.runs.store import RunStore, StoredRun
 
 DAMPER_NAMES = ("none", "pd", "nn")
 _RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "source"}
@@ -101,7 +99,7 @@ def _resolve(name_or_path: str | Path) -> Path:
 def load_experiment(name_or_path: str | Path) -> Experiment:
     """Load and validate an experiment by name (``fig7``) or path; errors are one-line
     :class:`ParamsError` naming the file and the key."""
-    from repro.trajectories import TRAJECTORY_NAMES
+    from repro.loop.trajectories import TRAJECTORY_NAMES
 
     path = _resolve(name_or_path)
     params = load_params(path)  # validates the parameter groups and the inheritance chain
@@ -177,9 +175,10 @@ def _number_with_unit(entry: Any, unit: str, at: str) -> float:
 
 
 def run_config(experiment: Experiment, run: RunSpec) -> dict[str, Any]:
-    """The plain-dict configuration of a run: everything :func:`execute_run` needs, and what
+    """The plain-dict configuration of a run: everything :func:`repro.loop.execute.execute_run`
+    needs, and what
     the store hashes (the resolved parameters with the run's gains and seed)."""
-    from repro.trajectories import make_trajectory
+    from repro.loop.trajectories import make_trajectory
 
     params = experiment.params.replace(**{"damper.kdp": run.kdp, "damper.kdv": run.kdv,
                                           "sensors.seed": run.seed})
@@ -190,135 +189,41 @@ def run_config(experiment: Experiment, run: RunSpec) -> dict[str, Any]:
                     "motion_time": float(motion.motion_time)}}
 
 
-@dataclass
-class RunOutcome:
-    columns: dict[str, np.ndarray]
-    status: str
-    reason: str
-    wall_time: float
-
-
-def execute_run(config: Mapping[str, Any]) -> RunOutcome:
-    """Simulate one run from its plain-dict config (builds everything itself: safe in a worker
-    process). A run that raises is returned as status "failed" with the reason."""
-    start = time.perf_counter()
-    try:
-        result = _simulate_config(config)
-    except Exception as e:  # noqa: BLE001 - a failed point is recorded, the rest go on
-        return RunOutcome({"t": np.zeros(0)}, "failed", f"{type(e).__name__}: {e}",
-                          time.perf_counter() - start)
-    columns = result_columns(result)
-    return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start)
-
-
-def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
-    from repro.control.factory import make_damper
-    from repro.simulate import simulate
-    from repro.trajectories import make_trajectory
-
-    params = load_params_from_dict(config["params"])
-    run = config["run"]
-    motion = make_trajectory(params, run["trajectory"])
-    return simulate(params, motion, run["duration"], damper=make_damper(params, run["damper"]))
-
-
-def result_columns(result: Any) -> dict[str, np.ndarray]:
-    """The store's columns (``repro.store.SIGNALS``) of a closed-loop result."""
-    from repro.endpoint import desired_end_effector_world, end_effector_world
-    from repro.plant import build_tree
-
-    p = result.params
-    cols: dict[str, np.ndarray] = {"t": result.t}
-
-    def add(prefix: str, values: np.ndarray, names: tuple[str, ...] | None = None) -> None:
-        for i in range(values.shape[1]):
-            cols[names[i] if names else f"{prefix}{i + 1}"] = values[:, i]
-
-    add("theta", result.theta)
-    add("theta_dot", result.theta_dot)
-    add("theta_des", result.theta_des)
-    add("theta_dot_des", result.theta_dot_des)
-    add("u_c", result.u_c)
-    add("u_d", result.u_d)
-    add("u", result.u)
-    add("", result.delta, ("gamma", "alpha", "beta"))
-    add("", result.delta_dot, ("gamma_dot", "alpha_dot", "beta_dot"))
-    add("m", result.m)
-    add("m_dot", result.m_dot)
-    add("", result.delta_hat, ("gamma_hat", "alpha_hat", "beta_hat"))
-    add("", result.delta_dot_hat, ("gamma_dot_hat", "alpha_dot_hat", "beta_dot_hat"))
-    tree = build_tree(p)
-    add("", end_effector_world(p, result.delta, result.theta, tree=tree).reshape(-1, 3),
-        ("x_ee", "y_ee", "z_ee"))
-    add("", desired_end_effector_world(p, result.theta_des).reshape(-1, 3),
-        ("x_ee_des", "y_ee_des", "z_ee_des"))
-    add("", end_effector_world(p, result.delta_hat, result.theta, tree=tree).reshape(-1, 3),
-        ("x_ee_hat", "y_ee_hat", "z_ee_hat"))
-    if "nn_weight_norm" in result.damper_state:
-        cols["nn_weight_norm"] = result.damper_state["nn_weight_norm"]
-    return cols
-
-
 # --------------------------------------------------------------------------------------------
 # Many runs
-
-Progress = Callable[[int, int, str], None]
-
-
-def run_configs(configs: Mapping[str, Mapping[str, Any]], store: RunStore, jobs: int = 1,
-                force: bool = False, progress: Progress | None = None) -> dict[str, StoredRun]:
-    """Ensure every config (by label) is stored; compute the missing ones (all with ``force``)
-    on ``jobs`` processes. Returns the stored runs by label."""
-    out: dict[str, StoredRun] = {}
-    todo: dict[str, Mapping[str, Any]] = {}
-    for label, config in configs.items():
-        hit = None if force else store.get(config)
-        if hit is not None:
-            out[label] = hit
-        else:
-            todo[label] = config
-    # identical configs under two labels are computed once
-    unique: dict[str, list[str]] = {}
-    for label, config in todo.items():
-        unique.setdefault(store.key_for(config), []).append(label)
-    total, done = len(unique), 0
-
-    def finish(labels: list[str], outcome: RunOutcome) -> None:
-        nonlocal done
-        config = todo[labels[0]]
-        store.put(config, outcome.columns, status=outcome.status, reason=outcome.reason,
-                  wall_time=outcome.wall_time, label=labels[0])
-        stored = store.get(config)
-        assert stored is not None
-        for label in labels:
-            out[label] = stored
-        done += 1
-        if progress:
-            progress(done, total, f"{labels[0]}: {outcome.status}")
-
-    if jobs <= 1 or total <= 1:
-        for labels in unique.values():
-            finish(labels, execute_run(todo[labels[0]]))
-    else:
-        # spawn: each worker imports and builds its own Exudyn system
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=get_context("spawn")) as pool:
-            futures = {pool.submit(execute_run, dict(todo[labels[0]])): labels
-                       for labels in unique.values()}
-            for future in as_completed(futures):
-                finish(futures[future], future.result())
-    return out
 
 
 def experiment_configs(experiment: Experiment) -> dict[str, dict[str, Any]]:
     return {r.label: run_config(experiment, r) for r in experiment.runs}
 
 
-def run_experiment(experiment: Experiment, store: RunStore | None = None, jobs: int = 1,
-                   force: bool = False, progress: Progress | None = None) -> dict[str, StoredRun]:
-    """Run what is missing of an experiment; returns its stored runs by label."""
+def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = None,
+                    executor: Executor | None = None, *, force: bool = False,
+                    retry_failed: bool = False,
+                    progress: Callable[[ProgressState], None] | None = None) -> PointsReport:
+    """Compute what is not stored of the experiments' runs on ``executor`` (serial by default;
+    a local process pool or Dask: :func:`repro.runs.executors.make_executor`), storing each as
+    it completes. The report's runs are labelled ``<experiment>/<label>``."""
     store = store if store is not None else RunStore()
-    return run_configs(experiment_configs(experiment), store, jobs=jobs, force=force,
-                       progress=progress)
+    configs = {f"{e.name}/{label}": config for e in experiments
+               for label, config in experiment_configs(e).items()}
+    report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
+                        progress=progress)
+    report.raise_if_lost("experiment")
+    return report
+
+
+def run_experiment(experiment: Experiment, store: RunStore | None = None,
+                   executor: Executor | None = None, *, force: bool = False,
+                   retry_failed: bool = False,
+                   progress: Callable[[ProgressState], None] | None = None
+                   ) -> dict[str, StoredRun]:
+    """Run what is missing of one experiment (:func:`run_experiments`); its stored runs by
+    label."""
+    report = run_experiments([experiment], store, executor, force=force,
+                             retry_failed=retry_failed, progress=progress)
+    prefix = f"{experiment.name}/"
+    return {name[len(prefix):]: run for name, run in report.runs.items()}
 
 
 def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, StoredRun]:
@@ -336,7 +241,3 @@ def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, Stored
 def experiment_frames(experiment: Experiment, store: RunStore) -> dict[str, pd.DataFrame]:
     """The stored data of every run of an experiment (raises if a run is missing)."""
     return {label: stored.frame() for label, stored in experiment_runs(experiment, store).items()}
-
-
-def default_store(root: str | Path = "data") -> RunStore:
-    return RunStore(root)

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 if TYPE_CHECKING:
-    from repro.params import Params
+    from repro.model.params import Params
 
 #: Number of joints.
 N_JOINTS = 6

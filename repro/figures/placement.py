@@ -1,7 +1,7 @@
 """Figure of the sensor-placement study: each layout drawn on the X-shaped platform (top view,
 world frame {0}), annotated with cond(A) (eq. 10) and the Monte Carlo RMS estimation errors.
 
-Draws the table that :func:`repro.placement.placement_study` computed (or its saved CSV); it
+Draws the table that :func:`repro.studies.placement.placement_study` computed (or its saved CSV); it
 never computes the study itself.
 """
 

@@ -1,0 +1,87 @@
+"""One closed-loop run from its plain-dict configuration: what a worker process executes.
+
+:func:`execute_run` needs nothing but the config (``{"params": ..., "run": ...}``, see
+:func:`repro.runs.experiment.run_config`): it builds the parameter set, the trajectory, the
+damper and the plant itself, so it runs in any process, and returns the store's columns
+(:data:`repro.runs.store.SIGNALS`) with the run's status.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from repro.model.params import load_params_from_dict
+
+
+@dataclass
+class RunOutcome:
+    columns: dict[str, np.ndarray]
+    status: str
+    reason: str
+    wall_time: float
+
+
+def execute_run(config: Mapping[str, Any]) -> RunOutcome:
+    """Simulate one run from its plain-dict config (builds everything itself: safe in a worker
+    process). A run that raises is returned as status "failed" with the reason."""
+    start = time.perf_counter()
+    try:
+        result = _simulate_config(config)
+    except Exception as e:  # noqa: BLE001 - a failed point is recorded, the rest go on
+        return RunOutcome({"t": np.zeros(0)}, "failed", f"{type(e).__name__}: {e}",
+                          time.perf_counter() - start)
+    columns = result_columns(result)
+    return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start)
+
+
+def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
+    from repro.control.factory import make_damper
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import make_trajectory
+
+    params = load_params_from_dict(config["params"])
+    run = config["run"]
+    motion = make_trajectory(params, run["trajectory"])
+    return simulate(params, motion, run["duration"], damper=make_damper(params, run["damper"]))
+
+
+def result_columns(result: Any) -> dict[str, np.ndarray]:
+    """The store's columns (``repro.runs.store.SIGNALS``) of a closed-loop result."""
+    from repro.model.endpoint import desired_end_effector_world, end_effector_world
+    from repro.model.plant import build_tree
+
+    p = result.params
+    cols: dict[str, np.ndarray] = {"t": result.t}
+
+    def add(prefix: str, values: np.ndarray, names: tuple[str, ...] | None = None) -> None:
+        for i in range(values.shape[1]):
+            cols[names[i] if names else f"{prefix}{i + 1}"] = values[:, i]
+
+    add("theta", result.theta)
+    add("theta_dot", result.theta_dot)
+    add("theta_des", result.theta_des)
+    add("theta_dot_des", result.theta_dot_des)
+    add("u_c", result.u_c)
+    add("u_d", result.u_d)
+    add("u", result.u)
+    add("", result.delta, ("gamma", "alpha", "beta"))
+    add("", result.delta_dot, ("gamma_dot", "alpha_dot", "beta_dot"))
+    add("m", result.m)
+    add("m_dot", result.m_dot)
+    add("", result.delta_hat, ("gamma_hat", "alpha_hat", "beta_hat"))
+    add("", result.delta_dot_hat, ("gamma_dot_hat", "alpha_dot_hat", "beta_dot_hat"))
+    tree = build_tree(p)
+    add("", end_effector_world(p, result.delta, result.theta, tree=tree).reshape(-1, 3),
+        ("x_ee", "y_ee", "z_ee"))
+    add("", desired_end_effector_world(p, result.theta_des).reshape(-1, 3),
+        ("x_ee_des", "y_ee_des", "z_ee_des"))
+    add("", end_effector_world(p, result.delta_hat, result.theta, tree=tree).reshape(-1, 3),
+        ("x_ee_hat", "y_ee_hat", "z_ee_hat"))
+    if "nn_weight_norm" in result.damper_state:
+        cols["nn_weight_norm"] = result.damper_state["nn_weight_norm"]
+    return cols
