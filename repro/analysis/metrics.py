@@ -35,8 +35,8 @@ class RunData:
 
     ``frame``: column ``t`` (s) and signals (SI units, :data:`repro.runs.store.SIGNALS`); an
     unstable run's frame ends at the instability, a failed run's is empty. ``motion_time`` (s):
-    when the trajectory's motion ends. ``duration`` (s): the simulated time requested. ``config``: the
-    run's full config (``params`` and ``run``) when known.
+    when the trajectory's motion ends. ``duration`` (s): the simulated time requested.
+    ``config``: the run's full config (``params`` and ``run``) when known.
     """
 
     label: str
