@@ -22,6 +22,7 @@ from repro.cli_common import (
     friendly_errors,
     open_executor,
 )
+from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
 from repro.model.params import load_params
 
 
@@ -251,8 +252,9 @@ def calibrate_nn_cmd(param_file: Path | None) -> None:
 @main.command("simulate")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--damper", type=click.Choice(["none", "pd", "nn"]), default="none",
-              show_default=True, help="u_d: none (rigid-body control only), pd (eq. 13), nn.")
+@click.option("--damper", type=click.Choice(damper_names()), default="none",
+              show_default=True, help="u_d: " + "; ".join(
+                  f"{k.name}: {k.description}" for k in DAMPERS.values()) + ".")
 @click.option("--kdp", type=float, help="K_dp of eq. 13 (default: the parameter file's).")
 @click.option("--kdv", type=float, help="K_dv of eq. 13 (default: the parameter file's).")
 @click.option("--trajectory", default="bench", show_default=True,
@@ -264,7 +266,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
                  trajectory: str, duration: float | None) -> None:
     """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
     numbers: status, residual vibration, joint error and controller time per sample."""
-    from repro.control.factory import make_damper
+    from repro.identify.signs import sign_matrix
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import bench_motion, make_trajectory
 
@@ -279,7 +281,8 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
             motion = make_trajectory(p, trajectory)
         except ValueError as e:
             raise click.BadParameter(f"{e} or bench", param_hint="--trajectory") from None
-    r = simulate(p, motion, duration or p.bench.duration, damper=make_damper(p, damper))
+    signs = sign_matrix(p) if damper_kind(damper).uses_sign_matrix else None
+    r = simulate(p, motion, duration or p.bench.duration, damper=make_damper(p, damper, signs))
     end = getattr(motion, "motion_time", 0.0)
     after = r.t >= end
     click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))

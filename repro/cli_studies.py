@@ -200,6 +200,7 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
     the sweep claims at each setting, and say whether each verdict is robust or hinges on an
     assumption."""
     from repro.figures.sensitivity import draw_sensitivity
+    from repro.runs.experiment import stored_signs
     from repro.runs.store import RunStore
     from repro.studies.sensitivity import (
         SENSITIVITY_FILE,
@@ -211,7 +212,7 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
 
     spec = load_sensitivity_spec(study_file or SENSITIVITY_FILE, factors=factors or None,
                                  pairs=not no_pairs, duration=duration)
-    n = len(sensitivity_configs(spec))
+    n = len(sensitivity_configs(spec, stored_signs(RunStore(data_dir))))
     click.echo(f"sensitivity: {len(spec.factors)} factors on {spec.trajectory} ({n} runs)",
                err=True)
     with open_executor(jobs, address) as executor:

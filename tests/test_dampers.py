@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.control.deflection import DeflectionReference
-from repro.control.factory import make_damper
 from repro.control.nn_damper import DAMPED_JOINTS, Network, NNDamper
 from repro.control.pd_damper import PDDamper
+from repro.control.registry import make_damper
 from repro.identify.signs import identify_signs, sign_matrix
 from repro.loop.simulate import simulate
 from repro.loop.trajectories import Hold, bench_motion
 from repro.model.params import load_params
 from repro.model.plant import N_BASE, ExudynPlant
+from repro.model.signals import Reference, SampledMeasurement
 
 TS = 1.0 / 64.0
 REF = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
@@ -166,7 +166,7 @@ def test_sign_source_switch(params):
 
 def test_an_unstable_gain_gives_status_unstable_not_an_exception(params):
     hot = params.replace(**{"damper.delta_units": "mm-mrad", "damper.kdp": 8.0})
-    r = simulate(hot, bench_motion(hot), 4.0, damper=make_damper(hot, "pd"))
+    r = simulate(hot, bench_motion(hot), 4.0, damper=make_damper(hot, "pd", sign_matrix(hot)))
     assert r.status == "unstable"
     assert "beyond" in r.reason and r.stop_time < 4.0
     assert len(r.t) == len(r.u_d) == len(r.delta_hat)
@@ -174,7 +174,7 @@ def test_an_unstable_gain_gives_status_unstable_not_an_exception(params):
 
 def test_nn_runs_are_deterministic_and_seeded(params):
     def run(p):
-        d = make_damper(p, "nn")
+        d = make_damper(p, "nn", sign_matrix(p))
         r = simulate(p, Hold(np.array(p.arm.rest_pose)), 1.0, damper=d,
                      disturbance=lambda t: np.array([0, 20.0 if t < 0.1 else 0, 0, 0, 0, 0]))
         return r, d.net.weights()
@@ -191,9 +191,11 @@ def test_dampers_see_the_sensor_estimate_not_the_truth(params):
     'true' switch it is the truth."""
     dist = lambda t: np.array([0, 20.0 if t < 0.1 else 0, 0, 0, 0, 0])  # noqa: E731
     hold = Hold(np.array(params.arm.rest_pose))
-    r = simulate(params, hold, 1.0, damper=make_damper(params, "pd"), disturbance=dist)
+    r = simulate(params, hold, 1.0, damper=make_damper(params, "pd", sign_matrix(params)),
+                 disturbance=dist)
     assert not np.allclose(r.delta_hat, r.delta, rtol=0, atol=1e-9)
     assert np.allclose(r.delta_hat, r.delta, rtol=0, atol=5e-4)
     truth = params.replace(**{"sensors.estimator": "true"})
-    r = simulate(truth, hold, 1.0, damper=make_damper(truth, "pd"), disturbance=dist)
+    r = simulate(truth, hold, 1.0, damper=make_damper(truth, "pd", sign_matrix(truth)),
+                 disturbance=dist)
     assert np.array_equal(r.delta_hat, r.delta)

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
 from repro.loop.simulate import closed_loop_equilibrium, simulate
 from repro.loop.trajectories import Hold, MinimumJerkMoves, bench_motion, minimum_jerk
 from repro.model.params import load_params
 from repro.model.plant import N_BASE, ExudynPlant
 from repro.model.puma import ArmModel, mass_matrix
+from repro.model.signals import Reference, SampledMeasurement
 
 
 @pytest.fixture(scope="module")

@@ -16,12 +16,13 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
+import repro.provenance as provenance
 import repro.runs.store as store
+from repro.provenance import code_version
 from repro.runs.store import (
     SIGNALS,
     RunStore,
     StoreError,
-    code_version,
     config_hash,
     load,
     read_metadata,
@@ -125,7 +126,7 @@ def test_code_version_follows_the_source_files(tmp_path, monkeypatch):
     (pkg / "model").mkdir()
     (pkg / "model" / "a.py").write_text("x = 1\n")
     (pkg / "figures" / "fig.py").write_text("y = 1\n")
-    monkeypatch.setattr(store, "_PACKAGE_DIR", pkg)
+    monkeypatch.setattr(provenance, "_PACKAGE_DIR", pkg)
     v1 = code_version()
     (pkg / "figures" / "fig.py").write_text("y = 2\n")  # plotting code does not key runs
     assert code_version() == v1

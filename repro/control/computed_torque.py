@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.model.params import Params
 from repro.model.puma import ArmModel, rnea
+from repro.model.signals import Reference, SampledMeasurement
 
 
 class ComputedTorque:

@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.control.deflection import DeflectionReference
 from repro.model.params import NeuralNet as NNParams
+from repro.model.signals import Reference, SampledMeasurement
 
 #: The joints the dampers drive: 2 and 3 (section V), as 0-based indices.
 DAMPED_JOINTS = (1, 2)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.control.deflection import DeflectionReference
+from repro.model.signals import Reference, SampledMeasurement
 
 
 class PDDamper:

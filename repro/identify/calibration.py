@@ -15,7 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from repro.control.factory import make_damper
+from repro.control.registry import make_damper
+from repro.identify.signs import sign_matrix
 from repro.loop.simulate import simulate
 from repro.loop.trajectories import Hold, bench_motion
 from repro.model.params import Params
@@ -61,10 +62,11 @@ def calibrate_nn(params: Params,
     duration = WINDOW[1]
     base = simulate(params, hold, duration, plant=plant, disturbance=pulse)
     base_rms = residual_rms(base.t, base.delta)
+    signs = sign_matrix(params)  # the K's do not change it: identified once
 
     def run(k1: float, k2: float) -> tuple[str, float]:
         q = params.replace(**{"nn.eta": 1.0, "nn.k1": [k1] * 3, "nn.k2": [k2] * 3})
-        r = simulate(q, hold, duration, plant=plant, damper=make_damper(q, "nn"),
+        r = simulate(q, hold, duration, plant=plant, damper=make_damper(q, "nn", signs),
                      disturbance=pulse)
         if r.status != "ok":
             return r.status, float("nan")
@@ -73,7 +75,8 @@ def calibrate_nn(params: Params,
     def stable_on_motion(k1: float, k2: float) -> bool:
         q = params.replace(**{"nn.eta": 1.0, "nn.k1": [k1] * 3, "nn.k2": [k2] * 3})
         motion = bench_motion(q)
-        r = simulate(q, motion, params.bench.duration, plant=plant, damper=make_damper(q, "nn"))
+        r = simulate(q, motion, params.bench.duration, plant=plant,
+                     damper=make_damper(q, "nn", signs))
         return r.status == "ok"
 
     points = []

@@ -14,18 +14,24 @@ the joint has moved, gravity acting on the displaced arm, not the reaction torqu
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from repro.control.base import Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
 from repro.control.nn_damper import DAMPED_JOINTS
+from repro.fileio import atomic_write_text
+from repro.loop.simulate import closed_loop_equilibrium, simulate
 from repro.loop.trajectories import Hold
 from repro.model.params import Params
 from repro.model.plant import N_BASE, ExudynPlant
 from repro.model.puma import mass_matrix
+from repro.model.signals import Reference, SampledMeasurement
+from repro.provenance import SIMULATION_PACKAGES, code_version
 
 #: Column labels of eq. 14/15.
 SIGNALS = ("gamma", "alpha", "beta", "gamma_dot", "alpha_dot", "beta_dot")
@@ -81,7 +87,6 @@ def identify_signs(params: Params, pulse_scale: float = 1.0) -> SignIdentificati
 
     The pulse on joint j is M_jj(rest) * ``damper.identify_pulse_acceleration`` * pulse_scale
     (M from the controller's model: what an experimenter would know)."""
-    from repro.loop.simulate import closed_loop_equilibrium, simulate  # simulate imports us
 
     d = params.damper
     ct = ComputedTorque.from_params(params)
@@ -145,36 +150,79 @@ class _WithExtraTorque:
         return u
 
 
-_IDENTIFIED: dict[str, np.ndarray] = {}
-
-
-def _identified_for(key_json: str, config_json: str) -> np.ndarray:
-    """Identify once per distinct ``key_json`` in this process (``config_json``: any full
-    parameter set with that key)."""
-    from repro.model.params import load_params_from_dict
-
-    if key_json not in _IDENTIFIED:
-        if len(_IDENTIFIED) >= 32:  # bounded: a long study varying the plant
-            _IDENTIFIED.clear()
-        _IDENTIFIED[key_json] = identify_signs(load_params_from_dict(json.loads(config_json))).used
-    return _IDENTIFIED[key_json]
-
-
 #: The parameter groups the identification depends on (besides damper.identify_*): the
 #: dampers' own gains, the NN, the sensors (read noise-free here) and the trajectories do not
 #: change it, so a gain sweep identifies the signs once.
 _IDENTIFICATION_GROUPS = ("gravity", "platform", "arm", "controller", "simulation")
 
 
-def sign_matrix(params: Params) -> np.ndarray:
-    """The sign matrix the dampers use: identified (default) or the paper's eq. 15."""
-    if params.damper.sign_source == "paper":
-        return np.array(params.damper.paper_sign_matrix)
+def identification_key(params: Params) -> str:
+    """sha256 (hex) of what the identified matrix depends on: the parameter groups of
+    :data:`_IDENTIFICATION_GROUPS`, ``damper.identify_*``, the simulation code and this
+    package's."""
     full = params.to_dict()
     key = {g: full[g] for g in _IDENTIFICATION_GROUPS}
     key["damper"] = {k: v for k, v in full["damper"].items() if k.startswith("identify_")}
-    return _identified_for(json.dumps(key, sort_keys=True), json.dumps(full, sort_keys=True)
-                           ).copy()
+    key["code"] = code_version((*SIMULATION_PACKAGES, "identify"))
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+class SignMatrices:
+    """Resolves the sign matrix of parameter sets for the runs' configurations (design-time
+    work above the loop: the dampers only take the result).
+
+    ``damper.sign_source = "paper"``: eq. 15 as printed. ``"identified"``:
+    :func:`identify_signs`, once per distinct :func:`identification_key` for this object, and
+    kept in ``cache_dir/<key>.json`` if given (the run store's ``signs/``), so that reading
+    stored runs never repeats the six pulse runs. No state outside the object.
+    """
+
+    def __init__(self, cache_dir: str | Path | None = None) -> None:
+        self.cache_dir = Path(cache_dir) if cache_dir is not None else None
+        self._known: dict[str, list[list[float]]] = {}
+
+    def resolve(self, params: Params) -> dict[str, Any]:
+        """``{"sign_matrix": 6x6 list, "sign_source": text}`` for a run's configuration."""
+        if params.damper.sign_source == "paper":
+            return {"sign_matrix": np.array(params.damper.paper_sign_matrix, float).tolist(),
+                    "sign_source": "paper eq. 15 (damper.sign_source = paper)"}
+        key = identification_key(params)
+        if key not in self._known:
+            self._known[key] = self._cached(key) or self._identify(key, params)
+        return {"sign_matrix": self._known[key],
+                "sign_source": f"identified by pulsing each joint (repro identify-signs), "
+                               f"identification {key[:16]}"}
+
+    def matrix(self, params: Params) -> np.ndarray:
+        """The (6, 6) sign matrix the dampers use."""
+        return np.array(self.resolve(params)["sign_matrix"], dtype=float)
+
+    def _path(self, key: str) -> Path | None:
+        return self.cache_dir / f"{key}.json" if self.cache_dir is not None else None
+
+    def _cached(self, key: str) -> list[list[float]] | None:
+        path = self._path(key)
+        if path is None:
+            return None
+        try:
+            matrix = json.loads(path.read_text())["used_signs"]
+        except (OSError, ValueError, KeyError, TypeError):
+            return None  # missing or damaged: identify again
+        ok = (isinstance(matrix, list) and len(matrix) == 6
+              and all(isinstance(r, list) and len(r) == 6 for r in matrix))
+        return matrix if ok else None
+
+    def _identify(self, key: str, params: Params) -> list[list[float]]:
+        matrix = identify_signs(params).used.tolist()
+        path = self._path(key)
+        if path is not None:
+            atomic_write_text(path, json.dumps({"key": key, "used_signs": matrix}) + "\n")
+        return matrix
+
+
+def sign_matrix(params: Params, matrices: SignMatrices | None = None) -> np.ndarray:
+    """The sign matrix the dampers use: identified (default) or the paper's eq. 15."""
+    return (matrices if matrices is not None else SignMatrices()).matrix(params)
 
 
 def compare_with_paper(identified: np.ndarray, paper: np.ndarray) -> list[dict[str, object]]:

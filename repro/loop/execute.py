@@ -40,14 +40,16 @@ def execute_run(config: Mapping[str, Any]) -> RunOutcome:
 
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
-    from repro.control.factory import make_damper
+    from repro.control.registry import make_damper
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import make_trajectory
 
     params = load_params_from_dict(config["params"])
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
-    return simulate(params, motion, run["duration"], damper=make_damper(params, run["damper"]))
+    signs = config.get("design", {}).get("sign_matrix")
+    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs))
+    return simulate(params, motion, run["duration"], damper=damper)
 
 
 def result_columns(result: Any) -> dict[str, np.ndarray]:

@@ -20,12 +20,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from repro.control.base import Controller, Damper, Reference, SampledMeasurement
+from repro.control.base import Controller, Damper
 from repro.control.computed_torque import ComputedTorque
 from repro.loop.trajectories import JointTrajectory
 from repro.model.params import Params
 from repro.model.plant import N_ARM, N_BASE, ExudynPlant, Tree
 from repro.model.sensors import RopeSensors
+from repro.model.signals import Reference, SampledMeasurement
 
 
 @dataclass

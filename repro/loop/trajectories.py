@@ -28,7 +28,6 @@ from typing import Protocol
 
 import numpy as np
 
-from repro.control.base import Reference
 from repro.model.params import Params
 from repro.model.puma import (
     ArmModel,
@@ -36,6 +35,7 @@ from repro.model.puma import (
     inverse_kinematics_xz_rates,
     planar_position,
 )
+from repro.model.signals import Reference
 
 
 class JointTrajectory(Protocol):

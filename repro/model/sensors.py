@@ -39,6 +39,7 @@ Bad layouts and unreachable readings raise :class:`LayoutError` / :class:`Estima
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -275,17 +276,27 @@ def estimate_eq12(layout: Layout, m: Any) -> np.ndarray:
                           f"{_fmt(layout.sx)} m, sz = {_fmt(layout.sz)} m (use the 'newton' "
                           f"or 'linear' estimator)")
     m = _readings(m)
-    m1, m2, m3 = m[..., 0], m[..., 1], m[..., 2]
+    return np.stack(_eq12(m[..., 0], m[..., 1], m[..., 2], layout.sz[0], layout.sx[1],
+                          _checked_arcsin, np.cos), axis=-1)
+
+
+def _checked_arcsin(arg: np.ndarray, what: str) -> np.ndarray:
+    _check_arcsin(arg, what)
+    return np.arcsin(arg)
+
+
+def _eq12(m1: Any, m2: Any, m3: Any, sz1: float, sx2: float,
+          asin: Callable[[Any, str], Any], cos: Callable[[Any], Any]) -> tuple[Any, Any, Any]:
+    """Eq. 12, the one implementation, on arrays (``asin`` = :func:`_checked_arcsin`,
+    ``cos`` = ``np.cos``) or on one sample's floats (:func:`_asin1`, ``math.cos``):
+    gamma = m3, alpha = asin((m3 - m1)/S_z1), beta = asin((gamma - m2)/(S_x2 cos alpha)).
+    ``asin`` raises :class:`EstimationError` outside [-1, 1]."""
     gamma = m3
-    arg_a = (m3 - m1) / layout.sz[0]
-    _check_arcsin(arg_a, "(m3 - m1)/Sz1")
-    alpha = np.arcsin(arg_a)
-    cos_a = np.cos(alpha)
+    alpha = asin((m3 - m1) / sz1, "(m3 - m1)/Sz1")
+    cos_a = cos(alpha)
     if np.any(cos_a == 0.0):
         raise EstimationError("eq. 12: alpha = +-90 deg, beta is undetermined")
-    arg_b = (gamma - m2) / (layout.sx[1] * cos_a)
-    _check_arcsin(arg_b, "(gamma - m2)/(Sx2 cos alpha)")
-    return np.stack([gamma, alpha, np.arcsin(arg_b)], axis=-1)
+    return gamma, alpha, asin((gamma - m2) / (sx2 * cos_a), "(gamma - m2)/(Sx2 cos alpha)")
 
 
 def estimate_newton(layout: Layout, m: Any) -> np.ndarray:
@@ -530,14 +541,8 @@ class RopeSensors:
             inv = self._inv
             return (np.array([sum(inv[j][i] * m[i] for i in range(3)) for j in range(3)]),
                     np.array([sum(inv[j][i] * m_dot[i] for i in range(3)) for j in range(3)]))
-        if method == "exact":  # eq. 12
-            gamma = m[2]
-            alpha = _asin1((m[2] - m[0]) / self._sz[0], "(m3 - m1)/Sz1")
-            cos_a = math.cos(alpha)
-            if cos_a == 0.0:
-                raise EstimationError("eq. 12: alpha = +-90 deg, beta is undetermined")
-            beta = _asin1((gamma - m[1]) / (self._sx[1] * cos_a), "(gamma - m2)/(Sx2 cos alpha)")
-            x = [gamma, alpha, beta]
+        if method == "exact":
+            x = list(_eq12(m[0], m[1], m[2], self._sz[0], self._sx[1], _asin1, math.cos))
         else:
             x = self._newton(m)
         x_dot = _solve1(_jac1(self._sx, self._sz, x[1], x[2]), m_dot, "rate estimate")

@@ -90,7 +90,7 @@ class TaskFailure:
 
 @functools.lru_cache(maxsize=1)
 def _worker_code_version() -> str:
-    from repro.runs.store import code_version
+    from repro.provenance import code_version
 
     return code_version()
 

@@ -34,11 +34,12 @@ from typing import Any
 
 import pandas as pd
 
+from repro.control.registry import damper_kind, damper_names
+from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
 from repro.runs.store import RunStore, StoredRun
 
-DAMPER_NAMES = ("none", "pd", "nn")
 _RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "source"}
 _EXPERIMENT_KEYS = {"figure", "title", "trajectory", "duration"}
 
@@ -132,9 +133,9 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         if not isinstance(label, str) or not label:
             raise ParamsError(f"{at}.label: missing")
         damper = r.get("damper", "none")
-        if damper not in DAMPER_NAMES:
+        if damper not in damper_names():
             raise ParamsError(f"{at}.damper: unknown controller {damper!r} "
-                              f"(known: {', '.join(DAMPER_NAMES)})")
+                              f"(known: {', '.join(damper_names())})")
         traj = r.get("trajectory", default_traj)
         if traj not in TRAJECTORY_NAMES:
             raise ParamsError(f"{at}.trajectory: unknown trajectory {traj!r} "
@@ -174,27 +175,42 @@ def _number_with_unit(entry: Any, unit: str, at: str) -> float:
 # One run
 
 
-def run_config(experiment: Experiment, run: RunSpec) -> dict[str, Any]:
-    """The plain-dict configuration of a run: everything :func:`repro.loop.execute.execute_run`
-    needs, and what
-    the store hashes (the resolved parameters with the run's gains and seed)."""
+def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None = None
+               ) -> dict[str, Any]:
+    """The plain-dict configuration of a run: everything
+    :func:`repro.loop.execute.execute_run` needs, and what the store hashes: the resolved
+    parameters with the run's gains and seed, the run, and the design-time numbers its damper
+    takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``)."""
     from repro.loop.trajectories import make_trajectory
 
     params = experiment.params.replace(**{"damper.kdp": run.kdp, "damper.kdv": run.kdv,
                                           "sensors.seed": run.seed})
     motion = make_trajectory(params, run.trajectory)
-    return {"params": params.to_dict(),
-            "run": {"label": run.label, "damper": run.damper, "kdp": run.kdp, "kdv": run.kdv,
-                    "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
-                    "motion_time": float(motion.motion_time)}}
+    config: dict[str, Any] = {
+        "params": params.to_dict(),
+        "run": {"label": run.label, "damper": run.damper, "kdp": run.kdp, "kdv": run.kdv,
+                "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
+                "motion_time": float(motion.motion_time)}}
+    if damper_kind(run.damper).uses_sign_matrix:
+        config["design"] = (signs if signs is not None else SignMatrices()).resolve(params)
+    return config
 
 
 # --------------------------------------------------------------------------------------------
 # Many runs
 
 
-def experiment_configs(experiment: Experiment) -> dict[str, dict[str, Any]]:
-    return {r.label: run_config(experiment, r) for r in experiment.runs}
+def stored_signs(store: RunStore) -> SignMatrices:
+    """The sign matrices of a store's runs, identified once and kept in ``<root>/signs/``."""
+    return SignMatrices(store.root / "signs")
+
+
+def experiment_configs(experiment: Experiment, signs: SignMatrices | None = None
+                       ) -> dict[str, dict[str, Any]]:
+    """The run configs of an experiment by label (``signs``: resolves the sign matrix; a
+    fresh in-memory one by default)."""
+    signs = signs if signs is not None else SignMatrices()
+    return {r.label: run_config(experiment, r, signs) for r in experiment.runs}
 
 
 def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = None,
@@ -205,8 +221,9 @@ def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = 
     a local process pool or Dask: :func:`repro.runs.executors.make_executor`), storing each as
     it completes. The report's runs are labelled ``<experiment>/<label>``."""
     store = store if store is not None else RunStore()
+    signs = stored_signs(store)
     configs = {f"{e.name}/{label}": config for e in experiments
-               for label, config in experiment_configs(e).items()}
+               for label, config in experiment_configs(e, signs).items()}
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
     report.raise_if_lost("experiment")
@@ -229,7 +246,7 @@ def run_experiment(experiment: Experiment, store: RunStore | None = None,
 def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, StoredRun]:
     """The stored runs (data and metadata) of an experiment, by label (raises if missing)."""
     out = {}
-    for label, config in experiment_configs(experiment).items():
+    for label, config in experiment_configs(experiment, stored_signs(store)).items():
         stored = store.get(config)
         if stored is None:
             raise LookupError(f"{experiment.name}: run {label!r} is not stored; run "

@@ -16,16 +16,13 @@ temporary name in the same directory, flushed to disk and renamed over the final
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import math
-import subprocess
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import Any, BinaryIO
 
@@ -35,6 +32,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from repro.fileio import atomic_write
+from repro.provenance import code_version, git_commit, package_versions
 
 #: Default data directory (relative to the working directory).
 DEFAULT_ROOT = Path("data")
@@ -44,10 +42,6 @@ METADATA_KEY = b"repro"
 FORMAT_VERSION = 1
 #: Allowed run statuses.
 STATUSES = ("ok", "unstable", "failed")
-#: Packages whose versions are recorded.
-PACKAGES = ("repro", "exudyn", "numpy", "scipy", "pandas", "pyarrow")
-
-_PACKAGE_DIR = Path(__file__).resolve().parents[1]
 
 
 def _signal_table() -> list[tuple[str, str, str]]:
@@ -134,30 +128,6 @@ def config_hash(config: Mapping[str, Any]) -> str:
     return hashlib.sha256(canonical_json(config).encode()).hexdigest()
 
 
-#: The packages whose code feeds a run: the model, the controllers and the closed loop (and, in
-#: them, how a run's columns are made). Everything else (storage, studies, analysis, figures,
-#: the command line) only builds configurations, whose changes change the config hash anyway,
-#: or reads stored runs: editing it must not invalidate the store.
-SIMULATION_PACKAGES = ("model", "control", "loop", "identify")
-
-
-def simulation_files() -> list[Path]:
-    """The ``.py`` files of :data:`SIMULATION_PACKAGES`, sorted."""
-    return sorted(p for pkg in SIMULATION_PACKAGES for p in (_PACKAGE_DIR / pkg).rglob("*.py"))
-
-
-def code_version() -> str:
-    """sha256 (hex) over the relative paths and contents of :func:`simulation_files`, so a
-    change of the simulation code recomputes the runs and nothing else does."""
-    h = hashlib.sha256()
-    for path in simulation_files():
-        rel = path.relative_to(_PACKAGE_DIR).as_posix()
-        data = path.read_bytes()
-        h.update(f"{rel}\0{len(data)}\0".encode())
-        h.update(data)
-    return h.hexdigest()
-
-
 def run_key(config_hash_: str, code_version_: str) -> str:
     """The run's key (and file stem): 20 hex digits of sha256(config hash, code version)."""
     return hashlib.sha256(f"{config_hash_}:{code_version_}".encode()).hexdigest()[:20]
@@ -166,33 +136,6 @@ def run_key(config_hash_: str, code_version_: str) -> str:
 # ---------------------------------------------------------------------------------------------
 # Provenance
 # ---------------------------------------------------------------------------------------------
-
-@functools.lru_cache(maxsize=1)
-def package_versions() -> dict[str, str]:
-    """Installed versions of :data:`PACKAGES` ("not installed" where missing)."""
-    out = {}
-    for name in PACKAGES:
-        try:
-            out[name] = importlib_metadata.version(name)
-        except importlib_metadata.PackageNotFoundError:
-            out[name] = "not installed"
-    return out
-
-
-@functools.lru_cache(maxsize=1)
-def git_commit() -> str:
-    """``git rev-parse HEAD`` of the package's repository (suffix "-dirty" if tracked files
-    differ from it), or "unknown"."""
-    try:
-        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=_PACKAGE_DIR, text=True,
-                                capture_output=True, timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                               cwd=_PACKAGE_DIR, text=True, capture_output=True, timeout=10,
-                               check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return f"{commit}-dirty" if dirty else (commit or "unknown")
-
 
 # ---------------------------------------------------------------------------------------------
 # The store

@@ -33,9 +33,10 @@ import numpy as np
 import pandas as pd
 
 from repro.fileio import atomic_write_text
+from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
-from repro.runs.experiment import Experiment, RunSpec, run_config
+from repro.runs.experiment import Experiment, RunSpec, run_config, stored_signs
 from repro.runs.store import RunStore
 from repro.studies.sweep import (
     SweepResult,
@@ -165,9 +166,12 @@ def perturbed_params(params: Params, draw: Mapping[str, Any], vary_nn_seed: bool
     return p.replace(**changes)
 
 
-def montecarlo_configs(spec: MonteCarloSpec, pd_gains: tuple[float, float]
+def montecarlo_configs(spec: MonteCarloSpec, pd_gains: tuple[float, float],
+                       signs: SignMatrices | None = None
                        ) -> tuple[dict[str, dict[str, Any]], list[dict[str, Any]]]:
-    """The run configs (keys ``mc<i>/<controller>``) and the draws of every sample."""
+    """The run configs (keys ``mc<i>/<controller>``) and the draws of every sample; ``signs``
+    resolves each perturbed plant's sign matrix."""
+    signs = signs if signs is not None else SignMatrices()
     configs: dict[str, dict[str, Any]] = {}
     draws = []
     for i in range(spec.samples):
@@ -181,7 +185,7 @@ def montecarlo_configs(spec: MonteCarloSpec, pd_gains: tuple[float, float]
             run = RunSpec(label=f"mc{i}-{ctrl}", damper=ctrl, kdp=kdp, kdv=kdv,
                           trajectory=spec.trajectory, duration=spec.duration,
                           seed=int(draw["sensor_seed"]), source="repro montecarlo (issue 7)")
-            configs[f"mc{i}/{ctrl}"] = run_config(exp, run)
+            configs[f"mc{i}/{ctrl}"] = run_config(exp, run, signs)
     return configs, draws
 
 
@@ -218,7 +222,7 @@ def run_montecarlo(spec: MonteCarloSpec | None = None, store: RunStore | None = 
         sweep = pd_gain_sweep(load_sweep_spec(trajectories=[spec.trajectory]), store,
                               executor, progress=sweep_progress)
         gains = best_pd_gains(sweep, spec.trajectory)
-    configs, draws = montecarlo_configs(spec, gains)
+    configs, draws = montecarlo_configs(spec, gains, stored_signs(store))
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
     report.raise_if_lost("study")

@@ -35,8 +35,10 @@ import numpy as np
 import pandas as pd
 
 from repro.fileio import atomic_write_text
+from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
+from repro.runs.experiment import stored_signs
 from repro.runs.store import RunStore
 from repro.studies.sweep import (
     SweepResult,
@@ -238,13 +240,15 @@ def setting_params(spec: SensitivitySpec, setting: Setting) -> Params:
     return p
 
 
-def sensitivity_configs(spec: SensitivitySpec) -> dict[str, dict[str, Any]]:
+def sensitivity_configs(spec: SensitivitySpec, signs: SignMatrices | None = None
+                        ) -> dict[str, dict[str, Any]]:
     """Every run config of the study, keyed ``<setting id>/<trajectory>/<label>``."""
+    signs = signs if signs is not None else SignMatrices()
     out: dict[str, dict[str, Any]] = {}
     for s in settings(spec):
         kdp, kdv = (spec.kdp, spec.kdv) if s.grid else ((), ())
         out.update(grid_configs(setting_params(spec, s), spec.trajectory, spec.duration, kdp,
-                                kdv, prefix=f"{s.id}/"))
+                                kdv, prefix=f"{s.id}/", signs=signs))
     return out
 
 
@@ -285,7 +289,7 @@ def run_sensitivity(spec: SensitivitySpec | None = None, store: RunStore | None 
     """Run (what is not stored of) the study and evaluate its claims at every setting."""
     spec = spec if spec is not None else load_sensitivity_spec()
     store = store if store is not None else RunStore()
-    configs = sensitivity_configs(spec)
+    configs = sensitivity_configs(spec, stored_signs(store))
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
     report.raise_if_lost("study")

@@ -41,6 +41,7 @@ import numpy as np
 import pandas as pd
 
 from repro.fileio import atomic_write_text
+from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
 from repro.runs.executors import (
     Executor,
@@ -50,7 +51,7 @@ from repro.runs.executors import (
     SerialExecutor,
     run_points,
 )
-from repro.runs.experiment import Experiment, RunSpec, run_config
+from repro.runs.experiment import Experiment, RunSpec, run_config, stored_signs
 from repro.runs.store import RunStore, StoredRun
 
 #: The sweep's study file and the claims checked on it.
@@ -190,7 +191,8 @@ def gain_label(kdp: float, kdv: float) -> str:
 
 
 def grid_configs(params: Params, trajectory: str, duration: float, kdp: Sequence[float],
-                 kdv: Sequence[float], prefix: str = "") -> dict[str, dict[str, Any]]:
+                 kdv: Sequence[float], prefix: str = "", signs: SignMatrices | None = None
+                 ) -> dict[str, dict[str, Any]]:
     """The run configs of one sweep: every (K_dp, K_dv) with the PD damper (eq. 13), and the NN
     damper and rigid-body control alone ("none") as references; keys ``<prefix><trajectory>/
     <label>``. Seeds are the parameter set's (``sensors.seed``), identical for every point so
@@ -198,6 +200,7 @@ def grid_configs(params: Params, trajectory: str, duration: float, kdp: Sequence
     exp = Experiment(name="pd-gains", path=SWEEP_FILE, figure=0, title="PD gain sweep",
                      params=params, runs=())
     seed = params.sensors.seed
+    signs = signs if signs is not None else SignMatrices()  # the grid shares one plant
 
     def spec(label: str, damper: str, p: float = 0.0, v: float = 0.0) -> RunSpec:
         return RunSpec(label=label, damper=damper, kdp=float(p), kdv=float(v),
@@ -208,17 +211,20 @@ def grid_configs(params: Params, trajectory: str, duration: float, kdp: Sequence
     for p in kdp:
         for v in kdv:
             label = gain_label(p, v)
-            out[f"{prefix}{trajectory}/{label}"] = run_config(exp, spec(label, "pd", p, v))
-    out[f"{prefix}{trajectory}/nn"] = run_config(exp, spec("nn", "nn"))
-    out[f"{prefix}{trajectory}/none"] = run_config(exp, spec("none", "none"))
+            out[f"{prefix}{trajectory}/{label}"] = run_config(exp, spec(label, "pd", p, v), signs)
+    out[f"{prefix}{trajectory}/nn"] = run_config(exp, spec("nn", "nn"), signs)
+    out[f"{prefix}{trajectory}/none"] = run_config(exp, spec("none", "none"), signs)
     return out
 
 
-def sweep_configs(spec: SweepSpec) -> dict[str, dict[str, Any]]:
+def sweep_configs(spec: SweepSpec, signs: SignMatrices | None = None
+                  ) -> dict[str, dict[str, Any]]:
     """Every run config of a sweep, over its trajectories."""
+    signs = signs if signs is not None else SignMatrices()
     out: dict[str, dict[str, Any]] = {}
     for traj in spec.trajectories:
-        out.update(grid_configs(spec.params, traj, spec.duration(traj), spec.kdp, spec.kdv))
+        out.update(grid_configs(spec.params, traj, spec.duration(traj), spec.kdp, spec.kdv,
+                                signs=signs))
     return out
 
 
@@ -552,7 +558,7 @@ def pd_gain_sweep(spec: SweepSpec | None = None, store: RunStore | None = None,
     not stored, so running the sweep again computes them."""
     spec = spec if spec is not None else load_sweep_spec()
     store = store if store is not None else RunStore()
-    configs = sweep_configs(spec)
+    configs = sweep_configs(spec, stored_signs(store))
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
     report.raise_if_lost("sweep")
@@ -666,13 +672,14 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
     rates: dict[int, tuple[float, ...]] = {}
     startup: dict[int, float] = {}
     batch = iter(range(10**6))
+    signs = SignMatrices()  # one plant: identified once, before any timing
 
     def fresh(n: int, seconds: float) -> dict[str, dict[str, Any]]:
-        # new gains every time: no worker has seen them (the sign identification and other
-        # per-parameter caches are cold, as for the points of a real sweep)
+        # new gains every time: no stored run and no worker has seen them, as for the points
+        # of a real sweep
         b = next(batch)
         kdp = [round(0.5 * i + 1e-3 * b, 6) for i in range(n)]
-        configs = grid_configs(params, "T1-fast", seconds, kdp, [0.0])
+        configs = grid_configs(params, "T1-fast", seconds, kdp, [0.0], signs=signs)
         return {k: c for k, c in configs.items() if not k.endswith(("/nn", "/none"))}
 
     def timed(executor: Executor) -> tuple[float, ...]:
