@@ -266,6 +266,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
                  trajectory: str, duration: float | None) -> None:
     """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
     numbers: status, residual vibration, joint error and controller time per sample."""
+    from repro.analysis.metrics import rms_about_mean
     from repro.identify.signs import sign_matrix
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import bench_motion, make_trajectory
@@ -287,8 +288,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     after = r.t >= end
     click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))
     if np.any(after):
-        swing = r.delta[after] - r.delta[after].mean(axis=0)
-        rms = np.sqrt(np.mean(swing**2, axis=0))
+        rms = [rms_about_mean(r.delta[after, i]) for i in range(3)]
         click.echo(f"residual vibration (RMS after t = {end:g} s)  gamma {1e3 * rms[0]:.4f} mm, "
                    f"alpha {1e3 * rms[1]:.4f} mrad, beta {1e3 * rms[2]:.4f} mrad")
     err = np.sqrt(np.mean(r.joint_error**2, axis=0))
@@ -344,18 +344,16 @@ def runs_cmd(data_dir: Path) -> None:
 
 def _run_row(name: str, stored: Any) -> dict[str, Any]:
     """One line of key numbers of a stored run."""
-    frame = stored.frame()
-    run = stored.metadata["config"]["run"]
-    after = frame["t"] >= run["motion_time"]
+    from repro.analysis.metrics import joint_error_rms, residual_rms
+
     row: dict[str, Any] = {"run": name, "status": stored.status}
+    end = stored.end_time
     for c in ("m2", "m3"):
-        x = frame[c][after]
-        row[f"{c} residual RMS (mm)"] = (f"{1e3 * float(np.sqrt(np.mean((x - x.mean())**2))):.4f}"
-                                         if len(x) else "-")
-    err = np.sqrt(np.mean([(frame[f"theta_des{j}"] - frame[f"theta{j}"]) ** 2
-                           for j in (2, 3)]))
-    row["RMS joint 2/3 error (mrad)"] = f"{1e3 * float(err):.3f}"
-    row["reason"] = stored.metadata.get("reason", "")
+        r = residual_rms(stored, c, stored.motion_time, end) if end == end else float("nan")
+        row[f"{c} residual RMS (mm)"] = "-" if r != r else f"{1e3 * r:.4f}"
+    err = np.sqrt(np.mean([joint_error_rms(stored, j, 0.0, end) ** 2 for j in (2, 3)]))
+    row["RMS joint 2/3 error (mrad)"] = "-" if err != err else f"{1e3 * float(err):.3f}"
+    row["reason"] = stored.reason
     return row
 
 

@@ -45,7 +45,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from repro.analysis import metrics as mt
-from repro.analysis.metrics import as_runs
 from repro.figures.curves import Curve
 from repro.figures.results import figure_curves, module
 from repro.figures.style import FORMATS, new_figure, save_figure, style
@@ -276,7 +275,7 @@ def compare_figure(figure: int, csv_paths: Sequence[str | Path], runs: Mapping[s
         raise CompareError(f"no comparison for figure {figure}")
     if not csv_paths:
         raise CompareError("no digitized CSV file given")
-    runs = as_runs(runs)
+    runs = dict(runs)
     curves = figure_curves(figure, runs)
     digitized = [read_digitized(p, figure) for p in csv_paths]
     scores = []

@@ -36,11 +36,11 @@ import numpy as np
 import pandas as pd
 from PIL import Image
 
-from repro.analysis.metrics import RunData
 from repro.figures.curves import Curve, strip_text
 from repro.figures.results import FIGURES, experiment_name, figure_curves, module
 from repro.figures.style import style
 from repro.fileio import atomic_write_bytes, atomic_write_text
+from repro.runs.store import StoredRun
 
 _ROOT = Path(__file__).resolve().parent.parent
 #: Committed reference curves, one CSV per figure.
@@ -283,7 +283,7 @@ def check_image(figure: int, runs: Mapping[str, Any], baseline_dir: str | Path =
 
 def regenerate_runs(store: Any = None, figures: Iterable[int] = FIGURES,
                     progress: Callable[[str], None] | None = None
-                    ) -> dict[int, dict[str, RunData]]:
+                    ) -> dict[int, dict[str, StoredRun]]:
     """Simulate the runs of each figure's experiment into ``store`` (default: a temporary store,
     deleted afterwards, so nothing cached is reused) and return them, read into memory, by
     figure and label."""
@@ -298,7 +298,7 @@ def regenerate_runs(store: Any = None, figures: Iterable[int] = FIGURES,
         if progress:
             progress(f"Fig. {n}: runs of {experiment_name(n)}")
         stored = run_experiment(load_experiment(experiment_name(n)), store)
-        out[n] = {label: RunData.from_stored(r, label) for label, r in stored.items()}
+        out[n] = {label: r for label, r in stored.items()}
     return out
 
 

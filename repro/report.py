@@ -29,9 +29,9 @@ import pandas as pd
 
 from repro.analysis import metrics as mt
 from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims, settling_band
-from repro.analysis.metrics import RunData
 from repro.fileio import atomic_write_text
 from repro.model.params import Params, load_params
+from repro.runs.store import StoredRun
 
 TITLE = ("Real-Time Vibration Control of an Industrial Manipulator Mounted on a Compliant "
          "Base")
@@ -70,7 +70,7 @@ KNOWN_DEVIATIONS = (
 class ReportInputs:
     """Everything the report is written from."""
 
-    runs: Mapping[str, Mapping[str, RunData]]   # {experiment: {label: run}}
+    runs: Mapping[str, Mapping[str, StoredRun]]   # {experiment: {label: run}}
     results: list[ClaimResult]
     params: Params
     figures_dir: Path
@@ -151,7 +151,7 @@ def _assumed_section(params: Params) -> str:
     return _table(["parameter", "value", "unit", "reason"], rows)
 
 
-def _runs_section(runs: Mapping[str, Mapping[str, RunData]]) -> str:
+def _runs_section(runs: Mapping[str, Mapping[str, StoredRun]]) -> str:
     rows = []
     for exp, by_label in runs.items():
         for label, r in by_label.items():
@@ -181,13 +181,13 @@ def _figures_section(figures_dir: Path, report_dir: Path) -> str:
 # Deviations: what the data shows (numbers computed from the runs)
 # ---------------------------------------------------------------------------------------------
 
-def _runs_of(result: ClaimResult, runs: Mapping[str, Mapping[str, RunData]]
-             ) -> dict[str, RunData]:
+def _runs_of(result: ClaimResult, runs: Mapping[str, Mapping[str, StoredRun]]
+             ) -> dict[str, StoredRun]:
     by_label = runs.get(result.claim.experiment, {})
     return {lb: by_label[lb] for lb in result.claim.runs_needed() if lb in by_label}
 
 
-def _noise_note(result: ClaimResult, involved: Mapping[str, RunData]) -> str:
+def _noise_note(result: ClaimResult, involved: Mapping[str, StoredRun]) -> str:
     """A caveat if a compared sensor RMS is within twice the reading noise."""
     c = result.claim
     if c.metric not in ("residual_rms", "oscillation_rms") or not involved:
@@ -204,7 +204,7 @@ def _noise_note(result: ClaimResult, involved: Mapping[str, RunData]) -> str:
             f"and is pulled towards 1.")
 
 
-def _damper_share(run: RunData, joint: int) -> tuple[float, float, float]:
+def _damper_share(run: StoredRun, joint: int) -> tuple[float, float, float]:
     """RMS damper torque (N m), its share of the RMS computed torque (%), and the mean damper
     torque over the run's last second (N m), for one joint."""
     ud, uc = run.column(f"u_d{joint}"), run.column(f"u_c{joint}")
@@ -214,21 +214,21 @@ def _damper_share(run: RunData, joint: int) -> tuple[float, float, float]:
     return rms_d, (100 * rms_d / rms_c if rms_c > 0 else math.nan), float(np.mean(ud[last]))
 
 
-def _final_joint_offset(run: RunData, joint: int) -> float:
+def _final_joint_offset(run: StoredRun, joint: int) -> float:
     """Mean tracking error theta_d - theta (mrad) of a joint over the run's last second."""
     last = run.t >= run.end_time - 1.0
     err = run.column(f"theta_des{joint}") - run.column(f"theta{joint}")
     return float(np.mean(err[last])) * 1e3
 
 
-def _weak_damper_note(involved: Mapping[str, RunData]) -> str:
+def _weak_damper_note(involved: Mapping[str, StoredRun]) -> str:
     """A caveat if a PD run with non-zero gains added under 1 % of the computed torque."""
     weak = []
     for r in involved.values():
         spec = r.config.get("run", {})
         if spec.get("damper") != "pd" or not (spec.get("kdp") or spec.get("kdv")):
             continue
-        if "u_d2" not in r.frame.columns or not len(r.t):
+        if "u_d2" not in r.to_pandas().columns or not len(r.t):
             continue
         shares = [_damper_share(r, j)[1] for j in (2, 3)]
         if max(shares) < 1.0:
@@ -240,9 +240,9 @@ def _weak_damper_note(involved: Mapping[str, RunData]) -> str:
             "so the PD damper barely acts at all.")
 
 
-def damper_summary(run: RunData) -> str:
+def damper_summary(run: StoredRun) -> str:
     """How much torque a damper run added on joints 2 and 3, against the computed torque."""
-    if not len(run.t) or "u_d2" not in run.frame.columns:
+    if not len(run.t) or "u_d2" not in run.to_pandas().columns:
         return ""
     parts = []
     for j in (2, 3):
@@ -250,13 +250,13 @@ def damper_summary(run: RunData) -> str:
         parts.append(f"joint {j} RMS u_d {rms_d:.3g} N m ({share:.2g} % of the RMS computed "
                      f"torque), mean over the last second {last:+.3g} N m")
     text = "; ".join(parts) + "."
-    if "nn_weight_norm" in run.frame.columns:
+    if "nn_weight_norm" in run.to_pandas().columns:
         w = run.column("nn_weight_norm")
         text += f" NN weight norm {w[0]:.3g} at the start, {w[-1]:.3g} at the end."
     return text
 
 
-def _vibration_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+def _vibration_cause(result: ClaimResult, involved: Mapping[str, StoredRun]) -> list[str]:
     """Likely causes of a failed vibration claim, from the measured numbers."""
     c = result.claim
     out = []
@@ -283,9 +283,9 @@ def _vibration_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> li
     return out
 
 
-def _tracking_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+def _tracking_cause(result: ClaimResult, involved: Mapping[str, StoredRun]) -> list[str]:
     run = involved.get(result.claim.run)
-    if run is None or "u_d2" not in run.frame.columns:
+    if run is None or "u_d2" not in run.to_pandas().columns:
         return []
     worse = [k for k, v in result.values.items() if v > result.claim.threshold]
     shares = []
@@ -299,7 +299,7 @@ def _tracking_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> lis
             f"torque ({', '.join(shares)})."]
 
 
-def _endpoint_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> list[str]:
+def _endpoint_cause(result: ClaimResult, involved: Mapping[str, StoredRun]) -> list[str]:
     out = []
     errs = {}
     for r in involved.values():
@@ -325,7 +325,7 @@ def _endpoint_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> lis
                     f"theta over the last second {offs[c.run][0]:+.3g} / {offs[c.run][1]:+.3g} "
                     f"mrad (joints 2 / 3) with `{c.run}`, {offs[c.reference][0]:+.3g} / "
                     f"{offs[c.reference][1]:+.3g} mrad with `{c.reference}`")
-            if "u_d2" in run.frame.columns:
+            if "u_d2" in run.to_pandas().columns:
                 last = [_damper_share(run, j)[2] for j in (2, 3)]
                 text += (f"; `{c.run}`'s damper still applies {last[0]:+.3g} / {last[1]:+.3g} "
                          f"N m then, which the computed torque, having no integral action, "
@@ -339,7 +339,7 @@ def _endpoint_cause(result: ClaimResult, involved: Mapping[str, RunData]) -> lis
 
 
 def deviation_notes(results: Iterable[ClaimResult],
-                    runs: Mapping[str, Mapping[str, RunData]]) -> list[str]:
+                    runs: Mapping[str, Mapping[str, StoredRun]]) -> list[str]:
     """One paragraph per claim that is not reproduced, with what the data shows and the likely
     cause, and a caveat for passing claims whose numbers sit at the sensor noise floor."""
     notes = []
@@ -371,7 +371,7 @@ def deviation_notes(results: Iterable[ClaimResult],
     return notes
 
 
-def damper_notes(runs: Mapping[str, Mapping[str, RunData]]) -> list[str]:
+def damper_notes(runs: Mapping[str, Mapping[str, StoredRun]]) -> list[str]:
     """:func:`damper_summary` of every damper run (PD with a non-zero gain, or NN), once per
     distinct run."""
     seen = set()

@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pandas as pd
 
-from repro.analysis.metrics import RunData
+from repro.runs.store import StoredRun
 
 RATE = 64.0
 CIRCLE_CENTRE = (0.45, 1.0)
@@ -69,16 +69,16 @@ def config(label: str, damper: str = "pd", kdp: float = 0.0, kdv: float = 0.0,
 
 def run(label: str, damper: str = "pd", kdp: float = 0.0, kdv: float = 0.0,
         status: str = "ok", trajectory: str = "T1-fast", duration: float = 8.0,
-        motion_time: float = 2.6, **kw) -> RunData:
-    """One synthetic :class:`RunData` (``kw`` go to :func:`columns`)."""
+        motion_time: float = 2.6, **kw) -> StoredRun:
+    """One synthetic :class:`StoredRun` (``kw`` go to :func:`columns`)."""
     cols = columns(duration=duration, motion_time=motion_time, nn=damper == "nn", **kw)
     reason = "" if status == "ok" else f"deflection gamma beyond its bound at t = {cols['t'][-1]}"
-    return RunData(label=label, frame=pd.DataFrame(cols), status=status, reason=reason,
+    return StoredRun.from_frame(label=label, frame=pd.DataFrame(cols), status=status, reason=reason,
                    motion_time=motion_time, duration=duration,
                    config=config(label, damper, kdp, kdv, trajectory, duration, motion_time))
 
 
-def figure_runs(figure: int, **overrides) -> dict[str, RunData]:
+def figure_runs(figure: int, **overrides) -> dict[str, StoredRun]:
     """Synthetic runs of a figure's experiment, by label; ``overrides[label]`` = kwargs."""
     specs = {
         7: {"kd0": {}, "kdp8": {"kdp": 8.0}, "kd0-slow": {"trajectory": "T1-slow",
@@ -98,11 +98,11 @@ def figure_runs(figure: int, **overrides) -> dict[str, RunData]:
 
 def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.runs.store.RunStore
     """Store the synthetic runs of Figs. 7-10 under the configs of the shipped experiments."""
-    from repro.runs.experiment import load_experiment, run_config
+    from repro.runs.experiment import load_experiment, run_config, stored_signs
 
     for n in (7, 8, 9, 10):
         exp = load_experiment(f"fig{n}")
         runs = figure_runs(n)
         for spec in exp.runs:
-            cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
-            store.put(run_config(exp, spec), cols, label=spec.label)
+            cols = {k: v.to_numpy() for k, v in runs[spec.label].to_pandas().items()}
+            store.put(run_config(exp, spec, stored_signs(store)), cols, label=spec.label)

@@ -4,7 +4,6 @@ data, unstable and failed runs, the table)."""
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import re
 from pathlib import Path
@@ -23,18 +22,17 @@ from repro.analysis.claims import (
     evaluate_claims,
     load_claims,
 )
-from repro.analysis.metrics import RunData
 from repro.model.params import load_params
 from repro.model.sensors import Adc, effective_noise_std
 from repro.runs.experiment import load_experiment
-from repro.runs.store import RunStore
+from repro.runs.store import RunStore, StoredRun
 
 PAPER = Path("/work/shared/paper/000_3ed895351cba9a44.txt")
 CLAIMS = {c.id: c for c in load_claims()}
 
 
-def frame_run(t, **cols) -> RunData:
-    return RunData("x", pd.DataFrame({"t": t, **cols}), motion_time=0.0)
+def frame_run(t, **cols) -> StoredRun:
+    return StoredRun.from_frame("x", pd.DataFrame({"t": t, **cols}), motion_time=0.0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -100,23 +98,32 @@ def test_dominant_frequency_and_decay_rate():
     assert mt.decay_rate(T, noisy) == pytest.approx(0.8, rel=0.15)
 
 
-def test_start_value_is_the_noise_free_reading_of_the_start_pose():
-    p = load_params()
+def test_start_value_is_the_noise_free_reading_of_the_start_pose(tmp_path):
+    """The simulation stores the noise-free readings of its start pose with the run (the
+    plotting never recomputes eq. 6); they are eq. 6 at the stored true start deflection."""
+    from repro.loop.execute import execute_run
     from repro.model.sensors import Layout, exact_readings
+    from repro.runs.experiment import experiment_configs, load_experiment
+    from repro.runs.store import RunStore
 
-    delta = np.array([[-0.0166, 0.007, -0.008]] * 3)  # the static sag
-    true = exact_readings(Layout(p.sensors.sx, p.sensors.sz), delta)
-    noisy = true + np.array([[3e-5, -7e-5, 2e-5]] * 3)
-    frame = pd.DataFrame({"t": [0.0, 1 / 64, 2 / 64], "gamma": delta[:, 0],
-                          "alpha": delta[:, 1], "beta": delta[:, 2],
-                          **{f"m{i + 1}": noisy[:, i] for i in range(3)}})
-    run = RunData("x", frame, config={"params": p.to_dict()})
+    config = experiment_configs(load_experiment("fig7"))["kd0"]
+    config["run"] = dict(config["run"], duration=0.25)
+    outcome = execute_run(config)
+    store = RunStore(tmp_path)
+    store.put(config, outcome.columns, facts=outcome.facts)
+    run = store.get(config)
+    p = load_params()
+    delta0 = [float(run.column(n)[0]) for n in ("gamma", "alpha", "beta")]
+    true = exact_readings(Layout(p.sensors.sx, p.sensors.sz), np.array(delta0))
+    noisy = {f"m{i + 1}": run.column(f"m{i + 1}") for i in range(3)}
+    assert any(noisy[f"m{i + 1}"][0] != true[i] for i in range(3))  # noise and ADC at t = 0
     for i in range(3):
-        assert mt.start_value(run, f"m{i + 1}") == pytest.approx(true[0, i], abs=1e-15)
+        assert mt.start_value(run, f"m{i + 1}") == pytest.approx(true[i], abs=1e-15)
         np.testing.assert_allclose(mt.relative_reading(run, f"m{i + 1}"),
-                                   noisy[:, i] - true[0, i], atol=1e-15)
-    bare = RunData("x", frame)  # no layout in the config: the first sample
-    assert mt.start_value(bare, "m2") == noisy[0, 1]
+                                   noisy[f"m{i + 1}"] - true[i], atol=1e-15)
+    frame = run.to_pandas()
+    bare = StoredRun.from_frame("x", frame)  # no stored start readings: the first sample
+    assert mt.start_value(bare, "m2") == frame["m2"].iloc[0]
 
 
 def test_reading_noise_matches_the_sensor_model():
@@ -247,7 +254,7 @@ def test_unstable_run_is_judged_by_the_claim():
 def test_failed_or_missing_or_short_runs():
     runs = runs_all()
     nn = runs["fig8"]["nn"]
-    runs["fig8"]["nn"] = dataclasses.replace(nn, frame=nn.frame.iloc[:0], status="failed",
+    runs["fig8"]["nn"] = nn.replaced(frame=nn.to_pandas().iloc[:0], status="failed",
                                              reason="RuntimeError: x")
     assert evaluate_claim(CLAIMS["fig8-damped-rms"], runs).verdict == "fail"
     del runs["fig9"]["nn"]

@@ -68,7 +68,7 @@ def stale_task(config):
 
 
 def _frames(report):
-    return {k: s.frame() for k, s in report.runs.items()}
+    return {k: s.to_pandas() for k, s in report.runs.items()}
 
 
 def test_serial_and_process_pool_store_identical_runs_and_record_failures(tmp_path):
@@ -200,7 +200,7 @@ def test_dask_local_cluster_stores_the_same_runs(tmp_path):
     assert sorted(report.computed) == sorted(configs) and report.failed == ["bad"]
     assert report.runs["T1-fast/kdp10000-kdv0"].status == "unstable"
     for k in configs:
-        assert report.runs[k].frame().equals(serial.runs[k].frame()), k
+        assert report.runs[k].to_pandas().equals(serial.runs[k].to_pandas()), k
 
 
 # ---------------------------------------------------------------------------------------------

@@ -97,7 +97,7 @@ def test_parallel_runs_equal_serial_runs(short, tmp_path):
     with ProcessExecutor(2) as pool:
         parallel = run_experiment(exp, RunStore(tmp_path / "b"), pool)
     for label in serial:
-        a, b = serial[label].frame(), parallel[label].frame()
+        a, b = serial[label].to_pandas(), parallel[label].to_pandas()
         assert a.equals(b)
 
 

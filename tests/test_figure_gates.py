@@ -8,13 +8,10 @@ curve and passes what it should tolerate.
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import pytest
 
 from repro import figure_gates as gates
-from repro.analysis.metrics import as_runs
 from repro.figures.results import FIGURES, figure_curves
 
 
@@ -28,11 +25,11 @@ def runs(tmp_path_factory):
 
 def perturbed(runs_of_figure, label, column, change):
     """A copy of a figure's runs with ``column`` of run ``label`` replaced by change(values)."""
-    out = as_runs(runs_of_figure)
+    out = dict(runs_of_figure)
     r = out[label]
-    frame = r.frame.copy()
+    frame = r.to_pandas().copy()
     frame[column] = change(frame[column].to_numpy())
-    out[label] = dataclasses.replace(r, frame=frame)
+    out[label] = r.replaced(frame=frame)
     return out
 
 
@@ -93,9 +90,9 @@ def test_curve_gate_tolerates_one_quantisation_flip(runs):
 
 
 def test_curve_gate_fails_on_a_shorter_run_or_another_status(runs):
-    r = as_runs(runs[8])
+    r = dict(runs[8])
     short = dict(r)
-    short["nn"] = dataclasses.replace(r["nn"], frame=r["nn"].frame.iloc[:200],
+    short["nn"] = r["nn"].replaced(frame=r["nn"].to_pandas().iloc[:200],
                                       status="unstable", reason="test")
     result = gates.check_curves(8, short)
     assert any("status 'unstable', reference 'ok'" in m for m in result.messages)

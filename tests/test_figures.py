@@ -4,7 +4,6 @@ stored runs without simulating, byte-reproducible."""
 
 from __future__ import annotations
 
-import dataclasses
 import re
 
 import numpy as np
@@ -25,7 +24,7 @@ from repro.figures.results import (
     module,
     plot_figure,
 )
-from repro.runs.experiment import load_experiment, run_config
+from repro.runs.experiment import load_experiment, run_config, stored_signs
 from repro.runs.store import RunStore
 
 
@@ -121,8 +120,8 @@ def test_unstable_run_is_marked_where_it_stopped():
 
 def test_failed_run_is_noted_not_a_crash():
     runs = syn.figure_runs(9)
-    empty = runs["nn"].frame.iloc[:0]
-    runs["nn"] = dataclasses.replace(runs["nn"], frame=empty, status="failed",
+    empty = runs["nn"].to_pandas().iloc[:0]
+    runs["nn"] = runs["nn"].replaced(frame=empty, status="failed",
                                      reason="ValueError: boom")
     fig = plot_figure(9, runs)
     assert any("failed: ValueError: boom" in t.get_text() for t in fig.get_axes()[0].texts)
@@ -155,8 +154,8 @@ def _stored(tmp_path, n):
     exp = load_experiment(experiment_name(n))
     runs = syn.figure_runs(n)
     for spec in exp.runs:
-        cols = {k: v.to_numpy() for k, v in runs[spec.label].frame.items()}
-        store.put(run_config(exp, spec), cols, label=spec.label)
+        cols = {k: v.to_numpy() for k, v in runs[spec.label].to_pandas().items()}
+        store.put(run_config(exp, spec, stored_signs(store)), cols, label=spec.label)
     return store
 
 
@@ -164,9 +163,9 @@ def test_draw_from_stored_runs_png_svg_reproducible_never_simulating(tmp_path, m
     def forbidden(*args, **kwargs):
         raise AssertionError("plotting must not simulate")
 
+    stores = {n: _stored(tmp_path / f"s{n}", n) for n in FIGURES}
     monkeypatch.setattr(repro.model.plant.ExudynPlant, "__init__", forbidden)
     monkeypatch.setattr(repro.loop.simulate, "simulate", forbidden)
-    stores = {n: _stored(tmp_path / f"s{n}", n) for n in FIGURES}
     from repro.runs.experiment import experiment_runs
 
     for n in FIGURES:

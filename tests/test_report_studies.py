@@ -15,6 +15,7 @@ import pytest
 import synthetic_runs as syn
 
 import repro.loop.simulate
+from repro.analysis.metrics import reading_noise_rms
 from repro.report import render_report, studies_section, write_report
 from repro.runs.executors import PointsReport
 from repro.runs.store import RunStore
@@ -42,7 +43,6 @@ from repro.studies.sweep import (
     evaluate_sweep_claims,
     grid_configs,
     load_sweep_spec,
-    noise_floor,
     read_sweep_tables,
     write_sweep_tables,
 )
@@ -190,7 +190,7 @@ def test_sweep_tables_read_back_as_written(tmp_path):
     # the noise floor comes from the stored reference run's config
     config = _store(data).get(grid_configs(load_sweep_spec().params, "T1-fast", 8.0, [],
                                            [])["T1-fast/none"]).metadata["config"]
-    assert r.rigid.noise_floor == pytest.approx(noise_floor(config))
+    assert r.rigid.noise_floor == pytest.approx(reading_noise_rms(config))
     # the CSV's best flag agrees with the point read back
     csv = pd.read_csv(data / "sweep_pd_T1-fast.csv")
     flagged = csv[csv.best]

@@ -113,7 +113,7 @@ def test_cache_hit_and_miss(tmp_path, monkeypatch):
     path = runs.put(config(), columns(), wall_time=0.5)
     hit = RunStore(tmp_path).get(config())  # an identical request, new process-like store
     assert hit is not None and hit.path == path and hit.status == "ok"
-    np.testing.assert_array_equal(hit.frame()["theta2"], columns()["theta2"])
+    np.testing.assert_array_equal(hit.to_pandas()["theta2"], columns()["theta2"])
     assert runs.get(config(kdp=4.0)) is None  # changed config
     monkeypatch.setattr(store, "code_version", lambda: "code-2")
     assert RunStore(tmp_path).get(config()) is None  # changed code

@@ -24,8 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from repro.analysis import metrics as mt
-from repro.analysis.metrics import RunData, as_run
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
+from repro.runs.store import StoredRun
 
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
@@ -62,7 +62,7 @@ class Window:
     from_motion_end: bool = False
     length: float | None = None
 
-    def bounds(self, run: RunData) -> tuple[float, float]:
+    def bounds(self, run: StoredRun) -> tuple[float, float]:
         """[start, stop] in s for ``run`` (its own motion end; its last sample for run_end)."""
         start = self.start + (run.motion_time if self.from_motion_end else 0.0)
         stop = run.end_time if self.length is None else start + self.length
@@ -284,7 +284,7 @@ def _parse_window(w: Any, at: str) -> Window:
 # Evaluation
 # ---------------------------------------------------------------------------------------------
 
-def _metric(claim: Claim, run: RunData, signal: str | int, band: float = math.nan) -> float:
+def _metric(claim: Claim, run: StoredRun, signal: str | int, band: float = math.nan) -> float:
     """The claim's metric of one signal of ``run`` in SI units."""
     start, stop = claim.window.bounds(run)
     if claim.metric == "residual_rms":
@@ -300,7 +300,7 @@ def _metric(claim: Claim, run: RunData, signal: str | int, band: float = math.na
     raise AssertionError(claim.metric)
 
 
-def settling_band(claim: Claim, run: RunData, band_run: RunData, signal: str) -> float:
+def settling_band(claim: Claim, run: StoredRun, band_run: StoredRun, signal: str) -> float:
     """The settling band (m) of a settling-time claim for one sensor: ``band_fraction`` times
     the band reference's largest post-motion envelope, at least ``band_noise_factor`` times the
     reading's noise std (:func:`repro.analysis.metrics.reading_noise_rms`)."""
@@ -310,7 +310,7 @@ def settling_band(claim: Claim, run: RunData, band_run: RunData, signal: str) ->
 
 
 def evaluate_claim(claim: Claim, runs: Mapping[str, Mapping[str, Any]]) -> ClaimResult:
-    """Measure one claim on ``runs[experiment][label]`` (StoredRun, RunData or DataFrame)."""
+    """Measure one claim on ``runs[experiment][label]`` (StoredRun, StoredRun or DataFrame)."""
     exp_runs = runs.get(claim.experiment)
     if exp_runs is None:
         return ClaimResult(claim, note=f"experiment {claim.experiment!r} not run")
@@ -318,7 +318,7 @@ def evaluate_claim(claim: Claim, runs: Mapping[str, Mapping[str, Any]]) -> Claim
     if missing:
         return ClaimResult(claim, note=f"no run {', '.join(map(repr, missing))} in "
                                        f"{claim.experiment}")
-    data = {lb: as_run(exp_runs[lb], lb) for lb in claim.runs_needed()}
+    data = {lb: exp_runs[lb] for lb in claim.runs_needed()}
     run = data[claim.run]
     others = [data[lb] for lb in claim.runs_needed() if lb != claim.run]
     for other in others:
@@ -375,17 +375,17 @@ def claims_rows(results: Iterable[ClaimResult]) -> list[dict[str, str]]:
 TABLE_COLUMNS = ["claim", "criterion", "measured", "threshold", "verdict"]
 
 
-def collect_runs(experiments: Iterable[str], store: Any = None) -> dict[str, dict[str, RunData]]:
-    """The stored runs of the named experiments, ``{experiment: {label: RunData}}``; raises
+def collect_runs(experiments: Iterable[str], store: Any = None) -> dict[str, dict[str, StoredRun]]:
+    """The stored runs of the named experiments, ``{experiment: {label: StoredRun}}``; raises
     ``LookupError`` if a run is not stored (never simulates)."""
     from repro.runs.experiment import experiment_runs, load_experiment
     from repro.runs.store import RunStore
 
     store = store if store is not None else RunStore()
-    out: dict[str, dict[str, RunData]] = {}
+    out: dict[str, dict[str, StoredRun]] = {}
     for name in dict.fromkeys(experiments):
         stored = experiment_runs(load_experiment(name), store)
-        out[name] = {label: RunData.from_stored(s, label) for label, s in stored.items()}
+        out[name] = {label: s for label, s in stored.items()}
     return out
 
 

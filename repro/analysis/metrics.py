@@ -1,6 +1,6 @@
 """Metrics on stored runs: what the claims (paper section V, III.A) and the comparisons measure.
 
-A run is seen through :class:`RunData` (its frame of ``t`` and the signals of
+A run is seen through :class:`StoredRun` (its frame of ``t`` and the signals of
 :data:`repro.runs.store.SIGNALS`, its status and the time its trajectory's motion ends). Every
 metric
 is a plain function of a run and a time window, returns SI units (m, rad, s, Hz, 1/s) and never
@@ -16,95 +16,17 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-import pandas as pd
 from scipy import signal as sps
+
+from repro.runs.store import StoredRun
 
 #: Window (s) of the moving RMS used as the vibration envelope: 32 samples at 64 Hz, more than
 #: one period of the platform's lowest mode (2.5 Hz, ``repro plant``), so a sinusoid's moving RMS
 #: is nearly flat at amplitude / sqrt(2).
 ENVELOPE_WINDOW = 0.5
-
-
-@dataclass(frozen=True)
-class RunData:
-    """A stored run as the analysis sees it.
-
-    ``frame``: column ``t`` (s) and signals (SI units, :data:`repro.runs.store.SIGNALS`); an
-    unstable run's frame ends at the instability, a failed run's is empty. ``motion_time`` (s):
-    when the trajectory's motion ends. ``duration`` (s): the simulated time requested.
-    ``config``: the run's full config (``params`` and ``run``) when known.
-    """
-
-    label: str
-    frame: pd.DataFrame
-    status: str = "ok"
-    reason: str = ""
-    motion_time: float = 0.0
-    duration: float = math.nan
-    config: Mapping[str, Any] = field(default_factory=dict)
-
-    @classmethod
-    def from_stored(cls, stored: Any, label: str | None = None) -> RunData:
-        """From a :class:`repro.runs.store.StoredRun` (its metadata's ``config.run`` and status)."""
-        meta = stored.metadata
-        config = meta.get("config", {})
-        run = config.get("run", {})
-        return cls(label=label or run.get("label") or meta.get("label", ""),
-                   frame=stored.frame(), status=meta.get("status", "ok"),
-                   reason=meta.get("reason", ""),
-                   motion_time=float(run.get("motion_time", 0.0)),
-                   duration=float(run.get("duration", math.nan)), config=config)
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times, s."""
-        return self.frame["t"].to_numpy(dtype=float)
-
-    def column(self, name: str) -> np.ndarray:
-        """One signal as a float array (SI unit of :data:`repro.runs.store.SIGNALS`)."""
-        if name not in self.frame.columns:
-            raise KeyError(f"run {self.label!r} has no column {name!r}")
-        return self.frame[name].to_numpy(dtype=float)
-
-    @property
-    def end_time(self) -> float:
-        """Time of the last stored sample, s (NaN for an empty run)."""
-        t = self.t
-        return float(t[-1]) if len(t) else math.nan
-
-    @property
-    def stop_note(self) -> str:
-        """"" for an ok run, else e.g. "unstable at t = 3.41 s" or "failed: ..."."""
-        if self.status == "ok":
-            return ""
-        if self.status == "unstable":
-            return f"unstable at t = {self.end_time:.2f} s"
-        return f"{self.status}: {self.reason}" if self.reason else self.status
-
-
-def as_run(run: Any, label: str = "") -> RunData:
-    """A :class:`RunData` from a RunData, a StoredRun (has ``metadata`` and ``frame()``) or a
-    bare DataFrame (status, reason, motion_time, duration read from ``frame.attrs`` if set)."""
-    if isinstance(run, RunData):
-        return run
-    if isinstance(run, pd.DataFrame):
-        a = run.attrs
-        return RunData(label=a.get("label", label), frame=run, status=a.get("status", "ok"),
-                       reason=a.get("reason", ""), motion_time=float(a.get("motion_time", 0.0)),
-                       duration=float(a.get("duration", math.nan)),
-                       config=a.get("config", {}))
-    if hasattr(run, "metadata") and hasattr(run, "frame"):
-        return RunData.from_stored(run, label or None)
-    raise TypeError(f"cannot read a run from a {type(run).__name__}")
-
-
-def as_runs(runs: Mapping[str, Any]) -> dict[str, RunData]:
-    """:func:`as_run` of every value, keyed by label."""
-    return {label: as_run(r, label) for label, r in runs.items()}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -117,29 +39,21 @@ def window_mask(t: np.ndarray, start: float, stop: float) -> np.ndarray:
     return (t >= start - eps) & (t <= stop + eps)
 
 
-def start_value(run: RunData, column: str) -> float:
+def start_value(run: StoredRun, column: str) -> float:
     """The value of ``column`` at t = 0. For a rope reading m1..m3 it is the noise-free reading
-    of the platform's pose at t = 0 (eq. 6 at the stored true deflection, plus
-    ``sensors.offset``), so that one noise sample does not shift the whole curve; the first
-    stored sample where the run's config has no sensor layout."""
+    of the platform's pose at t = 0 that the simulation stored with the run
+    (``facts.start_readings``: eq. 6 at the true deflection, plus ``sensors.offset``), so that
+    one noise sample does not shift the whole curve; else the first stored sample."""
     x = run.column(column)
     if not len(x):
         return math.nan
-    sensors = run.config.get("params", {}).get("sensors", {})
-    names = ("gamma", "alpha", "beta")
-    if (column in ("m1", "m2", "m3") and "sx" in sensors and "sz" in sensors
-            and all(n in run.frame.columns for n in names)):
-        from repro.model.sensors import Layout, exact_readings
-
-        i = int(column[1]) - 1
-        delta0 = [float(run.frame[n].iloc[0]) for n in names]
-        offset = sensors.get("offset", [0.0, 0.0, 0.0])
-        return float(exact_readings(Layout(sensors["sx"], sensors["sz"]), delta0)[i]
-                     + float(offset[i]))
+    start = run.metadata.get("facts", {}).get("start_readings")
+    if column in ("m1", "m2", "m3") and start is not None:
+        return float(start[int(column[1]) - 1])
     return float(x[0])
 
 
-def relative_reading(run: RunData, column: str) -> np.ndarray:
+def relative_reading(run: StoredRun, column: str) -> np.ndarray:
     """A signal relative to its value at t = 0 (:func:`start_value`, same unit), as Fig. 7-9
     plot the sensors: the start is the closed loop's static equilibrium, so this is the change
     the motion causes."""
@@ -151,11 +65,33 @@ def _rms(x: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(x)))) if len(x) else math.nan
 
 
-def residual_rms(run: RunData, column: str, start: float, stop: float) -> float:
+#: The rope sensors the paper's Fig. 7-9 show, whose readings the vibration metric combines.
+VIBRATION_SENSORS = ("m2", "m3")
+
+
+def rms_about_mean(x: np.ndarray) -> float:
+    """RMS of ``x`` about its mean (unit of ``x``; NaN if empty): the residual vibration of a
+    signal about its settled level."""
+    x = np.asarray(x, dtype=float)
+    return _rms(x - x.mean()) if len(x) else math.nan
+
+
+def residual_rms(run: StoredRun, column: str, start: float, stop: float) -> float:
     """RMS (unit of the column, m for m1..m3) of ``column`` about its mean over [start, stop] s:
     the residual vibration about the settled level after the motion (section V, Fig. 7-9)."""
-    x = run.column(column)[window_mask(run.t, start, stop)]
-    return _rms(x - x.mean()) if len(x) else math.nan
+    return rms_about_mean(run.column(column)[window_mask(run.t, start, stop)])
+
+
+def residual_vibration(run: StoredRun, start: float, stop: float,
+                       columns: tuple[str, ...] = VIBRATION_SENSORS) -> tuple[float, ...]:
+    """The one vibration metric of the studies (m): the residual RMS of each of ``columns``
+    over [start, stop] s (:func:`residual_rms`), combined in quadrature
+    sqrt(mean(r_i^2)) with the readings' noise floor (:func:`reading_noise_rms`) removed in
+    quadrature (clipped at 0). Returns (combined, r_1, r_2, ...)."""
+    r = tuple(residual_rms(run, c, start, stop) for c in columns)
+    floor = reading_noise_rms(run.config)
+    combined = math.sqrt(max(sum(v * v for v in r) / len(r) - floor**2, 0.0))
+    return (combined, *r)
 
 
 def highpass(x: np.ndarray, sample_rate: float, cutoff: float, order: int = 2) -> np.ndarray:
@@ -167,7 +103,7 @@ def highpass(x: np.ndarray, sample_rate: float, cutoff: float, order: int = 2) -
     return sps.sosfiltfilt(sos, x)
 
 
-def sample_rate(run: RunData) -> float:
+def sample_rate(run: StoredRun) -> float:
     """The run's sampling rate, Hz (64 Hz in the paper's set-up), from its time column."""
     t = run.t
     if len(t) < 2:
@@ -175,7 +111,7 @@ def sample_rate(run: RunData) -> float:
     return float(1.0 / np.median(np.diff(t)))
 
 
-def oscillation_rms(run: RunData, column: str, start: float, stop: float,
+def oscillation_rms(run: StoredRun, column: str, start: float, stop: float,
                     cutoff: float = 1.0) -> float:
     """RMS (unit of the column) over [start, stop] s of the column high-passed at ``cutoff`` Hz
     over the whole run (:func:`highpass`): the oscillation during a motion as well as after it.
@@ -202,7 +138,7 @@ def moving_rms(x: np.ndarray, samples: int) -> np.ndarray:
     return out
 
 
-def vibration_envelope(run: RunData, column: str, start: float,
+def vibration_envelope(run: StoredRun, column: str, start: float,
                        window: float = ENVELOPE_WINDOW) -> tuple[np.ndarray, np.ndarray]:
     """Times (s) and moving RMS (unit of the column) of ``column`` about its mean over
     [start, end of the run], from ``start`` on: the decaying amplitude of the residual vibration.
@@ -216,7 +152,7 @@ def vibration_envelope(run: RunData, column: str, start: float,
     return t[mask], moving_rms(x - x.mean(), samples)
 
 
-def settling_time(run: RunData, column: str, start: float, band: float,
+def settling_time(run: StoredRun, column: str, start: float, band: float,
                   window: float = ENVELOPE_WINDOW) -> float:
     """Time (s, after ``start``) from which the vibration envelope (:func:`vibration_envelope`)
     stays at or below ``band`` (unit of the column) to the end of the run: 0 if it never exceeds
@@ -235,7 +171,7 @@ def settling_time(run: RunData, column: str, start: float, band: float,
     return float(t[above[-1] + 1] - start)
 
 
-def peak_envelope(run: RunData, column: str, start: float,
+def peak_envelope(run: StoredRun, column: str, start: float,
                   window: float = ENVELOPE_WINDOW) -> float:
     """Largest value of the vibration envelope from ``start`` on (unit of the column)."""
     env = vibration_envelope(run, column, start, window)[1]
@@ -259,7 +195,7 @@ def reading_noise_rms(config: Mapping[str, Any]) -> float:
 # Tracking
 # ---------------------------------------------------------------------------------------------
 
-def joint_error_rms(run: RunData, joint: int, start: float, stop: float) -> float:
+def joint_error_rms(run: StoredRun, joint: int, start: float, stop: float) -> float:
     """RMS (rad) over [start, stop] s of the tracking error E = theta_des - theta of joint
     ``joint`` (1..6), eq. 2."""
     mask = window_mask(run.t, start, stop)
@@ -267,7 +203,7 @@ def joint_error_rms(run: RunData, joint: int, start: float, stop: float) -> floa
     return _rms(err[mask])
 
 
-def endpoint_xz(run: RunData) -> tuple[np.ndarray, np.ndarray]:
+def endpoint_xz(run: StoredRun) -> tuple[np.ndarray, np.ndarray]:
     """The true end point's (x, z) in the world frame (m), shifted by its offset from the desired
     one at t = 0: the static sag under the arm's weight (about 2 cm with the reference
     parameters) is there before the motion starts, and the paper's sensors, zeroed at the start,
@@ -279,7 +215,7 @@ def endpoint_xz(run: RunData) -> tuple[np.ndarray, np.ndarray]:
     return x - (x[0] - xd[0]), z - (z[0] - zd[0])
 
 
-def endpoint_error(run: RunData) -> np.ndarray:
+def endpoint_error(run: StoredRun) -> np.ndarray:
     """Distance (m) in the X-Z plane between the desired end point and the true one shifted as
     in :func:`endpoint_xz`, per sample."""
     x, z = endpoint_xz(run)
@@ -288,7 +224,7 @@ def endpoint_error(run: RunData) -> np.ndarray:
     return np.hypot(x - run.column("x_ee_des"), z - run.column("z_ee_des"))
 
 
-def endpoint_error_rms(run: RunData, start: float, stop: float) -> float:
+def endpoint_error_rms(run: StoredRun, start: float, stop: float) -> float:
     """RMS (m) of :func:`endpoint_error` over [start, stop] s (section V, Fig. 10: end-point
     tracking)."""
     return _rms(endpoint_error(run)[window_mask(run.t, start, stop)])

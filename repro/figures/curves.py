@@ -15,7 +15,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from repro.analysis.metrics import RunData
+from repro.runs.store import StoredRun
 
 #: Colour and marker of the point where an unstable run stopped.
 UNSTABLE_STYLE = {"marker": "X", "color": "C3", "markersize": 7, "linestyle": "none",
@@ -52,7 +52,7 @@ class Curve:
         return f"{self.panel}/{self.line}"
 
 
-def mark_stop(ax: Axes, run: RunData, x: np.ndarray, y: np.ndarray) -> None:
+def mark_stop(ax: Axes, run: StoredRun, x: np.ndarray, y: np.ndarray) -> None:
     """Mark where an unstable run stopped (a result of the experiment, not a crash) with a
     cross and a note; a failed run has no data and gets a note only."""
     if run.status == "ok":
@@ -66,14 +66,14 @@ def mark_stop(ax: Axes, run: RunData, x: np.ndarray, y: np.ndarray) -> None:
                 ha="center", va="center", fontsize=7, color="C3")
 
 
-def legend_label(line: Line, run: RunData | None) -> str:
+def legend_label(line: Line, run: StoredRun | None) -> str:
     """The line's legend, with the run's stop noted ("(unstable at t = ... s)")."""
     if run is not None and run.status != "ok":
         return f"{line.legend} ({run.stop_note})"
     return line.legend
 
 
-def require_runs(figure: int, lines: tuple[Line, ...], runs: dict[str, RunData]) -> None:
+def require_runs(figure: int, lines: tuple[Line, ...], runs: dict[str, StoredRun]) -> None:
     """Raise ``KeyError`` naming the missing run labels of a figure."""
     missing = [ln.run for ln in lines if ln.run != "desired" and ln.run not in runs]
     if missing:

@@ -20,7 +20,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from repro.analysis.metrics import as_runs, endpoint_error, endpoint_xz
+from repro.analysis.metrics import endpoint_error, endpoint_xz
 from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 
@@ -43,7 +43,7 @@ T_NAME, E_NAME = "t (s)", "X-Z end-point error (mm)"
 def curves(runs: Mapping[str, Any]) -> list[Curve]:
     """Panels (a), (b): the desired path and the run's end point (x, z in m); panel (c): the
     end-point error of each run over time (t in s, error in mm)."""
-    runs = as_runs(runs)
+    runs = dict(runs)
     require_runs(FIGURE, LINES, runs)
     out = []
     for line in LINES:
@@ -62,7 +62,7 @@ def curves(runs: Mapping[str, Any]) -> list[Curve]:
 
 def plot(runs: Mapping[str, Any]) -> Figure:
     """The figure (call inside :func:`repro.figures.style.style`)."""
-    runs = as_runs(runs)
+    runs = dict(runs)
     cs = {c.key: c for c in curves(runs)}
     fig = new_figure()
     axes = fig.subplot_mosaic([["a", "b"], ["c", "c"]], height_ratios=[2.0, 1.0])

@@ -1,7 +1,7 @@
 """Fig. 7-10 by number: one entry point for the CLI, the report, the CI gates and the comparison.
 
 ``runs`` is always the figure's experiment's runs by label (``experiments/fig<n>.toml``), as
-:class:`repro.runs.store.StoredRun`, :class:`repro.analysis.metrics.RunData` or bare DataFrames.
+:class:`repro.runs.store.StoredRun`, :class:`repro.analysis.metrics.StoredRun` or bare DataFrames.
 """
 
 from __future__ import annotations

@@ -16,9 +16,10 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from repro.analysis.metrics import RunData, as_runs, relative_reading
+from repro.analysis.metrics import relative_reading
 from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
 from repro.figures.style import FORMATS, new_figure, save_figure, style
+from repro.runs.store import StoredRun
 
 #: Panels: (panel, sensor column, title).
 PANELS = (("a", "m2", "(a) Sensor 2"), ("b", "m3", "(b) Sensor 3"))
@@ -32,7 +33,7 @@ def y_name(column: str) -> str:
 
 def sensor_curves(figure: int, lines: tuple[Line, ...], runs: Mapping[str, Any]) -> list[Curve]:
     """The plotted curves: per panel and line, t (s) and the reading relative to t = 0 (mm)."""
-    runs = as_runs(runs)
+    runs = dict(runs)
     require_runs(figure, lines, runs)
     out = []
     for panel, column, _ in PANELS:
@@ -48,14 +49,14 @@ def plot_sensor_figure(figure: int, title: str, lines: tuple[Line, ...],
                        runs: Mapping[str, Any]) -> Figure:
     """The figure (call inside :func:`repro.figures.style.style`): (a) sensor 2 above (b)
     sensor 3, on the same time span."""
-    runs = as_runs(runs)
+    runs = dict(runs)
     curves = {c.key: c for c in sensor_curves(figure, lines, runs)}
     fig = new_figure()
     axes = fig.subplots(2, 1)
     motion_end = max(runs[ln.run].motion_time for ln in lines)
     for ax, (panel, column, panel_title) in zip(axes, PANELS, strict=True):
         for line in lines:
-            run: RunData = runs[line.run]
+            run: StoredRun = runs[line.run]
             c = curves[f"{panel}/{line.run}"]
             ax.plot(c.x, c.y, label=legend_label(line, run), **line.style)
             mark_stop(ax, run, c.x, c.y)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -20,10 +20,15 @@ from repro.model.params import load_params_from_dict
 
 @dataclass
 class RunOutcome:
+    """What a run gives the store: its columns, status ("ok", "unstable", "failed") and
+    reason, the wall time (s) and ``facts``, model quantities the readers of the run need and
+    must not recompute (e.g. ``start_readings``: the noise-free rope readings at t = 0, m)."""
+
     columns: dict[str, np.ndarray]
     status: str
     reason: str
     wall_time: float
+    facts: dict[str, Any] = field(default_factory=dict)
 
 
 def execute_run(config: Mapping[str, Any]) -> RunOutcome:
@@ -36,7 +41,21 @@ def execute_run(config: Mapping[str, Any]) -> RunOutcome:
         return RunOutcome({"t": np.zeros(0)}, "failed", f"{type(e).__name__}: {e}",
                           time.perf_counter() - start)
     columns = result_columns(result)
-    return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start)
+    return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start,
+                      run_facts(result))
+
+
+def run_facts(result: Any) -> dict[str, Any]:
+    """``start_readings``: the noise-free readings of rope sensors 1-3 (m, eq. 6 plus
+    ``sensors.offset``) at the run's first stored true deflection (the closed loop's static
+    equilibrium), the level the figures plot the readings from."""
+    from repro.model.sensors import Layout, exact_readings
+
+    if not len(result.delta):
+        return {}
+    s = result.params.sensors
+    start = exact_readings(Layout(s.sx, s.sz), result.delta[0]) + np.asarray(s.offset)
+    return {"start_readings": [float(v) for v in start]}
 
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult

@@ -257,4 +257,4 @@ def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, Stored
 
 def experiment_frames(experiment: Experiment, store: RunStore) -> dict[str, pd.DataFrame]:
     """The stored data of every run of an experiment (raises if a run is missing)."""
-    return {label: stored.frame() for label, stored in experiment_runs(experiment, store).items()}
+    return {label: run.to_pandas() for label, run in experiment_runs(experiment, store).items()}

@@ -21,7 +21,7 @@ import json
 import math
 import warnings
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -141,12 +141,35 @@ def run_key(config_hash_: str, code_version_: str) -> str:
 # The store
 # ---------------------------------------------------------------------------------------------
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StoredRun:
-    """A run found in the store: its file and provenance; :meth:`frame` reads the data."""
+    """A run: its provenance (``metadata``: config, status, reason, ...) and its data, read
+    from ``path`` once, when first asked for (:meth:`to_pandas`). The one type every reader
+    of runs (metrics, claims, figures, report) takes; :meth:`from_frame` makes one in memory
+    (synthetic runs in tests)."""
 
-    path: Path
+    path: Path | None
     metadata: dict[str, Any]
+    _frame: pd.DataFrame | None = field(default=None, repr=False)
+
+    @classmethod
+    def from_frame(cls, label: str, frame: pd.DataFrame, status: str = "ok", reason: str = "",
+                   motion_time: float = 0.0, duration: float = math.nan,
+                   config: Mapping[str, Any] | None = None) -> StoredRun:
+        """A run held in memory: ``frame`` with column ``t`` (s) and signals of
+        :data:`SIGNALS`; ``motion_time`` (s) when the trajectory's motion ends; ``duration``
+        (s) the simulated time asked for; ``config`` the rest of its config, if any."""
+        config = dict(config or {})
+        config["run"] = {**config.get("run", {}), "label": label,
+                         "motion_time": float(motion_time), "duration": float(duration)}
+        meta = {"key": "", "label": label, "status": status, "reason": reason,
+                "config": config}
+        return cls(None, meta, frame)
+
+    def replaced(self, frame: pd.DataFrame | None = None, **metadata: Any) -> StoredRun:
+        """An in-memory copy with another frame and/or metadata entries (e.g. ``status``)."""
+        return StoredRun(None, {**self.metadata, **metadata},
+                         self.to_pandas() if frame is None else frame)
 
     @property
     def key(self) -> str:
@@ -154,11 +177,73 @@ class StoredRun:
 
     @property
     def status(self) -> str:
-        return self.metadata["status"]
+        """"ok", "unstable" or "failed" (:data:`STATUSES`)."""
+        return self.metadata.get("status", "ok")
 
-    def frame(self) -> pd.DataFrame:
-        """The run's columns (``t`` and the signals), as stored."""
-        return pd.read_parquet(self.path)
+    @property
+    def reason(self) -> str:
+        """Why the run is not "ok" ("" if it is)."""
+        return self.metadata.get("reason", "")
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The run's full config: ``params``, ``run`` and, for dampers, ``design``."""
+        return self.metadata.get("config", {})
+
+    @property
+    def label(self) -> str:
+        """The run's label in its experiment or study (e.g. ``kd0``)."""
+        return self.config.get("run", {}).get("label") or self.metadata.get("label", "")
+
+    @property
+    def motion_time(self) -> float:
+        """When the trajectory's motion ends, s."""
+        return float(self.config.get("run", {}).get("motion_time", 0.0))
+
+    @property
+    def duration(self) -> float:
+        """The simulated time asked for, s (an unstable run stops earlier)."""
+        return float(self.config.get("run", {}).get("duration", math.nan))
+
+    def to_pandas(self, columns: list[str] | None = None) -> pd.DataFrame:
+        """The run's columns (``t`` and the signals, SI units of :data:`SIGNALS`), as stored;
+        the whole frame is read once and kept, ``columns`` reads just those (not kept)."""
+        if self._frame is not None:
+            return self._frame if columns is None else self._frame[columns]
+        if self.path is None:
+            raise StoreError("an in-memory run without a frame")
+        if columns is not None:
+            return pd.read_parquet(self.path, columns=columns)
+        frame = pd.read_parquet(self.path)
+        object.__setattr__(self, "_frame", frame)
+        return frame
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times, s."""
+        return self.column("t")
+
+    def column(self, name: str) -> np.ndarray:
+        """One signal as a float array (SI unit of :data:`SIGNALS`)."""
+        frame = self.to_pandas()
+        if name not in frame.columns:
+            raise KeyError(f"run {self.label!r} has no column {name!r}")
+        return frame[name].to_numpy(dtype=float)
+
+    @property
+    def end_time(self) -> float:
+        """Time of the last stored sample, s (NaN for an empty run)."""
+        t = self.t
+        return float(t[-1]) if len(t) else math.nan
+
+    @property
+    def stop_note(self) -> str:
+        """"" for an ok run, else e.g. "unstable at t = 3.41 s" or "failed: ..."."""
+        if self.status == "ok":
+            return ""
+        if self.status == "unstable":
+            return f"unstable at t = {self.end_time:.2f} s"
+        return f"{self.status}: {self.reason}" if self.reason else self.status
 
 
 @dataclass(frozen=True)
@@ -225,13 +310,14 @@ class RunStore:
 
     def put(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
             status: str = "ok", reason: str = "", wall_time: float = float("nan"),
-            label: str = "") -> Path:
+            label: str = "", facts: Mapping[str, Any] | None = None) -> Path:
         """Store one run atomically and return its path.
 
         ``columns``: ``t`` (s) and any signals of :data:`SIGNALS`, 1-D and of equal length
         (converted to float64; NaN and inf are kept, e.g. for an unstable run). ``status`` one of
         :data:`STATUSES`, ``reason`` why if not "ok"; ``wall_time`` s spent computing the run;
-        ``label`` a free name shown by :meth:`list_runs`.
+        ``label`` a free name shown by :meth:`list_runs`; ``facts`` model quantities of the run
+        its readers need (:class:`repro.loop.execute.RunOutcome`).
         """
         if status not in STATUSES:
             raise StoreError(f"status must be one of {', '.join(STATUSES)}, got {status!r}")
@@ -271,6 +357,7 @@ class RunStore:
             "versions": package_versions(),
             "git_commit": git_commit(),
             "units": {n: SIGNALS[n] for n in arrays},
+            "facts": _plain(dict(facts or {}), "facts"),
         }
         fields = [pa.field(n, pa.float64(), metadata={b"unit": SIGNALS[n].encode(),
                                                       b"doc": SIGNAL_DOCS[n].encode()})

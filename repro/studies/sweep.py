@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from repro.analysis.metrics import reading_noise_rms, residual_vibration, window_mask
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError, load_params
@@ -253,38 +254,27 @@ class PointMetrics:
         return self.status == "ok"
 
 
-def noise_floor(config: Mapping[str, Any]) -> float:
-    """Std (m) of one rope-sensor position reading's error: noise and A/D quantisation."""
-    from repro.model.sensors import Adc, effective_noise_std
-
-    s = config["params"]["sensors"]
-    return effective_noise_std(float(s["position_noise_std"]),
-                               Adc(int(s["adc_bits"]), float(s["position_full_scale"])))
-
-
 _COLUMNS = ["t", "m2", "m3", "theta2", "theta3", "theta_des2", "theta_des3"]
 
 
 def point_metrics(stored: StoredRun) -> PointMetrics:
-    """The measures of one stored run (reads only the columns it needs)."""
-    meta = stored.metadata
-    config = meta["config"]
-    run = config["run"]
-    floor = noise_floor(config)
-    status, reason = meta.get("status", "ok"), meta.get("reason", "")
-    wall = float(meta.get("wall_time", math.nan))
+    """The measures of one stored run (reads only the columns it needs):
+    :func:`repro.analysis.metrics.residual_vibration` after the motion and the RMS joint-2/3
+    error over the run."""
+    floor = reading_noise_rms(stored.config)
+    status, reason = stored.status, stored.reason
+    wall = float(stored.metadata.get("wall_time", math.nan))
     nan = math.nan
     if status == "failed":
         return PointMetrics(status, reason, nan, nan, nan, floor, nan, nan, wall, stored.key)
-    frame = pd.read_parquet(stored.path, columns=_COLUMNS)
-    t = frame["t"].to_numpy()
-    after = t >= float(run["motion_time"]) - 1e-9
+    run = stored.replaced(frame=stored.to_pandas(columns=_COLUMNS))
+    t = run.t
+    after = window_mask(t, stored.motion_time, math.inf)
     if status != "ok" or after.sum() < 2:
         r2 = r3 = vib = nan
     else:
-        r2, r3 = (float(np.std(frame[c].to_numpy()[after])) for c in ("m2", "m3"))
-        vib = math.sqrt(max((r2**2 + r3**2) / 2 - floor**2, 0.0))
-    errors = np.concatenate([(frame[f"theta_des{j}"] - frame[f"theta{j}"]).to_numpy()
+        vib, r2, r3 = residual_vibration(run, stored.motion_time, math.inf)
+    errors = np.concatenate([run.column(f"theta_des{j}") - run.column(f"theta{j}")
                              for j in (2, 3)])
     err = float(np.sqrt(np.mean(errors**2))) if len(errors) else nan
     return PointMetrics(status, reason, r2, r3, vib, floor, err,
@@ -790,7 +780,7 @@ def read_sweep_tables(data_dir: str | Path, tag: str = "", *,
                 raise ValueError(f"{where}: no {name!r} reference row")
             row = rows.iloc[0]
             config = stored_run_config(data_dir, row["key"])
-            floor = noise_floor(config) if config else math.nan
+            floor = reading_noise_rms(config) if config else math.nan
             return PointMetrics(row["status"], row["reason"], float(row["residual_m2_m"]),
                                 float(row["residual_m3_m"]), float(row["vibration_m"]),
                                 floor, float(row["joint_error_rad"]),
