@@ -47,7 +47,7 @@ def _wrote(paths: list[Path]) -> None:
 
 def _print_claims(claims: list[Any]) -> None:
     rows = [{"claim": c.id, "trajectory": c.trajectory, "verdict": c.verdict.upper(),
-             "measured": c.measured} for c in claims]
+             "measured": c.measured()} for c in claims]
     if rows:
         click.echo(format_table(rows, list(rows[0]), width=140))
 
@@ -88,7 +88,8 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
                  address: str | None) -> None:
     """Sweep the PD damper's gains (K_dp, K_dv of eq. 13) over a log grid: one stored run per
     point, maps of residual vibration, joint error and stability, the best PD point, the NN on
-    the same axes, and the claims of sections III.A and V (experiments/claims_sweep.toml)."""
+    the same axes, and the claims of sections III.A and V (the grid claims of
+    experiments/claims.toml)."""
     from repro.figures.sweep_maps import draw_sweep_maps
     from repro.runs.store import RunStore
     from repro.studies.sweep import (

@@ -521,17 +521,16 @@ def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
 def sweep_claims_table(results: Iterable[Any], claims_file: str | Path | None = None) -> str:
     """The sweep claims' table: claim, trajectory, criterion, measured, threshold, verdict (as
     the sweep's claims file recorded them)."""
-    from repro.studies.sweep import CLAIMS_FILE, load_sweep_claims
-
-    stated = {c["id"]: c for c in load_sweep_claims(claims_file or CLAIMS_FILE)}
+    stated = {c.id: c for c in load_claims(claims_file, evidence="grid")}
     rows = []
     for r in results:
         for c in r.claims:
-            paper = str(stated.get(c.id, {}).get("trajectory", c.trajectory))
+            claim = stated.get(c.id, c.claim)
+            paper = claim.trajectory or c.trajectory
             where = c.trajectory if paper == c.trajectory else (
                 f"{c.trajectory} (stated for {paper})")
-            rows.append([f"`{c.id}` (sec. {c.section}): \"{c.quote}\"", where, c.criterion,
-                         c.measured, c.threshold, f"**{c.verdict}**"])
+            rows.append([f"`{c.id}` (sec. {claim.section}): \"{claim.sentence}\"", where,
+                         claim.criterion(), c.measured(), c.threshold(), f"**{c.verdict}**"])
     if not rows:
         return "- No sweep claims recorded (the claims table is missing or empty)."
     return _table(["claim", "trajectory", "criterion", "measured", "threshold", "verdict"],
@@ -568,8 +567,8 @@ def sweep_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> st
         for traj, r in results.items():
             out.append(_sweep_trajectory(r, tag, paths[traj], figures_dir, report_dir))
         out.append(f"Sweep claims{f' (tag `{tag}`)' if tag else ''} "
-                   f"(`experiments/claims_sweep.toml`, evaluated by "
-                   f"`repro.studies.sweep.evaluate_sweep_claims`; verdicts as the data give "
+                   f"(the grid claims of `experiments/claims.toml`, evaluated by "
+                   f"`repro.analysis.claims.evaluate_claims`; verdicts as the data give "
                    f"them):\n\n"
                    + sweep_claims_table(results.values()))
     return "\n\n".join(out)
@@ -813,12 +812,12 @@ def report_inputs(store: Any = None, figures_dir: str | Path = "figures",
     """Gather the report's inputs from the stored runs (raises ``LookupError`` if a run the
     claims or figures need is not stored). ``data_dir``: where the studies of issue 7 wrote
     their tables (default: the store's root, ``data/``)."""
-    from repro.analysis.claims import collect_runs
     from repro.figures.results import FIGURES, experiment_name
+    from repro.runs.experiment import experiments_runs
 
-    claims = load_claims(claims_file)
+    claims = load_claims(claims_file, evidence="runs")
     names = [experiment_name(n) for n in FIGURES] + [c.experiment for c in claims]
-    runs = collect_runs(names, store)
+    runs = experiments_runs(names, store)
     return ReportInputs(runs=runs, results=evaluate_claims(claims, runs),
                         params=params if params is not None else load_params(),
                         figures_dir=Path(figures_dir),

@@ -28,7 +28,7 @@ from repro.runs.experiment import load_experiment
 from repro.runs.store import RunStore, StoredRun
 
 PAPER = Path("/work/shared/paper/000_3ed895351cba9a44.txt")
-CLAIMS = {c.id: c for c in load_claims()}
+CLAIMS = {c.id: c for c in load_claims(evidence="runs")}
 
 
 def frame_run(t, **cols) -> StoredRun:

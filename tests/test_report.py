@@ -23,7 +23,7 @@ from repro.report import (
 )
 from repro.runs.store import RunStore
 
-CLAIMS = load_claims()
+CLAIMS = load_claims(evidence="runs")
 P = load_params()
 
 

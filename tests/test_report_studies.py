@@ -15,6 +15,8 @@ import pytest
 import synthetic_runs as syn
 
 import repro.loop.simulate
+from repro.analysis.claims import evaluate_claims, load_claims
+from repro.analysis.grid import PointMetrics, SweepResult
 from repro.analysis.metrics import reading_noise_rms
 from repro.report import render_report, studies_section, write_report
 from repro.runs.executors import PointsReport
@@ -37,10 +39,7 @@ from repro.studies.sensitivity import (
 )
 from repro.studies.sensitivity import summarise as sens_summarise
 from repro.studies.sweep import (
-    PointMetrics,
-    SweepResult,
     SweepStudy,
-    evaluate_sweep_claims,
     grid_configs,
     load_sweep_spec,
     read_sweep_tables,
@@ -91,7 +90,7 @@ def write_fake_sweep(data: Path, nn=GOOD_NN, trajectory: str = "T1-fast",
 
     r = SweepResult(trajectory, np.array([0.0, 10.0, 100.0, 1000.0]), np.array([0.0, 10.0]),
                     table, pm(nn, keys["nn"]), pm((1.0e-4, 0.010, "ok"), keys["none"]), 1.5)
-    r.claims = evaluate_sweep_claims(r)
+    r.claims = evaluate_claims(load_claims(evidence="grid"), r)
     study = SweepStudy(spec=load_sweep_spec(), results={trajectory: r},
                        report=PointsReport(runs={}))
     write_sweep_tables(study, data)
@@ -184,9 +183,9 @@ def test_sweep_tables_read_back_as_written(tmp_path):
     assert r.kdp.tolist() == [0.0, 10.0, 100.0, 1000.0] and r.kdv.tolist() == [0.0, 10.0]
     assert (r.best().kdp, r.best().kdv) == (written.best().kdp, written.best().kdv) == (10, 10)
     assert r.boundary_text() == written.boundary_text()
-    assert [(c.id, c.verdict, c.measured, c.threshold) for c in r.claims] == \
-        [(c.id, c.verdict, c.measured, c.threshold) for c in written.claims]
-    assert all(c.criterion for c in r.claims)   # from the claims file
+    assert [(c.id, c.verdict, c.measured(), c.threshold()) for c in r.claims] == \
+        [(c.id, c.verdict, c.measured(), c.threshold()) for c in written.claims]
+    assert all(c.claim.criterion() for c in r.claims)   # from the claims file
     # the noise floor comes from the stored reference run's config
     config = _store(data).get(grid_configs(load_sweep_spec().params, "T1-fast", 8.0, [],
                                            [])["T1-fast/none"]).metadata["config"]
@@ -242,7 +241,7 @@ def test_sweep_part_shows_best_point_boundary_nn_claims_and_map(tmp_path):
     # the claims table: every claim with its criterion and the verdict the data give
     for c in r.claims:
         row = next(x for x in sweep.splitlines() if x.startswith(f"| `{c.id}`"))
-        assert c.criterion.split(";")[0] in row and c.threshold in row
+        assert c.claim.criterion().split(";")[0] in row and c.threshold() in row
         assert row.rstrip().endswith(f"**{c.verdict}** |")
     assert {c.verdict for c in r.claims} == {"pass"}
 

@@ -12,18 +12,15 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from repro.analysis.claims import evaluate_claims, load_claims
+from repro.analysis.grid import PointMetrics, SweepResult, gain_label
 from repro.cli_studies import sweep_group
 from repro.model.params import BASE_FILE, ParamsError, load_params
 from repro.runs.executors import SerialExecutor
 from repro.runs.experiment import experiment_configs, load_experiment
 from repro.runs.store import RunStore
 from repro.studies.sweep import (
-    PointMetrics,
-    SweepResult,
-    evaluate_sweep_claims,
-    gain_label,
     grid_configs,
-    load_sweep_claims,
     load_sweep_spec,
     log_grid,
     pd_gain_sweep,
@@ -132,7 +129,7 @@ def test_best_point_and_boundary():
 
 
 def _verdicts(r):
-    return {v.id: v for v in evaluate_sweep_claims(r)}
+    return {v.id: v for v in evaluate_claims(load_claims(evidence="grid"), r)}
 
 
 def test_claims_pass_on_a_grid_that_shows_them():
@@ -165,13 +162,13 @@ def test_claims_fail_where_the_data_contradict_them():
 
 
 def test_claims_file_quotes_the_paper():
-    claims = {c["id"]: c for c in load_sweep_claims()}
+    claims = {c.id: c for c in load_claims(evidence="grid")}
     assert set(claims) == {"pd-gains-unstable", "nn-beats-best-pd", "nn-damps-vs-rigid"}
     paper = PAPER.read_text() if PAPER.exists() else ""  # the paper's text, where present
     for c in claims.values():
-        assert c["quote"] and c["criterion"] and c["section"]
+        assert c.sentence and c.criterion() and c.section
         if paper:
-            assert c["quote"].replace("*", "") in paper.replace("*", "")
+            assert c.sentence.replace("*", "") in paper.replace("*", "")
 
 
 def test_tiny_sweep_end_to_end(tiny_study, tmp_path):

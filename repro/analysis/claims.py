@@ -24,8 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from repro.analysis import metrics as mt
+from repro.analysis.grid import SweepResult
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
-from repro.runs.store import StoredRun
+from repro.runs.experiment import experiments_runs
+from repro.runs.store import RunStore, StoredRun
 
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
@@ -133,18 +135,64 @@ class Claim:
 
 
 @dataclass(frozen=True)
+class GridClaim:
+    """A claim checked on a grid of runs over the PD gains with the NN and rigid references
+    (kinds ``gain-instability``, ``nn-vs-best-pd``, ``nn-vs-rigid``). ``thresholds``: the
+    kind's numbers (``monotone_fraction`` and ``error_growth``, or ``max_ratio``), each with
+    its reason in ``reasons``; ``trajectory``: the one the paper states it for."""
+
+    id: str
+    kind: str
+    figure: int
+    section: str
+    sentence: str
+    criterion_text: str
+    trajectory: str
+    thresholds: dict[str, float]
+    reasons: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def why(self) -> str:
+        return "; ".join(f"{k}: {v}" for k, v in self.reasons.items())
+
+    def criterion(self) -> str:
+        return self.criterion_text
+
+
+@dataclass(frozen=True)
 class ClaimResult:
     """A claim's measurement: the statistic per signal, the raw metric values behind it
     (display units), the verdict and a note (why n/a or fail when not from the numbers)."""
 
-    claim: Claim
+    claim: Claim | GridClaim
     values: dict[str, float] = field(default_factory=dict)
     raw: dict[str, tuple[float, ...]] = field(default_factory=dict)
     verdict: str = "n/a"
     note: str = ""
+    measured_text: str = ""     # grid kinds: the measurement in words
+    threshold_text: str = ""    # grid kinds: the criterion's thresholds in words
+    value: float = math.nan     # grid kinds: the claim's main number (for maps)
+    trajectory: str = ""        # grid kinds: the trajectory of the grid
+
+    @property
+    def id(self) -> str:
+        return self.claim.id
+
+    @property
+    def holds(self) -> bool | None:
+        """True for pass, False for fail, None for n/a."""
+        return {"pass": True, "fail": False}.get(self.verdict)
+
+    def threshold(self) -> str:
+        """The criterion's comparison, e.g. ">= 0.8"."""
+        if isinstance(self.claim, GridClaim):
+            return self.threshold_text
+        return f"{self.claim.op} {self.claim.threshold_text()}"
 
     def measured(self) -> str:
         """The measured statistic per signal, e.g. "m2 0.973, m3 0.987" (plus the note)."""
+        if isinstance(self.claim, GridClaim):
+            return self.measured_text
         unit = "" if self.claim.unit == "-" else f" {self.claim.unit}"
         text = ", ".join(f"{k} {_fmt(v)}{unit}" for k, v in self.values.items())
         if self.note:
@@ -153,6 +201,8 @@ class ClaimResult:
 
     def details(self) -> str:
         """The raw metric values behind the statistic, in display units."""
+        if isinstance(self.claim, GridClaim):
+            return ""
         unit = METRICS[self.claim.metric][0]
         parts = []
         for k, vals in self.raw.items():
@@ -173,7 +223,7 @@ class ClaimResult:
         return {"claim": self.claim.id, "figure": str(self.claim.figure),
                 "section": self.claim.section, "sentence": self.claim.sentence,
                 "criterion": self.claim.criterion(), "measured": self.measured(),
-                "threshold": f"{self.claim.op} {self.claim.threshold_text()}",
+                "threshold": self.threshold(),
                 "verdict": self.verdict, "details": self.details(), "why": self.claim.why}
 
 
@@ -195,8 +245,10 @@ def _signal_name(s: str | int) -> str:
 # Reading the file
 # ---------------------------------------------------------------------------------------------
 
-def load_claims(path: str | Path | None = None) -> list[Claim]:
-    """Read and validate the claims file (default ``experiments/claims.toml``)."""
+def load_claims(path: str | Path | None = None, evidence: str | None = None
+                ) -> list[Claim | GridClaim]:
+    """Read and validate the claims file (default ``experiments/claims.toml``); with
+    ``evidence`` ("runs" or "grid", :data:`CRITERIA`) only the claims checked on it."""
     path = Path(path) if path is not None else CLAIMS_FILE
     try:
         data = tomllib.loads(path.read_text())
@@ -207,18 +259,60 @@ def load_claims(path: str | Path | None = None) -> list[Claim]:
     entries = data.get("claims")
     if not isinstance(entries, list) or not entries:
         raise ClaimsError(f"{path}: claims: expected at least one [[claims]] table")
-    claims = [_parse_claim(e, f"{path}: claims[{i}]") for i, e in enumerate(entries)]
+    claims = []
+    for i, e in enumerate(entries):
+        at = f"{path}: claims[{i}]"
+        if not isinstance(e, dict):
+            raise ClaimsError(f"{at}: expected a table")
+        kind = e.get("kind", "metric")
+        if kind not in CRITERIA:
+            raise ClaimsError(f"{at}.kind: unknown kind {kind!r} (known: {', '.join(CRITERIA)})")
+        claims.append(CRITERIA[kind].parse(e, at))
     ids = [c.id for c in claims]
     dupes = sorted({i for i in ids if ids.count(i) > 1})
     if dupes:
         raise ClaimsError(f"{path}: claims: duplicate id {dupes[0]!r}")
+    if evidence is not None:
+        claims = [c for c in claims if CRITERIA[_kind(c)].evidence == evidence]
     return claims
+
+
+def _kind(claim: Claim | GridClaim) -> str:
+    return claim.kind if isinstance(claim, GridClaim) else "metric"
+
+
+def _parse_grid_claim(e: Any, at: str) -> GridClaim:
+    keys = {"id", "kind", "figure", "section", "sentence", "criterion", "trajectory"}
+    kind = e["kind"]
+    need = CRITERIA[kind].thresholds
+    for key in (*keys - {"trajectory"}, *need):
+        if key not in e:
+            raise ClaimsError(f"{at}.{key}: missing")
+    unknown = sorted(set(e) - keys - set(need))
+    if unknown:
+        raise ClaimsError(f"{at}.{unknown[0]}: unknown key")
+    at = f"{at} ({e['id']})"
+    values, reasons = {}, {}
+    for key in need:
+        entry = e[key]
+        if not (isinstance(entry, dict) and isinstance(entry.get("reason"), str)
+                and entry["reason"]):
+            raise ClaimsError(f"{at}.{key}: expected {{ value, unit, reason }}")
+        v = entry.get("value")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ClaimsError(f"{at}.{key}.value: expected a number")
+        values[key], reasons[key] = float(v), entry["reason"]
+    return GridClaim(id=str(e["id"]), kind=kind, figure=int(e["figure"]),
+                     section=str(e["section"]), sentence=str(e["sentence"]),
+                     criterion_text=str(e["criterion"]),
+                     trajectory=str(e.get("trajectory", "")), thresholds=values,
+                     reasons=reasons)
 
 
 def _parse_claim(e: Any, at: str) -> Claim:
     if not isinstance(e, dict):
         raise ClaimsError(f"{at}: expected a table")
-    unknown = sorted(set(e) - _KEYS)
+    unknown = sorted(set(e) - _KEYS - {"kind"})
     if unknown:
         raise ClaimsError(f"{at}.{unknown[0]}: unknown key")
     for key in _REQUIRED:
@@ -309,8 +403,8 @@ def settling_band(claim: Claim, run: StoredRun, band_run: StoredRun, signal: str
     return max(claim.band_fraction * peak, claim.band_noise_factor * noise)
 
 
-def evaluate_claim(claim: Claim, runs: Mapping[str, Mapping[str, Any]]) -> ClaimResult:
-    """Measure one claim on ``runs[experiment][label]`` (StoredRun, StoredRun or DataFrame)."""
+def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> ClaimResult:
+    """Measure one metric claim on ``runs[experiment][label]``."""
     exp_runs = runs.get(claim.experiment)
     if exp_runs is None:
         return ClaimResult(claim, note=f"experiment {claim.experiment!r} not run")
@@ -359,10 +453,124 @@ def evaluate_claim(claim: Claim, runs: Mapping[str, Mapping[str, Any]]) -> Claim
     return ClaimResult(claim, values, raw, "pass" if passed else "fail")
 
 
-def evaluate_claims(claims: Iterable[Claim], runs: Mapping[str, Mapping[str, Any]]
-                    ) -> list[ClaimResult]:
-    """:func:`evaluate_claim` of every claim."""
-    return [evaluate_claim(c, runs) for c in claims]
+def _evaluate_grid_claim(claim: GridClaim, result: SweepResult) -> ClaimResult:
+    """A grid kind's evaluator on one grid (a trajectory's sweep)."""
+    measured, threshold, ok, value = _GRID_EVALUATORS[claim.kind](result, claim)
+    return ClaimResult(claim, verdict=_verdict(ok), measured_text=measured,
+                       threshold_text=threshold, value=value, trajectory=result.trajectory)
+
+
+def _verdict(ok: bool | None) -> str:
+    return "n/a" if ok is None else ("pass" if ok else "fail")
+
+
+def _eval_unstable(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, float]:
+    t = r.table
+    bad = t[t.status == "unstable"]
+    status = {(row.kdp, row.kdv): row.status for row in t.itertuples()}
+    monotone = 0
+    for row in bad.itertuples():
+        above = [s for (p, v), s in status.items() if p >= row.kdp and v >= row.kdv]
+        monotone += all(s == "unstable" for s in above)
+    frac = monotone / len(bad) if len(bad) else math.nan
+    stable = t[t.status == "ok"]
+    base = r.zero_gain_error
+    growth = float(stable.joint_error_rad.max() / base) if len(stable) and base > 0 else math.nan
+    if len(stable):
+        worst = stable.loc[stable.joint_error_rad.idxmax()]
+        where = f" at K_dp = {worst.kdp:g}, K_dv = {worst.kdv:g}"
+    else:
+        where = ""
+    need_f, need_g = c.thresholds["monotone_fraction"], c.thresholds["error_growth"]
+    measured = (f"{len(bad)} unstable of {len(t)}; {frac:.2f} of them monotone; joint error "
+                f"up to {growth:.2f}x the K_d = 0 value{where}")
+    threshold = f"unstable points exist, monotone >= {need_f:g}, growth >= {need_g:g}x"
+    if not len(stable):
+        return measured, threshold, None, growth
+    ok = bool(len(bad)) and frac >= need_f and growth >= need_g
+    return measured, threshold, ok, growth
+
+
+def _eval_nn_best(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, float]:
+    best = r.best()
+    limit = c.thresholds["max_ratio"]
+    threshold = (f"NN stable, NN joint error <= {r.tracking_tolerance:g}x rigid, "
+                 f"NN / best PD < {limit:g}")
+    if best is None:
+        return "no stable PD point within the tracking tolerance", threshold, None, math.nan
+    ratio = _ratio(r.nn.vibration, best.vibration_m)
+    nn_track = r.nn.joint_error <= r.tracking_limit
+    measured = (f"NN {fmt_mm(r.nn.vibration)} vs best PD {fmt_mm(best.vibration_m)} mm at "
+                f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g} (ratio {ratio:.2f}); NN joint error "
+                f"{r.nn.joint_error / r.rigid.joint_error:.2f}x rigid")
+    if not r.nn.stable:
+        return f"NN run {r.nn.status}", threshold, False, math.nan
+    return measured, threshold, bool(nn_track and ratio < limit), ratio
+
+
+def _eval_nn_rigid(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, float]:
+    limit = c.thresholds["max_ratio"]
+    threshold = f"NN stable, NN / rigid <= {limit:g}"
+    if not r.rigid.stable:
+        return f"rigid run {r.rigid.status}", threshold, None, math.nan
+    if not r.nn.stable:
+        return f"NN run {r.nn.status}", threshold, False, math.nan
+    ratio = _ratio(r.nn.vibration, r.rigid.vibration)
+    measured = (f"NN {fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
+                f"(ratio {ratio:.2f})")
+    return measured, threshold, bool(ratio <= limit), ratio
+
+
+def _ratio(a: float, b: float) -> float:
+    if b > 0:
+        return float(a / b)
+    return 1.0 if a == b == 0 else math.inf
+
+
+def fmt_mm(x: float) -> str:
+    """A length in m as mm with 4 decimals ("nan" if undefined)."""
+    return f"{1e3 * x:.4f}" if x == x else "nan"
+
+
+_GRID_EVALUATORS: dict[str, Callable[[SweepResult, GridClaim],
+                                     tuple[str, str, bool | None, float]]] = {
+    "gain-instability": _eval_unstable,
+    "nn-vs-best-pd": _eval_nn_best,
+    "nn-vs-rigid": _eval_nn_rigid,
+}
+
+
+@dataclass(frozen=True)
+class Criterion:
+    """A kind of claim: what it is checked on (``evidence``: "runs", the stored runs of
+    experiments by ``{experiment: {label: run}}``, or "grid", a
+    :class:`repro.analysis.grid.SweepResult`), how its file entry is read, how it is evaluated,
+    and (grid kinds) the names of its thresholds."""
+
+    evidence: str
+    parse: Callable[[Any, str], Any]
+    evaluate: Callable[[Any, Any], ClaimResult]
+    thresholds: tuple[str, ...] = ()
+
+
+#: The kinds of claims, by the ``kind`` of their file entries.
+CRITERIA: dict[str, Criterion] = {
+    "metric": Criterion("runs", _parse_claim, _metric_claim),
+    "gain-instability": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim,
+                                  ("monotone_fraction", "error_growth")),
+    "nn-vs-best-pd": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim, ("max_ratio",)),
+    "nn-vs-rigid": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim, ("max_ratio",)),
+}
+
+
+def evaluate_claim(claim: Claim | GridClaim, evidence: Any) -> ClaimResult:
+    """The verdict of one claim on its evidence (:class:`Criterion`)."""
+    return CRITERIA[_kind(claim)].evaluate(claim, evidence)
+
+
+def evaluate_claims(claims: Iterable[Claim | GridClaim], evidence: Any) -> list[ClaimResult]:
+    """:func:`evaluate_claim` of every claim on the same evidence."""
+    return [evaluate_claim(c, evidence) for c in claims]
 
 
 def claims_rows(results: Iterable[ClaimResult]) -> list[dict[str, str]]:
@@ -375,25 +583,12 @@ def claims_rows(results: Iterable[ClaimResult]) -> list[dict[str, str]]:
 TABLE_COLUMNS = ["claim", "criterion", "measured", "threshold", "verdict"]
 
 
-def collect_runs(experiments: Iterable[str], store: Any = None) -> dict[str, dict[str, StoredRun]]:
-    """The stored runs of the named experiments, ``{experiment: {label: StoredRun}}``; raises
-    ``LookupError`` if a run is not stored (never simulates)."""
-    from repro.runs.experiment import experiment_runs, load_experiment
-    from repro.runs.store import RunStore
-
-    store = store if store is not None else RunStore()
-    out: dict[str, dict[str, StoredRun]] = {}
-    for name in dict.fromkeys(experiments):
-        stored = experiment_runs(load_experiment(name), store)
-        out[name] = {label: s for label, s in stored.items()}
-    return out
-
-
-def check_claims(store: Any = None, path: str | Path | None = None
+def check_claims(store: RunStore, path: str | Path | None = None
                  ) -> tuple[list[ClaimResult], list[dict[str, str]]]:
-    """Evaluate the claims file on the stored runs of ``store`` (default ``data/``): returns
-    the results and the table rows (:data:`TABLE_COLUMNS` and more)."""
-    claims = load_claims(path)
-    runs = collect_runs([c.experiment for c in claims], store)
+    """Evaluate the claims of the claims file checked on experiments' runs on the stored runs
+    of ``store`` (never simulates; a missing run raises ``LookupError``): the results and the
+    table rows (:data:`TABLE_COLUMNS` and more)."""
+    claims = load_claims(path, evidence="runs")
+    runs = experiments_runs([c.experiment for c in claims], store)
     results = evaluate_claims(claims, runs)
     return results, claims_rows(results)

@@ -11,9 +11,9 @@ import numpy as np
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
+from repro.analysis.claims import load_claims
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.sensitivity import FACTORS, SensitivityResult, nominal_value, thresholds
-from repro.studies.sweep import load_sweep_claims
 
 FIGURE_NAME = "sensitivity"
 PAIRS_FIGURE_NAME = "sensitivity_pairs"
@@ -26,7 +26,7 @@ _VALUE = {"pd-gains-unstable": "joint error growth (x K_d = 0)",
 def plot_sensitivity(result: SensitivityResult) -> Figure:
     """Rows: claims; columns: factors (one at a time, the nominal setting included)."""
     spec = result.spec
-    claims = {c["id"]: c for c in load_sweep_claims()}
+    claims = {c.id: c for c in load_claims(evidence="grid")}
     factors = list(spec.factors)
     n_r, n_c = len(spec.claims), len(factors)
     fig = new_figure(figsize=(2.6 * n_c + 0.6, 2.2 * n_r + 0.6))

@@ -27,7 +27,7 @@ keyed by the config and the code version: an identical request reuses the stored
 from __future__ import annotations
 
 import tomllib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -253,6 +253,14 @@ def experiment_runs(experiment: Experiment, store: RunStore) -> dict[str, Stored
                               f"'repro run {experiment.name}' first")
         out[label] = stored
     return out
+
+
+def experiments_runs(names: Iterable[str], store: RunStore
+                     ) -> dict[str, dict[str, StoredRun]]:
+    """The stored runs of the named experiments, ``{experiment: {label: run}}``; raises
+    ``LookupError`` if a run is not stored (never simulates)."""
+    return {name: experiment_runs(load_experiment(name), store)
+            for name in dict.fromkeys(names)}
 
 
 def experiment_frames(experiment: Experiment, store: RunStore) -> dict[str, pd.DataFrame]:

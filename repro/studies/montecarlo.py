@@ -13,7 +13,7 @@ controllers run on the same perturbed plant with the same seeds, so their differ
 paired. Every run is a stored point (cache and resume as for the sweep).
 
 Outputs: one row per (sample, controller) with its perturbations and measures
-(:func:`repro.studies.sweep.point_metrics`), a summary per controller (stable fraction, median and
+(:func:`repro.analysis.grid.point_metrics`), a summary per controller (stable fraction, median and
 10-90 % range of residual vibration and joint error) and the paired comparisons (how often the
 NN beats the best PD and rigid control, and the claims of ``experiments/claims_sweep.toml``
 evaluated per sample).
@@ -32,22 +32,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from repro.analysis.claims import evaluate_claims, load_claims
+from repro.analysis.grid import PointMetrics, SweepResult, point_metrics
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
 from repro.runs.experiment import Experiment, RunSpec, run_config, stored_signs
 from repro.runs.store import RunStore
-from repro.studies.sweep import (
-    SweepResult,
-    best_pd_gains,
-    evaluate_sweep_claims,
-    load_sweep_claims,
-    load_sweep_spec,
-    pd_gain_sweep,
-    point_metrics,
-    read_study_file,
-)
+from repro.studies.study_file import read_study_file
+from repro.studies.sweep import best_pd_gains, load_sweep_spec, pd_gain_sweep
 
 MONTECARLO_FILE = EXPERIMENTS_DIR / "montecarlo.toml"
 #: The controllers compared, in display order: damper name -> description.
@@ -302,11 +296,11 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
     frac(err["nn"] <= err["none"] * tol, f"NN joint error <= {tol:g}x rigid",
          err["nn"] / err["none"])
     # the claims, per sample, on a one-point "grid" (the fixed PD gains) and the references
-    claims = [c for c in load_sweep_claims() if c["id"] != "pd-gains-unstable"]
-    tally: dict[str, list[str]] = {c["id"]: [] for c in claims}
+    claims = [c for c in load_claims(evidence="grid") if c.kind != "gain-instability"]
+    tally: dict[str, list[str]] = {c.id: [] for c in claims}
     for _, g in samples.groupby("sample"):
         r = _one_point_result(g, gains, spec.trajectory, tol)
-        for v in evaluate_sweep_claims(r, claims):
+        for v in evaluate_claims(claims, r):
             tally[v.id].append(v.verdict)
     for cid, verdicts in tally.items():
         passed = verdicts.count("pass")
@@ -318,8 +312,6 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
 
 def _one_point_result(g: pd.DataFrame, gains: tuple[float, float], trajectory: str,
                       tolerance: float) -> SweepResult:
-    from repro.studies.sweep import PointMetrics
-
     def pm(ctrl: str) -> PointMetrics:
         row = g[g.controller == ctrl].iloc[0]
         return PointMetrics(row.status, row.reason, math.nan, math.nan, row.vibration_m,

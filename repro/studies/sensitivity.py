@@ -5,7 +5,8 @@ The paper gives no platform mass, spring rates, damping, servo gains (Kp, Kv of 
 trajectory speeds; ``experiments/base.toml`` assumes them. This study varies them one at a time
 (and pairs, for the cheap claims) over the plausible ranges of ``experiments/sensitivity.toml``
 and, at each setting, runs a PD gain grid (eq. 13) with the NN damper and rigid-body control
-alone, then checks the claims of ``experiments/claims_sweep.toml`` (:mod:`repro.studies.sweep`). Its
+alone, then checks the grid claims of ``experiments/claims.toml``
+(:mod:`repro.analysis.claims`). Its
 summary says, per claim, whether the verdict at the nominal assumptions survives every setting
 (robust) or flips somewhere (hinges on that assumption).
 
@@ -26,7 +27,7 @@ Every run is a stored point: cache and resume as for the sweep; on a cluster,
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,21 +35,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from repro.analysis.claims import GridClaim, evaluate_claims, load_claims
+from repro.analysis.grid import SweepResult, sweep_result
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
 from repro.runs.experiment import stored_signs
 from repro.runs.store import RunStore
-from repro.studies.sweep import (
-    SweepResult,
-    evaluate_sweep_claims,
-    grid_configs,
-    load_sweep_claims,
-    load_sweep_spec,
-    read_study_file,
-    sweep_result,
-)
+from repro.studies.study_file import read_study_file
+from repro.studies.sweep import grid_configs, load_sweep_spec
 
 SENSITIVITY_FILE = EXPERIMENTS_DIR / "sensitivity.toml"
 _MOVE_TIME = {"T1-fast": "t1_fast_move_time", "T1-slow": "t1_slow_move_time",
@@ -137,7 +133,7 @@ def load_sensitivity_spec(path: str | Path = SENSITIVITY_FILE, *,
     params, v, path = read_study_file(path, "sensitivity")
     where = f"{path}: sensitivity"
     raw = tomllib.loads(Path(path).read_text())["sensitivity"]
-    known = {c["id"] for c in load_sweep_claims()}
+    known = {c.id for c in load_claims(evidence="grid")}
     claims = tuple(v.get("claims", sorted(known)))
     for c in claims:
         if c not in known:
@@ -293,21 +289,21 @@ def run_sensitivity(spec: SensitivitySpec | None = None, store: RunStore | None 
     report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
                         progress=progress)
     report.raise_if_lost("study")
-    claims = {c["id"]: c for c in load_sweep_claims()}
+    claims = {c.id: c for c in load_claims(evidence="grid")}
     tol = load_sweep_spec().tracking_tolerance
     rows, results = [], {}
     for s in settings(spec):
         kdp, kdv = (spec.kdp, spec.kdv) if s.grid else ((), ())
         r = sweep_result(spec.trajectory, kdp, kdv, report.runs, tol, prefix=f"{s.id}/",
                          delta_units=spec.params.damper.delta_units)
-        r.claims = evaluate_sweep_claims(r, [claims[c] for c in s.claims])
+        r.claims = evaluate_claims([claims[c] for c in s.claims], r)
         results[s.id] = r
         for v in r.claims:
             row: dict[str, Any] = {"setting": s.id, "kind": s.kind}
             row.update({f: math.nan for f in spec.factors})
             row.update(dict(s.values))
             row.update({"claim": v.id, "verdict": v.verdict, "value": v.value,
-                        "measured": v.measured, "threshold": v.threshold})
+                        "measured": v.measured(), "threshold": v.threshold()})
             rows.append(row)
     out = SensitivityResult(spec=spec, table=pd.DataFrame(rows), results=results,
                             report=report)
@@ -359,11 +355,12 @@ def write_sensitivity_tables(result: SensitivityResult, data_dir: str | Path) ->
             atomic_write_text(d / "sensitivity_summary.txt", "\n".join(result.summary) + "\n")]
 
 
-def thresholds(claim: Mapping[str, Any]) -> list[float]:
-    """The threshold lines of a claim's number (:attr:`repro.studies.sweep.ClaimVerdict.value`)."""
-    if claim["id"] == "pd-gains-unstable":
-        return [float(claim["error_growth"])]
-    return [float(claim["max_ratio"])]
+def thresholds(claim: GridClaim) -> list[float]:
+    """The threshold lines of a claim's number
+    (:attr:`repro.analysis.claims.ClaimResult.value`)."""
+    if claim.kind == "gain-instability":
+        return [claim.thresholds["error_growth"]]
+    return [claim.thresholds["max_ratio"]]
 
 
 # ---------------------------------------------------------------------------------------------
