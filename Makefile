@@ -34,5 +34,5 @@ lint: $(STAMP)
 	$(BIN)/ruff check .
 
 clean:
-	rm -rf data/*.parquet data/*.csv data/*.txt data/*.json data/*.key figures/*.png figures/*.pdf \
+	rm -rf data/signs data/*.parquet data/*.csv data/*.txt data/*.json data/*.key figures/*.png figures/*.pdf \
 	       figures/*.svg REPORT.md

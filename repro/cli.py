@@ -18,12 +18,12 @@ from repro import __version__
 from repro.cli_common import (
     StudyProgress,
     executor_options,
-    format_table,
     friendly_errors,
     open_executor,
 )
 from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
 from repro.model.params import load_params
+from repro.text import format_table
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -93,86 +93,29 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
 def plant_cmd(param_file: Path | None) -> None:
     """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients and
     the platform's natural frequencies with the arm at rest (locked)."""
-    from repro.model.plant import describe_plant
+    from repro.pipeline import plant_text
 
-    p = load_params(param_file)
-    d = describe_plant(p)
-    click.echo(f"total mass on the springs   {d.total_mass:.2f} kg")
-    click.echo(f"static deflection at rest   gamma {d.static_delta[0] * 1e3:.4f} mm, "
-               f"alpha {d.static_delta[1] * 1e3:.4f} mrad, beta {d.static_delta[2] * 1e3:.4f} mrad")
-    click.echo(f"  -m g / K_gamma            {d.analytic_sag * 1e3:.4f} mm")
-    click.echo("natural frequencies (arm locked at rest): "
-               + ", ".join(f"{f:.3f} Hz" for f in d.frequencies))
-    click.echo("damping coefficients        gamma {:.1f} N s/m, alpha {:.1f} N m s/rad, "
-               "beta {:.1f} N m s/rad".format(*d.damping))
+    click.echo(plant_text(load_params(param_file)))
 
 
 @main.command("reproduce")
-@click.option("--jobs", "-j", default=2, show_default=True, type=click.IntRange(min=1),
-              help="Runs computed in parallel.")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store and study tables.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where the figures go.")
-@click.option("--force", is_flag=True, help="Recompute runs even if stored.")
+@executor_options
 @click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
               show_default=True, help="Where the report is written.")
 @click.option("--sensitivity", is_flag=True,
               help="Also the claim sensitivity map (about 600 runs: minutes).")
-@click.pass_context
 @friendly_errors
-def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
-                  force: bool, report: Path, sensitivity: bool) -> None:
+def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
+                  address: str | None, report: Path, sensitivity: bool) -> None:
     """Everything: the plant's summary, the sign identification, the sensor-placement study,
     every experiment (stored runs are reused), figures 6-10, the claims, the PD gain sweep and
-    the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md."""
-    from repro.runs.experiment import experiment_names
+    the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md
+    (repro.pipeline.reproduce)."""
+    from repro.pipeline import reproduce
 
-    click.echo("== plant ==")
-    ctx.invoke(plant_cmd)
-    studies = (
-        ("sign matrix (eq. 14), identified", "sign_matrix",
-         [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
-         lambda: ctx.invoke(identify_signs_cmd, data_dir=data_dir, fig_dir=fig_dir,
-                            quiet=True)),
-        ("sensor placement (section IV.A)", "placement",
-         [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
-         lambda: ctx.invoke(placement_cmd, data_dir=data_dir, fig_dir=fig_dir)),
-    )
-    _run_studies(studies, data_dir, force)
-    click.echo("\n== experiments ==")
-    names = experiment_names()
-    ctx.invoke(run_cmd, experiments=tuple(names), jobs=jobs, data_dir=data_dir, force=force)
-    click.echo("\n== figures ==")
-    ctx.invoke(fig6_cmd, fig_dir=fig_dir)
-    from repro.figures.results import draw_all
-    from repro.runs.store import RunStore
-
-    store = RunStore(data_dir)
-    for path in draw_all(store, fig_dir):
-        click.echo(f"wrote {path}")
-    click.echo("\n== the paper's claims ==")
-    ctx.invoke(check_cmd, data_dir=data_dir)
-    from repro.cli_studies import montecarlo_cmd, pd_gains_cmd, sensitivity_cmd
-
-    studies = [
-        ("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd",
-         [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"],
-         lambda: ctx.invoke(pd_gains_cmd, data_dir=data_dir, fig_dir=fig_dir, jobs=jobs,
-                            force=force)),
-        ("beyond the paper: robustness Monte Carlo", "montecarlo",
-         [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
-         lambda: ctx.invoke(montecarlo_cmd, data_dir=data_dir, fig_dir=fig_dir, jobs=jobs,
-                            force=force)),
-    ]
-    if sensitivity:
-        studies.append(("beyond the paper: claim sensitivity map", "sensitivity",
-                        [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
-                        lambda: ctx.invoke(sensitivity_cmd, data_dir=data_dir,
-                                           fig_dir=fig_dir, jobs=jobs, force=force)))
-    _run_studies(studies, data_dir, force)
-    click.echo("\n== report ==")
-    ctx.invoke(report_cmd, data_dir=data_dir, fig_dir=fig_dir, out=report)
+    with open_executor(jobs, address) as executor:
+        reproduce(data_dir, fig_dir, report, executor, force=force, retry_failed=retry_failed,
+                  sensitivity=sensitivity, echo=click.echo, progress=StudyProgress)
 
 
 @main.command("identify-signs",
@@ -369,23 +312,6 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
     paths = draw_fig6(load_params(param_file), fig_dir)
     click.echo("wrote " + ", ".join(str(p) for p in paths))
-
-
-def _run_studies(studies: Any, data_dir: Path, force: bool) -> None:
-    """Run each (title, name, outputs, run) study unless its outputs are up to date with the
-    parameters and the simulation code (see repro.studies.cache)."""
-    from repro.studies.cache import is_current, mark_current
-
-    params = load_params().to_dict()
-    for title, name, outputs, run_study in studies:
-        click.echo(f"\n== {title} ==")
-        stamp = data_dir / f"{name}.key"
-        config = {"study": name, "params": params}
-        if not force and is_current(stamp, config, outputs):
-            click.echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
-            continue
-        run_study()
-        mark_current(stamp, config)
 
 
 def _figure_command(n: int) -> click.Command:

@@ -25,10 +25,10 @@ import click
 from repro.cli_common import (
     StudyProgress,
     executor_options,
-    format_table,
     one_line_errors,
     open_executor,
 )
+from repro.text import format_table
 
 _TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
 

@@ -42,6 +42,16 @@ def code_version(packages: tuple[str, ...] = SIMULATION_PACKAGES) -> str:
     return h.hexdigest()
 
 
+def source_version() -> str:
+    """sha256 (hex) over every ``.py`` file of the package (studies' caches: a study's own code
+    decides its tables as much as the simulation's does)."""
+    h = hashlib.sha256()
+    for path in sorted(_PACKAGE_DIR.rglob("*.py")):
+        h.update(path.relative_to(_PACKAGE_DIR).as_posix().encode() + b"\0")
+        h.update(path.read_bytes())
+    return h.hexdigest()
+
+
 @functools.lru_cache(maxsize=1)
 def package_versions() -> dict[str, str]:
     """Installed versions of :data:`PACKAGES` ("not installed" where missing)."""

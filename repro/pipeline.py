@@ -1,0 +1,211 @@
+"""The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
+``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
+study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
+Carlo (the sensitivity map on request) and REPORT.md.
+
+Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
+``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
+the parameter set, the study's own files, the claims file and the package's code) and its
+outputs exist; ``force`` recomputes everything.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from repro.model.params import BASE_FILE, EXPERIMENTS_DIR, Params, load_params
+from repro.provenance import source_version
+from repro.runs.executors import Executor, ProgressState, SerialExecutor
+from repro.runs.store import RunStore
+from repro.text import format_table
+
+Echo = Callable[[str], None]
+Progress = Callable[[str], Callable[[ProgressState], None] | None]
+
+
+@dataclass
+class Reproduction:
+    """What :func:`reproduce` did: the files it wrote, the studies it reused, the claims."""
+
+    written: list[Path] = field(default_factory=list)
+    reused: list[str] = field(default_factory=list)
+    claims_passed: int = 0
+    claims_total: int = 0
+
+
+def study_inputs(name: str, params: Params, files: Sequence[Path] = ()) -> dict[str, Any]:
+    """What a study's outputs depend on: the parameter set, the contents of ``files`` (the
+    study's own file, the claims file, ...) and every source file of the package (a study's
+    own code decides its tables as much as the simulation's does)."""
+    import hashlib
+
+    def digest(path: Path) -> str:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+    return {"study": name, "params": params.to_dict(),
+            "files": {Path(f).name: digest(f) for f in files}, "code": source_version()}
+
+
+def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
+              report: str | Path = "REPORT.md", executor: Executor | None = None, *,
+              force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
+              echo: Echo = print,
+              progress: Progress | None = None) -> Reproduction:
+    """Run everything (see the module docstring); print what happens through ``echo``;
+    ``progress(label)`` gives the progress callback of a batch of runs (None: silent);
+    ``retry_failed`` recomputes the experiments' runs stored as failed."""
+    from repro.analysis.claims import CLAIMS_FILE, TABLE_COLUMNS, check_claims
+    from repro.figures.fig6 import draw_fig6
+    from repro.figures.results import draw_all
+    from repro.report import write_report
+    from repro.runs.experiment import experiment_names, load_experiment, run_experiments
+
+    data_dir, fig_dir = Path(data_dir), Path(fig_dir)
+    executor = executor if executor is not None else SerialExecutor()
+    progress = progress or (lambda label: None)
+    store = RunStore(data_dir)
+    params = load_params()
+    out = Reproduction()
+
+    echo("== plant ==")
+    echo(plant_text(params))
+
+    def study(title: str, name: str, files: Sequence[Path], outputs: Sequence[Path],
+              run: Callable[[], list[Path]]) -> None:
+        from repro.studies.cache import is_current, mark_current
+
+        echo(f"\n== {title} ==")
+        stamp = data_dir / f"{name}.key"
+        inputs = study_inputs(name, params, files)
+        if not force and is_current(stamp, inputs, outputs):
+            echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
+            out.reused.append(name)
+            return
+        written = run()
+        mark_current(stamp, inputs)
+        out.written.extend(written)
+        echo("wrote " + ", ".join(str(p) for p in written))
+
+    study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
+          [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
+          lambda: _sign_study(params, data_dir, fig_dir, echo))
+    study("sensor placement (section IV.A)", "placement", [BASE_FILE],
+          [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
+          lambda: _placement_study(params, data_dir, fig_dir))
+
+    echo("\n== experiments ==")
+    experiments = [load_experiment(n) for n in experiment_names()]
+    runs = run_experiments(experiments, store, executor, force=force,
+                           retry_failed=retry_failed, progress=progress("experiments"))
+    echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
+         f"{len(runs.failed)} failed")
+
+    echo("\n== figures ==")
+    figures = draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
+    out.written.extend(figures)
+    echo("wrote " + ", ".join(str(p) for p in figures))
+
+    echo("\n== the paper's claims ==")
+    results, rows = check_claims(store)
+    echo(format_table(rows, TABLE_COLUMNS, width=70))
+    out.claims_passed = sum(r.verdict == "pass" for r in results)
+    out.claims_total = len(results)
+    echo(f"{out.claims_passed} of {out.claims_total} claims pass")
+
+    sweep_file = EXPERIMENTS_DIR / "sweep.toml"
+    study("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd", [sweep_file, CLAIMS_FILE],
+          [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"],
+          lambda: _sweep_study(store, executor, force, progress, data_dir, fig_dir, echo))
+    study("beyond the paper: robustness Monte Carlo", "montecarlo",
+          [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, CLAIMS_FILE],
+          [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
+          lambda: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir, echo))
+    if sensitivity:
+        study("beyond the paper: claim sensitivity map", "sensitivity",
+              [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, CLAIMS_FILE],
+              [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
+              lambda: _sensitivity_study(store, executor, force, progress, data_dir, fig_dir,
+                                         echo))
+
+    echo("\n== report ==")
+    path = write_report(report, store, fig_dir)
+    out.written.append(path)
+    echo(f"wrote {path}")
+    return out
+
+
+def plant_text(params: Params) -> str:
+    """The plant's headline numbers (:func:`repro.model.plant.describe_plant`) in lines."""
+    from repro.model.plant import describe_plant
+
+    d = describe_plant(params)
+    return "\n".join([
+        f"total mass on the springs   {d.total_mass:.2f} kg",
+        f"static deflection at rest   gamma {d.static_delta[0] * 1e3:.4f} mm, "
+        f"alpha {d.static_delta[1] * 1e3:.4f} mrad, beta {d.static_delta[2] * 1e3:.4f} mrad",
+        f"  -m g / K_gamma            {d.analytic_sag * 1e3:.4f} mm",
+        "natural frequencies (arm locked at rest): "
+        + ", ".join(f"{f:.3f} Hz" for f in d.frequencies),
+        "damping coefficients        gamma {:.1f} N s/m, alpha {:.1f} N m s/rad, "
+        "beta {:.1f} N m s/rad".format(*d.damping)])
+
+
+def _sign_study(params: Params, data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.signs import plot_sign_identification
+    from repro.fileio import atomic_write_text
+    from repro.identify.signs import compare_with_paper, identify_signs
+
+    ident = identify_signs(params)
+    rows = compare_with_paper(ident.used, params.damper.paper_sign_matrix)
+    echo(f"{sum(r['agree'] for r in rows)} of {len(rows)} entries agree with eq. 15")
+    return [atomic_write_text(data_dir / "sign_matrix.json", ident.to_json()),
+            plot_sign_identification(ident, fig_dir / "sign_identification.png")]
+
+
+def _placement_study(params: Params, data_dir: Path, fig_dir: Path) -> list[Path]:
+    from repro.figures.placement import FIGURE_NAME, plot_placement
+    from repro.studies.placement import placement_study, write_study
+
+    result = placement_study(params)
+    return [*write_study(result, data_dir), plot_placement(result.table, fig_dir / FIGURE_NAME)]
+
+
+def _sweep_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                 data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.sweep_maps import draw_sweep_maps
+    from repro.studies.sweep import pd_gain_sweep, summary_lines, write_sweep_tables
+
+    study = pd_gain_sweep(store=store, executor=executor, force=force,
+                          progress=progress("sweep"))
+    for line in summary_lines(study):
+        echo(line)
+    return (write_sweep_tables(study, data_dir)
+            + draw_sweep_maps(list(study.results.values()), fig_dir))
+
+
+def _montecarlo_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                      data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.montecarlo import draw_montecarlo
+    from repro.studies.montecarlo import run_montecarlo, summary_lines, write_montecarlo_tables
+
+    result = run_montecarlo(store=store, executor=executor, force=force,
+                            progress=progress("montecarlo"),
+                            sweep_progress=progress("sweep (for the best PD gains)"))
+    for line in summary_lines(result):
+        echo(line)
+    return write_montecarlo_tables(result, data_dir) + draw_montecarlo(result, fig_dir)
+
+
+def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                       data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.sensitivity import draw_sensitivity
+    from repro.studies.sensitivity import run_sensitivity, write_sensitivity_tables
+
+    result = run_sensitivity(store=store, executor=executor, force=force,
+                             progress=progress("sensitivity"))
+    for line in result.summary:
+        echo(line)
+    return write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir)
