@@ -71,3 +71,32 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert r.exit_code == 0
     assert r.output.count("up to date:") == 4  # signs, placement, sweep, Monte Carlo
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
+    # the same pipeline from Python, as a library call: nothing to do, every study reused
+    from repro.pipeline import reproduce
+
+    lines: list[str] = []
+    done = reproduce(data, figs, report, echo=lines.append)
+    assert sorted(done.reused) == ["montecarlo", "placement", "sign_matrix", "sweep_pd"]
+    assert done.claims_total == 9 and f"{done.claims_passed} of 9 claims pass" in lines
+    assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
+
+
+def test_a_study_is_stale_when_any_input_it_reads_changes(tmp_path):
+    """The stamp covers the study's own file (e.g. the sweep's grid density), not only the
+    parameters and the simulation code."""
+    from repro.model.params import load_params
+    from repro.pipeline import study_inputs
+    from repro.studies.cache import is_current, mark_current
+
+    study_file = tmp_path / "sweep.toml"
+    study_file.write_text("per_decade = 1\n")
+    out = tmp_path / "table.csv"
+    out.write_text("x\n")
+    stamp = tmp_path / "sweep.key"
+    params = load_params()
+    mark_current(stamp, study_inputs("sweep_pd", params, [study_file]))
+    assert is_current(stamp, study_inputs("sweep_pd", params, [study_file]), [out])
+    study_file.write_text("per_decade = 4\n")
+    assert not is_current(stamp, study_inputs("sweep_pd", params, [study_file]), [out])
+    changed = params.replace(**{"platform.mass": 31.0})
+    assert not is_current(stamp, study_inputs("sweep_pd", changed, [study_file]), [out])

@@ -140,3 +140,18 @@ def test_run_and_runs_commands(short, tmp_path):
     assert "short/kd0" in r.output and "short/nn" in r.output
     r = CliRunner().invoke(main, ["runs", "--data-dir", str(data)])
     assert r.exit_code == 0 and "kd0" in r.output and "ok" in r.output
+
+
+def test_experiments_run_on_a_dask_cluster_like_on_the_others(short, tmp_path):
+    """One runner: `repro run --address local` (a Dask LocalCluster) stores the same runs as
+    the serial executor."""
+    pytest.importorskip("distributed")
+    serial = run_experiment(load_experiment(short), RunStore(tmp_path / "a"), SerialExecutor())
+    r = CliRunner().invoke(main, ["run", str(short), "--data-dir", str(tmp_path / "b"),
+                                  "--address", "local", "-j", "2"])
+    assert r.exit_code == 0, r.output
+    dask = RunStore(tmp_path / "b")
+    for label, run in serial.items():
+        other = dask.get(experiment_configs(load_experiment(short))[label])
+        assert other is not None and other.to_pandas().equals(run.to_pandas())
+
