@@ -84,8 +84,9 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
               help="Parameter file (default experiments/base.toml).")
 @friendly_errors
 def plant_cmd(param_file: Path | None) -> None:
-    """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients and
-    the platform's natural frequencies with the arm at rest (locked)."""
+    """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients,
+    the platform's natural frequencies with the arm at rest (locked, and held by its servo with
+    and without the motors' armature) and the motors at the link side."""
     from repro.plant import describe_plant
 
     p = load_params(param_file)
@@ -95,9 +96,20 @@ def plant_cmd(param_file: Path | None) -> None:
                f"alpha {d.static_delta[1] * 1e3:.4f} mrad, beta {d.static_delta[2] * 1e3:.4f} mrad")
     click.echo(f"  -m g / K_gamma            {d.analytic_sag * 1e3:.4f} mm")
     click.echo("natural frequencies (arm locked at rest): "
-               + ", ".join(f"{f:.3f} Hz" for f in d.frequencies))
+               + ", ".join(f"{f:.3f} Hz" for f in d.frequencies)
+               + " (the motors' armature does not enter: locked rotors turn with their links)")
+    click.echo("  arm held by its servo (eq. 2, Kp; linearised, undamped): "
+               + ", ".join(f"{f:.3f} Hz" for f in d.servo_frequencies)
+               + " with the motors' armature, "
+               + ", ".join(f"{f:.3f} Hz" for f in d.servo_frequencies_rigid) + " without")
     click.echo("damping coefficients        gamma {:.1f} N s/m, alpha {:.1f} N m s/rad, "
                "beta {:.1f} N m s/rad".format(*d.damping))
+    click.echo("motors at the link side     joint  armature Jm G^2  viscous B G^2  "
+               "Coulomb Tc|G|  zone")
+    for j in range(6):
+        click.echo(f"                            {j + 1:5d}  {d.motors['armature'][j]:8.4f} kg m^2"
+                   f"  {d.motors['viscous'][j]:7.3f} N m s/rad  {d.motors['coulomb'][j]:7.3f} N m"
+                   f"  {d.motors['zone'][j]:.4f} rad/s")
 
 
 @main.command("reproduce")

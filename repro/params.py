@@ -92,6 +92,24 @@ class Arm:
                                          shape=(3,), min=0.0)
     rest_pose: np.ndarray = _spec("rad", "joint angles theta at the start of a run (static "
                                   "equilibrium)", shape=(6,))
+    # Motors and joint friction, motor side as published (Corke & Armstrong-Helouvry 1994).
+    # Link side: armature Jm G^2, viscous B G^2, Coulomb Tc |G| (the motor torque tau_m drives
+    # the link with G tau_m and turns at G theta_dot).
+    motor_inertia: np.ndarray = _spec("kg m^2", "motor armature (rotor) inertia Jm, motor side",
+                                      shape=(6,), min=0.0)
+    gear_ratio: np.ndarray = _spec("-", "gear ratio G = motor speed / joint speed (signed)",
+                                   shape=(6,))
+    motor_viscous: np.ndarray = _spec("N m s/rad", "viscous friction B, motor side", shape=(6,),
+                                      min=0.0)
+    motor_coulomb_positive: np.ndarray = _spec("N m", "Coulomb friction Tc+ while the joint "
+                                               "turns positively, motor side", shape=(6,),
+                                               min=0.0)
+    motor_coulomb_negative: np.ndarray = _spec("N m", "Coulomb friction Tc- while the joint "
+                                               "turns negatively, motor side (<= 0)", shape=(6,),
+                                               max=0.0)
+    friction_zone: float = _spec("rad/s", "motor speed below which Coulomb friction is "
+                                 "regularised (linear in speed); link side zone_i = this / |G_i|",
+                                 positive=True)
 
 
 @dataclass(frozen=True)
@@ -105,6 +123,13 @@ class Controller:
                                          min=0.0)
     model_inertia_scale: np.ndarray = _spec("-", "controller-model link inertia / plant link "
                                             "inertia", shape=(6,), min=0.0)
+    model_armature_scale: np.ndarray = _spec("-", "controller-model motor armature / plant "
+                                             "armature", shape=(6,), min=0.0)
+    model_viscous_scale: np.ndarray = _spec("-", "controller-model viscous friction / plant "
+                                            "viscous friction", shape=(6,), min=0.0)
+    coulomb_compensation: str = _spec("-", "Coulomb friction feed-forward in eq. 2: off, or on "
+                                      "(regularised sign of the measured joint rate, the "
+                                      "plant's zone)", kind="str", choices=("off", "on"))
 
 
 @dataclass(frozen=True)
@@ -479,6 +504,8 @@ def _check_relations(p: Params, where: str) -> None:
             if ixx + iyy < izz or iyy + izz < ixx or ixx + izz < iyy:
                 raise ParamsError(f"{where}: {name}: violates the triangle inequality of "
                                   f"principal inertias")
+    if np.any(a.gear_ratio == 0.0):
+        raise ParamsError(f"{where}: arm.gear_ratio: must be non-zero")
     ts = 1.0 / p.simulation.sample_rate
     if not math.isfinite(ts / p.simulation.substeps):
         raise ParamsError(f"{where}: simulation.substeps: invalid step")

@@ -10,10 +10,16 @@ Frames follow section IV.A: the platform frame {3} is oriented so that a point (
 {3} is at eq. 6 in the world frame {0}. That is, alpha turns about world -y, beta about the
 (turned) -x axis, and at rest {3}'s x axis is world y and its z axis world -x.
 
-Exudyn stays behind this module: nothing else imports it. The module also holds a plain-numpy
-description of the same tree (:class:`Tree`) with its kinematics, mass matrix and gravity forces,
-an implementation independent of Exudyn's, used for the static equilibrium, the damping
+Exudyn stays behind this module: nothing else imports it. The module also holds a description
+of the same tree (:class:`Tree`) whose kinematics, mass matrix and forces come from Pinocchio, an
+implementation independent of Exudyn's, used for the static equilibrium, the damping
 coefficients, the linearised natural frequencies, the energy and the tests.
+
+Motors (link side, from ``params.arm``'s motor-side data, see :func:`repro.puma.link_side_motors`):
+the armature ``Jm G^2`` is a constant diagonal mass matrix on the tree's own coordinates (an
+``ObjectGenericODE2`` on the tree's node); each arm joint's viscous ``B G^2`` and regularised
+Coulomb friction ``Tc |G|`` is an ``ObjectConnectorCoordinateSpringDamperExt`` between ground
+and the joint's coordinate. All of it runs in Exudyn's C++, no Python callback.
 """
 
 from __future__ import annotations
@@ -24,11 +30,14 @@ import math
 import os
 import sys
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
+import pinocchio as pin
 
 from repro.params import Params
+from repro.puma import link_side_motors
 
 #: Names of the plant's generalized coordinates, in order (units m, rad x 8).
 COORDINATES = ("gamma", "alpha", "beta", "theta1", "theta2", "theta3", "theta4", "theta5",
@@ -60,21 +69,18 @@ _AXIS = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]),
 _FLIP = rot_z(math.pi).round(15)
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a x b for one vector a (3,) and rows b (m,3); np.cross is slow on small arrays."""
-    out = np.empty_like(b)
-    out[:, 0] = a[1] * b[:, 2] - a[2] * b[:, 1]
-    out[:, 1] = a[2] * b[:, 0] - a[0] * b[:, 2]
-    out[:, 2] = a[0] * b[:, 1] - a[1] * b[:, 0]
-    return out
+_PIN_JOINTS = {"Pz": pin.JointModelPZ, "Rx": pin.JointModelRX, "Ry": pin.JointModelRY,
+               "Rz": pin.JointModelRZ}
 
 
 @dataclass(frozen=True)
 class Tree:
-    """Numpy description of a serial kinematic tree in Exudyn's convention.
+    """Description of a serial kinematic tree in Exudyn's convention, with its rigid-body
+    dynamics from Pinocchio (an implementation independent of Exudyn's).
 
     Joint i's frame is ``parent * Trans(offsets[i]) * rotations[i] * motion(q_i)``; link i's mass
     properties are given in joint i's frame. ``joints[i]`` is "P" or "R" plus the axis letter.
+    The arm joints carry the motors' armature and friction at the link side.
     """
 
     joints: tuple[str, ...]
@@ -86,6 +92,33 @@ class Tree:
     gravity: np.ndarray     # (3,) m/s^2, world
     stiffness: np.ndarray   # (n,) N/m or N m/rad, springs referenced to q = 0
     damping: np.ndarray     # (n,) N s/m or N m s/rad
+    armature: np.ndarray | None = None  # (n,) kg or kg m^2 on M's diagonal (Jm G^2); None = 0
+    viscous: np.ndarray | None = None   # (n,) N m s/rad, joint viscous friction (B G^2)
+    coulomb: np.ndarray | None = None   # (n,) N m, joint Coulomb friction level (Tc |G|)
+    friction_zone: np.ndarray | None = None  # (n,) rad/s, Coulomb regularisation zone
+    _pin: Any = field(init=False, repr=False, compare=False)
+    _data: Any = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        n = len(self.joints)
+        for name, default in (("armature", 0.0), ("viscous", 0.0), ("coulomb", 0.0),
+                              ("friction_zone", 1.0)):
+            value = getattr(self, name)
+            object.__setattr__(self, name, np.full(n, default) if value is None
+                               else np.array(value, dtype=float))
+        model = pin.Model()
+        model.gravity = pin.Motion(np.asarray(self.gravity, dtype=float), np.zeros(3))
+        for i, kind in enumerate(self.joints):
+            joint = model.addJoint(i, _PIN_JOINTS[kind](),
+                                   pin.SE3(np.asarray(self.rotations[i]),
+                                           np.asarray(self.offsets[i])), f"q{i}")
+            model.appendBodyToJoint(joint, pin.Inertia(float(self.masses[i]),
+                                                       np.asarray(self.coms[i]),
+                                                       np.asarray(self.inertias[i])),
+                                    pin.SE3.Identity())
+        model.armature = np.array(self.armature)
+        object.__setattr__(self, "_pin", model)
+        object.__setattr__(self, "_data", model.createData())
 
     @property
     def n(self) -> int:
@@ -93,67 +126,52 @@ class Tree:
 
     def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """World rotation (n,3,3), origin (n,3) and joint axis (n,3) of every joint frame."""
-        n = self.n
-        rots = np.empty((n, 3, 3))
-        origins = np.empty((n, 3))
-        axes = np.empty((n, 3))
-        r_par, p_par = np.eye(3), np.zeros(3)
-        for i, (kind, ax) in enumerate(self.joints):
-            r0 = r_par @ self.rotations[i]
-            p0 = p_par + r_par @ self.offsets[i]
-            axes[i] = r0 @ _AXIS[ax]
-            if kind == "P":
-                rots[i], origins[i] = r0, p0 + axes[i] * q[i]
-            else:
-                rots[i], origins[i] = r0 @ _ROT[ax](q[i]), p0
-            r_par, p_par = rots[i], origins[i]
+        d = self._data
+        pin.forwardKinematics(self._pin, d, np.asarray(q, dtype=float))
+        rots = np.array([d.oMi[i + 1].rotation for i in range(self.n)])
+        origins = np.array([d.oMi[i + 1].translation for i in range(self.n)])
+        # a joint's own motion leaves its axis fixed in its frame
+        axes = np.array([rots[i] @ _AXIS[j[1]] for i, j in enumerate(self.joints)])
         return rots, origins, axes
 
-    def com_jacobians(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                    np.ndarray]:
-        """World COM positions (n,3), COM linear Jacobians (n,3,n), angular Jacobians (n,3,n)
-        and world link rotations (n,3,3)."""
-        rots, origins, axes = self.frames(q)
-        n = self.n
-        coms = origins + np.einsum("nij,nj->ni", rots, self.coms)
-        jv = np.zeros((n, 3, n))
-        jw = np.zeros((n, 3, n))
-        for j, (kind, _) in enumerate(self.joints):
-            # a serial chain: joint j moves links j..n-1
-            if kind == "P":
-                jv[j:, :, j] = axes[j]
-            else:
-                jv[j:, :, j] = _cross(axes[j], coms[j:] - origins[j])
-                jw[j:, :, j] = axes[j]
-        return coms, jv, jw, rots
-
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """M(q) of eq. 1, (n,n), from sum_i m_i Jv' Jv + Jw' R I R' Jw."""
-        _, jv, jw, rots = self.com_jacobians(q)
-        inertia_world = rots @ self.inertias @ rots.transpose(0, 2, 1)
-        m = np.einsum("i,iak,ial->kl", self.masses, jv, jv)
-        m += np.einsum("iak,iab,ibl->kl", jw, inertia_world, jw)
-        return 0.5 * (m + m.T)
+        """M(q) of eq. 1 with the motors' armature, (n,n): Pinocchio's CRBA."""
+        m = np.array(pin.crba(self._pin, self._data, np.asarray(q, dtype=float)))
+        return np.triu(m) + np.triu(m, 1).T
 
     def gravity_forces(self, q: np.ndarray) -> np.ndarray:
         """Generalized gravity force on the right-hand side of the EOM, (n,) N or N m."""
-        _, jv, _, _ = self.com_jacobians(q)
-        return np.einsum("i,iak,a->k", self.masses, jv, self.gravity)
+        return -np.array(pin.computeGeneralizedGravity(self._pin, self._data,
+                                                       np.asarray(q, dtype=float)))
+
+    def velocity_forces(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        """Coriolis and centrifugal forces on the right-hand side, -C(q, qd) qd, (n,)."""
+        q, qd = np.asarray(q, dtype=float), np.asarray(qd, dtype=float)
+        # nonLinearEffects = C qd + g with g = -gravity_forces
+        return -self.gravity_forces(q) - np.array(pin.nonLinearEffects(self._pin, self._data,
+                                                                       q, qd))
+
+    def friction_forces(self, qd: np.ndarray) -> np.ndarray:
+        """Joint friction on the right-hand side, (n,): viscous and regularised Coulomb (the
+        law of Exudyn's CoordinateSpringDamperExt with frictionProportionalZone)."""
+        qd = np.asarray(qd, dtype=float)
+        return -self.viscous * qd - self.coulomb * np.clip(qd / self.friction_zone, -1.0, 1.0)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravity plus spring energy (J); zero of gravity at z = 0."""
-        coms, _, _, _ = self.com_jacobians(q)
-        grav = -float(np.sum(self.masses * (coms @ self.gravity)))
+        q = np.asarray(q, dtype=float)
+        grav = float(pin.computePotentialEnergy(self._pin, self._data, q))
         return grav + 0.5 * float(np.sum(self.stiffness * q * q))
 
     def kinetic_energy(self, q: np.ndarray, qd: np.ndarray) -> float:
-        """1/2 qd' M(q) qd (J)."""
+        """1/2 qd' M(q) qd (J), the motors' rotors included."""
+        qd = np.asarray(qd, dtype=float)
         return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
 
     def point_world(self, q: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
         """World position (m) of a point given in joint frame ``link``."""
-        rots, origins, _ = self.frames(q)
-        return origins[link] + rots[link] @ local
+        pin.forwardKinematics(self._pin, self._data, np.asarray(q, dtype=float))
+        return np.array(self._data.oMi[link + 1].act(np.asarray(local, dtype=float)))
 
     @property
     def total_mass(self) -> float:
@@ -238,10 +256,19 @@ def build_tree(params: Params, locked_arm: bool = False) -> Tree:
     n = len(joints)
     stiffness = np.zeros(n)
     stiffness[:N_BASE] = pf.stiffness
+    # Motors at the link side on the arm joints; a locked arm's rotors turn with their links
+    # (their own Jm, 2e-4 kg m^2, is negligible and their mass is in the links').
+    motor = {key: np.zeros(n) for key in ("armature", "viscous", "coulomb")}
+    zone = np.ones(n)
+    if not locked_arm:
+        link_side = link_side_motors(params)
+        for key in motor:
+            motor[key][N_BASE:] = link_side[key]
+        zone[N_BASE:] = link_side["zone"]
     tree = Tree(joints=tuple(joints), rotations=np.array(rotations), offsets=np.array(offsets),
                 masses=np.array(masses), coms=np.array(coms), inertias=np.array(inertias),
                 gravity=np.array([0.0, 0.0, -params.gravity.g]), stiffness=stiffness,
-                damping=np.zeros(n))
+                damping=np.zeros(n), friction_zone=zone, **motor)
     return replace(tree, damping=_damping_coefficients(params, tree))
 
 
@@ -309,6 +336,57 @@ def natural_frequencies(tree: Tree, theta: np.ndarray | None = None) -> tuple[np
     return np.sqrt(w2) / (2 * math.pi), shapes
 
 
+def servo_frequencies(params: Params, armature: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """Undamped natural frequencies (Hz, ascending, all 9) of the plant with the arm held at
+    ``params.arm.rest_pose`` by the computed-torque servo of eq. 2 (the controller's model and
+    Kp), linearised in continuous time about the closed loop's static equilibrium; Kv, the
+    platform's damping, friction and the sampling are left out. Also each mode's share of its
+    kinetic energy in the platform's coordinates (1 = a pure platform mode).
+
+    ``armature=False`` removes the motors' armature from the plant and the controller's model.
+    """
+    from repro.puma import ArmModel, rnea  # the controller's side, only for this linearisation
+
+    tree = build_tree(params)
+    scale = np.asarray(params.controller.model_armature_scale, dtype=float)
+    if not armature:
+        tree = replace(tree, armature=np.zeros(tree.n))
+        scale = np.zeros(N_ARM)
+    model = ArmModel.from_params(params, mass_scale=params.controller.model_mass_scale,
+                                 inertia_scale=params.controller.model_inertia_scale,
+                                 armature_scale=scale)
+    rest = np.asarray(params.arm.rest_pose, dtype=float)
+    kp = np.asarray(params.controller.kp, dtype=float)
+    zero = np.zeros(N_ARM)
+
+    def force(q: np.ndarray) -> np.ndarray:
+        f = tree.gravity_forces(q) - tree.stiffness * q
+        f[N_BASE:] += rnea(model, q[N_BASE:], zero, kp * (rest - q[N_BASE:]))
+        return f
+
+    def jac(q: np.ndarray) -> np.ndarray:
+        out = np.empty((tree.n, tree.n))
+        for k in range(tree.n):
+            e = np.zeros(tree.n)
+            e[k] = 1e-6
+            out[:, k] = (force(q + e) - force(q - e)) / 2e-6
+        return out
+
+    q = np.concatenate([static_deflection(tree, rest), rest])
+    for _ in range(20):  # Newton: the mismatched model lets the arm sag a little
+        step = np.linalg.solve(jac(q), force(q))
+        q = q - step
+        if np.max(np.abs(step)) < 1e-13:
+            break
+    m = tree.mass_matrix(q)
+    w2, shapes = np.linalg.eig(np.linalg.solve(m, -jac(q)))
+    order = np.argsort(w2.real)
+    w2, shapes = w2.real[order], shapes.real[:, order]
+    base = np.array([s[:N_BASE] @ m[:N_BASE, :N_BASE] @ s[:N_BASE] / (s @ m @ s)
+                     for s in shapes.T])
+    return np.sqrt(np.maximum(w2, 0.0)) / (2 * math.pi), base
+
+
 @dataclass(frozen=True)
 class PlantSummary:
     """Headline numbers of the plant for a parameter set."""
@@ -318,17 +396,30 @@ class PlantSummary:
     analytic_sag: float        # m, -m g / K_gamma
     frequencies: np.ndarray    # (3,) Hz, arm locked at the rest pose
     damping: np.ndarray        # (3,) N s/m, N m s/rad, N m s/rad
+    servo_frequencies: np.ndarray  # (3,) Hz, platform modes with the arm held by its servo
+    servo_frequencies_rigid: np.ndarray  # (3,) Hz, the same without the motors' armature
+    motors: dict[str, np.ndarray]  # link-side armature, viscous, coulomb, zone (6,) each
+
+
+def _platform_modes(freqs: np.ndarray, base_share: np.ndarray) -> np.ndarray:
+    """The three modes with the largest kinetic-energy share in the platform, ascending."""
+    return np.sort(freqs[np.argsort(base_share)[-N_BASE:]])
 
 
 def describe_plant(params: Params) -> PlantSummary:
-    """Total mass, static sag, natural frequencies and damping coefficients of the plant."""
+    """Total mass, static sag, natural frequencies (arm locked; arm held by its servo, with
+    and without the motors' armature), damping coefficients and the motors of the plant."""
     tree = build_tree(params)
     freqs, _ = natural_frequencies(build_tree(params, locked_arm=True))
     return PlantSummary(total_mass=tree.total_mass,
                         static_delta=static_deflection(tree, params.arm.rest_pose),
                         analytic_sag=-tree.total_mass * params.gravity.g
                         / params.platform.stiffness[0],
-                        frequencies=freqs, damping=tree.damping[:N_BASE])
+                        frequencies=freqs, damping=tree.damping[:N_BASE],
+                        servo_frequencies=_platform_modes(*servo_frequencies(params)),
+                        servo_frequencies_rigid=_platform_modes(
+                            *servo_frequencies(params, armature=False)),
+                        motors=link_side_motors(params))
 
 
 # --------------------------------------------------------------------------------------------
@@ -370,7 +461,7 @@ class ExudynPlant:
     """
 
     def __init__(self, params: Params, tree: Tree | None = None, damping: bool = True,
-                 springs: bool = True, gravity: bool = True) -> None:
+                 springs: bool = True, gravity: bool = True, friction: bool = True) -> None:
         exu = _import_exudyn()  # imported here: only this class needs it
         items = exu.itemInterface
 
@@ -418,6 +509,26 @@ class ExudynPlant:
             jointVelocityOffsetVector=[0.0] * self.n,
             jointForceVector=[0.0] * self.n,
         ))
+        if np.any(t.armature != 0.0):
+            # the rotors' reflected inertia: a constant diagonal mass matrix on the tree's own
+            # coordinates, added by Exudyn to the tree's M(q)
+            armature = exu.MatrixContainer()
+            armature.SetWithDenseMatrix(np.diag(t.armature), useDenseMatrix=True)
+            mbs.AddObject(items.ObjectGenericODE2(nodeNumbers=[self._node],
+                                                  massMatrix=armature))
+        if friction and (np.any(t.viscous != 0.0) or np.any(t.coulomb != 0.0)):
+            ground = mbs.AddNode(items.NodePointGround())
+            fixed = mbs.AddMarker(items.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
+            for i in range(self.n):
+                if t.viscous[i] == 0.0 and t.coulomb[i] == 0.0:
+                    continue
+                joint = mbs.AddMarker(items.MarkerNodeCoordinate(nodeNumber=self._node,
+                                                                 coordinate=i))
+                # force on the joint: -viscous qd_i - coulomb sat(qd_i / zone_i)
+                mbs.AddObject(items.ObjectConnectorCoordinateSpringDamperExt(
+                    markerNumbers=[fixed, joint], damping=float(t.viscous[i]),
+                    dynamicFrictionForce=float(t.coulomb[i]),
+                    frictionProportionalZone=float(t.friction_zone[i])))
         mbs.Assemble()
         s = exu.SimulationSettings()
         s.timeIntegration.verboseMode = 0
@@ -510,8 +621,9 @@ class ExudynPlant:
 
     def mass_matrix_and_forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray,
                                                                              np.ndarray]:
-        """Exudyn's own M(q) and right-hand side (gravity, springs, damping, Coriolis and
-        centrifugal forces; no joint torques) at a state, for cross-checks with :class:`Tree`."""
+        """Exudyn's own M(q) (armature included) and right-hand side (gravity, springs,
+        damping, friction, Coriolis and centrifugal forces; no joint torques) at a state, for
+        cross-checks with :class:`Tree`."""
         exu = self._exu
         mbs = self._mbs
         mbs.SetObjectParameter(self._tree_obj, "jointForceVector", [0.0] * self.n)

@@ -1,17 +1,20 @@
-"""Controller-side PUMA 560 model on a fixed base (numpy and plain Python, no Exudyn).
+"""Controller-side PUMA 560 model on a fixed base, with motors and joint friction (no Exudyn).
 
 Standard Denavit-Hartenberg convention (Corke): the pose of link frame i is
 ``T_i = T_{i-1} Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``; joint i turns about z_{i-1}. Link
 data (COM, principal inertia about the COM) are given in link frame i, as in the Robotics
 Toolbox's ``DHRobot``. Gravity acts along world -z; the base frame is the world frame.
 
-The paper's eq. 2 uses ``M(theta)`` (:func:`mass_matrix`) and ``h2(theta, theta_dot)``
-(:func:`bias_torques`: Coriolis, centrifugal and gravity torques). Torques are those the motors
-must apply, e.g. :func:`gravity_torques` holds the arm static.
+Motors, at the link side (Corke & Armstrong-Helouvry 1994 publish them at the motor: Jm, G, B,
+Tc): armature ``Jm G^2`` adds to the diagonal of M, viscous friction ``B G^2 theta_dot`` and,
+if switched on, Coulomb friction ``Tc |G|`` (regularised, as in the plant) add to h2.
 
-:func:`rnea` runs once per controller sample, so it and :func:`mass_matrix` work on plain
-Python floats with per-link constants precomputed at model construction: for 3-vectors this is
-several times faster than numpy, whose per-call overhead dominates at this size.
+The paper's eq. 2 uses ``M(theta)`` (:func:`mass_matrix`) and ``h2(theta, theta_dot)``
+(:func:`bias_torques`: Coriolis, centrifugal, gravity and friction torques). Torques are those
+the motors must apply (link side), e.g. :func:`gravity_torques` holds the arm static.
+
+The rigid-body algorithms are Pinocchio's (RNEA, CRBA with ``model.armature``, frame
+Jacobians; compiled, about 1 us per call); the model is built once per :class:`ArmModel`.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pinocchio as pin
 
 if TYPE_CHECKING:
     from repro.params import Params
@@ -29,14 +33,14 @@ if TYPE_CHECKING:
 #: Number of joints.
 N_JOINTS = 6
 
-_cos = math.cos
-_sin = math.sin
-
 ArrayLike = np.ndarray | Sequence[float]
+
+_ZERO6 = np.zeros(N_JOINTS)
+_ZERO6.setflags(write=False)
 
 
 def _frozen_array(x: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
-    arr = np.array(x, dtype=float)  # a copy: the caches below must not go stale
+    arr = np.array(x, dtype=float)  # a copy: the Pinocchio model below must not go stale
     if arr.shape != shape:
         raise ValueError(f"ArmModel.{name}: expected shape {shape}, got {arr.shape}")
     if not np.all(np.isfinite(arr)):
@@ -45,11 +49,37 @@ def _frozen_array(x: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
     return arr
 
 
+def _rot_x(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
+
+
+def link_side_motors(params: Params) -> dict[str, np.ndarray]:
+    """The motors' published (motor-side) data at the link side, (6,) each: ``armature``
+    Jm G^2 (kg m^2), ``viscous`` B G^2 (N m s/rad), ``coulomb`` the mean Coulomb level
+    (Tc+ - Tc-)/2 |G| (N m) and ``zone`` friction_zone / |G| (rad/s)."""
+    arm = params.arm
+    g = np.abs(np.asarray(arm.gear_ratio, dtype=float))
+    return {"armature": np.asarray(arm.motor_inertia) * g * g,
+            "viscous": np.asarray(arm.motor_viscous) * g * g,
+            "coulomb": 0.5 * (np.asarray(arm.motor_coulomb_positive)
+                              - np.asarray(arm.motor_coulomb_negative)) * g,
+            "zone": arm.friction_zone / g}
+
+
+def regularised_coulomb(level: np.ndarray, zone: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """Coulomb friction torque (N m) opposed by the motors at joint rate ``rate`` (rad/s):
+    ``level * rate / zone`` inside the zone, ``level * sign(rate)`` outside (the law of Exudyn's
+    CoordinateSpringDamperExt with frictionProportionalZone = zone)."""
+    return level * np.clip(rate / zone, -1.0, 1.0)
+
+
 @dataclass(frozen=True)
 class ArmModel:
-    """Rigid-body data of a 6-joint revolute arm in standard DH form (SI units).
+    """Rigid-body and motor data of a 6-joint revolute arm in standard DH form (SI units).
 
-    Arrays are copied and made read-only, so the precomputed per-link constants stay valid.
+    Arrays are copied and made read-only, so the Pinocchio model built from them stays valid.
+    The motor terms are link side and default to none (a bare rigid-body arm).
     """
 
     dh_a: np.ndarray  #: (6,) m, link length a_i
@@ -59,60 +89,104 @@ class ArmModel:
     com: np.ndarray  #: (6, 3) m, COM of link i in DH link frame i
     inertia: np.ndarray  #: (6, 3) kg m^2, principal inertia about the COM, link frame i axes
     g: float  #: m/s^2, gravity along world -z
-    # Per-link constants for the plain-float kernels (derived, so excluded from eq/repr).
-    _links: tuple[tuple[float, ...], ...] = field(init=False, repr=False, compare=False)
+    armature: np.ndarray = field(default_factory=lambda: np.zeros(6))  #: (6,) kg m^2, Jm G^2
+    viscous: np.ndarray = field(default_factory=lambda: np.zeros(6))  #: (6,) N m s/rad, B G^2
+    coulomb: np.ndarray = field(default_factory=lambda: np.zeros(6))  #: (6,) N m, Tc |G|
+    friction_zone: np.ndarray = field(default_factory=lambda: np.ones(6))  #: (6,) rad/s
+    coulomb_compensation: bool = False  #: add the regularised Coulomb torque to h2
+    # Pinocchio model and workspace (derived, so excluded from eq/repr).
+    _pin: Any = field(init=False, repr=False, compare=False)
+    _data: Any = field(init=False, repr=False, compare=False)
+    _link_frames: tuple[int, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         for name, shape in (("dh_a", (6,)), ("dh_d", (6,)), ("dh_alpha", (6,)), ("mass", (6,)),
-                            ("com", (6, 3)), ("inertia", (6, 3))):
+                            ("com", (6, 3)), ("inertia", (6, 3)), ("armature", (6,)),
+                            ("viscous", (6,)), ("coulomb", (6,)), ("friction_zone", (6,))):
             object.__setattr__(self, name, _frozen_array(getattr(self, name), shape, name))
+        if not np.all(self.friction_zone > 0.0):
+            raise ValueError("ArmModel.friction_zone: must be > 0")
         g = float(self.g)
         if not math.isfinite(g):
             raise ValueError("ArmModel.g: must be finite")
         object.__setattr__(self, "g", g)
-        links = []
+        object.__setattr__(self, "coulomb_compensation", bool(self.coulomb_compensation))
+        model = pin.Model()
+        model.gravity = pin.Motion(np.array([0.0, 0.0, -g]), np.zeros(3))
+        parent, placement = 0, pin.SE3.Identity()
+        frames = []
         for i in range(N_JOINTS):
-            alpha = float(self.dh_alpha[i])
-            ca, sa = _cos(alpha), _sin(alpha)
-            a, d = float(self.dh_a[i]), float(self.dh_d[i])
-            rx, ry, rz = (float(v) for v in self.com[i])
-            ixx, iyy, izz = (float(v) for v in self.inertia[i])
-            # (px, py, pz) = origin of frame i relative to origin i-1, in frame i axes: constant
-            # for revolute joints, as is z_{i-1} in frame i = (0, sin alpha, cos alpha).
-            links.append((ca, sa, a, d, a, d * sa, d * ca, rx, ry, rz, float(self.mass[i]),
-                          ixx, iyy, izz))
-        object.__setattr__(self, "_links", tuple(links))
+            # Pinocchio's joint i sits at the end of link i-1's constant DH part and turns
+            # about its z: Rz(theta_i); link frame i follows after Tz(d_i) Tx(a_i) Rx(alpha_i).
+            joint = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
+            rot = _rot_x(float(self.dh_alpha[i]))
+            offset = np.array([float(self.dh_a[i]), 0.0, float(self.dh_d[i])])
+            model.appendBodyToJoint(joint, pin.Inertia(float(self.mass[i]),
+                                                       offset + rot @ self.com[i],
+                                                       rot @ np.diag(self.inertia[i]) @ rot.T),
+                                    pin.SE3.Identity())
+            placement = pin.SE3(rot, offset)
+            frames.append(model.addFrame(pin.Frame(f"link{i + 1}", joint, placement,
+                                                   pin.FrameType.OP_FRAME)))
+            parent = joint
+        model.armature = np.array(self.armature)
+        object.__setattr__(self, "_pin", model)
+        object.__setattr__(self, "_data", model.createData())
+        object.__setattr__(self, "_link_frames", tuple(frames))
+
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # Pinocchio's model is rebuilt from the data rather than pickled.
+        return (ArmModel, (self.dh_a, self.dh_d, self.dh_alpha, self.mass, self.com,
+                           self.inertia, self.g, self.armature, self.viscous, self.coulomb,
+                           self.friction_zone, self.coulomb_compensation))
 
     @classmethod
     def from_params(cls, params: Params, mass_scale: ArrayLike | None = None,
-                    inertia_scale: ArrayLike | None = None) -> ArmModel:
-        """Model from ``params.arm`` and ``params.gravity``.
+                    inertia_scale: ArrayLike | None = None,
+                    armature_scale: ArrayLike | None = None,
+                    viscous_scale: ArrayLike | None = None,
+                    coulomb_compensation: bool = False) -> ArmModel:
+        """Model from ``params.arm`` (links and motors, see :func:`link_side_motors`) and
+        ``params.gravity``.
 
-        ``mass_scale`` and ``inertia_scale`` (6,) multiply the link masses and inertias (the
-        controller's model mismatch); COMs and kinematics are left unchanged.
+        The scales (6,) multiply the link masses, link inertias, armatures and viscous
+        frictions (the controller's model mismatch); COMs and kinematics are left unchanged.
         """
         arm = params.arm
+        motors = link_side_motors(params)
         mass = np.array(arm.mass, dtype=float)
         inertia = np.array(arm.inertia, dtype=float)
+        armature, viscous = motors["armature"], motors["viscous"]
         if mass_scale is not None:
             mass = mass * _frozen_array(mass_scale, (6,), "mass_scale")
         if inertia_scale is not None:
             inertia = inertia * _frozen_array(inertia_scale, (6,), "inertia_scale")[:, None]
+        if armature_scale is not None:
+            armature = armature * _frozen_array(armature_scale, (6,), "armature_scale")
+        if viscous_scale is not None:
+            viscous = viscous * _frozen_array(viscous_scale, (6,), "viscous_scale")
         return cls(dh_a=arm.dh_a, dh_d=arm.dh_d, dh_alpha=arm.dh_alpha, mass=mass,
-                   com=arm.com, inertia=inertia, g=params.gravity.g)
+                   com=arm.com, inertia=inertia, g=params.gravity.g, armature=armature,
+                   viscous=viscous, coulomb=motors["coulomb"], friction_zone=motors["zone"],
+                   coulomb_compensation=coulomb_compensation)
 
     @classmethod
     def controller_model(cls, params: Params) -> ArmModel:
-        """The controller's (mismatched) model: ``params.controller.model_*_scale`` applied."""
-        return cls.from_params(params, mass_scale=params.controller.model_mass_scale,
-                               inertia_scale=params.controller.model_inertia_scale)
+        """The controller's (mismatched) model: ``params.controller.model_*_scale`` applied,
+        Coulomb compensation as ``params.controller.coulomb_compensation`` says."""
+        c = params.controller
+        return cls.from_params(params, mass_scale=c.model_mass_scale,
+                               inertia_scale=c.model_inertia_scale,
+                               armature_scale=c.model_armature_scale,
+                               viscous_scale=c.model_viscous_scale,
+                               coulomb_compensation=c.coulomb_compensation == "on")
 
 
-def _as6(x: ArrayLike, name: str) -> list[float]:
+def _as6(x: ArrayLike, name: str) -> np.ndarray:
     arr = np.asarray(x, dtype=float)
     if arr.shape != (N_JOINTS,):
         raise ValueError(f"{name}: expected shape (6,), got {arr.shape}")
-    return arr.tolist()
+    return arr
 
 
 # ---------------------------------------------------------------------------------------------
@@ -124,20 +198,12 @@ def link_transforms(model: ArmModel, q: ArrayLike) -> np.ndarray:
 
     Translations in m; ``q`` in rad.
     """
-    qs = _as6(q, "q")
-    out = np.zeros((N_JOINTS + 1, 4, 4))
-    out[:, 3, 3] = 1.0
-    out[0, :3, :3] = np.eye(3)
-    t = np.eye(4)
-    for i, (ca, sa, a, d, *_rest) in enumerate(model._links):
-        c, s = _cos(qs[i]), _sin(qs[i])
-        # Rz(theta) Tz(d) Tx(a) Rx(alpha) as one matrix
-        step = np.array([[c, -s * ca, s * sa, a * c],
-                         [s, c * ca, -c * sa, a * s],
-                         [0.0, sa, ca, d],
-                         [0.0, 0.0, 0.0, 1.0]])
-        t = t @ step
-        out[i + 1] = t
+    m, d = model._pin, model._data
+    pin.framesForwardKinematics(m, d, _as6(q, "q"))
+    out = np.empty((N_JOINTS + 1, 4, 4))
+    out[0] = np.eye(4)
+    for i, frame in enumerate(model._link_frames):
+        out[i + 1] = d.oMf[frame].homogeneous
     return out
 
 
@@ -156,207 +222,63 @@ def jacobian(model: ArmModel, q: ArrayLike) -> np.ndarray:
 
     Rows ``[v; w]``: linear velocity (m/s) and angular velocity (rad/s) per unit joint rate.
     """
-    t = link_transforms(model, q)
-    z = t[:-1, :3, 2]  # joint i+1 turns about z_i
-    o = t[:-1, :3, 3]
-    j = np.empty((6, N_JOINTS))
-    j[:3] = np.cross(z, t[-1, :3, 3] - o).T
-    j[3:] = z.T
-    return j
+    return np.array(pin.computeFrameJacobian(model._pin, model._data, _as6(q, "q"),
+                                             model._link_frames[-1],
+                                             pin.ReferenceFrame.LOCAL_WORLD_ALIGNED))
 
 
 # ---------------------------------------------------------------------------------------------
 # Dynamics
 # ---------------------------------------------------------------------------------------------
 
-def _rnea(links: tuple[tuple[float, ...], ...], g: float, q: list[float], qd: list[float],
-          qdd: list[float]) -> list[float]:
-    """Recursive Newton-Euler in link-frame coordinates (standard DH, revolute joints).
+def friction_torques(model: ArmModel, qd: ArrayLike) -> np.ndarray:
+    """(6,) friction torques the motors must overcome at joint rates ``qd`` (rad/s), N m:
+    viscous ``B G^2 qd`` plus, with ``coulomb_compensation``, the regularised Coulomb level."""
+    rate = _as6(qd, "qd")
+    tau = model.viscous * rate
+    if model.coulomb_compensation:
+        tau = tau + regularised_coulomb(model.coulomb, model.friction_zone, rate)
+    return tau
 
-    Forward pass: angular velocity w, angular acceleration b and origin acceleration a of each
-    link in its own frame; the base accelerates upwards at g so gravity needs no separate term.
-    Backward pass: force f and moment n (about origin i-1, on the joint axis) that link i-1
-    exerts on link i. Everything is unrolled into scalars: far faster than numpy 3-vectors.
-    """
-    wx = wy = wz = 0.0
-    bx = by = bz = 0.0
-    ax = ay = 0.0
-    az = g
-    fwd = []
-    for (ca, sa, _a, _d, px, py, pz, rx, ry, rz, m, ixx, iyy, izz), qi, vi, ai in zip(
-            links, q, qd, qdd, strict=True):
-        c = _cos(qi)
-        s = _sin(qi)
-        # Previous link's w into frame i: (Rz(q) Rx(alpha))^T w = Rx^T (Rz^T w)
-        t = c * wx + s * wy
-        u = c * wy - s * wx
-        wx0 = t
-        wy0 = ca * u + sa * wz
-        wz0 = ca * wz - sa * u
-        # b_i = R^T b_{i-1} + z qdd + (R^T w_{i-1}) x z qd, with z = (0, sa, ca) in frame i
-        t = c * bx + s * by
-        u = c * by - s * bx
-        bx = t + (wy0 * ca - wz0 * sa) * vi
-        t = ca * u + sa * bz + sa * ai - wx0 * ca * vi
-        bz = ca * bz - sa * u + ca * ai + wx0 * sa * vi
-        by = t
-        wx = wx0
-        wy = wy0 + sa * vi
-        wz = wz0 + ca * vi
-        # a_i = R^T a_{i-1} + b x p + w x (w x p)
-        t = c * ax + s * ay
-        u = c * ay - s * ax
-        ax0 = t
-        ay0 = ca * u + sa * az
-        az0 = ca * az - sa * u
-        cx = wy * pz - wz * py
-        cy = wz * px - wx * pz
-        cz = wx * py - wy * px
-        ax = ax0 + by * pz - bz * py + wy * cz - wz * cy
-        ay = ay0 + bz * px - bx * pz + wz * cx - wx * cz
-        az = az0 + bx * py - by * px + wx * cy - wy * cx
-        # COM acceleration a + b x r + w x (w x r) times m; Euler N = I b + w x (I w)
-        cx = wy * rz - wz * ry
-        cy = wz * rx - wx * rz
-        cz = wx * ry - wy * rx
-        lx = ixx * wx
-        ly = iyy * wy
-        lz = izz * wz
-        fwd.append((c, s, ca, sa, px, py, pz, rx, ry, rz,
-                    m * (ax + by * rz - bz * ry + wy * cz - wz * cy),
-                    m * (ay + bz * rx - bx * rz + wz * cx - wx * cz),
-                    m * (az + bx * ry - by * rx + wx * cy - wy * cx),
-                    ixx * bx + wy * lz - wz * ly,
-                    iyy * by + wz * lx - wx * lz,
-                    izz * bz + wx * ly - wy * lx))
-    fx = fy = fz = nx = ny = nz = 0.0
-    # rotation from frame i+1 into frame i; identity for the tip, where f = n = 0 anyway
-    c1, s1, ca1, sa1 = 1.0, 0.0, 1.0, 0.0
-    tau = [0.0] * N_JOINTS
-    for i in range(N_JOINTS - 1, -1, -1):
-        c, s, ca, sa, px, py, pz, rx, ry, rz, gx, gy, gz, mx, my, mz = fwd[i]
-        # f, n of link i+1 into frame i: Rz(q_{i+1}) Rx(alpha_{i+1}) v
-        y = ca1 * fy - sa1 * fz
-        fz = sa1 * fy + ca1 * fz
-        fx, fy = c1 * fx - s1 * y, s1 * fx + c1 * y
-        y = ca1 * ny - sa1 * nz
-        nz = sa1 * ny + ca1 * nz
-        nx, ny = c1 * nx - s1 * y, s1 * nx + c1 * y
-        # f_i = F_i + f_{i+1};  n_i = N_i + n_{i+1} + p x f_i + r x F_i
-        fx += gx
-        fy += gy
-        fz += gz
-        nx += mx + py * fz - pz * fy + ry * gz - rz * gy
-        ny += my + pz * fx - px * fz + rz * gx - rx * gz
-        nz += mz + px * fy - py * fx + rx * gy - ry * gx
-        tau[i] = sa * ny + ca * nz  # n . z_{i-1}
-        c1, s1, ca1, sa1 = c, s, ca, sa
+
+def inverse_dynamics(model: ArmModel, q: np.ndarray, qd: np.ndarray,
+                     qdd: np.ndarray) -> np.ndarray:
+    """:func:`rnea` without the argument checks, for the controller's per-sample call: ``q``,
+    ``qd``, ``qdd`` must be float arrays of shape (6,)."""
+    tau = pin.rnea(model._pin, model._data, q, qd, qdd) + model.viscous * qd
+    if model.coulomb_compensation:
+        tau += regularised_coulomb(model.coulomb, model.friction_zone, qd)
     return tau
 
 
 def rnea(model: ArmModel, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
-    """(6,) joint torques, N m: ``M(q) qdd + h2(q, qd)`` (gravity included).
+    """(6,) joint torques, N m: ``M(q) qdd + h2(q, qd)`` (gravity, armature and friction
+    included).
 
-    ``q`` rad, ``qd`` rad/s, ``qdd`` rad/s^2. Inverse dynamics by recursive Newton-Euler.
+    ``q`` rad, ``qd`` rad/s, ``qdd`` rad/s^2. Inverse dynamics by Pinocchio's recursive
+    Newton-Euler (which adds ``armature * qdd``) plus :func:`friction_torques`.
     """
-    return np.array(_rnea(model._links, model.g, _as6(q, "q"), _as6(qd, "qd"),
-                          _as6(qdd, "qdd")))
+    rate = _as6(qd, "qd")
+    tau = pin.rnea(model._pin, model._data, _as6(q, "q"), rate, _as6(qdd, "qdd"))
+    return tau + friction_torques(model, rate)
 
 
 def bias_torques(model: ArmModel, q: ArrayLike, qd: ArrayLike) -> np.ndarray:
-    """(6,) ``h2(q, qd)``, N m: Coriolis, centrifugal and gravity torques (= rnea with qdd=0)."""
-    return np.array(_rnea(model._links, model.g, _as6(q, "q"), _as6(qd, "qd"), [0.0] * 6))
+    """(6,) ``h2(q, qd)``, N m: Coriolis, centrifugal, gravity and friction torques (= rnea
+    with qdd = 0)."""
+    return rnea(model, q, qd, _ZERO6)
 
 
 def gravity_torques(model: ArmModel, q: ArrayLike) -> np.ndarray:
     """(6,) torques holding the arm static at ``q`` (rad), N m (= rnea with qd = qdd = 0)."""
-    zero = [0.0] * 6
-    return np.array(_rnea(model._links, model.g, _as6(q, "q"), zero, zero))
-
-
-def _mass_matrix(links: tuple[tuple[float, ...], ...], q: list[float]) -> list[list[float]]:
-    """Composite-rigid-body algorithm with base-frame quantities (plain floats).
-
-    Joint j's unit motion is the twist S_j = (z, o x z) (axis z through o, velocity of the
-    point at the base origin); the composite of links j..5 is kept as mass m, first moment h
-    and inertia J about the base origin, so no division by a (possibly zero) mass is needed.
-    Then M_ij = S_i . (I_j^c S_j) for i <= j.
-    """
-    # Forward kinematics: columns X, Y, Z of R_i and origin o_i, joint axes S_j.
-    x0, x1, x2 = 1.0, 0.0, 0.0
-    y0, y1, y2 = 0.0, 1.0, 0.0
-    z0, z1, z2 = 0.0, 0.0, 1.0
-    o0 = o1 = o2 = 0.0
-    axes = []
-    bodies = []
-    for (ca, sa, a, d, _px, _py, _pz, rx, ry, rz, m, ixx, iyy, izz), qi in zip(links, q,
-                                                                               strict=True):
-        # S of this joint: axis z_{i-1} through o_{i-1}
-        axes.append((z0, z1, z2, o1 * z2 - o2 * z1, o2 * z0 - o0 * z2, o0 * z1 - o1 * z0))
-        c = _cos(qi)
-        s = _sin(qi)
-        # R_i = R_{i-1} Rz(q) Rx(alpha), by columns; u = -s X + c Y
-        u0 = c * y0 - s * x0
-        u1 = c * y1 - s * x1
-        u2 = c * y2 - s * x2
-        x0 = c * x0 + s * y0
-        x1 = c * x1 + s * y1
-        x2 = c * x2 + s * y2
-        y0 = ca * u0 + sa * z0
-        y1 = ca * u1 + sa * z1
-        y2 = ca * u2 + sa * z2
-        o0 += a * x0 + d * z0
-        o1 += a * x1 + d * z1
-        o2 += a * x2 + d * z2
-        z0, z1, z2 = ca * z0 - sa * u0, ca * z1 - sa * u1, ca * z2 - sa * u2
-        # COM and first moment; inertia about the base origin = R I R^T + m (|c|^2 E - c c^T)
-        k0 = o0 + rx * x0 + ry * y0 + rz * z0
-        k1 = o1 + rx * x1 + ry * y1 + rz * z1
-        k2 = o2 + rx * x2 + ry * y2 + rz * z2
-        h0 = m * k0
-        h1 = m * k1
-        h2 = m * k2
-        j00 = ixx * x0 * x0 + iyy * y0 * y0 + izz * z0 * z0 + h1 * k1 + h2 * k2
-        j11 = ixx * x1 * x1 + iyy * y1 * y1 + izz * z1 * z1 + h0 * k0 + h2 * k2
-        j22 = ixx * x2 * x2 + iyy * y2 * y2 + izz * z2 * z2 + h0 * k0 + h1 * k1
-        j01 = ixx * x0 * x1 + iyy * y0 * y1 + izz * z0 * z1 - h0 * k1
-        j02 = ixx * x0 * x2 + iyy * y0 * y2 + izz * z0 * z2 - h0 * k2
-        j12 = ixx * x1 * x2 + iyy * y1 * y2 + izz * z1 * z2 - h1 * k2
-        bodies.append((m, h0, h1, h2, j00, j11, j22, j01, j02, j12))
-    mm = [[0.0] * N_JOINTS for _ in range(N_JOINTS)]
-    cm = ch0 = ch1 = ch2 = cj00 = cj11 = cj22 = cj01 = cj02 = cj12 = 0.0
-    for j in range(N_JOINTS - 1, -1, -1):
-        m, h0, h1, h2, j00, j11, j22, j01, j02, j12 = bodies[j]
-        cm += m
-        ch0 += h0
-        ch1 += h1
-        ch2 += h2
-        cj00 += j00
-        cj11 += j11
-        cj22 += j22
-        cj01 += j01
-        cj02 += j02
-        cj12 += j12
-        w0, w1, w2, v0, v1, v2 = axes[j]
-        # spatial momentum of the composite moving with S_j: p = m v + w x h, L = J w + h x v
-        p0 = cm * v0 + w1 * ch2 - w2 * ch1
-        p1 = cm * v1 + w2 * ch0 - w0 * ch2
-        p2 = cm * v2 + w0 * ch1 - w1 * ch0
-        l0 = cj00 * w0 + cj01 * w1 + cj02 * w2 + ch1 * v2 - ch2 * v1
-        l1 = cj01 * w0 + cj11 * w1 + cj12 * w2 + ch2 * v0 - ch0 * v2
-        l2 = cj02 * w0 + cj12 * w1 + cj22 * w2 + ch0 * v1 - ch1 * v0
-        row = mm[j]
-        for i in range(j + 1):
-            a0, a1, a2, b0, b1, b2 = axes[i]
-            val = a0 * l0 + a1 * l1 + a2 * l2 + b0 * p0 + b1 * p1 + b2 * p2
-            mm[i][j] = val
-            row[i] = val
-    return mm
+    return rnea(model, q, _ZERO6, _ZERO6)
 
 
 def mass_matrix(model: ArmModel, q: ArrayLike) -> np.ndarray:
-    """(6, 6) joint-space inertia ``M(q)``, kg m^2 (symmetric positive definite); ``q`` rad."""
-    return np.array(_mass_matrix(model._links, _as6(q, "q")))
+    """(6, 6) joint-space inertia ``M(q)``, kg m^2, armature included (symmetric positive
+    definite); ``q`` rad. Pinocchio's composite rigid body algorithm."""
+    mm = np.array(pin.crba(model._pin, model._data, _as6(q, "q")))
+    return np.triu(mm) + np.triu(mm, 1).T  # CRBA fills the upper triangle
 
 
 # ---------------------------------------------------------------------------------------------

@@ -49,7 +49,9 @@ def test_bench_prints_real_time_factor_and_error():
     rtf = float(re.search(r"real-time factor\s+([\d.]+)x", r.output).group(1))
     err = float(re.search(r"max joint-angle error\s+([\d.e+-]+) rad", r.output).group(1))
     assert rtf > 0
-    assert err < 1e-6  # accuracy is deterministic, unlike speed: it is asserted
+    # accuracy is deterministic, unlike speed: it is asserted; the joint friction's kinks cost
+    # RK44 its order (tests/test_motors.py), 1e-5 rad is a tenth of an encoder count
+    assert err < 1e-5
 
 
 def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):

@@ -165,7 +165,7 @@ def test_sign_source_switch(params):
 
 
 def test_an_unstable_gain_gives_status_unstable_not_an_exception(params):
-    hot = params.replace(**{"damper.delta_units": "mm-mrad", "damper.kdp": 8.0})
+    hot = params.replace(**{"damper.delta_units": "mm-mrad", "damper.kdp": 20.0})
     r = simulate(hot, bench_motion(hot), 4.0, damper=make_damper(hot, "pd"))
     assert r.status == "unstable"
     assert "beyond" in r.reason and r.stop_time < 4.0

@@ -121,7 +121,10 @@ def test_natural_frequencies_match_fft_of_free_vibration(params):
 
 
 def test_energy_is_conserved_without_damping_and_torque(params, tree):
-    plant = ExudynPlant(params, damping=False)
+    """With the platform's damping and the joints' friction off (the armature stays: it is
+    inertia, conservative), the total energy from Pinocchio's M and potential is constant."""
+    assert np.all(tree.armature[N_BASE:] > 0.1)  # the rotors' kinetic energy is in the test
+    plant = ExudynPlant(params, damping=False, friction=False)
     q0 = equilibrium(tree, params.arm.rest_pose)
     qd0 = np.zeros(tree.n)
     qd0[N_BASE:] = [0.5, 0.5, -0.5, 1.0, 1.0, 1.0]  # and gravity makes the arm swing freely
@@ -129,10 +132,11 @@ def test_energy_is_conserved_without_damping_and_torque(params, tree):
     kinetic = np.array([tree.kinetic_energy(q, qd) for q, qd in zip(log.q, log.qd, strict=True)])
     total = kinetic + np.array([tree.potential_energy(q) for q in log.q])
     assert np.max(np.abs(total - total[0])) < 1e-6 * np.max(kinetic)
-    # and the damping, when on, dissipates energy
-    damped = ExudynPlant(params).run(q0, qd0, 640, lambda k, t, q, qd: np.zeros(6), substeps=16)
-    e_end = tree.kinetic_energy(damped.q[-1], damped.qd[-1]) + tree.potential_energy(damped.q[-1])
-    assert e_end < total[0] - 1e-3
+    # and the damping and the friction, each on its own, dissipate energy
+    for damped in (ExudynPlant(params, friction=False), ExudynPlant(params, damping=False)):
+        log = damped.run(q0, qd0, 640, lambda k, t, q, qd: np.zeros(6), substeps=16)
+        e_end = tree.kinetic_energy(log.q[-1], log.qd[-1]) + tree.potential_energy(log.q[-1])
+        assert e_end < total[0] - 1e-3
 
 
 def _servo(tree, q_ref):
@@ -148,7 +152,9 @@ def _servo(tree, q_ref):
 
 
 def test_integrator_is_fourth_order_with_zero_order_hold(params, tree):
-    plant = ExudynPlant(params)
+    # friction off: its kink at the zone's edge is not smooth, and costs RK44 its order there
+    # (tests/test_motors.py shows the step converges with it)
+    plant = ExudynPlant(params, friction=False)
     q0 = equilibrium(tree, params.arm.rest_pose)
     n = 64  # 1 s
     ref = plant.run(q0, np.zeros(tree.n), n, _servo(tree, q0), substeps=64).q
@@ -173,22 +179,10 @@ def test_torques_saturate_at_the_motor_limits(params, tree):
     assert np.array_equal(log.u[0], params.arm.torque_limit)
 
 
-def _coriolis_from_christoffel(tree, q, qd, h=1e-5):
-    """C(q, qd) qd from Christoffel symbols of the numpy tree's M (4th-order differences)."""
-    n = tree.n
-    dm = np.empty((n, n, n))  # dm[k] = dM/dq_k
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = h
-        dm[k] = (8 * (tree.mass_matrix(q + e) - tree.mass_matrix(q - e))
-                 - (tree.mass_matrix(q + 2 * e) - tree.mass_matrix(q - 2 * e))) / (12 * h)
-    # c_i = sum_jk (dM_ij/dq_k - 1/2 dM_jk/dq_i) qd_j qd_k
-    return (np.einsum("kij,j,k->i", dm, qd, qd) - 0.5 * np.einsum("ijk,j,k->i", dm, qd, qd))
-
-
-def test_exudyn_dynamics_agree_with_the_numpy_tree(params, tree):
-    """Exudyn's C++ kinematic tree (Featherstone's algorithms) against the Jacobian-based numpy
-    model of the same tree: M, gravity, springs, damping and velocity terms."""
+def test_exudyn_dynamics_agree_with_pinocchio(params, tree):
+    """Exudyn's C++ kinematic tree with the armature (ObjectGenericODE2) and the joint friction
+    (CoordinateSpringDamperExt) against Pinocchio's model of the same tree and the friction law:
+    M, gravity, springs, damping, friction and velocity terms, at round-off."""
     plant = ExudynPlant(params)
     rng = np.random.default_rng(5)
     for _ in range(3):
@@ -197,18 +191,54 @@ def test_exudyn_dynamics_agree_with_the_numpy_tree(params, tree):
         assert np.allclose(m_exu, tree.mass_matrix(q), rtol=0, atol=1e-12)
         static = tree.gravity_forces(q) - tree.stiffness * q
         assert np.allclose(rhs_exu, static, rtol=0, atol=1e-9)
-        qd = rng.uniform(-1.5, 1.5, tree.n)
-        _, rhs_exu = plant.mass_matrix_and_forces(q, qd)
-        expected = static - tree.damping * qd - _coriolis_from_christoffel(tree, q, qd)
-        assert np.allclose(rhs_exu, expected, rtol=0, atol=1e-7)
+        # rates inside and outside the friction zones
+        for scale in (0.02, 1.5):
+            qd = rng.uniform(-scale, scale, tree.n)
+            _, rhs_exu = plant.mass_matrix_and_forces(q, qd)
+            expected = (static - tree.damping * qd + tree.velocity_forces(q, qd)
+                        + tree.friction_forces(qd))
+            assert np.allclose(rhs_exu, expected, rtol=0, atol=1e-9)
+
+
+def test_pinocchio_tree_against_a_jacobian_formula(params, tree):
+    """The oracle of Pinocchio's tree: M = sum m Jv'Jv + Jw' R I R' Jw + diag(armature) from
+    finite-difference COM Jacobians of the tree's own kinematics (checked against Exudyn in
+    test_kinematics_agree_with_exudyn), and gravity as the gradient of the potential energy."""
+    rng = np.random.default_rng(8)
+    q = np.concatenate([rng.uniform(-0.05, 0.05, N_BASE), rng.uniform(-2, 2, 6)])
+    h = 1e-6
+    m = np.diag(tree.armature)
+    grad = np.empty(tree.n)
+    for i in range(tree.n):
+        jv = np.empty((3, tree.n))
+        jw = np.empty((3, tree.n))
+        for k in range(tree.n):
+            e = np.zeros(tree.n)
+            e[k] = h
+            rp, op, _ = tree.frames(q + e)
+            rm, om, _ = tree.frames(q - e)
+            jv[:, k] = ((op[i] + rp[i] @ tree.coms[i]) - (om[i] + rm[i] @ tree.coms[i])) / (2 * h)
+            w = (rp[i] - rm[i]) / (2 * h) @ tree.frames(q)[0][i].T
+            jw[:, k] = [w[2, 1], w[0, 2], w[1, 0]]
+        r = tree.frames(q)[0][i]
+        m = m + tree.masses[i] * jv.T @ jv + jw.T @ r @ tree.inertias[i] @ r.T @ jw
+    for k in range(tree.n):
+        e = np.zeros(tree.n)
+        e[k] = h
+        grad[k] = (tree.potential_energy(q + e) - tree.potential_energy(q - e)) / (2 * h)
+    # central differences with h = 1e-6: errors ~ 1e-9 relative
+    assert np.allclose(tree.mass_matrix(q), m, rtol=0, atol=1e-7)
+    assert np.allclose(tree.gravity_forces(q) - tree.stiffness * q, -grad, rtol=0, atol=1e-6)
 
 
 def test_controller_model_is_the_plant_arm_on_a_fixed_base(params, tree):
-    """The controller's DH/RNEA model (repro.puma) and the plant's tree describe the same arm:
-    with the platform at its zero, M_theta_theta and the gravity torques agree."""
-    from repro.puma import ArmModel, gravity_torques, mass_matrix
+    """The controller's DH model (repro.puma) and the plant's tree describe the same arm and
+    motors: with the platform at its zero, M_theta_theta (armature included), the gravity
+    torques and the friction agree."""
+    from repro.puma import ArmModel, friction_torques, gravity_torques, mass_matrix
 
-    model = ArmModel.from_params(params)
+    model = ArmModel.from_params(params, coulomb_compensation=True)
+    assert np.all(model.armature > 0.1) and np.all(model.viscous > 0.1)
     rng = np.random.default_rng(6)
     for _ in range(5):
         theta = rng.uniform(-2, 2, 6)
@@ -217,3 +247,6 @@ def test_controller_model_is_the_plant_arm_on_a_fixed_base(params, tree):
                            rtol=0, atol=1e-12)
         assert np.allclose(gravity_torques(model, theta), -tree.gravity_forces(q)[N_BASE:],
                            rtol=0, atol=1e-11)
+        qd = rng.uniform(-0.1, 0.1, tree.n)
+        assert np.allclose(friction_torques(model, qd[N_BASE:]),
+                           -tree.friction_forces(qd)[N_BASE:], rtol=0, atol=1e-14)

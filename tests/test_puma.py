@@ -1,4 +1,5 @@
-"""Tests of repro.puma: known PUMA 560 values and an independent Lagrangian implementation.
+"""Tests of repro.puma (Pinocchio's algorithms): known PUMA 560 values and an independent
+Lagrangian implementation, with and without the motors' armature and viscous friction.
 
 The reference implementation below builds M(q) from link Jacobians and h2(q, qd) from the
 Lagrangian (Christoffel symbols of dM/dq, gradient of the potential energy). The derivatives
@@ -58,8 +59,17 @@ def random_model(seed: int) -> ArmModel:
                     g=rng.uniform(5.0, 15.0))
 
 
-MODELS = {"puma": puma, "rand1": lambda: random_model(1), "rand2": lambda: random_model(2),
-          "rand3": lambda: random_model(3)}
+def puma_with_motors() -> ArmModel:
+    """Corke's Puma560 with the toolbox's motors at the link side: armature Jm G^2 and
+    viscous friction B G^2 (Coulomb compensation off)."""
+    gear = np.array([-62.6111, 107.815, -53.7063, 76.0364, 71.923, 76.686])
+    jm = np.array([200e-6, 200e-6, 200e-6, 33e-6, 33e-6, 33e-6])
+    b = np.array([1.48e-3, 0.817e-3, 1.38e-3, 71.2e-6, 82.6e-6, 36.7e-6])
+    return ArmModel(**PUMA, armature=jm * gear**2, viscous=b * gear**2)
+
+
+MODELS = {"puma": puma, "puma_motors": puma_with_motors, "rand1": lambda: random_model(1),
+          "rand2": lambda: random_model(2), "rand3": lambda: random_model(3)}
 
 
 @pytest.fixture(params=list(MODELS))
@@ -121,7 +131,7 @@ def ref_mass_matrix(m: ArmModel, q: np.ndarray) -> np.ndarray:
         r = ts[i + 1][:3, :3]
         inertia = r @ np.diag(m.inertia[i]) @ r.T
         mm += m.mass[i] * jv.T @ jv + jw.T @ inertia @ jw
-    return mm
+    return mm + np.diag(m.armature)  # the rotors turn at G theta_dot: G^2 Jm on the diagonal
 
 
 def ref_potential(m: ArmModel, q: np.ndarray) -> complex:
@@ -140,7 +150,7 @@ def ref_bias(m: ArmModel, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
     dm = np.array([cstep(lambda x: ref_mass_matrix(m, x), q, k) for k in range(6)])  # [k, i, j]
     coriolis = (np.einsum("kij,j,k->i", dm, qd, qd) - 0.5 * np.einsum("ijk,j,k->i", dm, qd, qd))
     grav = np.array([cstep(lambda x: ref_potential(m, x), q, k) for k in range(6)])
-    return coriolis + grav
+    return coriolis + grav + m.viscous * qd
 
 
 # ---------------------------------------------------------------------------------------------
@@ -258,7 +268,7 @@ def test_energy_rate_identity(model: ArmModel) -> None:
     for q, qd, qdd in configurations(6):
         mdot = sum(c * (mass_matrix(model, q + k * h * qd) - mass_matrix(model, q - k * h * qd))
                    for k, c in coef.items()) / h
-        power = qd @ (rnea(model, q, qd, qdd) - gravity_torques(model, q))
+        power = qd @ (rnea(model, q, qd, qdd) - gravity_torques(model, q) - model.viscous * qd)
         ke_rate = qd @ mass_matrix(model, q) @ qdd + 0.5 * qd @ mdot @ qd
         assert abs(power - ke_rate) <= 1e-9 * max(1.0, abs(power))
 

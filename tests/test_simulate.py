@@ -39,10 +39,15 @@ def test_perfect_model_has_no_steady_error_on_a_stiff_base(params):
 
 def test_tracking_error_follows_the_error_dynamics_design(params):
     """With a perfect model on a near-rigid base, eq. 2 makes theta'' = v: the joint error of a
-    step follows the sampled double integrator exactly."""
+    step follows the sampled double integrator exactly. Joint friction off: the torque held over
+    a sample cannot follow the friction's change within it (the armature stays, modelled
+    exactly)."""
     stiff = params.replace(**{"controller.model_mass_scale": [1.0] * 6,
                               "controller.model_inertia_scale": [1.0] * 6,
-                              "platform.stiffness": [5e8, 6e7, 6e7]})
+                              "platform.stiffness": [5e8, 6e7, 6e7],
+                              "arm.motor_viscous": [0.0] * 6,
+                              "arm.motor_coulomb_positive": [0.0] * 6,
+                              "arm.motor_coulomb_negative": [0.0] * 6})
     plant = ExudynPlant(stiff)
     ct = ComputedTorque.from_params(stiff)
     target = np.array(stiff.arm.rest_pose) + np.array([0, 0.01, 0, 0, 0, 0])

@@ -6,14 +6,16 @@ import numpy as np
 
 from repro.control.base import Reference, SampledMeasurement
 from repro.params import Params
-from repro.puma import ArmModel, rnea
+from repro.puma import ArmModel, inverse_dynamics
 
 
 class ComputedTorque:
     """u_c = M(theta) v + h2(theta, theta_dot), v = theta_dd_des + Kv E_dot + Kp E (eq. 2),
-    E = theta_des - theta, with M and h2 from the controller's fixed-base model of the arm.
+    E = theta_des - theta, with M and h2 from the controller's fixed-base model of the arm:
+    links, the motors' armature (in M) and viscous friction (in h2), Coulomb friction only if
+    ``controller.coulomb_compensation`` is on (see :class:`repro.puma.ArmModel`).
 
-    One RNEA evaluation gives M v + h2 at once, without forming M.
+    One RNEA evaluation (Pinocchio's) gives M v + h2 at once, without forming M.
     """
 
     def __init__(self, model: ArmModel, kp: np.ndarray, kv: np.ndarray) -> None:
@@ -34,4 +36,5 @@ class ComputedTorque:
         e = reference.theta - measurement.theta
         e_dot = reference.theta_dot - measurement.theta_dot
         v = reference.theta_ddot + self.kv * e_dot + self.kp * e
-        return rnea(self.model, measurement.theta, measurement.theta_dot, v)
+        return inverse_dynamics(self.model, np.asarray(measurement.theta, dtype=float),
+                                np.asarray(measurement.theta_dot, dtype=float), v)
