@@ -40,7 +40,7 @@ def _params():
                                     "trajectories.t1_dwell": 0.2})
 
 
-def _configs(kdp=(0.0, 100.0, 1.0e4), duration=1.0, with_bad=True):
+def _configs(kdp=(0.0, 100.0, 1.0e5), duration=1.0, with_bad=True):
     configs = grid_configs(_params(), "T1-fast", duration, kdp, [0.0])
     if with_bad:
         bad = {"params": configs["T1-fast/none"]["params"],
@@ -80,14 +80,14 @@ def test_serial_and_process_pool_store_identical_runs_and_record_failures(tmp_pa
     for report in (serial, parallel):
         status = {k: s.status for k, s in report.runs.items()}
         assert status["T1-fast/kdp0-kdv0"] == "ok" and status["bad"] == "failed"
-        assert status["T1-fast/kdp10000-kdv0"] == "unstable"  # stopped early, not crashed
+        assert status["T1-fast/kdp100000-kdv0"] == "unstable"  # stopped early, not crashed
         assert report.failed == ["bad"]
         reason = report.runs["bad"].metadata["reason"]
         assert "nope" in reason and "ValueError" in reason
     a, b = _frames(serial), _frames(parallel)
     for k in configs:
         assert a[k].equals(b[k]), k  # deterministic: same config, same numbers
-    assert len(a["T1-fast/kdp10000-kdv0"]) < len(a["T1-fast/kdp0-kdv0"])
+    assert len(a["T1-fast/kdp100000-kdv0"]) < len(a["T1-fast/kdp0-kdv0"])
 
 
 def test_stored_points_are_reused_and_failed_ones_retried_on_request(tmp_path):
@@ -183,7 +183,7 @@ def test_dask_local_cluster_stores_the_same_runs(tmp_path):
         "distributed", reason="dask[distributed] is not installed (pip install -e '.[dask]')")
     from repro.executors import DaskExecutor
 
-    configs = _configs(kdp=(0.0, 1.0e4))
+    configs = _configs(kdp=(0.0, 1.0e5))
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        host="127.0.0.1", dashboard_address=None)
     try:
@@ -198,7 +198,7 @@ def test_dask_local_cluster_stores_the_same_runs(tmp_path):
         cluster.close()
     serial = run_points(configs, RunStore(tmp_path / "serial"))
     assert sorted(report.computed) == sorted(configs) and report.failed == ["bad"]
-    assert report.runs["T1-fast/kdp10000-kdv0"].status == "unstable"
+    assert report.runs["T1-fast/kdp100000-kdv0"].status == "unstable"
     for k in configs:
         assert report.runs[k].frame().equals(serial.runs[k].frame()), k
 

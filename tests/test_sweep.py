@@ -47,8 +47,8 @@ def tiny_study(tmp_path):
     study.write_text(f'''params = "{params}"
 [sweep]
 trajectories = ["T1-fast"]
-kdp_min = 1000.0
-kdp_max = 10000.0
+kdp_min = 10000.0
+kdp_max = 100000.0
 kdv_min = 10.0
 kdv_max = 10.0
 per_decade = 1
@@ -178,12 +178,12 @@ def test_tiny_sweep_end_to_end(tiny_study, tmp_path):
     from repro.figures.sweep_maps import draw_sweep_maps
 
     spec = load_sweep_spec(tiny_study)
-    assert spec.kdp == (0.0, 1000.0, 10000.0) and spec.kdv == (0.0, 10.0)
+    assert spec.kdp == (0.0, 10000.0, 100000.0) and spec.kdv == (0.0, 10.0)
     store = RunStore(tmp_path / "data")
     study = pd_gain_sweep(spec, store, SerialExecutor())
     r = study.results["T1-fast"]
     status = {(row.kdp, row.kdv): row.status for row in r.table.itertuples()}
-    assert status[(0.0, 0.0)] == "ok" and status[(10000.0, 0.0)] == "unstable"
+    assert status[(0.0, 0.0)] == "ok" and status[(100000.0, 0.0)] == "unstable"
     unstable = r.table[r.table.status == "unstable"]
     assert unstable.vibration_m.isna().all() and (unstable.stop_time_s < 2.0).all()
     ok = r.table[r.table.status == "ok"]
