@@ -91,8 +91,9 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
               help="Parameter file (default experiments/base.toml).")
 @friendly_errors
 def plant_cmd(param_file: Path | None) -> None:
-    """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients and
-    the platform's natural frequencies with the arm at rest (locked)."""
+    """Describe the plant of eq. 1: masses, static sag at the rest pose, damping coefficients,
+    the platform's natural frequencies with the arm at rest (locked, and held by its servo with
+    and without the motors' armature) and the motors at the link side."""
     from repro.pipeline import plant_text
 
     click.echo(plant_text(load_params(param_file)))

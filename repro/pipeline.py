@@ -142,15 +142,27 @@ def plant_text(params: Params) -> str:
     from repro.model.plant import describe_plant
 
     d = describe_plant(params)
-    return "\n".join([
+    lines = [
         f"total mass on the springs   {d.total_mass:.2f} kg",
         f"static deflection at rest   gamma {d.static_delta[0] * 1e3:.4f} mm, "
         f"alpha {d.static_delta[1] * 1e3:.4f} mrad, beta {d.static_delta[2] * 1e3:.4f} mrad",
         f"  -m g / K_gamma            {d.analytic_sag * 1e3:.4f} mm",
         "natural frequencies (arm locked at rest): "
-        + ", ".join(f"{f:.3f} Hz" for f in d.frequencies),
+        + ", ".join(f"{f:.3f} Hz" for f in d.frequencies)
+        + " (the motors' armature does not enter: locked rotors turn with their links)",
+        "  arm held by its servo (eq. 2, Kp; linearised, undamped): "
+        + ", ".join(f"{f:.3f} Hz" for f in d.servo_frequencies)
+        + " with the motors' armature, "
+        + ", ".join(f"{f:.3f} Hz" for f in d.servo_frequencies_rigid) + " without",
         "damping coefficients        gamma {:.1f} N s/m, alpha {:.1f} N m s/rad, "
-        "beta {:.1f} N m s/rad".format(*d.damping)])
+        "beta {:.1f} N m s/rad".format(*d.damping),
+        "motors at the link side     joint  armature Jm G^2  viscous B G^2  Coulomb Tc|G|  zone"]
+    for j in range(6):
+        lines.append(f"                            {j + 1:5d}  "
+                     f"{d.motors['armature'][j]:8.4f} kg m^2  "
+                     f"{d.motors['viscous'][j]:7.3f} N m s/rad  "
+                     f"{d.motors['coulomb'][j]:7.3f} N m  {d.motors['zone'][j]:.4f} rad/s")
+    return "\n".join(lines)
 
 
 def _sign_study(params: Params, data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
