@@ -33,6 +33,9 @@ update-baselines: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# Stale hidden .tmp files of killed writers go too (repro/fileio.py decides which are stale: a
+# dead writer's or an hour-old one; a concurrent writer's live file stays).
 clean:
+	$(PYTHON) -m repro.fileio data figures data/reference figures/baseline .
 	rm -rf data/*.parquet data/*.csv data/*.txt data/*.json data/*.key figures/*.png figures/*.pdf \
 	       figures/*.svg REPORT.md

@@ -25,6 +25,7 @@ and the code version: an identical request reuses the stored run.
 
 from __future__ import annotations
 
+import math
 import time
 import tomllib
 from collections.abc import Callable, Mapping
@@ -37,7 +38,16 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.params import EXPERIMENTS_DIR, Params, ParamsError, load_params, load_params_from_dict
+from repro.params import (
+    EXPERIMENTS_DIR,
+    MAX_DURATION,
+    MAX_SEED,
+    Params,
+    ParamsError,
+    load_params,
+    load_params_from_dict,
+    read_toml,
+)
 from repro.store import RunStore, StoredRun
 
 DAMPER_NAMES = ("none", "pd", "nn")
@@ -82,7 +92,7 @@ def experiment_names() -> list[str]:
         try:
             if "experiment" in tomllib.loads(path.read_text()):
                 names.append(path.stem)
-        except (OSError, tomllib.TOMLDecodeError):
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
             continue
     return names
 
@@ -101,24 +111,40 @@ def _resolve(name_or_path: str | Path) -> Path:
 def load_experiment(name_or_path: str | Path) -> Experiment:
     """Load and validate an experiment by name (``fig7``) or path; errors are one-line
     :class:`ParamsError` naming the file and the key."""
+    path = _resolve(name_or_path)
+    # validates the parameter groups, the inheritance chain and the trajectories
+    params = load_params(path, experiment_tables=False)
+    return experiment_from_tables(path, read_toml(path), params)
+
+
+def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) -> Experiment:
+    """The :class:`Experiment` of a file's ``[experiment]`` and ``[[runs]]`` tables (``data``,
+    the file's own TOML) on its validated ``params``; one-line :class:`ParamsError` naming the
+    file and the key on any mistake (``repro params FILE`` runs these checks too)."""
     from repro.trajectories import TRAJECTORY_NAMES
 
-    path = _resolve(name_or_path)
-    params = load_params(path)  # validates the parameter groups and the inheritance chain
-    data = tomllib.loads(path.read_text())
     where = str(path)
     exp = data.get("experiment")
     if not isinstance(exp, dict):
         raise ParamsError(f"{where}: experiment: missing [experiment] table")
     for key in exp:
         if key not in _EXPERIMENT_KEYS:
-            raise ParamsError(f"{where}: experiment.{key}: unknown key")
+            raise ParamsError(f"{where}: experiment.{key}: unknown key (known: "
+                              f"{', '.join(sorted(_EXPERIMENT_KEYS))})")
     figure = exp.get("figure", 0)
-    if isinstance(figure, bool) or not isinstance(figure, int):
-        raise ParamsError(f"{where}: experiment.figure: expected an integer")
+    if isinstance(figure, bool) or not isinstance(figure, int) or not 0 <= figure <= 99:
+        raise ParamsError(f"{where}: experiment.figure: expected an integer 0 .. 99")
     title = exp.get("title", path.stem)
+    if not isinstance(title, str):
+        raise ParamsError(f"{where}: experiment.title: expected a string")
     default_traj = exp.get("trajectory", "T1-fast")
+    if default_traj not in TRAJECTORY_NAMES:
+        raise ParamsError(f"{where}: experiment.trajectory: unknown trajectory "
+                          f"{default_traj!r} (known: {', '.join(TRAJECTORY_NAMES)})")
     duration = _number_with_unit(exp.get("duration"), "s", f"{where}: experiment.duration")
+    if duration > MAX_DURATION:
+        raise ParamsError(f"{where}: experiment.duration: {duration:g} s is beyond the "
+                          f"{MAX_DURATION:g} s a run may simulate (repro.params.MAX_DURATION)")
     runs_data = data.get("runs")
     if not isinstance(runs_data, list) or not runs_data:
         raise ParamsError(f"{where}: runs: expected at least one [[runs]] table")
@@ -129,10 +155,11 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
             raise ParamsError(f"{at}: expected a table")
         for key in r:
             if key not in _RUN_KEYS:
-                raise ParamsError(f"{at}.{key}: unknown key")
+                raise ParamsError(f"{at}.{key}: unknown key (known: "
+                                  f"{', '.join(sorted(_RUN_KEYS))})")
         label = r.get("label")
-        if not isinstance(label, str) or not label:
-            raise ParamsError(f"{at}.label: missing")
+        if not isinstance(label, str) or not label.strip():
+            raise ParamsError(f"{at}.label: missing (a non-empty string)")
         damper = r.get("damper", "none")
         if damper not in DAMPER_NAMES:
             raise ParamsError(f"{at}.damper: unknown controller {damper!r} "
@@ -144,18 +171,23 @@ def load_experiment(name_or_path: str | Path) -> Experiment:
         gains = []
         for key in ("kdp", "kdv"):
             v = r.get(key, 0.0)
-            if isinstance(v, bool) or not isinstance(v, int | float) or v < 0:
-                raise ParamsError(f"{at}.{key}: expected a number >= 0, got {v!r}")
+            if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+                    or v < 0):
+                raise ParamsError(f"{at}.{key}: expected a finite number >= 0, got {v!r}")
             gains.append(float(v))
         seed = r.get("seed", params.sensors.seed)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ParamsError(f"{at}.seed: expected an integer >= 0")
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed <= MAX_SEED:
+            raise ParamsError(f"{at}.seed: expected an integer 0 .. {MAX_SEED} (numpy's seed "
+                              f"range)")
+        source = r.get("source", where)
+        if not isinstance(source, str):
+            raise ParamsError(f"{at}.source: expected a string")
         runs.append(RunSpec(label=label, damper=damper, kdp=gains[0], kdv=gains[1],
-                            trajectory=traj, duration=duration, seed=seed,
-                            source=str(r.get("source", where))))
+                            trajectory=traj, duration=duration, seed=seed, source=source))
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):
-        raise ParamsError(f"{where}: runs: labels must be unique")
+        dup = next(x for x in labels if labels.count(x) > 1)
+        raise ParamsError(f"{where}: runs: labels must be unique ({dup!r} repeats)")
     return Experiment(name=path.stem, path=path, figure=figure, title=str(title),
                       params=params, runs=tuple(runs))
 
@@ -167,9 +199,15 @@ def _number_with_unit(entry: Any, unit: str, at: str) -> float:
         if not isinstance(entry.get("source", ""), str) or not entry.get("source"):
             raise ParamsError(f"{at}: needs a source")
         entry = entry.get("value")
-    if isinstance(entry, bool) or not isinstance(entry, int | float) or not entry > 0:
-        raise ParamsError(f"{at}: expected a positive number of {unit}")
-    return float(entry)
+    if isinstance(entry, bool) or not isinstance(entry, int | float):
+        raise ParamsError(f"{at}: expected a positive number of {unit}, got {entry!r:.40}")
+    try:
+        value = float(entry)
+    except OverflowError:  # an integer beyond any float
+        value = math.inf
+    if not (math.isfinite(value) and value > 0):
+        raise ParamsError(f"{at}: expected a finite positive number of {unit}")
+    return value
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,12 +1,96 @@
-"""Atomic file writes: a reader sees the old file or the new one, never half of either."""
+"""Atomic file writes: a reader sees the old file or the new one, never half of either.
+
+A write goes to a hidden temporary file beside its target, named
+``.<target name>.<pid>@<host>.<8 hex>.tmp`` (the writer's process id and host name), and is
+renamed over the target when complete. A writer killed mid-write leaves its temporary file
+behind; :func:`remove_stale_tmp` (called after every write, and by ``make clean``) removes such
+files once they are certainly abandoned, never a live writer's (see :func:`is_stale_tmp`).
+"""
 
 from __future__ import annotations
 
 import os
+import re
 import secrets
-from collections.abc import Callable
+import socket
+import sys
+import time
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import BinaryIO
+
+#: s. A temporary file older than this is stale whoever wrote it: no write of this package takes
+#: more than seconds (a run file is a few MB at most), so an hour is a wide margin for a slow or
+#: network disk and for a writer on another host (whose process this host cannot see), while a
+#: crash's leftovers still go within the hour.
+STALE_TMP_AGE = 3600.0
+#: s. A temporary file whose writer (same host) is no longer running is stale once it is this old:
+#: the writer's pid is in the name, so a dead pid means nobody will rename the file; the few
+#: seconds only keep clear of clock and file-system timestamp granularity.
+DEAD_WRITER_AGE = 2.0
+
+#: Our temporary files (not anyone else's .tmp files): target, pid, optional host, token.
+_TMP_NAME = re.compile(r"^\.(?P<target>.+)\.(?P<pid>\d+)(?:@(?P<host>[A-Za-z0-9-]+))?"
+                       r"\.(?P<token>[0-9a-f]{8})\.tmp$")
+
+
+def _host() -> str:
+    """This host's name as it appears in temporary file names (letters, digits, -)."""
+    return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:63] or "unknown"
+
+
+def _pid_running(pid: int) -> bool:
+    """Whether a process ``pid`` exists on this host (another user's counts as running)."""
+    if pid <= 0:
+        return True  # not a real writer's pid: leave the decision to the file's age
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # PermissionError: it exists, owned by someone else
+        return True
+    return True
+
+
+def is_stale_tmp(path: Path, now: float | None = None) -> bool:
+    """Whether ``path`` is an abandoned temporary file of :func:`atomic_write`.
+
+    Stale if it is older than :data:`STALE_TMP_AGE`, or if it was written on this host by a
+    process that no longer runs and is older than :data:`DEAD_WRITER_AGE`. A file named without a
+    host (written before host names were recorded) counts as this host's. A reused pid only
+    delays the removal to the age limit; a live writer's file is never stale before it.
+    """
+    m = _TMP_NAME.match(path.name)
+    if m is None:
+        return False
+    try:
+        age = (time.time() if now is None else now) - path.stat().st_mtime
+    except FileNotFoundError:
+        return False
+    if age > STALE_TMP_AGE:
+        return True
+    local = m.group("host") in (None, _host())
+    return local and age > DEAD_WRITER_AGE and not _pid_running(int(m.group("pid")))
+
+
+def remove_stale_tmp(directory: str | Path) -> list[Path]:
+    """Remove the stale temporary files (:func:`is_stale_tmp`) in ``directory``; returns them."""
+    removed = []
+    try:
+        entries = list(os.scandir(directory))
+    except OSError:
+        return removed
+    for entry in entries:
+        if not (entry.name.startswith(".") and entry.name.endswith(".tmp")):
+            continue
+        path = Path(entry.path)
+        if is_stale_tmp(path):
+            try:
+                path.unlink()
+            except OSError:
+                continue  # removed meanwhile by another cleaner, or not ours to remove
+            removed.append(path)
+    return removed
 
 
 def fsync_dir(directory: Path) -> None:
@@ -26,24 +110,33 @@ def fsync_dir(directory: Path) -> None:
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     """Call ``write(f)`` on a new hidden temporary file beside ``path``, flush and fsync it, then
     rename it over ``path`` (atomic on POSIX). On any error, or if the process is killed, no
-    partial file is ever at ``path``; an interrupted write leaves only a hidden ``.tmp`` file.
+    partial file is ever at ``path``; an interrupted write leaves only a hidden ``.tmp`` file,
+    removed as stale by a later write in the same directory (:func:`remove_stale_tmp`).
+
+    An ``OSError`` (read-only directory, full disk, ...) is re-raised naming ``path``.
 
     The temporary file is opened with "xb", not by ``tempfile.mkstemp`` (whose files are
     private), so the result gets the umask's permissions like any other file.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
+    tmp = path.parent / f".{path.name}.{os.getpid()}@{_host()}.{secrets.token_hex(4)}.tmp"
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "xb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
+    except BaseException as e:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass  # e.g. a read-only directory, where the file was never created
+        if isinstance(e, OSError):  # a full disk, a read-only store: name the target, not tmp
+            raise type(e)(e.errno, e.strerror, str(path)) from e
         raise
     fsync_dir(path.parent)
+    remove_stale_tmp(path.parent)
     return path
 
 
@@ -55,3 +148,15 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
 def atomic_write_text(path: str | Path, text: str) -> Path:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     return atomic_write_bytes(path, text.encode())
+
+
+def main(directories: Iterable[str]) -> int:
+    """``python -m repro.fileio DIR...`` (``make clean``): remove stale temporary files."""
+    for directory in directories:
+        for path in remove_stale_tmp(directory):
+            print(f"removed stale temporary file {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

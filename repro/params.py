@@ -34,6 +34,32 @@ BASE_FILE = EXPERIMENTS_DIR / "base.toml"
 #: Top-level keys of a parameter file that are not parameter groups.
 RESERVED_KEYS = frozenset({"inherits", "description", "experiment", "runs"})
 
+# Bounds that keep a run finite and meaningful (a mistyped value must be an error, not a run
+# that never ends). Each is far outside any sensible setting; the reasons:
+#: s. Longest simulated time of a run, trajectory phase or benchmark: ten minutes, 75 times the
+#: longest experiment (8 s); at the loop's ~100x real time still seconds of computing. Longer is
+#: a typo (ms for s) or a run without end.
+MAX_DURATION = 600.0
+#: Hz. Controller sampling rates allowed, within a factor 8 / 16 of the paper's 64 Hz (section
+#: IV.B): below 8 Hz the platform's 2.5-3.9 Hz modes (repro plant) are beyond the Nyquist rate and
+#: the dampers cannot see them; above 1024 Hz the controller is no longer the paper's.
+SAMPLE_RATE_RANGE = (8.0, 1024.0)
+#: Integrator steps per sample allowed: 256 per 64 Hz sample is h = 61 us, the finest step the
+#: tests' reference solutions use; the convergence study (repro bench) needs 4.
+MAX_SUBSTEPS = 256
+#: Largest seed: numpy's legacy seed range (RandomState: 0 .. 2**32 - 1), which every generator
+#: here also accepts.
+MAX_SEED = 2**32 - 1
+#: Samples per layout of the placement Monte Carlo: 50 times the default 20000 (relative standard
+#: error 0.07 %); more only costs memory (3 x 8 bytes per sample and layout).
+MAX_PLACEMENT_SAMPLES = 1_000_000
+#: Hidden neurons of the NN damper: the paper has 6; 1000 is far beyond any use and keeps the
+#: per-sample update (weights ~ 20 x hidden) small against the 15.6 ms sample.
+MAX_HIDDEN = 1000
+#: Moves of the benchmark motion: the default is 4; more than 1000 moves do not fit in
+#: MAX_DURATION at any sensible move time.
+MAX_MOVES = 1000
+
 
 class ParamsError(ValueError):
     """A parameter file is missing, malformed or holds an invalid value (one-line message)."""
@@ -112,9 +138,9 @@ class Simulation:
     """Time discretisation of the closed loop."""
 
     sample_rate: float = _spec("Hz", "controller sampling rate (zero-order hold between samples)",
-                               positive=True)
+                               min=SAMPLE_RATE_RANGE[0], max=SAMPLE_RATE_RANGE[1])
     substeps: int = _spec("-", "integrator steps per sample (h = Ts / substeps)", kind="int",
-                          positive=True)
+                          positive=True, max=MAX_SUBSTEPS)
     integrator: str = _spec("-", "time integrator", kind="str", choices=("RK44", "RK67",
                                                                          "GeneralizedAlpha"))
     unstable_deflection: np.ndarray = _spec("m, rad, rad", "a run whose |delta - delta(0)| "
@@ -130,10 +156,12 @@ class Bench:
 
     move: np.ndarray = _spec("rad", "displacement of each joint from the rest pose at the far end "
                              "of a move", shape=(6,))
-    move_time: float = _spec("s", "duration of one move (out or back)", positive=True)
+    move_time: float = _spec("s", "duration of one move (out or back)", positive=True,
+                             max=MAX_DURATION)
     moves: int = _spec("-", "number of moves (alternately out and back)", kind="int",
-                       positive=True)
-    duration: float = _spec("s", "simulated time of one benchmark run", positive=True)
+                       positive=True, max=MAX_MOVES)
+    duration: float = _spec("s", "simulated time of one benchmark run", positive=True,
+                            max=MAX_DURATION)
 
 
 @dataclass(frozen=True)
@@ -173,9 +201,9 @@ class Sensors:
     platform_radius: float = _spec("m", "radius of the disk sensors may occupy in the "
                                    "unconstrained placement study", positive=True)
     seed: int = _spec("-", "seed of the sensor-noise generator (and of the placement Monte "
-                      "Carlo)", kind="int", min=0)
+                      "Carlo)", kind="int", min=0, max=MAX_SEED)
     placement_samples: int = _spec("-", "Monte Carlo samples per layout in the placement study",
-                                   kind="int", positive=True)
+                                   kind="int", positive=True, max=MAX_PLACEMENT_SAMPLES)
     placement_deflection: np.ndarray = _spec("m, rad, rad", "true gamma, alpha, beta of the "
                                              "placement Monte Carlo drawn uniformly within +- "
                                              "these", shape=(3,), min=0.0)
@@ -207,18 +235,19 @@ class Damper:
                                                "turns by about the same small angle)",
                                                positive=True)
     identify_pulse_time: float = _spec("s", "duration of the identification pulse",
-                                       positive=True)
+                                       positive=True, max=MAX_DURATION)
     identify_read_time: float = _spec("s", "time after the pulse's start at which the sign of "
-                                      "the response is read", positive=True)
+                                      "the response is read", positive=True, max=MAX_DURATION)
     identify_window: float = _spec("s", "length of the recorded response (evidence figure)",
-                                   positive=True)
+                                   positive=True, max=MAX_DURATION)
 
 
 @dataclass(frozen=True)
 class NeuralNet:
     """The online neural damper of section III.A."""
 
-    hidden: int = _spec("-", "hidden neurons (section III.A: 6)", kind="int", positive=True)
+    hidden: int = _spec("-", "hidden neurons (section III.A: 6)", kind="int", positive=True,
+                        max=MAX_HIDDEN)
     activation: str = _spec("-", "hidden-layer sigmoid: tanh (bipolar) or logistic", kind="str",
                             choices=("tanh", "logistic"))
     eta: float = _spec("1/s", "learning rate of w_dot = -eta (dJ/dw)' (applied as eta Ts per "
@@ -231,7 +260,7 @@ class NeuralNet:
                                     "[delta, delta_dot] (in delta_units)", shape=(6,),
                                     positive=True)
     init_std: float = _spec("-", "std of the seeded Gaussian initial weights", min=0.0)
-    seed: int = _spec("-", "seed of the initial weights", kind="int", min=0)
+    seed: int = _spec("-", "seed of the initial weights", kind="int", min=0, max=MAX_SEED)
 
 
 @dataclass(frozen=True)
@@ -242,11 +271,11 @@ class Trajectories:
     t1_move: np.ndarray = _spec("rad", "T1: displacement of each joint from the rest pose at the "
                                 "far end of the out move", shape=(6,))
     t1_fast_move_time: float = _spec("s", "T1-fast: duration of the out and of the back move "
-                                     "(minimum jerk)", positive=True)
+                                     "(minimum jerk)", positive=True, max=MAX_DURATION)
     t1_slow_move_time: float = _spec("s", "T1-slow: duration of the out and of the back move "
-                                     "(minimum jerk)", positive=True)
+                                     "(minimum jerk)", positive=True, max=MAX_DURATION)
     t1_dwell: float = _spec("s", "T1: pause at the far end between the out and back moves",
-                            min=0.0)
+                            min=0.0, max=MAX_DURATION)
     t2_radius: float = _spec("m", "T2: radius of the circular contour in the arm's x-z plane",
                              positive=True)
     t2_centre_direction: float = _spec("rad", "T2: direction of the circle's centre seen from its "
@@ -255,7 +284,7 @@ class Trajectories:
     t2_sweep: float = _spec("rad", "T2: angle swept about the centre, a non-zero multiple of "
                             "2 pi (+ = from +x towards +z)")
     t2_duration: float = _spec("s", "T2: time to traverse the contour (minimum-jerk angle)",
-                               positive=True)
+                               positive=True, max=MAX_DURATION)
 
 
 @dataclass(frozen=True)
@@ -338,17 +367,28 @@ def _to_plain(v: Any) -> Any:
     return v
 
 
-def _read_toml(path: Path) -> dict[str, Any]:
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """A TOML file's tables; a missing, unreadable, non-UTF-8 or malformed file is a one-line
+    :class:`ParamsError` naming it."""
+    path = Path(path)
     try:
-        text = path.read_text()
+        data = path.read_bytes()
     except FileNotFoundError:
         raise ParamsError(f"{path}: file not found") from None
     except OSError as e:
         raise ParamsError(f"{path}: cannot read ({e.strerror})") from None
     try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ParamsError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
+                          f"{e.start}); TOML files must be UTF-8") from None
+    try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise ParamsError(f"{path}: invalid TOML ({e})") from None
+
+
+_read_toml = read_toml
 
 
 def _collect(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict, dict, tuple[str, ...]]:
@@ -409,27 +449,30 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
                               f"{', '.join(meta['choices'])}")
         return value
     if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise ParamsError(f"{where}: {name}: expected an integer, got {value!r}")
-        arr = np.array(value)
+        arr = np.array(int(value), dtype=object)  # exact, however large: the bounds decide
     else:
+        # strings ("30"), booleans and anything else that numpy would turn into a number
+        if not _all_numbers(value):
+            raise ParamsError(f"{where}: {name}: expected numbers, got {_short(value)} "
+                              f"(a string or boolean is not a number)")
         try:
             arr = np.array(value, dtype=float)
-        except (TypeError, ValueError):
-            raise ParamsError(f"{where}: {name}: expected numbers, got {value!r}") from None
-        if _has_bool(value):
-            raise ParamsError(f"{where}: {name}: expected numbers, got {value!r}")
+        except (TypeError, ValueError, OverflowError):
+            raise ParamsError(f"{where}: {name}: expected finite numbers, got "
+                              f"{_short(value)}") from None
     if arr.shape != shape:
         want = "a number" if shape == () else f"an array of shape {shape}"
         raise ParamsError(f"{where}: {name}: expected {want}, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    if kind != "int" and not np.all(np.isfinite(arr)):
         raise ParamsError(f"{where}: {name}: must be finite")
     if meta["positive"] and not np.all(arr > 0):
-        raise ParamsError(f"{where}: {name}: must be > 0, got {value!r}")
+        raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
     if meta["min"] is not None and not np.all(arr >= meta["min"]):
-        raise ParamsError(f"{where}: {name}: must be >= {meta['min']}, got {value!r}")
+        raise ParamsError(f"{where}: {name}: must be >= {meta['min']:g}, got {_short(value)}")
     if meta["max"] is not None and not np.all(arr <= meta["max"]):
-        raise ParamsError(f"{where}: {name}: must be <= {meta['max']}, got {value!r}")
+        raise ParamsError(f"{where}: {name}: must be <= {meta['max']:g}, got {_short(value)}")
     if kind == "int":
         return int(value)
     if shape == ():
@@ -438,12 +481,19 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
     return arr
 
 
-def _has_bool(value: Any) -> bool:
+def _all_numbers(value: Any) -> bool:
+    """Whether ``value`` is a number or (nested) list of numbers: no strings, no booleans."""
     if isinstance(value, bool):
-        return True
-    if isinstance(value, list):
-        return any(_has_bool(v) for v in value)
-    return False
+        return False
+    if isinstance(value, list | tuple | np.ndarray):
+        return all(_all_numbers(v) for v in value)
+    return isinstance(value, int | float | np.integer | np.floating)
+
+
+def _short(value: Any, width: int = 60) -> str:
+    """``repr(value)`` cut to ``width`` characters (a huge array or number stays one line)."""
+    text = repr(value)
+    return text if len(text) <= width else text[: width - 3] + "..."
 
 
 def _build(values: dict, sources: dict, where: str, files: tuple[str, ...]) -> Params:
@@ -482,13 +532,82 @@ def _check_relations(p: Params, where: str) -> None:
     ts = 1.0 / p.simulation.sample_rate
     if not math.isfinite(ts / p.simulation.substeps):
         raise ParamsError(f"{where}: simulation.substeps: invalid step")
+    d = p.damper
+    for key in ("identify_pulse_time", "identify_read_time"):
+        if getattr(d, key) > d.identify_window:
+            raise ParamsError(f"{where}: damper.{key}: {getattr(d, key):g} s is beyond the "
+                              f"recorded response (damper.identify_window = "
+                              f"{d.identify_window:g} s)")
+    if d.identify_read_time < 0.5 * ts:
+        raise ParamsError(f"{where}: damper.identify_read_time: {d.identify_read_time:g} s is "
+                          f"before the first sample after the pulse starts (Ts = {ts:g} s)")
+    pulses = identification_pulses(p)
+    over = np.flatnonzero(pulses > a.torque_limit)
+    if over.size:
+        j = int(over[0])
+        raise ParamsError(f"{where}: damper.identify_pulse_acceleration: the pulse on joint "
+                          f"{j + 1} would be {pulses[j]:.4g} N m, beyond its torque limit "
+                          f"arm.torque_limit = {a.torque_limit[j]:g} N m")
 
 
-def load_params(path: str | Path | None = None) -> Params:
-    """Load and validate a parameter file (default: ``experiments/base.toml``)."""
+def identification_pulses(p: Params, scale: float = 1.0) -> np.ndarray:
+    """Torques (N m) of the sign identification's pulses (repro identify-signs): M_jj(rest) of
+    the controller's arm model times ``damper.identify_pulse_acceleration`` times ``scale``."""
+    from repro.puma import ArmModel, mass_matrix  # the arm's dynamics import this module
+
+    model = ArmModel.controller_model(p)
+    return np.diag(mass_matrix(model, p.arm.rest_pose)) * p.damper.identify_pulse_acceleration \
+        * scale
+
+
+#: Outcomes of :func:`_trajectory_problem` by its parameters (JSON): T2's check takes 0.2 s.
+_TRAJECTORY_PROBLEMS: dict[str, str] = {}
+
+
+def _trajectory_problem(params: Params) -> str:
+    """Why a trajectory of :data:`repro.trajectories.TRAJECTORY_NAMES` cannot be made from
+    ``params`` ("" if all can); they depend only on the ``arm`` and ``trajectories`` groups."""
+    from repro.trajectories import TRAJECTORY_NAMES, make_trajectory
+
+    raw = params.to_dict()
+    key = json.dumps({g: raw[g] for g in ("arm", "trajectories")}, sort_keys=True)
+    if key not in _TRAJECTORY_PROBLEMS:
+        problem = ""
+        for name in TRAJECTORY_NAMES:
+            try:
+                make_trajectory(params, name)
+            except ParamsError as e:
+                problem = str(e)
+                break
+        _TRAJECTORY_PROBLEMS[key] = problem
+    return _TRAJECTORY_PROBLEMS[key]
+
+
+def _check_file_tables(params: Params, path: Path, experiment_tables: bool = True) -> None:
+    """What only a file (not an override) can get wrong: the experiments' trajectories must
+    stay within the arm's reach and joint limits, and an ``[experiment]`` / ``[[runs]]`` in the
+    file must be valid (:func:`repro.experiment.load_experiment`'s checks)."""
+    problem = _trajectory_problem(params)
+    if problem:
+        raise ParamsError(f"{path}: {problem}")
+    if not experiment_tables:
+        return
+    data = read_toml(path)
+    if "experiment" in data or "runs" in data:
+        from repro.experiment import experiment_from_tables
+
+        experiment_from_tables(path, data, params)
+
+
+def load_params(path: str | Path | None = None, experiment_tables: bool = True) -> Params:
+    """Load and validate a parameter file (default: ``experiments/base.toml``), including the
+    trajectories it defines and, unless ``experiment_tables`` is false, its ``[experiment]`` and
+    ``[[runs]]`` tables if it has them (so ``repro params`` checks an experiment file whole)."""
     path = Path(path) if path is not None else BASE_FILE
     values, sources, files = _collect(path)
-    return _build(values, sources, str(path), files)
+    params = _build(values, sources, str(path), files)
+    _check_file_tables(params, path, experiment_tables)
+    return params
 
 
 def load_params_from_dict(values: dict[str, dict[str, Any]],

@@ -11,6 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from repro.control.nn_damper import DAMPED_JOINTS  # noqa: E402
 from repro.control.signs import SignIdentification  # noqa: E402
+from repro.fileio import atomic_write  # noqa: E402
 
 _LABELS = (("gamma", "mm"), ("alpha", "mrad"), ("beta", "mrad"))
 
@@ -34,6 +35,9 @@ def plot_sign_identification(ident: SignIdentification, path: str | Path) -> Pat
             ax.grid(alpha=0.4)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
-    fig.savefig(path, dpi=120, metadata={"Software": None})
-    plt.close(fig)
+    try:  # atomically: an unwritable or full disk leaves no partial PNG
+        atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120,
+                                                 metadata={"Software": None}))
+    finally:
+        plt.close(fig)
     return path

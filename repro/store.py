@@ -12,6 +12,14 @@ Caching: the key combines :func:`config_hash` (the config's content) with :func:
 a changed config or changed code does not. Writes are atomic: the file is written under a
 temporary name in the same directory, flushed to disk and renamed over the final name
 (``os.replace``), so a reader never sees a half-written run, even if the writer is killed.
+
+Damage: the metadata holds a content checksum (``checksum``, see :func:`content_checksum`): the
+sha256 of every column's values (as little-endian float64 bytes) and of the rest of the
+metadata (canonical JSON). Every read verifies what it reads (:meth:`RunStore.get` the whole
+file, :meth:`StoredRun.frame` and :func:`load` the columns they return, :func:`read_metadata`
+the metadata), so a flipped bit, garbage written over the middle, or a truncated file is a
+:class:`StoreError`, never different numbers; :meth:`RunStore.get` treats such a file as a
+missing run (a warning names it) and the run is recomputed and replaced.
 """
 
 from __future__ import annotations
@@ -40,8 +48,12 @@ from repro.fileio import atomic_write
 DEFAULT_ROOT = Path("data")
 #: Schema-metadata key of the run's provenance (JSON).
 METADATA_KEY = b"repro"
-#: Version of the file layout below; bump on incompatible changes.
-FORMAT_VERSION = 1
+#: Version of the file layout below; bump on incompatible changes (2: content checksum).
+FORMAT_VERSION = 2
+#: What the metadata's ``checksum`` entry covers (stored with it, for readers of the file).
+CHECKSUM_COVERS = ("sha256 of each column's values as little-endian float64 bytes ('columns'), "
+                   "and of the canonical JSON (sorted keys, no spaces) of the whole metadata "
+                   "but this digest ('metadata')")
 #: Allowed run statuses.
 STATUSES = ("ok", "unstable", "failed")
 #: Packages whose versions are recorded.
@@ -214,9 +226,10 @@ class StoredRun:
     def status(self) -> str:
         return self.metadata["status"]
 
-    def frame(self) -> pd.DataFrame:
-        """The run's columns (``t`` and the signals), as stored."""
-        return pd.read_parquet(self.path)
+    def frame(self, columns: list[str] | None = None) -> pd.DataFrame:
+        """The run's columns (``t`` and the signals; only ``columns`` if given), as stored,
+        verified against the checksums of :attr:`metadata` (:class:`StoreError` if damaged)."""
+        return verified_table(self.path, self.metadata, columns).to_pandas()
 
 
 @dataclass(frozen=True)
@@ -265,8 +278,9 @@ class RunStore:
     def get(self, config: Mapping[str, Any]) -> StoredRun | None:
         """The stored run of ``config`` with this code version, or None (a cache miss).
 
-        The file's own config hash and code version must match; an unreadable file is a miss
-        (with a warning), so the run is recomputed and the file replaced.
+        The file's own config hash and code version must match; an unreadable or damaged file
+        (checksum mismatch, see the module docstring) is a miss with a warning naming it, so the
+        run is recomputed and the file replaced.
         """
         chash = config_hash(config)
         path = self.path_for(run_key(chash, self.code_version))
@@ -274,10 +288,11 @@ class RunStore:
             return None
         try:
             meta = read_metadata(path)
+            if meta.get("config_hash") != chash or meta.get("code_version") != self.code_version:
+                return None
+            verified_table(path, meta)  # every column, so a damaged run is recomputed now
         except StoreError as e:
-            warnings.warn(f"ignoring unreadable run file: {e}", stacklevel=2)
-            return None
-        if meta.get("config_hash") != chash or meta.get("code_version") != self.code_version:
+            warnings.warn(f"unreadable run file, recomputing it: {e}", stacklevel=2)
             return None
         return StoredRun(path, meta)
 
@@ -330,6 +345,7 @@ class RunStore:
             "git_commit": git_commit(),
             "units": {n: SIGNALS[n] for n in arrays},
         }
+        meta["checksum"] = content_checksum(meta, arrays)
         fields = [pa.field(n, pa.float64(), metadata={b"unit": SIGNALS[n].encode(),
                                                       b"doc": SIGNAL_DOCS[n].encode()})
                   for n in arrays]
@@ -349,7 +365,7 @@ class RunStore:
                 continue
             try:
                 meta = read_metadata(path)
-                t = pq.read_table(path, columns=["t"]).column("t").to_numpy()
+                t = verified_table(path, meta, ["t"]).column("t").to_numpy()
             except (StoreError, OSError, pa.ArrowException, KeyError) as e:
                 warnings.warn(f"skipping unreadable run file {path}: {e}", stacklevel=2)
                 continue
@@ -366,22 +382,79 @@ class RunStore:
         return out
 
 
+def _metadata_digest(meta: Mapping[str, Any]) -> str:
+    """sha256 of the metadata's canonical JSON without the digest itself (the column digests
+    and the rest of the ``checksum`` entry are covered too)."""
+    body = dict(meta)
+    if isinstance(body.get("checksum"), dict):
+        body["checksum"] = {k: v for k, v in body["checksum"].items() if k != "metadata"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _column_digest(values: np.ndarray) -> str:
+    return hashlib.sha256(np.ascontiguousarray(values, dtype="<f8").tobytes()).hexdigest()
+
+
+def content_checksum(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    """The ``checksum`` metadata entry of a run: sha256 (hex) of each column's float64 values
+    and of the other metadata entries (what exactly: :data:`CHECKSUM_COVERS`)."""
+    checksum: dict[str, Any] = {
+        "algorithm": "sha256", "covers": CHECKSUM_COVERS,
+        "columns": {name: _column_digest(a) for name, a in arrays.items()}}
+    checksum["metadata"] = _metadata_digest({**meta, "checksum": checksum})
+    return checksum
+
+
 def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The provenance dict of a run file (without reading its data)."""
+    """The provenance dict of a run file (without reading its data), its checksum verified."""
     path = Path(path)
     try:
         raw = pq.read_schema(path).metadata or {}
-    except (OSError, pa.ArrowException) as e:
+    except Exception as e:  # noqa: BLE001 - a damaged file makes the decoder raise anything
+        # (OSError, ArrowInvalid, UnicodeDecodeError, ... were seen in the bit-flip test)
         raise StoreError(f"{path}: not a readable Parquet file ({e})") from None
     if METADATA_KEY not in raw:
         raise StoreError(f"{path}: no '{METADATA_KEY.decode()}' metadata (not a run file)")
     try:
-        return json.loads(raw[METADATA_KEY])
-    except json.JSONDecodeError as e:
+        meta = json.loads(raw[METADATA_KEY])
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise StoreError(f"{path}: corrupt run metadata ({e})") from None
+    checksum = meta.get("checksum") if isinstance(meta, dict) else None
+    if not isinstance(checksum, dict) or not isinstance(checksum.get("columns"), dict):
+        raise StoreError(f"{path}: no content checksum (damaged, or stored by an older repro "
+                         f"version: recompute it)")
+    if checksum.get("metadata") != _metadata_digest(meta):
+        raise StoreError(f"{path}: run metadata does not match its checksum (damaged file)")
+    return meta
+
+
+def verified_table(path: str | Path, meta: Mapping[str, Any],
+                   columns: list[str] | None = None) -> pa.Table:
+    """The run file's ``columns`` (default: all it stored) as an Arrow table, each column checked
+    against ``meta``'s checksum; :class:`StoreError` naming the file if unreadable or damaged."""
+    sums = meta["checksum"]["columns"]
+    names = list(sums) if columns is None else list(columns)
+    missing = [n for n in names if n not in sums]
+    if missing:
+        raise KeyError(f"{path}: the run has no column(s) {', '.join(missing)}")
+    try:
+        table = pq.read_table(path, columns=names)
+    except Exception as e:  # noqa: BLE001 - as in read_metadata
+        raise StoreError(f"{path}: unreadable run data ({e})") from None
+    if table.column_names != names:
+        raise StoreError(f"{path}: columns {table.column_names} are not the stored {names} "
+                         f"(damaged file)")
+    for name in names:
+        col = table.column(name)
+        if (col.type != pa.float64() or col.null_count
+                or _column_digest(col.to_numpy()) != sums[name]):
+            raise StoreError(f"{path}: column {name!r} does not match its checksum "
+                             f"(damaged file)")
+    return table
 
 
 def load(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """A run's data (``t`` and one column per signal) and its provenance dict."""
+    """A run's data (``t`` and one column per signal) and its provenance dict, verified."""
     meta = read_metadata(path)
-    return pd.read_parquet(path), meta
+    return verified_table(path, meta).to_pandas(), meta

@@ -28,13 +28,17 @@ from typing import Protocol
 import numpy as np
 
 from repro.control.base import Reference
-from repro.params import Params
+from repro.params import Params, ParamsError
 from repro.puma import (
     ArmModel,
     inverse_kinematics_xz,
     inverse_kinematics_xz_rates,
     planar_position,
 )
+
+#: Most loops of the T2 circle: every loop is checked against the joint limits on a 1001-point
+#: grid, so more loops than this would blur the check; one loop is the paper's contour.
+_MAX_T2_LOOPS = 10
 
 
 class JointTrajectory(Protocol):
@@ -169,7 +173,10 @@ def t1(params: Params, speed: str) -> MinimumJerkPath:
                                np.array([move_time, tr.t1_dwell, move_time]))
     else:
         path = MinimumJerkPath(np.array([rest, far, rest]), np.array([move_time, move_time]))
-    _check_joint_limits(params, path, f"T1-{speed}")
+    try:
+        _check_joint_limits(params, path, f"T1-{speed}")
+    except ValueError as e:
+        raise ParamsError(f"trajectories.t1_move: {e}") from None
     return path
 
 
@@ -259,11 +266,15 @@ def t2(params: Params) -> ContourTrajectory:
     """Trajectory T2 (section V, Fig. 6b): one closed circle of ``trajectories.t2_radius`` m in
     the arm's x-z plane, starting and ending at the rest pose's end-effector position, its centre
     in the direction ``t2_centre_direction`` from there, swept through ``t2_sweep`` rad in
-    ``t2_duration`` s; raises ``ValueError`` if it leaves the workspace or the joint limits."""
+    ``t2_duration`` s; raises :class:`ParamsError` (a ``ValueError``) naming the key if it does
+    not close or leaves the workspace or the joint limits."""
     tr = params.trajectories
     if abs(tr.t2_sweep) < 1e-9 or abs(math.remainder(tr.t2_sweep, 2 * math.pi)) > 1e-9:
-        raise ValueError(f"T2: trajectories.t2_sweep = {tr.t2_sweep} rad does not close the "
-                         f"contour (need a non-zero multiple of 2 pi)")
+        raise ParamsError(f"trajectories.t2_sweep: T2: {tr.t2_sweep} rad does not close the "
+                          f"contour (need a non-zero multiple of 2 pi)")
+    if abs(tr.t2_sweep) > _MAX_T2_LOOPS * 2 * math.pi:
+        raise ParamsError(f"trajectories.t2_sweep: T2: {tr.t2_sweep:g} rad is more than "
+                          f"{_MAX_T2_LOOPS} loops")
     model = ArmModel.from_params(params)
     rest = np.array(params.arm.rest_pose, dtype=float)
     x0, z0 = planar_position(model, rest[1], rest[2])
@@ -275,8 +286,9 @@ def t2(params: Params) -> ContourTrajectory:
     traj = ContourTrajectory(model=model, rest=rest, contour=contour)
     try:
         _check_joint_limits(params, traj, "T2")
-    except ValueError as e:  # out of reach or singular on the way
-        raise ValueError(f"T2: {e}") from None
+    except ValueError as e:  # out of reach or singular on the way, or beyond a joint limit
+        raise ParamsError(f"trajectories.t2_radius: T2 (radius {tr.t2_radius:g} m, centre "
+                          f"direction {tr.t2_centre_direction:g} rad): {e}") from None
     return traj
 
 
