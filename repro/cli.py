@@ -15,7 +15,17 @@ import click
 import numpy as np
 
 from repro import __version__
-from repro.cli_common import format_table, friendly_errors
+from repro.cli_common import (
+    DURATION,
+    GAIN,
+    JOBS,
+    PLACEMENT_SAMPLES,
+    SCALE,
+    SEED,
+    SUBSTEPS,
+    format_table,
+    friendly_errors,
+)
 from repro.params import load_params
 
 
@@ -45,9 +55,9 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
 @main.command("bench")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3),
+@click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3, max=100),
               help="Timed runs; the median wall time is reported.")
-@click.option("--substeps", type=click.IntRange(min=1),
+@click.option("--substeps", type=SUBSTEPS,
               help="Integrator steps per 64 Hz sample (default: the parameter file's).")
 @click.option("--sweep", is_flag=True, help="Instead: sweep points per second on 1 and 2 "
               "workers (as repro bench-sweep).")
@@ -101,7 +111,7 @@ def plant_cmd(param_file: Path | None) -> None:
 
 
 @main.command("reproduce")
-@click.option("--jobs", "-j", default=2, show_default=True, type=click.IntRange(min=1),
+@click.option("--jobs", "-j", default=2, show_default=True, type=JOBS,
               help="Runs computed in parallel.")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
               show_default=True, help="The run store and study tables.")
@@ -176,7 +186,7 @@ def reproduce_cmd(ctx: click.Context, jobs: int, data_dir: Path, fig_dir: Path,
               show_default=True, help="Where sign_matrix.json is written.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
               show_default=True, help="Where the evidence figure is written.")
-@click.option("--pulse-scale", type=click.FloatRange(min=0, min_open=True), default=1.0,
+@click.option("--pulse-scale", type=SCALE, default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
 @click.option("--quiet", is_flag=True, help="Print only the comparison with eq. 15.")
 @friendly_errors
@@ -247,11 +257,11 @@ def calibrate_nn_cmd(param_file: Path | None) -> None:
               help="Parameter file (default experiments/base.toml).")
 @click.option("--damper", type=click.Choice(["none", "pd", "nn"]), default="none",
               show_default=True, help="u_d: none (rigid-body control only), pd (eq. 13), nn.")
-@click.option("--kdp", type=float, help="K_dp of eq. 13 (default: the parameter file's).")
-@click.option("--kdv", type=float, help="K_dv of eq. 13 (default: the parameter file's).")
+@click.option("--kdp", type=GAIN, help="K_dp of eq. 13 (default: the parameter file's).")
+@click.option("--kdv", type=GAIN, help="K_dv of eq. 13 (default: the parameter file's).")
 @click.option("--trajectory", default="bench", show_default=True,
               help="Desired motion: bench (the benchmark's moves), T1-fast, T1-slow, T2, hold.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+@click.option("--duration", type=DURATION,
               help="Simulated time in s (default: bench.duration).")
 @friendly_errors
 def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: float | None,
@@ -294,7 +304,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
 
 @main.command("run")
 @click.argument("experiments", nargs=-1, required=True)
-@click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
+@click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
               help="Runs computed in parallel (separate processes).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
               show_default=True, help="The run store.")
@@ -335,7 +345,7 @@ def runs_cmd(data_dir: Path) -> None:
     for s_ in summaries:
         row = {"key": s_.key[:12], "label": s_.label, "status": s_.status,
                "simulated (s)": f"{s_.duration:.2f}", "wall (s)": f"{s_.wall_time:.2f}",
-               "current code": "yes" if s_.current_code else "no"}
+               "current code": "yes" if s_.current_code else "no", "reason": s_.reason}
         rows.append(row)
     click.echo(format_table(rows, list(rows[0])))
 
@@ -346,13 +356,14 @@ def _run_row(name: str, stored: Any) -> dict[str, Any]:
     run = stored.metadata["config"]["run"]
     after = frame["t"] >= run["motion_time"]
     row: dict[str, Any] = {"run": name, "status": stored.status}
-    for c in ("m2", "m3"):
-        x = frame[c][after]
+    for c in ("m2", "m3"):  # a failed run stores only t: "-" for what it lacks
+        x = frame[c][after] if c in frame.columns else frame["t"][:0]
         row[f"{c} residual RMS (mm)"] = (f"{1e3 * float(np.sqrt(np.mean((x - x.mean())**2))):.4f}"
                                          if len(x) else "-")
-    err = np.sqrt(np.mean([(frame[f"theta_des{j}"] - frame[f"theta{j}"]) ** 2
-                           for j in (2, 3)]))
-    row["RMS joint 2/3 error (mrad)"] = f"{1e3 * float(err):.3f}"
+    joints = [j for j in (2, 3) if {f"theta_des{j}", f"theta{j}"} <= set(frame.columns)]
+    err = (np.sqrt(np.mean([(frame[f"theta_des{j}"] - frame[f"theta{j}"]) ** 2 for j in joints]))
+           if joints and len(frame) else None)
+    row["RMS joint 2/3 error (mrad)"] = f"{1e3 * float(err):.3f}" if err is not None else "-"
     row["reason"] = stored.metadata.get("reason", "")
     return row
 
@@ -418,7 +429,7 @@ def _figure_command(n: int) -> click.Command:
                   default="data", show_default=True, help="The run store.")
     @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
                   default="figures", show_default=True, help="Where the figure goes.")
-    @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
+    @click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
                   help="Runs computed in parallel, if any are missing.")
     @friendly_errors
     def command(data_dir: Path, fig_dir: Path, jobs: int) -> None:
@@ -512,9 +523,9 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
 @main.command("placement")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--samples", type=click.IntRange(min=1),
+@click.option("--samples", type=PLACEMENT_SAMPLES,
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
-@click.option("--seed", type=click.IntRange(min=0),
+@click.option("--seed", type=SEED,
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
               show_default=True, help="Where placement.csv and placement.txt are written.")

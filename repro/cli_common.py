@@ -1,34 +1,58 @@
-"""Pieces every command module shares: one-line errors and plain-text tables."""
+"""Pieces every command module shares: one-line errors, checked option types, plain tables."""
 
 from __future__ import annotations
 
 import functools
 import json
+import math
 import sys
+import warnings
 from collections.abc import Callable
 from typing import Any
 
 import click
 
-from repro.params import ParamsError
+from repro.params import (
+    MAX_DURATION,
+    MAX_PLACEMENT_SAMPLES,
+    MAX_SEED,
+    MAX_SUBSTEPS,
+    ParamsError,
+)
+
+
+def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
+                      lineno: int, file: Any = None, line: str | None = None) -> None:
+    """``warnings.showwarning`` for the commands: ``warning: <message>`` on one stderr line."""
+    text = " ".join(str(message).split())
+    click.echo(f"warning: {text}", err=True)
 
 
 def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
-    """Decorator: the library's input errors (:class:`ParamsError`) become one line on stderr
+    """Decorator: the library's input errors (:class:`ParamsError`) and failed file operations
+    (``OSError``: an unwritable path, a read-only store, a full disk) become one line on stderr
     and exit status 2, never a traceback; a :class:`LookupError` (something needed is not
-    stored) exits with ``lookup_exit``."""
+    stored) exits with ``lookup_exit``. Warnings are printed as one ``warning:`` line each."""
 
     def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(func)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
-            try:
-                return func(*args, **kwargs)
-            except ParamsError as e:
-                click.echo(f"error: {e}", err=True)
-                sys.exit(2)
-            except LookupError as e:
-                click.echo(f"error: {e.args[0] if e.args else e}", err=True)
-                sys.exit(lookup_exit)
+            with warnings.catch_warnings():
+                warnings.showwarning = _one_line_warning
+                try:
+                    return func(*args, **kwargs)
+                except ParamsError as e:
+                    click.echo(f"error: {e}", err=True)
+                    sys.exit(2)
+                except LookupError as e:
+                    click.echo(f"error: {e.args[0] if e.args else e}", err=True)
+                    sys.exit(lookup_exit)
+                except OSError as e:
+                    where = e.filename if e.filename is not None else ""
+                    what = e.strerror or str(e)
+                    click.echo(f"error: {where}: {what}" if where else f"error: {what}",
+                               err=True)
+                    sys.exit(2)
 
         return wrapper
 
@@ -37,6 +61,60 @@ def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Call
 
 #: The commands' default: bad input and a missing stored run both exit 2.
 friendly_errors = one_line_errors()
+
+
+# ---------------------------------------------------------------------------------------------
+# Option types: click's float accepts "nan" and "inf", and its ranges let NaN through
+
+
+class FiniteFloatRange(click.FloatRange):
+    """:class:`click.FloatRange` that also rejects NaN and infinities."""
+
+    name = "finite float range"
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        rv = super().convert(value, param, ctx)
+        if not math.isfinite(rv):
+            self.fail(f"{value!r} is not a finite number.", param, ctx)
+        return rv
+
+
+#: N m/[delta] (or N m s/[delta]). Largest damper gain on the command line: above 1e7 a gain
+#: saturates the strongest motor (97 N m, arm.torque_limit) at a deflection below one sensor LSB
+#: (24 um, sensors.position_full_scale over 12 bits): a bang-bang switch, not a damper.
+MAX_GAIN = 1.0e7
+#: Smallest end of a swept gain range: below 1e-3 the damper's torque at the sensors' full
+#: range (50 mm or 50 mrad) is under 0.05 N m, nothing against the motors' ~100 N m; the grid
+#: always contains 0 anyway. With MAX_GAIN this bounds a range to 10 decades.
+MIN_RANGE_GAIN = 1.0e-3
+
+#: s: a simulated duration (0, repro.params.MAX_DURATION].
+DURATION = FiniteFloatRange(min=0.0, min_open=True, max=MAX_DURATION)
+#: A damper gain (eq. 13), 0 .. MAX_GAIN.
+GAIN = FiniteFloatRange(min=0.0, max=MAX_GAIN)
+#: One end of a swept, log-spaced gain range.
+RANGE_GAIN = FiniteFloatRange(min=MIN_RANGE_GAIN, max=MAX_GAIN)
+#: A multiplier of a physical input (e.g. the identification pulses): finite and > 0; the
+#: library bounds the result physically (the torque limits).
+SCALE = FiniteFloatRange(min=0.0, min_open=True)
+#: A random seed: numpy's seed range 0 .. 2**32 - 1 (repro.params.MAX_SEED).
+SEED = click.IntRange(min=0, max=MAX_SEED)
+#: Worker processes: more than any one machine's cores (each worker holds ~130 MB); a Dask
+#: cluster (--address) is the way to go wider.
+JOBS = click.IntRange(min=1, max=256)
+#: Grid points per decade of a gain sweep: 20 is steps of 12 %, finer than any claim resolves;
+#: with RANGE_GAIN's 10 decades at most 201 values per gain.
+PER_DECADE = click.IntRange(min=1, max=20)
+#: Perturbed plants of the Monte Carlo: 3 runs each, so 10000 is 30000 runs, hours on two cores
+#: and the size a Dask cluster is for (the README's example has 500).
+MC_SAMPLES = click.IntRange(min=1, max=10_000)
+#: Samples per layout of the placement Monte Carlo (repro.params.MAX_PLACEMENT_SAMPLES).
+PLACEMENT_SAMPLES = click.IntRange(min=1, max=MAX_PLACEMENT_SAMPLES)
+#: Integrator steps per sample (repro.params.MAX_SUBSTEPS).
+SUBSTEPS = click.IntRange(min=1, max=MAX_SUBSTEPS)
+#: Timed repeats of a benchmark: the median of 100 is plenty; more is minutes of waiting.
+REPEATS = click.IntRange(min=1, max=100)
 
 
 def format_table(rows: list[dict[str, Any]], columns: list[str], width: int = 60) -> str:

@@ -26,7 +26,18 @@ from typing import Any
 
 import click
 
-from repro.cli_common import format_table, one_line_errors
+from repro.cli_common import (
+    DURATION,
+    GAIN,
+    JOBS,
+    MC_SAMPLES,
+    PER_DECADE,
+    RANGE_GAIN,
+    REPEATS,
+    SEED,
+    format_table,
+    one_line_errors,
+)
 from repro.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
 
 _TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
@@ -41,7 +52,7 @@ def _executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
                         help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
                              "of --jobs single-threaded workers; needs pip install "
                              "'repro[dask]'.")(func)
-    func = click.option("--jobs", "-j", type=click.IntRange(min=1), default=default_jobs,
+    func = click.option("--jobs", "-j", type=JOBS, default=default_jobs,
                         show_default="CPUs available",
                         help="Local worker processes (1: compute in this process).")(func)
     func = click.option("--retry-failed", is_flag=True,
@@ -131,13 +142,13 @@ def sweep_group() -> None:
               type=click.Choice(_TRAJECTORIES),
               help="Trajectory to sweep (repeat for several; default: the study file's, "
                    "T1-fast).")
-@click.option("--per-decade", type=click.IntRange(min=1),
+@click.option("--per-decade", type=PER_DECADE,
               help="Grid points per decade of gain (default: the study file's, 1).")
-@click.option("--kdp-range", type=(float, float), metavar="MIN MAX",
+@click.option("--kdp-range", type=(RANGE_GAIN, RANGE_GAIN), metavar="MIN MAX",
               help="K_dp from MIN to MAX > 0, log-spaced, plus 0 (damper.delta_units).")
-@click.option("--kdv-range", type=(float, float), metavar="MIN MAX",
+@click.option("--kdv-range", type=(RANGE_GAIN, RANGE_GAIN), metavar="MIN MAX",
               help="K_dv from MIN to MAX > 0, log-spaced, plus 0.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+@click.option("--duration", type=DURATION,
               help="Simulated time per run in s (default: the study file's per trajectory).")
 @click.option("--tag", default="", metavar="NAME",
               help="Suffix of the output file names (sweep_pd_<trajectory>_NAME.*), to keep "
@@ -190,13 +201,13 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
 @click.command("montecarlo", context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Study file (default experiments/montecarlo.toml).")
-@click.option("--samples", "-n", type=click.IntRange(min=1),
+@click.option("--samples", "-n", type=MC_SAMPLES,
               help="Perturbed plants (default: the study file's, 8).")
-@click.option("--seed", type=click.IntRange(min=0), help="Seed of the perturbations.")
-@click.option("--kdp", type=click.FloatRange(min=0), help="PD gain K_dp (with --kdv; default: "
+@click.option("--seed", type=SEED, help="Seed of the perturbations.")
+@click.option("--kdp", type=GAIN, help="PD gain K_dp (with --kdv; default: "
               "the best point of the nominal sweep).")
-@click.option("--kdv", type=click.FloatRange(min=0), help="PD gain K_dv (with --kdp).")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+@click.option("--kdv", type=GAIN, help="PD gain K_dv (with --kdp).")
+@click.option("--duration", type=DURATION,
               help="Simulated time per run in s (default: the study file's).")
 @_executor_options
 @_study_errors
@@ -251,7 +262,7 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
               help="Vary only this factor (repeat for several): platform_frequency, "
                    "damping_ratio, servo_bandwidth, servo_damping, move_time_scale.")
 @click.option("--no-pairs", is_flag=True, help="Skip the two-factor maps.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+@click.option("--duration", type=DURATION,
               help="Simulated time per run in s (default: the study file's).")
 @_executor_options
 @_study_errors
@@ -327,13 +338,13 @@ def _median(values: tuple[float, ...]) -> float:
 
 
 @click.command("bench-sweep", context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--points", type=click.IntRange(min=2), default=8, show_default=True,
+@click.option("--points", type=click.IntRange(min=2, max=1000), default=8, show_default=True,
               help="Sweep points per timed repeat.")
-@click.option("--repeats", type=click.IntRange(min=1), default=3, show_default=True,
+@click.option("--repeats", type=REPEATS, default=3, show_default=True,
               help="Timed repeats; the median is reported.")
-@click.option("--workers", "-w", multiple=True, type=click.IntRange(min=1),
+@click.option("--workers", "-w", multiple=True, type=JOBS,
               help="Worker counts to time (repeat; default 1 and 2).")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True), default=8.0,
+@click.option("--duration", type=DURATION, default=8.0,
               show_default=True, help="Simulated time per point, s.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")

@@ -174,9 +174,15 @@ def read_digitized(path: str | Path, figure: int) -> Digitized:
     if panel not in PANELS:
         raise CompareError(f"{path}: panel {panel!r} is not one of {', '.join(PANELS)}")
     x, y = data[:, 0], data[:, 1]
-    if figure != 10:  # time series: in time order
+    if figure != 10:  # time series: in time order, each time once
         order = np.argsort(x, kind="stable")
         x, y = x[order], y[order]
+        if x[0] == x[-1]:
+            raise CompareError(f"{path}: t_s is constant ({x[0]:g} s): not a time series")
+        repeated = np.flatnonzero(np.diff(x) == 0)
+        if repeated.size:
+            raise CompareError(f"{path}: t_s = {x[repeated[0]]:g} s appears more than once "
+                               f"(a time series needs one value per time)")
     return Digitized(path, panel, line, x, y)
 
 
@@ -219,6 +225,11 @@ def align(t: np.ndarray, y: np.ndarray, t_ref: np.ndarray, y_ref: np.ndarray,
 def score_time_curve(dig: Digitized, rep: Curve, motion_time: float) -> Score:
     """Score a digitized sensor line (t in s, mm) against the reproduced one."""
     shift, rms = align(dig.x, dig.y, rep.x, rep.y)
+    if not math.isfinite(rms):
+        raise CompareError(f"{dig.path}: its time span {dig.x[0]:g} .. {dig.x[-1]:g} s does not "
+                           f"overlap the reproduced run's {rep.x[0]:g} .. {rep.x[-1]:g} s (at "
+                           f"least half of its points must fall inside, after a shift of up to "
+                           f"+-{MAX_SHIFT:g} s)")
     lo, hi = max(dig.x[0], rep.x[0]), min(dig.x[-1], rep.x[-1])
     span_d = (dig.x >= lo) & (dig.x <= hi)
     span_r = (rep.x >= lo) & (rep.x <= hi)

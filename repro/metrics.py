@@ -66,7 +66,8 @@ class RunData:
     def column(self, name: str) -> np.ndarray:
         """One signal as a float array (SI unit of :data:`repro.store.SIGNALS`)."""
         if name not in self.frame.columns:
-            raise KeyError(f"run {self.label!r} has no column {name!r}")
+            why = f" (it {self.stop_note})" if self.status == "failed" else ""
+            raise KeyError(f"run {self.label!r} has no column {name!r}{why}")
         return self.frame[name].to_numpy(dtype=float)
 
     @property

@@ -351,6 +351,15 @@ class Adc:
         """One LSB in the channel's unit (0 for an ideal converter)."""
         return 0.0 if self.bits == 0 else 2.0 * self.full_scale / 2**self.bits
 
+    def at_full_scale(self, readings: np.ndarray) -> np.ndarray:
+        """Which converted ``readings`` sit on the lowest or highest code (-full_scale or
+        full_scale - LSB): clipped, or indistinguishable from clipped. All False if ideal."""
+        r = np.asarray(readings, dtype=float)
+        if self.bits == 0:
+            return np.zeros(r.shape, dtype=bool)
+        half_lsb = 0.5 * self.step
+        return (r <= -self.full_scale + half_lsb) | (r >= self.full_scale - self.step - half_lsb)
+
     def convert(self, x: np.ndarray) -> np.ndarray:
         """Round to the nearest code and clip to the range [-full_scale, full_scale - LSB]."""
         if self.bits == 0:
@@ -558,6 +567,23 @@ class RopeSensors:
                 return x
         raise EstimationError("exact estimate: no platform pose with |alpha|, |beta| < 90 deg "
                               "reproduces these readings (Newton on eq. 6 did not converge)")
+
+    def saturation(self, t: np.ndarray, m: np.ndarray, m_dot: np.ndarray) -> list[str]:
+        """One line per channel whose readings hit the A/D's full scale during a run (``t`` s,
+        readings ``m`` (N, 3) m and ``m_dot`` (N, 3) m/s as logged): a clipped sensor feeds the
+        dampers a constant, so such a run must not pass as a clean "ok"."""
+        channels = [("m", "m", m, self.position_adc)]
+        if self.config.velocity_source == "measured":  # a differentiated rate has no A/D
+            channels.append(("m_dot", "m/s", m_dot, self.velocity_adc))
+        t = np.asarray(t, dtype=float)
+        out = []
+        for name, unit, values, adc in channels:
+            hit = adc.at_full_scale(np.asarray(values, dtype=float).reshape(len(t), 3))
+            for i in np.flatnonzero(hit.any(axis=0)):
+                k = np.flatnonzero(hit[:, i])
+                out.append(f"sensor {name}{i + 1} at the A/D's full scale (+-{adc.full_scale:g} "
+                           f"{unit}) in {k.size} of {len(t)} samples from t = {t[k[0]]:.3f} s")
+        return out
 
     def measure(self, delta: Any, delta_dot: Any) -> tuple[Readings, np.ndarray, np.ndarray]:
         """``read`` then ``estimate``: (readings, delta_hat, delta_dot_hat)."""

@@ -8,7 +8,8 @@ With u_d = 0 this is the paper's "rigid body control only" baseline (section V).
 The run starts from the closed loop's static equilibrium: the springs carry the weight, and the
 arm rests where the controller's torque balances gravity (with a mismatched model that is not
 exactly at theta_des). A run whose state leaves the stated physical bounds
-(``simulation.unstable_*``) or turns non-finite stops there with status "unstable".
+(``simulation.unstable_*``) or turns non-finite stops there with status "unstable". A run whose
+sensor readings reach the A/D's full scale (clipping) says so in ``warnings`` and ``reason``.
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ class ClosedLoopResult:
     reason: str                # why a run is unstable ("" when ok)
     stop_time: float           # s, time of the last sample (the instability's, if any)
     params: Params = field(repr=False)
+    warnings: tuple[str, ...] = ()  # e.g. sensors at the A/D's full scale; also in ``reason``
 
     @property
     def delta(self) -> np.ndarray:
@@ -172,13 +174,17 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
 
     log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample, substeps=substeps)
     n = len(log.t)
+    # the last row of an unstable run was never measured: only rows with readings count
+    measured = n - 1 if outcome["reason"] else n
+    notes = tuple(sensors.saturation(log.t[:measured], m[:measured], m_dot[:measured]))
+    reason = "; ".join([outcome["reason"], *notes] if outcome["reason"] else notes)
     return ClosedLoopResult(
         t=log.t, q=log.q, qd=log.qd, theta_des=theta_des[:n], theta_dot_des=theta_dot_des[:n],
         u_c=u_c[:n], u_d=u_d[:n], u=log.u, m=m[:n], m_dot=m_dot[:n], delta_hat=delta_hat[:n],
         delta_dot_hat=delta_dot_hat[:n],
         damper_state={key: v[:n] for key, v in damper_log.items()},
         compute_time=compute_time[:n], status="unstable" if outcome["reason"] else "ok",
-        reason=outcome["reason"], stop_time=float(log.t[-1]), params=params)
+        reason=reason, stop_time=float(log.t[-1]), params=params, warnings=notes)
 
 
 def _instability(q: np.ndarray, qd: np.ndarray, delta0: list[float], theta_des: list[float],

@@ -22,9 +22,8 @@ import numpy as np
 from repro.control.base import Reference, SampledMeasurement
 from repro.control.computed_torque import ComputedTorque
 from repro.control.nn_damper import DAMPED_JOINTS
-from repro.params import Params
+from repro.params import Params, ParamsError, identification_pulses
 from repro.plant import N_BASE, ExudynPlant
-from repro.puma import mass_matrix
 from repro.trajectories import Hold
 
 #: Column labels of eq. 14/15.
@@ -85,8 +84,13 @@ def identify_signs(params: Params, pulse_scale: float = 1.0) -> SignIdentificati
 
     d = params.damper
     ct = ComputedTorque.from_params(params)
-    pulses = (np.diag(mass_matrix(ct.model, params.arm.rest_pose))
-              * d.identify_pulse_acceleration * pulse_scale)
+    pulses = identification_pulses(params, pulse_scale)
+    over = np.flatnonzero(~(pulses <= params.arm.torque_limit))
+    if over.size:  # a saturated pulse identifies nothing
+        j = int(over[0])
+        raise ParamsError(f"pulse_scale = {pulse_scale:g}: the pulse on joint {j + 1} would be "
+                          f"{pulses[j]:.4g} N m, beyond its torque limit arm.torque_limit = "
+                          f"{params.arm.torque_limit[j]:g} N m")
     true_state = params.replace(**{"sensors.estimator": "true"})
     plant = ExudynPlant(true_state)
     hold = Hold(np.array(params.arm.rest_pose))
