@@ -470,9 +470,9 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
     if meta["positive"] and not np.all(arr > 0):
         raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
     if meta["min"] is not None and not np.all(arr >= meta["min"]):
-        raise ParamsError(f"{where}: {name}: must be >= {meta['min']:g}, got {_short(value)}")
+        raise ParamsError(f"{where}: {name}: must be >= {meta['min']!r}, got {_short(value)}")
     if meta["max"] is not None and not np.all(arr <= meta["max"]):
-        raise ParamsError(f"{where}: {name}: must be <= {meta['max']:g}, got {_short(value)}")
+        raise ParamsError(f"{where}: {name}: must be <= {meta['max']!r}, got {_short(value)}")
     if kind == "int":
         return int(value)
     if shape == ():
