@@ -214,8 +214,8 @@ def test_cli_sweep_and_bad_input(tiny_study, tmp_path):
     res = runner.invoke(sweep_group, args + ["--tag", "again"])
     assert res.exit_code == 0 and (tmp_path / "figs" / "sweep_pd_T1-fast_again.png").exists()
     assert "0 computed" in res.output  # every point read from the store
-    res = runner.invoke(sweep_group, args + ["--kdp-range", "0", "10"])
-    assert res.exit_code == 2 and "error:" in res.output and "Traceback" not in res.output
+    res = runner.invoke(sweep_group, args + ["--kdp-range", "0", "10"])  # rejected by click
+    assert res.exit_code == 2 and "error:" in res.output.lower() and "Traceback" not in res.output
     res = runner.invoke(sweep_group, ["pd-gains", "--study", str(tmp_path / "missing.toml")])
     assert res.exit_code == 2 and "file not found" in res.output
 
