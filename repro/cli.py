@@ -16,6 +16,13 @@ import numpy as np
 
 from repro import __version__
 from repro.cli_common import (
+    DURATION,
+    GAIN,
+    JOBS,
+    PLACEMENT_SAMPLES,
+    SCALE,
+    SEED,
+    SUBSTEPS,
     StudyProgress,
     executor_options,
     friendly_errors,
@@ -41,7 +48,9 @@ def main() -> None:
 def params_cmd(file: Path | None, as_json: bool) -> None:
     """Validate a parameter FILE (default experiments/base.toml) and print every resolved
     parameter with its value, unit and source."""
-    p = load_params(file)
+    from repro.runs.experiment import check_file
+
+    p = check_file(file)
     if as_json:
         click.echo(p.to_json())
         return
@@ -52,9 +61,9 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
 @main.command("bench")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3),
+@click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3, max=100),
               help="Timed runs; the median wall time is reported.")
-@click.option("--substeps", type=click.IntRange(min=1),
+@click.option("--substeps", type=SUBSTEPS,
               help="Integrator steps per 64 Hz sample (default: the parameter file's).")
 @click.option("--sweep", is_flag=True, help="Instead: sweep points per second on 1 and 2 "
               "workers (as repro bench-sweep).")
@@ -127,7 +136,7 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
               show_default=True, help="Where sign_matrix.json is written.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
               show_default=True, help="Where the evidence figure is written.")
-@click.option("--pulse-scale", type=click.FloatRange(min=0, min_open=True), default=1.0,
+@click.option("--pulse-scale", type=SCALE, default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
 @click.option("--quiet", is_flag=True, help="Print only the comparison with eq. 15.")
 @friendly_errors
@@ -199,11 +208,11 @@ def calibrate_nn_cmd(param_file: Path | None) -> None:
 @click.option("--damper", type=click.Choice(damper_names()), default="none",
               show_default=True, help="u_d: " + "; ".join(
                   f"{k.name}: {k.description}" for k in DAMPERS.values()) + ".")
-@click.option("--kdp", type=float, help="K_dp of eq. 13 (default: the parameter file's).")
-@click.option("--kdv", type=float, help="K_dv of eq. 13 (default: the parameter file's).")
+@click.option("--kdp", type=GAIN, help="K_dp of eq. 13 (default: the parameter file's).")
+@click.option("--kdv", type=GAIN, help="K_dv of eq. 13 (default: the parameter file's).")
 @click.option("--trajectory", default="bench", show_default=True,
               help="Desired motion: bench (the benchmark's moves), T1-fast, T1-slow, T2, hold.")
-@click.option("--duration", type=click.FloatRange(min=0, min_open=True),
+@click.option("--duration", type=DURATION,
               help="Simulated time in s (default: bench.duration).")
 @friendly_errors
 def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: float | None,
@@ -281,7 +290,7 @@ def runs_cmd(data_dir: Path) -> None:
     for s_ in summaries:
         row = {"key": s_.key[:12], "label": s_.label, "status": s_.status,
                "simulated (s)": f"{s_.duration:.2f}", "wall (s)": f"{s_.wall_time:.2f}",
-               "current code": "yes" if s_.current_code else "no"}
+               "current code": "yes" if s_.current_code else "no", "reason": s_.reason}
         rows.append(row)
     click.echo(format_table(rows, list(rows[0])))
 
@@ -292,10 +301,13 @@ def _run_row(name: str, stored: Any) -> dict[str, Any]:
 
     row: dict[str, Any] = {"run": name, "status": stored.status}
     end = stored.end_time
+    have = set(stored.to_pandas().columns) if end == end else set()  # a failed run: t only
     for c in ("m2", "m3"):
-        r = residual_rms(stored, c, stored.motion_time, end) if end == end else float("nan")
+        r = residual_rms(stored, c, stored.motion_time, end) if c in have else float("nan")
         row[f"{c} residual RMS (mm)"] = "-" if r != r else f"{1e3 * r:.4f}"
-    err = np.sqrt(np.mean([joint_error_rms(stored, j, 0.0, end) ** 2 for j in (2, 3)]))
+    joints = [j for j in (2, 3) if {f"theta{j}", f"theta_des{j}"} <= have]
+    err = (np.sqrt(np.mean([joint_error_rms(stored, j, 0.0, end) ** 2 for j in joints]))
+           if joints else float("nan"))
     row["RMS joint 2/3 error (mrad)"] = "-" if err != err else f"{1e3 * float(err):.3f}"
     row["reason"] = stored.reason
     return row
@@ -321,7 +333,7 @@ def _figure_command(n: int) -> click.Command:
                   default="data", show_default=True, help="The run store.")
     @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
                   default="figures", show_default=True, help="Where the figure goes.")
-    @click.option("--jobs", "-j", default=1, show_default=True, type=click.IntRange(min=1),
+    @click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
                   help="Runs computed in parallel, if any are missing.")
     @friendly_errors
     def command(data_dir: Path, fig_dir: Path, jobs: int) -> None:
@@ -415,9 +427,9 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
 @main.command("placement")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--samples", type=click.IntRange(min=1),
+@click.option("--samples", type=PLACEMENT_SAMPLES,
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
-@click.option("--seed", type=click.IntRange(min=0),
+@click.option("--seed", type=SEED,
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
               show_default=True, help="Where placement.csv and placement.txt are written.")
