@@ -141,7 +141,8 @@ _NOT_SIMULATION = frozenset({"figures", "metrics.py", "claims.py", "report.py", 
                              "figure_gates.py", "cli.py", "cli_studies.py", "cli_common.py",
                              "plot_placement.py",
                              "plot_signs.py", "bench.py", "study_cache.py", "sweep.py",
-                             "montecarlo.py", "sensitivity.py", "executors.py"})
+                             "montecarlo.py", "sensitivity.py", "executors.py",
+                             "scene.py", "cli_animate.py"})
 
 
 def code_version() -> str:
