@@ -15,6 +15,7 @@ import click
 import numpy as np
 
 from repro import __version__
+from repro.cli_animate import animate_cmd
 from repro.cli_common import format_table, friendly_errors
 from repro.params import load_params
 
@@ -551,6 +552,7 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
 
 
 _register_studies()
+main.add_command(animate_cmd)  # repro animate (issue 15)
 
 if __name__ == "__main__":
     main()
