@@ -211,8 +211,9 @@ class AnimationFigure:
         for p in self.panels:
             p.show(k)
 
-    def rgb(self) -> np.ndarray:
-        """The current frame as an (H, W, 3) uint8 array.
+    def rgba(self) -> np.ndarray:
+        """The current frame as an (H, W, 4) uint8 array (a view of the canvas's buffer,
+        valid until the next frame is drawn).
 
         The first call draws the whole figure without the moving artists (lays it out with the
         pinned style's constrained layout, then keeps the positions, the same for every frame)
@@ -227,7 +228,11 @@ class AnimationFigure:
         for p in self.panels:
             for artist in p.moving:
                 artist.axes.draw_artist(artist)
-        return np.ascontiguousarray(np.asarray(canvas.buffer_rgba())[:, :, :3])
+        return np.asarray(canvas.buffer_rgba())
+
+    def rgb(self) -> np.ndarray:
+        """The current frame as an (H, W, 3) uint8 array (a copy)."""
+        return np.ascontiguousarray(self.rgba()[:, :, :3])
 
     def png(self) -> bytes:
         """The current frame (as :meth:`rgb` renders it) as PNG bytes."""
@@ -260,13 +265,14 @@ class _Mp4Writer:
 
         self.path = path
         self.tmp = path.parent / f".{path.stem}.{os.getpid()}.tmp{path.suffix}"
-        self.gen = imageio_ffmpeg.write_frames(str(self.tmp), size, fps=fps, codec="libx264",
-                                               pix_fmt_out="yuv420p", quality=6,
-                                               ffmpeg_log_level="error")
+        # the canvas's RGBA bytes go to ffmpeg as they are (it drops the alpha channel)
+        self.gen = imageio_ffmpeg.write_frames(str(self.tmp), size, pix_fmt_in="rgba", fps=fps,
+                                               codec="libx264", pix_fmt_out="yuv420p",
+                                               quality=6, ffmpeg_log_level="error")
         self.gen.send(None)
 
-    def add(self, rgb: np.ndarray) -> None:
-        self.gen.send(rgb.tobytes())
+    def add(self, rgba: np.ndarray) -> None:
+        self.gen.send(rgba.tobytes())
 
     def close(self) -> Path:
         self.gen.close()
@@ -286,10 +292,10 @@ class _GifWriter:
         self.path, self.fps = path, fps
         self.frames: list[Any] = []
 
-    def add(self, rgb: np.ndarray) -> None:
+    def add(self, rgba: np.ndarray) -> None:
         from PIL import Image
 
-        img = Image.fromarray(rgb)
+        img = Image.fromarray(rgba).convert("RGB")
         if not self.frames:
             self.frames.append(img.quantize(colors=256, method=Image.Quantize.MEDIANCUT,
                                             dither=Image.Dither.NONE))
@@ -374,14 +380,14 @@ def render_animation(runs: Sequence[Any], out: str | Path, *, fps: float = DEFAU
         try:
             for k in range(scene.frames):
                 fig.show(k)
-                rgb = fig.rgb()
+                rgba = fig.rgba()
                 if not writers:
-                    size = (rgb.shape[1], rgb.shape[0])
+                    size = (rgba.shape[1], rgba.shape[0])
                     writers = {fmt: (_Mp4Writer(out.with_suffix(".mp4"), size, fps)
                                      if fmt == "mp4" else _GifWriter(out.with_suffix(".gif"), fps))
                                for fmt in formats}
                 for w in writers.values():
-                    w.add(rgb)
+                    w.add(rgba)
                 if progress is not None:
                     progress(k + 1, scene.frames, f"t = {times[k]:.2f} s")
             videos = {fmt: w.close() for fmt, w in writers.items()}
@@ -419,5 +425,4 @@ def render_poster(runs: Sequence[Any], out: str | Path, *, time: float | None = 
     with style():
         fig = AnimationFigure(scene, dpi)
         fig.show(0)
-        fig.rgb()  # lay out as the video's frames are
         return atomic_write_bytes(out, fig.png())
