@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.gridspec import GridSpec
 
 from repro.figures.style import new_figure, style
 from repro.fileio import atomic_write, atomic_write_bytes
@@ -32,6 +33,7 @@ from repro.params import ParamsError
 from repro.scene import (
     DEFAULT_SENSORS,
     FLOOR_Z,
+    RunView,
     Scene,
     animation_times,
     build_scene,
@@ -96,7 +98,8 @@ class AnimationResult:
 class _Panel:
     """The artists of one run's column (3-D scene and traces), updated per frame."""
 
-    def __init__(self, fig: Figure, gs: Any, col: int, scene: Scene, view: Any) -> None:
+    def __init__(self, fig: Figure, gs: GridSpec, col: int, scene: Scene,
+                 view: RunView) -> None:
         self.view = view
         g = view.geometry
         ax = fig.add_subplot(gs[0, col], projection="3d")
