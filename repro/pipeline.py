@@ -108,6 +108,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     out.written.extend(figures)
     echo("wrote " + ", ".join(str(p) for p in figures))
 
+    study("Fig. 8 animated (NN beside rigid-body control)", "animation", [BASE_FILE],
+          [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"],
+          lambda: _animation(store, fig_dir))
+
     echo("\n== the paper's claims ==")
     results, rows = check_claims(store)
     echo(format_table(rows, TABLE_COLUMNS, width=70))
@@ -163,6 +167,22 @@ def plant_text(params: Params) -> str:
                      f"{d.motors['viscous'][j]:7.3f} N m s/rad  "
                      f"{d.motors['coulomb'][j]:7.3f} N m  {d.motors['zone'][j]:.4f} rad/s")
     return "\n".join(lines)
+
+
+#: File stem (under the figures) of Fig. 8's animation, its MP4 and its poster PNG.
+ANIMATION = "animation-fig8"
+
+
+def _animation(store: RunStore, fig_dir: Path) -> list[Path]:
+    """Fig. 8's NN and undamped runs animated side by side (``repro animate fig8:nn
+    fig8:kd0``): MP4 (GIF without ffmpeg) and a poster frame for the report."""
+    from repro.figures.animate import render_animation
+    from repro.runs.experiment import experiment_runs, load_experiment
+
+    runs = experiment_runs(load_experiment("fig8"), store)
+    result = render_animation([runs["nn"].with_label("fig8:nn"),
+                               runs["kd0"].with_label("fig8:kd0")], fig_dir / f"{ANIMATION}.mp4")
+    return [*result.videos.values(), *([result.poster] if result.poster else [])]
 
 
 def _sign_study(params: Params, data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:

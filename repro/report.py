@@ -417,6 +417,23 @@ def _figure(png: Path, caption: str, report_dir: Path, command: str) -> str:
     return f"![{caption}]({rel})\n\n*{caption}*{link}"
 
 
+def _animation_section(figures_dir: Path, report_dir: Path) -> str:
+    """Fig. 8's two runs animated (``repro.pipeline``: poster frame and its MP4 or GIF)."""
+    stem = figures_dir / "animation-fig8"
+    head = "### Fig. 8 animated"
+    poster = stem.with_suffix(".png")
+    videos = [v for v in (stem.with_suffix(".mp4"), stem.with_suffix(".gif")) if v.exists()]
+    if not poster.exists() or not videos:
+        return (f"{head}\n\n- Not rendered here (run `repro animate fig8:nn fig8:kd0 -o "
+                f"{_rel(stem.with_suffix('.mp4'), report_dir)}`).")
+    links = ", ".join(f"[{v.suffix[1:].upper()}]({_rel(v, report_dir)})" for v in videos)
+    return (f"{head}\n\nThe arm and the platform of Fig. 8's NN run (left) and its run "
+            f"without a damper (right), drawn from the stored joint angles and deflections "
+            f"(the platform's deflection magnified, as the frame says), beside sensors 2 and 3 "
+            f"with a moving cursor: {links}.\n\n"
+            f"![Fig. 8 animated: poster frame]({_rel(poster, report_dir)})")
+
+
 def _not_run(command: str, what: str) -> str:
     return f"- Not run here: `{command}` (no {what})."
 
@@ -758,6 +775,7 @@ def render_report(inputs: ReportInputs) -> str:
         "of the closed loop's static equilibrium at the start), in mm. An unstable run ends "
         "with a red cross.\n\n"
         + figs,
+        _animation_section(inputs.figures_dir, inputs.report_dir),
         "## The paper's claims, checked",
         "Each claim is the paper's sentence, an operational criterion on the stored data, the "
         "measured value and a verdict from the data. Thresholds were fixed by the reasoning "

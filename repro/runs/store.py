@@ -166,17 +166,28 @@ class StoredRun:
 
     @classmethod
     def from_frame(cls, label: str, frame: pd.DataFrame, status: str = "ok", reason: str = "",
-                   motion_time: float = 0.0, duration: float = math.nan,
+                   motion_time: float | None = None, duration: float | None = None,
                    config: Mapping[str, Any] | None = None) -> StoredRun:
         """A run held in memory: ``frame`` with column ``t`` (s) and signals of
-        :data:`SIGNALS`; ``motion_time`` (s) when the trajectory's motion ends; ``duration``
-        (s) the simulated time asked for; ``config`` the rest of its config, if any."""
+        :data:`SIGNALS`; ``motion_time`` (s) when the trajectory's motion ends and
+        ``duration`` (s) the simulated time asked for (default: ``config``'s, else 0 and
+        NaN); ``config`` the rest of its config, if any."""
         config = dict(config or {})
-        config["run"] = {**config.get("run", {}), "label": label,
-                         "motion_time": float(motion_time), "duration": float(duration)}
+        run = dict(config.get("run", {}))
+        run["label"] = label
+        run["motion_time"] = float(motion_time if motion_time is not None
+                                   else run.get("motion_time", 0.0))
+        run["duration"] = float(duration if duration is not None
+                                else run.get("duration", math.nan))
+        config["run"] = run
         meta = {"key": "", "label": label, "status": status, "reason": reason,
                 "config": config}
         return cls(None, meta, frame)
+
+    def with_label(self, label: str) -> StoredRun:
+        """The same run under another label (e.g. ``fig8:nn`` for a title)."""
+        config = {**self.config, "run": {**self.config.get("run", {}), "label": label}}
+        return StoredRun(self.path, {**self.metadata, "config": config}, self._frame)
 
     def replaced(self, frame: pd.DataFrame | None = None, **metadata: Any) -> StoredRun:
         """An in-memory copy with another frame and/or metadata entries (e.g. ``status``)."""
