@@ -158,8 +158,10 @@ def open_executor(jobs: int, address: str | None) -> Iterator[Executor]:
     warn_notes(executor)
     try:
         yield executor
-    finally:
-        executor.close()
+    except BaseException:  # Ctrl-C or an error: end the workers now, wait for nothing
+        executor.abort()
+        raise
+    executor.close()
 
 
 class StudyProgress:

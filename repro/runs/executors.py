@@ -40,7 +40,9 @@ from __future__ import annotations
 import contextlib
 import functools
 import os
+import signal
 import socket
+import threading
 import time
 import warnings
 from collections import deque
@@ -138,11 +140,18 @@ class Executor:
     def __enter__(self) -> Executor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:  # an interrupt or an error: do not wait for points in flight
+            self.abort()
 
     def close(self) -> None:
         """Release the workers."""
+
+    def abort(self) -> None:
+        """Stop at once: cancel what is queued, end the workers, wait for nothing."""
+        self.close()
 
     def map(self, items: Iterable[Item], task: Task = run_task
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
@@ -154,18 +163,48 @@ class Executor:
 
 
 class SerialExecutor(Executor):
-    """In this process, one point after the other (``--jobs 1``)."""
+    """In this process, one point after the other (``--jobs 1``).
+
+    An interrupt (Ctrl-C, SIGINT) during a point ends the study with ``KeyboardInterrupt``
+    and nothing is recorded for that point, even where the simulator turned the interrupt
+    into an error of its own (Exudyn reports an exception raised in a Python callback as a
+    failed simulation): an interrupt is not a failure.
+    """
 
     name = "serial"
 
     def map(self, items: Iterable[Item], task: Task = run_task
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
         for key, config in items:
-            try:
-                result: TaskResult | TaskFailure = task(config)
-            except Exception as e:  # noqa: BLE001 - the point fails, the study goes on
-                result = TaskFailure(f"{type(e).__name__}: {e}")
+            with _interrupt_flag() as interrupted:
+                try:
+                    result: TaskResult | TaskFailure = task(config)
+                except Exception as e:  # noqa: BLE001 - the point fails, the study goes on
+                    result = TaskFailure(f"{type(e).__name__}: {e}")
+            if interrupted():
+                raise KeyboardInterrupt
             yield key, result
+
+
+@contextlib.contextmanager
+def _interrupt_flag() -> Iterator[Callable[[], bool]]:
+    """Inside the block SIGINT raises ``KeyboardInterrupt`` as usual and is also remembered,
+    so that an interrupt the code below swallowed is still seen; yields "was it interrupted?".
+    Outside the main thread (no signal handlers there) nothing changes."""
+    hit = [False]
+    if threading.current_thread() is not threading.main_thread():
+        yield lambda: False
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        hit[0] = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield lambda: hit[0]
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 class ProcessExecutor(Executor):
@@ -190,7 +229,8 @@ class ProcessExecutor(Executor):
 
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         with single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
+                                       initializer=_exit_with_parent, initargs=(os.getpid(),))
             # start the workers now, while the environment is pinned
             for f in [pool.submit(os.getpid) for _ in range(workers)]:
                 f.result()
@@ -206,6 +246,22 @@ class ProcessExecutor(Executor):
             with contextlib.suppress(Exception):
                 self._pool.shutdown(wait=False, cancel_futures=True)
             self._pool = None
+
+    def abort(self) -> None:
+        """Cancel the queued points and kill the workers (a point in flight may run for
+        seconds; an interrupted study must end now)."""
+        pool, self._pool = self._pool, None
+        if pool is None:
+            return
+        processes = list(getattr(pool, "_processes", {}).values())
+        with contextlib.suppress(Exception):
+            pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.kill()
+        for process in processes:
+            with contextlib.suppress(Exception):
+                process.join(timeout=5)
 
     def _isolated(self, config: Config, task: Task) -> TaskResult | TaskFailure:
         pool = self._new_pool(1)
@@ -276,6 +332,8 @@ class DaskExecutor(Executor):
         self.address = address
         self.notes: list[str] = []
         self._cluster = None
+        if address != "local":
+            probe_scheduler(address, timeout=min(timeout, PROBE_TIMEOUT))
         if address == "local":
             self._cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1,
                                          processes=True, host="127.0.0.1",
@@ -347,9 +405,64 @@ class DaskExecutor(Executor):
             submit()
 
 
+#: s between a worker's checks that the process that started it is still alive.
+PARENT_POLL = 1.0
+
+
+def _exit_with_parent(parent: int) -> None:
+    """Pool initializer: a watchdog thread ends this worker when its parent process is gone
+    (killed with SIGKILL, say), so no worker outlives the study that started it."""
+
+    def watch() -> None:
+        while True:
+            time.sleep(PARENT_POLL)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="repro-parent-watchdog", daemon=True).start()
+
+
 def _pin_threads() -> None:
     """On a dask worker: pin the numerical libraries' threads for anything it spawns."""
     os.environ.update(THREAD_ENV)
+
+
+#: s to wait for a scheduler to answer: a Dask scheduler sends its handshake at once on
+#: connect; on a LAN or loopback a few seconds is generous.
+PROBE_TIMEOUT = 5.0
+
+
+def probe_scheduler(address: str, timeout: float = PROBE_TIMEOUT) -> None:
+    """Check that a ``tcp://HOST:PORT`` address is a Dask scheduler before connecting to it:
+    the port must accept a connection and the server must send a Dask handshake (a framed
+    msgpack message) within ``timeout`` s. Anything else (a closed port, an HTTP server such as
+    Dask's own dashboard, a server that speaks another protocol) raises ``OSError`` or
+    ``ValueError`` with one line, where dask's own client would wait for minutes or misread
+    the answer. Other protocols (tls://, ...) are left to dask."""
+    if "://" not in address:
+        address = f"tcp://{address}"  # dask's default protocol
+    if not address.startswith("tcp://"):
+        return
+    host, _, port = address[len("tcp://"):].rpartition(":")
+    if not host or not port.isdigit():
+        raise ValueError(f"expected tcp://HOST:PORT, got {address!r}")
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout) as sock:
+            sock.settimeout(timeout)
+            head = b""
+            while len(head) < 24:
+                chunk = sock.recv(24 - len(head))
+                if not chunk:
+                    break
+                head += chunk
+    except TimeoutError:
+        raise TimeoutError(f"no Dask handshake within {timeout:g} s (not a Dask scheduler, or "
+                           f"not reachable)") from None
+    total, frames = (int.from_bytes(head[i:i + 8], "little") for i in (0, 8)) \
+        if len(head) >= 16 else (0, 0)
+    if len(head) < 24 or not (0 < frames <= 16 and 0 < total <= 1 << 20):
+        raise ValueError("the server there does not speak Dask's protocol (not a Dask "
+                         "scheduler: its dashboard's HTTP port, or another service?)")
 
 
 def make_executor(jobs: int = 1, address: str | None = None) -> Executor:

@@ -304,9 +304,13 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
             tally[v.id].append(v.verdict)
     for cid, verdicts in tally.items():
         passed = verdicts.count("pass")
-        rows.append({"comparison": f"claim {cid} passes", "samples": f"{passed}/{n}",
-                     "fraction": passed / n if n else math.nan, "median ratio": math.nan,
-                     "p10 ratio": math.nan, "p90 ratio": math.nan})
+        decided = passed + verdicts.count("fail")  # n/a: the sample cannot answer (failed runs)
+        rows.append({"comparison": f"claim {cid} passes",
+                     "samples": (f"{passed}/{decided}" + (f" ({n - decided} n/a)"
+                                                          if decided < n else "")
+                                 if decided else "n/a"),
+                     "fraction": passed / decided if decided else math.nan,
+                     "median ratio": math.nan, "p10 ratio": math.nan, "p90 ratio": math.nan})
     return pd.DataFrame(rows)
 
 
