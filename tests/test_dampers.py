@@ -199,3 +199,25 @@ def test_dampers_see_the_sensor_estimate_not_the_truth(params):
     r = simulate(truth, hold, 1.0, damper=make_damper(truth, "pd", sign_matrix(truth)),
                  disturbance=dist)
     assert np.array_equal(r.delta_hat, r.delta)
+
+
+def test_the_untrained_network_outputs_no_torque_and_learns_it(params):
+    """nn.output_init = zero: no torque for any input before learning, and one update gives
+    the output weights a non-zero gradient (the hidden weights are random)."""
+    net = Network(6, 6, 2, "tanh", 0.41, seed=7, output_init="zero")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        assert np.array_equal(net.forward(rng.normal(0, 10, 6))[0], np.zeros(2))
+    random = Network(6, 6, 2, "tanh", 0.41, seed=7, output_init="random")
+    assert np.array_equal(net.w1, random.w1)  # the same hidden weights for a seed
+    assert np.any(random.forward(np.ones(6))[0] != 0)
+    damper = make_damper(params, "nn", sign_matrix(params))
+    damper.reset()
+    hold = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    u = []
+    for k, delta in enumerate(([0.0, 0.0, 0.0], [1e-3, 2e-3, -1e-3], [2e-3, 1e-3, -2e-3])):
+        u.append(damper.step(SampledMeasurement(t=k / 64, theta=np.zeros(6),
+                                                theta_dot=np.zeros(6), delta=np.array(delta),
+                                                delta_dot=np.array([0.05, -0.02, 0.03])), hold))
+    assert np.array_equal(u[0], np.zeros(6))  # nothing learnt yet: no torque
+    assert np.any(damper.net.w2 != 0) and np.any(u[-1] != 0)  # then it learns

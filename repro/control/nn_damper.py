@@ -10,7 +10,9 @@ Jacobian replaced by its sign (Saerens & Soquet):
 Where the paper is silent (documented in experiments/base.toml, group nn): the update is the
 Euler step w <- w - eta Ts (dJ/dw)' at each sample, taken with the current sample's delta and
 the current input's dPhi/dw before the output is computed; hidden and output biases start at
-zero and the weights are seeded Gaussians, so the untrained net outputs zero torque at rest.
+zero and the hidden weights are seeded Gaussians; the output weights start at zero
+(``nn.output_init``), so the untrained net outputs no torque for any input and what damps is
+the learning.
 """
 
 from __future__ import annotations
@@ -29,12 +31,13 @@ class Network:
     """Phi(x) = W2 sigma(W1 x + b1) + b2 and its gradients (backpropagation)."""
 
     def __init__(self, n_in: int, n_hidden: int, n_out: int, activation: str,
-                 init_std: float, seed: int) -> None:
+                 init_std: float, seed: int, output_init: str = "random") -> None:
         rng = np.random.default_rng(seed)
         self.activation = activation
         self.w1 = rng.normal(0.0, init_std, (n_hidden, n_in))
         self.b1 = np.zeros(n_hidden)
-        self.w2 = rng.normal(0.0, init_std, (n_out, n_hidden))
+        w2 = rng.normal(0.0, init_std, (n_out, n_hidden))  # drawn either way: same w1 per seed
+        self.w2 = np.zeros_like(w2) if output_init == "zero" else w2
         self.b2 = np.zeros(n_out)
 
     def _sigma(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +89,7 @@ class NNDamper:
     def reset(self) -> None:
         nn = self.params
         self.net = Network(6, nn.hidden, len(DAMPED_JOINTS), nn.activation, nn.init_std,
-                           nn.seed)
+                           nn.seed, nn.output_init)
         self.reference.reset()
         self._last_cost = 0.0
 

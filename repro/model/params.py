@@ -285,6 +285,9 @@ class NeuralNet:
                                     "[delta, delta_dot] (in delta_units)", shape=(6,),
                                     positive=True)
     init_std: float = _spec("-", "std of the seeded Gaussian initial weights", min=0.0)
+    output_init: str = _spec("-", "initial output weights: zero (the untrained net outputs "
+                             "no torque for any input) or random (Gaussian as the hidden ones)",
+                             kind="str", choices=("zero", "random"))
     seed: int = _spec("-", "seed of the initial weights", kind="int", min=0, max=MAX_SEED)
 
 
