@@ -22,6 +22,7 @@ Command line: ``python -m repro.figure_gates check|update``.
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import math
 import os
@@ -297,8 +298,11 @@ def regenerate_runs(store: Any = None, figures: Iterable[int] = FIGURES,
     for n in figures:
         if progress:
             progress(f"Fig. {n}: runs of {experiment_name(n)}")
-        stored = run_experiment(load_experiment(experiment_name(n)), store)
-        out[n] = {label: r for label, r in stored.items()}
+        exp = load_experiment(experiment_name(n))
+        # the figures draw each run's first network seed only
+        exp = dataclasses.replace(exp, runs=tuple(r for r in exp.runs if r.nn_seed is None))
+        stored = run_experiment(exp, store)
+        out[n] = {label: r.replaced() for label, r in stored.items()}  # read into memory
     return out
 
 

@@ -748,7 +748,8 @@ def render_report(inputs: ReportInputs) -> str:
         f"# {mark} {TITLE}",
         f"A simulation reproduction of {AUTHORS}, \"{TITLE}\". Result: **{scope} "
         f"reproduction**, {passed} of {len(results)} claims reproduced (the claims table "
-        f"below decides the mark: [Re] all, [~Re] some, [¬Re] none).",
+        f"below decides the mark: [Re] all, [~Re] some, [¬Re] none; an \"inconclusive\" "
+        f"claim, one whose verdict the data cannot settle, counts as not reproduced).",
         "## What was reproduced and how",
         "The paper's test-bed (a PUMA 560 on an X-shaped platform supported by four springs) is "
         "replaced by a simulation; every number the simulation uses is in "

@@ -104,5 +104,6 @@ def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.runs.store.RunSt
         exp = load_experiment(f"fig{n}")
         runs = figure_runs(n)
         for spec in exp.runs:
-            cols = {k: v.to_numpy() for k, v in runs[spec.label].to_pandas().items()}
+            base = spec.label.split(".s")[0]  # an extra network seed: the same synthetic run
+            cols = {k: v.to_numpy() for k, v in runs[base].to_pandas().items()}
             store.put(run_config(exp, spec, stored_signs(store)), cols, label=spec.label)

@@ -275,3 +275,37 @@ def test_check_claims_reads_the_store_and_returns_table_rows(tmp_path):
     assert {r.claim.id: r.verdict for r in results}["fig8-damped-rms"] == "pass"
     with pytest.raises(LookupError, match="not stored"):
         check_claims(RunStore(tmp_path / "empty", code="test"))
+
+
+def _seeded(amps, status=None):
+    """Fig. 8's runs with the NN run over seeds: nn, nn.s1, ... of residual amplitudes
+    ``amps`` (the reference kd0 has amplitude 3e-4); ``status[i]`` for an unstable seed."""
+    runs = syn.figure_runs(8)
+    status = status or {}
+    for i, amp in enumerate(amps):
+        label = "nn" if i == 0 else f"nn.s{i}"
+        stop = 4.0 if status.get(i) == "unstable" else None
+        runs[label] = syn.run(label, damper="nn", amp=amp, status=status.get(i, "ok"),
+                              stop=stop)
+    return {"fig8": runs}
+
+
+def test_nn_claims_are_judged_on_the_median_of_their_seeds():
+    claim = CLAIMS["fig8-damped-rms"]  # nn / kd0 <= 0.5
+    # 10 seeds, 8 clearly pass (ratio 0.2), 2 clearly fail (ratio 1): median passes
+    r = evaluate_claim(claim, _seeded([0.6e-4] * 8 + [3e-4] * 2))
+    assert r.verdict == "pass", r.measured()
+    assert "median of 10 seeds" in r.note and "8/10 seeds pass" in r.note
+    assert r.values["m2"] == pytest.approx(0.2, rel=1e-6)
+    # the median fails where most seeds fail, whatever the first seed (the one drawn) says
+    r = evaluate_claim(claim, _seeded([0.6e-4] + [3e-4] * 9))
+    assert r.verdict == "fail" and "1/10 seeds pass" in r.note
+    # seeds that disagree (6 pass, 4 fail): the median passes but only 60 % agree
+    r = evaluate_claim(claim, _seeded([0.6e-4] * 6 + [3e-4] * 4))
+    assert r.verdict == "inconclusive" and "60 %" in r.note.replace("60%", "60 %")
+    # unstable seeds count on the failing side of an if_unstable = fail claim
+    r = evaluate_claim(claim, _seeded([0.6e-4] * 10, {i: "unstable" for i in range(8)}))
+    assert r.verdict == "fail" and "2/10 seeds pass" in r.note
+    # one seed only: the claim is judged on it, as before
+    one = evaluate_claim(claim, _seeded([0.6e-4]))
+    assert one.verdict == "pass" and "seeds" not in one.note

@@ -154,7 +154,8 @@ def _stored(tmp_path, n):
     exp = load_experiment(experiment_name(n))
     runs = syn.figure_runs(n)
     for spec in exp.runs:
-        cols = {k: v.to_numpy() for k, v in runs[spec.label].to_pandas().items()}
+        base = spec.label.split(".s")[0]  # an extra network seed: the same synthetic run
+        cols = {k: v.to_numpy() for k, v in runs[base].to_pandas().items()}
         store.put(run_config(exp, spec, stored_signs(store)), cols, label=spec.label)
     return store
 

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from repro.analysis import metrics as mt
 from repro.analysis.grid import SweepResult
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
@@ -32,7 +34,7 @@ from repro.runs.store import RunStore, StoredRun
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
 #: Possible verdicts.
-VERDICTS = ("pass", "fail", "n/a")
+VERDICTS = ("pass", "fail", "inconclusive", "n/a")
 #: Comparison operators of the criteria.
 OPS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
@@ -403,8 +405,70 @@ def settling_band(claim: Claim, run: StoredRun, band_run: StoredRun, signal: str
     return max(claim.band_fraction * peak, claim.band_noise_factor * noise)
 
 
+#: Fraction of the seeds that must agree with the verdict on their median for it to stand;
+#: below it the verdict is "inconclusive": a verdict that flips on one seed in five is not a
+#: property of the damper but of its random start (issue 13).
+SEED_AGREEMENT = 0.8
+
+
+def _seed_runs(claim: Claim, exp_runs: Mapping[str, StoredRun]) -> list[str]:
+    """The labels of ``claim.run`` and its extra network seeds (``<run>.s1``, ... as
+    :data:`repro.runs.experiment.SEED_LABEL` names them) present in ``exp_runs``."""
+    prefix = f"{claim.run}.s"
+    extra = sorted((lb for lb in exp_runs if lb.startswith(prefix) and lb[len(prefix):].isdigit()),
+                   key=lambda lb: int(lb[len(prefix):]))
+    return [claim.run, *extra]
+
+
 def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> ClaimResult:
-    """Measure one metric claim on ``runs[experiment][label]``."""
+    """Measure one metric claim on ``runs[experiment][label]``. Where the claim's run has
+    several network seeds the statistic is measured on each and the verdict is the one on
+    their median (an unstable or failed seed counts on the side its verdict puts it), with
+    p10-p90 and the fraction of seeds passing in the note; "inconclusive" if fewer than
+    :data:`SEED_AGREEMENT` of the seeds agree with it."""
+    exp_runs = runs.get(claim.experiment, {})
+    labels = _seed_runs(claim, exp_runs) if claim.run in exp_runs else [claim.run]
+    if len(labels) == 1:
+        return _metric_claim_one(claim, runs)
+    each = [_metric_claim_one(claim, {**runs, claim.experiment: {**exp_runs,
+                                                                 claim.run: exp_runs[lb]}})
+            for lb in labels]
+    decided = [r for r in each if r.verdict in ("pass", "fail")]
+    if len(decided) * 2 <= len(each):
+        return ClaimResult(claim, note=f"{len(each) - len(decided)} of {len(each)} seeds "
+                                       f"cannot be measured")
+    worst = math.inf if claim.op in ("<=", "<") else -math.inf
+    values: dict[str, float] = {}
+    spread: list[str] = []
+    for name in (next(r for r in decided if r.values).values if any(r.values for r in decided)
+                 else {}):
+        per_seed = [r.values.get(name, worst if r.verdict == "fail" else -worst)
+                    if r.values else (worst if r.verdict == "fail" else -worst)
+                    for r in decided]
+        values[name] = float(np.median(per_seed))
+        finite = [v for v in per_seed if math.isfinite(v)]
+        if finite:
+            spread.append(f"{name} p10-p90 {_fmt(float(np.percentile(finite, 10)))}-"
+                          f"{_fmt(float(np.percentile(finite, 90)))}")
+    passed = sum(r.verdict == "pass" for r in decided)
+    if values:
+        test = OPS[claim.op]
+        ok = [test(v, claim.threshold) for v in values.values()]
+        verdict = "pass" if (all(ok) if claim.combine == "all" else any(ok)) else "fail"
+    else:  # every seed unstable: the claim's own rule for an unstable run decides
+        verdict = "pass" if passed * 2 > len(decided) else "fail"
+    agree = (passed if verdict == "pass" else len(decided) - passed) / len(decided)
+    note = (f"median of {len(each)} seeds; {'; '.join(spread)}; " if spread else
+            f"{len(each)} seeds; ") + f"{passed}/{len(decided)} seeds pass"
+    if agree < SEED_AGREEMENT:
+        note += f"; only {agree:.0%} agree with the median's {verdict}"
+        verdict = "inconclusive"
+    return ClaimResult(claim, values, {}, verdict, note)
+
+
+def _metric_claim_one(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]
+                      ) -> ClaimResult:
+    """Measure one metric claim on ``runs[experiment][label]`` (one seed)."""
     exp_runs = runs.get(claim.experiment)
     if exp_runs is None:
         return ClaimResult(claim, note=f"experiment {claim.experiment!r} not run")

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -50,7 +50,11 @@ from repro.model.params import (
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
 from repro.runs.store import RunStore, StoredRun
 
-_RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "source"}
+_RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "nn_seeds", "source"}
+#: Most network seeds one run may ask for (each is a run of its own).
+MAX_NN_SEEDS = 100
+#: Label of the i-th extra network seed of a run labelled ``label`` (i = 1, 2, ...).
+SEED_LABEL = "{label}.s{i}"
 _EXPERIMENT_KEYS = {"figure", "title", "trajectory", "duration"}
 
 
@@ -66,6 +70,7 @@ class RunSpec:
     duration: float      # s simulated
     seed: int            # sensor-noise seed
     source: str          # where the run's gains come from
+    nn_seed: int | None = None   # the network's seed (nn.seed) if not the parameter set's
 
 
 @dataclass(frozen=True)
@@ -202,8 +207,19 @@ def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) 
         source = r.get("source", where)
         if not isinstance(source, str):
             raise ParamsError(f"{at}.source: expected a string")
-        runs.append(RunSpec(label=label, damper=damper, kdp=gains[0], kdv=gains[1],
-                            trajectory=traj, duration=duration, seed=seed, source=source))
+        spec = RunSpec(label=label, damper=damper, kdp=gains[0], kdv=gains[1],
+                       trajectory=traj, duration=duration, seed=seed, source=source)
+        runs.append(spec)
+        seeds = r.get("nn_seeds", 1)
+        if (isinstance(seeds, bool) or not isinstance(seeds, int)
+                or not 1 <= seeds <= MAX_NN_SEEDS):
+            raise ParamsError(f"{at}.nn_seeds: expected an integer 1 .. {MAX_NN_SEEDS}")
+        if seeds > 1 and damper != "nn":
+            raise ParamsError(f"{at}.nn_seeds: only an nn run has network seeds")
+        # the run itself keeps nn.seed; each extra seed is a run of its own (issue 13: the
+        # NN's verdicts come from many seeds, repro.analysis.claims takes their median)
+        runs += [replace(spec, label=SEED_LABEL.format(label=label, i=i),
+                         nn_seed=params.nn.seed + i) for i in range(1, seeds)]
     labels = [r.label for r in runs]
     if len(set(labels)) != len(labels):
         dup = next(x for x in labels if labels.count(x) > 1)
@@ -242,8 +258,11 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``)."""
     from repro.loop.trajectories import make_trajectory
 
-    params = experiment.params.replace(**{"damper.kdp": run.kdp, "damper.kdv": run.kdv,
-                                          "sensors.seed": run.seed})
+    changes: dict[str, Any] = {"damper.kdp": run.kdp, "damper.kdv": run.kdv,
+                               "sensors.seed": run.seed}
+    if run.nn_seed is not None:
+        changes["nn.seed"] = run.nn_seed
+    params = experiment.params.replace(**changes)
     motion = make_trajectory(params, run.trajectory)
     config: dict[str, Any] = {
         "params": params.to_dict(),
