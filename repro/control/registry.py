@@ -6,12 +6,32 @@ by :mod:`repro.identify.signs` and stored in the run's configuration) and the de
 reference (:class:`repro.control.deflection.DeflectionReference`: what it regulates, in
 ``damper.delta_units``). It must then provide ``reset()``, ``step(measurement, reference) ->
 u_d (6,) N m`` and ``state() -> dict`` (:class:`repro.control.base.Damper`).
+
+A researcher's own damper goes through the same resolution (:func:`damper_kind`): instead of a
+registered name, an experiment file names a class, ``"package.module:Class"`` (importable) or
+``"file.py:Class"`` (a file, relative to the experiment file; :func:`resolve_damper_name` makes
+it absolute for the run's config). The class is called with keyword arguments::
+
+    Class(params=Params, sample_time=Ts_s, sign_matrix=(6, 6) array or None,
+          reference=DeflectionReference)
+
+and its instances provide ``reset``, ``step`` and ``state`` as above. A class attribute
+``uses_sign_matrix`` (default True) says whether it needs the sign matrix (None is passed
+otherwise). Its description is the first line of its docstring. The run store keys its runs by
+the sha256 of the file that defines the class (:attr:`DamperKind.source_file`), so editing that
+file recomputes them; what the file imports is not part of the key.
 """
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import sys
+import types
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,16 +44,23 @@ from repro.model.params import Params
 #: build(params, sample time s, sign matrix (6, 6), deflection reference) -> damper
 DamperFactory = Callable[[Params, float, np.ndarray, DeflectionReference], Damper]
 
+#: What a damper class must provide (:class:`repro.control.base.Damper`).
+DAMPER_METHODS = ("reset", "step", "state")
+
 
 @dataclass(frozen=True)
 class DamperKind:
-    """A registered damper: its name, how to build it (None: no damper, rigid-body control
-    only), whether it needs the sign matrix, and one line for ``--help``."""
+    """A damper: its name, how to build it (None: no damper, rigid-body control only), whether
+    it needs the sign matrix, one line for ``--help``, and for a user's class the file that
+    defines it and its sha256 (None for the built-ins, whose code the package's code version
+    covers)."""
 
     name: str
     build: DamperFactory | None
     uses_sign_matrix: bool
     description: str
+    source_file: Path | None = None
+    source_sha256: str | None = None  # hex, of source_file's bytes as loaded
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -57,11 +84,128 @@ def damper_names() -> tuple[str, ...]:
     return tuple(DAMPERS)
 
 
+def is_class_path(name: str) -> bool:
+    """Whether ``name`` names a user's class (``module:Class`` or ``file.py:Class``) rather
+    than a registered damper."""
+    return name not in DAMPERS and ":" in name
+
+
+def _split(name: str) -> tuple[str, str, bool]:
+    """(module or file, class name, is a file) of ``module:Class`` / ``file.py:Class``."""
+    where, _, cls = name.rpartition(":")  # rpartition: a Windows drive's colon stays in where
+    is_file = where.endswith(".py") or "/" in where or "\\" in where
+    return where, cls, is_file
+
+
+def resolve_damper_name(name: str, base_dir: str | Path | None = None) -> str:
+    """``name`` as a run's config stores it: a registered name or ``module:Class`` unchanged,
+    ``file.py:Class`` with the file made absolute (relative to ``base_dir``, the experiment
+    file's folder), so a worker process in any directory can load it."""
+    if not is_class_path(name):
+        return name
+    where, cls, is_file = _split(name)
+    if not is_file:
+        return name
+    path = Path(where).expanduser()
+    if not path.is_absolute():
+        path = Path(base_dir if base_dir is not None else ".") / path
+    return f"{path.resolve()}:{cls}"
+
+
+#: Modules loaded from files, by (absolute path, sha256 of its bytes): an edited file loads anew.
+_FILE_MODULES: dict[tuple[str, str], Any] = {}
+
+
+def _one_line(e: BaseException) -> str:
+    return " ".join(f"{type(e).__name__}: {e}".split())
+
+
+def _load_file(path: Path) -> Any:
+    """The module of a damper file, executed from the very bytes its sha256 is taken of (no
+    bytecode cache: a same-size edit within a second must not run the old code)."""
+    try:
+        code = path.read_bytes()
+    except OSError as e:
+        raise ValueError(f"{path}: cannot read the damper's file ({e.strerror or e})") from None
+    key = (str(path), hashlib.sha256(code).hexdigest())
+    if key not in _FILE_MODULES:
+        module_name = f"repro_user_damper_{key[1][:16]}"
+        module = types.ModuleType(module_name)
+        module.__file__ = str(path)
+        module.__repro_sha256__ = key[1]
+        sys.modules[module_name] = module  # dataclasses and pickling look the module up
+        try:
+            exec(compile(code, str(path), "exec"), module.__dict__)  # noqa: S102 - the user's
+        except Exception as e:  # noqa: BLE001 - any error in the user's file is one line
+            del sys.modules[module_name]
+            raise ValueError(f"{path}: does not import ({_one_line(e)})") from None
+        _FILE_MODULES[key] = module
+    return _FILE_MODULES[key]
+
+
+def _custom_kind(name: str) -> DamperKind:
+    where, cls_name, is_file = _split(name)
+    if not where or not cls_name.isidentifier():
+        raise ValueError(f"damper {name!r}: expected 'package.module:Class' or 'file.py:Class'")
+    if is_file:
+        path = Path(where)
+        if not path.is_absolute():
+            raise ValueError(f"damper {name!r}: a file path must be absolute here "
+                             f"(resolve_damper_name makes it so)")
+        if not path.is_file():
+            raise ValueError(f"damper {name!r}: no such file {path}")
+        module = _load_file(path)
+    else:
+        try:
+            module = importlib.import_module(where)
+        except Exception as e:  # noqa: BLE001 - an import error is the user's, one line
+            raise ValueError(f"damper {name!r}: module {where!r} does not import "
+                             f"({_one_line(e)})") from None
+    cls = getattr(module, cls_name, None)
+    if not isinstance(cls, type):
+        raise ValueError(f"damper {name!r}: {where} defines no class {cls_name!r}")
+    missing = [m for m in DAMPER_METHODS if not callable(getattr(cls, m, None))]
+    if missing:
+        raise ValueError(f"damper {name!r}: class {cls_name} has no method "
+                         f"{', '.join(missing)} (a damper needs {', '.join(DAMPER_METHODS)})")
+    uses = getattr(cls, "uses_sign_matrix", True)
+    if not isinstance(uses, bool):
+        raise ValueError(f"damper {name!r}: {cls_name}.uses_sign_matrix must be True or False")
+    source = getattr(module, "__file__", None)
+    sha = getattr(module, "__repro_sha256__", None)
+    if sha is None and source is not None:  # an imported module: the file it came from
+        try:
+            sha = hashlib.sha256(Path(source).read_bytes()).hexdigest()
+        except OSError as e:
+            raise ValueError(f"damper {name!r}: cannot read {source} ({e.strerror or e})"
+                             ) from None
+
+    def build(params: Params, ts: float, signs: np.ndarray | None,
+              ref: DeflectionReference) -> Damper:
+        return cls(params=params, sample_time=ts, sign_matrix=signs, reference=ref)
+
+    doc = (cls.__doc__ or "").strip().splitlines()
+    return DamperKind(name, build, uses, doc[0] if doc else f"user damper {cls_name}",
+                      Path(source).resolve() if source else None, sha)
+
+
 def damper_kind(name: str) -> DamperKind:
-    """The registered damper ``name``; ValueError naming the known ones otherwise."""
-    if name not in DAMPERS:
-        raise ValueError(f"unknown damper {name!r} (known: {', '.join(DAMPERS)})")
-    return DAMPERS[name]
+    """The damper ``name``: a registered one, or a user's class ``package.module:Class`` or
+    ``/abs/file.py:Class`` (loaded and checked for ``reset``, ``step``, ``state``); ValueError
+    in one line, naming the known ones, otherwise."""
+    if name in DAMPERS:
+        return DAMPERS[name]
+    if ":" in name:
+        return _custom_kind(name)
+    raise ValueError(f"unknown damper {name!r} (known: {', '.join(DAMPERS)}, or "
+                     f"'package.module:Class' / 'file.py:Class')")
+
+
+def damper_source_sha256(name: str) -> str | None:
+    """sha256 (hex) of the file defining a user's damper class, as loaded (None for a
+    built-in): what the run store keys its runs by besides the config, so an edited damper is
+    recomputed."""
+    return damper_kind(name).source_sha256
 
 
 def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None

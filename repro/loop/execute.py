@@ -2,7 +2,8 @@
 
 :func:`execute_run` needs nothing but the config (``{"params": ..., "run": ...}``, see
 :func:`repro.runs.experiment.run_config`): it builds the parameter set, the trajectory, the
-damper and the plant itself, so it runs in any process, and returns the store's columns
+damper (a registered one or a user's class, :func:`repro.control.registry.damper_kind`) and the
+plant itself, so it runs in any process, and returns the store's columns
 (:data:`repro.runs.store.SIGNALS`) with the run's status.
 """
 
@@ -59,14 +60,20 @@ def run_facts(result: Any) -> dict[str, Any]:
 
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
-    from repro.control.registry import make_damper
+    from repro.control.registry import damper_source_sha256, make_damper
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import make_trajectory
 
     params = load_params_from_dict(config["params"])
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
-    signs = config.get("design", {}).get("sign_matrix")
+    design = config.get("design", {})
+    expected = design.get("damper_source_sha256")
+    if expected is not None and damper_source_sha256(run["damper"]) != expected:
+        # the run would be stored under the key of code it did not run
+        raise ValueError(f"damper {run['damper']!r}: its file changed after the run was "
+                         f"configured (sha256 differs); run again")
+    signs = design.get("sign_matrix")
     damper = make_damper(params, run["damper"], None if signs is None else np.array(signs))
     return simulate(params, motion, run["duration"], damper=damper)
 

@@ -160,7 +160,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
         meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], d_hat, dd_hat)
         u = controller.step(meas, ref)
         if damper is not None:
-            u_d[k] = damper.step(meas, ref)
+            u_d[k] = _damper_output(damper.step(meas, ref), t)
         compute_time[k] = time.perf_counter() - start
         u_c[k] = u
         m[k], m_dot[k], delta_hat[k], delta_dot_hat[k] = (readings.m, readings.m_dot, d_hat,
@@ -186,6 +186,24 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
         damper_state={key: v[:n] for key, v in damper_log.items()},
         compute_time=compute_time[:n], status="unstable" if outcome["reason"] else "ok",
         reason=reason, stop_time=float(log.t[-1]), params=params, warnings=notes)
+
+
+def _damper_output(u_d: object, t: float) -> np.ndarray:
+    """The damper's torque ``u_d`` checked: shape (6,) N m and finite, else ValueError (the run
+    is stored as "failed" with that reason; a scalar would otherwise broadcast silently into
+    all six joints). Cheap, it runs at 64 Hz: no copy of a float array, one sum for NaN/inf."""
+    try:
+        u = np.asarray(u_d, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"damper step returned {type(u_d).__name__} at t = {t:.4f} s, "
+                         f"expected an array (6,) of N m") from None
+    if u.shape != (6,):
+        raise ValueError(f"damper step returned shape {u.shape} at t = {t:.4f} s, "
+                         f"expected (6,) N m")
+    if not math.isfinite(float(u.sum())):
+        raise ValueError(f"damper step returned a non-finite torque at t = {t:.4f} s: "
+                         f"{u.tolist()}")
+    return u
 
 
 def _instability(q: np.ndarray, qd: np.ndarray, delta0: list[float], theta_des: list[float],

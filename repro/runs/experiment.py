@@ -2,7 +2,9 @@
 
 An experiment file (``experiments/fig7.toml`` ...) inherits the physical parameters and adds an
 ``[experiment]`` table (figure, title, and the simulated duration with its unit and source) and
-``[[runs]]`` (label, damper, gains, optional trajectory and seed)::
+``[[runs]]`` (label, damper, gains, optional trajectory and seed; ``damper`` is a registered
+name or a user's class, ``"package.module:Class"`` or ``"file.py:Class"`` relative to the
+experiment file, see :mod:`repro.control.registry`)::
 
     inherits = "base.toml"
     [experiment]
@@ -35,7 +37,12 @@ from typing import Any
 
 import pandas as pd
 
-from repro.control.registry import damper_kind, damper_names
+from repro.control.registry import (
+    damper_kind,
+    damper_names,
+    damper_source_sha256,
+    resolve_damper_name,
+)
 from repro.identify.signs import SignMatrices
 from repro.model.params import (
     BASE_FILE,
@@ -59,7 +66,8 @@ class RunSpec:
     """One run of an experiment."""
 
     label: str
-    damper: str          # "none", "pd" (eq. 13) or "nn" (section III.A)
+    damper: str          # a registered name ("none", "pd" eq. 13, "nn" section III.A ...) or
+    #                      a user's "package.module:Class" / "/absolute/file.py:Class"
     kdp: float           # N m/[delta], eq. 13
     kdv: float           # N m s/[delta]
     trajectory: str      # "T1-fast", "T1-slow", "T2", "hold"
@@ -181,9 +189,20 @@ def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) 
         if not isinstance(label, str) or not label.strip():
             raise ParamsError(f"{at}.label: missing (a non-empty string)")
         damper = r.get("damper", "none")
-        if damper not in damper_names():
-            raise ParamsError(f"{at}.damper: unknown controller {damper!r} "
-                              f"(known: {', '.join(damper_names())})")
+        if not isinstance(damper, str):
+            raise ParamsError(f"{at}.damper: expected a string (known: "
+                              f"{', '.join(damper_names())}, or 'package.module:Class' / "
+                              f"'file.py:Class')")
+        if ":" not in damper and damper not in damper_names():
+            raise ParamsError(f"{at}.damper: unknown controller {damper!r} (known: "
+                              f"{', '.join(damper_names())}, or 'package.module:Class' / "
+                              f"'file.py:Class')")
+        # a user's class is loaded and checked now, so a bad path is one line before any run
+        damper = resolve_damper_name(damper, path.parent)
+        try:
+            damper_kind(damper)
+        except ValueError as e:
+            raise ParamsError(f"{at}.damper: {e}") from None
         traj = r.get("trajectory", default_traj)
         if traj not in TRAJECTORY_NAMES:
             raise ParamsError(f"{at}.trajectory: unknown trajectory {traj!r} "
@@ -239,7 +258,8 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     """The plain-dict configuration of a run: everything
     :func:`repro.loop.execute.execute_run` needs, and what the store hashes: the resolved
     parameters with the run's gains and seed, the run, and the design-time numbers its damper
-    takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``)."""
+    takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``,
+    and for a user's damper class the sha256 of the file defining it)."""
     from repro.loop.trajectories import make_trajectory
 
     params = experiment.params.replace(**{"damper.kdp": run.kdp, "damper.kdv": run.kdv,
@@ -250,8 +270,13 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
         "run": {"label": run.label, "damper": run.damper, "kdp": run.kdp, "kdv": run.kdv,
                 "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
                 "motion_time": float(motion.motion_time)}}
-    if damper_kind(run.damper).uses_sign_matrix:
+    kind = damper_kind(run.damper)
+    if kind.uses_sign_matrix:
         config["design"] = (signs if signs is not None else SignMatrices()).resolve(params)
+    source_sha = damper_source_sha256(run.damper)
+    if source_sha is not None:
+        # the user's damper code is part of the key: an edited damper file is recomputed
+        config.setdefault("design", {})["damper_source_sha256"] = source_sha
     return config
 
 
