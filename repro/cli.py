@@ -237,7 +237,13 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
         except ValueError as e:
             raise click.BadParameter(f"{e} or bench", param_hint="--trajectory") from None
     signs = sign_matrix(p) if damper_kind(damper).uses_sign_matrix else None
-    r = simulate(p, motion, duration or p.bench.duration, damper=make_damper(p, damper, signs))
+    design = None
+    if "lqr_gain" in damper_kind(damper).design:
+        from repro.identify.lqr_design import resolve_lqr
+
+        design = resolve_lqr(p)
+    r = simulate(p, motion, duration or p.bench.duration,
+                 damper=make_damper(p, damper, signs, design))
     end = getattr(motion, "motion_time", 0.0)
     after = r.t >= end
     click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))

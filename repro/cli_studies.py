@@ -240,6 +240,52 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
 
 
 # ---------------------------------------------------------------------------------------------
+# repro frontier
+
+
+@click.command("frontier", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/frontier.toml).")
+@click.option("--points", type=click.IntRange(min=1, max=100),
+              help="LQR weights rho, log-spaced (default: the study file's, 8).")
+@click.option("--seeds", type=click.IntRange(min=1, max=1000),
+              help="NN seeds (default: the study file's, 10).")
+@click.option("--duration", type=DURATION,
+              help="Simulated time per run in s (default: the study file's).")
+@executor_options
+@_study_errors
+def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
+                 duration: float | None, data_dir: Path, fig_dir: Path, force: bool,
+                 retry_failed: bool, jobs: int, address: str | None) -> None:
+    """The achievable frontier (issue 13): the optimal linear damper (discrete LQR, damper
+    "lqr") swept over its vibration-vs-tracking weight, residual vibration against dynamic
+    joint error, with the PD grid of the default sweep, the NN over seeds and rigid-body
+    control on the same axes; table data/frontier.csv, figure figures/frontier.png."""
+    from repro.figures.frontier import draw_frontier
+    from repro.runs.store import RunStore
+    from repro.studies.frontier import (
+        FRONTIER_FILE,
+        load_frontier_spec,
+        run_frontier,
+        summary_lines,
+        write_frontier_table,
+    )
+
+    spec = load_frontier_spec(study_file or FRONTIER_FILE, points=points, seeds=seeds,
+                              duration=duration)
+    click.echo(f"frontier: {len(spec.rhos)} LQR weights, {len(spec.nn_seeds)} NN seeds on "
+               f"{spec.trajectory}", err=True)
+    with open_executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        result = run_frontier(spec, RunStore(data_dir), executor, force=force,
+                              retry_failed=retry_failed, progress=StudyProgress("frontier"),
+                              sweep_progress=StudyProgress("sweep (for the PD points)"))
+    for line in summary_lines(result.table):
+        click.echo(line)
+    _wrote(write_frontier_table(result, data_dir) + draw_frontier(result.table, fig_dir))
+
+
+# ---------------------------------------------------------------------------------------------
 # Scaling benchmark
 
 
@@ -293,4 +339,4 @@ def bench_sweep_cmd(points: int, repeats: int, workers: tuple[int, ...], duratio
 
 
 #: The commands to register on the main group (``main.add_command``).
-STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd)
+STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd, frontier_cmd)

@@ -127,6 +127,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, CLAIMS_FILE],
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
           lambda: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir, echo))
+    study("beyond the paper: the achievable frontier (optimal linear damper)", "frontier",
+          [EXPERIMENTS_DIR / "frontier.toml", sweep_file],
+          [data_dir / "frontier.csv", fig_dir / "frontier.png"],
+          lambda: _frontier_study(store, executor, force, progress, data_dir, fig_dir, echo))
     if sensitivity:
         study("beyond the paper: claim sensitivity map", "sensitivity",
               [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, CLAIMS_FILE],
@@ -241,3 +245,16 @@ def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progres
     for line in result.summary:
         echo(line)
     return write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir)
+
+
+def _frontier_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                    data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.frontier import draw_frontier
+    from repro.studies.frontier import run_frontier, summary_lines, write_frontier_table
+
+    result = run_frontier(store=store, executor=executor, force=force,
+                          progress=progress("frontier"),
+                          sweep_progress=progress("sweep (for the PD points)"))
+    for line in summary_lines(result.table):
+        echo(line)
+    return write_frontier_table(result, data_dir) + draw_frontier(result.table, fig_dir)

@@ -731,6 +731,78 @@ def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
     ])
 
 
+FRONTIER_COMMAND = "repro frontier"
+
+
+def frontier_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The achievable frontier of issue 13 (:mod:`repro.studies.frontier`), read from
+    ``frontier.csv``: the LQR sweep, rigid-body control, the NN over seeds, the least-vibration
+    PD point, the NN's share of the optimal linear damper's reduction, the figure."""
+    from repro.figures.frontier import FIGURE_NAME
+    from repro.studies.frontier import (
+        TABLE_NAME,
+        frontier_summary,
+        read_frontier_table,
+        share_sentence,
+    )
+
+    if data_dir is None or not (Path(data_dir) / TABLE_NAME).is_file():
+        return _not_run(FRONTIER_COMMAND, f"`{TABLE_NAME}` in the data directory")
+    try:
+        table = read_frontier_table(data_dir)
+        s = frontier_summary(table)
+    except (OSError, ValueError, KeyError, IndexError) as e:
+        return _unreadable(FRONTIER_COMMAND, "the frontier's table", e)
+    rows = []
+    for r in table[table.damper.isin(["lqr", "none"])].itertuples():
+        rows.append([f"LQR rho = {r.rho:g}" if r.damper == "lqr" else "rigid-body control",
+                     r.status, _mm(r.vibration_m), _mrad(r.dynamic_error_rad),
+                     _mrad(r.joint_error_rad), _fmt(r.peak_ud2_Nm),
+                     "" if r.damper == "none" else f"{r.radius_rest:.4f} / "
+                     f"{r.radius_worst_pose:.4f}"])
+    rows.append([f"NN, median over {s.nn_stable} of {s.nn_seeds} seeds (p10-p90)", "",
+                 f"{_mm(s.nn_vibration[0])} ({_mm(s.nn_vibration[1])}-{_mm(s.nn_vibration[2])})",
+                 f"{_mrad(s.nn_error[0])} ({_mrad(s.nn_error[1])}-{_mrad(s.nn_error[2])})",
+                 "", "", ""])
+    rows.append([f"PD, least vibration ({s.pd_label})", "ok", _mm(s.pd_vibration),
+                 _mrad(s.pd_error), "", "", ""])
+    cost = table.wall_time_s[table.damper != "pd"].sum()
+    worst = float(table.radius_worst_pose[table.damper == "lqr"].max())
+    pose_note = (f"The rest-pose gains keep the loop linearised at every sampled pose of the "
+                 f"motion stable (largest spectral radius {worst:.4f} < 1): one pose holds "
+                 f"over the trajectory, no gain schedule is needed." if worst < 1 else
+                 f"At some pose of the motion a rest-pose gain leaves the linearised loop "
+                 f"unstable (spectral radius {worst:.4f}): a gain schedule would be needed.")
+    png = figures_dir / f"{FIGURE_NAME}.png"
+    return "\n\n".join([
+        "What a damper driving joints 2 and 3 at 64 Hz could achieve on this plant: a discrete "
+        "LQR (`damper = \"lqr\"`, `repro.identify.lqr_design`: the plant's 9 coordinates "
+        "linearised about the rest pose with the motors, under the computed-torque feedback, "
+        "zero-order hold at 64 Hz, `control.dlqr` with Bryson weights `[lqr]`) swept over rho, "
+        "its weight of vibration against tracking (`experiments/frontier.toml`), on T1-fast. "
+        "Every point is measured alike: residual vibration of sensors 2-3 after the motion "
+        "(noise floor removed) against the dynamic joint-2/3 error (RMS of E - E(0)). The "
+        "frontier at an error e is the least vibration of the LQR points and rigid-body "
+        "control with error no larger than e (interpolated between Pareto points).",
+        _table(["point", "status", "vibration", "dynamic error",
+                "total error", "peak u_d2 (N m)", "spectral radius rest / worst pose"],
+               rows),
+        f"- **{share_sentence(s)}**: reduction relative to rigid-body control's "
+        f"{_mm(s.rigid_vibration)}; the frontier at the NN's median error "
+        f"{_mrad(s.nn_error[0])} is {_mm(s.nn_frontier)}, the NN's median vibration "
+        f"{_mm(s.nn_vibration[0])}"
+        + (" (a negative share: more vibration than without a damper)"
+           if s.nn_vibration[0] > s.rigid_vibration else "") + ".\n"
+        f"- The frontier's least vibration: {_mm(s.lqr_best_vibration)} at "
+        f"{_mrad(s.lqr_best_error)}. " + pose_note + "\n"
+        f"- Cost: {cost:.1f} s of simulation for the LQR, NN and rigid runs (sum of the runs' "
+        f"wall times; the PD points are the sweep's stored runs).",
+        _figure(png, "The achievable frontier: residual vibration against dynamic joint error "
+                "(LQR over rho, PD grid, NN over seeds, rigid-body control).", report_dir,
+                FRONTIER_COMMAND),
+    ])
+
+
 # ---------------------------------------------------------------------------------------------
 # The report
 # ---------------------------------------------------------------------------------------------
@@ -792,6 +864,8 @@ def render_report(inputs: ReportInputs) -> str:
         + "\n".join(f"- {d}" for d in KNOWN_DEVIATIONS),
         "## Beyond the paper",
         studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
+        "## The achievable frontier: an optimal linear damper (`" + FRONTIER_COMMAND + "`)",
+        frontier_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## Assumed and calibrated parameters",
         "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
         "reason for its value (`repro params` prints them all):\n\n"

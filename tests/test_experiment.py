@@ -109,7 +109,7 @@ def test_a_failing_run_is_recorded_as_failed():
 
 
 @pytest.mark.parametrize("text, words", [
-    (SHORT.replace('damper = "nn"', 'damper = "lqr"'), "unknown controller"),
+    (SHORT.replace('damper = "nn"', 'damper = "mpc"'), "unknown controller"),
     (SHORT.replace('trajectory = "T1-fast"', 'trajectory = "T9"'), "unknown trajectory"),
     (SHORT.replace("[[runs]]\nlabel = \"nn\"", "[[runs]]\nlabel = \"kd0\""), "unique"),
     (SHORT.replace('unit = "s"', 'unit = "min"'), "unit"),

@@ -203,6 +203,20 @@ def joint_error_rms(run: StoredRun, joint: int, start: float, stop: float) -> fl
     return _rms(err[mask])
 
 
+def dynamic_joint_error_rms(run: StoredRun, joints: tuple[int, ...] = (2, 3),
+                            start: float = 0.0, stop: float = math.inf) -> float:
+    """RMS (rad) over [start, stop] s and ``joints`` (1..6) of the dynamic tracking error: E
+    minus its value at t = 0, the static offset of the controller's model mismatch at the start
+    pose, which a damper leaves as it is (issue 13)."""
+    mask = window_mask(run.t, start, stop)
+    parts = []
+    for j in joints:
+        err = run.column(f"theta_des{j}") - run.column(f"theta{j}")
+        if len(err):
+            parts.append((err - err[0])[mask])
+    return _rms(np.concatenate(parts)) if parts else math.nan
+
+
 def endpoint_xz(run: StoredRun) -> tuple[np.ndarray, np.ndarray]:
     """The true end point's (x, z) in the world frame (m), shifted by its offset from the desired
     one at t = 0: the static sag under the arm's weight (about 2 cm with the reference

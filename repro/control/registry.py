@@ -10,13 +10,15 @@ u_d (6,) N m`` and ``state() -> dict`` (:class:`repro.control.base.Damper`).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from repro.control.base import Damper
 from repro.control.deflection import DeflectionReference
+from repro.control.lqr_damper import LQRDamper
 from repro.control.nn_damper import NNDamper
 from repro.control.pd_damper import PDDamper
 from repro.model.params import Params
@@ -28,12 +30,15 @@ DamperFactory = Callable[[Params, float, np.ndarray, DeflectionReference], Dampe
 @dataclass(frozen=True)
 class DamperKind:
     """A registered damper: its name, how to build it (None: no damper, rigid-body control
-    only), whether it needs the sign matrix, and one line for ``--help``."""
+    only), whether it needs the sign matrix, and one line for ``--help``. ``design``: the keys
+    of the run's ``config["design"]`` it takes besides the sign matrix (resolved above the loop,
+    e.g. the LQR gain by :mod:`repro.identify.lqr_design`), passed to ``build`` by keyword."""
 
     name: str
     build: DamperFactory | None
     uses_sign_matrix: bool
     description: str
+    design: tuple[str, ...] = ()
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -44,11 +49,21 @@ def _nn(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) 
     return NNDamper(params.nn, signs, ref, ts)
 
 
+def _lqr(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
+         lqr_gain: Any) -> Damper:
+    # the gain is in SI units (m, rad): the deflections reach it unscaled
+    si = DeflectionReference(params.lqr.deflection_reference, params.damper.highpass_cutoff, ts,
+                             "SI")
+    return LQRDamper(np.array(lqr_gain, dtype=float), si)
+
+
 #: The dampers, by name.
 DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("none", None, False, "no damper: rigid-body (computed-torque) control only"),
     DamperKind("pd", _pd, True, "PD damper of eq. 13 with damper.kdp, damper.kdv"),
     DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])"),
+    DamperKind("lqr", _lqr, False, "optimal linear damper: discrete LQR about the rest pose "
+               "(params [lqr], issue 13)", design=("lqr_gain",)),
 )}
 
 
@@ -64,10 +79,11 @@ def damper_kind(name: str) -> DamperKind:
     return DAMPERS[name]
 
 
-def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None
-                ) -> Damper | None:
+def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None,
+                design: Mapping[str, Any] | None = None) -> Damper | None:
     """The damper ``kind`` for a parameter set, or None for "none". ``sign_matrix`` (6, 6) is
-    required by the dampers that use it (see :mod:`repro.identify.signs`)."""
+    required by the dampers that use it (see :mod:`repro.identify.signs`), ``design`` (the
+    run's ``config["design"]``) by those with design numbers (``DamperKind.design``)."""
     entry = damper_kind(kind)
     if entry.build is None:
         return None
@@ -78,6 +94,11 @@ def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None
         sign_matrix = np.array(sign_matrix, dtype=float)
         if sign_matrix.shape != (6, 6):
             raise ValueError(f"sign matrix must be 6x6, got {sign_matrix.shape}")
+    missing = [k for k in entry.design if k not in (design or {})]
+    if missing:
+        raise ValueError(f"damper {kind!r} needs {', '.join(missing)} in the run's design "
+                         f"(repro.runs.experiment.run_config resolves it)")
+    numbers = {k: design[k] for k in entry.design} if design else {}
     ts = 1.0 / params.simulation.sample_rate
     reference = DeflectionReference.from_params(params.damper, ts)
-    return entry.build(params, ts, sign_matrix, reference)
+    return entry.build(params, ts, sign_matrix, reference, **numbers)

@@ -66,8 +66,10 @@ def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopRes
     params = load_params_from_dict(config["params"])
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
-    signs = config.get("design", {}).get("sign_matrix")
-    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs))
+    design = config.get("design", {})
+    signs = design.get("sign_matrix")
+    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs),
+                         design)
     return simulate(params, motion, run["duration"], damper=damper)
 
 

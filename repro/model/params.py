@@ -289,6 +289,34 @@ class NeuralNet:
 
 
 @dataclass(frozen=True)
+class Lqr:
+    """The optimal linear damper (issue 13): discrete LQR on the closed loop linearised about a
+    pose (:mod:`repro.identify.lqr_design`). Bryson's rule: each weight is 1 / scale^2, the
+    scale being the size of that quantity one would accept; ``rho`` trades vibration against
+    tracking (J = sum rho |delta/s|^2 + |e/s|^2 + |u/s|^2)."""
+
+    deflection_scale: np.ndarray = _spec("m, rad, rad", "Bryson scale of gamma, alpha, beta",
+                                         shape=(3,), positive=True)
+    deflection_rate_scale: np.ndarray = _spec("m/s, rad/s, rad/s", "Bryson scale of the "
+                                              "deflection rates", shape=(3,), positive=True)
+    error_scale: np.ndarray = _spec("rad", "Bryson scale of the joint errors theta_des - theta",
+                                    shape=(6,), positive=True)
+    error_rate_scale: np.ndarray = _spec("rad/s", "Bryson scale of the joint error rates",
+                                         shape=(6,), positive=True)
+    torque_scale: np.ndarray = _spec("N m", "Bryson scale of u_d on joints 2 and 3", shape=(2,),
+                                     positive=True)
+    rho: float = _spec("-", "weight of the vibration terms relative to the tracking terms",
+                       positive=True)
+    deflection_reference: str = _spec("-", "the deflection the LQR regulates: initial-rest (delta "
+                                      "minus its value at the start) or high-pass (as "
+                                      "damper.deflection_reference)", kind="str",
+                                      choices=("initial-rest", "high-pass"))
+    coulomb: str = _spec("-", "Coulomb friction in the design model: off (saturated, zero slope) "
+                         "or zone (the regularised law's slope at rest)", kind="str",
+                         choices=("off", "zone"))
+
+
+@dataclass(frozen=True)
 class Trajectories:
     """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
     :mod:`repro.loop.trajectories`)."""
@@ -326,6 +354,7 @@ class Params:
     nn: NeuralNet
     bench: Bench
     trajectories: Trajectories
+    lqr: Lqr
     sources: dict[str, str] = field(default_factory=dict, compare=False)
     files: tuple[str, ...] = field(default=(), compare=False)
 
@@ -381,7 +410,7 @@ _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm"
                                  "controller": Controller, "simulation": Simulation,
                                  "sensors": Sensors, "damper": Damper, "nn": NeuralNet,
                                  "bench": Bench,
-                                 "trajectories": Trajectories}
+                                 "trajectories": Trajectories, "lqr": Lqr}
 
 
 def _to_plain(v: Any) -> Any:

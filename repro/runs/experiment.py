@@ -250,8 +250,13 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
         "run": {"label": run.label, "damper": run.damper, "kdp": run.kdp, "kdv": run.kdv,
                 "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
                 "motion_time": float(motion.motion_time)}}
-    if damper_kind(run.damper).uses_sign_matrix:
+    kind = damper_kind(run.damper)
+    if kind.uses_sign_matrix:
         config["design"] = (signs if signs is not None else SignMatrices()).resolve(params)
+    if "lqr_gain" in kind.design:
+        from repro.identify.lqr_design import resolve_lqr
+
+        config.setdefault("design", {}).update(resolve_lqr(params))
     return config
 
 

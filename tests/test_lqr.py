@@ -1,0 +1,221 @@
+"""The optimal linear damper (issue 13): the discrete design against textbook cases, the
+linearised plant against the simulation, its closed-loop poles, its effect on a free decay,
+and the frontier study end to end on a tiny grid."""
+
+from __future__ import annotations
+
+import math
+
+import control
+import numpy as np
+import pytest
+import scipy.linalg
+
+from repro.control.lqr_damper import INPUT_JOINTS, N_STATE, LQRDamper
+from repro.control.registry import damper_kind, make_damper
+from repro.identify.lqr_design import design_lqr, dlqr, linearise, resolve_lqr, spectral_radius
+from repro.model.params import load_params
+from repro.model.plant import N_BASE
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+# ---------------------------------------------------------------------------------------------
+# Textbook cases
+
+
+def test_scalar_dlqr_is_the_golden_ratio() -> None:
+    """x+ = x + u, Q = R = 1: the DARE P = 1 + P - P^2 / (1 + P) gives P^2 = P + 1, so
+    P = (1 + sqrt 5) / 2 and K = P / (1 + P) = 1 / P."""
+    k, s = dlqr(np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]))
+    golden = (1 + math.sqrt(5)) / 2
+    assert s[0, 0] == pytest.approx(golden, rel=1e-10)
+    assert k[0, 0] == pytest.approx(1 / golden, rel=1e-10)
+
+
+def test_double_integrator_zoh_and_dare() -> None:
+    """The sampled double integrator: c2d's zoh is [[1, T], [0, 1]], [T^2/2, T]; the gain
+    satisfies the DARE (residual computed here) and matches scipy's independent solver."""
+    ts = 1.0 / 64.0
+    sys_d = control.c2d(control.ss([[0, 1], [0, 0]], [[0], [1]], np.eye(2), 0), ts, "zoh")
+    a, b = np.asarray(sys_d.A), np.asarray(sys_d.B)
+    np.testing.assert_allclose(a, [[1, ts], [0, 1]], atol=1e-14)
+    np.testing.assert_allclose(b, [[ts**2 / 2], [ts]], atol=1e-14)
+    q, r = np.diag([1.0, 0.1]), np.array([[0.01]])
+    k, s = dlqr(a, b, q, r)
+    residual = a.T @ s @ a - s - a.T @ s @ b @ np.linalg.solve(r + b.T @ s @ b, b.T @ s @ a) + q
+    assert np.max(np.abs(residual)) < 1e-9 * np.max(np.abs(s))
+    np.testing.assert_allclose(s, scipy.linalg.solve_discrete_are(a, b, q, r), rtol=1e-8)
+    np.testing.assert_allclose(k, np.linalg.solve(r + b.T @ s @ b, b.T @ s @ a), rtol=1e-8)
+    assert np.max(np.abs(np.linalg.eigvals(a - b @ k))) < 1.0
+
+
+# ---------------------------------------------------------------------------------------------
+# The linearised plant
+
+
+def test_closed_loop_poles_inside_unit_circle(params) -> None:
+    for rho in (0.01, 1.0, 1000.0):
+        d = design_lqr(params, rho=rho)
+        assert d.gain.shape == (len(INPUT_JOINTS), N_STATE)
+        assert d.spectral_radius < 1.0
+        if rho >= 1.0:
+            # weighing vibration at least as Bryson's rule does, the slowest decay is faster
+            # than computed torque's alone (at rho = 0.01 the design is a tracking servo that
+            # slows the platform's mode: repro frontier measures more vibration there)
+            assert d.spectral_radius < np.max(np.abs(d.open_poles))
+
+
+def test_rest_pose_gain_holds_at_t1_far_pose(params) -> None:
+    gain = design_lqr(params, rho=1000.0).gain
+    far = np.asarray(params.arm.rest_pose) + np.asarray(params.trajectories.t1_move)
+    assert spectral_radius(linearise(params, far), gain) < 1.0
+
+
+def test_linear_model_predicts_the_simulated_pulse_response(params) -> None:
+    """A 2 N m pulse on joint 2 for one sample from rest: the discrete linear model's deflections
+    match the Exudyn closed loop's (Coulomb friction off in both, its slope being outside the
+    linear model) to within 1 % of the peak."""
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import Hold
+
+    p = params.replace(**{"arm.motor_coulomb_positive": [0.0] * 6,
+                          "arm.motor_coulomb_negative": [0.0] * 6,
+                          "sensors.estimator": "true"})
+    loop = linearise(p)
+    ts, n = loop.ts, 48
+
+    def pulse(t: float) -> np.ndarray:
+        u = np.zeros(6)
+        u[1] = 2.0 if t < 0.5 * ts else 0.0
+        return u
+
+    r = simulate(p, Hold(np.array(p.arm.rest_pose)), n * ts, disturbance=pulse)
+    z = np.zeros(N_STATE)
+    predicted = []
+    for k in range(n + 1):
+        predicted.append(z[:N_BASE].copy())
+        z = loop.a @ z + loop.b @ (np.array([2.0, 0.0]) if k == 0 else np.zeros(2))
+    sim = r.delta - r.delta[0]
+    peak = np.max(np.abs(sim), axis=0)
+    err = np.max(np.abs(sim - np.array(predicted)), axis=0)
+    assert np.all(peak > 0)
+    assert np.all(err < 0.01 * peak), (err / peak)  # measured: 0.2 % of the peak
+
+
+# ---------------------------------------------------------------------------------------------
+# The damper in the loop
+
+
+def test_registry_entry_needs_its_gain(params) -> None:
+    assert damper_kind("lqr").design == ("lqr_gain",)
+    with pytest.raises(ValueError, match="lqr_gain"):
+        make_damper(params, "lqr")
+    damper = make_damper(params, "lqr", design=resolve_lqr(params))
+    assert isinstance(damper, LQRDamper)
+    with pytest.raises(ValueError, match="2x18"):
+        LQRDamper(np.zeros((2, 3)), damper.reference)
+
+
+def test_run_config_resolves_the_gain(params) -> None:
+    from pathlib import Path
+
+    from repro.runs.experiment import Experiment, RunSpec, run_config
+
+    exp = Experiment("t", Path(__file__), 0, "t", params, ())
+    run = RunSpec("l", "lqr", 0.0, 0.0, "T1-fast", 1.0, 3, "test")
+    config = run_config(exp, run)
+    gain = np.array(config["design"]["lqr_gain"])
+    np.testing.assert_allclose(gain, design_lqr(params).gain)
+    assert "sign_matrix" not in config["design"]
+
+
+def test_lqr_reduces_free_decay_vibration(params) -> None:
+    """The calibration scenario (a joint-2 pulse at rest, then free decay): the LQR leaves
+    less than half the residual vibration of no damper on every deflection."""
+    from repro.identify.calibration import WINDOW, pulse, residual_rms
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import Hold
+    from repro.model.plant import ExudynPlant
+
+    plant = ExudynPlant(params)
+    hold = Hold(np.array(params.arm.rest_pose))
+    base = simulate(params, hold, WINDOW[1], plant=plant, disturbance=pulse)
+    damper = make_damper(params, "lqr", design=resolve_lqr(params))
+    r = simulate(params, hold, WINDOW[1], plant=plant, damper=damper, disturbance=pulse)
+    assert base.status == r.status == "ok"
+    ratio = residual_rms(r.t, r.delta) / residual_rms(base.t, base.delta)
+    assert np.all(ratio < 0.5), ratio
+    assert np.all(r.u_d[:, [0, 3, 4, 5]] == 0.0)  # joints 2 and 3 only
+
+
+# ---------------------------------------------------------------------------------------------
+# The frontier study
+
+
+def test_frontier_end_to_end_tiny(tmp_path) -> None:
+    from repro.figures.frontier import draw_frontier
+    from repro.report import frontier_section
+    from repro.runs.store import RunStore
+    from repro.studies.frontier import (
+        frontier_summary,
+        load_frontier_spec,
+        read_frontier_table,
+        run_frontier,
+        summary_lines,
+        write_frontier_table,
+    )
+    from repro.studies.sweep import load_sweep_spec
+
+    spec = load_frontier_spec(points=2, seeds=2, duration=3.0, rho_range=(0.3, 30.0))
+    assert spec.rhos == (0.3, 30.0)
+    sweep = load_sweep_spec(per_decade=1, kdp_range=(1.0, 1.0), kdv_range=(1.0, 1.0),
+                            duration=3.0, trajectories=["T1-fast"])
+    result = run_frontier(spec, RunStore(tmp_path), sweep_spec=sweep)
+    t = result.table
+    assert list(t.damper).count("lqr") == 2 and list(t.damper).count("nn") == 2
+    assert list(t.damper).count("pd") == 4 and list(t.damper).count("none") == 1
+    write_frontier_table(result, tmp_path)
+    back = read_frontier_table(tmp_path)
+    assert len(back) == len(t)
+    ok = back[back.status == "ok"]
+    assert np.all(np.isfinite(ok.vibration_m)) and np.all(ok.dynamic_error_rad >= 0)
+    assert np.all(back.radius_worst_pose[back.damper == "lqr"] < 1.0)
+    s = frontier_summary(back)
+    assert s.nn_seeds == 2 and math.isfinite(s.rigid_vibration)
+    assert summary_lines(back)
+    paths = draw_frontier(back, tmp_path / "fig", formats=("png",))
+    assert paths[0].is_file()
+    text = frontier_section(tmp_path, tmp_path / "fig", tmp_path)
+    assert "vibration reduction the optimal linear damper" in text
+    # a second call only reads the stored runs
+    again = run_frontier(spec, RunStore(tmp_path), sweep_spec=sweep)
+    assert not again.report.computed and not again.sweep_report.computed
+
+
+def test_frontier_reading_on_a_synthetic_table() -> None:
+    """Pareto set, interpolation and the NN's share on hand-made numbers."""
+    import pandas as pd
+
+    from repro.studies.frontier import COLUMNS, frontier_summary, frontier_vibration
+
+    def row(damper: str, vib: float, err: float, **kw: float) -> dict:
+        r = dict.fromkeys(COLUMNS, math.nan)
+        r.update(damper=damper, label=damper, status="ok", reason="", key="k",
+                 vibration_m=vib, dynamic_error_rad=err, **kw)
+        return r
+
+    table = pd.DataFrame([row("lqr", 0.5, 1.0, rho=1), row("lqr", 0.7, 2.0, rho=2),
+                          row("lqr", 0.2, 3.0, rho=3), row("none", 1.0, 4.0),
+                          row("nn", 0.8, 2.0, seed=1), row("nn", 0.6, 2.0, seed=2),
+                          row("pd", 0.9, 4.0, kdp=1, kdv=0)])
+    assert math.isnan(frontier_vibration(table, 0.5))  # tracks better than any LQR point
+    assert frontier_vibration(table, 2.0) == pytest.approx(0.35)  # (1, .5)-(3, .2); .7 dominated
+    assert frontier_vibration(table, 10.0) == pytest.approx(0.2)
+    s = frontier_summary(table)
+    assert s.nn_vibration[0] == pytest.approx(0.7)
+    assert s.nn_share == pytest.approx((1.0 - 0.7) / (1.0 - 0.35))
+    assert s.pd_share == pytest.approx((1.0 - 0.9) / (1.0 - 0.2))
