@@ -74,7 +74,8 @@ def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopRes
         raise ValueError(f"damper {run['damper']!r}: its file changed after the run was "
                          f"configured (sha256 differs); run again")
     signs = design.get("sign_matrix")
-    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs))
+    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs),
+                         design)
     return simulate(params, motion, run["duration"], damper=damper)
 
 

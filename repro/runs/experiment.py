@@ -296,6 +296,10 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     if source_sha is not None:
         # the user's damper code is part of the key: an edited damper file is recomputed
         config.setdefault("design", {})["damper_source_sha256"] = source_sha
+    if "lqr_gain" in kind.design:
+        from repro.identify.lqr_design import resolve_lqr
+
+        config.setdefault("design", {}).update(resolve_lqr(params))
     return config
 
 
