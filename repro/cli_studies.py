@@ -1,5 +1,6 @@
 """Command-line studies of issue 7: ``repro sweep pd-gains``, ``repro montecarlo``,
-``repro sensitivity`` and the sweep's scaling benchmark (``repro bench-sweep``; the same report
+``repro sensitivity``, the units study of issue 13 (``repro units``) and the sweep's scaling
+benchmark (``repro bench-sweep``; the same report
 as ``repro bench --sweep`` through :func:`echo_bench_sweep`).
 
 Standalone click commands, registered on the main group by ``repro.cli``::
@@ -240,6 +241,46 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
 
 
 # ---------------------------------------------------------------------------------------------
+# repro units
+
+
+@click.command("units", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--scale", "scales", multiple=True, metavar="UNITS",
+              help="Only this damper.delta_units scale, e.g. cm-deg (repeat for several; "
+                   "default: the study file's nine).")
+@click.option("--prune/--no-prune", default=None,
+              help="Run statement (2)'s grid only where (1) and (3) hold (default: the study "
+                   "file's).")
+@executor_options
+@_study_errors
+def units_cmd(scales: tuple[str, ...], prune: bool | None, data_dir: Path, fig_dir: Path,
+              force: bool, retry_failed: bool, jobs: int, address: str | None) -> None:
+    """Units study (issue 13): for which units of delta (m, cm, mm x rad, mrad, deg) do the
+    paper's three PD statements hold together (Kdp = 8 negligible; Kdp = 4, Kdv = 0.25 the
+    best; larger gains unstable)? A reading of the paper, not a measurement. Writes
+    units_study.csv and figures/units_study.png (and fig7_units/fig9_units at a scale where
+    all three hold)."""
+    from repro.figures.units import draw_units_study
+    from repro.runs.store import RunStore
+    from repro.studies.units import (
+        load_units_spec,
+        summary_lines,
+        units_study,
+        write_units_table,
+    )
+
+    spec = load_units_spec(scales=scales or None, prune=prune)
+    click.echo(f"units: {len(spec.scales)} scales", err=True)
+    with open_executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        study = units_study(spec, RunStore(data_dir), executor, force=force,
+                            retry_failed=retry_failed, progress=StudyProgress("units"))
+    for line in summary_lines(study):
+        click.echo(line)
+    _wrote([write_units_table(study, data_dir), *draw_units_study(study, fig_dir)])
+
+
+# ---------------------------------------------------------------------------------------------
 # Scaling benchmark
 
 
@@ -293,4 +334,4 @@ def bench_sweep_cmd(points: int, repeats: int, workers: tuple[int, ...], duratio
 
 
 #: The commands to register on the main group (``main.add_command``).
-STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd)
+STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd, units_cmd)

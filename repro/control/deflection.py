@@ -12,10 +12,12 @@ import math
 
 import numpy as np
 
+from repro.model.params import DELTA_UNITS, delta_unit_scale
 from repro.model.params import Damper as DamperParams
 
-#: Factors from SI (m, rad, rad) to the dampers' delta units.
-UNIT_SCALE = {"SI": np.array([1.0, 1.0, 1.0]), "mm-mrad": np.array([1e3, 1e3, 1e3])}
+#: Factors from SI (m, rad, rad) to the dampers' delta units (damper.delta_units), e.g.
+#: "SI" [1, 1, 1], "mm-mrad" [1e3, 1e3, 1e3], "cm-deg" [100, 180/pi, 180/pi].
+UNIT_SCALE = {name: np.array(delta_unit_scale(name)) for name in DELTA_UNITS}
 
 
 class DeflectionReference:

@@ -61,6 +61,23 @@ MAX_HIDDEN = 1000
 MAX_MOVES = 1000
 
 
+#: Units of the heave gamma the dampers' gains may act on (damper.delta_units): factor from m.
+LENGTH_UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
+#: Units of the tilts alpha, beta the gains may act on: factor from rad (deg: 180/pi).
+ANGLE_UNITS = {"rad": 1.0, "mrad": 1000.0, "deg": 180.0 / math.pi}
+#: The choices of damper.delta_units: "SI" (= m-rad, the default) and every <length>-<angle>.
+DELTA_UNITS = ("SI", *(f"{length}-{angle}" for length in LENGTH_UNITS for angle in ANGLE_UNITS))
+
+
+def delta_unit_scale(units: str) -> tuple[float, float, float]:
+    """Factors from SI (m, rad, rad) to ``units`` (a :data:`DELTA_UNITS` choice) for
+    (gamma, alpha, beta); raises ``ValueError`` on an unknown name."""
+    if units not in DELTA_UNITS:
+        raise ValueError(f"unknown delta units {units!r} (known: {', '.join(DELTA_UNITS)})")
+    length, _, angle = ("m-rad" if units == "SI" else units).partition("-")
+    return LENGTH_UNITS[length], ANGLE_UNITS[angle], ANGLE_UNITS[angle]
+
+
 class ParamsError(ValueError):
     """A parameter file is missing, malformed or holds an invalid value (one-line message)."""
 
@@ -241,8 +258,9 @@ class Damper:
     kdp: float = _spec("N m/[delta]", "K_dp of eq. 13, per unit of delta in delta_units", min=0.0)
     kdv: float = _spec("N m s/[delta]", "K_dv of eq. 13, per unit of delta_dot in delta_units",
                        min=0.0)
-    delta_units: str = _spec("-", "units the dampers' gains act on: SI (m, rad) or mm-mrad "
-                             "(mm, mrad)", kind="str", choices=("SI", "mm-mrad"))
+    delta_units: str = _spec("-", "units the dampers' gains act on: <length>-<angle> with the "
+                             "length (gamma) in m, cm or mm and the angles (alpha, beta) in rad, "
+                             "mrad or deg; SI = m-rad", kind="str", choices=DELTA_UNITS)
     sign_source: str = _spec("-", "sign matrix used by PD and NN: identified (repro "
                              "identify-signs) or paper (eq. 15 as printed)", kind="str",
                              choices=("identified", "paper"))
