@@ -1,7 +1,7 @@
 """The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
 ``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
 study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
-Carlo (the sensitivity map on request) and REPORT.md.
+Carlo, the units study of the PD gains (the sensitivity map on request) and REPORT.md.
 
 Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
 ``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
@@ -127,6 +127,11 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, CLAIMS_FILE],
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
           lambda: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir, echo))
+    units_file = EXPERIMENTS_DIR / "units.toml"
+    study("beyond the paper: the units of the PD gains (issue 13)", "units",
+          [units_file, CLAIMS_FILE, EXPERIMENTS_DIR / "fig7.toml", EXPERIMENTS_DIR / "fig9.toml"],
+          [data_dir / "units_study.csv", fig_dir / "units_study.png"],
+          lambda: _units_study(store, executor, force, progress, data_dir, fig_dir, echo))
     if sensitivity:
         study("beyond the paper: claim sensitivity map", "sensitivity",
               [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, CLAIMS_FILE],
@@ -241,3 +246,15 @@ def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progres
     for line in result.summary:
         echo(line)
     return write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir)
+
+
+def _units_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                 data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.units import draw_units_study
+    from repro.studies.units import summary_lines, units_study, write_units_table
+
+    result = units_study(store=store, executor=executor, force=force,
+                         progress=progress("units"))
+    for line in summary_lines(result):
+        echo(line)
+    return [write_units_table(result, data_dir), *draw_units_study(result, fig_dir)]

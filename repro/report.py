@@ -400,6 +400,7 @@ def damper_notes(runs: Mapping[str, Mapping[str, StoredRun]]) -> list[str]:
 SWEEP_COMMAND = "repro sweep pd-gains"
 MONTECARLO_COMMAND = "repro montecarlo"
 SENSITIVITY_COMMAND = "repro sensitivity"
+UNITS_COMMAND = "repro units"
 
 
 def _rel(path: Path, report_dir: Path) -> str:
@@ -699,6 +700,90 @@ def sensitivity_part(data_dir: Path | None, figures_dir: Path, report_dir: Path)
     return "\n\n".join(out)
 
 
+def units_part(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The units study (issue 13 section 3, :mod:`repro.studies.units`): the answer, the table,
+    the grid figure and, at a scale where all three statements hold, Figs. 7 and 9 at that
+    reading; read from ``units_study.csv`` and the figures (never simulates)."""
+    from repro.figures.units import CIRCULARITY
+    from repro.figures.units import FIGURE_NAME as UNITS_FIGURE
+    from repro.studies.units import TABLE_NAME, load_units_spec, read_units_table
+
+    if data_dir is None or not (Path(data_dir) / TABLE_NAME).is_file():
+        return _not_run(UNITS_COMMAND, f"`{TABLE_NAME}` in the data directory")
+    try:
+        t = read_units_table(data_dir)
+        spec = load_units_spec()
+    except (OSError, ValueError, KeyError) as e:
+        return _unreadable(UNITS_COMMAND, "the units study's table", e)
+    passing = [str(x) for x in t[t.all_three == "pass"].scale]
+    answer = (f"**All three hold at: {', '.join(passing)}.**" if passing
+              else "**At no scale do the three statements hold together.**")
+    by = {name: [str(x) for x in t[t[f"{name}_verdict"] == "pass"].scale]
+          for name in ("negligible", "best", "larger")}
+    pairs = []
+    for a, b, text in (("negligible", "larger", "(1) and (3)"), ("negligible", "best",
+                                                                "(1) and (2)")):
+        both = [x for x in by[a] if x in by[b]]
+        pairs.append(f"{text} hold together at {', '.join(both) if both else 'no scale'}")
+    amplified = t[(t.negligible_verdict == "pass") & (t.negligible_value > 1 / 0.8)]
+    notes = [f"Statement by statement: (1) holds at {', '.join(by['negligible']) or 'none'}; "
+             f"(2) at {', '.join(by['best']) or 'none'}; (3) at "
+             f"{', '.join(by['larger']) or 'none'}; " + "; ".join(pairs) + "."]
+    if len(amplified):
+        notes.append("Where (1) holds with a ratio above 1.25 ("
+                     + ", ".join(f"{r.scale} {r.negligible_value:.2g}"
+                                 for r in amplified.itertuples())
+                     + "), K_dp = 8 *increases* the residual vibration: the claims file's "
+                     "criterion is one-sided (no suppression), so it counts as 'negligible "
+                     "suppression', though the effect is not negligible.")
+    rows = [[r.scale, f"{_fmt(r.negligible_value)} {r.negligible_verdict}",
+             f"{_fmt(r.best_value)} {r.best_verdict}", f"{_fmt(r.larger_value)} "
+             f"{r.larger_verdict}", f"{r.holding}", r.all_three] for r in t.itertuples()]
+    table = _table(["scale (lengths-angles)", "(1) kdp8/kd0, least of m2, m3",
+                    f"(2) least / {gain_label_text(spec.best_point)}",
+                    f"(3) unstable of {len(spec.larger)}", "holding", "all three"], rows)
+    kdp, kdv = _gains(spec.best_kdp), _gains(spec.best_kdv)
+    out = [
+        "The paper gives K_dp and K_dv without units. In SI (delta in m and rad) its gains "
+        "produce a tiny fraction of the computed torque (issue 13: about 0.03 %), so its PD "
+        "statements pass by construction. This study asks at which scale of delta "
+        "(`damper.delta_units`: lengths m, cm, mm by angles rad, mrad, deg) its three PD "
+        "statements are true together: "
+        "(1) K_dp = 8, K_dv = 0 has an almost negligible effect on T1-fast (Fig. 7; the claims "
+        f"file's `{spec.negligible_claim}` criterion, ratio >= 0.8 on m2 and m3); (2) K_dp = "
+        f"{spec.best_point[0]:g}, K_dv = {spec.best_point[1]:g} is the best combination on "
+        f"{spec.best_trajectory} (Fig. 9): on the grid K_dp in {kdp} x K_dv in {kdv} it is "
+        f"stable and no stable point has a residual vibration (m2/m3 after the motion, noise "
+        f"floor removed) below {spec.best_tolerance:g} times its own, the claims file's "
+        f"'less than 20 % is not visible on a plot'; (3) at least one of the larger gains "
+        f"{', '.join(f'({p:g}, {v:g})' for p, v in spec.larger)} (2x and 4x the paper's) is "
+        f"unstable on {spec.larger_trajectory}. The criteria and grids were fixed in "
+        f"`experiments/units.toml` before the runs. Zero-gain runs are run once, in SI (the "
+        f"units multiply nothing there).",
+        f"*{CIRCULARITY} A scale where the three hold would be the units under which the "
+        f"paper's text is consistent with this model, not evidence that the authors used "
+        f"them.*",
+        answer, table, *notes,
+        _figure(figures_dir / f"{UNITS_FIGURE}.png", "The units study: the scales of delta "
+                "coloured by how many of the three statements hold. " + CIRCULARITY,
+                report_dir, UNITS_COMMAND)]
+    if passing:
+        for n in (7, 9):
+            out.append(_figure(figures_dir / f"fig{n}_units.png",
+                               f"Fig. {n} at the reading {passing[0]} (alternative panel; "
+                               f"the main figure stays in SI). {CIRCULARITY}", report_dir,
+                               UNITS_COMMAND))
+    else:
+        out.append("No scale satisfies all three, so Figs. 7 and 9 are not redrawn at an "
+                   "alternative reading.")
+    return "\n\n".join(out)
+
+
+def gain_label_text(gains: tuple[float, float]) -> str:
+    """``(K_dp, K_dv)`` as text, e.g. "(4, 0.25)"."""
+    return f"({gains[0]:g}, {gains[1]:g})"
+
+
 def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
     """The "Beyond the paper" section's body: the PD gain sweep, the robustness Monte Carlo
     and the claim sensitivity map of issue 7, read from the tables the studies wrote in
@@ -728,6 +813,8 @@ def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
         montecarlo_part(data_dir, figures_dir, report_dir, best),
         "### Claim sensitivity map (`" + SENSITIVITY_COMMAND + "`)",
         sensitivity_part(data_dir, figures_dir, report_dir),
+        "### The units of the PD gains (`" + UNITS_COMMAND + "`)",
+        units_part(data_dir, figures_dir, report_dir),
     ])
 
 

@@ -62,7 +62,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert report.exists() and "claims" in report.read_text()
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
-                    "robustness Monte Carlo", "== report =="):
+                    "robustness Monte Carlo", "units of the PD gains", "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
     assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
@@ -74,7 +74,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     mtimes = [p.stat().st_mtime_ns for p in runs]
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    assert r.output.count("up to date:") == 5  # signs, placement, animation, sweep, Monte Carlo
+    # signs, placement, animation, sweep, Monte Carlo, units
+    assert r.output.count("up to date:") == 6
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
     # the same pipeline from Python, as a library call: nothing to do, every study reused
     from repro.pipeline import reproduce
@@ -82,7 +83,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
     assert sorted(done.reused) == ["animation", "montecarlo", "placement", "sign_matrix",
-                                   "sweep_pd"]
+                                   "sweep_pd", "units"]
     assert done.claims_total == 9 and f"{done.claims_passed} of 9 claims pass" in lines
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
 

@@ -300,7 +300,7 @@ def test_sensitivity_part_says_robust_or_hinges(tmp_path):
     data = tmp_path / "data"
     result = write_fake_sensitivity(data)
     md = _section(tmp_path, figs=_figures(tmp_path / "figures", "sensitivity"))
-    sens = md.split("### Claim sensitivity map")[1]
+    sens = md.split("### Claim sensitivity map")[1].split("\n### ")[0]
     assert "Not run here" not in sens
     assert ("robust over every one-at-a-time setting: `pd-gains-unstable` (pass at the "
             "nominal assumptions)") in sens

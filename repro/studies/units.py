@@ -19,7 +19,8 @@ measurement: a scale where all three hold is the units under which the paper's t
 consistent with this model, not evidence that the authors used them.
 
 Every point is a run through the one runner (:func:`repro.runs.executors.run_points`) with
-configs built by :func:`repro.studies.sweep.grid_configs` or
+configs built by :func:`repro.studies.sweep.grid_configs` (one per trajectory, the others
+equal to its configs with the gains changed, :func:`with_gains`) or
 :func:`repro.runs.experiment.run_config`. Points with K_dp = K_dv = 0 are run once, in SI: with
 zero gains the units multiply nothing, so they are the same closed loop at every scale. The
 study's numbers are in ``experiments/units.toml``.
@@ -27,6 +28,7 @@ study's numbers are in ``experiments/units.toml``.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -241,25 +243,34 @@ def at_units(params: Params, units: str, kdp: float = 1.0, kdv: float = 1.0) -> 
     return params.replace(**{"damper.delta_units": "SI" if kdp == kdv == 0 else units})
 
 
-def point_configs(params: Params, units: str, trajectory: str, duration: float,
-                  gains: Sequence[Gains], signs: SignMatrices, prefix: str = ""
-                  ) -> dict[Gains, tuple[str, dict[str, Any]]]:
-    """PD runs at ``gains`` in ``units``, by gains: their key and config (those of
-    :func:`repro.studies.sweep.grid_configs`, one call over the gains' product; zero gains in
-    SI, :func:`at_units`)."""
-    out = {}
-    for zero in (True, False):
-        chosen = [g for g in gains if (g == (0.0, 0.0)) == zero]
-        if not chosen:
-            continue
-        kdp = sorted({p for p, _ in chosen})
-        kdv = sorted({v for _, v in chosen})
-        configs = grid_configs(at_units(params, units, *chosen[0]), trajectory, duration, kdp,
-                               kdv, prefix=prefix, signs=signs)
-        for p, v in chosen:
-            key = f"{prefix}{trajectory}/{gain_label(p, v)}"
-            out[(p, v)] = (key, configs[key])
-    return out
+def with_gains(template: Mapping[str, Any], units: str, kdp: float, kdv: float
+               ) -> dict[str, Any]:
+    """A PD run's config: ``template`` (a :func:`repro.studies.sweep.grid_configs` config of the
+    same trajectory and parameters) with the gains ``kdp``, ``kdv`` acting in ``units`` (SI for
+    zero gains, :func:`at_units`). Equal to what ``grid_configs`` builds for that point (tested),
+    without rebuilding the trajectory for every point (T2's costs about 0.3 s)."""
+    config = copy.deepcopy(dict(template))
+    config["params"]["damper"].update(kdp=float(kdp), kdv=float(kdv),
+                                      delta_units="SI" if kdp == kdv == 0 else units)
+    config["run"].update(label=gain_label(kdp, kdv), kdp=float(kdp), kdv=float(kdv))
+    return config
+
+
+def template_config(params: Params, trajectory: str, duration: float, signs: SignMatrices
+                    ) -> dict[str, Any]:
+    """The K_dp = K_dv = 0 config of ``grid_configs`` on ``trajectory`` (the template of
+    :func:`with_gains`)."""
+    return grid_configs(params, trajectory, duration, [0.0], [0.0], signs=signs)[
+        f"{trajectory}/{gain_label(0.0, 0.0)}"]
+
+
+def point_configs(template: Mapping[str, Any], units: str, gains: Sequence[Gains],
+                  prefix: str = "") -> dict[Gains, tuple[str, dict[str, Any]]]:
+    """PD runs at ``gains`` in ``units`` (:func:`with_gains`), by gains: their key
+    ``<prefix><trajectory>/<label>`` and config."""
+    trajectory = template["run"]["trajectory"]
+    return {(p, v): (f"{prefix}{trajectory}/{gain_label(p, v)}",
+                     with_gains(template, units, p, v)) for p, v in gains}
 
 
 def negligible_configs(claim: Claim, units: str, signs: SignMatrices
@@ -334,10 +345,11 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
         reports.append(report)
         return report.runs
 
+    templates = {t: template_config(spec.params, t, spec.durations[t], signs)
+                 for t in (spec.larger_trajectory, spec.best_trajectory)}
     neg = {u: negligible_configs(claim, u, signs) for u in spec.scales}
-    big = {u: point_configs(spec.params, u, spec.larger_trajectory,
-                            spec.durations[spec.larger_trajectory], spec.larger, signs,
-                            prefix=f"{u}/") for u in spec.scales}
+    big = {u: point_configs(templates[spec.larger_trajectory], u, spec.larger, prefix=f"{u}/")
+           for u in spec.scales}
     stage1 = {k: c for u in spec.scales for k, c in [*neg[u].values(), *big[u].values()]}
     runs1 = run(stage1, "statements 1 and 3")
     s1 = {u: negligible_statement(claim, {lb: runs1[k] for lb, (k, _) in neg[u].items()})
@@ -347,9 +359,8 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
 
     gridded = [u for u in spec.scales if not spec.prune or (s1[u].holds and s3[u].holds)]
     grid_gains = [(p, v) for p in spec.best_kdp for v in spec.best_kdv]
-    grid = {u: point_configs(spec.params, u, spec.best_trajectory,
-                             spec.durations[spec.best_trajectory], grid_gains, signs,
-                             prefix=f"{u}/") for u in gridded}
+    grid = {u: point_configs(templates[spec.best_trajectory], u, grid_gains, prefix=f"{u}/")
+            for u in gridded}
     stage2 = {k: c for u in gridded for k, c in grid[u].values()}
     fig9 = load_experiment("fig9")
     nn_key = "SI/fig9/nn"
