@@ -261,6 +261,7 @@ def units_cmd(scales: tuple[str, ...], prune: bool | None, data_dir: Path, fig_d
     units_study.csv and figures/units_study.png (and fig7_units/fig9_units at a scale where
     all three hold)."""
     from repro.figures.units import draw_units_study
+    from repro.model.params import DELTA_UNITS, ParamsError
     from repro.runs.store import RunStore
     from repro.studies.units import (
         load_units_spec,
@@ -269,6 +270,9 @@ def units_cmd(scales: tuple[str, ...], prune: bool | None, data_dir: Path, fig_d
         write_units_table,
     )
 
+    for s in scales:
+        if s not in DELTA_UNITS:
+            raise ParamsError(f"--scale: unknown units {s!r} (known: {', '.join(DELTA_UNITS)})")
     spec = load_units_spec(scales=scales or None, prune=prune)
     click.echo(f"units: {len(spec.scales)} scales", err=True)
     with open_executor(jobs, address) as executor:
