@@ -62,7 +62,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert report.exists() and "claims" in report.read_text()
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
-                    "robustness Monte Carlo", "achievable frontier", "== report =="):
+                    "robustness Monte Carlo", "achievable frontier", "units of the PD gains",
+                    "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
     assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
@@ -76,8 +77,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     mtimes = [p.stat().st_mtime_ns for p in runs]
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    # signs, placement, animation, sweep, Monte Carlo, frontier
-    assert r.output.count("up to date:") == 6
+    # signs, placement, animation, sweep, Monte Carlo, frontier, units
+    assert r.output.count("up to date:") == 7
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
     # the same pipeline from Python, as a library call: nothing to do, every study reused
     from repro.pipeline import reproduce
@@ -85,7 +86,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
     assert sorted(done.reused) == ["animation", "frontier", "montecarlo", "placement",
-                                   "sign_matrix", "sweep_pd"]
+                                   "sign_matrix", "sweep_pd", "units"]
     assert done.claims_total == 9 and f"{done.claims_passed} of 9 claims pass" in lines
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
 
