@@ -343,3 +343,49 @@ def test_every_sensor_parameter_has_an_explicit_source():
     assert len(rows) == 16
     for r in rows:
         assert r["source"].startswith(("paper", "assumed")), r["name"]
+
+
+# ------------------------------------------------------------ a whole run's readings at once
+
+
+@pytest.mark.parametrize("estimator, velocity_source", [
+    ("exact", "measured"), ("linear", "measured"), ("true", "measured"), ("newton", "measured"),
+    ("exact", "differentiated")])
+def test_measure_run_is_bit_identical_to_sample_by_sample(estimator, velocity_source):
+    # vibration of the platform's size, with noise and quantisation on (the defaults)
+    t = np.arange(400) / 64.0
+    delta = np.column_stack([-0.016 + 0.004 * np.sin(15 * t), 0.01 * np.sin(17 * t + 0.3),
+                             -0.008 * np.cos(21 * t)])
+    delta_dot = np.column_stack([0.06 * np.cos(15 * t), 0.17 * np.cos(17 * t + 0.3),
+                                 0.17 * np.sin(21 * t)])
+    s = RopeSensors.from_params(sensors_config(estimator=estimator,
+                                               velocity_source=velocity_source))
+    rows = [s.measure(d, dd) for d, dd in zip(delta, delta_dot, strict=True)]
+    one_by_one = [np.array([r[0].m for r in rows]), np.array([r[0].m_dot for r in rows]),
+                  np.array([r[1] for r in rows]), np.array([r[2] for r in rows])]
+    s.reset()
+    at_once = s.measure_run(delta, delta_dot)
+    for a, b in zip(one_by_one, at_once, strict=True):
+        assert a.shape == b.shape == (400, 3)
+        assert np.array_equal(a, b)  # bit for bit: same noise draws, same operations
+    # the readings do vary (quantised vibration, not a constant)
+    assert len(np.unique(at_once[0][:, 0])) > 20
+    # and the generator is left where the per-sample reads leave it
+    s.reset()
+    s.measure_run(delta[:10], delta_dot[:10])
+    after_run = s.measure(delta[10], delta_dot[10])
+    s.reset()
+    for d, dd in zip(delta[:10], delta_dot[:10], strict=True):
+        s.measure(d, dd)
+    assert np.array_equal(s.measure(delta[10], delta_dot[10])[0].m, after_run[0].m)
+
+
+def test_measure_run_rejects_what_measure_rejects():
+    # an offset of sensor 1 beyond Sz1 leaves eq. 12's arcsin no pose to return
+    s = RopeSensors.from_params(sensors_config(adc_bits=0, offset=[0.7, 0.0, 0.0]))
+    with pytest.raises(EstimationError, match="outside") as one:
+        s.measure(np.zeros(3), np.zeros(3))
+    s.reset()
+    with pytest.raises(EstimationError, match="outside") as run:
+        s.measure_run(np.zeros((2, 3)), np.zeros((2, 3)))
+    assert str(one.value) == str(run.value)

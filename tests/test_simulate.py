@@ -123,3 +123,24 @@ def test_compute_time_is_measured(params):
     # only its order is checked: well inside the 15.6 ms budget of the original loop
     assert np.all(r.compute_time > 0)
     assert np.median(r.compute_time) < 0.1 / 64.0
+
+
+class _SensingController(ComputedTorque):
+    """Computed torque that does not declare ``reads_deflections = False``: the loop then
+    reads the rope sensors at every sample, as for a damper run."""
+
+    reads_deflections = True
+
+
+def test_rigid_only_runs_read_the_sensors_after_the_run_with_the_same_numbers(params):
+    # rigid-only: the sensors are read after the run from the logged deflections; with a
+    # controller that may read them, at every sample. Same seeded noise, same readings.
+    motion = bench_motion(params)
+    after = simulate(params, motion, 2.0)
+    during = simulate(params, motion, 2.0,
+                      controller=_SensingController.from_params(params))
+    assert np.array_equal(after.q, during.q)
+    for name in ("m", "m_dot", "delta_hat", "delta_dot_hat"):
+        a, b = getattr(after, name), getattr(during, name)
+        assert np.array_equal(a, b), name
+    assert np.ptp(after.m[:, 0]) > 10 * params.sensors.position_full_scale / 2**11

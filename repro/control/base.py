@@ -10,7 +10,11 @@ from repro.model.signals import Reference, SampledMeasurement
 
 
 class Controller(Protocol):
-    """A discrete-time controller: ``reset`` before a run, ``step`` once per sample."""
+    """A discrete-time controller: ``reset`` before a run, ``step`` once per sample.
+
+    A controller whose ``step`` never reads ``measurement.delta`` / ``delta_dot`` may say so
+    with a class attribute ``reads_deflections = False`` (the loop then reads the rope sensors
+    after the run); without it the loop assumes it does."""
 
     def reset(self) -> None: ...
 

@@ -18,6 +18,10 @@ class ComputedTorque:
     One RNEA evaluation (Pinocchio's) gives M v + h2 at once, without forming M.
     """
 
+    #: eq. 2 uses the joints only, never the deflection estimate: a loop without a damper
+    #: reads the rope sensors after the run (repro.loop.simulate)
+    reads_deflections = False
+
     def __init__(self, model: ArmModel, kp: np.ndarray, kv: np.ndarray) -> None:
         self.model = model
         self.kp = np.asarray(kp, dtype=float)

@@ -145,6 +145,11 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     sensors.reset()
     if damper is not None:
         damper.reset()
+    # Nothing in a loop without a damper reads the rope sensors (computed torque uses the
+    # joints only): they are then read after the run from the logged deflections, all samples
+    # at once, with the same numbers (RopeSensors.measure_run).
+    sense_in_loop = damper is not None or getattr(controller, "reads_deflections", True)
+    zeros3 = np.zeros(3)
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         ref = trajectory(t)
@@ -156,15 +161,18 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                 values[k] = values[k - 1] if k > 0 else 0.0
             return None
         start = time.perf_counter()
-        readings, d_hat, dd_hat = sensors.measure(q[:N_BASE], qd[:N_BASE])
-        meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], d_hat, dd_hat)
+        if sense_in_loop:
+            m[k], m_dot[k], delta_hat[k], delta_dot_hat[k] = sensors.measure1(
+                q[:N_BASE].tolist(), qd[:N_BASE].tolist())
+            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], delta_hat[k].copy(),
+                                      delta_dot_hat[k].copy())
+        else:
+            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], zeros3, zeros3)
         u = controller.step(meas, ref)
         if damper is not None:
             u_d[k] = damper.step(meas, ref)
         compute_time[k] = time.perf_counter() - start
         u_c[k] = u
-        m[k], m_dot[k], delta_hat[k], delta_dot_hat[k] = (readings.m, readings.m_dot, d_hat,
-                                                           dd_hat)
         if damper is not None:
             for key, value in damper.state().items():
                 damper_log.setdefault(key, np.zeros(rows))[k] = value
@@ -177,6 +185,10 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     n = len(log.t)
     # the last row of an unstable run was never measured: only rows with readings count
     measured = n - 1 if outcome["reason"] else n
+    if not sense_in_loop:
+        (m[:measured], m_dot[:measured], delta_hat[:measured],
+         delta_dot_hat[:measured]) = sensors.measure_run(log.q[:measured, :N_BASE],
+                                                         log.qd[:measured, :N_BASE])
     notes = tuple(sensors.saturation(log.t[:measured], m[:measured], m_dot[:measured]))
     reason = "; ".join([outcome["reason"], *notes] if outcome["reason"] else notes)
     return ClosedLoopResult(

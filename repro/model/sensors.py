@@ -451,6 +451,47 @@ def _asin1(arg: float, what: str) -> float:
     return math.asin(arg)
 
 
+def _map(f: Callable[[float], float], v: np.ndarray) -> np.ndarray:
+    """``f`` (a ``math`` function) on every element: the loop's libm results, which numpy's
+    own vectorised transcendental functions need not reproduce to the last bit."""
+    return np.fromiter(map(f, v.tolist()), dtype=float, count=len(v))
+
+
+def _asin_many(arg: np.ndarray, what: str) -> np.ndarray:
+    """:func:`_asin1` on an array (same check, same ``math.asin``)."""
+    bad = ~(np.abs(arg) <= 1.0)
+    if np.any(bad):
+        _asin1(float(arg[np.flatnonzero(bad)[0]]), what)
+    return _map(math.asin, arg)
+
+
+def _convert_many(x: np.ndarray, adc: Adc) -> np.ndarray:
+    """:meth:`RopeSensors._convert` on (N, 3) readings (round half to even, then clip)."""
+    if adc.bits == 0:
+        return x
+    half = 2 ** (adc.bits - 1)
+    return np.clip(np.rint(x / adc.step), -half, half - 1) * adc.step
+
+
+def _solve_many(a_: np.ndarray, b_: np.ndarray, sx: tuple[float, ...], sz: tuple[float, ...],
+                r: np.ndarray) -> np.ndarray:
+    """:func:`_solve1` of :func:`_jac1` at each row's (alpha, beta) for rates ``r`` (N, 3),
+    with the same operations in the same order."""
+    ca, sa, sb, cb = _map(math.cos, a_), _map(math.sin, a_), _map(math.sin, b_), _map(math.cos, b_)
+    rows = [(1.0, sa * sb * sx[i] - ca * sz[i], -ca * cb * sx[i]) for i in range(3)]
+    (a, b, c), (d, e, f), (g, h, k) = rows
+    co = (e * k - f * h, f * g - d * k, d * h - e * g)
+    det = a * co[0] + b * co[1] + c * co[2]
+    if np.any((det == 0.0) | ~np.isfinite(det)):
+        raise EstimationError("rate estimate: the reading Jacobian of eq. 6 is singular at the "
+                              "estimated pose")
+    r0, r1, r2 = r[:, 0], r[:, 1], r[:, 2]
+    x0 = r0 * co[0] + r1 * (c * h - b * k) + r2 * (b * f - c * e)
+    x1 = r0 * co[1] + r1 * (a * k - c * g) + r2 * (c * d - a * f)
+    x2 = r0 * co[2] + r1 * (b * g - a * h) + r2 * (a * e - b * d)
+    return np.column_stack([x0 / det, x1 / det, x2 / det])
+
+
 class RopeSensors:
     """The three rope sensors on the card, sampled once per control period (64 Hz).
 
@@ -502,10 +543,15 @@ class RopeSensors:
         if delta.shape != (3,) or delta_dot.shape != (3,):
             raise SensorError(f"read: delta and delta_dot must have shape (3,), got "
                               f"{delta.shape} and {delta_dot.shape}")
-        g, a, b = delta.tolist()
-        rates = delta_dot.tolist()
+        m, m_dot = self._read1(delta.tolist(), delta_dot.tolist())
+        return Readings(m=np.array(m), m_dot=np.array(m_dot), delta=delta, delta_dot=delta_dot)
+
+    def _read1(self, d: list[float], rates: list[float]) -> tuple[list[float], list[float]]:
+        """:meth:`read` on one sample's plain floats: (m, m_dot) as lists."""
+        g, a, b = d
         if not all(math.isfinite(v) for v in (g, a, b, *rates)):
-            raise SensorError(f"read: non-finite deflections {_fmt(delta)}, {_fmt(delta_dot)}")
+            raise SensorError(f"read: non-finite deflections {_fmt(np.array(d))}, "
+                              f"{_fmt(np.array(rates))}")
         c = self.config
         z = _z1(self._sx, self._sz, g, a, b)
         jac = _jac1(self._sx, self._sz, a, b)
@@ -527,7 +573,7 @@ class RopeSensors:
                                                                       strict=True)]
             m_dot = list(self._velocity)
         self._previous_m = m
-        return Readings(m=np.array(m), m_dot=np.array(m_dot), delta=delta, delta_dot=delta_dot)
+        return m, m_dot
 
     @staticmethod
     def _convert(x: list[float], adc: Adc) -> list[float]:
@@ -539,23 +585,83 @@ class RopeSensors:
 
     def estimate(self, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
         """(delta_hat, delta_dot_hat) by the configured estimator; ``true`` returns the truth."""
-        method = self.config.estimator
-        if method == "true":
+        if self.config.estimator == "true":
             return readings.delta.copy(), readings.delta_dot.copy()
-        m, m_dot = readings.m.tolist(), readings.m_dot.tolist()
+        x, x_dot = self._estimate1(readings.m.tolist(), readings.m_dot.tolist())
+        return np.array(x), np.array(x_dot)
+
+    def _estimate1(self, m: list[float], m_dot: list[float]) -> tuple[list[float], list[float]]:
+        """:meth:`estimate` on one sample's plain floats (not for the ``true`` estimator)."""
+        method = self.config.estimator
         if not all(math.isfinite(v) for v in m + m_dot):
-            raise EstimationError(f"readings are not finite: {_fmt(readings.m)}, "
-                                  f"{_fmt(readings.m_dot)}")
+            raise EstimationError(f"readings are not finite: {_fmt(np.array(m))}, "
+                                  f"{_fmt(np.array(m_dot))}")
         if method == "linear":
             inv = self._inv
-            return (np.array([sum(inv[j][i] * m[i] for i in range(3)) for j in range(3)]),
-                    np.array([sum(inv[j][i] * m_dot[i] for i in range(3)) for j in range(3)]))
+            return ([sum(inv[j][i] * m[i] for i in range(3)) for j in range(3)],
+                    [sum(inv[j][i] * m_dot[i] for i in range(3)) for j in range(3)])
         if method == "exact":
             x = list(_eq12(m[0], m[1], m[2], self._sz[0], self._sx[1], _asin1, math.cos))
         else:
             x = self._newton(m)
-        x_dot = _solve1(_jac1(self._sx, self._sz, x[1], x[2]), m_dot, "rate estimate")
-        return np.array(x), np.array(x_dot)
+        return x, _solve1(_jac1(self._sx, self._sz, x[1], x[2]), m_dot, "rate estimate")
+
+    def measure1(self, delta: list[float],
+                 delta_dot: list[float]) -> tuple[list[float], list[float], list[float],
+                                                  list[float]]:
+        """:meth:`measure` on one sample's plain floats, for the 64 Hz loop: (m, m_dot,
+        delta_hat, delta_dot_hat) as lists; the same numbers as :meth:`measure`."""
+        m, m_dot = self._read1(delta, delta_dot)
+        if self.config.estimator == "true":
+            return m, m_dot, list(delta), list(delta_dot)
+        return (m, m_dot, *self._estimate1(m, m_dot))
+
+    def measure_run(self, delta: np.ndarray, delta_dot: np.ndarray) -> tuple[np.ndarray, ...]:
+        """A whole run's readings and estimates at once, from its true deflections ``delta``
+        (N, 3) and rates (N, 3): (m, m_dot, delta_hat, delta_dot_hat), each (N, 3), the very
+        numbers N calls of :meth:`measure` from a :meth:`reset` give (same noise draws, same
+        floating-point operations in the same order, the libm functions of the loop). For runs
+        in which nothing reads the sensors while it runs."""
+        delta = np.asarray(delta, dtype=float).reshape(-1, 3)
+        delta_dot = np.asarray(delta_dot, dtype=float).reshape(-1, 3)
+        n = len(delta)
+        c = self.config
+        if c.velocity_source != "measured" or c.estimator == "newton" or n == 0:
+            # recursive (the velocity filter) or iterative: the per-sample kernels, in order
+            rows = [self.measure1(d, dd) for d, dd in zip(delta.tolist(), delta_dot.tolist(),
+                                                          strict=True)]
+            out = [np.array([r[i] for r in rows], dtype=float).reshape(n, 3) for i in range(4)]
+            return tuple(out)
+        if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(delta_dot))):
+            raise SensorError("read: non-finite deflections in the run")
+        sx, sz, off = self._sx, self._sz, self._offset
+        g, a, b = delta[:, 0], delta[:, 1], delta[:, 2]
+        ca, sa, sb, cb = _map(math.cos, a), _map(math.sin, a), _map(math.sin, b), _map(math.cos, b)
+        ca_sb = ca * sb
+        noise = self._rng.standard_normal((n, 6))
+        z = np.empty((n, 3))
+        zdot = np.empty((n, 3))
+        for i in range(3):  # the order of _z1, _jac1 and read's sum
+            z[:, i] = g - ca_sb * sx[i] - sa * sz[i]
+            zdot[:, i] = (delta_dot[:, 0] + (sa * sb * sx[i] - ca * sz[i]) * delta_dot[:, 1]
+                          + (-ca * cb * sx[i]) * delta_dot[:, 2])
+        m = _convert_many(np.column_stack([z[:, i] + off[i] + c.position_noise_std * noise[:, i]
+                                           for i in range(3)]), self.position_adc)
+        m_dot = _convert_many(zdot + c.velocity_noise_std * noise[:, 3:], self.velocity_adc)
+        self._previous_m = m[-1].tolist()
+        if c.estimator == "true":
+            return m, m_dot, delta.copy(), delta_dot.copy()
+        if not (np.all(np.isfinite(m)) and np.all(np.isfinite(m_dot))):
+            raise EstimationError("readings are not finite")
+        if c.estimator == "linear":
+            inv = self._inv
+            lin = [np.column_stack([inv[j][0] * v[:, 0] + inv[j][1] * v[:, 1] + inv[j][2] * v[:, 2]
+                                    for j in range(3)]) for v in (m, m_dot)]
+            return m, m_dot, lin[0], lin[1]
+        x = np.column_stack(_eq12(m[:, 0], m[:, 1], m[:, 2], sz[0], sx[1], _asin_many,
+                                  lambda v: _map(math.cos, v)))
+        x_dot = _solve_many(x[:, 1], x[:, 2], sx, sz, m_dot)
+        return m, m_dot, x, x_dot
 
     def _newton(self, m: list[float]) -> list[float]:
         """:func:`estimate_newton` for one sample."""
