@@ -62,3 +62,19 @@ def test_bad_shapes():
         end_effector_world(P, np.zeros(3), np.zeros(5))
     with pytest.raises(ValueError, match="do not match"):
         end_effector_world(P, np.zeros((2, 3)), np.zeros((3, 6)))
+
+
+def test_the_moved_arm_is_the_plant_tree_itself():
+    # end_effector_world moves the undeflected arm's end point with the platform (deflect);
+    # the plant's tree, evaluated whole at each deflected state, must give the same point
+    from repro.model.endpoint import EE_LINK, _ee_local
+    from repro.model.plant import build_tree
+
+    rng = np.random.default_rng(11)
+    deltas = rng.uniform([-0.03, -0.05, -0.05], [0.03, 0.05, 0.05], (20, 3))
+    thetas = rng.uniform(-1.5, 1.5, (20, 6))
+    tree = build_tree(P)
+    whole = np.array([tree.point_world(np.concatenate([d, q]), EE_LINK, _ee_local(P))
+                      for d, q in zip(deltas, thetas, strict=True)])
+    np.testing.assert_allclose(end_effector_world(P, deltas, thetas, tree=tree), whole,
+                               rtol=0, atol=1e-12)

@@ -73,7 +73,7 @@ def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopRes
 
 def result_columns(result: Any) -> dict[str, np.ndarray]:
     """The store's columns (``repro.runs.store.SIGNALS``) of a closed-loop result."""
-    from repro.model.endpoint import desired_end_effector_world, end_effector_world
+    from repro.model.endpoint import arm_end_points, deflect, desired_end_effector_world
     from repro.model.plant import build_tree
 
     p = result.params
@@ -96,13 +96,12 @@ def result_columns(result: Any) -> dict[str, np.ndarray]:
     add("m_dot", result.m_dot)
     add("", result.delta_hat, ("gamma_hat", "alpha_hat", "beta_hat"))
     add("", result.delta_dot_hat, ("gamma_dot_hat", "alpha_dot_hat", "beta_dot_hat"))
-    tree = build_tree(p)
-    add("", end_effector_world(p, result.delta, result.theta, tree=tree).reshape(-1, 3),
-        ("x_ee", "y_ee", "z_ee"))
+    # the undeflected arm's end points once, moved with the true and with the sensed platform
+    arm = arm_end_points(p, result.theta, build_tree(p))
+    add("", deflect(result.delta, arm), ("x_ee", "y_ee", "z_ee"))
     add("", desired_end_effector_world(p, result.theta_des).reshape(-1, 3),
         ("x_ee_des", "y_ee_des", "z_ee_des"))
-    add("", end_effector_world(p, result.delta_hat, result.theta, tree=tree).reshape(-1, 3),
-        ("x_ee_hat", "y_ee_hat", "z_ee_hat"))
+    add("", deflect(result.delta_hat, arm), ("x_ee_hat", "y_ee_hat", "z_ee_hat"))
     if "nn_weight_norm" in result.damper_state:
         cols["nn_weight_norm"] = result.damper_state["nn_weight_norm"]
     return cols

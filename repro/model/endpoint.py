@@ -9,7 +9,9 @@ z up) in m, and mean the origin of the arm's DH frame 6 (no tool).
 (:func:`repro.model.plant.build_tree`,
   joint frame 8 = joint theta_6), so fed the true deflection delta = [gamma, alpha, beta] (m,
   rad, rad) it is the plant's true end point, and fed the sensed estimate delta_hat it is the
-  end point as the sensors see it.
+  end point as the sensors see it. The arm's part is evaluated once per joint state at delta = 0
+  (:func:`arm_end_points`) and moved with the platform for each deflection, true or sensed, at
+  once (:func:`deflect`); the tests compare it with the whole tree to 1e-12 m.
 - :func:`desired_end_effector_world` is the "no-deflection" end point of the desired joint
   angles: the fixed-base PUMA model (:func:`repro.model.puma.end_effector_position`) with the arm's
   base where it is when the platform is at rest, ``params.arm.mount_offset`` with its axes
@@ -60,15 +62,35 @@ def end_effector_world(params: Params, delta: np.ndarray, theta: np.ndarray,
     if len(d) != len(th) and 1 not in (len(d), len(th)):
         raise ValueError(f"delta and theta: {len(d)} and {len(th)} rows do not match")
     n = max(len(d), len(th))  # one row of either is used for every row of the other
-    d = np.broadcast_to(d, (n, N_BASE))
-    th = np.broadcast_to(th, (n, 6))
+    p0 = arm_end_points(params, th, tree)
+    out = deflect(np.broadcast_to(d, (n, N_BASE)), np.broadcast_to(p0, (n, 3)))
+    return out[0] if single else out
+
+
+def arm_end_points(params: Params, theta: np.ndarray, tree: Tree | None = None) -> np.ndarray:
+    """(N, 3) undeflected end points p_0 (m, world frame) of joint angles ``theta`` (N, 6),
+    by the plant's own tree at delta = 0: what :func:`deflect` moves with the platform."""
+    th = _rows(theta, 6, "theta")
     tree = tree if tree is not None else build_tree(params)
     local = _ee_local(params)
-    # at 64 Hz a run has a few hundred to a few thousand samples: the tree's own per-sample
-    # kinematics is fast enough and is, by construction, the plant's
-    out = np.array([tree.point_world(np.concatenate([di, ti]), EE_LINK, local)
-                    for di, ti in zip(d, th, strict=True)])
-    return out[0] if single else out
+    q = np.zeros(N_BASE + 6)
+    out = np.empty((len(th), 3))
+    for i, ti in enumerate(th):
+        q[N_BASE:] = ti
+        out[i] = tree.point_world(q, EE_LINK, local)
+    return out
+
+
+def deflect(delta: np.ndarray, p0: np.ndarray) -> np.ndarray:
+    """p = [0, 0, gamma] + Ry(-alpha) Rx(-beta) p_0 (m), row by row: points ``p0`` (N, 3) of
+    the undeflected arm moved rigidly with the platform at ``delta`` (N, 3) (the plant's frames,
+    :mod:`repro.model.plant`; the tests compare it with the tree)."""
+    d = np.asarray(delta, dtype=float).reshape(-1, 3)
+    p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
+    ca, sa, cb, sb = np.cos(d[:, 1]), np.sin(d[:, 1]), np.cos(d[:, 2]), np.sin(d[:, 2])
+    x, y, z = p0[:, 0], p0[:, 1], p0[:, 2]
+    y1, z1 = cb * y + sb * z, cb * z - sb * y          # Rx(-beta)
+    return np.column_stack([ca * x - sa * z1, y1, d[:, 0] + sa * x + ca * z1])  # Ry(-alpha)
 
 
 def desired_end_effector_world(params: Params, theta: np.ndarray,
