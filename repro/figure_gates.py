@@ -336,11 +336,15 @@ def main(argv: list[str] | None = None) -> int:
     if args not in (["check"], ["update"]):
         print("usage: python -m repro.figure_gates check|update", file=sys.stderr)
         return 2
-    if args == ["update"]:
-        for p in update_baselines(None):
-            print(f"wrote {p}")
-        return 0
-    results = check_all()
+    from repro.runs.store import RunStore
+
+    # the runs are read lazily from their files: the scratch store outlives the gates
+    with tempfile.TemporaryDirectory(prefix="repro-gate-runs-") as tmp:
+        if args == ["update"]:
+            for p in update_baselines(RunStore(tmp)):
+                print(f"wrote {p}")
+            return 0
+        results = check_all(RunStore(tmp))
     for r in results:
         print(r.summary())
     return 0 if all(r.passed for r in results) else 1
