@@ -150,20 +150,33 @@ def test_the_step_converges_with_friction(params):
     """The closed loop on the bench motion (joints 2 and 3 start, stop and reverse, so they
     cross their friction zones): the joint angles converge as the step shrinks, at least at
     first order (the friction law's kinks at the zone's edges cost RK44 its fourth order), and
-    at the base file's h = Ts/4 they are within 1e-5 rad (a tenth of a PUMA encoder count,
-    ~1e-4 rad at the link) of a 64x finer step."""
+    at the base file's step they are within 1e-5 rad (a tenth of a PUMA encoder count, ~1e-4
+    rad at the link) of a 256-step one."""
     motion = bench_motion(params)
     duration = 2.0  # the first out move and half the way back
     plant = ExudynPlant(params)
-    fine = simulate(params, motion, duration, plant=plant, substeps=256).theta
-    errors = {sub: float(np.max(np.abs(simulate(params, motion, duration, plant=plant,
-                                                substeps=sub).theta - fine)))
-              for sub in (2, 4, 8, 16, 32)}
+    base = params.simulation.substeps
+    runs = {sub: simulate(params, motion, duration, plant=plant, substeps=sub).theta
+            for sub in sorted({2, 4, 8, 16, 32, 256, base})}
+    errors = {sub: float(np.max(np.abs(runs[sub] - runs[256]))) for sub in (2, 4, 8, 16, 32)}
     subs = sorted(errors)
     for a, b in zip(subs, subs[1:], strict=False):
         assert errors[b] < errors[a], errors
     assert errors[4] / errors[32] > 8.0, errors  # first order or better over 3 halvings
-    assert errors[params.simulation.substeps] < 1e-5, errors
+    assert float(np.max(np.abs(runs[base] - runs[256]))) < 1e-5
+
+
+def test_the_base_step_meets_the_bench_accuracy_target(params):
+    """At the base file's step the joint angles of the bench motion's four moves (3.2 s; the
+    decay after them errs less) are within 1e-6 rad of a 4x finer step: issue 14's accuracy
+    target, which ``repro bench`` reports over the whole 10 s (at Ts/6 this window errs
+    1.26e-6 rad)."""
+    motion = bench_motion(params)
+    plant = ExudynPlant(params)
+    sub = params.simulation.substeps
+    coarse, fine = (simulate(params, motion, 3.5, plant=plant, substeps=s).theta
+                    for s in (sub, 4 * sub))
+    assert float(np.max(np.abs(coarse - fine))) <= 1e-6
 
 
 # ---------------------------------------------------------------------------------------------
