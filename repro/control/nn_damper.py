@@ -32,10 +32,30 @@ class Network:
                  init_std: float, seed: int) -> None:
         rng = np.random.default_rng(seed)
         self.activation = activation
-        self.w1 = rng.normal(0.0, init_std, (n_hidden, n_in))
-        self.b1 = np.zeros(n_hidden)
-        self.w2 = rng.normal(0.0, init_std, (n_out, n_hidden))
-        self.b2 = np.zeros(n_out)
+        w1 = rng.normal(0.0, init_std, (n_hidden, n_in))
+        w2 = rng.normal(0.0, init_std, (n_out, n_hidden))
+        # one weight vector w (the layout of :meth:`weights`); w1, b1, w2, b2 are views of it,
+        # so that the per-sample update changes it in place
+        self._w = np.concatenate([w1.ravel(), np.zeros(n_hidden), w2.ravel(), np.zeros(n_out)])
+        views, i = [], 0
+        for shape in ((n_hidden, n_in), (n_hidden,), (n_out, n_hidden), (n_out,)):
+            size = int(np.prod(shape))
+            views.append(self._w[i:i + size].reshape(shape))
+            i += size
+        self._views = tuple(views)
+
+    # the layers' parameters: views of w; assigning one writes into w
+    def _get(i: int):  # noqa: ANN202, N805 - a property factory, used in the class body only
+        def get(self: Network) -> np.ndarray:
+            return self._views[i]
+
+        def put(self: Network, value: np.ndarray) -> None:
+            self._views[i][...] = value
+
+        return property(get, put)
+
+    w1, b1, w2, b2 = _get(0), _get(1), _get(2), _get(3)
+    del _get
 
     def _sigma(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Activation and its derivative."""
@@ -51,21 +71,26 @@ class Network:
         return self.w2 @ h + self.b2, h, dh
 
     def weights(self) -> np.ndarray:
-        """All weights and biases as one vector w."""
-        return np.concatenate([self.w1.ravel(), self.b1, self.w2.ravel(), self.b2])
+        """All weights and biases as one vector w (a copy)."""
+        return self._w.copy()
 
     def set_weights(self, w: np.ndarray) -> None:
-        i = 0
-        for name in ("w1", "b1", "w2", "b2"):
-            a = getattr(self, name)
-            setattr(self, name, np.array(w[i:i + a.size]).reshape(a.shape))
-            i += a.size
+        self._w[:] = w
+
+    def descend(self, step: np.ndarray) -> None:
+        """w <- w - step, in place."""
+        np.subtract(self._w, step, out=self._w)
+
+    def weight_norm(self) -> float:
+        """|w|, Euclidean."""
+        return float(np.linalg.norm(self._w))
 
     def output_gradient(self, x: np.ndarray, e: np.ndarray) -> np.ndarray:
         """e' dPhi/dw as a weight vector (backpropagation of the output error e)."""
         _, h, dh = self.forward(x)
         dz = (self.w2.T @ e) * dh
-        return np.concatenate([np.outer(dz, x).ravel(), dz, np.outer(e, h).ravel(), e])
+        # np.outer(a, b) is a[:, None] * b[None, :]: the same products without its overhead
+        return np.concatenate([(dz[:, None] * x).ravel(), dz, (e[:, None] * h).ravel(), e])
 
 
 class NNDamper:
@@ -100,7 +125,7 @@ class NNDamper:
         x = self.params.input_scale * np.concatenate([delta, delta_dot])
         e = self.cost_gradient_signal(delta, delta_dot)
         grad = self.net.output_gradient(x, e)
-        self.net.set_weights(self.net.weights() - self.params.eta * self.sample_time * grad)
+        self.net.descend(self.params.eta * self.sample_time * grad)
         self._last_cost = 0.5 * float(delta @ (self.params.k1 * delta)
                                       + delta_dot @ (self.params.k2 * delta_dot))
         y, _, _ = self.net.forward(x)
@@ -109,5 +134,5 @@ class NNDamper:
         return u
 
     def state(self) -> dict[str, float]:
-        return {"nn_weight_norm": float(np.linalg.norm(self.net.weights())),
+        return {"nn_weight_norm": self.net.weight_norm(),
                 "nn_cost": self._last_cost}
