@@ -323,3 +323,13 @@ def test_bad_shapes_are_rejected() -> None:
         ArmModel(**{**PUMA, "com": np.zeros((5, 3))})
     with pytest.raises(ValueError, match="q"):
         rnea(puma(), np.zeros(5), np.zeros(6), np.zeros(6))
+
+
+def test_end_effector_positions_row_by_row():
+    from repro.model.puma import end_effector_positions
+
+    model = ArmModel.from_params(load_params())
+    q = np.random.default_rng(4).uniform(-2.0, 2.0, (50, 6))
+    one_by_one = np.array([end_effector_position(model, qi) for qi in q])
+    assert np.array_equal(end_effector_positions(model, q), one_by_one)
+    assert np.ptp(one_by_one, axis=0).min() > 0.1  # the poses do differ

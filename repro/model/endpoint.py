@@ -30,7 +30,7 @@ import numpy as np
 
 from repro.model.params import Params
 from repro.model.plant import N_BASE, Tree, build_tree
-from repro.model.puma import ArmModel, end_effector_position
+from repro.model.puma import ArmModel, end_effector_positions
 
 #: Index of the tree's joint frame of theta_6 (after gamma, alpha, beta, theta_1..theta_5).
 EE_LINK = N_BASE + 5
@@ -101,5 +101,5 @@ def desired_end_effector_world(params: Params, theta: np.ndarray,
     th = _rows(theta, 6, "theta")
     model = model if model is not None else ArmModel.from_params(params)
     offset = np.asarray(params.arm.mount_offset, dtype=float)
-    out = np.array([end_effector_position(model, ti) for ti in th]) + offset
+    out = end_effector_positions(model, th) + offset
     return out[0] if np.ndim(theta) == 1 else out

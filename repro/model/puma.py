@@ -217,6 +217,20 @@ def end_effector_position(model: ArmModel, q: ArrayLike) -> np.ndarray:
     return link_transforms(model, q)[-1, :3, 3].copy()
 
 
+def end_effector_positions(model: ArmModel, q: ArrayLike) -> np.ndarray:
+    """(N, 3) origins of link frame 6 in the base frame (m) of joint angles ``q`` (N, 6) rad:
+    :func:`end_effector_position` row by row, the end frame's placement alone (the same
+    products, without the other frames)."""
+    m, d = model._pin, model._data
+    rows = np.asarray(q, dtype=float).reshape(-1, N_JOINTS)
+    frame = model._link_frames[-1]
+    out = np.empty((len(rows), 3))
+    for i, qi in enumerate(rows):
+        pin.forwardKinematics(m, d, qi)
+        out[i] = pin.updateFramePlacement(m, d, frame).translation
+    return out
+
+
 def jacobian(model: ArmModel, q: ArrayLike) -> np.ndarray:
     """(6, 6) geometric Jacobian of the end-effector origin in the base frame.
 
