@@ -81,19 +81,30 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
         return
 
     p = load_params(param_file)
-    click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs", err=True)
-    r = run_bench(p, runs=runs, substeps=substeps,
-                  progress=lambda msg: click.echo(f"  {msg}", err=True))
-    h = r.sample_time / r.substeps
-    click.echo(f"integrator step        {h * 1e3:.3f} ms ({r.substeps} per sample, "
+    click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs per loop",
+               err=True)
+    targets = {"rigid": 300, "nn": 250}
+    results = [run_bench(p, runs=runs, substeps=substeps, case=case,
+                         progress=lambda msg: click.echo(f"  {msg}", err=True))
+               for case in targets]
+    h = results[0].sample_time / results[0].substeps
+    click.echo(f"integrator step        {h * 1e3:.3f} ms ({results[0].substeps} per sample, "
                f"{p.simulation.integrator})")
-    click.echo(f"wall time per run      {r.wall_median:.3f} s (median of {r.runs}; "
-               f"min {min(r.wall_times):.3f}, max {max(r.wall_times):.3f})")
-    click.echo(f"real-time factor       {r.real_time_factor:.1f}x (target >= 100x)")
-    click.echo(f"max joint-angle error  {r.max_joint_error:.2e} rad vs {r.refine}x finer step "
-               f"(target <= 1e-6)")
-    click.echo(f"controller per sample  {r.controller_time_median * 1e6:.1f} us median, "
-               f"{r.controller_time_max * 1e6:.1f} us max (budget {r.sample_time * 1e3:.1f} ms)")
+    titles = {"rigid": "rigid-only (computed torque, sensors read after the run)",
+              "nn": "NN damper and rope sensors in the loop"}
+    for r in results:
+        click.echo(f"{titles[r.case]}:")
+        click.echo(f"  wall time per run      {r.wall_median:.3f} s (median of {r.runs}; "
+                   f"min {min(r.wall_times):.3f}, max {max(r.wall_times):.3f})")
+        click.echo(f"  real-time factor       {r.real_time_factor:.1f}x wall, "
+                   f"{r.cpu_real_time_factor:.1f}x CPU (target >= {targets[r.case]}x)")
+        note = ("target <= 1e-6" if r.case == "rigid" else
+                "not an integrator error: a reading one A/D code apart trains the NN apart")
+        click.echo(f"  max joint-angle error  {r.max_joint_error:.2e} rad vs {r.refine}x finer "
+                   f"step ({note})")
+        click.echo(f"  controller per sample  {r.controller_time_median * 1e6:.1f} us median, "
+                   f"{r.controller_time_max * 1e6:.1f} us max (budget "
+                   f"{r.sample_time * 1e3:.1f} ms)")
 
 
 @main.command("plant", short_help="The plant (eq 1): mass, static sag, frequencies.")

@@ -46,12 +46,15 @@ def test_plant_reports_the_analytic_sag():
 def test_bench_prints_real_time_factor_and_error():
     r = run("bench", "--runs", "3")
     assert r.exit_code == 0, r.output
-    rtf = float(re.search(r"real-time factor\s+([\d.]+)x", r.output).group(1))
-    err = float(re.search(r"max joint-angle error\s+([\d.e+-]+) rad", r.output).group(1))
-    assert rtf > 0
-    # accuracy is deterministic, unlike speed: it is asserted; the joint friction's kinks cost
-    # RK44 its order (tests/test_motors.py), 1e-5 rad is a tenth of an encoder count
-    assert err < 1e-5
+    rtf = [float(v) for v in re.findall(r"real-time factor\s+([\d.]+)x wall, ([\d.]+)x CPU",
+                                        r.output)[0]]
+    errs = [float(v) for v in re.findall(r"max joint-angle error\s+([\d.e+-]+) rad", r.output)]
+    assert "rigid-only" in r.output and "NN damper" in r.output
+    assert len(errs) == 2 and min(rtf) > 0
+    # accuracy is deterministic, unlike speed: it is asserted for the rigid-only loop at the
+    # base file's step (issue 14's target; tests/test_motors.py); the NN loop's difference from a
+    # finer step is printed (its 12-bit readings make the loop's map discontinuous)
+    assert errs[0] <= 1e-6
 
 
 def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
