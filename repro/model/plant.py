@@ -567,6 +567,7 @@ class ExudynPlant:
         u_log = np.zeros((n_samples + 1, N_ARM))
         force = np.zeros(n)
         limit = self.torque_limit
+        low = -limit
         tree_obj = self._tree_obj
         node = self._node
         coord = exu.OutputVariableType.Coordinates
@@ -579,7 +580,7 @@ class ExudynPlant:
             if requested is None:
                 state["stopped"] = True
                 return False
-            u = np.clip(requested, -limit, limit)
+            u = np.minimum(np.maximum(requested, low), limit)  # np.clip without its overhead
             u_log[k] = u
             if n > N_BASE:  # a locked-arm tree has no arm joints to drive
                 force[N_BASE:] = u
