@@ -295,6 +295,23 @@ class SweepBench:
     rates: dict[int, tuple[float, ...]]   # workers -> points/s of each repeat
     serial_rates: tuple[float, ...]       # in-process, points/s
     startup: dict[int, float]             # workers -> s to start the pool
+    loop_times: tuple[float, ...] = ()    # s per point of the closed loop alone (median each)
+
+    @property
+    def loop_time(self) -> float:
+        """Median s per point of the closed loop alone (plant, trajectory and damper built
+        beforehand, nothing stored): what the point would cost with no per-point setup."""
+        return statistics.median(self.loop_times)
+
+    @property
+    def point_time(self) -> float:
+        """Median s per point in process, everything included (setup, end points, store)."""
+        return 1.0 / statistics.median(self.serial_rates)
+
+    @property
+    def overhead(self) -> float:
+        """s per point beyond the closed loop: setup, the columns, the store."""
+        return self.point_time - self.loop_time
 
     def median(self, workers: int) -> float:
         return statistics.median(self.rates[workers])
@@ -343,6 +360,9 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
     with tempfile.TemporaryDirectory() as tmp:
         run_points(fresh(1, 0.25), RunStore(tmp), serial, force=True)
     serial_rates = timed(serial)
+    loop_times = tuple(_loop_time(c) for c in fresh(points, duration).values())
+    if progress:
+        progress(f"closed loop alone: {statistics.median(loop_times):.3f} s per point")
     for n in workers:
         start = time.perf_counter()
         with ProcessExecutor(n) as pool:
@@ -352,7 +372,30 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
             startup[n] = time.perf_counter() - start
             rates[n] = timed(pool)
     return SweepBench(points=points, repeats=repeats, duration=duration, rates=rates,
-                      serial_rates=serial_rates, startup=startup)
+                      serial_rates=serial_rates, startup=startup, loop_times=loop_times)
+
+
+def _loop_time(config: dict[str, Any], repeats: int = 3) -> float:
+    """Median wall time (s) of a point's closed loop alone: :func:`simulate` with the plant,
+    the trajectory and the damper of its config built beforehand (as ``repro bench`` times)."""
+    from repro.control.registry import make_damper
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import make_trajectory
+    from repro.model.params import load_params_from_dict
+    from repro.model.plant import ExudynPlant
+
+    params = load_params_from_dict(config["params"])
+    run = config["run"]
+    motion = make_trajectory(params, run["trajectory"])
+    signs = np.array(config["design"]["sign_matrix"])
+    plant = ExudynPlant(params)
+    walls = []
+    for _ in range(repeats):
+        damper = make_damper(params, run["damper"], signs)
+        start = time.perf_counter()
+        simulate(params, motion, run["duration"], damper=damper, plant=plant)
+        walls.append(time.perf_counter() - start)
+    return statistics.median(walls)
 
 
 # ---------------------------------------------------------------------------------------------
