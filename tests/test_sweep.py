@@ -222,3 +222,18 @@ def test_sweep_options_on_the_default_study():
     spec = load_sweep_spec(kdp_range=(1.0, 10.0), kdv_range=(1.0, 1.0), per_decade=1,
                            params=params)
     assert spec.kdp == (0.0, 1.0, 10.0) and spec.kdv == (0.0, 1.0)
+
+
+def test_sweep_bench_times_the_closed_loop_alone_and_the_overhead():
+    from repro.identify.signs import SignMatrices
+    from repro.studies.sweep import SweepBench, _loop_time, grid_configs
+
+    p = load_params()
+    configs = grid_configs(p, "T1-fast", 0.25, [0.5], [0.0], signs=SignMatrices())
+    config = next(c for k, c in configs.items() if not k.endswith(("/nn", "/none")))
+    loop = _loop_time(config, repeats=3)
+    assert 0.0 < loop < 30.0
+    b = SweepBench(points=4, repeats=3, duration=8.0, rates={1: (2.0, 2.5, 3.0)},
+                   serial_rates=(2.0, 4.0, 2.5), startup={1: 1.0}, loop_times=(0.3, 0.2, 0.9))
+    assert b.point_time == pytest.approx(0.4) and b.loop_time == pytest.approx(0.3)
+    assert b.overhead == pytest.approx(0.1)
