@@ -243,7 +243,11 @@ def test_sweep_part_shows_best_point_boundary_nn_claims_and_map(tmp_path):
         row = next(x for x in sweep.splitlines() if x.startswith(f"| `{c.id}`"))
         assert c.claim.criterion().split(";")[0] in row and c.threshold() in row
         assert row.rstrip().endswith(f"**{c.verdict}** |")
-    assert {c.verdict for c in r.claims} == {"pass"}
+    # GRID's instability sets in only beyond 10x the paper's gains (K_dp 100, K_dv 10): the
+    # revised gain-instability claim (issue 13) fails on it, the NN claims pass
+    assert {c.id: c.verdict for c in r.claims} == {"pd-gains-unstable": "fail",
+                                                   "nn-beats-best-pd": "pass",
+                                                   "nn-damps-vs-rigid": "pass"}
 
 
 def test_sweep_verdicts_follow_the_data(tmp_path):

@@ -132,10 +132,19 @@ def _verdicts(r):
     return {v.id: v for v in evaluate_claims(load_claims(evidence="grid"), r)}
 
 
+#: GRID with its instability on the paper's gain scale (K_dp <= 80, K_dv <= 2.5: (10, 1))
+GRID_PAPER_SCALE = [(p, 1.0 if v else 0.0, "unstable" if (p, v) == (10.0, 10.0) else s, vib, e)
+                    for p, v, s, vib, e in GRID]
+
+
 def test_claims_pass_on_a_grid_that_shows_them():
-    v = _verdicts(_result(GRID))
+    v = _verdicts(_result(GRID_PAPER_SCALE))
     assert v["pd-gains-unstable"].verdict == "pass"       # growth 3x, monotone boundary
     assert v["pd-gains-unstable"].value == pytest.approx(3.0)
+    # revised (issue 13): an instability only beyond 10x the paper's gains does not count
+    far = _verdicts(_result(GRID))["pd-gains-unstable"]
+    assert far.verdict == "fail" and "0 unstable within K_dp <= 80, K_dv <= 2.5" in far.measured()
+    v = _verdicts(_result(GRID))
     assert v["nn-beats-best-pd"].verdict == "pass"        # 0.5 < 0.7 (best PD)
     assert v["nn-beats-best-pd"].value == pytest.approx(0.5e-4 / 0.7e-4)
     assert v["nn-damps-vs-rigid"].verdict == "pass"       # 0.5 <= 0.5

@@ -44,6 +44,8 @@ METRICS: dict[str, tuple[str, float, str]] = {
     "oscillation_rms": ("mm", 1e3, "RMS high-passed at {cutoff:g} Hz"),
     "settling_time": ("s", 1.0, "settling time after the motion"),
     "joint_error_rms": ("mrad", 1e3, "RMS joint error theta_d - theta"),
+    "dynamic_joint_error_rms": ("mrad", 1e3, "RMS dynamic joint error (theta_d - theta minus "
+                                "its value at t = 0)"),
     "endpoint_error_rms": ("mm", 1e3, "RMS X-Z end-point error"),
 }
 _KEYS = {"id", "figure", "section", "sentence", "experiment", "metric", "signals", "run",
@@ -391,6 +393,8 @@ def _metric(claim: Claim, run: StoredRun, signal: str | int, band: float = math.
         return mt.settling_time(run, str(signal), start, band)
     if claim.metric == "joint_error_rms":
         return mt.joint_error_rms(run, int(signal), start, stop)
+    if claim.metric == "dynamic_joint_error_rms":
+        return mt.dynamic_joint_error_rms(run, (int(signal),), start, stop)
     if claim.metric == "endpoint_error_rms":
         return mt.endpoint_error_rms(run, start, stop)
     raise AssertionError(claim.metric)
@@ -546,12 +550,20 @@ def _eval_unstable(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None,
     else:
         where = ""
     need_f, need_g = c.thresholds["monotone_fraction"], c.thresholds["error_growth"]
+    # (c) on the paper's gain scale: instability within paper_scale x the paper's gains
+    box_p = c.thresholds["paper_scale"] * c.thresholds["paper_kdp"]
+    box_v = c.thresholds["paper_scale"] * c.thresholds["paper_kdv"]
+    near = bad[(bad.kdp <= box_p) & (bad.kdv <= box_v)]
+    smallest = (f"; unstable from K_dp = {bad.kdp.min():g} / K_dv = {bad.kdv.min():g}"
+                if len(bad) else "")
     measured = (f"{len(bad)} unstable of {len(t)}; {frac:.2f} of them monotone; joint error "
-                f"up to {growth:.2f}x the K_d = 0 value{where}")
-    threshold = f"unstable points exist, monotone >= {need_f:g}, growth >= {need_g:g}x"
+                f"up to {growth:.2f}x the K_d = 0 value{where}; {len(near)} unstable within "
+                f"K_dp <= {box_p:g}, K_dv <= {box_v:g}{smallest}")
+    threshold = (f"unstable points exist, monotone >= {need_f:g}, growth >= {need_g:g}x, "
+                 f"one unstable within {c.thresholds['paper_scale']:g}x the paper's gains")
     if not len(stable):
         return measured, threshold, None, growth
-    ok = bool(len(bad)) and frac >= need_f and growth >= need_g
+    ok = bool(len(bad)) and frac >= need_f and growth >= need_g and bool(len(near))
     return measured, threshold, ok, growth
 
 
@@ -621,7 +633,8 @@ class Criterion:
 CRITERIA: dict[str, Criterion] = {
     "metric": Criterion("runs", _parse_claim, _metric_claim),
     "gain-instability": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim,
-                                  ("monotone_fraction", "error_growth")),
+                                  ("monotone_fraction", "error_growth", "paper_scale",
+                                   "paper_kdp", "paper_kdv")),
     "nn-vs-best-pd": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim, ("max_ratio",)),
     "nn-vs-rigid": Criterion("grid", _parse_grid_claim, _evaluate_grid_claim, ("max_ratio",)),
 }
