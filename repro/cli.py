@@ -184,23 +184,46 @@ def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
 @main.command("calibrate-nn")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
+@click.option("--jobs", "-j", type=JOBS, default=1, show_default=True,
+              help="Local worker processes (1: compute in this process).")
 @friendly_errors
-def calibrate_nn_cmd(param_file: Path | None) -> None:
-    """Calibrate the NN damper's eta K1 and eta K2 on their own target (free decay after a
-    joint-2 torque pulse at rest, stability on the bench motion; never the paper's T1/T2) and
-    print the grid."""
-    from repro.identify.calibration import calibrate_nn, choose
+def calibrate_nn_cmd(param_file: Path | None, jobs: int) -> None:
+    """Calibrate the NN damper's eta K1 and eta K2 on their own target (free decays after
+    pulses on joints 2 and 3 at two poses on the nominal and perturbed plants; stable at 3x the
+    gains there and on the bench motion; never the paper's T1/T2; the rule is in
+    repro/studies/calibration.py) and print the grid, the margin and the ablation."""
+    import time
 
+    from repro.studies.calibration import MARGIN, calibrate_nn
+
+    start = time.perf_counter()
     p = load_params(param_file)
-    points = calibrate_nn(p, progress=lambda msg: click.echo(f"  {msg}", err=True))
-    rows = [{"eta K1": pt.k1, "eta K2": pt.k2, "status": pt.status,
-             "residual / no damper": f"{pt.residual_ratio:.3f}",
-             "stable at 2x": pt.stable_doubled, "stable on motion": pt.stable_on_motion}
-            for pt in points]
-    click.echo(format_table(rows, list(rows[0])))
-    best = choose(points)
-    click.echo(f"chosen: eta K1 = {best.k1:g}, eta K2 = {best.k2:g} (residual vibration "
-               f"{best.residual_ratio:.3f} of the undamped decay); set nn.eta = 1, nn.k1, nn.k2")
+    with open_executor(jobs, None) as executor:
+        res = calibrate_nn(p, executor, progress=lambda msg: click.echo(f"  {msg}", err=True))
+    pulses = [s for s in res.scenarios if s.is_pulse]
+    click.echo(f"{len(pulses)} pulse scenarios (ratio: elastic RMS with NN / without, "
+               f"mean over them) and {len(res.scenarios) - len(pulses)} motion scenario")
+    rows = [{"eta K1": pt.k1, "eta K2": pt.k2,
+             "status": "ok" if pt.stable else f"unstable ({pt.first_unstable()})",
+             "mean ratio": f"{pt.residual_ratio:.3f}",
+             "max ratio": f"{max(pt.ratios.values()):.3f}" if pt.stable else "nan",
+             f"stable at {MARGIN:g}x": "yes" if pt.stable_at_margin else
+             f"no ({pt.first_unstable(True) or '-'})"}
+            for pt in res.points]
+    click.echo(format_table(rows, list(rows[0]), width=80))
+    best = res.chosen
+    click.echo(f"chosen: eta K1 = {best.k1:g}, eta K2 = {best.k2:g} (mean residual ratio "
+               f"{best.residual_ratio:.3f}); set nn.eta = 1, nn.k1, nn.k2")
+    beyond = (f"unstable at {res.margin_unstable:g}x ({res.margin_failure})"
+              if res.margin_failure else "no probe unstable")
+    click.echo(f"margin: stable on every scenario up to {res.margin_stable:g}x the chosen "
+               f"gains, {beyond}")
+    click.echo("ablation on the pulse scenarios (chosen gains):")
+    click.echo(format_table([{k: (f"{v:.3f}" if isinstance(v, float) else v)
+                              for k, v in r.items()} for r in res.ablation],
+                            list(res.ablation[0]), width=80))
+    click.echo(f"run time {time.perf_counter() - start:.0f} s ({jobs} job"
+               f"{'s' if jobs != 1 else ''})")
 
 
 @main.command("simulate")
