@@ -290,16 +290,21 @@ def calibrate_nn(params: Params, executor: Executor | None = None, *,
                      f"stable at {MARGIN:g}x: {pt.stable_at_margin}")
     best = choose(points)
 
+    # the probes in order, as many at a time as there are workers, until one is unstable
     probes = list(margin_probes)
-    res = _map(executor, [item(f"probe{f:g}", nn_changes(f * best.k1, f * best.k2), scenarios,
-                               True) for f in probes])
     stable, unstable, where = 1.0, float("nan"), ""
-    for f in probes:
-        bad = [k for k, s in res[f"probe{f:g}"]["status"].items() if s != "ok"]
-        if bad:
-            unstable, where = f, bad[0]
+    for i in range(0, len(probes), executor.workers):
+        batch = probes[i:i + executor.workers]
+        res = _map(executor, [item(f"probe{f:g}", nn_changes(f * best.k1, f * best.k2),
+                                   scenarios, True) for f in batch])
+        for f in batch:
+            bad = [k for k, s in res[f"probe{f:g}"]["status"].items() if s != "ok"]
+            if bad:
+                unstable, where = f, bad[0]
+                break
+            stable = f
+        if where:
             break
-        stable = f
     return CalibrationResult(scenarios, baseline, points, best, stable, unstable, where,
                              ablation(best, pulses, baseline, executor, window))
 
