@@ -1,23 +1,30 @@
 """Desired joint motions theta_d(t) for the closed loop (paper section V, Fig. 6).
 
-A trajectory is a callable ``t -> Reference`` (rad, rad/s, rad/s^2) with continuous
-acceleration, so that eq. 2's feed-forward term never jumps. The experiments' trajectories
+A trajectory is a callable ``t -> Reference`` (rad, rad/s, rad/s^2) with continuous velocity.
+Each move follows one of two time laws (:data:`PROFILES`, ``trajectories.profile``): minimum
+jerk (a quintic, continuous acceleration, so eq. 2's feed-forward term never jumps) or the
+trapezoidal velocity of industrial controllers (linear segments with parabolic blends: constant
+acceleration for the blend fraction ``trajectories.trapezoid_blend`` of the move, constant
+speed, constant deceleration; its acceleration steps). The experiments' trajectories
 (:func:`make_trajectory`) also tell when their motion ends (``motion_time``, s); after it they
 hold still.
 
 - T1 (Figs. 7 and 8): joints 2 and 3, the joints that dominate the platform's vibration
   (section V), move out from the rest pose by ``trajectories.t1_move``, dwell and move back, each
-  move a minimum-jerk quintic. "T1-slow" and "T1-fast" follow the same path at different speeds
-  (section V: rigid-body control suffices for the slow one and degrades on the fast one).
+  move with the time law ``trajectories.profile``. "T1-slow" and "T1-fast" follow the same path
+  at different speeds (section V: rigid-body control suffices for the slow one and degrades
+  on the fast one).
 - T2 (Figs. 9 and 10): the end-effector origin goes once round a circle in the arm's vertical
   x-z plane that starts and ends at the rest pose's end-effector position (so no approach move is
-  needed), its angle about the centre a minimum-jerk function of time; joints 2 and 3 follow by
+  needed), its angle about the centre the profile's function of time; joints 2 and 3 follow by
   the analytic inverse kinematics of :func:`repro.model.puma.inverse_kinematics_xz`, the other
   joints
   stay at the rest pose.
 
-Fig. 6's curves are not available: shapes, sizes and durations are the assumptions of the
-``[trajectories]`` parameter group, with their reasons in ``experiments/base.toml``.
+Fig. 6's curves are not available: shapes and sizes are the assumptions of the
+``[trajectories]`` parameter group, with their reasons in ``experiments/base.toml``; the
+durations are designed from the arm's torque limits by ``repro trajectories --design``
+(:mod:`repro.studies.trajectory_design`).
 """
 
 from __future__ import annotations
@@ -54,6 +61,40 @@ def minimum_jerk(s: float) -> tuple[float, float, float]:
     return (10 * s3 - 15 * s3 * s + 6 * s3 * s2,
             30 * s2 - 60 * s3 + 30 * s2 * s2,
             60 * s - 180 * s2 + 120 * s3)
+
+
+#: The time laws of a move, by ``trajectories.profile``.
+PROFILES = ("minimum-jerk", "trapezoidal")
+
+
+def trapezoidal(s: float, blend: float) -> tuple[float, float, float]:
+    """Trapezoidal velocity (linear segment with parabolic blends) on s in [0, 1]: value, d/ds,
+    d2/ds2. Constant acceleration 1 / (b (1 - b)) for s in [0, b], peak speed 1 / (1 - b) to
+    1 - b, constant deceleration to rest at s = 1 (``blend`` b in (0, 0.5]; 0.5 is the
+    triangle). Value and velocity are continuous, the acceleration steps at 0, b, 1 - b, 1."""
+    if not 0.0 < blend <= 0.5:
+        raise ValueError(f"trapezoid blend must be in (0, 0.5], got {blend!r}")
+    s = min(max(s, 0.0), 1.0)
+    v = 1.0 / (1.0 - blend)
+    a = v / blend
+    if s < blend:
+        return 0.5 * a * s * s, a * s, a
+    if s <= 1.0 - blend:
+        return 0.5 * a * blend * blend + v * (s - blend), v, 0.0
+    r = 1.0 - s
+    return 1.0 - 0.5 * a * r * r, a * r, -a
+
+
+def time_law(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - a callable s -> triple
+    """The normalised time law ``s -> (value, d/ds, d2/ds2)`` of ``profile`` (:data:`PROFILES`;
+    ``blend``: the trapezoid's acceleration-time fraction). Raises ``ValueError``."""
+    if profile == "minimum-jerk":
+        return minimum_jerk
+    if profile == "trapezoidal":
+        if not 0.0 < blend <= 0.5:
+            raise ValueError(f"trapezoid blend must be in (0, 0.5], got {blend!r}")
+        return lambda s: trapezoidal(s, blend)
+    raise ValueError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
 
 
 @dataclass(frozen=True)
@@ -111,29 +152,35 @@ def bench_motion(params: Params) -> MinimumJerkMoves:
 
 
 # ---------------------------------------------------------------------------------------------
-# T1: minimum-jerk segments through joint-space waypoints
+# T1: point-to-point segments through joint-space waypoints
 # ---------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class MinimumJerkPath:
-    """Minimum-jerk segments through joint-space waypoints (rad), then hold at the last one.
+class SegmentPath:
+    """Point-to-point segments through joint-space waypoints (rad), each with the time law of
+    ``profile`` (:data:`PROFILES`, trapezoid blend fraction ``blend``), then hold at the last
+    one.
 
     Segment k goes from ``waypoints[k]`` to ``waypoints[k + 1]`` in ``durations[k]`` s (a
-    repeated waypoint is a dwell). Velocity and acceleration are zero at every waypoint, so the
-    acceleration is continuous across segments.
+    repeated waypoint is a dwell). The velocity is zero at every waypoint (and so is the
+    acceleration for minimum jerk, whose acceleration is then continuous across segments).
     """
 
     waypoints: np.ndarray  # (n + 1, 6) rad
     durations: np.ndarray  # (n,) s
+    profile: str = "minimum-jerk"
+    blend: float = 1.0 / 3.0  # trapezoid: acceleration time / move time
     _ends: np.ndarray = field(init=False, repr=False, compare=False)
+    _law: object = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         w = np.array(self.waypoints, dtype=float)
         d = np.array(self.durations, dtype=float)
         if w.ndim != 2 or w.shape[1] != 6 or len(w) < 2 or d.shape != (len(w) - 1,):
-            raise ValueError("MinimumJerkPath: need waypoints (n+1, 6) and durations (n,), n >= 1")
+            raise ValueError("SegmentPath: need waypoints (n+1, 6) and durations (n,), n >= 1")
         if not np.all(d > 0.0):
-            raise ValueError("MinimumJerkPath: durations must be > 0")
+            raise ValueError("SegmentPath: durations must be > 0")
+        object.__setattr__(self, "_law", time_law(self.profile, self.blend))
         for name, arr in (("waypoints", w), ("durations", d)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -147,7 +194,7 @@ class MinimumJerkPath:
         k = max(k, 0)
         length = float(self.durations[k])
         start = float(self._ends[k]) - length
-        value, ds, dds = minimum_jerk((t - start) / length)
+        value, ds, dds = self._law((t - start) / length)  # type: ignore[operator]
         move = self.waypoints[k + 1] - self.waypoints[k]
         return Reference(self.waypoints[k] + value * move, ds / length * move,
                          dds / length**2 * move)
@@ -158,10 +205,10 @@ class MinimumJerkPath:
         return float(self._ends[-1])
 
 
-def t1(params: Params, speed: str) -> MinimumJerkPath:
+def t1(params: Params, speed: str) -> SegmentPath:
     """Trajectory T1 (section V, Fig. 6a), ``speed`` "slow" or "fast": out from the rest pose by
     ``trajectories.t1_move`` (rad), dwell ``t1_dwell`` s, back, each move taking
-    ``t1_slow_move_time`` or ``t1_fast_move_time`` s."""
+    ``t1_slow_move_time`` or ``t1_fast_move_time`` s with the time law ``profile``."""
     tr = params.trajectories
     times = {"slow": tr.t1_slow_move_time, "fast": tr.t1_fast_move_time}
     if speed not in times:
@@ -170,10 +217,12 @@ def t1(params: Params, speed: str) -> MinimumJerkPath:
     far = rest + np.asarray(tr.t1_move, dtype=float)
     move_time = times[speed]
     if tr.t1_dwell > 0.0:
-        path = MinimumJerkPath(np.array([rest, far, far, rest]),
-                               np.array([move_time, tr.t1_dwell, move_time]))
+        path = SegmentPath(np.array([rest, far, far, rest]),
+                           np.array([move_time, tr.t1_dwell, move_time]), tr.profile,
+                           tr.trapezoid_blend)
     else:
-        path = MinimumJerkPath(np.array([rest, far, rest]), np.array([move_time, move_time]))
+        path = SegmentPath(np.array([rest, far, rest]), np.array([move_time, move_time]),
+                           tr.profile, tr.trapezoid_blend)
     try:
         _check_joint_limits(params, path, f"T1-{speed}")
     except ValueError as e:
@@ -189,18 +238,20 @@ def t1(params: Params, speed: str) -> MinimumJerkPath:
 class CircleContour:
     """A circle in the arm's vertical plane (x, z in m; the base frame's x-z when theta_1 = 0)
     traversed from the angle ``start_angle`` (rad, about the centre, from +x towards +z) through
-    ``sweep`` rad in ``duration`` s with a minimum-jerk time law: at rest at both ends, continuous
-    acceleration."""
+    ``sweep`` rad in ``duration`` s with the time law of ``profile`` (:data:`PROFILES`): at rest
+    at both ends."""
 
     centre: np.ndarray  # (2,) m
     radius: float       # m
     start_angle: float  # rad
     sweep: float        # rad; +-2 pi k closes the contour
     duration: float     # s
+    profile: str = "minimum-jerk"
+    blend: float = 1.0 / 3.0  # trapezoid: acceleration time / traversal time
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position (m), velocity (m/s) and acceleration (m/s^2) in the plane, each (2,)."""
-        s, ds, dds = minimum_jerk(t / self.duration)
+        s, ds, dds = time_law(self.profile, self.blend)(t / self.duration)
         phi = self.start_angle + self.sweep * s
         w = self.sweep * ds / self.duration
         wd = self.sweep * dds / self.duration**2
@@ -267,8 +318,9 @@ def t2(params: Params) -> ContourTrajectory:
     """Trajectory T2 (section V, Fig. 6b): one closed circle of ``trajectories.t2_radius`` m in
     the arm's x-z plane, starting and ending at the rest pose's end-effector position, its centre
     in the direction ``t2_centre_direction`` from there, swept through ``t2_sweep`` rad in
-    ``t2_duration`` s; raises :class:`ParamsError` (a ``ValueError``) naming the key if it does
-    not close or leaves the workspace or the joint limits."""
+    ``t2_duration`` s with the time law ``profile``; raises :class:`ParamsError` (a
+    ``ValueError``) naming the key if it does not close or leaves the workspace or the joint
+    limits."""
     tr = params.trajectories
     if abs(tr.t2_sweep) < 1e-9 or abs(math.remainder(tr.t2_sweep, 2 * math.pi)) > 1e-9:
         raise ParamsError(f"trajectories.t2_sweep: T2: {tr.t2_sweep} rad does not close the "
@@ -283,7 +335,8 @@ def t2(params: Params) -> ContourTrajectory:
     centre = np.array([float(x0), float(z0)]) + tr.t2_radius * np.array(
         [math.cos(direction), math.sin(direction)])
     contour = CircleContour(centre=centre, radius=tr.t2_radius, start_angle=direction + math.pi,
-                            sweep=tr.t2_sweep, duration=tr.t2_duration)
+                            sweep=tr.t2_sweep, duration=tr.t2_duration, profile=tr.profile,
+                            blend=tr.trapezoid_blend)
     traj = ContourTrajectory(model=model, rest=rest, contour=contour)
     try:
         _check_joint_limits(params, traj, "T2")

@@ -293,12 +293,24 @@ class Trajectories:
     """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
     :mod:`repro.loop.trajectories`)."""
 
+    profile: str = _spec("-", "time law of every T1 move and of T2's traversal",
+                         kind="str", choices=("minimum-jerk", "trapezoidal"))
+    trapezoid_blend: float = _spec("-", "trapezoidal profile: acceleration (and deceleration) "
+                                   "time as a fraction of the move time", positive=True,
+                                   max=0.5)
+    design_torque_fraction: float = _spec("-", "design rule of the fast motions: largest peak "
+                                          "|torque| / arm.torque_limit on joints 2 and 3",
+                                          positive=True, max=1.0)
+    slow_factor: float = _spec("-", "design rule: T1-slow's move time / T1-fast's",
+                               min=1.0, max=100.0)
     t1_move: np.ndarray = _spec("rad", "T1: displacement of each joint from the rest pose at the "
                                 "far end of the out move", shape=(6,))
     t1_fast_move_time: float = _spec("s", "T1-fast: duration of the out and of the back move "
-                                     "(minimum jerk)", positive=True, max=MAX_DURATION)
+                                     "(repro trajectories --design)", positive=True,
+                                     max=MAX_DURATION)
     t1_slow_move_time: float = _spec("s", "T1-slow: duration of the out and of the back move "
-                                     "(minimum jerk)", positive=True, max=MAX_DURATION)
+                                     "(repro trajectories --design)", positive=True,
+                                     max=MAX_DURATION)
     t1_dwell: float = _spec("s", "T1: pause at the far end between the out and back moves",
                             min=0.0, max=MAX_DURATION)
     t2_radius: float = _spec("m", "T2: radius of the circular contour in the arm's x-z plane",
@@ -308,7 +320,8 @@ class Trajectories:
                                        "the x-z plane from +x towards +z)")
     t2_sweep: float = _spec("rad", "T2: angle swept about the centre, a non-zero multiple of "
                             "2 pi (+ = from +x towards +z)")
-    t2_duration: float = _spec("s", "T2: time to traverse the contour (minimum-jerk angle)",
+    t2_duration: float = _spec("s", "T2: time to traverse the contour (repro "
+                               "trajectories --design)",
                                positive=True, max=MAX_DURATION)
 
 

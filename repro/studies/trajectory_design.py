@@ -1,0 +1,156 @@
+"""The experiments' move durations designed from the arm's limits (issue 12 section 2):
+``repro trajectories --design``.
+
+Rule: T1-fast is the shortest move of the chosen profile (``trajectories.profile``) whose peak
+|torque| on joints 2 and 3 stays within ``trajectories.design_torque_fraction`` of their limits
+(``arm.torque_limit``), for this and every longer move; T1-slow is ``slow_factor`` times it; T2's
+traversal time follows the same rule as T1-fast. The torque is the fixed-base inverse dynamics
+of the nominal arm (:func:`repro.model.puma.inverse_dynamics` on ``ArmModel.from_params``: the
+links, the motors' armature, viscous and, switched on here, the regularised Coulomb friction:
+what the motors must deliver to follow the motion exactly). The platform is not included: its
+motion is the response the experiments measure (millimetres of deflection), and the torque
+fraction left free is for it and the feedback. No damper result enters.
+
+Durations are rounded up to :data:`RESOLUTION` so that the written value keeps the peak within
+the fraction.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from repro.fileio import atomic_write_text
+from repro.loop.trajectories import make_trajectory, sample
+from repro.model.params import BASE_FILE, Params, ParamsError
+from repro.model.puma import ArmModel, inverse_dynamics
+
+#: s. Durations are written to 1 ms, far below the 15.6 ms sample of the 64 Hz loop.
+RESOLUTION = 1e-3
+#: Samples of a motion on which the peak torque is taken: at the ~1 ms spacing of a 3 s motion
+#: the trapezoid's peak (at an acceleration step) is missed by under 0.1 % of the limit.
+SAMPLES = 4001
+#: Joints (0-based) the rule constrains: 2 and 3, the joints that move in T1 and T2.
+JOINTS = (1, 2)
+#: s. Search range of the fast durations: 20 ms (far beyond any limit) to 20 s (gravity alone).
+SEARCH = (0.02, 20.0)
+#: The parameter each designed motion sets.
+KEYS = {"T1-fast": "t1_fast_move_time", "T1-slow": "t1_slow_move_time", "T2": "t2_duration"}
+
+
+@dataclass(frozen=True)
+class DesignedMotion:
+    """One designed motion: its duration (s; a T1 move's or T2's traversal), the peak |torque|
+    (N m) and the fraction of the limit on joints 2 and 3."""
+
+    name: str
+    key: str
+    duration: float
+    peak_torque: tuple[float, float]
+    peak_fraction: tuple[float, float]
+    rule: str
+
+    def toml_line(self, profile: str) -> str:
+        """The ``base.toml`` line of this motion, with the command as its source."""
+        t2, t3 = self.peak_torque
+        f2, f3 = (100 * f for f in self.peak_fraction)
+        source = (f"repro trajectories --design (issue 12): {self.rule}; {profile} profile; "
+                  f"peak |torque| {t2:.1f} / {t3:.1f} N m = {f2:.1f} % / {f3:.1f} % of the "
+                  f"limits on joints 2 / 3 (fixed-base inverse dynamics of the nominal arm: "
+                  f"links, armature, viscous and Coulomb friction; platform not included)")
+        return (f'{self.key} = {{ value = {self.duration:.3f}, unit = "s", '
+                f'source = "{source}" }}')
+
+
+def peak_torque(params: Params, name: str, duration: float | None = None
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """(6,) peak |torque| (N m) over the motion ``name`` ("T1-fast", "T1-slow", "T2"), with its
+    duration parameter set to ``duration`` s if given, and (6,) the fraction of
+    ``arm.torque_limit``."""
+    if duration is not None:
+        params = params.replace(**{f"trajectories.{KEYS[name]}": float(duration)})
+    motion = make_trajectory(params, name)
+    model = ArmModel.from_params(params, coulomb_compensation=True)
+    times = np.linspace(0.0, motion.motion_time, SAMPLES)
+    q, qd, qdd = sample(motion, times)
+    tau = np.array([inverse_dynamics(model, a, b, c) for a, b, c in zip(q, qd, qdd, strict=True)])
+    peak = np.max(np.abs(tau), axis=0)
+    return peak, peak / np.asarray(params.arm.torque_limit, dtype=float)
+
+
+def _fraction(params: Params, name: str, duration: float) -> float:
+    return float(np.max(peak_torque(params, name, duration)[1][list(JOINTS)]))
+
+
+def shortest_duration(params: Params, name: str, fraction: float) -> float:
+    """The shortest duration (s) of motion ``name`` from which on every longer one keeps the
+    peak torque fraction on joints 2 and 3 at or below ``fraction``: a scan down from the
+    longest duration of :data:`SEARCH` to the first one beyond it, then bisection; rounded up
+    to :data:`RESOLUTION`. Raises :class:`ParamsError` if even the longest exceeds it."""
+    grid = np.geomspace(SEARCH[0], SEARCH[1], 24)[::-1]
+    if _fraction(params, name, grid[0]) > fraction:
+        raise ParamsError(f"trajectories.design_torque_fraction: {name} needs more than "
+                          f"{fraction:g} of the torque limits even at {grid[0]:g} s")
+    ok, bad = float(grid[0]), None
+    for d in grid[1:]:
+        if _fraction(params, name, float(d)) > fraction:
+            bad = float(d)
+            break
+        ok = float(d)
+    if bad is None:
+        return math.ceil(ok / RESOLUTION) * RESOLUTION
+    while ok - bad > 0.1 * RESOLUTION:
+        mid = 0.5 * (ok + bad)
+        if _fraction(params, name, mid) > fraction:
+            bad = mid
+        else:
+            ok = mid
+    return round(math.ceil(ok / RESOLUTION - 1e-9) * RESOLUTION, 6)
+
+
+def design_motions(params: Params) -> list[DesignedMotion]:
+    """T1-fast, T1-slow and T2 designed by the rule of the module docstring."""
+    tr = params.trajectories
+    frac = tr.design_torque_fraction
+    fast = shortest_duration(params, "T1-fast", frac)
+    slow = round(math.ceil(tr.slow_factor * fast / RESOLUTION - 1e-9) * RESOLUTION, 6)
+    t2 = shortest_duration(params, "T2", frac)
+    pct = f"{100 * frac:g} %"
+    rules = {"T1-fast": (fast, f"the shortest move within {pct} of the torque limits"),
+             "T1-slow": (slow, f"trajectories.slow_factor = {tr.slow_factor:g} x T1-fast"),
+             "T2": (t2, f"the shortest traversal within {pct} of the torque limits")}
+    out = []
+    for name, (duration, rule) in rules.items():
+        peak, fr = peak_torque(params, name, duration)
+        j2, j3 = JOINTS
+        out.append(DesignedMotion(name, KEYS[name], duration, (float(peak[j2]), float(peak[j3])),
+                                  (float(fr[j2]), float(fr[j3])), rule))
+    return out
+
+
+def design_lines(params: Params) -> list[str]:
+    """The ``[trajectories]`` lines of ``base.toml`` that :func:`design_motions` gives."""
+    return [m.toml_line(params.trajectories.profile) for m in design_motions(params)]
+
+
+def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
+    """Replace the designed keys' lines of the ``[trajectories]`` table of ``path`` by
+    ``lines`` (each ``key = {...}``). Raises :class:`ParamsError` if a key is not there."""
+    path = Path(path)
+    text = path.read_text()
+    head, sep, rest = text.partition("\n[trajectories]\n")
+    if not sep:
+        raise ParamsError(f"{path}: no [trajectories] table")
+    end = rest.find("\n[")
+    table, tail = (rest, "") if end < 0 else (rest[:end], rest[end:])
+    for line in lines:
+        key = line.split(" = ", 1)[0]
+        table, n = re.subn(rf"^{re.escape(key)} = .*$", lambda _m, x=line: x, table,
+                           flags=re.M)
+        if n != 1:
+            raise ParamsError(f"{path}: trajectories.{key}: expected one line, found {n}")
+    return atomic_write_text(path, head + sep + table + tail)
