@@ -380,7 +380,9 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
     results, rows = check_claims(RunStore(data_dir), claims_file)
     click.echo(format_table(rows, TABLE_COLUMNS, width=70))
     passed = sum(1 for r in rows if r["verdict"] == "pass")
-    click.echo(f"{passed} of {len(rows)} claims pass")
+    unsure = sum(1 for r in rows if r["verdict"] == "inconclusive")
+    click.echo(f"{passed} of {len(rows)} claims pass"
+               + (f", {unsure} inconclusive (within the sensors' noise)" if unsure else ""))
 
 
 @main.command("report")

@@ -293,4 +293,69 @@ def bench_sweep_cmd(points: int, repeats: int, workers: tuple[int, ...], duratio
 
 
 #: The commands to register on the main group (``main.add_command``).
-STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd)
+# ---------------------------------------------------------------------------------------------
+# repro trajectories --design, repro excitation (issue 12 section 2)
+
+
+@click.command("trajectories", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--design", is_flag=True, required=True,
+              help="Design T1-fast, T1-slow and T2's durations from the torque limits.")
+@click.option("--write", is_flag=True,
+              help="Write the designed lines into experiments/base.toml (default: print them).")
+@_study_errors
+def trajectories_cmd(design: bool, write: bool) -> None:
+    """Design the experiments' durations from the arm's limits: T1-fast is the shortest move
+    of trajectories.profile whose peak torque on joints 2 and 3 (fixed-base inverse dynamics
+    with armature and friction) stays within trajectories.design_torque_fraction of
+    arm.torque_limit, T1-slow trajectories.slow_factor times it, T2 by the same rule. Prints
+    the base.toml lines (their source is this command), or writes them with --write."""
+    from repro.model.params import BASE_FILE, load_params
+    from repro.studies.trajectory_design import design_lines, write_design
+
+    lines = design_lines(load_params())
+    click.echo("[trajectories]")
+    for line in lines:
+        click.echo(line)
+    if write:
+        _wrote([write_design(lines, BASE_FILE)])
+
+
+@click.command("excitation", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/excitation.toml).")
+@executor_options
+@_study_errors
+def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force: bool,
+                   retry_failed: bool, jobs: int, address: str | None) -> None:
+    """Residual vibration after T1 against move time for each velocity profile under
+    rigid-body control only, with the sensors' noise floor and the designed durations
+    marked (figure and data/excitation.csv); then each figure's undamped run in units of the
+    noise floor (when the experiments are stored)."""
+    from repro.figures.excitation import draw_excitation
+    from repro.runs.store import RunStore
+    from repro.studies.excitation import (
+        EXCITATION_FILE,
+        excitation_lines,
+        load_excitation_spec,
+        run_excitation,
+        undamped_lines,
+        write_excitation_table,
+    )
+
+    spec = load_excitation_spec(study_file or EXCITATION_FILE)
+    store = RunStore(data_dir)
+    with open_executor(jobs, address) as executor:
+        study = run_excitation(spec, store, executor, force=force, retry_failed=retry_failed,
+                               progress=StudyProgress("excitation"))
+    for line in excitation_lines(study):
+        click.echo(line)
+    try:
+        for line in undamped_lines(store):
+            click.echo(line)
+    except LookupError as e:
+        click.echo(f"undamped runs: {e}", err=True)
+    _wrote([write_excitation_table(study, data_dir), *draw_excitation(study, fig_dir)])
+
+
+STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd,
+                  trajectories_cmd, excitation_cmd)

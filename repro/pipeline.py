@@ -112,12 +112,25 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"],
           lambda: _animation(store, fig_dir))
 
+    from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
+
+    study("excitation: residual vibration against move time, rigid-body control only",
+          "excitation", [EXCITATION_FILE],
+          [data_dir / TABLE_NAME, fig_dir / "excitation.png"],
+          lambda: _excitation_study(store, executor, force, progress, data_dir, fig_dir, echo))
+    from repro.studies.excitation import undamped_lines
+
+    for line in undamped_lines(store):
+        echo(line)
+
     echo("\n== the paper's claims ==")
     results, rows = check_claims(store)
     echo(format_table(rows, TABLE_COLUMNS, width=70))
     out.claims_passed = sum(r.verdict == "pass" for r in results)
     out.claims_total = len(results)
-    echo(f"{out.claims_passed} of {out.claims_total} claims pass")
+    unsure = sum(r.verdict == "inconclusive" for r in results)
+    echo(f"{out.claims_passed} of {out.claims_total} claims pass"
+         + (f", {unsure} inconclusive (within the sensors' noise)" if unsure else ""))
 
     sweep_file = EXPERIMENTS_DIR / "sweep.toml"
     study("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd", [sweep_file, CLAIMS_FILE],
@@ -241,3 +254,15 @@ def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progres
     for line in result.summary:
         echo(line)
     return write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir)
+
+
+def _excitation_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                      data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.excitation import draw_excitation
+    from repro.studies.excitation import excitation_lines, run_excitation, write_excitation_table
+
+    study = run_excitation(store=store, executor=executor, force=force,
+                           progress=progress("excitation"))
+    for line in excitation_lines(study):
+        echo(line)
+    return [write_excitation_table(study, data_dir), *draw_excitation(study, fig_dir)]

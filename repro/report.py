@@ -82,7 +82,8 @@ class ReportInputs:
 
 
 def reproduction_mark(results: Iterable[ClaimResult]) -> str:
-    """[Re] if every claim passes, [~Re] if some do, [¬Re] if none does."""
+    """[Re] if every claim passes, [~Re] if some do, [¬Re] if none does; an "inconclusive"
+    claim (within the sensors' noise) counts as not reproduced, as do fail and n/a."""
     verdicts = [r.verdict for r in results]
     passed = sum(v == "pass" for v in verdicts)
     if verdicts and passed == len(verdicts):
@@ -735,11 +736,61 @@ def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
 # The report
 # ---------------------------------------------------------------------------------------------
 
+def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Path | None,
+                       figures_dir: Path, report_dir: Path) -> str:
+    """The excitation study's figure and table (``repro excitation``, read from
+    ``<data_dir>/excitation.csv``) and each figure's undamped run in units of the noise floor
+    (:func:`repro.studies.excitation.undamped_excitation`)."""
+    import pandas as pd
+
+    from repro.analysis.claims import NOISE_MULTIPLE
+    from repro.studies.excitation import TABLE_NAME, undamped_excitation
+
+    tr_text = ("The motions are designed from the arm's limits (`repro trajectories --design`, "
+               "values and sources in `experiments/base.toml`), never from a damper result. "
+               "Each figure's undamped run (Fig. 9 and 10 have none: their PD baseline), its "
+               "largest 1 Hz high-passed reading over the run (peak) and its residual RMS over "
+               "the 2 s after the motion (noise included, so pure noise reads 1), in units of "
+               "one reading's noise std. A claim comparing runs that both stay below "
+               f"{NOISE_MULTIPLE:g} x the noise is reported inconclusive.\n\n")
+    try:
+        rows = undamped_excitation(runs)
+    except LookupError as e:
+        rows, tr_text = [], tr_text + f"({e})\n\n"
+    table = _table(["figure", "run", "trajectory", "what", "noise (mm)", "peak (mm)",
+                    "peak / noise", "residual (mm)", "residual / noise"],
+                   [[r["figure"], f"`{r['run']}`", r["trajectory"], r["what"],
+                     _fmt(r.get("noise_mm", math.nan), 3),
+                     _fmt(r.get("peak_mm", math.nan), 3),
+                     _fmt(r.get("peak_to_noise", math.nan), 3),
+                     _fmt(r.get("residual_mm", math.nan), 3),
+                     _fmt(r.get("residual_to_noise", math.nan), 3)] for r in rows])
+    out = [tr_text + table]
+    path = data_dir / TABLE_NAME if data_dir is not None else None
+    if path is not None and path.is_file():
+        t = pd.read_csv(path, keep_default_na=False, na_values=[""])
+        fig = figures_dir / "excitation.png"
+        link = (f"![excitation]({os.path.relpath(fig, report_dir)})\n\n" if fig.is_file()
+                else "")
+        out.append("The excitation study (`repro excitation`, `data/excitation.csv`): T1 "
+                   "under rigid-body control only for each velocity profile and move time, the "
+                   "residual RMS after the motion against the noise floor; a reader sees "
+                   "whether an experiment sits at a notch of its profile's spectrum.\n\n"
+                   + link + _table(["profile", "move time (s)", "residual (mm, noise removed)",
+                                   "residual / noise", "peak / noise", "status", "designed"],
+                                  [[r.profile, _fmt(r.move_time_s, 4), _fmt(r.residual_mm, 3),
+                                    _fmt(r.residual_to_noise, 3), _fmt(r.peak_to_noise, 3),
+                                    r.status, str(r.designed or "")]
+                                   for r in t.itertuples()]))
+    return "\n\n".join(out)
+
+
 def render_report(inputs: ReportInputs) -> str:
     """The report's markdown."""
     results = inputs.results
     mark = reproduction_mark(results)
     passed = sum(r.verdict == "pass" for r in results)
+    unsure = sum(r.verdict == "inconclusive" for r in results)
     scope = {"[Re]": "full", "[~Re]": "partial", "[¬Re]": "failed"}[mark]
     figs = _figures_section(inputs.figures_dir, inputs.report_dir)
     notes = deviation_notes(results, inputs.runs)
@@ -748,7 +799,9 @@ def render_report(inputs: ReportInputs) -> str:
         f"# {mark} {TITLE}",
         f"A simulation reproduction of {AUTHORS}, \"{TITLE}\". Result: **{scope} "
         f"reproduction**, {passed} of {len(results)} claims reproduced (the claims table "
-        f"below decides the mark: [Re] all, [~Re] some, [¬Re] none).",
+        f"below decides the mark: [Re] all, [~Re] some, [¬Re] none)"
+        + (f"; {unsure} claim{'s' * (unsure != 1)} inconclusive (the comparison sits within "
+           f"the sensors' noise) and counted as not reproduced" if unsure else "") + ".",
         "## What was reproduced and how",
         "The paper's test-bed (a PUMA 560 on an X-shaped platform supported by four springs) is "
         "replaced by a simulation; every number the simulation uses is in "
@@ -776,6 +829,8 @@ def render_report(inputs: ReportInputs) -> str:
         "with a red cross.\n\n"
         + figs,
         _animation_section(inputs.figures_dir, inputs.report_dir),
+        "## How strongly the experiments excite the platform",
+        excitation_section(inputs.runs, inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## The paper's claims, checked",
         "Each claim is the paper's sentence, an operational criterion on the stored data, the "
         "measured value and a verdict from the data. Thresholds were fixed by the reasoning "

@@ -16,6 +16,7 @@ from repro.loop.trajectories import (
     bench_motion,
     make_trajectory,
     sample,
+    time_law,
 )
 from repro.model.params import load_params
 from repro.model.puma import (
@@ -77,8 +78,8 @@ def test_rates_are_the_derivatives_of_the_angles(trajectories, name):
 
 
 @pytest.mark.parametrize("name", MOVING)
-def test_acceleration_is_continuous(trajectories, name):
-    traj = trajectories[name]
+def test_minimum_jerk_acceleration_is_continuous(name):
+    traj = make_trajectory(P.replace(**{"trajectories.profile": "minimum-jerk"}), name)
     t = grid(traj, rate=2000.0)
     _, _, thdd = sample(traj, t)
     # a bounded jerk changes the acceleration by at most jerk * dt between samples; a jump of
@@ -148,7 +149,7 @@ def test_t2_end_effector_follows_a_closed_circle_from_the_rest_position(trajecto
     k = len(t) // 3
     v = jacobian(MODEL, theta[k])[:3] @ theta_dot[k]
     s = t[k] / tr.t2_duration
-    sdot = (30 * s**2 - 60 * s**3 + 30 * s**4) / tr.t2_duration
+    sdot = time_law(tr.profile, tr.trapezoid_blend)(s)[1] / tr.t2_duration
     speed = tr.t2_radius * abs(tr.t2_sweep) * sdot
     assert abs(np.linalg.norm(v) - speed) < 1e-9
     assert abs(v[1]) < 1e-12

@@ -4,9 +4,10 @@
 of :mod:`repro.analysis.metrics` on named runs of an experiment, a time window, a statistic, a
 comparison
 and a threshold) and why that threshold. :func:`evaluate_claims` measures every claim on the
-runs and gives a verdict from the data alone: "pass", "fail", or "n/a" when the data cannot
-answer (a window beyond a stable run's end, a metric that is not defined). A failing claim is
-reported as failing. What an unstable run means is the claim's own ``if_unstable``; an unstable
+runs and gives a verdict from the data alone: "pass", "fail", "inconclusive" when the comparison
+sits within the sensors' noise (:data:`NOISE_MULTIPLE`), or "n/a" when the data cannot answer (a
+window beyond a stable run's end, a metric that is not defined). A failing claim is reported as
+failing. What an unstable run means is the claim's own ``if_unstable``; an unstable
 or failed reference run, or a failed run, fails the claim.
 
 :func:`check_claims` reads the runs from the store (never simulates) and returns the table rows
@@ -24,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from repro.analysis import metrics as mt
-from repro.analysis.grid import SweepResult
+from repro.analysis.grid import PointMetrics, SweepResult
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
 from repro.runs.experiment import experiments_runs
 from repro.runs.store import RunStore, StoredRun
@@ -32,7 +33,18 @@ from repro.runs.store import RunStore, StoredRun
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
 #: Possible verdicts.
-VERDICTS = ("pass", "fail", "n/a")
+VERDICTS = ("pass", "fail", "inconclusive", "n/a")
+#: A vibration comparison (residual_rms, oscillation_rms, settling_time) is "inconclusive" on a
+#: sensor when neither compared run (the run and its reference or band reference) rises above
+#: this multiple of the reading's noise std (:func:`repro.analysis.metrics.reading_noise_rms`)
+#: in the claim's window (RMS about the mean, noise included: pure noise reads 1). Reason, fixed
+#: from the claims' thresholds before looking at any result: a run cannot read below the noise,
+#: so with the larger run at k x noise a ratio can be measured only down to 1/k and up to k;
+#: the claims' strongest thresholds are a halving and a doubling (0.5, 2.0), so k must exceed 2,
+#: and 3 leaves a margin of 1.5 for the noise floor's spread and the vibration's own decay.
+NOISE_MULTIPLE = 3.0
+#: Metrics whose comparison the noise can decide (vibration of the rope sensors).
+_NOISY_METRICS = ("residual_rms", "oscillation_rms", "settling_time")
 #: Comparison operators of the criteria.
 OPS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
@@ -173,6 +185,7 @@ class ClaimResult:
     threshold_text: str = ""    # grid kinds: the criterion's thresholds in words
     value: float = math.nan     # grid kinds: the claim's main number (for maps)
     trajectory: str = ""        # grid kinds: the trajectory of the grid
+    noise: dict[str, float] = field(default_factory=dict)  # larger run's RMS / noise floor
 
     @property
     def id(self) -> str:
@@ -180,7 +193,7 @@ class ClaimResult:
 
     @property
     def holds(self) -> bool | None:
-        """True for pass, False for fail, None for n/a."""
+        """True for pass, False for fail, None for inconclusive and n/a."""
         return {"pass": True, "fail": False}.get(self.verdict)
 
     def threshold(self) -> str:
@@ -195,6 +208,11 @@ class ClaimResult:
             return self.measured_text
         unit = "" if self.claim.unit == "-" else f" {self.claim.unit}"
         text = ", ".join(f"{k} {_fmt(v)}{unit}" for k, v in self.values.items())
+        if self.verdict == "inconclusive":
+            within = ", ".join(f"{k} {v:.2f}" for k, v in self.noise.items()
+                               if v < NOISE_MULTIPLE)
+            text += (f" (within the noise: larger run {within} x noise floor < "
+                     f"{NOISE_MULTIPLE:g})")
         if self.note:
             text = f"{text} ({self.note})" if text else self.note
         return text
@@ -447,10 +465,47 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
             raw[name] = (value,) if math.isnan(band) else (value, band * 1e3)
     if any(math.isnan(v) for v in values.values()):
         return ClaimResult(claim, values, raw, "n/a", "metric not defined on this data")
+    noise = noise_levels(claim, data)
     test = OPS[claim.op]
-    ok = [test(v, claim.threshold) for v in values.values()]
-    passed = all(ok) if claim.combine == "all" else any(ok)
-    return ClaimResult(claim, values, raw, "pass" if passed else "fail")
+    ok = {k: test(v, claim.threshold) for k, v in values.items()}
+    clear = {k: noise.get(k, math.inf) >= NOISE_MULTIPLE for k in values}
+    return ClaimResult(claim, values, raw, combine_verdict(ok, clear, claim.combine),
+                       noise=noise)
+
+
+def noise_levels(claim: Claim, data: Mapping[str, StoredRun]) -> dict[str, float]:
+    """Per sensor of a vibration claim (:data:`_NOISY_METRICS`): the larger, over the compared
+    runs (the run and its reference or band reference), of the RMS about the mean in the claim's
+    window in units of the reading's noise std; empty for other metrics or with no compared
+    run."""
+    others = [lb for lb in (claim.reference, claim.band_reference) if lb]
+    if claim.metric not in _NOISY_METRICS or not others:
+        return {}
+    out = {}
+    for signal in claim.signals:
+        levels = []
+        for lb in dict.fromkeys([claim.run, *others]):
+            r = data[lb]
+            floor = mt.reading_noise_rms(r.config)
+            start, stop = claim.window.bounds(r)
+            rms = mt.residual_rms(r, str(signal), start, stop)
+            levels.append(rms / floor if floor > 0 else math.inf)
+        out[_signal_name(signal)] = max(levels)
+    return out
+
+
+def combine_verdict(ok: Mapping[str, bool], clear: Mapping[str, bool], combine: str) -> str:
+    """A claim's verdict from each signal's comparison (``ok``) and whether it rises above the
+    noise (``clear``): "all" fails on any clear failure, is inconclusive if a signal within
+    the noise remains, else passes; "any" passes on any clear pass, is inconclusive if a signal
+    within the noise remains, else fails."""
+    if combine == "all":
+        if any(not ok[k] and clear[k] for k in ok):
+            return "fail"
+        return "inconclusive" if not all(clear.values()) else "pass"
+    if any(ok[k] and clear[k] for k in ok):
+        return "pass"
+    return "inconclusive" if not all(clear.values()) else "fail"
 
 
 def _evaluate_grid_claim(claim: GridClaim, result: SweepResult) -> ClaimResult:
@@ -460,8 +515,30 @@ def _evaluate_grid_claim(claim: GridClaim, result: SweepResult) -> ClaimResult:
                        threshold_text=threshold, value=value, trajectory=result.trajectory)
 
 
-def _verdict(ok: bool | None) -> str:
+def _verdict(ok: bool | str | None) -> str:
+    if isinstance(ok, str):  # "inconclusive"
+        return ok
     return "n/a" if ok is None else ("pass" if ok else "fail")
+
+
+def grid_noise_level(vibrations: Iterable[float], floor: float) -> float:
+    """The larger of grid points' raw residual RMS (noise included: sqrt(vibration^2 +
+    floor^2); ``vibrations`` m, noise removed, as :class:`PointMetrics` holds them) in units of
+    the noise floor ``floor`` (m; inf without noise)."""
+    if not floor > 0:
+        return math.inf
+    return max(math.hypot(v, floor) for v in vibrations) / floor
+
+
+def _within_noise(measured: str, ok: bool, point: PointMetrics, other_vibration: float
+                  ) -> tuple[str, bool | str]:
+    """A ratio claim of two grid points: inconclusive when neither rises above
+    :data:`NOISE_MULTIPLE` x the noise floor (as for the metric kind)."""
+    level = grid_noise_level((point.vibration, other_vibration), point.noise_floor)
+    if level >= NOISE_MULTIPLE:
+        return measured, ok
+    return (f"{measured} (within the noise: larger run {level:.2f} x noise floor < "
+            f"{NOISE_MULTIPLE:g})", "inconclusive")
 
 
 def _eval_unstable(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, float]:
@@ -505,7 +582,11 @@ def _eval_nn_best(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, 
                 f"{r.nn.joint_error / r.rigid.joint_error:.2f}x rigid")
     if not r.nn.stable:
         return f"NN run {r.nn.status}", threshold, False, math.nan
-    return measured, threshold, bool(nn_track and ratio < limit), ratio
+    if not nn_track:
+        return measured, threshold, False, ratio
+    measured, ok = _within_noise(measured, bool(ratio < limit), r.nn,
+                                 float(best.vibration_m))
+    return measured, threshold, ok, ratio
 
 
 def _eval_nn_rigid(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, float]:
@@ -518,7 +599,8 @@ def _eval_nn_rigid(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None,
     ratio = _ratio(r.nn.vibration, r.rigid.vibration)
     measured = (f"NN {fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
                 f"(ratio {ratio:.2f})")
-    return measured, threshold, bool(ratio <= limit), ratio
+    measured, ok = _within_noise(measured, bool(ratio <= limit), r.nn, r.rigid.vibration)
+    return measured, threshold, ok, ratio
 
 
 def _ratio(a: float, b: float) -> float:
@@ -533,7 +615,7 @@ def fmt_mm(x: float) -> str:
 
 
 _GRID_EVALUATORS: dict[str, Callable[[SweepResult, GridClaim],
-                                     tuple[str, str, bool | None, float]]] = {
+                                     tuple[str, str, bool | str | None, float]]] = {
     "gain-instability": _eval_unstable,
     "nn-vs-best-pd": _eval_nn_best,
     "nn-vs-rigid": _eval_nn_rigid,

@@ -71,10 +71,15 @@ def trapezoidal(s: float, blend: float) -> tuple[float, float, float]:
     """Trapezoidal velocity (linear segment with parabolic blends) on s in [0, 1]: value, d/ds,
     d2/ds2. Constant acceleration 1 / (b (1 - b)) for s in [0, b], peak speed 1 / (1 - b) to
     1 - b, constant deceleration to rest at s = 1 (``blend`` b in (0, 0.5]; 0.5 is the
-    triangle). Value and velocity are continuous, the acceleration steps at 0, b, 1 - b, 1."""
+    triangle). Value and velocity are continuous, the acceleration steps at 0, b, 1 - b, 1; at
+    rest (zero acceleration) for s <= 0 and s >= 1, so the step lies just after the start and
+    just before the end."""
     if not 0.0 < blend <= 0.5:
         raise ValueError(f"trapezoid blend must be in (0, 0.5], got {blend!r}")
-    s = min(max(s, 0.0), 1.0)
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
     v = 1.0 / (1.0 - blend)
     a = v / blend
     if s < blend:

@@ -17,7 +17,7 @@ Ratios to the noise use the raw RMS of the readings (noise included), so pure no
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -129,6 +129,7 @@ class ExcitationStudy:
 
 def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = None,
                    executor: Executor | None = None, *, force: bool = False,
+                   retry_failed: bool = False,
                    progress: Callable[[ProgressState], None] | None = None) -> ExcitationStudy:
     """Run (what is not stored of) the study and tabulate it: one row per profile and move
     time (profile, move_time_s, motion_time_s, status, noise_mm, residual_mm, residual_to_noise,
@@ -136,7 +137,8 @@ def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = 
     spec = spec if spec is not None else load_excitation_spec()
     store = store if store is not None else RunStore()
     configs = excitation_configs(spec)
-    report = run_points(configs, store, executor, force=force, progress=progress)
+    report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
+                        progress=progress)
     report.raise_if_lost("excitation study")
     tr = spec.params.trajectories
     designed = {round(tr.t1_fast_move_time, 6): "T1-fast", round(tr.t1_slow_move_time, 6):
@@ -166,16 +168,21 @@ def write_excitation_table(study: ExcitationStudy, data_dir: str | Path) -> Path
                              study.table.to_csv(index=False, float_format="%.6g"))
 
 
-def undamped_excitation(store: RunStore, window: float = 2.0) -> list[dict[str, Any]]:
-    """:func:`vibration_to_noise` of each figure's undamped run (:data:`UNDAMPED_RUNS`) from the
-    store (never simulates; a missing run raises ``LookupError``)."""
-    from repro.runs.experiment import experiment_runs, load_experiment
+def undamped_excitation(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore,
+                        window: float = 2.0) -> list[dict[str, Any]]:
+    """:func:`vibration_to_noise` of each figure's undamped run (:data:`UNDAMPED_RUNS`), from
+    ``runs[experiment][label]`` or a run store (never simulates; a missing run raises
+    ``LookupError``). Rows: figure, run, what, trajectory, status, noise_mm, peak_mm,
+    peak_to_noise, residual_mm (raw), residual_to_noise."""
+    if isinstance(runs, RunStore):
+        from repro.runs.experiment import experiments_runs
 
+        runs = experiments_runs(dict.fromkeys(e for e, _, _ in UNDAMPED_RUNS), runs)
     rows = []
-    cache: dict[str, dict[str, StoredRun]] = {}
     for exp, label, what in UNDAMPED_RUNS:
-        runs = cache.setdefault(exp, experiment_runs(load_experiment(exp), store))
-        run = runs[label]
+        if exp not in runs or label not in runs[exp]:
+            raise LookupError(f"no stored run {exp}:{label} (run the experiments first)")
+        run = runs[exp][label]
         row: dict[str, Any] = {"figure": exp, "run": label, "what": what,
                                "trajectory": run.config["run"]["trajectory"],
                                "status": run.status}
@@ -198,4 +205,17 @@ def excitation_lines(study: ExcitationStudy) -> list[str]:
         out.append(f"{r.profile:13s} move {r.move_time_s:6.3f} s: residual {r.residual_mm:.4f} mm"
                    f" = {r.residual_to_noise:5.2f} x noise, peak {r.peak_to_noise:6.1f} x noise"
                    f" ({r.status}){mark}")
+    return out
+
+
+def undamped_lines(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore) -> list[str]:
+    """:func:`undamped_excitation` in words."""
+    out = ["undamped runs (Fig. 9/10: PD baseline), in units of one reading's noise std:"]
+    for r in undamped_excitation(runs):
+        if r["status"] != "ok":
+            out.append(f"{r['figure']}:{r['run']} {r['status']}")
+            continue
+        out.append(f"{r['figure']:5s} {r['run']:13s} {r['trajectory']:8s} peak "
+                   f"{r['peak_mm']:.4f} mm = {r['peak_to_noise']:6.1f} x noise, residual "
+                   f"{r['residual_mm']:.4f} mm = {r['residual_to_noise']:5.2f} x noise")
     return out
