@@ -780,7 +780,7 @@ def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Pa
                                    "residual / noise", "peak / noise", "status", "designed"],
                                   [[r.profile, _fmt(r.move_time_s, 4), _fmt(r.residual_mm, 3),
                                     _fmt(r.residual_to_noise, 3), _fmt(r.peak_to_noise, 3),
-                                    r.status, str(r.designed or "")]
+                                    r.status, r.designed if isinstance(r.designed, str) else ""]
                                    for r in t.itertuples()]))
     return "\n\n".join(out)
 
@@ -859,6 +859,8 @@ def render_report(inputs: ReportInputs) -> str:
         "repro run fig8            # one experiment (stored runs are reused)\n"
         "repro fig8                # redraw one figure from the stored runs\n"
         "repro check               # the claims table\n"
+        "repro trajectories --design  # the durations from the torque limits (base.toml lines)\n"
+        "repro excitation          # residual vibration against move time, per profile\n"
         "repro report              # this file\n"
         "repro compare 8 a.csv ... # overlay digitized published curves and score them\n"
         "repro sweep pd-gains      # beyond the paper: the PD gain sweep and its claims\n"

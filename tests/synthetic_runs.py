@@ -102,7 +102,11 @@ def store_figure_runs(store) -> None:  # noqa: ANN001 - a repro.runs.store.RunSt
 
     for n in (7, 8, 9, 10):
         exp = load_experiment(f"fig{n}")
-        runs = figure_runs(n)
+        configs = {spec.label: run_config(exp, spec, stored_signs(store)) for spec in exp.runs}
+        # each synthetic run's motion ends when its experiment's trajectory does
+        timing = {label: {"motion_time": c["run"]["motion_time"],
+                          "duration": c["run"]["duration"]} for label, c in configs.items()}
+        runs = figure_runs(n, **timing)
         for spec in exp.runs:
             cols = {k: v.to_numpy() for k, v in runs[spec.label].to_pandas().items()}
-            store.put(run_config(exp, spec, stored_signs(store)), cols, label=spec.label)
+            store.put(configs[spec.label], cols, label=spec.label)

@@ -16,6 +16,7 @@ import synthetic_runs as syn
 from repro.analysis import metrics as mt
 from repro.analysis.claims import (
     TABLE_COLUMNS,
+    VERDICTS,
     ClaimsError,
     check_claims,
     evaluate_claim,
@@ -271,7 +272,10 @@ def test_check_claims_reads_the_store_and_returns_table_rows(tmp_path):
     assert len(rows) == len(CLAIMS)
     for row in rows:
         assert set(TABLE_COLUMNS) <= set(row)
-        assert row["verdict"] in ("pass", "fail", "n/a")
-    assert {r.claim.id: r.verdict for r in results}["fig8-damped-rms"] == "pass"
+        assert row["verdict"] in VERDICTS
+    # the synthetic NN run deviates 0.5 mm against 2 mm at the end point (stored with the real
+    # sensors' noise floor, the vibration claims on these small synthetic signals may be
+    # inconclusive)
+    assert {r.claim.id: r.verdict for r in results}["fig10-endpoint"] == "pass"
     with pytest.raises(LookupError, match="not stored"):
         check_claims(RunStore(tmp_path / "empty", code="test"))

@@ -62,7 +62,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert report.exists() and "claims" in report.read_text()
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
-                    "robustness Monte Carlo", "== report =="):
+                    "robustness Monte Carlo", "excitation: residual vibration",
+                    "undamped runs", "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
     assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
@@ -74,16 +75,20 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     mtimes = [p.stat().st_mtime_ns for p in runs]
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    assert r.output.count("up to date:") == 5  # signs, placement, animation, sweep, Monte Carlo
+    # signs, placement, animation, excitation, sweep, Monte Carlo
+    assert r.output.count("up to date:") == 6
+    assert (data / "excitation.csv").exists() and (figs / "excitation.png").exists()
+    assert "## How strongly the experiments excite the platform" in report.read_text()
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
     # the same pipeline from Python, as a library call: nothing to do, every study reused
     from repro.pipeline import reproduce
 
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
-    assert sorted(done.reused) == ["animation", "montecarlo", "placement", "sign_matrix",
-                                   "sweep_pd"]
-    assert done.claims_total == 9 and f"{done.claims_passed} of 9 claims pass" in lines
+    assert sorted(done.reused) == ["animation", "excitation", "montecarlo", "placement",
+                                   "sign_matrix", "sweep_pd"]
+    assert done.claims_total == 9
+    assert any(x.startswith(f"{done.claims_passed} of 9 claims pass") for x in lines)
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
 
 
