@@ -298,7 +298,9 @@ def regenerate_runs(store: Any = None, figures: Iterable[int] = FIGURES,
         if progress:
             progress(f"Fig. {n}: runs of {experiment_name(n)}")
         stored = run_experiment(load_experiment(experiment_name(n)), store)
-        out[n] = {label: r for label, r in stored.items()}
+        # in-memory copies: the default store is a temporary folder, deleted on return, and a
+        # stored run reads its columns lazily
+        out[n] = {label: r.replaced() for label, r in stored.items()}
     return out
 
 
