@@ -62,7 +62,8 @@ def test_curves_are_the_trajectories():
         np.testing.assert_allclose(data.theta[name][:, 2].min(), tr.t1_move[2], atol=1e-12)
     path = data.t2_path
     np.testing.assert_allclose(path[0], path[-1], atol=1e-12)  # closed
-    np.testing.assert_allclose(np.ptp(path[:, 2]), 2 * tr.t2_radius, atol=1e-6)
+    # the extremes fall between the figure's samples: r (1 - cos(dphi / 2)) of its spacing
+    np.testing.assert_allclose(np.ptp(path[:, 2]), 2 * tr.t2_radius, atol=2e-5)
 
 
 def test_plotting_never_simulates(monkeypatch, tmp_path):

@@ -236,14 +236,17 @@ def test_sweep_part_shows_best_point_boundary_nn_claims_and_map(tmp_path):
     assert "at most 1.5x rigid-only control's 10.00 mrad" in sweep
     assert f"noise floor {1e3 * r.rigid.noise_floor:.4f} mm removed" in sweep
     assert "0.71x the best PD point's vibration: the NN vibrates less" in sweep
-    assert "(claim `nn-beats-best-pd`: **pass**)" in sweep
+    # NN 0.05 mm against best PD 0.07 mm on a 0.026 mm noise floor: both below 3x the noise
+    assert "(claim `nn-beats-best-pd`: **inconclusive**)" in sweep
     assert "](figures/sweep_pd_T1-fast.png)" in sweep and "`data/sweep_pd_T1-fast.csv`" in sweep
     # the claims table: every claim with its criterion and the verdict the data give
     for c in r.claims:
         row = next(x for x in sweep.splitlines() if x.startswith(f"| `{c.id}`"))
         assert c.claim.criterion().split(";")[0] in row and c.threshold() in row
         assert row.rstrip().endswith(f"**{c.verdict}** |")
-    assert {c.verdict for c in r.claims} == {"pass"}
+    assert {c.id: c.verdict for c in r.claims} == {
+        "pd-gains-unstable": "pass", "nn-beats-best-pd": "inconclusive",
+        "nn-damps-vs-rigid": "pass"}
 
 
 def test_sweep_verdicts_follow_the_data(tmp_path):

@@ -38,7 +38,8 @@ def test_factors_change_the_intended_parameters():
     q = apply_factor(p, "servo_damping", 0.5, "T1-fast")
     assert np.allclose(q.controller.kv, 10.0) and np.allclose(q.controller.kp, p.controller.kp)
     q = apply_factor(p, "move_time_scale", 1.25, "T1-fast")
-    assert q.trajectories.t1_fast_move_time == pytest.approx(1.0)
+    assert q.trajectories.t1_fast_move_time == pytest.approx(1.25 * p.trajectories
+                                                             .t1_fast_move_time)
     q = apply_factor(p, "move_time_scale", 0.5, "T2")
     assert q.trajectories.t2_duration == pytest.approx(0.5 * p.trajectories.t2_duration)
     for f in FACTORS:  # the nominal value reproduces the base parameters

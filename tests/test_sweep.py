@@ -92,7 +92,8 @@ def test_sweep_points_are_the_experiments_runs():
     assert gain_label(1000.0, 0.1) == "kdp1000-kdv0.1"
 
 
-def _result(rows, nn=(0.5e-4, 0.011, "ok"), rigid=(1.0e-4, 0.010, "ok"), tol=1.5):
+def _result(rows, nn=(0.5e-4, 0.011, "ok"), rigid=(1.0e-4, 0.010, "ok"), tol=1.5,
+            floor=2.6e-5):
     kdp = sorted({r[0] for r in rows})
     kdv = sorted({r[1] for r in rows})
     table = pd.DataFrame([{"kdp": p, "kdv": v, "status": s, "reason": "", "vibration_m": vib,
@@ -101,7 +102,7 @@ def _result(rows, nn=(0.5e-4, 0.011, "ok"), rigid=(1.0e-4, 0.010, "ok"), tol=1.5
                            "key": "k"} for p, v, s, vib, err in rows])
 
     def pm(v):
-        return PointMetrics(v[2], "", math.nan, math.nan, v[0], 2.6e-5, v[1], 8.0, 0.1, "k")
+        return PointMetrics(v[2], "", math.nan, math.nan, v[0], floor, v[1], 8.0, 0.1, "k")
 
     return SweepResult("T1-fast", np.array(kdp), np.array(kdv), table, pm(nn), pm(rigid), tol)
 
@@ -136,9 +137,14 @@ def test_claims_pass_on_a_grid_that_shows_them():
     v = _verdicts(_result(GRID))
     assert v["pd-gains-unstable"].verdict == "pass"       # growth 3x, monotone boundary
     assert v["pd-gains-unstable"].value == pytest.approx(3.0)
-    assert v["nn-beats-best-pd"].verdict == "pass"        # 0.5 < 0.7 (best PD)
+    # NN 0.05 mm < best PD 0.07 mm, but both within 3x the 0.026 mm noise floor
+    assert v["nn-beats-best-pd"].verdict == "inconclusive"
+    assert "within the noise" in v["nn-beats-best-pd"].measured_text
     assert v["nn-beats-best-pd"].value == pytest.approx(0.5e-4 / 0.7e-4)
-    assert v["nn-damps-vs-rigid"].verdict == "pass"       # 0.5 <= 0.5
+    assert v["nn-damps-vs-rigid"].verdict == "pass"       # 0.5 <= 0.5; rigid 3.97x the noise
+    # the same grid on quieter sensors: the comparison is resolved, and passes
+    quiet = _verdicts(_result(GRID, floor=1.0e-5))
+    assert quiet["nn-beats-best-pd"].verdict == "pass"    # 0.5 < 0.7 (best PD)
 
 
 def test_claims_fail_where_the_data_contradict_them():
