@@ -25,17 +25,23 @@ PACKAGES = ("repro", "exudyn", "numpy", "scipy", "pandas", "pyarrow")
 SIMULATION_PACKAGES = ("model", "control", "loop")
 
 
-def simulation_files(packages: tuple[str, ...] = SIMULATION_PACKAGES) -> list[Path]:
-    """The ``.py`` files of ``packages`` (sub-packages of ``repro``), sorted."""
-    return sorted(p for pkg in packages for p in (_PACKAGE_DIR / pkg).rglob("*.py"))
+def simulation_files(packages: tuple[str, ...] = SIMULATION_PACKAGES,
+                     package_dir: str | Path | None = None) -> list[Path]:
+    """The ``.py`` files of ``packages`` (sub-packages of ``repro``, or of the copy of it at
+    ``package_dir``), sorted."""
+    root = Path(package_dir) if package_dir is not None else _PACKAGE_DIR
+    return sorted(p for pkg in packages for p in (root / pkg).rglob("*.py"))
 
 
-def code_version(packages: tuple[str, ...] = SIMULATION_PACKAGES) -> str:
+def code_version(packages: tuple[str, ...] = SIMULATION_PACKAGES,
+                 package_dir: str | Path | None = None) -> str:
     """sha256 (hex) over the relative paths and contents of :func:`simulation_files`, so a
-    change of the simulation code recomputes the runs and nothing else does."""
+    change of the simulation code recomputes the runs and nothing else does. ``package_dir``:
+    a copy of the package to hash instead of the running one (for tests)."""
+    root = Path(package_dir) if package_dir is not None else _PACKAGE_DIR
     h = hashlib.sha256()
-    for path in simulation_files(packages):
-        rel = path.relative_to(_PACKAGE_DIR).as_posix()
+    for path in simulation_files(packages, root):
+        rel = path.relative_to(root).as_posix()
         data = path.read_bytes()
         h.update(f"{rel}\0{len(data)}\0".encode())
         h.update(data)
