@@ -5,8 +5,6 @@ data, unstable and failed runs, the table)."""
 from __future__ import annotations
 
 import math
-import re
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -28,7 +26,6 @@ from repro.model.sensors import Adc, effective_noise_std
 from repro.runs.experiment import load_experiment
 from repro.runs.store import RunStore, StoredRun
 
-PAPER = Path("/work/shared/paper/000_3ed895351cba9a44.txt")
 CLAIMS = {c.id: c for c in load_claims(evidence="runs")}
 
 
@@ -151,20 +148,6 @@ def test_the_claims_cover_the_issue():
         assert c.criterion()
 
 
-@pytest.mark.skipif(not PAPER.exists(), reason="the paper's text is not available here")
-def test_quoted_sentences_are_the_papers():
-    def norm(s: str) -> str:  # LaTeX math and emphasis in the text: $K_{dp}$ -> K_dp
-        s = " ".join(re.sub(r"[${}\\*]", "", s).split())
-        return re.sub(r" ([,.;:])", r"\1", s)
-
-    text = norm(PAPER.read_text())
-    for c in CLAIMS.values():
-        quote, _, caption = c.sentence.partition(" (Caption: ")
-        parts = quote.split(" ... ") + ([caption[:40]] if caption else [])
-        for part in parts:
-            assert norm(part) in text, (c.id, part)
-
-
 def test_experiments_and_runs_of_the_claims_exist():
     for c in CLAIMS.values():
         labels = {r.label for r in load_experiment(c.experiment).runs}
@@ -273,10 +256,26 @@ def test_check_claims_reads_the_store_and_returns_table_rows(tmp_path):
     for row in rows:
         assert set(TABLE_COLUMNS) <= set(row)
         assert row["verdict"] in VERDICTS
+    # the stored runs give the verdicts the same runs give in memory, with the stored runs'
+    # configs (the real sensor noise sets the settling band's floor and the noise levels)
+    from repro.runs.experiment import run_config, stored_signs
+
+    memory = {}
+    for n in (7, 8, 9, 10):
+        exp = load_experiment(f"fig{n}")
+        configs = {spec.label: run_config(exp, spec, stored_signs(store)) for spec in exp.runs}
+        timing = {lb: {"motion_time": c["run"]["motion_time"],
+                       "duration": c["run"]["duration"]} for lb, c in configs.items()}
+        runs = syn.figure_runs(n, **timing)
+        memory[f"fig{n}"] = {lb: runs[lb.split(".s")[0]].replaced(config=c)
+                             for lb, c in configs.items()}
+    expected = {r.claim.id: r.verdict for r in evaluate_claims(CLAIMS.values(), memory)}
+    assert {row["claim"]: row["verdict"] for row in rows} == expected
+    assert {r.claim.id: r.verdict for r in results} == expected
     # the synthetic NN run deviates 0.5 mm against 2 mm at the end point (stored with the real
     # sensors' noise floor, the vibration claims on these small synthetic signals may be
     # inconclusive)
-    assert {r.claim.id: r.verdict for r in results}["fig10-endpoint"] == "pass"
+    assert expected["fig10-endpoint"] == "pass"
     with pytest.raises(LookupError, match="not stored"):
         check_claims(RunStore(tmp_path / "empty", code="test"))
 

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import re
 
+import pytest
 from click.testing import CliRunner
 
 from repro import __version__
 from repro.cli import main
+from repro.model.params import load_params
 
 
 def run(*args):
@@ -51,6 +53,21 @@ def test_bench_prints_real_time_factor_and_error():
     errs = [float(v) for v in re.findall(r"max joint-angle error\s+([\d.e+-]+) rad", r.output)]
     assert "rigid-only" in r.output and "NN damper" in r.output
     assert len(errs) == 2 and min(rtf) > 0
+    # each loop's factor is the simulated duration over its printed median wall time (both
+    # printed rounded), and the loops run faster than real time even on a loaded machine
+    duration = load_params().bench.duration
+    walls = [float(v) for v in re.findall(r"wall time per run\s+([\d.]+) s \(median", r.output)]
+    factors = [float(v) for v in re.findall(r"real-time factor\s+([\d.]+)x wall", r.output)]
+    assert len(walls) == len(factors) == 2
+    for wall, factor in zip(walls, factors, strict=True):
+        # wall printed to 1 ms, the factor to 0.1
+        assert factor == pytest.approx(duration / wall, rel=0.0006 / wall, abs=0.06)
+        assert factor > 1.0
+    # real time (section IV.B): the controller's median time per sample is within the sample
+    ctrl = [float(v) for v in re.findall(r"controller per sample\s+([\d.]+) us median",
+                                         r.output)]
+    assert len(ctrl) == 2
+    assert all(0 < c < 1e6 / load_params().simulation.sample_rate for c in ctrl)
     # accuracy is deterministic, unlike speed: it is asserted for the rigid-only loop at the
     # base file's step (issue 14's target; tests/test_motors.py); the NN loop's difference from a
     # finer step is printed (its 12-bit readings make the loop's map discontinuous)

@@ -107,7 +107,22 @@ def test_tiny_study_end_to_end(tiny_study, tmp_path):
     spec = load_montecarlo_spec(tiny_study)
     result = run_montecarlo(spec, RunStore(tmp_path / "data"), SerialExecutor())
     assert len(result.samples) == 6 and result.pd_gains == (100.0, 1.0)
-    assert set(result.samples.status) <= {"ok", "unstable", "failed"}
+    s = result.samples
+    # rigid control, small PD gains and the NN are stable on plants within 20 % of the
+    # reference over 2 s: every run ends "ok"; a crash (stored as "failed") or an instability
+    # here is a regression
+    assert (s.status == "ok").all(), s[["sample", "controller", "status", "reason"]]
+    assert (s.vibration_m > 0).all() and (s.joint_error_rad > 0).all()
+    assert np.isfinite(s[["vibration_m", "joint_error_rad"]].to_numpy()).all()
+    assert list(result.summary.stable) == ["2/2"] * 3
+    # the paired comparisons are the samples' own numbers, sample by sample
+    vib = s.pivot(index="sample", columns="controller", values="vibration_m")
+    paired = result.paired.set_index("comparison")
+    for name, a, b in (("NN vibration < best PD", "nn", "pd"),
+                       ("NN vibration < rigid only", "nn", "none"),
+                       ("best PD vibration < rigid only", "pd", "none")):
+        assert paired.loc[name, "fraction"] == (vib[a] < vib[b]).mean(), name
+        assert paired.loc[name, "median ratio"] == pytest.approx((vib[a] / vib[b]).median())
     assert list(result.summary.controller) == list(CONTROLLERS.values())
     comparisons = list(result.paired.comparison)
     assert "NN vibration < best PD" in comparisons

@@ -10,6 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from repro.analysis.claims import NOISE_MULTIPLE, grid_noise_level
 from repro.model.params import BASE_FILE, ParamsError, load_params
 from repro.runs.executors import SerialExecutor
 from repro.runs.store import RunStore
@@ -99,7 +100,7 @@ def test_tiny_study_end_to_end(tmp_path):
 [sensitivity]
 trajectory = "T1-fast"
 duration = 2.0
-kdp = [0.0, 10000.0]
+kdp = [0.0, 100000.0]
 kdv = [0.0]
 claims = ["pd-gains-unstable", "nn-beats-best-pd", "nn-damps-vs-rigid"]
 [[sensitivity.factors]]
@@ -119,10 +120,36 @@ claims = ["nn-damps-vs-rigid"]
     t = result.table
     assert set(t.kind) == {"nominal", "one-at-a-time", "pair"}
     assert len(t[t.kind == "nominal"]) == 3 and len(t[t.kind == "pair"]) == 1
-    assert set(t.verdict) <= {"pass", "fail", "n/a"}
+    # every setting's runs ran: rigid and NN stable, K_dp = 0 stable, K_dp = 1e5 N m/m
+    # unstable (as in the tiny sweep); a crash would store them as "failed"
+    for sid, r in result.results.items():
+        assert r.rigid.status == "ok" and r.nn.status == "ok", sid
+        assert r.rigid.vibration > 0 and r.nn.vibration > 0, sid
+        if len(r.table):
+            status = {row.kdp: row.status for row in r.table.itertuples()}
+            assert status == {0.0: "ok", 100000.0: "unstable"}, (sid, status)
+    assert "n/a" not in set(t.verdict)
+    noise = NOISE_MULTIPLE
+    for row in t.itertuples():
+        r = result.results[row.setting]
+        quiet = grid_noise_level((r.nn.vibration, r.rigid.vibration), r.nn.noise_floor) < noise
+        if row.claim == "nn-damps-vs-rigid":
+            ratio = r.nn.vibration / r.rigid.vibration
+            assert row.value == pytest.approx(ratio, rel=1e-12)
+            assert row.verdict == ("inconclusive" if quiet else
+                                   "pass" if ratio <= 0.5 else "fail"), row
+        elif row.claim == "nn-beats-best-pd":
+            # the only stable PD point is K = 0, which is rigid control: the same ratio
+            same = t[(t.setting == row.setting) & (t.claim == "nn-damps-vs-rigid")]
+            assert row.value == pytest.approx(float(same.value.iloc[0]), rel=1e-12)
+        else:
+            # one stable point: the joint error cannot grow, so "increase significantly" fails
+            assert row.claim == "pd-gains-unstable"
+            assert (row.value, row.verdict) == (1.0, "fail")
     assert len(result.summary) == 3
     grid = result.pair_grid(spec.pairs[0], "nn-damps-vs-rigid")
-    assert grid.shape == (2, 2) and all(v in ("pass", "fail", "n/a") for v in grid.ravel())
+    pairs = t[t.claim == "nn-damps-vs-rigid"].set_index("setting").verdict
+    assert grid.shape == (2, 2) and set(grid.ravel()) <= set(pairs)
     paths = write_sensitivity_tables(result, tmp_path / "out")
     assert paths[1].read_text().count("\n") == 3
     figs = draw_sensitivity(result, tmp_path / "figs")

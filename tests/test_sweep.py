@@ -5,14 +5,13 @@ sweep with its maps and tables, and the CLI."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from repro.analysis.claims import evaluate_claims, load_claims
+from repro.analysis.claims import NOISE_MULTIPLE, evaluate_claims, grid_noise_level, load_claims
 from repro.analysis.grid import PointMetrics, SweepResult, gain_label
 from repro.cli_studies import sweep_group
 from repro.model.params import BASE_FILE, ParamsError, load_params
@@ -28,7 +27,6 @@ from repro.studies.sweep import (
     write_sweep_tables,
 )
 
-PAPER = Path("/work/shared/paper/000_3ed895351cba9a44.txt")
 FAST = '''[trajectories]
 t1_fast_move_time = 0.4
 t1_dwell = 0.2
@@ -176,14 +174,12 @@ def test_claims_fail_where_the_data_contradict_them():
         == "fail"
 
 
-def test_claims_file_quotes_the_paper():
+def test_claims_file_names_its_claims():
+    """(The quotes are checked against the paper in test_paper_quotes.py.)"""
     claims = {c.id: c for c in load_claims(evidence="grid")}
     assert set(claims) == {"pd-gains-unstable", "nn-beats-best-pd", "nn-damps-vs-rigid"}
-    paper = PAPER.read_text() if PAPER.exists() else ""  # the paper's text, where present
     for c in claims.values():
         assert c.sentence and c.criterion() and c.section
-        if paper:
-            assert c.sentence.replace("*", "") in paper.replace("*", "")
 
 
 def test_tiny_sweep_end_to_end(tiny_study, tmp_path):
@@ -201,7 +197,22 @@ def test_tiny_sweep_end_to_end(tiny_study, tmp_path):
     ok = r.table[r.table.status == "ok"]
     assert (ok.vibration_m > 0).all() and (ok.joint_error_rad > 0).all()
     assert r.nn.stable and r.rigid.stable and r.rigid.vibration > 0
-    assert {c.verdict for c in r.claims} <= {"pass", "fail", "n/a"} and len(r.claims) == 3
+    v = {c.id: c for c in r.claims}
+    assert len(r.claims) == 3 and "n/a" not in {c.verdict for c in r.claims}
+    ratio = r.nn.vibration / r.rigid.vibration
+    quiet = grid_noise_level((r.nn.vibration, r.rigid.vibration),
+                             r.nn.noise_floor) < NOISE_MULTIPLE
+    assert v["nn-damps-vs-rigid"].value == pytest.approx(ratio, rel=1e-12)
+    assert v["nn-damps-vs-rigid"].verdict == ("inconclusive" if quiet else
+                                              "pass" if ratio <= 0.5 else "fail")
+    best = r.best()
+    assert best is not None and best.status == "ok"
+    assert v["nn-beats-best-pd"].value == pytest.approx(r.nn.vibration / best.vibration_m)
+    growth = ok.joint_error_rad.max() / r.table.set_index(["kdp", "kdv"]).joint_error_rad[
+        (0.0, 0.0)]
+    assert v["pd-gains-unstable"].value == pytest.approx(growth, rel=1e-12)
+    # no unstable point within 10 x the paper's gains (K_dp <= 80, K_dv <= 2.5) in this grid
+    assert v["pd-gains-unstable"].verdict == "fail"
     lines = summary_lines(study)
     assert any("best PD" in line for line in lines)
     paths = write_sweep_tables(study, tmp_path / "out")
