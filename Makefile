@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: test reproduce figures bench lint update-baselines clean
+.PHONY: test reproduce figures bench lint update-baselines clean mutation
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -30,6 +30,18 @@ bench: $(STAMP)
 update-baselines: $(STAMP)
 	$(BIN)/python -m repro.figure_gates update
 
+# Mutation testing of the modules that decide results (see [tool.mutmut] in pyproject.toml);
+# slow, not in CI. MUTANTS='repro.analysis.metrics*' restricts the run; results are kept in
+# mutants/ (rerunning retests only what changed; rm -rf mutants to start over).
+MUTANTS ?=
+$(VENV)/.mutmut: $(STAMP)
+	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev,mutation]'
+	touch $@
+
+mutation: $(VENV)/.mutmut
+	-$(BIN)/mutmut run $(MUTANTS)
+	$(BIN)/mutmut results --all true | $(BIN)/python tools/mutation_score.py -v
+
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
@@ -38,4 +50,4 @@ lint: $(STAMP)
 clean:
 	$(PYTHON) -m repro.fileio data figures data/reference figures/baseline .
 	rm -rf data/signs data/*.parquet data/*.csv data/*.txt data/*.json data/*.key figures/*.png figures/*.pdf \
-	       figures/*.svg REPORT.md
+	       figures/*.svg REPORT.md mutants
