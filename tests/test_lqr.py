@@ -134,18 +134,27 @@ def test_run_config_resolves_the_gain(params) -> None:
 
 
 def test_lqr_reduces_free_decay_vibration(params) -> None:
-    """The calibration scenario (a joint-2 pulse at rest, then free decay): the LQR leaves
-    less than half the residual vibration of no damper on every deflection."""
-    from repro.identify.calibration import WINDOW, pulse, residual_rms
+    """A free decay (a 40 N m, 0.125 s pulse on joint 2 at rest, the NN calibration's former
+    scenario): the LQR leaves less than half the residual vibration of no damper on every
+    deflection."""
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import Hold
     from repro.model.plant import ExudynPlant
 
+    window = (1.0, 6.0)  # s: after the pulse, several platform periods
+
+    def pulse(t: float) -> np.ndarray:
+        return np.array([0.0, 40.0 if t < 0.125 - 1e-12 else 0.0, 0.0, 0.0, 0.0, 0.0])
+
+    def residual_rms(t: np.ndarray, delta: np.ndarray) -> np.ndarray:
+        w = (t >= window[0]) & (t <= window[1])
+        return np.sqrt(np.mean((delta[w] - delta[0]) ** 2, axis=0))
+
     plant = ExudynPlant(params)
     hold = Hold(np.array(params.arm.rest_pose))
-    base = simulate(params, hold, WINDOW[1], plant=plant, disturbance=pulse)
+    base = simulate(params, hold, window[1], plant=plant, disturbance=pulse)
     damper = make_damper(params, "lqr", design=resolve_lqr(params))
-    r = simulate(params, hold, WINDOW[1], plant=plant, damper=damper, disturbance=pulse)
+    r = simulate(params, hold, window[1], plant=plant, damper=damper, disturbance=pulse)
     assert base.status == r.status == "ok"
     ratio = residual_rms(r.t, r.delta) / residual_rms(base.t, base.delta)
     assert np.all(ratio < 0.5), ratio
