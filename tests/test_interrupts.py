@@ -112,13 +112,18 @@ def _study_script(tmp_path: Path) -> Path:
     return script
 
 
-def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
+def _start_study(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
+    """A 40-point study on a 2-worker pool in a subprocess, once its workers run."""
     proc = subprocess.Popen([PYTHON, str(_study_script(tmp_path))], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=REPO)
+    assert proc.stdout.readline().strip() == "started"
+    assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
+    return proc, _children(proc.pid)
+
+
+def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
+    proc, workers = _start_study(tmp_path)
     try:
-        assert proc.stdout.readline().strip() == "started"
-        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
-        workers = _children(proc.pid)
         time.sleep(1.0)  # points in flight
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
@@ -130,12 +135,8 @@ def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
 
 
 def test_a_killed_study_leaves_no_worker_behind(tmp_path):
-    proc = subprocess.Popen([PYTHON, str(_study_script(tmp_path))], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, cwd=REPO)
+    proc, workers = _start_study(tmp_path)
     try:
-        assert proc.stdout.readline().strip() == "started"
-        assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
-        workers = _children(proc.pid)
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
         # each worker's watchdog sees its parent gone within about a second
