@@ -92,6 +92,27 @@ def test_minimum_jerk_acceleration_is_continuous(name):
                                    atol=1e-6)
 
 
+@pytest.mark.parametrize("profile", ["minimum-jerk", "trapezoidal"])
+@pytest.mark.parametrize("name", MOVING)
+def test_vectorised_samples_are_the_per_call_values(name, profile):
+    """``samples`` (the closed loop's precomputed references, the limit check's grid) gives
+    what one call per instant gives: T1 to the bit (the same operations), T2 to round-off
+    (numpy's vectorised trigonometry); before, within and after the motion and at its ends."""
+    traj = make_trajectory(P.replace(**{"trajectories.profile": profile}), name)
+    ends = np.r_[0.0, np.cumsum(getattr(traj, "durations", [])), traj.motion_time]
+    t = np.r_[-0.5, grid(traj, rate=257.0), ends, ends - 1e-9, ends + 1e-9]
+    vectorised = traj.samples(t)
+    per_call = [np.array([getattr(traj(float(x)), f) for x in t])
+                for f in ("theta", "theta_dot", "theta_ddot")]
+    for got, want in zip(vectorised, per_call, strict=True):
+        assert got.shape == (len(t), 6)
+        if name.startswith("T1"):
+            np.testing.assert_array_equal(got, want)
+        else:
+            scale = max(1.0, float(np.max(np.abs(want))))
+            np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale)
+
+
 @pytest.mark.parametrize("name", MOVING)
 def test_inside_joint_limits(trajectories, name):
     theta, _, _ = sample(trajectories[name], grid(trajectories[name]))

@@ -23,7 +23,7 @@ import numpy as np
 
 from repro.control.base import Controller, Damper
 from repro.control.computed_torque import ComputedTorque
-from repro.loop.trajectories import JointTrajectory
+from repro.loop.trajectories import JointTrajectory, sample
 from repro.model.params import Params
 from repro.model.plant import N_ARM, N_BASE, ExudynPlant, Tree
 from repro.model.sensors import RopeSensors
@@ -138,8 +138,14 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     bound_error = params.simulation.unstable_joint_error
     outcome = {"reason": ""}
 
+    # the reference at every sample instant t_k = k Ts, at once: it is a known function of
+    # time, and one vectorised pass costs less than a call per sample (T2's inverse kinematics)
+    theta_des[:], theta_dot_des[:], theta_ddot_des = sample(trajectory,
+                                                            np.arange(rows) * ts)
+    references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
+                  for k in range(rows)]
     controller.reset()
-    q0 = closed_loop_equilibrium(plant.tree, controller, trajectory(0.0))
+    q0 = closed_loop_equilibrium(plant.tree, controller, references[0])
     delta0 = q0[:N_BASE].tolist()
     controller.reset()
     sensors.reset()
@@ -152,8 +158,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     zeros3 = np.zeros(3)
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
-        ref = trajectory(t)
-        theta_des[k], theta_dot_des[k] = ref.theta, ref.theta_dot
+        ref = references[k]
         reason = _instability(q, qd, delta0, ref.theta.tolist(), bound_delta, bound_error)
         if reason:
             outcome["reason"] = f"{reason} at t = {t:.4f} s"

@@ -204,6 +204,28 @@ class SegmentPath:
         return Reference(self.waypoints[k] + value * move, ds / length * move,
                          dds / length**2 * move)
 
+    def samples(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6):
+        the same numbers as calling the path at every time (the same operations in the same
+        order), the segments' arithmetic vectorised."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        n = len(self.durations)
+        k = np.searchsorted(self._ends, times, side="right")
+        held = k >= n
+        k = np.clip(k, 0, n - 1)
+        length = self.durations[k]
+        start = self._ends[k] - length
+        law = np.array([self._law(float(x)) for x in (times - start) / length])  # type: ignore[operator]
+        law = law.reshape(len(times), 3)
+        move = self.waypoints[k + 1] - self.waypoints[k]
+        theta = self.waypoints[k] + law[:, 0:1] * move
+        theta_dot = (law[:, 1] / length)[:, None] * move
+        theta_ddot = (law[:, 2] / length**2)[:, None] * move
+        theta[held] = self.waypoints[-1]
+        theta_dot[held] = 0.0
+        theta_ddot[held] = 0.0
+        return theta, theta_dot, theta_ddot
+
     @property
     def motion_time(self) -> float:
         """Time (s) at which the last segment ends."""
@@ -287,21 +309,55 @@ class ContourTrajectory:
         # the IK branch of the rest pose: the sign of sin(theta3 + phi), phi = atan2(d4, a3)
         phi = math.atan2(float(self.model.dh_d[3]), float(self.model.dh_a[2]))
         object.__setattr__(self, "_elbow", 1.0 if math.sin(rest[2] + phi) >= 0 else -1.0)
+        # raises ValueError for a model not of the PUMA's structure, once: the calls below
+        # skip that test (it would cost more than the inverse kinematics at every sample)
+        planar_position(self.model, rest[1], rest[2])
 
     def __call__(self, t: float) -> Reference:
         p, pd, pdd = self.contour(t)
-        t2, t3 = inverse_kinematics_xz(self.model, p[0], p[1], elbow=self._elbow)
+        t2, t3 = inverse_kinematics_xz(self.model, p[0], p[1], elbow=self._elbow, check=False)
         theta = self.rest.copy()
         # the branch of the angle nearest the rest pose: continuous along any contour that stays
         # within +-pi of it, whatever the rest pose's own wrapping
         theta[1] = self.rest[1] + _wrap(float(t2) - self.rest[1])
         theta[2] = self.rest[2] + _wrap(float(t3) - self.rest[2])
-        rates, accels = inverse_kinematics_xz_rates(self.model, theta[1], theta[2], pd, pdd)
+        rates, accels = inverse_kinematics_xz_rates(self.model, theta[1], theta[2], pd, pdd,
+                                                    check=False)
         theta_dot = np.zeros(6)
         theta_ddot = np.zeros(6)
         theta_dot[1:3] = rates
         theta_ddot[1:3] = accels
         return Reference(theta, theta_dot, theta_ddot)
+
+    def samples(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6):
+        the numbers of calling the trajectory at every time to round-off (numpy's vectorised
+        sin, cos and arctan2 may differ from the scalar ones in the last bit), in one vectorised
+        pass (the joint-limit check's 1001-point grid; the closed loop's sample instants)."""
+        c = self.contour
+        law = time_law(c.profile, c.blend)
+        s, ds, dds = np.array([law(float(t) / c.duration) for t in np.atleast_1d(times)]).T
+        phi = c.start_angle + c.sweep * s
+        w = c.sweep * ds / c.duration
+        wd = c.sweep * dds / c.duration**2
+        e = np.stack([np.cos(phi), np.sin(phi)], axis=-1)
+        e_perp = np.stack([-e[:, 1], e[:, 0]], axis=-1)
+        r = c.radius
+        p = np.asarray(c.centre) + r * e
+        pd = r * w[:, None] * e_perp
+        pdd = (r * wd)[:, None] * e_perp - (r * w * w)[:, None] * e
+        t2, t3 = inverse_kinematics_xz(self.model, p[:, 0], p[:, 1], elbow=self._elbow,
+                                       check=False)
+        theta = np.tile(self.rest, (len(s), 1))
+        theta[:, 1] = self.rest[1] + _wrap(t2 - self.rest[1])
+        theta[:, 2] = self.rest[2] + _wrap(t3 - self.rest[2])
+        rates, accels = inverse_kinematics_xz_rates(self.model, theta[:, 1], theta[:, 2], pd,
+                                                    pdd, check=False)
+        theta_dot = np.zeros_like(theta)
+        theta_ddot = np.zeros_like(theta)
+        theta_dot[:, 1:3] = rates
+        theta_ddot[:, 1:3] = accels
+        return theta, theta_dot, theta_ddot
 
     @property
     def motion_time(self) -> float:
@@ -314,8 +370,10 @@ class ContourTrajectory:
         return np.array([self.contour(float(t))[0] for t in np.atleast_1d(times)])
 
 
-def _wrap(a: float) -> float:
-    """Angle wrapped into (-pi, pi]."""
+def _wrap(a):  # noqa: ANN001, ANN202 - a float or an array of them
+    """Angle(s) wrapped into (-pi, pi] (float or array; Python's % and numpy's mod agree)."""
+    if isinstance(a, np.ndarray):
+        return np.pi - np.mod(np.pi - a, 2.0 * np.pi)
     return math.pi - (math.pi - a) % (2.0 * math.pi)
 
 
@@ -384,7 +442,10 @@ def make_trajectory(params: Params, name: str) -> Trajectory:
 
 def sample(trajectory: JointTrajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
-    """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6)."""
+    """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6)
+    (vectorised where the trajectory has ``samples``, else one call per time)."""
+    if hasattr(trajectory, "samples"):
+        return trajectory.samples(np.atleast_1d(np.asarray(times, dtype=float)))
     refs = [trajectory(float(t)) for t in np.atleast_1d(times)]
     return (np.array([r.theta for r in refs]), np.array([r.theta_dot for r in refs]),
             np.array([r.theta_ddot for r in refs]))

@@ -333,8 +333,8 @@ def planar_position(model: ArmModel, theta2: ArrayLike, theta3: ArrayLike
             float(model.dh_d[0]) + a2 * np.sin(t2) + length * np.sin(t23))
 
 
-def inverse_kinematics_xz(model: ArmModel, x: ArrayLike, z: ArrayLike, elbow: float = 1.0
-                          ) -> tuple[np.ndarray, np.ndarray]:
+def inverse_kinematics_xz(model: ArmModel, x: ArrayLike, z: ArrayLike, elbow: float = 1.0,
+                          check: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """theta_2, theta_3 (rad) that put the end-effector origin at (x, z) (m) of the arm's
     vertical plane (the base frame's x-z plane when theta_1 = 0), analytically.
 
@@ -342,8 +342,11 @@ def inverse_kinematics_xz(model: ArmModel, x: ArrayLike, z: ArrayLike, elbow: fl
     phi = atan2(d_4, a_3). ``elbow`` = +1 takes sin(theta_3 + phi) >= 0 (the PUMA's "elbow up",
     which contains the zero pose), -1 the other branch. Vectorised; raises ``ValueError`` for a
     point out of reach. Angles are returned in (-pi, pi] before any joint-limit check.
+    ``check=False`` skips the test of the model's structure (a caller that evaluates one model
+    at every sample tests it once).
     """
-    _check_planar_structure(model)
+    if check:
+        _check_planar_structure(model)
     if elbow not in (1.0, -1.0):
         raise ValueError(f"inverse_kinematics_xz: elbow must be +1 or -1, got {elbow!r}")
     a2, length, phi = _forearm(model)
@@ -366,7 +369,7 @@ def inverse_kinematics_xz(model: ArmModel, x: ArrayLike, z: ArrayLike, elbow: fl
 
 
 def inverse_kinematics_xz_rates(model: ArmModel, theta2: ArrayLike, theta3: ArrayLike,
-                                xz_dot: ArrayLike, xz_ddot: ArrayLike
+                                xz_dot: ArrayLike, xz_ddot: ArrayLike, check: bool = True
                                 ) -> tuple[np.ndarray, np.ndarray]:
     """Joint rates (rad/s) and accelerations (rad/s^2) of joints 2 and 3, shape (..., 2), that
     give the planar end-effector velocity ``xz_dot`` (m/s) and acceleration ``xz_ddot``
@@ -374,9 +377,10 @@ def inverse_kinematics_xz_rates(model: ArmModel, theta2: ArrayLike, theta3: Arra
 
     theta_dot = J^-1 p_dot and theta_ddot = J^-1 (p_ddot - J_dot theta_dot) with the planar
     Jacobian J of :func:`planar_position`; singular where sin(theta_3 + phi) = 0 (arm stretched
-    or folded), reported as ``ValueError``.
+    or folded), reported as ``ValueError``; ``check`` as for :func:`inverse_kinematics_xz`.
     """
-    _check_planar_structure(model)
+    if check:
+        _check_planar_structure(model)
     a2, length, phi = _forearm(model)
     t2 = np.asarray(theta2, dtype=float)
     t23 = t2 + np.asarray(theta3, dtype=float) + phi
