@@ -572,7 +572,7 @@ class ExudynPlant:
         node = self._node
         coord = exu.OutputVariableType.Coordinates
         coord_t = exu.OutputVariableType.Coordinates_t
-        state = {"k": 0, "stopped": False}
+        state = {"stopped": False}
 
         def sample(k: int, q: np.ndarray, qd: np.ndarray) -> bool:
             q_log[k], qd_log[k] = q, qd
@@ -588,35 +588,40 @@ class ExudynPlant:
             return True
 
         h = ts / substeps
-
-        def pre_step(mbs_: object, t_end: float) -> bool:
-            # Exudyn calls this before each step with the time at the step's END; the state is
-            # still that of the step's start. A step starting at a sample instant samples.
-            # Returning False stops the solver (after this step; its result is discarded).
-            k = state["k"]
-            go_on = True
-            if k < n_samples and abs(t_end - h - k * ts) < 0.25 * h:
-                state["k"] = k + 1
-                go_on = sample(k, mbs.GetNodeOutput(node, coord),
-                               mbs.GetNodeOutput(node, coord_t))
-            if on_step is not None and go_on:
-                on_step(t_end - h, np.array(mbs.GetObjectParameter(tree_obj,
-                                                                   "jointForceVector")))
-            return go_on
-
+        s = self._settings
+        s.timeIntegration.solverType = self._solver_type
+        s.timeIntegration.startTime = 0.0
+        s.timeIntegration.endTime = n_samples * ts
+        s.timeIntegration.numberOfSteps = n_samples * substeps  # h = Ts / substeps
         mbs.systemData.SetODE2Coordinates(list(q0), exu.ConfigurationType.Initial)
         mbs.systemData.SetODE2Coordinates_t(list(qd0), exu.ConfigurationType.Initial)
-        s = self._settings
-        s.timeIntegration.endTime = n_samples * ts
-        s.timeIntegration.numberOfSteps = n_samples * substeps
-        mbs.SetPreStepUserFunction(pre_step)
+        if on_step is not None:
+            def pre_step(mbs_: object, t_end: float) -> bool:
+                # Exudyn calls this before each step with the time at the step's END
+                on_step(t_end - h, np.array(mbs.GetObjectParameter(tree_obj,
+                                                                   "jointForceVector")))
+                return True
+
+            mbs.SetPreStepUserFunction(pre_step)
+        # One solver for the whole run, advanced sample by sample: Python runs once per sample
+        # (the torque is held constant over the sample's substeps), not once per step
+        solver = (exu.MainSolverImplicitSecondOrder() if self._solver_type
+                  == exu.DynamicSolverType.GeneralizedAlpha else exu.MainSolverExplicit())
+        solver.InitializeSolver(mbs, s)
         try:
-            mbs.SolveDynamic(s, solverType=self._solver_type)
+            for k in range(n_samples):
+                if not sample(k, mbs.GetNodeOutput(node, coord),
+                              mbs.GetNodeOutput(node, coord_t)):
+                    # the log ends with the stopping sample (its torque row stays zero)
+                    return SampleLog(t=t_log[:k + 1], q=q_log[:k + 1], qd=qd_log[:k + 1],
+                                     u=u_log[:k + 1])
+                solver.it.startTime = k * ts
+                solver.it.endTime = (k + 1) * ts
+                solver.SolveSteps(mbs, s)
         finally:
-            mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
-        if state["stopped"]:
-            last = state["k"]  # rows 0 .. last-1 hold samples
-            return SampleLog(t=t_log[:last], q=q_log[:last], qd=qd_log[:last], u=u_log[:last])
+            solver.FinalizeSolver(mbs, s)
+            if on_step is not None:
+                mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
         # the final state: sample it without applying its torque
         sample(n_samples, np.array(mbs.GetNodeOutput(node, coord)),
                np.array(mbs.GetNodeOutput(node, coord_t)))
