@@ -6,7 +6,10 @@ Carlo, the units study of the PD gains (the sensitivity map on request) and REPO
 Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
 ``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
 the parameter set, the study's own files, the claims file and the package's code) and its
-outputs exist; ``force`` recomputes everything.
+outputs exist; ``force`` recomputes everything. The figures, the claims and the report are
+stamped the same way, their stamps also holding the keys of the stored runs they read (and the
+report's the other studies' stamps): when nothing changed, a warm run only computes the run keys
+and prints the recorded results again.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ from repro.model.params import BASE_FILE, EXPERIMENTS_DIR, Params, load_params
 from repro.provenance import source_version
 from repro.runs.executors import Executor, ProgressState, SerialExecutor
 from repro.runs.store import RunStore
+from repro.studies.cache import study_key
 from repro.text import format_table
 
 Echo = Callable[[str], None]
@@ -57,11 +61,11 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     """Run everything (see the module docstring); print what happens through ``echo``;
     ``progress(label)`` gives the progress callback of a batch of runs (None: silent);
     ``retry_failed`` recomputes the experiments' runs stored as failed."""
-    from repro.analysis.claims import CLAIMS_FILE, TABLE_COLUMNS, check_claims
-    from repro.figures.fig6 import draw_fig6
-    from repro.figures.results import draw_all
-    from repro.report import write_report
+    from repro.analysis.claims import CLAIMS_FILE as claims_file
     from repro.runs.experiment import experiment_names, load_experiment, run_experiments
+
+    # the figures' modules are imported by the study that draws them (matplotlib takes
+    # seconds to import, and a warm run draws nothing)
 
     data_dir, fig_dir = Path(data_dir), Path(fig_dir)
     executor = executor if executor is not None else SerialExecutor()
@@ -74,27 +78,46 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     echo(plant_text(params))
 
     def study(title: str, name: str, files: Sequence[Path], outputs: Sequence[Path],
-              run: Callable[[], list[Path]]) -> None:
-        from repro.studies.cache import is_current, mark_current
+              run: Callable[[Echo], list[Path]], extra: dict[str, Any] | None = None,
+              facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
+        """Run ``run(echo)`` unless its stamp is current (then print what it printed); the
+        stamp covers ``study_inputs`` and ``extra`` (e.g. the keys of the runs it reads).
+        Returns the study's ``facts`` (recorded with the stamp)."""
+        from repro.studies.cache import current_record, mark_current
 
         echo(f"\n== {title} ==")
         stamp = data_dir / f"{name}.key"
-        inputs = study_inputs(name, params, files)
-        if not force and is_current(stamp, inputs, outputs):
-            echo(f"up to date: {', '.join(str(o) for o in outputs)} (--force recomputes)")
+        inputs = {**study_inputs(name, params, files), **(extra or {})}
+        record = None if force else current_record(stamp, inputs, outputs)
+        if record is not None:
+            for line in record.summary:
+                echo(line)
+            echo(f"up to date: {', '.join(record.outputs or map(str, outputs))} "
+                 f"(--force recomputes)")
             out.reused.append(name)
-            return
-        written = run()
-        mark_current(stamp, inputs)
+            stamps[name] = record.key
+            return record.facts
+        printed: list[str] = []
+
+        def tee(line: str) -> None:
+            printed.append(line)
+            echo(line)
+
+        written = run(tee)
+        found = facts() if facts is not None else {}
+        mark_current(stamp, inputs, written, printed, found)
+        stamps[name] = study_key(inputs)
         out.written.extend(written)
         echo("wrote " + ", ".join(str(p) for p in written))
+        return found
 
+    stamps: dict[str, str] = {}
     study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
           [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
-          lambda: _sign_study(params, data_dir, fig_dir, echo))
+          lambda say: _sign_study(params, data_dir, fig_dir, say))
     study("sensor placement (section IV.A)", "placement", [BASE_FILE],
           [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
-          lambda: _placement_study(params, data_dir, fig_dir))
+          lambda say: _placement_study(params, data_dir, fig_dir))
 
     echo("\n== experiments ==")
     experiments = [load_experiment(n) for n in experiment_names()]
@@ -102,65 +125,95 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                            retry_failed=retry_failed, progress=progress("experiments"))
     echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
          f"{len(runs.failed)} failed")
+    # what the figures, the claims and the report read: the experiments' stored runs, each
+    # named by its key (its config and the simulation code), and their experiment files
+    experiment_files = [e.path for e in experiments]
+    stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
 
-    echo("\n== figures ==")
-    figures = draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
-    out.written.extend(figures)
-    echo("wrote " + ", ".join(str(p) for p in figures))
+    def figures_study(say: Echo) -> list[Path]:
+        from repro.figures.fig6 import draw_fig6
+        from repro.figures.results import draw_all
 
+        return draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
+
+    study("figures", "figures", [BASE_FILE, *experiment_files], [], figures_study,
+          extra=stored)
     study("Fig. 8 animated (NN beside rigid-body control)", "animation", [BASE_FILE],
           [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"],
-          lambda: _animation(store, fig_dir))
+          lambda say: _animation(store, fig_dir), extra=stored)
 
     from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
 
     study("excitation: residual vibration against move time, rigid-body control only",
           "excitation", [EXCITATION_FILE],
           [data_dir / TABLE_NAME, fig_dir / "excitation.png"],
-          lambda: _excitation_study(store, executor, force, progress, data_dir, fig_dir, echo))
-    from repro.studies.excitation import undamped_lines
+          lambda say: _excitation_study(store, executor, force, progress, data_dir, fig_dir,
+                                        say))
 
-    for line in undamped_lines(store):
-        echo(line)
+    claims: dict[str, int] = {}
 
-    echo("\n== the paper's claims ==")
-    results, rows = check_claims(store)
-    echo(format_table(rows, TABLE_COLUMNS, width=70))
-    out.claims_passed = sum(r.verdict == "pass" for r in results)
-    out.claims_total = len(results)
-    unsure = sum(r.verdict == "inconclusive" for r in results)
+    def claims_study(say: Echo) -> list[Path]:
+        from repro.analysis.claims import TABLE_COLUMNS, check_claims
+        from repro.fileio import atomic_write_text
+        from repro.studies.excitation import undamped_lines
+
+        for line in undamped_lines(store):
+            say(line)
+        results, rows = check_claims(store)
+        table = format_table(rows, TABLE_COLUMNS, width=70)
+        say(table)
+        claims.update(passed=sum(r.verdict == "pass" for r in results), total=len(results),
+                      unsure=sum(r.verdict == "inconclusive" for r in results))
+        return [atomic_write_text(data_dir / "claims.txt", table + "\n")]
+
+    verdicts = study("the paper's claims", "claims", [claims_file, *experiment_files], [],
+                     claims_study, extra=stored, facts=lambda: dict(claims))
+    out.claims_passed, out.claims_total = verdicts["passed"], verdicts["total"]
     echo(f"{out.claims_passed} of {out.claims_total} claims pass"
-         + (f", {unsure} inconclusive (within the sensors' noise)" if unsure else ""))
+         + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
+            if verdicts["unsure"] else ""))
 
     sweep_file = EXPERIMENTS_DIR / "sweep.toml"
-    study("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd", [sweep_file, CLAIMS_FILE],
+    study("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd", [sweep_file, claims_file],
           [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"],
-          lambda: _sweep_study(store, executor, force, progress, data_dir, fig_dir, echo))
+          lambda say: _sweep_study(store, executor, force, progress, data_dir, fig_dir, say))
     study("beyond the paper: robustness Monte Carlo", "montecarlo",
-          [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, CLAIMS_FILE],
+          [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, claims_file],
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
-          lambda: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir, echo))
+          lambda say: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir,
+                                        say))
     study("beyond the paper: the achievable frontier (optimal linear damper)", "frontier",
           [EXPERIMENTS_DIR / "frontier.toml", sweep_file],
           [data_dir / "frontier.csv", fig_dir / "frontier.png"],
-          lambda: _frontier_study(store, executor, force, progress, data_dir, fig_dir, echo))
+          lambda say: _frontier_study(store, executor, force, progress, data_dir, fig_dir, say))
     units_file = EXPERIMENTS_DIR / "units.toml"
     study("beyond the paper: the units of the PD gains (issue 13)", "units",
-          [units_file, CLAIMS_FILE, EXPERIMENTS_DIR / "fig7.toml", EXPERIMENTS_DIR / "fig9.toml"],
+          [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml", EXPERIMENTS_DIR / "fig9.toml"],
           [data_dir / "units_study.csv", fig_dir / "units_study.png"],
-          lambda: _units_study(store, executor, force, progress, data_dir, fig_dir, echo))
+          lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir, say))
     if sensitivity:
         study("beyond the paper: claim sensitivity map", "sensitivity",
-              [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, CLAIMS_FILE],
+              [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, claims_file],
               [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
-              lambda: _sensitivity_study(store, executor, force, progress, data_dir, fig_dir,
-                                         echo))
+              lambda say: _sensitivity_study(store, executor, force, progress, data_dir,
+                                             fig_dir, say))
 
-    echo("\n== report ==")
-    path = write_report(report, store, fig_dir)
-    out.written.append(path)
-    echo(f"wrote {path}")
+    # the report reads every study's tables and figures: its stamp holds their stamps, the
+    # runs' keys, where it links to and the environment it records
+    from repro.report import environment
+
+    study("report", "report", [claims_file, *experiment_files], [Path(report)],
+          lambda say: [_write_report(report, store, fig_dir)],
+          extra={**stored, "studies": dict(sorted(stamps.items())),
+                 "paths": [str(Path(report).resolve()), str(fig_dir.resolve())],
+                 "environment": environment()})
     return out
+
+
+def _write_report(report: str | Path, store: RunStore, fig_dir: Path) -> Path:
+    from repro.report import write_report
+
+    return write_report(report, store, fig_dir)
 
 
 def plant_text(params: Params) -> str:

@@ -95,10 +95,16 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     runs = sorted(data.glob("*.parquet"))
     assert len(runs) >= 5
     mtimes = [p.stat().st_mtime_ns for p in runs]
+    first = r.output
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    # signs, placement, animation, excitation, sweep, Monte Carlo, frontier, units
-    assert r.output.count("up to date:") == 8
+    # signs, placement, figures, animation, excitation, claims, sweep, Monte Carlo, frontier,
+    # units, report
+    assert r.output.count("up to date:") == 11
+    # a reused study prints what it printed when it ran: the same claims table and verdicts
+    claims_section = first.split("== the paper's claims ==")[1].split("\n== ")[0]
+    assert claims_section.split("\nwrote ")[0] in r.output
+    assert re.search(r"\d of 9 claims pass", r.output)
     assert (data / "excitation.csv").exists() and (figs / "excitation.png").exists()
     assert "## How strongly the experiments excite the platform" in report.read_text()
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
@@ -107,11 +113,40 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
 
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
-    assert sorted(done.reused) == ["animation", "excitation", "frontier", "montecarlo",
-                                   "placement", "sign_matrix", "sweep_pd", "units"]
+    assert sorted(done.reused) == ["animation", "claims", "excitation", "figures", "frontier",
+                                   "montecarlo", "placement", "report", "sign_matrix",
+                                   "sweep_pd", "units"]
     assert done.claims_total == 9
     assert any(x.startswith(f"{done.claims_passed} of 9 claims pass") for x in lines)
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
+    # a file a study wrote goes missing: that study runs again, the others are reused
+    (figs / "fig7.png").unlink()
+    done = reproduce(data, figs, report, echo=lines.append)
+    assert "figures" not in done.reused and (figs / "fig7.png").exists()
+    assert "claims" in done.reused and "sweep_pd" in done.reused
+
+
+def test_a_stamp_records_outputs_printed_lines_and_facts(tmp_path):
+    """A reused study gives back what it printed and found; it is stale when a file it wrote
+    is gone, when its inputs (e.g. the keys of the runs it read) differ, or when the stamp is
+    unreadable."""
+    from repro.studies.cache import current_record, mark_current
+
+    out = tmp_path / "fig.png"
+    out.write_text("x")
+    stamp = tmp_path / "figures.key"
+    inputs = {"runs": ["fig7/kd0=abc"]}
+    mark_current(stamp, inputs, [out], ["3 of 9 claims pass"], {"passed": 3})
+    record = current_record(stamp, inputs)
+    assert record is not None
+    assert record.outputs == (str(out),) and record.summary == ("3 of 9 claims pass",)
+    assert record.facts == {"passed": 3}
+    assert current_record(stamp, {"runs": ["fig7/kd0=abd"]}) is None
+    out.unlink()
+    assert current_record(stamp, inputs) is None
+    out.write_text("x")
+    stamp.write_text("not json\n")
+    assert current_record(stamp, inputs) is None
 
 
 def test_a_study_is_stale_when_any_input_it_reads_changes(tmp_path):

@@ -19,7 +19,6 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from scipy import signal as sps
 
 from repro.runs.store import StoredRun
 
@@ -99,6 +98,8 @@ def highpass(x: np.ndarray, sample_rate: float, cutoff: float, order: int = 2) -
     removes the quasi-static, pose-dependent sag so that only oscillation remains."""
     if len(x) < 3 * (order + 1) * 2:
         return x - np.mean(x) if len(x) else x
+    from scipy import signal as sps  # imported here: it takes seconds, most commands skip it
+
     sos = sps.butter(order, cutoff, btype="highpass", fs=sample_rate, output="sos")
     return sps.sosfiltfilt(sos, x)
 
@@ -292,6 +293,8 @@ def decay_rate(t: np.ndarray, x: np.ndarray, floor: float = 0.1) -> float:
         return math.nan
     grid, y, _ = _uniform(t, x)
     y = y - y.mean()
+    from scipy import signal as sps
+
     idx = np.concatenate([sps.find_peaks(y)[0], sps.find_peaks(-y)[0]])
     idx.sort()
     if len(idx) < 3:
