@@ -14,6 +14,7 @@ and prints the recorded results again.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,6 +39,7 @@ class Reproduction:
     reused: list[str] = field(default_factory=list)
     claims_passed: int = 0
     claims_total: int = 0
+    timings: dict[str, float] = field(default_factory=dict)  # s, wall time of each study run
 
 
 def study_inputs(name: str, params: Params, files: Sequence[Path] = ()) -> dict[str, Any]:
@@ -103,12 +105,15 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
             printed.append(line)
             echo(line)
 
+        start = time.perf_counter()
         written = run(tee)
         found = facts() if facts is not None else {}
         mark_current(stamp, inputs, written, printed, found)
         stamps[name] = study_key(inputs)
         out.written.extend(written)
-        echo("wrote " + ", ".join(str(p) for p in written))
+        out.timings[name] = time.perf_counter() - start
+        echo("wrote " + ", ".join(str(p) for p in written)
+             + f" ({out.timings[name]:.1f} s)")
         return found
 
     stamps: dict[str, str] = {}
@@ -124,7 +129,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     runs = run_experiments(experiments, store, executor, force=force,
                            retry_failed=retry_failed, progress=progress("experiments"))
     echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
-         f"{len(runs.failed)} failed")
+         f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
     # what the figures, the claims and the report read: the experiments' stored runs, each
     # named by its key (its config and the simulation code), and their experiment files
     experiment_files = [e.path for e in experiments]

@@ -4,12 +4,14 @@ controller's model against the Robotics Toolbox's PUMA 560 with motors and frict
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
 import pytest
 from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from repro.control.computed_torque import ComputedTorque
 from repro.loop.simulate import simulate
@@ -89,20 +91,23 @@ def _held(params, tree, extra: np.ndarray, n_samples: int, substeps: int = 16,
     return q0, u, log
 
 
-def test_a_joint_below_its_coulomb_level_creeps_no_faster_than_the_zone(params, tree):
+def test_a_joint_below_its_coulomb_level_creeps_no_faster_than_the_law_says(params, tree):
     """Joint 6 (the wrist roll: its link's COM is on its axis and it hardly couples to the
-    platform, so the torque on it is the applied one) under half its Coulomb torque: inside
-    the zone the friction is coulomb * rate / zone (+ viscous), so the joint creeps at
-    tau / (coulomb / zone + viscous) < zone / 2 and no faster, rather than sticking.
-    Gravity off, so that the other joints need no holding torques."""
+    platform, so the torque on it is the applied one) under half its Coulomb torque: the
+    friction is coulomb tanh(rate / zone) + viscous rate, so the joint creeps at the rate
+    where that balances the torque, below zone atanh(1/2) = 0.55 zone, and no faster, rather
+    than sticking. Gravity off, so that the other joints need no holding torques."""
     j = N_BASE + 5
     tau = 0.5 * tree.coulomb[j]
     extra = np.zeros(6)
     extra[5] = tau
     _, _, log = _held(params, tree, extra, 64, gravity=False)  # 1 s
     rate = log.qd[:, j]
-    creep = tau / (tree.coulomb[j] / tree.friction_zone[j] + tree.viscous[j])
-    assert np.max(np.abs(rate)) <= 0.5 * tree.friction_zone[j]
+    zone = tree.friction_zone[j]
+    creep = brentq(lambda v: tree.coulomb[j] * math.tanh(v / zone) + tree.viscous[j] * v - tau,
+                   0.0, zone)
+    assert creep < math.atanh(0.5) * zone
+    assert np.max(np.abs(rate)) <= math.atanh(0.5) * zone
     assert np.max(rate) <= creep * (1 + 1e-6)
     # it settles at that creep within a few of the zone's time constants (~10 ms)
     np.testing.assert_allclose(rate[8:], creep, rtol=1e-3)
@@ -148,10 +153,10 @@ def test_above_its_coulomb_level_a_joint_accelerates_as_the_net_torque_says(para
 
 def test_the_step_converges_with_friction(params):
     """The closed loop on the bench motion (joints 2 and 3 start, stop and reverse, so they
-    cross their friction zones): the joint angles converge as the step shrinks, at least at
-    first order (the friction law's kinks at the zone's edges cost RK44 its fourth order), and
-    at the base file's step they are within 1e-5 rad (a tenth of a PUMA encoder count, ~1e-4
-    rad at the link) of a 256-step one."""
+    pass through the friction law's steep part at rest): the joint angles converge as the step
+    shrinks at RK44's fourth order (the smooth tanh law keeps it; a linear zone's kinks held it
+    near second order), and at the base file's step they are within 1e-6 rad (a hundredth of a
+    PUMA encoder count, ~1e-4 rad at the link) of a 256-step one."""
     motion = bench_motion(params)
     duration = 2.0  # the first out move and half the way back
     plant = ExudynPlant(params)
@@ -162,15 +167,16 @@ def test_the_step_converges_with_friction(params):
     subs = sorted(errors)
     for a, b in zip(subs, subs[1:], strict=False):
         assert errors[b] < errors[a], errors
-    assert errors[4] / errors[32] > 8.0, errors  # first order or better over 3 halvings
-    assert float(np.max(np.abs(runs[base] - runs[256]))) < 1e-5
+    # fourth order: 2^4 = 16 per halving; over 3 halvings 4096 (second order would give 64)
+    assert errors[4] / errors[32] > 1000.0, errors
+    assert float(np.max(np.abs(runs[base] - runs[256]))) < 1e-6
 
 
 def test_the_base_step_meets_the_bench_accuracy_target(params):
     """At the base file's step the joint angles of the bench motion's four moves (3.2 s; the
     decay after them errs less) are within 1e-6 rad of a 4x finer step: issue 14's accuracy
-    target, which ``repro bench`` reports over the whole 10 s (at Ts/6 this window errs
-    1.26e-6 rad)."""
+    target, which ``repro bench`` reports over the whole 10 s (at Ts/2 the whole motion
+    errs 1.18e-6 rad, at the base file's Ts/3 1.9e-7)."""
     motion = bench_motion(params)
     plant = ExudynPlant(params)
     sub = params.simulation.substeps
@@ -235,10 +241,10 @@ def test_coulomb_levels_are_the_mean_of_the_toolbox_directions(params):
     np.testing.assert_allclose(tc_down, params.arm.motor_coulomb_negative
                                * np.abs(params.arm.gear_ratio), rtol=1e-12)
     np.testing.assert_allclose(model.coulomb, 0.5 * (tc_up - tc_down), rtol=1e-12)
-    # all QD are far outside the zones: full levels, signed by the rate
+    # all QD are far outside the zones: full levels (tanh(10) = 1 - 4e-9), signed by the rate
     assert np.all(np.abs(QD) > 10 * model.friction_zone)
     np.testing.assert_allclose(friction_torques(model, QD) - viscous,
-                               model.coulomb * np.sign(QD), rtol=1e-14)
+                               model.coulomb * np.sign(QD), rtol=5e-9)
 
 
 def test_coulomb_compensation_is_a_switch_off_by_default(params):
@@ -248,8 +254,9 @@ def test_coulomb_compensation_is_a_switch_off_by_default(params):
     assert not off.model.coulomb_compensation and on.model.coulomb_compensation
     meas = SampledMeasurement(0.0, Q, QD)
     ref = Reference(Q, QD, QDD)
+    # QD is 10 zones or more from rest: the full level to tanh(10) = 1 - 4e-9
     np.testing.assert_allclose(on.step(meas, ref) - off.step(meas, ref),
-                               on.model.coulomb * np.sign(QD), rtol=1e-12)
+                               on.model.coulomb * np.sign(QD), rtol=5e-9)
     # the controller's model carries armature and viscous friction with their mismatch scales
     np.testing.assert_allclose(off.model.armature, link_side_motors(params)["armature"]
                                * params.controller.model_armature_scale, rtol=1e-15)

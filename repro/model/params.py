@@ -150,8 +150,8 @@ class Arm:
     motor_coulomb_negative: np.ndarray = _spec("N m", "Coulomb friction Tc- while the joint "
                                                "turns negatively, motor side (<= 0)", shape=(6,),
                                                max=0.0)
-    friction_zone: float = _spec("rad/s", "motor speed below which Coulomb friction is "
-                                 "regularised (linear in speed); link side zone_i = this / |G_i|",
+    friction_zone: float = _spec("rad/s", "motor speed scale of the regularised Coulomb "
+                                 "friction Tc tanh(speed / zone); link side zone_i = this / |G_i|",
                                  positive=True)
 
 

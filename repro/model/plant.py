@@ -38,7 +38,7 @@ import numpy as np
 import pinocchio as pin
 
 from repro.model.params import Params
-from repro.model.puma import link_side_motors
+from repro.model.puma import link_side_motors, regularised_coulomb
 
 #: Names of the plant's generalized coordinates, in order (units m, rad x 8).
 COORDINATES = ("gamma", "alpha", "beta", "theta1", "theta2", "theta3", "theta4", "theta5",
@@ -153,10 +153,10 @@ class Tree:
                                                                        q, qd))
 
     def friction_forces(self, qd: np.ndarray) -> np.ndarray:
-        """Joint friction on the right-hand side, (n,): viscous and regularised Coulomb (the
-        law of Exudyn's CoordinateSpringDamperExt with frictionProportionalZone)."""
+        """Joint friction on the right-hand side, (n,): viscous and regularised Coulomb
+        (:func:`repro.model.puma.regularised_coulomb`, the law the Exudyn plant applies)."""
         qd = np.asarray(qd, dtype=float)
-        return -self.viscous * qd - self.coulomb * np.clip(qd / self.friction_zone, -1.0, 1.0)
+        return -self.viscous * qd - regularised_coulomb(self.coulomb, self.friction_zone, qd)
 
     def potential_energy(self, q: np.ndarray) -> float:
         """Gravity plus spring energy (J); zero of gravity at z = 0."""
@@ -441,6 +441,17 @@ def _import_exudyn():  # noqa: ANN202 - returns the exudyn module
     return exudyn
 
 
+def _friction_law(esym: Any, coulomb: float, zone: float) -> Callable[..., Any]:
+    """The connector's force law ``damping qd + coulomb tanh(qd / zone)`` (its sign: the force
+    on the joint is minus this) as a function Exudyn records symbolically (its signature is
+    the one Exudyn's CoordinateSpringDamper requires)."""
+    def spring_force(mbs: Any, t: Any, itemNumber: Any, displacement: Any,  # noqa: N803
+                     velocity: Any, stiffness: Any, damping: Any, offset: Any) -> Any:
+        return damping * velocity + coulomb * esym.tanh(velocity / zone)
+
+    return spring_force
+
+
 @dataclass
 class SampleLog:
     """States at the sample instants t_k = k Ts and the torque held over [t_k, t_k+1)."""
@@ -520,7 +531,12 @@ class ExudynPlant:
             armature.SetWithDenseMatrix(np.diag(t.armature), useDenseMatrix=True)
             mbs.AddObject(items.ObjectGenericODE2(nodeNumbers=[self._node],
                                                   massMatrix=armature))
+        # the symbolic friction laws: kept alive with the plant (Exudyn evaluates their
+        # expression trees in C++ and does not own them when they are handed over)
+        self._friction_laws: list[Any] = []
         if friction and (np.any(t.viscous != 0.0) or np.any(t.coulomb != 0.0)):
+            from exudyn.advancedUtilities import CreateSymbolicUserFunction
+
             ground = mbs.AddNode(items.NodePointGround())
             fixed = mbs.AddMarker(items.MarkerNodeCoordinate(nodeNumber=ground, coordinate=0))
             for i in range(self.n):
@@ -528,11 +544,17 @@ class ExudynPlant:
                     continue
                 joint = mbs.AddMarker(items.MarkerNodeCoordinate(nodeNumber=self._node,
                                                                  coordinate=i))
-                # force on the joint: -viscous qd_i - coulomb sat(qd_i / zone_i)
-                mbs.AddObject(items.ObjectConnectorCoordinateSpringDamperExt(
-                    markerNumbers=[fixed, joint], damping=float(t.viscous[i]),
-                    dynamicFrictionForce=float(t.coulomb[i]),
-                    frictionProportionalZone=float(t.friction_zone[i])))
+                # force on the joint: -viscous qd_i - coulomb tanh(qd_i / zone_i), the law of
+                # repro.model.puma.regularised_coulomb as an Exudyn symbolic user function
+                # (recorded once, evaluated in C++ at every stage: no Python callback)
+                connector = mbs.AddObject(items.ObjectConnectorCoordinateSpringDamper(
+                    markerNumbers=[fixed, joint], stiffness=0.0, damping=float(t.viscous[i])))
+                law = CreateSymbolicUserFunction(
+                    mbs, _friction_law(exu.symbolic, float(t.coulomb[i]),
+                                       float(t.friction_zone[i])),
+                    "springForceUserFunction", connector)
+                mbs.SetObjectParameter(connector, "springForceUserFunction", law)
+                self._friction_laws.append(law)
         mbs.Assemble()
         s = exu.SimulationSettings()
         s.timeIntegration.verboseMode = 0

@@ -69,9 +69,12 @@ def link_side_motors(params: Params) -> dict[str, np.ndarray]:
 
 def regularised_coulomb(level: np.ndarray, zone: np.ndarray, rate: np.ndarray) -> np.ndarray:
     """Coulomb friction torque (N m) opposed by the motors at joint rate ``rate`` (rad/s):
-    ``level * rate / zone`` inside the zone, ``level * sign(rate)`` outside (the law of Exudyn's
-    CoordinateSpringDamperExt with frictionProportionalZone = zone)."""
-    return level * np.clip(rate / zone, -1.0, 1.0)
+    ``level * tanh(rate / zone)``, the smooth regularisation of ``level * sign(rate)`` of
+    Makkar, Dixon, Sawyer & Hu (IEEE/ASME AIM 2005, their Coulomb term gamma_4 tanh(gamma_5 v)):
+    slope level / zone at rest, 76 % of the level at the zone speed, 96 % at twice it. Smooth,
+    unlike a linear zone whose kinks at +-zone cost a Runge-Kutta step its order (the plant
+    implements the same law in Exudyn, :class:`repro.model.plant.ExudynPlant`)."""
+    return level * np.tanh(rate / zone)
 
 
 @dataclass(frozen=True)
