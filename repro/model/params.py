@@ -536,6 +536,25 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
             raise ParamsError(f"{where}: {name}: {value!r} is not one of "
                               f"{', '.join(meta['choices'])}")
         return value
+    if kind == "float" and shape == () and type(value) in (float, int):
+        # the common case, a plain number: the same checks without numpy's per-call cost
+        # (a parameter set has ~260 values and is built for every run)
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond float's range
+            raise ParamsError(f"{where}: {name}: expected finite numbers, got "
+                              f"{_short(value)}") from None
+        if not math.isfinite(x):
+            raise ParamsError(f"{where}: {name}: must be finite")
+        if meta["positive"] and not x > 0:
+            raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
+        if meta["min"] is not None and not x >= meta["min"]:
+            raise ParamsError(f"{where}: {name}: must be >= {meta['min']!r}, got "
+                              f"{_short(value)}")
+        if meta["max"] is not None and not x <= meta["max"]:
+            raise ParamsError(f"{where}: {name}: must be <= {meta['max']!r}, got "
+                              f"{_short(value)}")
+        return x
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
             raise ParamsError(f"{where}: {name}: expected an integer, got {value!r}")

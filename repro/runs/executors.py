@@ -626,11 +626,9 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
                 continue
         else:
             outcome = result.outcome
-        store.put(config, outcome.columns, status=outcome.status, reason=outcome.reason,
-                  wall_time=outcome.wall_time, label=labels[0], facts=outcome.facts)
-        stored = store.get(config)
-        if stored is None:  # pragma: no cover - the store just wrote it
-            raise RuntimeError(f"{labels[0]}: stored run not found after writing it")
+        stored = store.put_run(config, outcome.columns, status=outcome.status,
+                               reason=outcome.reason, wall_time=outcome.wall_time,
+                               label=labels[0], facts=outcome.facts)
         for label in labels:
             report.runs[label] = stored
         report.computed.extend(labels)

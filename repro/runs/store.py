@@ -335,10 +335,12 @@ class RunStore:
             return None
         return StoredRun(path, meta)
 
-    def put(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
-            status: str = "ok", reason: str = "", wall_time: float = float("nan"),
-            label: str = "", facts: Mapping[str, Any] | None = None) -> Path:
-        """Store one run atomically and return its path.
+    def put_run(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
+                status: str = "ok", reason: str = "", wall_time: float = float("nan"),
+                label: str = "", facts: Mapping[str, Any] | None = None) -> StoredRun:
+        """Store one run atomically and return it (its metadata as written; its frame is read
+        from the file, checksums verified, when first used: the runner does not read every
+        run straight back).
 
         ``columns``: ``t`` (s) and any signals of :data:`SIGNALS`, 1-D and of equal length
         (converted to float64; NaN and inf are kept, e.g. for an unstable run). ``status`` one of
@@ -393,7 +395,15 @@ class RunStore:
         schema = pa.schema(fields, metadata={METADATA_KEY: json.dumps(meta).encode()})
         table = pa.Table.from_arrays([pa.array(a) for a in arrays.values()], schema=schema)
         # the temporary file is hidden and ends in .tmp, so listings never see it
-        return atomic_write(self.path_for(key), lambda f: _write_parquet(table, f))
+        path = atomic_write(self.path_for(key), lambda f: _write_parquet(table, f))
+        return StoredRun(path, meta)
+
+    def put(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
+            **kwargs: Any) -> Path:
+        """:meth:`put_run`, returning the file's path."""
+        path = self.put_run(config, columns, **kwargs).path
+        assert path is not None
+        return path
 
     def list_runs(self) -> list[RunSummary]:
         """Summaries of the complete runs under ``root``, oldest first (unreadable files are
