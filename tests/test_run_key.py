@@ -263,7 +263,8 @@ def test_formatting_order_and_sources_of_the_parameter_file_do_not_matter(tmp_pa
     # an override file that restates the base's own values changes nothing either
     same = tmp_path / "same.toml"
     same.write_text(f'inherits = "{BASE_FILE}"\n[platform]\nmass = 30\n'
-                    f'stiffness = [5e4, 6e3, 6000]\n[simulation]\nsubsteps = 7\n')
+                    f'stiffness = [5e4, 6e3, 6000]\n[simulation]\n'
+                    f'substeps = {load_params().simulation.substeps}\n')
     assert key_of(load_params(same)) == key_of(load_params())
 
 
