@@ -18,9 +18,13 @@ coefficients, the linearised natural frequencies, the energy and the tests.
 Motors (link side, from ``params.arm``'s motor-side data, see
 :func:`repro.model.puma.link_side_motors`):
 the armature ``Jm G^2`` is a constant diagonal mass matrix on the tree's own coordinates (an
-``ObjectGenericODE2`` on the tree's node); each arm joint's viscous ``B G^2`` and regularised
-Coulomb friction ``Tc |G|`` is an ``ObjectConnectorCoordinateSpringDamperExt`` between ground
-and the joint's coordinate. All of it runs in Exudyn's C++, no Python callback.
+``ObjectGenericODE2`` on the tree's node); each arm joint's viscous ``B G^2`` and smoothly
+regularised Coulomb friction ``Tc |G| tanh(rate / zone)`` is an
+``ObjectConnectorCoordinateSpringDamper`` between ground and the joint's coordinate whose force
+law is an Exudyn symbolic user function. All of it runs in Exudyn's C++, no Python callback.
+
+A run advances one Exudyn solver sample by sample (``SolveSteps``): Python runs once per
+sample, for the controllers, not once per integration step.
 """
 
 from __future__ import annotations

@@ -79,6 +79,16 @@ def _cond_batch(sx: np.ndarray, sz: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(c), c, np.inf)
 
 
+def _cond1(sx: np.ndarray, sz: np.ndarray) -> float:
+    """:func:`_cond_batch` of one layout (3,), for the optimisers' thousands of scalar calls:
+    the same SVD of the same matrix, without the batch's stacking and masking."""
+    s = np.linalg.svd(np.array([[-sz[i], -sx[i], 1.0] for i in range(3)]), compute_uv=False)
+    if not s[2] > 0.0:  # singular (or not finite)
+        return math.inf
+    c = float(s[0] / s[2])
+    return c if math.isfinite(c) else math.inf
+
+
 def _cond_on_lines(s: np.ndarray, on_z: np.ndarray) -> np.ndarray:
     s = np.asarray(s, dtype=float)
     return _cond_batch(np.where(on_z, 0.0, s), np.where(on_z, s, 0.0))
@@ -121,7 +131,8 @@ def optimise_on_arms(half_length: float, both_sides: bool = True,
     for on_z in _LINE_ASSIGNMENTS:
         conds = _cond_on_lines(grid, on_z)
         for i in np.argsort(conds, kind="stable")[:_REFINE]:
-            res = minimize(lambda s, on_z=on_z: float(_cond_on_lines(s, on_z)), grid[i],
+            res = minimize(lambda s, on_z=on_z: _cond1(np.where(on_z, 0.0, s),
+                                                       np.where(on_z, s, 0.0)), grid[i],
                            method="Nelder-Mead", bounds=[(low, top)] * 3,
                            options={"xatol": 1e-12 * top, "fatol": 1e-14, "maxiter": 4000})
             s, c = (np.clip(res.x, low, top), float(res.fun)) if res.fun < conds[i] \
@@ -168,7 +179,7 @@ def optimise_in_disk(radius: float, length_scale: float = 1.0,
 
     def cond(x: np.ndarray) -> float:
         rr, pp = unpack(x)
-        return float(_cond_batch(rr * np.sin(pp), rr * np.cos(pp)))
+        return _cond1(rr * np.sin(pp), rr * np.cos(pp))
 
     conds = _cond_batch(r * np.sin(phi), r * np.cos(phi))
     best = None
