@@ -119,7 +119,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     stamps: dict[str, str] = {}
     study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
           [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
-          lambda say: _sign_study(params, data_dir, fig_dir, say))
+          lambda say: _sign_study(params, store, data_dir, fig_dir, say))
     study("sensor placement (section IV.A)", "placement", [BASE_FILE],
           [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
           lambda say: _placement_study(params, data_dir, fig_dir))
@@ -265,12 +265,16 @@ def _animation(store: RunStore, fig_dir: Path) -> list[Path]:
     return [*result.videos.values(), *([result.poster] if result.poster else [])]
 
 
-def _sign_study(params: Params, data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+def _sign_study(params: Params, store: RunStore, data_dir: Path, fig_dir: Path,
+                echo: Echo) -> list[Path]:
     from repro.figures.signs import plot_sign_identification
     from repro.fileio import atomic_write_text
     from repro.identify.signs import compare_with_paper, identify_signs
+    from repro.runs.experiment import stored_signs
 
     ident = identify_signs(params)
+    # the experiments resolve their sign matrix from the store's signs/: keep this one there
+    stored_signs(store).remember(params, ident)
     rows = compare_with_paper(ident.used, params.damper.paper_sign_matrix)
     echo(f"{sum(r['agree'] for r in rows)} of {len(rows)} entries agree with eq. 15")
     return [atomic_write_text(data_dir / "sign_matrix.json", ident.to_json()),

@@ -221,3 +221,27 @@ def test_the_untrained_network_outputs_no_torque_and_learns_it(params):
                                                 delta_dot=np.array([0.05, -0.02, 0.03])), hold))
     assert np.array_equal(u[0], np.zeros(6))  # nothing learnt yet: no torque
     assert np.any(damper.net.w2 != 0) and np.any(u[-1] != 0)  # then it learns
+
+
+def test_a_remembered_identification_is_resolved_without_pulsing_again(params, tmp_path,
+                                                                       monkeypatch):
+    """The pipeline's sign study hands its identification to the store's SignMatrices: the
+    experiments then resolve that matrix (from memory, and a fresh object from signs/) and
+    never pulse the joints a second time."""
+    from repro.identify import signs as signs_module
+
+    ident = identify_signs(params)
+    matrices = signs_module.SignMatrices(tmp_path / "signs")
+    matrices.remember(params, ident)
+
+    def no_second_identification(*args, **kwargs):
+        raise AssertionError("identified again")
+
+    monkeypatch.setattr(signs_module, "identify_signs", no_second_identification)
+    np.testing.assert_array_equal(matrices.matrix(params), ident.used)
+    fresh = signs_module.SignMatrices(tmp_path / "signs")
+    np.testing.assert_array_equal(fresh.matrix(params), ident.used)
+    # another plant is not covered by it
+    other = params.replace(**{"platform.mass": params.platform.mass * 1.1})
+    with pytest.raises(AssertionError, match="identified again"):
+        fresh.matrix(other)

@@ -216,8 +216,16 @@ class SignMatrices:
               and all(isinstance(r, list) and len(r) == 6 for r in matrix))
         return matrix if ok else None
 
+    def remember(self, params: Params, identification: SignIdentification) -> None:
+        """Keep an identification made elsewhere (the pipeline's sign study) for ``params``,
+        so that resolving them does not pulse the joints again."""
+        key = identification_key(params)
+        self._known[key] = self._store(key, identification.used.tolist())
+
     def _identify(self, key: str, params: Params) -> list[list[float]]:
-        matrix = identify_signs(params).used.tolist()
+        return self._store(key, identify_signs(params).used.tolist())
+
+    def _store(self, key: str, matrix: list[list[float]]) -> list[list[float]]:
         path = self._path(key)
         if path is not None:
             atomic_write_text(path, json.dumps({"key": key, "used_signs": matrix}) + "\n")
