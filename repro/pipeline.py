@@ -116,13 +116,30 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
              + f" ({out.timings[name]:.1f} s)")
         return found
 
+    def beside(name: str, files: Sequence[Path], outputs: Sequence[Path],
+               job: Callable[..., list[Path]], *args: Any,
+               extra: dict[str, Any] | None = None) -> Callable[[Echo], list[Path]]:
+        """The ``run`` of a study that prints nothing and simulates nothing: if it is stale,
+        ``job(*args)`` starts now as the executor's side job (on an idle pool worker, while
+        this process goes on), and the study's turn waits for its files."""
+        from repro.studies.cache import current_record
+
+        inputs = {**study_inputs(name, params, files), **(extra or {})}
+        if not force and current_record(data_dir / f"{name}.key", inputs, outputs):
+            return lambda say: job(*args)  # not called: the study is reused
+        future = executor.side_job(job, *args)
+        return lambda say: future.result()
+
     stamps: dict[str, str] = {}
+    placement_outputs = [data_dir / "placement.csv", data_dir / "placement.txt",
+                         fig_dir / "placement.png"]
+    placement = beside("placement", [BASE_FILE], placement_outputs, _placement_study, params,
+                       data_dir, fig_dir)
     study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
           [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
           lambda say: _sign_study(params, store, data_dir, fig_dir, say))
-    study("sensor placement (section IV.A)", "placement", [BASE_FILE],
-          [data_dir / "placement.csv", data_dir / "placement.txt", fig_dir / "placement.png"],
-          lambda say: _placement_study(params, data_dir, fig_dir))
+    study("sensor placement (section IV.A)", "placement", [BASE_FILE], placement_outputs,
+          placement)
 
     echo("\n== experiments ==")
     experiments = [load_experiment(n) for n in experiment_names()]
@@ -141,11 +158,13 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
 
         return draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
 
+    animation_outputs = [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"]
+    animation = beside("animation", [BASE_FILE], animation_outputs, _animation, store, fig_dir,
+                       extra=stored)
     study("figures", "figures", [BASE_FILE, *experiment_files], [], figures_study,
           extra=stored)
     study("Fig. 8 animated (NN beside rigid-body control)", "animation", [BASE_FILE],
-          [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"],
-          lambda say: _animation(store, fig_dir), extra=stored)
+          animation_outputs, animation, extra=stored)
 
     from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
 

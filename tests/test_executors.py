@@ -268,3 +268,33 @@ def test_run_task_reports_its_code_version():
     result = run_task(cfg)
     assert result.code_version == RunStore("unused").code_version
     assert result.outcome.status == "ok"
+
+
+def _pid_and_file(path: str) -> int:
+    """A side job: writes a file, returns the process it ran in."""
+    Path(path).write_text("written by a side job\n")
+    return os.getpid()
+
+
+def _failing_job() -> None:
+    raise LookupError("fig8: run 'nn' is not stored")
+
+
+def test_a_side_job_runs_beside_the_points_and_hands_back_its_result_or_error(tmp_path):
+    """The pipeline's studies that simulate nothing (placement, the animation) run as side
+    jobs: serially in this process, on a pool worker with a process pool, and a failure
+    reaches whoever waits for the result with its own type and message."""
+    with SerialExecutor() as serial:
+        assert serial.side_job(_pid_and_file, str(tmp_path / "a")).result() == os.getpid()
+        with pytest.raises(LookupError, match="not stored"):
+            serial.side_job(_failing_job).result()
+    with ProcessExecutor(2) as pool:
+        job = pool.side_job(_pid_and_file, str(tmp_path / "b"))
+        # points computed meanwhile are not held up by it for long: a worker is free
+        report = run_points(_configs(kdp=(0.0,), with_bad=False), RunStore(tmp_path / "s"),
+                            pool, force=True, task=_fake)
+        assert job.result(timeout=60) != os.getpid()
+        assert (tmp_path / "b").read_text().startswith("written")
+        assert len(report.runs) == len(_configs(kdp=(0.0,), with_bad=False))
+        with pytest.raises(LookupError, match="not stored"):
+            pool.side_job(_failing_job).result(timeout=60)

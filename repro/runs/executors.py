@@ -158,6 +158,17 @@ class Executor:
         """Run ``task`` on every (key, config); yield (key, result) as each completes."""
         raise NotImplementedError
 
+    def side_job(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """Run ``fn(*args)`` (a module-level function writing local files, e.g. a study that
+        simulates nothing) beside the points; here: at once, in this process (a done future,
+        holding its result or its exception)."""
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args))
+        except Exception as e:  # noqa: BLE001 - handed to whoever asks for the result
+            future.set_exception(e)
+        return future
+
     def describe(self) -> str:
         return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"
 
@@ -275,6 +286,14 @@ class ProcessExecutor(Executor):
         finally:
             with contextlib.suppress(Exception):
                 pool.shutdown(wait=False, cancel_futures=True)
+
+    def side_job(self, fn: Callable[..., Any], *args: Any) -> Future:
+        """On one of the pool's workers, which are idle between the studies' points (e.g.
+        the animation while this process draws the figures); a point queued meanwhile waits
+        for a free worker."""
+        if self._pool is None:
+            self._pool = self._new_pool(self.jobs)
+        return self._pool.submit(fn, *args)
 
     def map(self, items: Iterable[Item], task: Task = run_task
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
