@@ -285,9 +285,13 @@ def test_a_side_job_runs_beside_the_points_and_hands_back_its_result_or_error(tm
     jobs: serially in this process, on a pool worker with a process pool, and a failure
     reaches whoever waits for the result with its own type and message."""
     with SerialExecutor() as serial:
-        assert serial.side_job(_pid_and_file, str(tmp_path / "a")).result() == os.getpid()
-        with pytest.raises(LookupError, match="not stored"):
-            serial.side_job(_failing_job).result()
+        job = serial.side_job(_pid_and_file, str(tmp_path / "a"))
+        assert not (tmp_path / "a").exists()  # in its turn: when its result is asked for
+        assert job.result() == os.getpid() and (tmp_path / "a").exists()
+        failing = serial.side_job(_failing_job)
+        for _ in range(2):  # the same error every time it is asked
+            with pytest.raises(LookupError, match="not stored"):
+                failing.result()
     with ProcessExecutor(2) as pool:
         job = pool.side_job(_pid_and_file, str(tmp_path / "b"))
         # points computed meanwhile are not held up by it for long: a worker is free

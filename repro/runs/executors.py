@@ -126,6 +126,26 @@ def single_threaded_env() -> Iterator[None]:
 # Executors
 
 
+class DeferredJob:
+    """A side job of an executor without spare workers: ``fn(*args)`` runs in this process
+    when :meth:`result` is first called; later calls give the same result or error."""
+
+    def __init__(self, fn: Callable[..., Any], args: tuple[Any, ...]) -> None:
+        self._fn, self._args = fn, args
+        self._outcome: tuple[bool, Any] | None = None
+
+    def result(self, timeout: float | None = None) -> Any:
+        if self._outcome is None:
+            try:
+                self._outcome = (True, self._fn(*self._args))
+            except Exception as e:  # noqa: BLE001 - raised again below, and on every call
+                self._outcome = (False, e)
+        ok, value = self._outcome
+        if not ok:
+            raise value
+        return value
+
+
 class Executor:
     """Computes points. Use as a context manager to keep workers alive across calls of
     :meth:`map` (e.g. to time warm workers); :meth:`map` also works outside one."""
@@ -158,16 +178,11 @@ class Executor:
         """Run ``task`` on every (key, config); yield (key, result) as each completes."""
         raise NotImplementedError
 
-    def side_job(self, fn: Callable[..., Any], *args: Any) -> Future:
+    def side_job(self, fn: Callable[..., Any], *args: Any) -> Future | DeferredJob:
         """Run ``fn(*args)`` (a module-level function writing local files, e.g. a study that
-        simulates nothing) beside the points; here: at once, in this process (a done future,
-        holding its result or its exception)."""
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args))
-        except Exception as e:  # noqa: BLE001 - handed to whoever asks for the result
-            future.set_exception(e)
-        return future
+        simulates nothing) beside the points; here: in this process, when its ``result()`` is
+        first asked for (so it runs in its turn)."""
+        return DeferredJob(fn, args)
 
     def describe(self) -> str:
         return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"
