@@ -17,6 +17,8 @@ the learning.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from repro.control.deflection import DeflectionReference
@@ -86,8 +88,9 @@ class Network:
         np.subtract(self._w, step, out=self._w)
 
     def weight_norm(self) -> float:
-        """|w|, Euclidean."""
-        return float(np.linalg.norm(self._w))
+        """|w|, Euclidean: sqrt(w . w), what np.linalg.norm computes for a vector, without its
+        argument handling (this is logged at every sample)."""
+        return math.sqrt(float(self._w @ self._w))
 
     def output_gradient(self, x: np.ndarray, e: np.ndarray) -> np.ndarray:
         """e' dPhi/dw as a weight vector (backpropagation of the output error e)."""

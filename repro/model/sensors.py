@@ -294,7 +294,8 @@ def _eq12(m1: Any, m2: Any, m3: Any, sz1: float, sx2: float,
     gamma = m3
     alpha = asin((m3 - m1) / sz1, "(m3 - m1)/Sz1")
     cos_a = cos(alpha)
-    if np.any(cos_a == 0.0):
+    zero = cos_a == 0.0  # a bool for one sample's floats: np.any on it costs ~15 us a sample
+    if zero if isinstance(zero, bool) else np.any(zero):
         raise EstimationError("eq. 12: alpha = +-90 deg, beta is undetermined")
     return gamma, alpha, asin((gamma - m2) / (sx2 * cos_a), "(gamma - m2)/(Sx2 cos alpha)")
 
