@@ -24,7 +24,7 @@ from repro.model.params import BASE_FILE, EXPERIMENTS_DIR, Params, load_params
 from repro.provenance import source_version
 from repro.runs.executors import Executor, ProgressState, SerialExecutor
 from repro.runs.store import RunStore
-from repro.studies.cache import study_key
+from repro.studies.cache import StudyRecord
 from repro.text import format_table
 
 Echo = Callable[[str], None]
@@ -65,9 +65,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     ``retry_failed`` recomputes the experiments' runs stored as failed."""
     from repro.analysis.claims import CLAIMS_FILE as claims_file
     from repro.runs.experiment import experiment_names, load_experiment, run_experiments
-
-    # the figures' modules are imported by the study that draws them (matplotlib takes
-    # seconds to import, and a warm run draws nothing)
+    from repro.studies.cache import current_record, mark_current
 
     data_dir, fig_dir = Path(data_dir), Path(fig_dir)
     executor = executor if executor is not None else SerialExecutor()
@@ -79,26 +77,33 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     echo("== plant ==")
     echo(plant_text(params))
 
+    def stage(name: str, files: Sequence[Path], outputs: Sequence[Path] = (),
+              extra: dict[str, Any] | None = None) -> _Stage:
+        """A study's stamp: what it reads (``study_inputs`` and ``extra``, e.g. the keys of the
+        runs it reads) and, unless ``force``, the stamp's record if that is current."""
+        inputs = {**study_inputs(name, params, files), **(extra or {})}
+        stamp = data_dir / f"{name}.key"
+        return _Stage(name, stamp, inputs, list(outputs),
+                      None if force else current_record(stamp, inputs, outputs))
+
     def study(title: str, name: str, files: Sequence[Path], outputs: Sequence[Path],
               run: Callable[[Echo], list[Path]], extra: dict[str, Any] | None = None,
               facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
-        """Run ``run(echo)`` unless its stamp is current (then print what it printed); the
-        stamp covers ``study_inputs`` and ``extra`` (e.g. the keys of the runs it reads).
-        Returns the study's ``facts`` (recorded with the stamp)."""
-        from repro.studies.cache import current_record, mark_current
+        return run_stage(title, stage(name, files, outputs, extra), run, facts)
 
+    def run_stage(title: str, st: _Stage, run: Callable[[Echo], list[Path]],
+                  facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
+        """Run ``run(echo)`` unless the stage's stamp is current (then print what it printed).
+        Returns the study's ``facts`` (recorded with the stamp)."""
         echo(f"\n== {title} ==")
-        stamp = data_dir / f"{name}.key"
-        inputs = {**study_inputs(name, params, files), **(extra or {})}
-        record = None if force else current_record(stamp, inputs, outputs)
-        if record is not None:
-            for line in record.summary:
+        if st.record is not None:
+            for line in st.record.summary:
                 echo(line)
-            echo(f"up to date: {', '.join(record.outputs or map(str, outputs))} "
+            echo(f"up to date: {', '.join(st.record.outputs or map(str, st.outputs))} "
                  f"(--force recomputes)")
-            out.reused.append(name)
-            stamps[name] = record.key
-            return record.facts
+            out.reused.append(st.name)
+            stamps[st.name] = st.record.key
+            return st.record.facts
         printed: list[str] = []
 
         def tee(line: str) -> None:
@@ -108,38 +113,32 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
         start = time.perf_counter()
         written = run(tee)
         found = facts() if facts is not None else {}
-        mark_current(stamp, inputs, written, printed, found)
-        stamps[name] = study_key(inputs)
+        stamps[st.name] = mark_current(st.stamp, st.inputs, written, printed, found)
         out.written.extend(written)
-        out.timings[name] = time.perf_counter() - start
+        out.timings[st.name] = time.perf_counter() - start
         echo("wrote " + ", ".join(str(p) for p in written)
-             + f" ({out.timings[name]:.1f} s)")
+             + f" ({out.timings[st.name]:.1f} s)")
         return found
 
-    def beside(name: str, files: Sequence[Path], outputs: Sequence[Path],
-               job: Callable[..., list[Path]], *args: Any,
-               extra: dict[str, Any] | None = None) -> Callable[[Echo], list[Path]]:
+    def beside(st: _Stage, job: Callable[..., list[Path]],
+               *args: Any) -> Callable[[Echo], list[Path]]:
         """The ``run`` of a study that prints nothing and simulates nothing: if it is stale,
         ``job(*args)`` starts now as the executor's side job (on an idle pool worker, while
         this process goes on), and the study's turn waits for its files."""
-        from repro.studies.cache import current_record
-
-        inputs = {**study_inputs(name, params, files), **(extra or {})}
-        if not force and current_record(data_dir / f"{name}.key", inputs, outputs):
+        if st.record is not None:
             return lambda say: job(*args)  # not called: the study is reused
         future = executor.side_job(job, *args)
         return lambda say: future.result()
 
     stamps: dict[str, str] = {}
-    placement_outputs = [data_dir / "placement.csv", data_dir / "placement.txt",
-                         fig_dir / "placement.png"]
-    placement = beside("placement", [BASE_FILE], placement_outputs, _placement_study, params,
-                       data_dir, fig_dir)
+    placement = stage("placement", [BASE_FILE], [data_dir / "placement.csv",
+                                                 data_dir / "placement.txt",
+                                                 fig_dir / "placement.png"])
+    placement_run = beside(placement, _placement_study, params, data_dir, fig_dir)
     study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
           [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
           lambda say: _sign_study(params, store, data_dir, fig_dir, say))
-    study("sensor placement (section IV.A)", "placement", [BASE_FILE], placement_outputs,
-          placement)
+    run_stage("sensor placement (section IV.A)", placement, placement_run)
 
     echo("\n== experiments ==")
     experiments = [load_experiment(n) for n in experiment_names()]
@@ -153,18 +152,18 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
 
     def figures_study(say: Echo) -> list[Path]:
+        # imported here: matplotlib takes seconds to import, and a warm run draws nothing
         from repro.figures.fig6 import draw_fig6
         from repro.figures.results import draw_all
 
         return draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
 
-    animation_outputs = [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"]
-    animation = beside("animation", [BASE_FILE], animation_outputs, _animation, store, fig_dir,
-                       extra=stored)
+    animation = stage("animation", [BASE_FILE],
+                      [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"], stored)
+    animation_run = beside(animation, _animation, store, fig_dir)
     study("figures", "figures", [BASE_FILE, *experiment_files], [], figures_study,
           extra=stored)
-    study("Fig. 8 animated (NN beside rigid-body control)", "animation", [BASE_FILE],
-          animation_outputs, animation, extra=stored)
+    run_stage("Fig. 8 animated (NN beside rigid-body control)", animation, animation_run)
 
     from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
 
@@ -232,6 +231,18 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                  "paths": [str(Path(report).resolve()), str(fig_dir.resolve())],
                  "environment": environment()})
     return out
+
+
+@dataclass
+class _Stage:
+    """One study's stamp in :func:`reproduce`: its name, stamp file, inputs, expected outputs
+    and the stamp's record if it is current (None: the study runs)."""
+
+    name: str
+    stamp: Path
+    inputs: dict[str, Any]
+    outputs: list[Path]
+    record: StudyRecord | None
 
 
 def _write_report(report: str | Path, store: RunStore, fig_dir: Path) -> Path:

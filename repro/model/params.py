@@ -20,6 +20,7 @@ import dataclasses
 import json
 import math
 import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -544,16 +545,7 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
         except OverflowError:  # an integer beyond float's range
             raise ParamsError(f"{where}: {name}: expected finite numbers, got "
                               f"{_short(value)}") from None
-        if not math.isfinite(x):
-            raise ParamsError(f"{where}: {name}: must be finite")
-        if meta["positive"] and not x > 0:
-            raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
-        if meta["min"] is not None and not x >= meta["min"]:
-            raise ParamsError(f"{where}: {name}: must be >= {meta['min']!r}, got "
-                              f"{_short(value)}")
-        if meta["max"] is not None and not x <= meta["max"]:
-            raise ParamsError(f"{where}: {name}: must be <= {meta['max']!r}, got "
-                              f"{_short(value)}")
+        _check_bounds(name, meta, value, where, x, bool, math.isfinite)
         return x
     if kind == "int":
         if isinstance(value, bool) or not isinstance(value, int | np.integer):
@@ -572,20 +564,28 @@ def _check_value(name: str, meta: dict[str, Any], value: Any, where: str) -> Any
     if arr.shape != shape:
         want = "a number" if shape == () else f"an array of shape {shape}"
         raise ParamsError(f"{where}: {name}: expected {want}, got shape {arr.shape}")
-    if kind != "int" and not np.all(np.isfinite(arr)):
-        raise ParamsError(f"{where}: {name}: must be finite")
-    if meta["positive"] and not np.all(arr > 0):
-        raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
-    if meta["min"] is not None and not np.all(arr >= meta["min"]):
-        raise ParamsError(f"{where}: {name}: must be >= {meta['min']!r}, got {_short(value)}")
-    if meta["max"] is not None and not np.all(arr <= meta["max"]):
-        raise ParamsError(f"{where}: {name}: must be <= {meta['max']!r}, got {_short(value)}")
+    _check_bounds(name, meta, value, where, arr, np.all, None if kind == "int" else np.isfinite)
     if kind == "int":
         return int(value)
     if shape == ():
         return float(arr)
     arr.setflags(write=False)
     return arr
+
+
+def _check_bounds(name: str, meta: dict[str, Any], value: Any, where: str, x: Any,
+                  every: Callable[[Any], Any], finite: Callable[[Any], Any] | None) -> None:
+    """The finiteness and bound checks of :func:`_check_value` on ``x``, a float (``every`` =
+    bool, ``finite`` = math.isfinite) or an array (np.all, np.isfinite; None: no finiteness
+    test, for exact integers); ``value`` as given, for the message."""
+    if finite is not None and not every(finite(x)):
+        raise ParamsError(f"{where}: {name}: must be finite")
+    if meta["positive"] and not every(x > 0):
+        raise ParamsError(f"{where}: {name}: must be > 0, got {_short(value)}")
+    if meta["min"] is not None and not every(x >= meta["min"]):
+        raise ParamsError(f"{where}: {name}: must be >= {meta['min']!r}, got {_short(value)}")
+    if meta["max"] is not None and not every(x <= meta["max"]):
+        raise ParamsError(f"{where}: {name}: must be <= {meta['max']!r}, got {_short(value)}")
 
 
 def _all_numbers(value: Any) -> bool:

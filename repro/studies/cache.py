@@ -62,9 +62,12 @@ def is_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path] =
 
 
 def mark_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path] = (),
-                 summary: Sequence[str] = (), facts: Mapping[str, Any] | None = None) -> None:
+                 summary: Sequence[str] = (), facts: Mapping[str, Any] | None = None) -> str:
     """Record that ``outputs`` now correspond to ``config`` (call after writing them), with the
-    lines the study printed and ``facts`` (JSON values) to give back when it is reused."""
-    record = {"key": study_key(config), "outputs": [str(p) for p in outputs],
+    lines the study printed and ``facts`` (JSON values) to give back when it is reused.
+    Returns the recorded key."""
+    key = study_key(config)
+    record = {"key": key, "outputs": [str(p) for p in outputs],
               "summary": list(summary), "facts": dict(facts or {})}
     atomic_write_text(stamp, json.dumps(record, indent=1) + "\n")
+    return key
