@@ -56,6 +56,21 @@ def test_backprop_gradient_matches_finite_differences():
         assert np.allclose(grad, fd, rtol=1e-7, atol=1e-9)
 
 
+def test_train_step_is_gradient_descent_then_forward_to_the_bit():
+    """The damper's fused per-sample update gives exactly the numbers of its three steps
+    (output_gradient, descend, forward), for both activations, over many updates."""
+    rng = np.random.default_rng(5)
+    for activation in ("tanh", "logistic"):
+        fused = Network(6, 6, 2, activation, 0.7, seed=4)
+        plain = Network(6, 6, 2, activation, 0.7, seed=4)
+        for _ in range(50):
+            x, e, rate = rng.normal(size=6), rng.normal(size=2), float(rng.uniform(0, 0.1))
+            y = fused.train_step(x, e, rate)
+            plain.descend(rate * plain.output_gradient(x, e))
+            assert np.array_equal(y, plain.forward(x)[0])
+            assert np.array_equal(fused.weights(), plain.weights())
+
+
 def test_one_update_lowers_j_on_a_frozen_linear_plant(params):
     """delta = delta0 + B u_d with B of known signs: one sign-based step lowers J."""
     b = np.array([[-2.0, 1.0], [-1.0, -3.0], [-0.5, 2.0]])  # d delta / d(u2, u3), 3 x 2

@@ -27,6 +27,9 @@ from repro.model.signals import Reference, SampledMeasurement
 
 #: The joints the dampers drive: 2 and 3 (section V), as 0-based indices.
 DAMPED_JOINTS = (1, 2)
+# the same joints as a slice: writing a slice costs less than a fancy index at every sample
+_DAMPED = slice(DAMPED_JOINTS[0], DAMPED_JOINTS[-1] + 1)
+assert tuple(range(6)[_DAMPED]) == DAMPED_JOINTS
 
 
 class Network:
@@ -43,12 +46,16 @@ class Network:
         # one weight vector w (the layout of :meth:`weights`); w1, b1, w2, b2 are views of it,
         # so that the per-sample update changes it in place
         self._w = np.concatenate([w1.ravel(), np.zeros(n_hidden), w2.ravel(), np.zeros(n_out)])
-        views, i = [], 0
+        # the gradient's buffer, laid out as w (written in place by train_step)
+        self._grad = np.zeros_like(self._w)
+        views, grad_views, i = [], [], 0
         for shape in ((n_hidden, n_in), (n_hidden,), (n_out, n_hidden), (n_out,)):
             size = int(np.prod(shape))
             views.append(self._w[i:i + size].reshape(shape))
+            grad_views.append(self._grad[i:i + size].reshape(shape))
             i += size
         self._views = tuple(views)
+        self._grad_views = tuple(grad_views)
 
     # the layers' parameters: views of w; assigning one writes into w
     def _get(i: int):  # noqa: ANN202, N805 - a property factory, used in the class body only
@@ -92,6 +99,30 @@ class Network:
         argument handling (this is logged at every sample)."""
         return math.sqrt(float(self._w @ self._w))
 
+    def train_step(self, x: np.ndarray, e: np.ndarray, rate: float) -> np.ndarray:
+        """One steepest-descent step w <- w - rate (e' dPhi/dw)' at the input x, then the
+        output Phi(x) of the updated net: the numbers of :meth:`output_gradient`,
+        :meth:`descend` and :meth:`forward` in turn, computed into preallocated buffers (this
+        runs at every sample of a damped run)."""
+        w1, b1, w2, b2 = self._views
+        g1, gb1, g2, gb2 = self._grad_views
+        z = w1 @ x
+        z += b1
+        h, dh = self._sigma(z)
+        dz = (w2.T @ e) * dh
+        np.multiply(dz[:, None], x, out=g1)
+        gb1[...] = dz
+        np.multiply(e[:, None], h, out=g2)
+        gb2[...] = e
+        grad = self._grad
+        np.multiply(rate, grad, out=grad)
+        np.subtract(self._w, grad, out=self._w)
+        z = w1 @ x
+        z += b1
+        y = w2 @ self._sigma(z)[0]
+        y += b2
+        return y
+
     def output_gradient(self, x: np.ndarray, e: np.ndarray) -> np.ndarray:
         """e' dPhi/dw as a weight vector (backpropagation of the output error e)."""
         _, h, dh = self.forward(x)
@@ -131,13 +162,11 @@ class NNDamper:
         delta, delta_dot = self.reference(measurement.delta, measurement.delta_dot)
         x = self.params.input_scale * np.concatenate([delta, delta_dot])
         e = self.cost_gradient_signal(delta, delta_dot)
-        grad = self.net.output_gradient(x, e)
-        self.net.descend(self.params.eta * self.sample_time * grad)
+        y = self.net.train_step(x, e, self.params.eta * self.sample_time)
         self._last_cost = 0.5 * float(delta @ (self.params.k1 * delta)
                                       + delta_dot @ (self.params.k2 * delta_dot))
-        y, _, _ = self.net.forward(x)
         u = np.zeros(6)
-        u[list(DAMPED_JOINTS)] = y
+        u[_DAMPED] = y
         return u
 
     def state(self) -> dict[str, float]:
