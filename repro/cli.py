@@ -105,6 +105,12 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
         click.echo(f"  controller per sample  {r.controller_time_median * 1e6:.1f} us median, "
                    f"{r.controller_time_max * 1e6:.1f} us max (budget "
                    f"{r.sample_time * 1e3:.1f} ms)")
+        click.echo(f"  plant alone (ceiling)  {r.plant_real_time_factor:.1f}x CPU: Exudyn "
+                   f"integrating the loop's torques, nothing else (its joint angles differ "
+                   f"from the loop's by {r.replay_max_difference:.1e} rad)")
+        click.echo(f"  loop / plant alone     {r.loop_share_of_ceiling:.2f} (median of "
+                   f"{r.runs} pairs run in turn; 1 = the controller, dampers and sensors "
+                   f"cost nothing)")
 
 
 @main.command("plant", short_help="The plant (eq 1): mass, static sag, frequencies.")

@@ -144,3 +144,17 @@ def test_rigid_only_runs_read_the_sensors_after_the_run_with_the_same_numbers(pa
         a, b = getattr(after, name), getattr(during, name)
         assert np.array_equal(a, b), name
     assert np.ptp(after.m[:, 0]) > 10 * params.sensors.position_full_scale / 2**11
+
+
+@pytest.mark.parametrize("case", ["rigid", "nn"])
+def test_bench_ceiling_replays_the_loop_exactly(params, case):
+    """The bench's plant-alone ceiling integrates the same thing as the loop: replaying the
+    applied torques from the loop's initial state repeats its joint angles to the bit (the
+    plant keeps no state between runs), so the two times compare the same integration."""
+    from repro.studies.bench import run_bench
+
+    short = params.replace(**{"bench.duration": 1.0})
+    result = run_bench(short, runs=2, case=case, sign_matrix=np.eye(6) if case == "nn" else None)
+    assert result.replay_max_difference == 0.0
+    assert len(result.replay_cpu_times) == 2
+    assert result.plant_real_time_factor > 0 and 0 < result.loop_share_of_ceiling

@@ -4,6 +4,11 @@ Two loops on the bench motion (``params.bench``): computed torque alone (rigid-o
 sensors read after the run) and with the NN damper (section III.A) and the rope sensors in the
 loop at every sample. Times are medians of several runs, wall and CPU (the machines here are
 shared and noisy: the CPU time is what the loop itself costs); nothing is asserted.
+
+Each loop is also measured against its machine's ceiling: the plant alone, replaying the
+torques the loop applied (the same Exudyn integration, sample by sample, with nothing of the
+controller, dampers or sensors). It repeats the loop's joint angles exactly (the bench reports
+the difference), and its rate is the fastest this loop can run here with this integrator.
 """
 
 from __future__ import annotations
@@ -37,6 +42,10 @@ class BenchResult:
     sample_time: float          # s, the loop's budget per sample
     cpu_times: tuple[float, ...] = ()  # s, the process's CPU time of each timed run
     case: str = "rigid"         # a key of CASES
+    # the plant alone replaying the loop's torques: CPU time of each replay (s), and its
+    # largest joint-angle difference from the loop's run (rad; 0 when the replay is exact)
+    replay_cpu_times: tuple[float, ...] = ()
+    replay_max_difference: float = float("nan")
 
     @property
     def wall_median(self) -> float:
@@ -51,6 +60,20 @@ class BenchResult:
         """Simulated time over the median CPU time of a run (what the wall factor would be on
         an idle core)."""
         return self.simulated_time / statistics.median(self.cpu_times)
+
+    @property
+    def plant_real_time_factor(self) -> float:
+        """The ceiling: simulated time over the median CPU time of the plant alone (Exudyn
+        integrating the loop's torques, sample by sample)."""
+        return self.simulated_time / statistics.median(self.replay_cpu_times)
+
+    @property
+    def loop_share_of_ceiling(self) -> float:
+        """The loop's CPU rate as a fraction of the plant-alone ceiling (1: the controller,
+        dampers, sensors and logging cost nothing): the median over the runs of each replay's
+        CPU time over its loop run's (taken in turn, so that the machine's drift cancels)."""
+        return statistics.median(r / c for r, c in zip(self.replay_cpu_times, self.cpu_times,
+                                                        strict=True))
 
 
 def run_bench(params: Params, runs: int = 5, substeps: int | None = None, refine: int = 4,
@@ -78,15 +101,22 @@ def run_bench(params: Params, runs: int = 5, substeps: int | None = None, refine
         return simulate(params, motion, seconds, plant=plant, substeps=steps, damper=damper)
 
     run(0.25, substeps)  # warm-up (imports, caches)
-    walls, cpus = [], []
+    walls, cpus, replays = [], [], []
     result = None
+    replay_error = 0.0
     for i in range(runs):
         start, cpu = time.perf_counter(), time.process_time()
         result = run(duration, substeps)
         walls.append(time.perf_counter() - start)
         cpus.append(time.process_time() - cpu)
+        # the plant alone right after each loop run: the machine's speed drifts, and pairs
+        # taken in turn keep the ratio of the two honest
+        replay_cpu, replayed_q = replay_plant(plant, result.q[0], result.u, substeps)
+        replays.append(replay_cpu)
+        replay_error = max(replay_error, float(np.max(np.abs(replayed_q - result.q))))
         if progress:
-            progress(f"{case} run {i + 1}/{runs}: {walls[-1]:.3f} s (CPU {cpus[-1]:.3f} s)")
+            progress(f"{case} run {i + 1}/{runs}: {walls[-1]:.3f} s (CPU {cpus[-1]:.3f} s; "
+                     f"plant alone {replay_cpu:.3f} s)")
     assert result is not None
     fine = run(duration, substeps * refine)
     err = float(np.max(np.abs(result.theta - fine.theta)))
@@ -95,4 +125,18 @@ def run_bench(params: Params, runs: int = 5, substeps: int | None = None, refine
                        controller_time_median=float(np.median(result.compute_time)),
                        controller_time_max=float(np.max(result.compute_time)),
                        sample_time=1.0 / params.simulation.sample_rate,
-                       cpu_times=tuple(cpus), case=case)
+                       cpu_times=tuple(cpus), case=case, replay_cpu_times=tuple(replays),
+                       replay_max_difference=replay_error)
+
+
+def replay_plant(plant: ExudynPlant, q0: np.ndarray,
+                 torques: np.ndarray, substeps: int) -> tuple[float, np.ndarray]:
+    """Integrate the plant from (q0, at rest) under the logged ``torques`` (N, 6) N m, one per
+    sample: the CPU time (s) and the joint angles (N, n) rad, which repeat a loop run's
+    exactly when ``torques`` are that run's applied torques."""
+    def applied(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+        return torques[k]
+
+    cpu = time.process_time()
+    log = plant.run(q0, np.zeros(plant.n), len(torques) - 1, applied, substeps=substeps)
+    return time.process_time() - cpu, log.q
