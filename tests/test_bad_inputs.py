@@ -37,7 +37,7 @@ from repro.loop.trajectories import Hold
 from repro.model.params import BASE_FILE, MAX_SEED, ParamsError, load_params
 from repro.runs.executors import run_points
 from repro.runs.experiment import check_file, load_experiment, run_config
-from repro.runs.store import RunStore, StoreError, load
+from repro.runs.store import RunStore, StoredRun, StoreError, load
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -170,17 +170,25 @@ def test_garbage_in_the_middle_is_recomputed_to_the_same_run(real_run, tmp_path)
     assert again.to_pandas().equals(real_run["frame"])  # deterministic: the same run again
 
 
-def test_damage_after_lookup_is_caught_when_the_data_is_read(real_run, tmp_path):
+def test_damage_after_lookup_changes_no_number_and_is_caught_at_the_next(real_run, tmp_path):
+    """A lookup reads and verifies every column and its run keeps them: a file damaged
+    afterwards changes none of that run's numbers, and the next lookup misses it with a
+    warning (to recompute it). A run from a lookup that read only metadata (put_run, the
+    listing) still verifies its data when it is read."""
     store = RunStore(tmp_path, code=real_run["store"].code_version)
     path = store.path_for(store.key_for(real_run["config"]))
     path.write_bytes(real_run["bytes"])
     hit = store.get(real_run["config"])
-    assert hit is not None and hit.to_pandas(["t", "m2"]).equals(real_run["frame"][["t", "m2"]])
+    assert hit is not None
     data = bytearray(real_run["bytes"])
     data[len(data) // 3] ^= 0x10
     path.write_bytes(bytes(data))
+    assert hit.to_pandas().equals(real_run["frame"])
+    with pytest.warns(UserWarning, match=f"recomputing it: .*{path.name}"):
+        assert store.get(real_run["config"]) is None
+    lazy = StoredRun(path, json.loads(real_run["meta"]))  # metadata only, data unread
     with pytest.raises(StoreError, match=path.name):
-        hit.to_pandas()
+        lazy.to_pandas()
 
 
 def _dead_pid() -> int:

@@ -222,3 +222,23 @@ def test_write_is_atomic_when_the_writer_is_killed(tmp_path):
     # the interrupted run is simply recomputed and stored
     runs.put(config(kdp=4.0), columns())
     assert len(runs.list_runs()) == 2
+
+
+def test_a_lookup_reads_the_run_file_once(tmp_path, monkeypatch):
+    """A lookup verifies every column, and its run keeps them: using the run (its frame, a
+    column, a relabelled copy) reads nothing more."""
+    runs = RunStore(tmp_path, code="c")
+    runs.put(config(), columns())
+    reads = []
+    real = store.verified_table
+
+    def counted(path, *args, **kwargs):
+        reads.append(path)
+        return real(path, *args, **kwargs)
+
+    monkeypatch.setattr(store, "verified_table", counted)
+    hit = runs.get(config())
+    np.testing.assert_array_equal(hit.to_pandas()["theta2"], columns()["theta2"])
+    np.testing.assert_array_equal(hit.column("m1"), columns()["m1"])
+    assert hit.with_label("other").to_pandas().equals(hit.to_pandas())
+    assert len(reads) == 1

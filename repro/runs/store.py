@@ -103,20 +103,51 @@ class StoreError(ValueError):
 # ---------------------------------------------------------------------------------------------
 
 def _plain(value: Any, where: str = "config") -> Any:
-    """JSON-ready copy: numpy arrays to lists, numpy scalars to Python, tuples to lists."""
+    """JSON-ready copy: numpy arrays to lists, numpy scalars to Python, tuples to lists.
+    TypeError or ValueError naming the entry (``where``) for what a config cannot hold."""
+    try:
+        return _plain_fast(value)
+    except (TypeError, ValueError):
+        return _plain_named(value, where)  # the same checks again, to name the entry
+
+
+def _plain_fast(value: Any) -> Any:
+    """:func:`_plain` without the entry's name in errors. The common leaves are tested first
+    by exact type: a config holds thousands of them, and naming each entry or testing it
+    against abstract classes first cost more than the copy itself."""
+    kind = type(value)
+    if kind is float:
+        if not math.isfinite(value):
+            raise ValueError("not a finite number")
+        return value
+    if kind is str or kind is int or kind is bool or value is None:
+        return value
+    if kind is dict or (kind is not list and isinstance(value, Mapping)):
+        out = {}
+        for k, v in value.items():
+            if type(k) is not str and not isinstance(k, str):
+                raise TypeError("keys must be strings")
+            out[k] = _plain_fast(v)
+        return out
+    if kind is list or kind is tuple:
+        return [_plain_fast(v) for v in value]
+    return _plain_named(value, "config")  # the rarer types (arrays, numpy scalars, paths)
+
+
+def _plain_named(value: Any, where: str) -> Any:
     if isinstance(value, Mapping):
         out = {}
         for k, v in value.items():
             if not isinstance(k, str):
                 raise TypeError(f"{where}: keys must be strings, got {k!r}")
-            out[k] = _plain(v, f"{where}.{k}")
+            out[k] = _plain_named(v, f"{where}.{k}")
         return out
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist(), where)
+        return _plain_named(value.tolist(), where)
     if isinstance(value, list | tuple):
-        return [_plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+        return [_plain_named(v, f"{where}[{i}]") for i, v in enumerate(value)]
     if isinstance(value, np.generic):
-        return _plain(value.item(), where)
+        return _plain_named(value.item(), where)
     if isinstance(value, float):
         if not math.isfinite(value):
             raise ValueError(f"{where}: {value} is not a finite number")
@@ -163,6 +194,9 @@ class StoredRun:
     path: Path | None
     metadata: dict[str, Any]
     _frame: pd.DataFrame | None = field(default=None, repr=False)
+    # the whole file's columns, read and verified already (by RunStore.get): the frame is
+    # made from them when first asked for, without reading the file again
+    _table: pa.Table | None = field(default=None, repr=False)
 
     @classmethod
     def from_frame(cls, label: str, frame: pd.DataFrame, status: str = "ok", reason: str = "",
@@ -187,7 +221,8 @@ class StoredRun:
     def with_label(self, label: str) -> StoredRun:
         """The same run under another label (e.g. ``fig8:nn`` for a title)."""
         config = {**self.config, "run": {**self.config.get("run", {}), "label": label}}
-        return StoredRun(self.path, {**self.metadata, "config": config}, self._frame)
+        return StoredRun(self.path, {**self.metadata, "config": config}, self._frame,
+                         self._table)
 
     def replaced(self, frame: pd.DataFrame | None = None, **metadata: Any) -> StoredRun:
         """An in-memory copy with another frame and/or metadata entries (e.g. ``status``)."""
@@ -232,6 +267,9 @@ class StoredRun:
         """The run's columns (``t`` and the signals, SI units of :data:`SIGNALS`), as stored
         and verified against the checksums of :attr:`metadata` (:class:`StoreError` if
         damaged); the whole frame is read once and kept, ``columns`` reads just those."""
+        if self._frame is None and self._table is not None:
+            object.__setattr__(self, "_frame", self._table.to_pandas())
+            object.__setattr__(self, "_table", None)
         if self._frame is not None:
             return self._frame if columns is None else self._frame[columns]
         if self.path is None:
@@ -329,11 +367,12 @@ class RunStore:
             meta = read_metadata(path)
             if meta.get("config_hash") != chash or meta.get("code_version") != self.code_version:
                 return None
-            verified_table(path, meta)  # every column, so a damaged run is recomputed now
+            table = verified_table(path, meta)  # every column: a damaged run is recomputed now
         except StoreError as e:
             warnings.warn(f"unreadable run file, recomputing it: {e}", stacklevel=2)
             return None
-        return StoredRun(path, meta)
+        # the run keeps the columns just verified: its data is not read a second time
+        return StoredRun(path, meta, _table=table)
 
     def put_run(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
                 status: str = "ok", reason: str = "", wall_time: float = float("nan"),
@@ -396,7 +435,7 @@ class RunStore:
         table = pa.Table.from_arrays([pa.array(a) for a in arrays.values()], schema=schema)
         # the temporary file is hidden and ends in .tmp, so listings never see it
         path = atomic_write(self.path_for(key), lambda f: _write_parquet(table, f))
-        return StoredRun(path, meta)
+        return StoredRun(path, meta)  # read back and verified when first used
 
     def put(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
             **kwargs: Any) -> Path:
