@@ -119,3 +119,17 @@ def test_params_table_and_json():
     assert by_name["simulation.sample_rate"]["unit"] == "Hz"
     assert "IV.B" in by_name["simulation.sample_rate"]["source"]
     assert np.allclose(by_name["arm.mass"]["value"], load_params().arm.mass)
+
+
+def test_a_parameter_file_is_parsed_once_and_every_reader_gets_its_own_copy(tmp_path):
+    """read_toml keeps the parse of a file's bytes: a reader changing what it got changes
+    nothing for the next one, and a changed file is parsed again."""
+    from repro.model.params import read_toml
+
+    path = tmp_path / "p.toml"
+    path.write_text("[platform]\nmass = 31.0\n")
+    first = read_toml(path)
+    first["platform"]["mass"] = 0.0
+    assert read_toml(path) == {"platform": {"mass": 31.0}}
+    path.write_text("[platform]\nmass = 32.0\n")
+    assert read_toml(path) == {"platform": {"mass": 32.0}}

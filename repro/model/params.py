@@ -16,6 +16,7 @@ and in an inheriting file: ``mass = 33.0`` (the unit is the declared one).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import json
 import math
@@ -471,10 +472,21 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except UnicodeDecodeError as e:
         raise ParamsError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset "
                           f"{e.start}); TOML files must be UTF-8") from None
-    try:
-        return tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise ParamsError(f"{path}: invalid TOML ({e})") from None
+    parsed = _PARSED.get(data)
+    if parsed is None:
+        try:
+            parsed = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as e:
+            raise ParamsError(f"{path}: invalid TOML ({e})") from None
+        if len(_PARSED) >= 64:
+            _PARSED.pop(next(iter(_PARSED)))
+        _PARSED[data] = parsed
+    return copy.deepcopy(parsed)  # the caller's own: it may change it
+
+
+# parsed TOML files by their bytes: the parameter files are read for every run config, and
+# parsing costs ten times the copy
+_PARSED: dict[bytes, dict[str, Any]] = {}
 
 
 _read_toml = read_toml
