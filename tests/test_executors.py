@@ -125,6 +125,70 @@ def test_a_crashing_worker_fails_only_its_point(tmp_path):
     assert not report.lost
 
 
+def marking_task(config):
+    """A task that leaves one file per call in the directory the config names (so the test
+    can count how often each point was computed, in whichever process)."""
+    marks = Path(config["run"]["marks"])
+    label = config["run"]["label"]
+    (marks / f"{label}.{os.getpid()}.{time.monotonic_ns()}").write_text("")
+    return crash_task(config)
+
+
+def _marked(configs, marks):
+    return {k: {**c, "run": {**c["run"], "marks": str(marks)}} for k, c in configs.items()}
+
+
+def test_prefetched_points_are_computed_once_and_taken_by_the_runner(tmp_path):
+    """Points handed to the pool ahead of their study are computed there once; the runner
+    that asks for them later stores their results instead of computing them again. Stored
+    points are not handed over, and a point prefetched for another task is not taken."""
+    from repro.runs.executors import prefetch_points
+
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    configs = _marked(_configs(kdp=(0.0, 1.0, 2.0, 3.0), with_bad=False), marks)
+    labels = sorted(c["run"]["label"] for c in configs.values())
+    store = RunStore(tmp_path / "store")
+    first = dict(list(configs.items())[:1])
+    run_points(first, store, task=marking_task)  # stored before: not handed over
+    assert not SerialExecutor().prefetches
+    with ProcessExecutor(2) as pool:
+        assert pool.prefetches
+        # the default task (real runs): not what the runner below asks for, so not taken
+        assert prefetch_points(configs, store, pool) == len(configs) - 1 == pool.unclaimed()
+        other = RunStore(tmp_path / "other")
+        assert pool.prefetch([(other.key_for(c), c) for c in configs.values()],
+                             task=marking_task) == len(configs)
+        report = run_points(configs, other, pool, task=marking_task)
+        assert pool.unclaimed() == len(configs) - 1  # only the run_task points are left
+    assert sorted(report.computed) == sorted(configs)
+    assert all(run.status == "ok" for run in report.runs.values())
+    computed = sorted(m.name.split(".")[0] for m in marks.iterdir())
+    # once for the first store's point, once each for the other store
+    assert computed == sorted([*labels, first[next(iter(first))]["run"]["label"]])
+
+
+def test_a_broken_pool_computes_prefetched_points_again_in_their_turn(tmp_path):
+    """A worker that dies breaks the pool and every prefetched point in it: those are
+    computed again when their study asks for them; only the crashing point is recorded as
+    failed."""
+    configs = _configs(kdp=(0.0, 1.0, 2.0, 3.0), with_bad=False)
+    crash = dict(configs["T1-fast/kdp1-kdv0"])
+    crash["run"] = dict(crash["run"], label="crash")
+    configs["crash"] = crash
+    store = RunStore(tmp_path)
+    with ProcessExecutor(2) as pool:
+        items = [(store.key_for(c), c) for c in configs.values()]
+        assert pool.prefetch(items, task=crash_task) == len(configs)
+        assert pool.prefetch(items, task=crash_task) == 0  # each point once
+        report = run_points(configs, store, pool, task=crash_task)
+        assert pool.unclaimed() == 0
+    assert report.failed == ["crash"]
+    assert "worker process died" in report.runs["crash"].metadata["reason"]
+    assert all(report.runs[k].status == "ok" for k in configs if k != "crash")
+    assert not report.lost
+
+
 def test_results_of_another_code_version_are_refused(tmp_path):
     configs = _configs(kdp=(0.0,), with_bad=False)
     report = run_points(configs, RunStore(tmp_path), task=stale_task)

@@ -151,6 +151,8 @@ class Executor:
     :meth:`map` (e.g. to time warm workers); :meth:`map` also works outside one."""
 
     name = "executor"
+    #: whether :meth:`prefetch` starts anything (spare workers to compute ahead)
+    prefetches = False
 
     @property
     def workers(self) -> int:
@@ -183,6 +185,16 @@ class Executor:
         simulates nothing) beside the points; here: in this process, when its ``result()`` is
         first asked for (so it runs in its turn)."""
         return DeferredJob(fn, args)
+
+    def prefetch(self, items: Iterable[Item], task: Task = run_task) -> int:
+        """Start computing points that a later :meth:`map` will ask for (the same key and
+        task), so that workers are busy while this process does other work; returns how many
+        were started. Here: none (a serial executor has no spare workers)."""
+        return 0
+
+    def unclaimed(self) -> int:
+        """Prefetched points no :meth:`map` has asked for yet."""
+        return 0
 
     def describe(self) -> str:
         return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"
@@ -236,18 +248,29 @@ def _interrupt_flag() -> Iterator[Callable[[], bool]]:
 class ProcessExecutor(Executor):
     """A pool of ``jobs`` spawned processes (each imports and builds its own Exudyn system).
 
-    At most ``2 * jobs`` points are handed to the pool at once, so that the workers never wait
-    for the client (which stores results between submissions) and, if a worker dies, only those
-    points are suspects: they are re-run one at a time in fresh single-worker pools.
+    At most ``2 * jobs`` points of a :meth:`map` are handed to the pool at once, so that the
+    workers never wait for the client (which stores results between submissions) and, if a
+    worker dies, only those points are suspects: they are re-run one at a time in fresh
+    single-worker pools.
+
+    Points may also be handed over ahead of their :meth:`map` (:meth:`prefetch`): the workers
+    compute them while this process does other work (draws figures, say), and the map that
+    asks for them takes their results as they are. If the pool breaks, a prefetched point is
+    computed again in its turn, as if it had never been prefetched. Side jobs run on a pool of
+    their own (one worker), so that they never wait behind prefetched points.
     """
 
     name = "process pool"
+    prefetches = True
 
     def __init__(self, jobs: int) -> None:
         if jobs < 1:
             raise ValueError("jobs must be >= 1")
         self.jobs = jobs
         self._pool: ProcessPoolExecutor | None = None
+        self._side_pool: ProcessPoolExecutor | None = None
+        # prefetched points not yet asked for: (run key, task) -> its future
+        self._ahead: dict[tuple[str, Task], Future] = {}
 
     @property
     def workers(self) -> int:
@@ -257,17 +280,22 @@ class ProcessExecutor(Executor):
         with single_threaded_env():
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
                                        initializer=_exit_with_parent, initargs=(os.getpid(),))
-            # start the workers now, while the environment is pinned
-            for f in [pool.submit(os.getpid) for _ in range(workers)]:
-                f.result()
+            # start the workers now, while the environment is pinned: each submission to a
+            # pool without an idle worker spawns one (they import while this process goes on)
+            for _ in range(workers):
+                pool.submit(os.getpid)
         return pool
 
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
-            self._pool = None
+        self._ahead.clear()
+        for name in ("_pool", "_side_pool"):
+            pool = getattr(self, name)
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+                setattr(self, name, None)
 
     def _discard_pool(self) -> None:
+        self._ahead.clear()  # their futures are broken with the pool
         if self._pool is not None:
             with contextlib.suppress(Exception):
                 self._pool.shutdown(wait=False, cancel_futures=True)
@@ -276,18 +304,19 @@ class ProcessExecutor(Executor):
     def abort(self) -> None:
         """Cancel the queued points and kill the workers (a point in flight may run for
         seconds; an interrupted study must end now)."""
-        pool, self._pool = self._pool, None
-        if pool is None:
-            return
-        processes = list(getattr(pool, "_processes", {}).values())
-        with contextlib.suppress(Exception):
-            pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
+        self._ahead.clear()
+        pools = [p for p in (self._pool, self._side_pool) if p is not None]
+        self._pool = self._side_pool = None
+        for pool in pools:
+            processes = list(getattr(pool, "_processes", {}).values())
             with contextlib.suppress(Exception):
-                process.kill()
-        for process in processes:
-            with contextlib.suppress(Exception):
-                process.join(timeout=5)
+                pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                with contextlib.suppress(Exception):
+                    process.kill()
+            for process in processes:
+                with contextlib.suppress(Exception):
+                    process.join(timeout=5)
 
     def _isolated(self, config: Config, task: Task) -> TaskResult | TaskFailure:
         pool = self._new_pool(1)
@@ -303,12 +332,27 @@ class ProcessExecutor(Executor):
                 pool.shutdown(wait=False, cancel_futures=True)
 
     def side_job(self, fn: Callable[..., Any], *args: Any) -> Future:
-        """On one of the pool's workers, which are idle between the studies' points (e.g.
-        the animation while this process draws the figures); a point queued meanwhile waits
-        for a free worker."""
-        if self._pool is None:
-            self._pool = self._new_pool(self.jobs)
-        return self._pool.submit(fn, *args)
+        """On a worker of its own (e.g. the animation while this process draws the figures),
+        beside the pool's points, prefetched or not."""
+        if self._side_pool is None:
+            self._side_pool = self._new_pool(1)
+        return self._side_pool.submit(fn, *args)
+
+    def prefetch(self, items: Iterable[Item], task: Task = run_task) -> int:
+        """Queue the points on the pool now (in this order); a later :meth:`map` with the
+        same task takes their results instead of computing them again."""
+        started = 0
+        for key, config in items:
+            if (key, task) in self._ahead:
+                continue
+            if self._pool is None:
+                self._pool = self._new_pool(self.jobs)
+            self._ahead[key, task] = self._pool.submit(task, dict(config))
+            started += 1
+        return started
+
+    def unclaimed(self) -> int:
+        return len(self._ahead)
 
     def map(self, items: Iterable[Item], task: Task = run_task
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
@@ -323,11 +367,17 @@ class ProcessExecutor(Executor):
             if self._pool is None:
                 self._pool = self._new_pool(self.jobs)
             inflight: dict[Future, Item] = {}
+            prefetched: set[Future] = set()
             broken = False
             while (queue or inflight) and not broken:
                 while queue and len(inflight) < window:
                     key, config = queue.popleft()
-                    inflight[self._pool.submit(task, dict(config))] = (key, config)
+                    ahead = self._ahead.pop((key, task), None)
+                    if ahead is not None:
+                        prefetched.add(ahead)
+                        inflight[ahead] = (key, config)
+                    else:
+                        inflight[self._pool.submit(task, dict(config))] = (key, config)
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                 for future in done:
                     key, config = inflight.pop(future)
@@ -335,13 +385,17 @@ class ProcessExecutor(Executor):
                         result: TaskResult | TaskFailure = future.result()
                     except BrokenProcessPool:
                         broken = True
-                        suspects.append((key, config))
+                        # a prefetched point is computed again in its turn; one of this
+                        # map's own points is a suspect
+                        (queue.appendleft if future in prefetched
+                         else suspects.append)((key, config))
                         continue
                     except Exception as e:  # noqa: BLE001 - e.g. the result did not unpickle
                         result = TaskFailure(f"{type(e).__name__}: {e}")
                     yield key, result
             if broken:
-                suspects.extend(inflight.values())
+                for future, item in inflight.items():
+                    (queue.appendleft if future in prefetched else suspects.append)(item)
                 self._discard_pool()
 
 
@@ -677,6 +731,22 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
             progress(state)
     report.elapsed = time.perf_counter() - start
     return report
+
+
+def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
+                    force: bool = False, retry_failed: bool = False) -> int:
+    """Hand the points of ``configs`` that :func:`run_points` would compute (with the same
+    ``force`` and ``retry_failed``) to ``executor`` ahead of time (:meth:`Executor.prefetch`),
+    so that its workers compute them while this process does other work; returns how many were
+    handed over (0 on an executor without spare workers). Nothing is stored here: the
+    :func:`run_points` that asks for them later stores them."""
+    items: dict[str, Config] = {}
+    for config in configs.values():
+        hit = None if force else store.get(config)
+        if hit is not None and not (retry_failed and hit.status == "failed"):
+            continue
+        items.setdefault(store.key_for(config), config)
+    return executor.prefetch(items.items()) if items else 0
 
 
 def warn_notes(executor: Executor) -> None:
