@@ -123,7 +123,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     def beside(st: _Stage, job: Callable[..., list[Path]],
                *args: Any) -> Callable[[Echo], list[Path]]:
         """The ``run`` of a study that prints nothing and simulates nothing: if it is stale,
-        ``job(*args)`` starts now as the executor's side job (on an idle pool worker, while
+        ``job(*args)`` starts now as the executor's side job (on a worker of its own, while
         this process goes on), and the study's turn waits for its files."""
         if st.record is not None:
             return lambda say: job(*args)  # not called: the study is reused
@@ -138,10 +138,33 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
           [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
           lambda say: _sign_study(params, store, data_dir, fig_dir, say))
+    from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
+
+    sweep_file = EXPERIMENTS_DIR / "sweep.toml"
+    units_file = EXPERIMENTS_DIR / "units.toml"
+    excitation = stage("excitation", [EXCITATION_FILE],
+                       [data_dir / TABLE_NAME, fig_dir / "excitation.png"])
+    sweep = stage("sweep_pd", [sweep_file, claims_file],
+                  [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"])
+    frontier = stage("frontier", [EXPERIMENTS_DIR / "frontier.toml", sweep_file],
+                     [data_dir / "frontier.csv", fig_dir / "frontier.png"])
+    units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
+                            EXPERIMENTS_DIR / "fig9.toml"],
+                  [data_dir / "units_study.csv", fig_dir / "units_study.png"])
+    experiments = [load_experiment(n) for n in experiment_names()]
+    # Every point whose config is known now (they need the sign matrix just identified) is
+    # handed to the pool at once: its workers compute the later studies' points while this
+    # process draws the figures and writes the tables, and each study then takes its results
+    # (nothing changes with -j 1 or on Dask)
+    ahead = _prefetch(experiments, [st for st in (excitation, sweep, frontier, units)
+                                    if st.record is None], store, executor, force,
+                      retry_failed)
+
     run_stage("sensor placement (section IV.A)", placement, placement_run)
 
     echo("\n== experiments ==")
-    experiments = [load_experiment(n) for n in experiment_names()]
+    if ahead:
+        echo(f"{ahead} points of this and later studies handed to the workers at once")
     runs = run_experiments(experiments, store, executor, force=force,
                            retry_failed=retry_failed, progress=progress("experiments"))
     echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
@@ -151,27 +174,19 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     experiment_files = [e.path for e in experiments]
     stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
 
-    def figures_study(say: Echo) -> list[Path]:
-        # imported here: matplotlib takes seconds to import, and a warm run draws nothing
-        from repro.figures.fig6 import draw_fig6
-        from repro.figures.results import draw_all
-
-        return draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
-
+    # Figs. 6-10 and the animation read only stored runs and print nothing: they are drawn
+    # on the side worker while this process goes on with the studies, and their turns come
+    # before the report's (with -j 1 or on Dask they are drawn then, in this process)
+    figures = stage("figures", [BASE_FILE, *experiment_files], [], stored)
+    figures_run = beside(figures, _figures, params, store, fig_dir)
     animation = stage("animation", [BASE_FILE],
                       [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"], stored)
     animation_run = beside(animation, _animation, store, fig_dir)
-    study("figures", "figures", [BASE_FILE, *experiment_files], [], figures_study,
-          extra=stored)
-    run_stage("Fig. 8 animated (NN beside rigid-body control)", animation, animation_run)
 
-    from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
-
-    study("excitation: residual vibration against move time, rigid-body control only",
-          "excitation", [EXCITATION_FILE],
-          [data_dir / TABLE_NAME, fig_dir / "excitation.png"],
-          lambda say: _excitation_study(store, executor, force, progress, data_dir, fig_dir,
-                                        say))
+    run_stage("excitation: residual vibration against move time, rigid-body control only",
+              excitation,
+              lambda say: _excitation_study(store, executor, force, progress, data_dir,
+                                            fig_dir, say))
 
     claims: dict[str, int] = {}
 
@@ -196,30 +211,29 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
          + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
             if verdicts["unsure"] else ""))
 
-    sweep_file = EXPERIMENTS_DIR / "sweep.toml"
-    study("beyond the paper: PD gain sweep (T1-fast)", "sweep_pd", [sweep_file, claims_file],
-          [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"],
-          lambda say: _sweep_study(store, executor, force, progress, data_dir, fig_dir, say))
+    run_stage("beyond the paper: PD gain sweep (T1-fast)", sweep,
+              lambda say: _sweep_study(store, executor, force, progress, data_dir, fig_dir,
+                                       say))
     study("beyond the paper: robustness Monte Carlo", "montecarlo",
           [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, claims_file],
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
           lambda say: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir,
                                         say))
-    study("beyond the paper: the achievable frontier (optimal linear damper)", "frontier",
-          [EXPERIMENTS_DIR / "frontier.toml", sweep_file],
-          [data_dir / "frontier.csv", fig_dir / "frontier.png"],
-          lambda say: _frontier_study(store, executor, force, progress, data_dir, fig_dir, say))
-    units_file = EXPERIMENTS_DIR / "units.toml"
-    study("beyond the paper: the units of the PD gains (issue 13)", "units",
-          [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml", EXPERIMENTS_DIR / "fig9.toml"],
-          [data_dir / "units_study.csv", fig_dir / "units_study.png"],
-          lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir, say))
+    run_stage("beyond the paper: the achievable frontier (optimal linear damper)", frontier,
+              lambda say: _frontier_study(store, executor, force, progress, data_dir, fig_dir,
+                                          say))
+    run_stage("beyond the paper: the units of the PD gains (issue 13)", units,
+              lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir,
+                                       say))
     if sensitivity:
         study("beyond the paper: claim sensitivity map", "sensitivity",
               [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, claims_file],
               [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
               lambda say: _sensitivity_study(store, executor, force, progress, data_dir,
                                              fig_dir, say))
+
+    run_stage("figures", figures, figures_run)
+    run_stage("Fig. 8 animated (NN beside rigid-body control)", animation, animation_run)
 
     # the report reads every study's tables and figures: its stamp holds their stamps, the
     # runs' keys, where it links to and the environment it records
@@ -230,7 +244,51 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           extra={**stored, "studies": dict(sorted(stamps.items())),
                  "paths": [str(Path(report).resolve()), str(fig_dir.resolve())],
                  "environment": environment()})
+    unclaimed = executor.unclaimed()
+    if unclaimed:  # a prefetched config that no study asked for: computed for nothing
+        echo(f"warning: {unclaimed} points handed to the workers ahead were not asked for by "
+             f"any study")
     return out
+
+
+def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunStore,
+              executor: Executor, force: bool, retry_failed: bool) -> int:
+    """Hand the missing points of the experiments and of the ``stale`` studies (among
+    excitation, sweep_pd, frontier and units: their points whose configs need no earlier
+    results; units: its first stage) to ``executor`` ahead of time; how many were handed."""
+    from repro.runs.executors import prefetch_points
+    from repro.runs.experiment import experiments_configs, stored_signs
+
+    names = {st.name for st in stale}
+
+    signs = stored_signs(store)
+
+    def configs(name: str) -> dict[str, Any]:
+        if name == "excitation":
+            from repro.studies.excitation import excitation_configs, load_excitation_spec
+
+            return excitation_configs(load_excitation_spec())
+        if name == "sweep_pd":
+            from repro.studies.sweep import load_sweep_spec, sweep_configs
+
+            return sweep_configs(load_sweep_spec(), signs)
+        if name == "frontier":
+            from repro.studies.frontier import frontier_configs, load_frontier_spec
+
+            return frontier_configs(load_frontier_spec(), signs)
+        from repro.studies.units import first_stage_configs, load_units_spec
+
+        return first_stage_configs(load_units_spec(), signs)
+
+    if not executor.prefetches:
+        return 0
+    # retry_failed as the studies take it: the experiments' runs only
+    handed = prefetch_points(experiments_configs(experiments, signs), store, executor,
+                             force=force, retry_failed=retry_failed)
+    for name in ("excitation", "sweep_pd", "frontier", "units"):
+        if name in names:
+            handed += prefetch_points(configs(name), store, executor, force=force)
+    return handed
 
 
 @dataclass
@@ -281,6 +339,14 @@ def plant_text(params: Params) -> str:
 
 #: File stem (under the figures) of Fig. 8's animation, its MP4 and its poster PNG.
 ANIMATION = "animation-fig8"
+
+
+def _figures(params: Params, store: RunStore, fig_dir: Path) -> list[Path]:
+    """Figs. 6-10 (Fig. 6 from the parameters, 7-10 from the experiments' stored runs)."""
+    from repro.figures.fig6 import draw_fig6
+    from repro.figures.results import draw_all
+
+    return draw_fig6(params, fig_dir) + draw_all(store, fig_dir)
 
 
 def _animation(store: RunStore, fig_dir: Path) -> list[Path]:

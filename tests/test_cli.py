@@ -77,9 +77,13 @@ def test_bench_prints_real_time_factor_and_error():
 def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     data, figs = tmp_path / "data", tmp_path / "figures"
     report = tmp_path / "REPORT.md"
-    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
+    r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report),
+            "-j", "2")
     assert r.exit_code == 0, r.output
     assert report.exists() and "claims" in report.read_text()
+    # the points known up front went to the workers at once, and every one was asked for
+    assert re.search(r"\d+ points of this and later studies handed to the workers", r.output)
+    assert "not asked for" not in r.output
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
                     "robustness Monte Carlo", "achievable frontier", "units of the PD gains",

@@ -320,6 +320,13 @@ def experiment_configs(experiment: Experiment, signs: SignMatrices | None = None
     return {r.label: run_config(experiment, r, signs) for r in experiment.runs}
 
 
+def experiments_configs(experiments: Sequence[Experiment],
+                        signs: SignMatrices) -> dict[str, dict[str, Any]]:
+    """The run configs of several experiments, labelled ``<experiment>/<label>``."""
+    return {f"{e.name}/{label}": config for e in experiments
+            for label, config in experiment_configs(e, signs).items()}
+
+
 def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = None,
                     executor: Executor | None = None, *, force: bool = False,
                     retry_failed: bool = False,
@@ -328,11 +335,8 @@ def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = 
     a local process pool or Dask: :func:`repro.runs.executors.make_executor`), storing each as
     it completes. The report's runs are labelled ``<experiment>/<label>``."""
     store = store if store is not None else RunStore()
-    signs = stored_signs(store)
-    configs = {f"{e.name}/{label}": config for e in experiments
-               for label, config in experiment_configs(e, signs).items()}
-    report = run_points(configs, store, executor, force=force, retry_failed=retry_failed,
-                        progress=progress)
+    report = run_points(experiments_configs(experiments, stored_signs(store)), store, executor,
+                        force=force, retry_failed=retry_failed, progress=progress)
     report.raise_if_lost("experiment")
     return report
 

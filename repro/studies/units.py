@@ -323,6 +323,29 @@ class UnitsStudy:
         return [s.units for s in self.scales if s.verdict == "pass"]
 
 
+def _first_stage(spec: UnitsSpec, signs: SignMatrices) -> tuple[dict[str, Any], ...]:
+    """Stage 1's configs: the templates by trajectory, and by scale the runs of statement 1
+    (label -> (run label, config)) and of statement 3 (gains -> (run label, config))."""
+    templates = {t: template_config(spec.params, t, spec.durations[t], signs)
+                 for t in (spec.larger_trajectory, spec.best_trajectory)}
+    neg = {u: negligible_configs(spec.claim(), u, signs) for u in spec.scales}
+    big = {u: point_configs(templates[spec.larger_trajectory], u, spec.larger, prefix=f"{u}/")
+           for u in spec.scales}
+    return templates, neg, big
+
+
+def _first_stage_configs(spec: UnitsSpec, neg: dict[str, Any],
+                         big: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    return {k: c for u in spec.scales for k, c in [*neg[u].values(), *big[u].values()]}
+
+
+def first_stage_configs(spec: UnitsSpec, signs: SignMatrices) -> dict[str, dict[str, Any]]:
+    """The configs :func:`units_study` computes first (statements 1 and 3 at every scale), by
+    run label: known before any run is done, so they can be computed ahead."""
+    _, neg, big = _first_stage(spec, signs)
+    return _first_stage_configs(spec, neg, big)
+
+
 def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
                 executor: Executor | None = None, *, force: bool = False,
                 retry_failed: bool = False,
@@ -345,12 +368,8 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
         reports.append(report)
         return report.runs
 
-    templates = {t: template_config(spec.params, t, spec.durations[t], signs)
-                 for t in (spec.larger_trajectory, spec.best_trajectory)}
-    neg = {u: negligible_configs(claim, u, signs) for u in spec.scales}
-    big = {u: point_configs(templates[spec.larger_trajectory], u, spec.larger, prefix=f"{u}/")
-           for u in spec.scales}
-    stage1 = {k: c for u in spec.scales for k, c in [*neg[u].values(), *big[u].values()]}
+    templates, neg, big = _first_stage(spec, signs)
+    stage1 = _first_stage_configs(spec, neg, big)
     runs1 = run(stage1, "statements 1 and 3")
     s1 = {u: negligible_statement(claim, {lb: runs1[k] for lb, (k, _) in neg[u].items()})
           for u in spec.scales}
