@@ -548,22 +548,37 @@ class RopeSensors:
         return Readings(m=np.array(m), m_dot=np.array(m_dot), delta=delta, delta_dot=delta_dot)
 
     def _read1(self, d: list[float], rates: list[float]) -> tuple[list[float], list[float]]:
-        """:meth:`read` on one sample's plain floats: (m, m_dot) as lists."""
+        """:meth:`read` on one sample's plain floats: (m, m_dot) as lists. Written out for the
+        64 Hz loop: the floating-point operations of :func:`_z1`, :func:`_jac1` and a
+        ``sum`` over the Jacobian's rows, in their order (the tests compare them)."""
         g, a, b = d
-        if not all(math.isfinite(v) for v in (g, a, b, *rates)):
+        r0, r1, r2 = rates
+        isfinite = math.isfinite
+        if not (isfinite(g) and isfinite(a) and isfinite(b) and isfinite(r0)
+                and isfinite(r1) and isfinite(r2)):
             raise SensorError(f"read: non-finite deflections {_fmt(np.array(d))}, "
                               f"{_fmt(np.array(rates))}")
         c = self.config
-        z = _z1(self._sx, self._sz, g, a, b)
-        jac = _jac1(self._sx, self._sz, a, b)
-        zdot = [sum(jac[i][k] * rates[k] for k in range(3)) for i in range(3)]
+        sx, sz, off = self._sx, self._sz, self._offset
+        ca, sa, sb, cb = math.cos(a), math.sin(a), math.sin(b), math.cos(b)
+        ca_sb, sa_sb, ca_cb = ca * sb, sa * sb, -ca * cb
         # One draw of 6 normals per sample (positions, then velocities), whatever is used.
-        noise = self._rng.standard_normal(6).tolist()
-        m = self._convert([z[i] + self._offset[i] + c.position_noise_std * noise[i]
-                           for i in range(3)], self.position_adc)
+        n0, n1, n2, n3, n4, n5 = self._rng.standard_normal(6).tolist()
+        pos_std = c.position_noise_std
+        m = self._convert([g - ca_sb * sx[0] - sa * sz[0] + off[0] + pos_std * n0,
+                           g - ca_sb * sx[1] - sa * sz[1] + off[1] + pos_std * n1,
+                           g - ca_sb * sx[2] - sa * sz[2] + off[2] + pos_std * n2],
+                          self.position_adc)
         if c.velocity_source == "measured":
-            m_dot = self._convert([zdot[i] + c.velocity_noise_std * noise[3 + i]
-                                   for i in range(3)], self.velocity_adc)
+            # zdot_i = sum(J_i . rates): 0 + 1.0 r0 + J_i1 r1 + J_i2 r2, as sum() adds them
+            vel_std = c.velocity_noise_std
+            m_dot = self._convert(
+                [0.0 + r0 + (sa_sb * sx[0] - ca * sz[0]) * r1 + (ca_cb * sx[0]) * r2
+                 + vel_std * n3,
+                 0.0 + r0 + (sa_sb * sx[1] - ca * sz[1]) * r1 + (ca_cb * sx[1]) * r2
+                 + vel_std * n4,
+                 0.0 + r0 + (sa_sb * sx[2] - ca * sz[2]) * r1 + (ca_cb * sx[2]) * r2
+                 + vel_std * n5], self.velocity_adc)
         else:
             # Backward difference (zero on the first sample: the run starts at rest), then the
             # low-pass that keeps the differentiated quantisation steps out of the controller.
@@ -594,7 +609,9 @@ class RopeSensors:
     def _estimate1(self, m: list[float], m_dot: list[float]) -> tuple[list[float], list[float]]:
         """:meth:`estimate` on one sample's plain floats (not for the ``true`` estimator)."""
         method = self.config.estimator
-        if not all(math.isfinite(v) for v in m + m_dot):
+        isfinite = math.isfinite
+        if not (isfinite(m[0]) and isfinite(m[1]) and isfinite(m[2]) and isfinite(m_dot[0])
+                and isfinite(m_dot[1]) and isfinite(m_dot[2])):
             raise EstimationError(f"readings are not finite: {_fmt(np.array(m))}, "
                                   f"{_fmt(np.array(m_dot))}")
         if method == "linear":
