@@ -38,7 +38,6 @@ a worker whose code differs from the client's returns results that are refused, 
 from __future__ import annotations
 
 import contextlib
-import functools
 import os
 import signal
 import socket
@@ -55,8 +54,17 @@ from typing import Any
 
 import numpy as np
 
-from repro.loop.execute import RunOutcome, execute_run
+from repro.loop.execute import RunOutcome
 from repro.runs.store import RunStore, StoredRun
+from repro.runs.task import (  # noqa: F401 - run_task, TaskResult, ... are used from here too
+    PARENT_POLL,
+    Task,
+    TaskFailure,
+    TaskResult,
+    _exit_with_parent,
+    _worker_code_version,
+    run_task,
+)
 
 #: Environment pinning the numerical libraries to one thread in worker processes.
 THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
@@ -64,46 +72,6 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 Config = Mapping[str, Any]
 Item = tuple[str, Config]
-
-
-# ---------------------------------------------------------------------------------------------
-# What a worker returns
-
-
-@dataclass
-class TaskResult:
-    """A computed point: the run's outcome and who computed it with which code."""
-
-    outcome: RunOutcome
-    code_version: str
-    worker: str          # host:pid
-
-
-@dataclass
-class TaskFailure:
-    """A point that produced no outcome. ``record``: True if the failure belongs to the point
-    (an exception in the task, a worker that died computing it alone, a task that killed dask
-    workers repeatedly): it is stored as "failed" with ``reason``. False for a failure of the
-    infrastructure (lost connection, cancelled): nothing is stored, the next run retries it."""
-
-    reason: str
-    record: bool = True
-
-
-@functools.lru_cache(maxsize=1)
-def _worker_code_version() -> str:
-    from repro.provenance import code_version
-
-    return code_version()
-
-
-def run_task(config: Config) -> TaskResult:
-    """The task every executor runs: simulate one point from its plain dict (in a worker)."""
-    outcome = execute_run(config)
-    return TaskResult(outcome, _worker_code_version(), f"{socket.gethostname()}:{os.getpid()}")
-
-
-Task = Callable[[Config], TaskResult]
 
 
 @contextlib.contextmanager
@@ -491,23 +459,6 @@ class DaskExecutor(Executor):
             future.release()
             yield key, result
             submit()
-
-
-#: s between a worker's checks that the process that started it is still alive.
-PARENT_POLL = 1.0
-
-
-def _exit_with_parent(parent: int) -> None:
-    """Pool initializer: a watchdog thread ends this worker when its parent process is gone
-    (killed with SIGKILL, say), so no worker outlives the study that started it."""
-
-    def watch() -> None:
-        while True:
-            time.sleep(PARENT_POLL)
-            if os.getppid() != parent:
-                os._exit(1)
-
-    threading.Thread(target=watch, name="repro-parent-watchdog", daemon=True).start()
 
 
 def _pin_threads() -> None:
