@@ -157,8 +157,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     # process draws the figures and writes the tables, and each study then takes its results
     # (nothing changes with -j 1 or on Dask)
     ahead = _prefetch(experiments, [st for st in (excitation, sweep, frontier, units)
-                                    if st.record is None], store, executor, force,
-                      retry_failed)
+                                    if st.record is None], store, executor, force)
 
     run_stage("sensor placement (section IV.A)", placement, placement_run)
 
@@ -252,7 +251,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
 
 
 def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunStore,
-              executor: Executor, force: bool, retry_failed: bool) -> int:
+              executor: Executor, force: bool) -> int:
     """Hand the missing points of the experiments and of the ``stale`` studies (among
     excitation, sweep_pd, frontier and units: their points whose configs need no earlier
     results; units: its first stage) to ``executor`` ahead of time; how many were handed."""
@@ -282,9 +281,8 @@ def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunSto
 
     if not executor.prefetches:
         return 0
-    # retry_failed as the studies take it: the experiments' runs only
     handed = prefetch_points(experiments_configs(experiments, signs), store, executor,
-                             force=force, retry_failed=retry_failed)
+                             force=force)
     for name in ("excitation", "sweep_pd", "frontier", "units"):
         if name in names:
             handed += prefetch_points(configs(name), store, executor, force=force)

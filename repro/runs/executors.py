@@ -685,18 +685,20 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
 
 
 def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
-                    force: bool = False, retry_failed: bool = False) -> int:
-    """Hand the points of ``configs`` that :func:`run_points` would compute (with the same
-    ``force`` and ``retry_failed``) to ``executor`` ahead of time (:meth:`Executor.prefetch`),
-    so that its workers compute them while this process does other work; returns how many were
-    handed over (0 on an executor without spare workers). Nothing is stored here: the
-    :func:`run_points` that asks for them later stores them."""
+                    force: bool = False) -> int:
+    """Hand the points of ``configs`` that have no run file in ``store`` (all with ``force``)
+    to ``executor`` ahead of time (:meth:`Executor.prefetch`), so that its workers compute
+    them while this process does other work; returns how many were handed over (0 on an
+    executor without spare workers). Only the file's existence is looked at (a warm run costs
+    a hash and a stat per point): a damaged or failed stored run is computed in its turn by
+    the :func:`run_points` that asks for it, which also stores what was prefetched."""
+    if not executor.prefetches:
+        return 0
     items: dict[str, Config] = {}
     for config in configs.values():
-        hit = None if force else store.get(config)
-        if hit is not None and not (retry_failed and hit.status == "failed"):
-            continue
-        items.setdefault(store.key_for(config), config)
+        key = store.key_for(config)
+        if force or not store.path_for(key).exists():
+            items.setdefault(key, config)
     return executor.prefetch(items.items()) if items else 0
 
 
