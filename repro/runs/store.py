@@ -327,8 +327,11 @@ class RunSummary:
 
 
 def _write_parquet(table: pa.Table, f: BinaryIO) -> None:
-    """Write ``table`` to the open file ``f`` (a seam for the interrupted-write test)."""
-    pq.write_table(table, f, compression="zstd")
+    """Write ``table`` to the open file ``f`` (a seam for the interrupted-write test). No
+    dictionary encoding (a continuous signal has no repeated values to gain from it: Arrow
+    tries it and falls back) and no column statistics (every reader reads whole columns):
+    12 -> 4 ms a run here, and reading back 10 -> 6 ms."""
+    pq.write_table(table, f, compression="zstd", use_dictionary=False, write_statistics=False)
 
 
 class RunStore:
