@@ -112,11 +112,16 @@ def test_identical_configs_under_two_labels_are_computed_once(tmp_path):
     assert len(list(tmp_path.glob("*.parquet"))) == len(configs) - 1
 
 
-def test_a_crashing_worker_fails_only_its_point(tmp_path):
+def _with_crash():
+    """Four stable points and one whose worker dies (crash_task's label 'crash')."""
     configs = _configs(kdp=(0.0, 1.0, 2.0, 3.0), with_bad=False)
-    crash = dict(configs["T1-fast/kdp1-kdv0"])
-    crash["run"] = dict(crash["run"], label="crash")
-    configs["crash"] = crash
+    configs["crash"] = {**configs["T1-fast/kdp1-kdv0"],
+                        "run": {**configs["T1-fast/kdp1-kdv0"]["run"], "label": "crash"}}
+    return configs
+
+
+def test_a_crashing_worker_fails_only_its_point(tmp_path):
+    configs = _with_crash()
     with ProcessExecutor(2) as pool:
         report = run_points(configs, RunStore(tmp_path), pool, task=crash_task)
     assert report.failed == ["crash"]
@@ -172,10 +177,7 @@ def test_a_broken_pool_computes_prefetched_points_again_in_their_turn(tmp_path):
     """A worker that dies breaks the pool and every prefetched point in it: those are
     computed again when their study asks for them; only the crashing point is recorded as
     failed."""
-    configs = _configs(kdp=(0.0, 1.0, 2.0, 3.0), with_bad=False)
-    crash = dict(configs["T1-fast/kdp1-kdv0"])
-    crash["run"] = dict(crash["run"], label="crash")
-    configs["crash"] = crash
+    configs = _with_crash()
     store = RunStore(tmp_path)
     with ProcessExecutor(2) as pool:
         items = [(store.key_for(c), c) for c in configs.values()]
