@@ -354,7 +354,8 @@ def echo_bench_sweep(points: int = 8, repeats: int = 3, workers: tuple[int, ...]
                      "start-up (s)": f"{b.startup[n]:.1f}"})
     click.echo(format_table(rows, list(rows[0])))
     click.echo(f"per point in process   {b.point_time:.3f} s, of which the closed loop "
-               f"{b.loop_time:.3f} s ({b.loop_time / b.point_time:.2f} of the point; target >= "
+               f"{b.loop_time:.3f} s ({b.loop_share:.2f} of the point, median of {b.repeats} pairs "
+               f"run in turn; target >= "
                f"0.8); per-point overhead {b.overhead * 1e3:.0f} ms (setup, columns, store)")
     most = max(b.rates)
     click.echo(f"speed-up {most} workers / 1 worker: {b.speedup:.2f}x (target >= 1.8x on 2 "

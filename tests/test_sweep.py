@@ -259,7 +259,16 @@ def test_sweep_bench_times_the_closed_loop_alone_and_the_overhead():
     config = next(c for k, c in configs.items() if not k.endswith(("/nn", "/none")))
     loop = _loop_time(config, repeats=3)
     assert 0.0 < loop < 30.0
+    # each repeat pairs its points' loops alone with the points: 0.5, 0.25 and 0.4 s a point
     b = SweepBench(points=4, repeats=3, duration=8.0, rates={1: (2.0, 2.5, 3.0)},
-                   serial_rates=(2.0, 4.0, 2.5), startup={1: 1.0}, loop_times=(0.3, 0.2, 0.9))
+                   serial_rates=(2.0, 4.0, 2.5), startup={1: 1.0}, loop_times=(0.3, 0.2, 0.35))
     assert b.point_time == pytest.approx(0.4) and b.loop_time == pytest.approx(0.3)
-    assert b.overhead == pytest.approx(0.1)
+    # medians of the pairs (shares 0.6, 0.8, 0.875; overheads 0.2, 0.05, 0.05), not of each
+    assert b.loop_share == pytest.approx(0.8) and b.overhead == pytest.approx(0.05)
+    # the speed-up pairs each repeat of 2 workers with the 1-worker repeat timed beside it
+    # (1.95, 2.05, 1.8: median 1.95), where the ratio of the medians would say 4.5 / 2.5
+    paired = SweepBench(points=4, repeats=3, duration=8.0,
+                        rates={1: (2.0, 4.0, 2.5), 2: (3.9, 8.2, 4.5)},
+                        serial_rates=(2.0, 4.0, 2.5), startup={1: 1.0, 2: 1.0},
+                        loop_times=(0.3, 0.2, 0.35))
+    assert paired.speedup == pytest.approx(1.95)

@@ -27,6 +27,7 @@ runs 2 x (22 x 22 + 2) = 972 points; only points not yet stored are sent to the 
 
 from __future__ import annotations
 
+import contextlib
 import math
 import statistics
 import tempfile
@@ -295,7 +296,9 @@ class SweepBench:
     rates: dict[int, tuple[float, ...]]   # workers -> points/s of each repeat
     serial_rates: tuple[float, ...]       # in-process, points/s
     startup: dict[int, float]             # workers -> s to start the pool
-    loop_times: tuple[float, ...] = ()    # s per point of the closed loop alone (median each)
+    # s per point of the closed loop alone in each in-process repeat, timed on that repeat's
+    # points right before them (the machine's speed drifts: pairs taken in turn compare)
+    loop_times: tuple[float, ...] = ()
 
     @property
     def loop_time(self) -> float:
@@ -309,18 +312,31 @@ class SweepBench:
         return 1.0 / statistics.median(self.serial_rates)
 
     @property
+    def loop_share(self) -> float:
+        """The closed loop's share of a point in process: the median over the repeats of the
+        loop alone over the whole point, each pair timed in turn."""
+        return statistics.median(loop * rate for loop, rate in zip(self.loop_times,
+                                                                   self.serial_rates,
+                                                                   strict=True))
+
+    @property
     def overhead(self) -> float:
-        """s per point beyond the closed loop: setup, the columns, the store."""
-        return self.point_time - self.loop_time
+        """s per point beyond the closed loop (setup, the columns, the store): the median over
+        the repeats of the whole point minus the loop alone."""
+        return statistics.median(1.0 / rate - loop for loop, rate in zip(self.loop_times,
+                                                                         self.serial_rates,
+                                                                         strict=True))
 
     def median(self, workers: int) -> float:
         return statistics.median(self.rates[workers])
 
     @property
     def speedup(self) -> float:
-        """Median rate with the most workers over that with 1 worker."""
+        """Rate with the most workers over that with 1 worker: the median over the repeats,
+        each a pair of the two pools timed in turn."""
         most = max(self.rates)
-        return self.median(most) / self.median(1)
+        return statistics.median(a / b for a, b in zip(self.rates[most], self.rates[1],
+                                                       strict=True))
 
 
 def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), points: int = 8,
@@ -343,36 +359,49 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
         configs = grid_configs(params, "T1-fast", seconds, kdp, [0.0], signs=signs)
         return {k: c for k, c in configs.items() if not k.endswith(("/nn", "/none"))}
 
-    def timed(executor: Executor) -> tuple[float, ...]:
+    loop_times: list[float] = []
+
+    def timed(executor: Executor, with_loops: bool = False,
+              which: Sequence[int] = range(repeats)) -> tuple[float, ...]:
         out = []
-        for i in range(repeats):
+        for i in which:
             configs = fresh(points, duration)
+            if with_loops:  # the same points' loops alone, right before them
+                loop_times.append(sum(_loop_time(c, repeats=1) for c in configs.values())
+                                  / len(configs))
             with tempfile.TemporaryDirectory() as tmp:
                 start = time.perf_counter()
                 run_points(configs, RunStore(tmp), executor, force=True)
                 out.append(points / (time.perf_counter() - start))
             if progress:
+                loop = (f" (closed loop alone {loop_times[-1]:.3f} s per point)" if with_loops
+                        else "")
                 progress(f"{executor.describe()}: repeat {i + 1}/{repeats}: "
-                         f"{out[-1]:.2f} points/s")
+                         f"{out[-1]:.2f} points/s{loop}")
         return tuple(out)
 
     serial = SerialExecutor()
     with tempfile.TemporaryDirectory() as tmp:
         run_points(fresh(1, 0.25), RunStore(tmp), serial, force=True)
-    serial_rates = timed(serial)
-    loop_times = tuple(_loop_time(c) for c in fresh(points, duration).values())
-    if progress:
-        progress(f"closed loop alone: {statistics.median(loop_times):.3f} s per point")
-    for n in workers:
-        start = time.perf_counter()
-        with ProcessExecutor(n) as pool:
+    serial_rates = timed(serial, with_loops=True)
+    with contextlib.ExitStack() as pools:
+        executors = {}
+        for n in workers:
+            start = time.perf_counter()
+            executors[n] = pools.enter_context(ProcessExecutor(n))
             with tempfile.TemporaryDirectory() as tmp:
                 # short warm-up points (2 per worker): imports, Exudyn
-                run_points(fresh(2 * n, 0.25), RunStore(tmp), pool, force=True)
+                run_points(fresh(2 * n, 0.25), RunStore(tmp), executors[n], force=True)
             startup[n] = time.perf_counter() - start
-            rates[n] = timed(pool)
+        # the pools' repeats in turn (an idle pool's workers cost nothing): the machine's
+        # speed drifts, and each speed-up is taken between repeats timed side by side
+        per_repeat = {n: [] for n in workers}
+        for i in range(repeats):
+            for n in workers:
+                per_repeat[n] += timed(executors[n], which=[i])
+        rates = {n: tuple(r) for n, r in per_repeat.items()}
     return SweepBench(points=points, repeats=repeats, duration=duration, rates=rates,
-                      serial_rates=serial_rates, startup=startup, loop_times=loop_times)
+                      serial_rates=serial_rates, startup=startup, loop_times=tuple(loop_times))
 
 
 def _loop_time(config: dict[str, Any], repeats: int = 3) -> float:
