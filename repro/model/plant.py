@@ -641,7 +641,9 @@ class ExudynPlant:
                     # the log ends with the stopping sample (its torque row stays zero)
                     return SampleLog(t=t_log[:k + 1], q=q_log[:k + 1], qd=qd_log[:k + 1],
                                      u=u_log[:k + 1])
-                solver.it.startTime = k * ts
+                # SolveSteps goes on from where the last call ended, at the step size fixed by
+                # InitializeSolver: only its end is set (the runs are the same to the bit as
+                # with it.startTime set too, and the tests count the steps per sample)
                 solver.it.endTime = (k + 1) * ts
                 solver.SolveSteps(mbs, s)
         finally:
