@@ -154,7 +154,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     experiments = [load_experiment(n) for n in experiment_names()]
     # Every point whose config is known now (they need the sign matrix just identified) is
     # handed to the pool at once: its workers compute the later studies' points while this
-    # process draws the figures and writes the tables, and each study then takes its results
+    # process writes the studies' tables and figures, and each study then takes its results
     # (nothing changes with -j 1 or on Dask)
     ahead = _prefetch(experiments, [st for st in (excitation, sweep, frontier, units)
                                     if st.record is None], store, executor, force)
