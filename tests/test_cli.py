@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import re
 
-import pytest
 from click.testing import CliRunner
 
 from repro import __version__
@@ -60,8 +59,11 @@ def test_bench_prints_real_time_factor_and_error():
     factors = [float(v) for v in re.findall(r"real-time factor\s+([\d.]+)x wall", r.output)]
     assert len(walls) == len(factors) == 2
     for wall, factor in zip(walls, factors, strict=True):
-        # wall printed to 1 ms, the factor to 0.1
-        assert factor == pytest.approx(duration / wall, rel=0.0006 / wall, abs=0.06)
+        # the factor is printed to 0.1 (off by up to 0.05) and comes from the wall time before
+        # it was printed to 1 ms (off by up to 0.5 ms, which moves duration / wall by up to
+        # duration * 0.5 ms / (wall (wall - 0.5 ms))): the two roundings add up
+        bound = 0.05 + duration * 0.0005 / (wall * (wall - 0.0005))
+        assert abs(factor - duration / wall) <= bound + 1e-9, (factor, wall, bound)
         assert factor > 1.0
     # real time (section IV.B): the controller's median time per sample is within the sample
     ctrl = [float(v) for v in re.findall(r"controller per sample\s+([\d.]+) us median",
