@@ -255,37 +255,25 @@ def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunSto
     """Hand the missing points of the experiments and of the ``stale`` studies (among
     excitation, sweep_pd, frontier and units: their points whose configs need no earlier
     results; units: its first stage) to ``executor`` ahead of time; how many were handed."""
+    if not executor.prefetches:  # then building the configs would be work for nothing
+        return 0
     from repro.runs.executors import prefetch_points
     from repro.runs.experiment import experiments_configs, stored_signs
-
-    names = {st.name for st in stale}
+    from repro.studies.excitation import excitation_configs, load_excitation_spec
+    from repro.studies.frontier import frontier_configs, load_frontier_spec
+    from repro.studies.sweep import load_sweep_spec, sweep_configs
+    from repro.studies.units import first_stage_configs, load_units_spec
 
     signs = stored_signs(store)
-
-    def configs(name: str) -> dict[str, Any]:
-        if name == "excitation":
-            from repro.studies.excitation import excitation_configs, load_excitation_spec
-
-            return excitation_configs(load_excitation_spec())
-        if name == "sweep_pd":
-            from repro.studies.sweep import load_sweep_spec, sweep_configs
-
-            return sweep_configs(load_sweep_spec(), signs)
-        if name == "frontier":
-            from repro.studies.frontier import frontier_configs, load_frontier_spec
-
-            return frontier_configs(load_frontier_spec(), signs)
-        from repro.studies.units import first_stage_configs, load_units_spec
-
-        return first_stage_configs(load_units_spec(), signs)
-
-    if not executor.prefetches:
-        return 0
+    builders: dict[str, Callable[[], dict[str, Any]]] = {
+        "excitation": lambda: excitation_configs(load_excitation_spec()),
+        "sweep_pd": lambda: sweep_configs(load_sweep_spec(), signs),
+        "frontier": lambda: frontier_configs(load_frontier_spec(), signs),
+        "units": lambda: first_stage_configs(load_units_spec(), signs)}
     handed = prefetch_points(experiments_configs(experiments, signs), store, executor,
                              force=force)
-    for name in ("excitation", "sweep_pd", "frontier", "units"):
-        if name in names:
-            handed += prefetch_points(configs(name), store, executor, force=force)
+    for st in stale:
+        handed += prefetch_points(builders[st.name](), store, executor, force=force)
     return handed
 
 

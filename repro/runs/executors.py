@@ -336,6 +336,15 @@ class ProcessExecutor(Executor):
                 self._pool = self._new_pool(self.jobs)
             inflight: dict[Future, Item] = {}
             prefetched: set[Future] = set()
+
+            def broke(future: Future, item: Item, prefetched: set[Future] = prefetched) -> None:
+                # the pool broke: a prefetched point is computed again in its turn, one of
+                # this map's own points is a suspect
+                if future in prefetched:
+                    queue.appendleft(item)
+                else:
+                    suspects.append(item)
+
             broken = False
             while (queue or inflight) and not broken:
                 while queue and len(inflight) < window:
@@ -353,17 +362,14 @@ class ProcessExecutor(Executor):
                         result: TaskResult | TaskFailure = future.result()
                     except BrokenProcessPool:
                         broken = True
-                        # a prefetched point is computed again in its turn; one of this
-                        # map's own points is a suspect
-                        (queue.appendleft if future in prefetched
-                         else suspects.append)((key, config))
+                        broke(future, (key, config))
                         continue
                     except Exception as e:  # noqa: BLE001 - e.g. the result did not unpickle
                         result = TaskFailure(f"{type(e).__name__}: {e}")
                     yield key, result
             if broken:
                 for future, item in inflight.items():
-                    (queue.appendleft if future in prefetched else suspects.append)(item)
+                    broke(future, item)
                 self._discard_pool()
 
 

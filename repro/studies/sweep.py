@@ -346,7 +346,6 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
     point costs the same) on process pools of each size in ``workers``, workers started and
     warmed before timing, results stored as in a real sweep; plus in-process (serial)."""
     params = params if params is not None else load_params()
-    rates: dict[int, tuple[float, ...]] = {}
     startup: dict[int, float] = {}
     batch = iter(range(10**6))
     signs = SignMatrices()  # one plant: identified once, before any timing
@@ -395,7 +394,7 @@ def bench_sweep(params: Params | None = None, workers: Sequence[int] = (1, 2), p
             startup[n] = time.perf_counter() - start
         # the pools' repeats in turn (an idle pool's workers cost nothing): the machine's
         # speed drifts, and each speed-up is taken between repeats timed side by side
-        per_repeat = {n: [] for n in workers}
+        per_repeat: dict[int, list[float]] = {n: [] for n in workers}
         for i in range(repeats):
             for n in workers:
                 per_repeat[n] += timed(executors[n], which=[i])

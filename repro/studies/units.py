@@ -328,7 +328,8 @@ def _first_stage(spec: UnitsSpec, signs: SignMatrices) -> tuple[dict[str, Any], 
     (label -> (run label, config)) and of statement 3 (gains -> (run label, config))."""
     templates = {t: template_config(spec.params, t, spec.durations[t], signs)
                  for t in (spec.larger_trajectory, spec.best_trajectory)}
-    neg = {u: negligible_configs(spec.claim(), u, signs) for u in spec.scales}
+    claim = spec.claim()
+    neg = {u: negligible_configs(claim, u, signs) for u in spec.scales}
     big = {u: point_configs(templates[spec.larger_trajectory], u, spec.larger, prefix=f"{u}/")
            for u in spec.scales}
     return templates, neg, big
