@@ -62,9 +62,19 @@ def save_figure(fig: Figure, out_dir: str | Path, name: str,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
-    with style():  # savefig.* and svg.hashsalt are read at save time
-        for fmt in formats:
-            buf = io.BytesIO()
-            fig.savefig(buf, format=fmt, metadata=_METADATA[fmt])
-            paths.append(atomic_write_bytes(out / f"{name}.{fmt}", buf.getvalue()))
+    engine = fig.get_layout_engine()
+    try:
+        with style():  # savefig.* and svg.hashsalt are read at save time
+            for i, fmt in enumerate(formats):
+                buf = io.BytesIO()
+                fig.savefig(buf, format=fmt, metadata=_METADATA[fmt])
+                paths.append(atomic_write_bytes(out / f"{name}.{fmt}", buf.getvalue()))
+                if i == 0 and engine is not None:
+                    # a layout engine makes every save draw the figure twice (a dry run to
+                    # lay it out, then the drawing); the first format's layout is kept for
+                    # the others, so they draw once, with the same axes positions
+                    fig.set_layout_engine("none")
+    finally:
+        if engine is not None:
+            fig.set_layout_engine(engine)
     return paths
