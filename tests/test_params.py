@@ -10,7 +10,7 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.model.params import BASE_FILE, ParamsError, load_params, units
+from repro.model.params import BASE_FILE, ParamsError, load_params, load_params_from_dict, units
 
 
 def write(tmp_path, text, name="exp.toml"):
@@ -63,6 +63,32 @@ def test_replace_validates_like_a_file():
         p.replace(**{"platform.colour": 1.0})
 
 
+
+
+def test_replace_is_the_set_a_file_with_the_overrides_would_give():
+    p = load_params()
+    changes = {"damper.kdp": 3.0, "sensors.seed": 4, "arm.mass": [0, 17.4, 4.8, 0.82, 0.34,
+                                                                  0.09]}
+    q = p.replace(**changes)
+    raw = p.to_dict()
+    for name, value in changes.items():
+        group, key = name.split(".")
+        raw[group][key] = value
+    assert q.to_dict() == load_params_from_dict(raw).to_dict()
+    assert q.sources == {**p.sources, **dict.fromkeys(changes, "override")}
+    # the unchanged groups are shared (validated once, immutable), the changed ones are new
+    assert q.platform is p.platform and q.nn is p.nn
+    assert q.damper is not p.damper and q.arm is not p.arm and p.damper.kdp != 3.0
+
+
+@pytest.mark.parametrize("change", [
+    {"arm.torque_limit": [1.0] * 6},                 # the limits the pulses are checked against
+    {"controller.model_mass_scale": [1e4] * 6},      # the model the pulses are sized with
+    {"damper.identify_pulse_acceleration": 1e4},     # the pulse itself
+])
+def test_replace_checks_the_identification_pulses_when_their_inputs_change(change):
+    with pytest.raises(ParamsError, match="identify_pulse_acceleration.*beyond its torque"):
+        load_params().replace(**change)
 @pytest.mark.parametrize("text, key, words", [
     ('inherits = "base.toml"\n[platform]\ncolour = 3\n', "platform.colour", "unknown parameter"),
     ('inherits = "base.toml"\n[spaceship]\nmass = 3\n', "spaceship", "unknown parameter group"),

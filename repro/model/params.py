@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import functools
 import json
 import math
 import tomllib
@@ -399,15 +400,29 @@ class Params:
 
         Values are validated as if read from a file; sources say "override".
         """
-        raw = self.to_dict()
         sources = dict(self.sources)
+        raw: dict[str, dict[str, Any]] = {}  # the changed groups' values
         for name, value in changes.items():
             group, _, key = name.partition(".")
-            if group not in raw or key not in raw[group]:
+            cls = _GROUP_TYPES.get(group)
+            if cls is None or key not in _field_names(cls):
                 raise ParamsError(f"override: {name}: unknown parameter")
+            if group not in raw:
+                obj = getattr(self, group)
+                raw[group] = {f: _to_plain(getattr(obj, f)) for f in _field_names(cls)}
             raw[group][key] = _to_plain(value)
             sources[name] = "override"
-        return _build(raw, sources, "override", self.files)
+        # the unchanged groups were validated when this set was built, and are immutable
+        # (frozen, read-only arrays): they are shared, and only the changed ones are checked
+        groups = {g: (_build_group(g, cls, raw, sources, "override") if g in raw
+                      else getattr(self, g)) for g, cls in _GROUP_TYPES.items()}
+        params = Params(**groups, sources=sources, files=self.files)
+        # the identification pulses' check builds the arm's dynamics: only when its inputs
+        # changed (what identification_pulses reads: arm, gravity, controller, the pulse)
+        pulses = (not raw.keys().isdisjoint(("arm", "gravity", "controller"))
+                  or "damper.identify_pulse_acceleration" in changes)
+        _check_relations(params, "override", pulses=pulses)
+        return params
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict of values (lists for arrays), JSON-serialisable."""
@@ -615,25 +630,35 @@ def _short(value: Any, width: int = 60) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
+@functools.cache
+def _field_names(cls: type) -> frozenset[str]:
+    return frozenset(f.name for f in dataclasses.fields(cls))
+
+
+def _build_group(gname: str, cls: type, values: dict, sources: dict, where: str) -> Any:
+    """Group ``gname`` of a parameter set from plain ``values``, every value checked."""
+    kwargs = {}
+    for f in dataclasses.fields(cls):
+        name = f"{gname}.{f.name}"
+        if f.name not in values.get(gname, {}):
+            raise ParamsError(f"{where}: {name}: missing (no value in this file or the "
+                              f"files it inherits)")
+        kwargs[f.name] = _check_value(name, f.metadata, values[gname][f.name],
+                                      sources.get(name, where))
+    return cls(**kwargs)
+
+
 def _build(values: dict, sources: dict, where: str, files: tuple[str, ...]) -> Params:
-    groups = {}
-    for gname, cls in _GROUP_TYPES.items():
-        kwargs = {}
-        for f in dataclasses.fields(cls):
-            name = f"{gname}.{f.name}"
-            if f.name not in values.get(gname, {}):
-                raise ParamsError(f"{where}: {name}: missing (no value in this file or the "
-                                  f"files it inherits)")
-            kwargs[f.name] = _check_value(name, f.metadata, values[gname][f.name],
-                                          sources.get(name, where))
-        groups[gname] = cls(**kwargs)
+    groups = {gname: _build_group(gname, cls, values, sources, where)
+              for gname, cls in _GROUP_TYPES.items()}
     params = Params(**groups, sources=sources, files=files)
     _check_relations(params, where)
     return params
 
 
-def _check_relations(p: Params, where: str) -> None:
-    """Checks that involve more than one value."""
+def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
+    """Checks that involve more than one value (``pulses``: also the identification pulses
+    against the torque limits, which builds the arm's dynamics)."""
     a = p.arm
     if np.any(a.joint_lower >= a.joint_upper):
         raise ParamsError(f"{where}: arm.joint_lower: must be below arm.joint_upper")
@@ -662,12 +687,14 @@ def _check_relations(p: Params, where: str) -> None:
     if d.identify_read_time < 0.5 * ts:
         raise ParamsError(f"{where}: damper.identify_read_time: {d.identify_read_time:g} s is "
                           f"before the first sample after the pulse starts (Ts = {ts:g} s)")
-    pulses = identification_pulses(p)
-    over = np.flatnonzero(pulses > a.torque_limit)
+    if not pulses:
+        return
+    torques = identification_pulses(p)
+    over = np.flatnonzero(torques > a.torque_limit)
     if over.size:
         j = int(over[0])
         raise ParamsError(f"{where}: damper.identify_pulse_acceleration: the pulse on joint "
-                          f"{j + 1} would be {pulses[j]:.4g} N m, beyond its torque limit "
+                          f"{j + 1} would be {torques[j]:.4g} N m, beyond its torque limit "
                           f"arm.torque_limit = {a.torque_limit[j]:g} N m")
 
 
