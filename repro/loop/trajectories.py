@@ -102,6 +102,42 @@ def time_law(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - a callab
     raise ValueError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
 
 
+def time_law_many(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - arrays -> triple
+    """:func:`time_law` on an array of s at once: (value, d/ds, d2/ds2) arrays, the very
+    numbers of the scalar law at each s (the same operations in the same order, elementwise:
+    IEEE arithmetic rounds them alike). For the closed loop's sample instants and the
+    joint-limit check's grid, where one Python call per point cost more than the rest."""
+    time_law(profile, blend)  # the same checks and errors
+    if profile == "minimum-jerk":
+        def law(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            s = np.minimum(np.maximum(np.asarray(s, dtype=float), 0.0), 1.0)
+            s2, s3 = s * s, s * s * s
+            return (10 * s3 - 15 * s3 * s + 6 * s3 * s2,
+                    30 * s2 - 60 * s3 + 30 * s2 * s2,
+                    60 * s - 180 * s2 + 120 * s3)
+
+        return law
+
+    def trapezoid(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        s = np.asarray(s, dtype=float)
+        v = 1.0 / (1.0 - blend)
+        a = v / blend
+        r = 1.0 - s
+        accelerating, cruising = s < blend, s <= 1.0 - blend
+        value = np.where(accelerating, 0.5 * a * s * s,
+                         np.where(cruising, 0.5 * a * blend * blend + v * (s - blend),
+                                  1.0 - 0.5 * a * r * r))
+        rate = np.where(accelerating, a * s, np.where(cruising, v, a * r))
+        accel = np.where(accelerating, a, np.where(cruising, 0.0, -a))
+        before, after = s <= 0.0, s >= 1.0  # at rest: these win, as in the scalar law
+        value = np.where(before, 0.0, np.where(after, 1.0, value))
+        rate = np.where(before | after, 0.0, rate)
+        accel = np.where(before | after, 0.0, accel)
+        return value, rate, accel
+
+    return trapezoid
+
+
 @dataclass(frozen=True)
 class Hold:
     """Stay at ``theta`` (rad)."""
@@ -215,12 +251,11 @@ class SegmentPath:
         k = np.clip(k, 0, n - 1)
         length = self.durations[k]
         start = self._ends[k] - length
-        law = np.array([self._law(float(x)) for x in (times - start) / length])  # type: ignore[operator]
-        law = law.reshape(len(times), 3)
+        value, ds, dds = time_law_many(self.profile, self.blend)((times - start) / length)
         move = self.waypoints[k + 1] - self.waypoints[k]
-        theta = self.waypoints[k] + law[:, 0:1] * move
-        theta_dot = (law[:, 1] / length)[:, None] * move
-        theta_ddot = (law[:, 2] / length**2)[:, None] * move
+        theta = self.waypoints[k] + value[:, None] * move
+        theta_dot = (ds / length)[:, None] * move
+        theta_ddot = (dds / length**2)[:, None] * move
         theta[held] = self.waypoints[-1]
         theta_dot[held] = 0.0
         theta_ddot[held] = 0.0
@@ -335,8 +370,8 @@ class ContourTrajectory:
         sin, cos and arctan2 may differ from the scalar ones in the last bit), in one vectorised
         pass (the joint-limit check's 1001-point grid; the closed loop's sample instants)."""
         c = self.contour
-        law = time_law(c.profile, c.blend)
-        s, ds, dds = np.array([law(float(t) / c.duration) for t in np.atleast_1d(times)]).T
+        s, ds, dds = time_law_many(c.profile, c.blend)(
+            np.atleast_1d(np.asarray(times, dtype=float)) / c.duration)
         phi = c.start_angle + c.sweep * s
         w = c.sweep * ds / c.duration
         wd = c.sweep * dds / c.duration**2
