@@ -160,14 +160,19 @@ class _WithExtraTorque:
 _IDENTIFICATION_GROUPS = ("gravity", "platform", "arm", "controller", "simulation")
 
 
-def identification_key(params: Params) -> str:
+def identification_code_version() -> str:
+    """The version of the code an identification runs: the simulation's and this package's."""
+    return code_version((*SIMULATION_PACKAGES, "identify"))
+
+
+def identification_key(params: Params, code: str | None = None) -> str:
     """sha256 (hex) of what the identified matrix depends on: the parameter groups of
-    :data:`_IDENTIFICATION_GROUPS`, ``damper.identify_*``, the simulation code and this
-    package's."""
+    :data:`_IDENTIFICATION_GROUPS`, ``damper.identify_*``, and the code
+    (``code``: :func:`identification_code_version`, computed if not given)."""
     full = params.to_dict()
     key = {g: full[g] for g in _IDENTIFICATION_GROUPS}
     key["damper"] = {k: v for k, v in full["damper"].items() if k.startswith("identify_")}
-    key["code"] = code_version((*SIMULATION_PACKAGES, "identify"))
+    key["code"] = code if code is not None else identification_code_version()
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
@@ -178,19 +183,22 @@ class SignMatrices:
     ``damper.sign_source = "paper"``: eq. 15 as printed. ``"identified"``:
     :func:`identify_signs`, once per distinct :func:`identification_key` for this object, and
     kept in ``cache_dir/<key>.json`` if given (the run store's ``signs/``), so that reading
-    stored runs never repeats the six pulse runs. No state outside the object.
+    stored runs never repeats the six pulse runs. No state outside the object. The code's
+    version is read once, when the object is made (as :class:`repro.runs.store.RunStore`
+    does): hashing the source files for every run's config cost more than the rest of its key.
     """
 
     def __init__(self, cache_dir: str | Path | None = None) -> None:
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self._known: dict[str, list[list[float]]] = {}
+        self._code = identification_code_version()
 
     def resolve(self, params: Params) -> dict[str, Any]:
         """``{"sign_matrix": 6x6 list, "sign_source": text}`` for a run's configuration."""
         if params.damper.sign_source == "paper":
             return {"sign_matrix": np.array(params.damper.paper_sign_matrix, float).tolist(),
                     "sign_source": "paper eq. 15 (damper.sign_source = paper)"}
-        key = identification_key(params)
+        key = identification_key(params, self._code)
         if key not in self._known:
             self._known[key] = self._cached(key) or self._identify(key, params)
         return {"sign_matrix": self._known[key],
@@ -219,7 +227,7 @@ class SignMatrices:
     def remember(self, params: Params, identification: SignIdentification) -> None:
         """Keep an identification made elsewhere (the pipeline's sign study) for ``params``,
         so that resolving them does not pulse the joints again."""
-        key = identification_key(params)
+        key = identification_key(params, self._code)
         self._known[key] = self._store(key, identification.used.tolist())
 
     def _identify(self, key: str, params: Params) -> list[list[float]]:
