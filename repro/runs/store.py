@@ -24,11 +24,12 @@ missing run (a warning names it) and the run is recomputed and replaced.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
 import warnings
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
@@ -367,10 +368,13 @@ class RunStore:
         if not path.exists():
             return None
         try:
-            meta = read_metadata(path)
-            if meta.get("config_hash") != chash or meta.get("code_version") != self.code_version:
-                return None
-            table = verified_table(path, meta)  # every column: a damaged run is recomputed now
+            with _open_run_file(path) as file:  # one open for the metadata and the columns
+                meta = read_metadata(path, file)
+                if (meta.get("config_hash") != chash
+                        or meta.get("code_version") != self.code_version):
+                    return None
+                # every column: a damaged run is recomputed now
+                table = verified_table(path, meta, file=file)
         except StoreError as e:
             warnings.warn(f"unreadable run file, recomputing it: {e}", stacklevel=2)
             return None
@@ -457,8 +461,9 @@ class RunStore:
             if path.name.startswith("."):
                 continue
             try:
-                meta = read_metadata(path)
-                t = verified_table(path, meta, ["t"]).column("t").to_numpy()
+                with _open_run_file(path) as file:
+                    meta = read_metadata(path, file)
+                    t = verified_table(path, meta, ["t"], file).column("t").to_numpy()
             except (StoreError, OSError, pa.ArrowException, KeyError) as e:
                 warnings.warn(f"skipping unreadable run file {path}: {e}", stacklevel=2)
                 continue
@@ -499,11 +504,27 @@ def content_checksum(meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) 
     return checksum
 
 
-def read_metadata(path: str | Path) -> dict[str, Any]:
-    """The provenance dict of a run file (without reading its data), its checksum verified."""
+@contextlib.contextmanager
+def _open_run_file(path: Path) -> Iterator[pq.ParquetFile]:
+    """The run file opened for reading (its footer parsed once, for the metadata and the
+    columns); :class:`StoreError` naming it if it is not a readable Parquet file."""
+    try:
+        file = pq.ParquetFile(path)
+    except Exception as e:  # noqa: BLE001 - a damaged file makes the decoder raise anything
+        # (OSError, ArrowInvalid, UnicodeDecodeError, ... were seen in the bit-flip test)
+        raise StoreError(f"{path}: not a readable Parquet file ({e})") from None
+    try:
+        yield file
+    finally:
+        file.close()
+
+
+def read_metadata(path: str | Path, file: pq.ParquetFile | None = None) -> dict[str, Any]:
+    """The provenance dict of a run file (without reading its data), its checksum verified
+    (``file``: the file already open, see :func:`_open_run_file`)."""
     path = Path(path)
     try:
-        raw = pq.read_schema(path).metadata or {}
+        raw = (file.schema_arrow if file is not None else pq.read_schema(path)).metadata or {}
     except Exception as e:  # noqa: BLE001 - a damaged file makes the decoder raise anything
         # (OSError, ArrowInvalid, UnicodeDecodeError, ... were seen in the bit-flip test)
         raise StoreError(f"{path}: not a readable Parquet file ({e})") from None
@@ -523,16 +544,22 @@ def read_metadata(path: str | Path) -> dict[str, Any]:
 
 
 def verified_table(path: str | Path, meta: Mapping[str, Any],
-                   columns: list[str] | None = None) -> pa.Table:
+                   columns: list[str] | None = None,
+                   file: pq.ParquetFile | None = None) -> pa.Table:
     """The run file's ``columns`` (default: all it stored) as an Arrow table, each column checked
-    against ``meta``'s checksum; :class:`StoreError` naming the file if unreadable or damaged."""
+    against ``meta``'s checksum; :class:`StoreError` naming the file if unreadable or damaged
+    (``file``: the file already open, see :func:`_open_run_file`)."""
     sums = meta["checksum"]["columns"]
     names = list(sums) if columns is None else list(columns)
     missing = [n for n in names if n not in sums]
     if missing:
         raise KeyError(f"{path}: the run has no column(s) {', '.join(missing)}")
     try:
-        table = pq.read_table(path, columns=names)
+        if file is not None:
+            table = file.read(columns=names)
+        else:
+            with pq.ParquetFile(path) as opened:  # less work than pq.read_table's dataset
+                table = opened.read(columns=names)
     except Exception as e:  # noqa: BLE001 - as in read_metadata
         raise StoreError(f"{path}: unreadable run data ({e})") from None
     if table.column_names != names:
@@ -549,5 +576,6 @@ def verified_table(path: str | Path, meta: Mapping[str, Any],
 
 def load(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A run's data (``t`` and one column per signal) and its provenance dict, verified."""
-    meta = read_metadata(path)
-    return verified_table(path, meta).to_pandas(), meta
+    with _open_run_file(Path(path)) as file:
+        meta = read_metadata(path, file)
+        return verified_table(path, meta, file=file).to_pandas(), meta
