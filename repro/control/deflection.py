@@ -28,6 +28,7 @@ class DeflectionReference:
             raise ValueError(f"unknown deflection reference {mode!r}")
         self.mode = mode
         self.scale = UNIT_SCALE[units]
+        self._scale6 = np.concatenate([self.scale, self.scale])
         # discrete first-order high-pass y_k = a (y_k-1 + x_k - x_k-1), a = tau / (tau + Ts)
         tau = 1.0 / (2.0 * math.pi * cutoff_hz)
         self._a = tau / (tau + sample_time)
@@ -46,6 +47,12 @@ class DeflectionReference:
     def __call__(self, delta: np.ndarray, delta_dot: np.ndarray) -> tuple[np.ndarray,
                                                                           np.ndarray]:
         """(delta, delta_dot) to regulate, in delta units; the first call sets the zero."""
+        y = self.vector(delta, delta_dot)
+        return y[:3], y[3:]
+
+    def vector(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
+        """What :meth:`__call__` returns, as one (6,) array [delta; delta_dot] (the built-in
+        dampers' per-sample call: the same numbers without splitting and joining them)."""
         x = np.concatenate([delta, delta_dot])
         if self._zero is None:
             # the sensors are zeroed at the initial rest: the static sag is not vibration
@@ -57,4 +64,4 @@ class DeflectionReference:
             self._out = self._a * (self._out + x - self._prev)
             self._prev = x
             y = self._out
-        return y[:3] * self.scale, y[3:] * self.scale
+        return y * self._scale6

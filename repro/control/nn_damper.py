@@ -159,8 +159,9 @@ class NNDamper:
                 + (self.params.k2 * delta_dot) @ self.sgn_delta_dot)
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
-        delta, delta_dot = self.reference(measurement.delta, measurement.delta_dot)
-        x = self.params.input_scale * np.concatenate([delta, delta_dot])
+        regulated = self.reference.vector(measurement.delta, measurement.delta_dot)
+        delta, delta_dot = regulated[:3], regulated[3:]
+        x = self.params.input_scale * regulated
         e = self.cost_gradient_signal(delta, delta_dot)
         y = self.net.train_step(x, e, self.params.eta * self.sample_time)
         self._last_cost = 0.5 * float(delta @ (self.params.k1 * delta)

@@ -19,13 +19,15 @@ class PDDamper:
         if self.sign_matrix.shape != (6, 6):
             raise ValueError(f"sign matrix must be 6x6, got {self.sign_matrix.shape}")
         self.reference = reference
+        # -K_dp on delta, -K_dv on delta_dot: the products of eq. 13's vector, elementwise
+        self._gains = np.array([-self.kdp] * 3 + [-self.kdv] * 3)
 
     def reset(self) -> None:
         self.reference.reset()
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
-        delta, delta_dot = self.reference(measurement.delta, measurement.delta_dot)
-        return self.sign_matrix @ np.concatenate([-self.kdp * delta, -self.kdv * delta_dot])
+        y = self.reference.vector(measurement.delta, measurement.delta_dot)
+        return self.sign_matrix @ (self._gains * y)
 
     def state(self) -> dict[str, float]:
         return {}

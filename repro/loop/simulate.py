@@ -144,6 +144,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                                                             np.arange(rows) * ts)
     references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
                   for k in range(rows)]
+    theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
     controller.reset()
     q0 = closed_loop_equilibrium(plant.tree, controller, references[0])
     delta0 = q0[:N_BASE].tolist()
@@ -159,7 +160,8 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         ref = references[k]
-        reason = _instability(q, qd, delta0, ref.theta.tolist(), bound_delta, bound_error)
+        qs, qds = q.tolist(), qd.tolist()
+        reason = _instability(qs, qds, delta0, theta_des_lists[k], bound_delta, bound_error)
         if reason:
             outcome["reason"] = f"{reason} at t = {t:.4f} s"
             for values in damper_log.values():  # the last state the damper had
@@ -167,10 +169,11 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
             return None
         start = time.perf_counter()
         if sense_in_loop:
-            m[k], m_dot[k], delta_hat[k], delta_dot_hat[k] = sensors.measure1(
-                q[:N_BASE].tolist(), qd[:N_BASE].tolist())
-            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], delta_hat[k].copy(),
-                                      delta_dot_hat[k].copy())
+            m[k], m_dot[k], estimate, rate_estimate = sensors.measure1(qs[:N_BASE],
+                                                                      qds[:N_BASE])
+            delta_hat[k] = estimate = np.array(estimate)
+            delta_dot_hat[k] = rate_estimate = np.array(rate_estimate)
+            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], estimate, rate_estimate)
         else:
             meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], zeros3, zeros3)
         u = controller.step(meas, ref)
@@ -209,25 +212,28 @@ def _damper_output(u_d: object, t: float) -> np.ndarray:
     """The damper's torque ``u_d`` checked: shape (6,) N m and finite, else ValueError (the run
     is stored as "failed" with that reason; a scalar would otherwise broadcast silently into
     all six joints). Cheap, it runs at 64 Hz: no copy of a float array, one sum for NaN/inf."""
-    try:
-        u = np.asarray(u_d, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError(f"damper step returned {type(u_d).__name__} at t = {t:.4f} s, "
-                         f"expected an array (6,) of N m") from None
-    if u.shape != (6,):
-        raise ValueError(f"damper step returned shape {u.shape} at t = {t:.4f} s, "
-                         f"expected (6,) N m")
+    if type(u_d) is np.ndarray and u_d.dtype == np.float64 and u_d.shape == (6,):
+        u = u_d  # the built-in dampers' case: nothing to convert, only NaN/inf to check
+    else:
+        try:
+            u = np.asarray(u_d, dtype=float)
+        except (TypeError, ValueError):
+            raise ValueError(f"damper step returned {type(u_d).__name__} at t = {t:.4f} s, "
+                             f"expected an array (6,) of N m") from None
+        if u.shape != (6,):
+            raise ValueError(f"damper step returned shape {u.shape} at t = {t:.4f} s, "
+                             f"expected (6,) N m")
     if not math.isfinite(float(u.sum())):
         raise ValueError(f"damper step returned a non-finite torque at t = {t:.4f} s: "
                          f"{u.tolist()}")
     return u
 
 
-def _instability(q: np.ndarray, qd: np.ndarray, delta0: list[float], theta_des: list[float],
-                 bound_delta: list[float], bound_error: float) -> str:
-    """Why the sampled state is outside the physical bounds ("" if it is not). Plain floats:
-    this runs at every sample and numpy's overhead on 9-vectors would dominate it."""
-    qs, qds = q.tolist(), qd.tolist()
+def _instability(qs: list[float], qds: list[float], delta0: list[float],
+                 theta_des: list[float], bound_delta: list[float], bound_error: float) -> str:
+    """Why the sampled state (``qs``, ``qds``: the plant's coordinates and rates) is outside
+    the physical bounds ("" if it is not). Plain floats: this runs at every sample and numpy's
+    overhead on 9-vectors would dominate it."""
     if not (all(map(math.isfinite, qs)) and all(map(math.isfinite, qds))):
         return "non-finite state"
     for i, name in enumerate(("gamma", "alpha", "beta")):
