@@ -17,6 +17,7 @@ from repro.loop.trajectories import (
     make_trajectory,
     sample,
     time_law,
+    time_law_many,
 )
 from repro.model.params import load_params
 from repro.model.puma import (
@@ -111,6 +112,19 @@ def test_vectorised_samples_are_the_per_call_values(name, profile):
         else:
             scale = max(1.0, float(np.max(np.abs(want))))
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale)
+
+
+@pytest.mark.parametrize("profile, blend", [("minimum-jerk", 1 / 3), ("trapezoidal", 1 / 3),
+                                            ("trapezoidal", 0.5), ("trapezoidal", 0.1)])
+def test_the_time_law_on_arrays_is_the_scalar_law_to_the_bit(profile, blend):
+    s = np.r_[-1.0, -0.0, 0.0, 1e-300, np.linspace(0.0, 1.0, 1001), blend, 1.0 - blend,
+              np.nextafter(blend, 0.0), np.nextafter(1.0 - blend, 2.0), 1.0, 1.5]
+    scalar = np.array([time_law(profile, blend)(float(x)) for x in s])
+    got = np.column_stack(time_law_many(profile, blend)(s))
+    np.testing.assert_array_equal(got, scalar)
+    assert np.array_equal(np.signbit(got), np.signbit(scalar))  # -0.0 where the scalar law has it
+    with pytest.raises(ValueError, match="blend"):
+        time_law_many("trapezoidal", 0.7)
 
 
 @pytest.mark.parametrize("name", MOVING)

@@ -110,7 +110,11 @@ def time_law_many(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - arr
     time_law(profile, blend)  # the same checks and errors
     if profile == "minimum-jerk":
         def law(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-            s = np.minimum(np.maximum(np.asarray(s, dtype=float), 0.0), 1.0)
+            s = np.asarray(s, dtype=float)
+            # min(max(s, 0.0), 1.0) as Python evaluates it (a -0.0 stays -0.0, as in the
+            # scalar law; np.maximum would return +0.0)
+            s = np.where(0.0 > s, 0.0, s)
+            s = np.where(1.0 < s, 1.0, s)
             s2, s3 = s * s, s * s * s
             return (10 * s3 - 15 * s3 * s + 6 * s3 * s2,
                     30 * s2 - 60 * s3 + 30 * s2 * s2,
