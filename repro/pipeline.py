@@ -218,6 +218,16 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
           lambda say: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir,
                                         say))
+    if units.record is None and not force:
+        # the units study's second stage depends on its first (prefetched above, done by
+        # now): its points go to the workers now, to be computed while this process works on
+        # the frontier, whose own points are all in (with --force the first stage would be
+        # computed twice: then the study runs both in its turn)
+        from repro.studies.units import load_units_spec, prefetch_second_stage
+
+        handed = prefetch_second_stage(load_units_spec(), store, executor)
+        if handed:
+            echo(f"\n{handed} points of the units study's second stage handed to the workers")
     run_stage("beyond the paper: the achievable frontier (optimal linear damper)", frontier,
               lambda say: _frontier_study(store, executor, force, progress, data_dir, fig_dir,
                                           say))

@@ -15,6 +15,7 @@ from repro.analysis.claims import evaluate_claim
 from repro.cli_studies import units_cmd
 from repro.control.deflection import UNIT_SCALE, DeflectionReference
 from repro.model.params import DELTA_UNITS, ParamsError, delta_unit_scale, load_params
+from repro.runs.experiment import stored_signs
 from repro.runs.store import RunStore
 from repro.studies import units as us
 
@@ -174,6 +175,32 @@ def test_tiny_study_end_to_end(tmp_path):
     assert drawn == bool(study.passing()) == (tmp_path / "figs" / "fig9_units.png").exists()
     text = units_part(tmp_path / "out", tmp_path / "figs", tmp_path)
     assert "reading of the paper, not a measurement" in text and "| m-rad |" in text
+
+
+def test_second_stage_handed_ahead_gives_the_same_study(tmp_path):
+    """The pipeline hands the second stage to the workers before the study's turn
+    (prefetch_second_stage): the study then claims those points, and its results are those of
+    the study run in one go."""
+    from repro.runs.executors import ProcessExecutor, SerialExecutor, prefetch_points
+
+    spec = us.load_units_spec(scales=["SI", "mm-mrad"], best_kdp=[0.0, 4.0],
+                              best_kdv=[0.0, 0.25], larger=[(16.0, 1.0)],
+                              durations={"T1-fast": 3.0, "T2": 3.0}, prune=False)
+    serial = us.units_study(spec, RunStore(tmp_path / "serial"))
+    assert us.prefetch_second_stage(spec, RunStore(tmp_path / "x"), SerialExecutor()) == 0
+    store = RunStore(tmp_path / "ahead")
+    with ProcessExecutor(2) as pool:
+        first = us.first_stage_configs(spec, stored_signs(store))
+        assert prefetch_points(first, store, pool) == len({store.key_for(c)
+                                                          for c in first.values()})
+        handed = us.prefetch_second_stage(spec, store, pool)
+        # unpruned: every grid point at both scales and the NN run of Fig. 9, none stored yet
+        assert handed == 2 * 4 - 1 + 1  # the kd0 grid point is the one SI run of both scales
+        ahead = us.units_study(spec, store, pool)
+        assert pool.unclaimed() == 0
+    assert ahead.points == serial.points and ahead.computed == handed
+    for a, b in zip(ahead.scales, serial.scales, strict=True):
+        assert (a.negligible, a.best, a.larger) == (b.negligible, b.best, b.larger)
 
 
 def test_alternative_panels_and_report_when_a_scale_passes(tmp_path):

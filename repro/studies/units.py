@@ -347,6 +347,51 @@ def first_stage_configs(spec: UnitsSpec, signs: SignMatrices) -> dict[str, dict[
     return _first_stage_configs(spec, neg, big)
 
 
+#: The run label of Fig. 9's NN run in the study's second stage.
+_NN_KEY = "SI/fig9/nn"
+
+
+def _second_stage(spec: UnitsSpec, claim: Claim, signs: SignMatrices,
+                  templates: dict[str, Any], neg: dict[str, Any], big: dict[str, Any],
+                  runs1: Mapping[str, StoredRun]) -> tuple[dict[str, Statement],
+                                                           dict[str, Statement],
+                                                           dict[str, Any], dict[str, Any]]:
+    """From the first stage's runs: statements 1 and 3 by scale, statement 2's grid by scale
+    (gains -> (run label, config); with ``spec.prune`` only where 1 and 3 hold) and the second
+    stage's configs by run label (the grids and Fig. 9's NN run)."""
+    s1 = {u: negligible_statement(claim, {lb: runs1[k] for lb, (k, _) in neg[u].items()})
+          for u in spec.scales}
+    s3 = {u: larger_statement({g: runs1[k] for g, (k, _) in big[u].items()})
+          for u in spec.scales}
+    gridded = [u for u in spec.scales if not spec.prune or (s1[u].holds and s3[u].holds)]
+    grid_gains = [(p, v) for p in spec.best_kdp for v in spec.best_kdv]
+    grid = {u: point_configs(templates[spec.best_trajectory], u, grid_gains, prefix=f"{u}/")
+            for u in gridded}
+    stage2 = {k: c for u in gridded for k, c in grid[u].values()}
+    fig9 = load_experiment("fig9")
+    stage2[_NN_KEY] = run_config(fig9, fig9.run("nn"), signs)
+    return s1, s3, grid, stage2
+
+
+def prefetch_second_stage(spec: UnitsSpec, store: RunStore, executor: Executor) -> int:
+    """Take the first stage's runs now (from the store, or from the executor's workers if they
+    were handed there ahead, :func:`first_stage_configs`; computing what is missing) and hand
+    the second stage's missing points to ``executor`` ahead of its turn; how many were handed
+    (0 if the executor does not prefetch or a first-stage point was lost: the study's turn
+    then runs and reports them as usual). :func:`units_study` finds the first stage stored."""
+    if not executor.prefetches:
+        return 0
+    from repro.runs.executors import prefetch_points
+
+    signs = stored_signs(store)
+    templates, neg, big = _first_stage(spec, signs)
+    report = run_points(_first_stage_configs(spec, neg, big), store, executor)
+    if report.lost:
+        return 0
+    stage2 = _second_stage(spec, spec.claim(), signs, templates, neg, big, report.runs)[3]
+    return prefetch_points(stage2, store, executor)
+
+
 def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
                 executor: Executor | None = None, *, force: bool = False,
                 retry_failed: bool = False,
@@ -372,19 +417,7 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
     templates, neg, big = _first_stage(spec, signs)
     stage1 = _first_stage_configs(spec, neg, big)
     runs1 = run(stage1, "statements 1 and 3")
-    s1 = {u: negligible_statement(claim, {lb: runs1[k] for lb, (k, _) in neg[u].items()})
-          for u in spec.scales}
-    s3 = {u: larger_statement({g: runs1[k] for g, (k, _) in big[u].items()})
-          for u in spec.scales}
-
-    gridded = [u for u in spec.scales if not spec.prune or (s1[u].holds and s3[u].holds)]
-    grid_gains = [(p, v) for p in spec.best_kdp for v in spec.best_kdv]
-    grid = {u: point_configs(templates[spec.best_trajectory], u, grid_gains, prefix=f"{u}/")
-            for u in gridded}
-    stage2 = {k: c for u in gridded for k, c in grid[u].values()}
-    fig9 = load_experiment("fig9")
-    nn_key = "SI/fig9/nn"
-    stage2[nn_key] = run_config(fig9, fig9.run("nn"), signs)
+    s1, s3, grid, stage2 = _second_stage(spec, claim, signs, templates, neg, big, runs1)
     runs2 = run(stage2, "statement 2")
 
     out = UnitsStudy(spec, [])
@@ -397,7 +430,7 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
         out.runs[u] = {"fig7": fig7_runs}
         best_run = f"{gain_label(*spec.best_point)}"
         if u in grid:
-            out.runs[u]["fig9"] = {"nn": runs2[nn_key],
+            out.runs[u]["fig9"] = {"nn": runs2[_NN_KEY],
                                    best_run: runs2[grid[u][spec.best_point][0]]}
     configs = {**stage1, **stage2}
 
