@@ -184,14 +184,21 @@ class SignMatrices:
     :func:`identify_signs`, once per distinct :func:`identification_key` for this object, and
     kept in ``cache_dir/<key>.json`` if given (the run store's ``signs/``), so that reading
     stored runs never repeats the six pulse runs. No state outside the object. The code's
-    version is read once, when the object is made (as :class:`repro.runs.store.RunStore`
-    does): hashing the source files for every run's config cost more than the rest of its key.
+    version is read once per object, when first needed (as :class:`repro.runs.store.RunStore`
+    reads it once): hashing the source files for every run's config cost more than the rest
+    of its key.
     """
 
     def __init__(self, cache_dir: str | Path | None = None) -> None:
         self.cache_dir = Path(cache_dir) if cache_dir is not None else None
         self._known: dict[str, list[list[float]]] = {}
-        self._code = identification_code_version()
+        self._code_version: str | None = None
+
+    @property
+    def _code(self) -> str:
+        if self._code_version is None:  # on first use: "paper" sign sources never need it
+            self._code_version = identification_code_version()
+        return self._code_version
 
     def resolve(self, params: Params) -> dict[str, Any]:
         """``{"sign_matrix": 6x6 list, "sign_source": text}`` for a run's configuration."""
