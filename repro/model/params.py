@@ -408,8 +408,7 @@ class Params:
             if cls is None or key not in _field_names(cls):
                 raise ParamsError(f"override: {name}: unknown parameter")
             if group not in raw:
-                obj = getattr(self, group)
-                raw[group] = {f: _to_plain(getattr(obj, f)) for f in _field_names(cls)}
+                raw[group] = _group_dict(getattr(self, group))
             raw[group][key] = _to_plain(value)
             sources[name] = "override"
         # the unchanged groups were validated when this set was built, and are immutable
@@ -426,9 +425,7 @@ class Params:
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Plain nested dict of values (lists for arrays), JSON-serialisable."""
-        return {g.name: {f.name: _to_plain(getattr(getattr(self, g.name), f.name))
-                         for f in dataclasses.fields(g.type_cls)}
-                for g in _groups()}
+        return {g.name: _group_dict(getattr(self, g.name)) for g in _groups()}
 
     def rows(self) -> list[dict[str, Any]]:
         """One row per parameter: name, value, unit, source, doc."""
@@ -628,6 +625,11 @@ def _short(value: Any, width: int = 60) -> str:
     """``repr(value)`` cut to ``width`` characters (a huge array or number stays one line)."""
     text = repr(value)
     return text if len(text) <= width else text[: width - 3] + "..."
+
+
+def _group_dict(group: Any) -> dict[str, Any]:
+    """One group's values as plain data (lists for arrays), in field order."""
+    return {f.name: _to_plain(getattr(group, f.name)) for f in dataclasses.fields(group)}
 
 
 @functools.cache
