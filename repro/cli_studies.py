@@ -287,6 +287,68 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 
 
 # ---------------------------------------------------------------------------------------------
+# repro contest
+
+
+@click.command("contest", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/contest.toml: the conditions, the dampers, "
+                   "the tuning rule's numbers and the budgets).")
+@click.option("--condition", "conditions", multiple=True, metavar="NAME",
+              help="Only this condition of the study file (repeat for several).")
+@click.option("--damper", "dampers", multiple=True, metavar="NAME",
+              help="Only these dampers (repeat; a registered name or a user's "
+                   "'module:Class' / 'file.py:Class'; default: the study file's).")
+@click.option("--per-decade", type=PER_DECADE,
+              help="Grid points per decade of every tunable parameter (default: the study "
+                   "file's, 1).")
+@click.option("--grid-seeds", type=click.IntRange(min=1, max=100),
+              help="Network seeds at every grid point of a seeded damper (default 5).")
+@click.option("--front-seeds", type=click.IntRange(min=1, max=100),
+              help="Network seeds at the points on its front (default 10).")
+@executor_options
+@_study_errors
+def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
+                dampers: tuple[str, ...], per_decade: int | None, grid_seeds: int | None,
+                front_seeds: int | None, data_dir: Path, fig_dir: Path, force: bool,
+                retry_failed: bool, jobs: int, address: str | None) -> None:
+    """One fair contest between dampers: each damper's declared tunable parameters tuned by
+    the same rule (a log grid of one density per decade over its ranges, extended upwards
+    until instability bounds it, seeded dampers over several seeds), its front of residual
+    vibration against dynamic joint-2/3 error in each operating condition, every damper read
+    at the same tracking-error budgets (x rigid-body control's), the tuned points run in the
+    other conditions (transfer) and the claims that compare dampers judged per condition.
+    Tables data/contest_*.csv, figure figures/contest.png."""
+    from repro.figures.contest import draw_contest
+    from repro.runs.store import RunStore
+    from repro.studies.contest import (
+        CONTEST_FILE,
+        load_contest_spec,
+        points_table,
+        run_contest,
+        summary_lines,
+        write_contest_tables,
+    )
+
+    spec = load_contest_spec(study_file or CONTEST_FILE, per_decade=per_decade,
+                             grid_seeds=grid_seeds, front_seeds=front_seeds,
+                             conditions=conditions or None, dampers=dampers or None)
+    click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
+               f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
+               f"decade, budgets {', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
+    with open_executor(jobs, address) as executor:
+        click.echo(f"computing on {executor.describe()}", err=True)
+        result = run_contest(spec, RunStore(data_dir), executor, force=force,
+                             retry_failed=retry_failed, progress=StudyProgress("contest"),
+                             echo=lambda line: click.echo(line, err=True))
+    click.echo(f"{result.computed} runs computed, {result.cached} stored before", err=True)
+    for line in summary_lines(result.readings, result.transfer, result.claims):
+        click.echo(line)
+    _wrote(write_contest_tables(result, data_dir)
+           + draw_contest(points_table(result), spec.budgets, fig_dir))
+
+
+# ---------------------------------------------------------------------------------------------
 # repro units
 
 
@@ -454,4 +516,4 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
 
 #: The commands to register on the main group (``main.add_command``).
 STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd, frontier_cmd,
-                  units_cmd, trajectories_cmd, excitation_cmd)
+                  contest_cmd, units_cmd, trajectories_cmd, excitation_cmd)

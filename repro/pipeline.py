@@ -1,7 +1,8 @@
 """The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
 ``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
 study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
-Carlo, the units study of the PD gains (the sensitivity map on request) and REPORT.md.
+Carlo, the contest between dampers (issue 22), the units study of the PD gains (the
+sensitivity map on request) and REPORT.md.
 
 Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
 ``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
@@ -146,8 +147,13 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                        [data_dir / TABLE_NAME, fig_dir / "excitation.png"])
     sweep = stage("sweep_pd", [sweep_file, claims_file],
                   [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"])
-    frontier = stage("frontier", [EXPERIMENTS_DIR / "frontier.toml", sweep_file],
-                     [data_dir / "frontier.csv", fig_dir / "frontier.png"])
+    from repro.studies import contest as contest_study
+
+    contest = stage("contest", [contest_study.CONTEST_FILE, claims_file],
+                    [data_dir / contest_study.POINTS_TABLE,
+                     data_dir / contest_study.READINGS_TABLE,
+                     data_dir / contest_study.TRANSFER_TABLE,
+                     data_dir / contest_study.CLAIMS_TABLE, fig_dir / "contest.png"])
     units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
                             EXPERIMENTS_DIR / "fig9.toml"],
                   [data_dir / "units_study.csv", fig_dir / "units_study.png"])
@@ -156,7 +162,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     # handed to the pool at once: its workers compute the later studies' points while this
     # process writes the studies' tables and figures, and each study then takes its results
     # (nothing changes with -j 1 or on Dask)
-    ahead = _prefetch(experiments, [st for st in (excitation, sweep, frontier, units)
+    ahead = _prefetch(experiments, [st for st in (excitation, sweep, contest, units)
                                     if st.record is None], store, executor, force)
 
     run_stage("sensor placement (section IV.A)", placement, placement_run)
@@ -221,16 +227,16 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     if units.record is None and not force:
         # the units study's second stage depends on its first (prefetched above, done by
         # now): its points go to the workers now, to be computed while this process works on
-        # the frontier, whose own points are all in (with --force the first stage would be
+        # the contest, whose first round is all in (with --force the first stage would be
         # computed twice: then the study runs both in its turn)
         from repro.studies.units import load_units_spec, prefetch_second_stage
 
         handed = prefetch_second_stage(load_units_spec(), store, executor)
         if handed:
             echo(f"\n{handed} points of the units study's second stage handed to the workers")
-    run_stage("beyond the paper: the achievable frontier (optimal linear damper)", frontier,
-              lambda say: _frontier_study(store, executor, force, progress, data_dir, fig_dir,
-                                          say))
+    run_stage("beyond the paper: one fair contest between dampers (issue 22)", contest,
+              lambda say: _contest_study(store, executor, force, progress, data_dir, fig_dir,
+                                         say))
     run_stage("beyond the paper: the units of the PD gains (issue 13)", units,
               lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir,
                                        say))
@@ -263,14 +269,15 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
 def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunStore,
               executor: Executor, force: bool) -> int:
     """Hand the missing points of the experiments and of the ``stale`` studies (among
-    excitation, sweep_pd, frontier and units: their points whose configs need no earlier
-    results; units: its first stage) to ``executor`` ahead of time; how many were handed."""
+    excitation, sweep_pd, contest and units: their points whose configs need no earlier
+    results; the contest: its first round; units: its first stage) to ``executor`` ahead of
+    time; how many were handed."""
     if not executor.prefetches:  # then building the configs would be work for nothing
         return 0
     from repro.runs.executors import prefetch_points
     from repro.runs.experiment import experiments_configs, stored_signs
+    from repro.studies.contest import first_round_configs, load_contest_spec
     from repro.studies.excitation import excitation_configs, load_excitation_spec
-    from repro.studies.frontier import frontier_configs, load_frontier_spec
     from repro.studies.sweep import load_sweep_spec, sweep_configs
     from repro.studies.units import first_stage_configs, load_units_spec
 
@@ -278,7 +285,7 @@ def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunSto
     builders: dict[str, Callable[[], dict[str, Any]]] = {
         "excitation": lambda: excitation_configs(load_excitation_spec()),
         "sweep_pd": lambda: sweep_configs(load_sweep_spec(), signs),
-        "frontier": lambda: frontier_configs(load_frontier_spec(), signs),
+        "contest": lambda: first_round_configs(load_contest_spec(), signs),
         "units": lambda: first_stage_configs(load_units_spec(), signs)}
     handed = prefetch_points(experiments_configs(experiments, signs), store, executor,
                              force=force)
@@ -419,17 +426,23 @@ def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progres
     return write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir)
 
 
-def _frontier_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
-                    data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
-    from repro.figures.frontier import draw_frontier
-    from repro.studies.frontier import run_frontier, summary_lines, write_frontier_table
+def _contest_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
+                   data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    from repro.figures.contest import draw_contest
+    from repro.studies.contest import (
+        points_table,
+        run_contest,
+        summary_lines,
+        write_contest_tables,
+    )
 
-    result = run_frontier(store=store, executor=executor, force=force,
-                          progress=progress("frontier"),
-                          sweep_progress=progress("sweep (for the PD points)"))
-    for line in summary_lines(result.table):
+    result = run_contest(store=store, executor=executor, force=force,
+                         progress=progress("contest"), echo=echo)
+    echo(f"{result.computed} runs computed, {result.cached} stored before")
+    for line in summary_lines(result.readings, result.transfer, result.claims):
         echo(line)
-    return write_frontier_table(result, data_dir) + draw_frontier(result.table, fig_dir)
+    return (write_contest_tables(result, data_dir)
+            + draw_contest(points_table(result), result.spec.budgets, fig_dir))
 
 
 def _units_study(store: RunStore, executor: Executor, force: bool, progress: Progress,

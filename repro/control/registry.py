@@ -50,6 +50,23 @@ DAMPER_METHODS = ("reset", "step", "state")
 
 
 @dataclass(frozen=True)
+class Tunable:
+    """A parameter a damper declares tunable (issue 22): the parameter key it is set through
+    (``damper.kdp``, ``nn.k1`` ...; a vector parameter gets the value in every entry), its
+    symbol, the range of the contest's log grid (in the key's unit), whether 0 (the term
+    switched off) is on the grid, and why the range is what it is. The contest's rule
+    (``experiments/contest.toml``) extends the range upwards until instability bounds it."""
+
+    key: str
+    symbol: str
+    low: float
+    high: float
+    unit: str
+    zero: bool
+    why: str
+
+
+@dataclass(frozen=True)
 class DamperKind:
     """A damper: its name, how to build it (None: no damper, rigid-body control only), whether
     it needs the sign matrix, one line for ``--help``, for a user's class the file that
@@ -65,6 +82,8 @@ class DamperKind:
     source_file: Path | None = None
     source_sha256: str | None = None  # hex, of source_file's bytes as loaded
     design: tuple[str, ...] = ()
+    tunables: tuple[Tunable, ...] = ()
+    seeded: bool = False  # its runs depend on a network seed (nn.seed): tuned over seeds
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -83,13 +102,44 @@ def _lqr(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference,
     return LQRDamper(np.array(lqr_gain, dtype=float), si)
 
 
+#: What each built-in damper declares tunable, with the range of its grid and why (issue 22:
+#: the reasons rest on the sizes of the signals and on earlier, documented studies, never on
+#: the contest's results).
+PD_TUNABLES = (
+    Tunable("damper.kdp", "K_dp", 10.0, 1.0e4, "N m/[delta]", True,
+            "low: a 1 mm deflection (the residual vibration's size, lqr.deflection_scale) gives "
+            "0.01 N m, a ten-thousandth of joint 2's limit, where a gain can do nothing "
+            "measurable; high: the boundary experiments/sweep.toml measured on T1-fast "
+            "(unstable at 1e4 with K_dv = 0); 0: eq. 13 without its position term"),
+    Tunable("damper.kdv", "K_dv", 1.0, 1.0e3, "N m s/[delta]", True,
+            "low: at the vibration's rate (20 mm/s, lqr.deflection_rate_scale) 0.02 N m; high: "
+            "experiments/sweep.toml's boundary (unstable from 1e3 with K_dp = 0); 0: the "
+            "paper's own K_dv = 0 of Fig. 7 and 8"),
+)
+NN_TUNABLES = (
+    Tunable("nn.k1", "eta K1", 100.0, 1.0e4, "N m/[delta]^2", True,
+            "the span of the NN's own calibration grid (repro calibrate-nn: 0 .. 1e4, the "
+            "calibrated 300 inside it; nn.eta = 1, so eta K1 is nn.k1); 0: a cost on the "
+            "deflection rate alone"),
+    Tunable("nn.k2", "eta K2", 1.0, 100.0, "N m s^2/[delta]^2", True,
+            "the span of the calibration grid (3 .. 100, the calibrated 10 inside it); 0: a "
+            "cost on the deflection alone"),
+)
+LQR_TUNABLES = (
+    Tunable("lqr.rho", "rho", 0.01, 1000.0, "-", False,
+            "experiments/frontier.toml's span: at 0.01 the design is a tracking servo and "
+            "damps almost nothing, at 1000 u_d on joint 2 reaches its torque limit on T1-fast"),
+)
+
 #: The dampers, by name.
 DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("none", None, False, "no damper: rigid-body (computed-torque) control only"),
-    DamperKind("pd", _pd, True, "PD damper of eq. 13 with damper.kdp, damper.kdv"),
-    DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])"),
+    DamperKind("pd", _pd, True, "PD damper of eq. 13 with damper.kdp, damper.kdv",
+               tunables=PD_TUNABLES),
+    DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])",
+               tunables=NN_TUNABLES, seeded=True),
     DamperKind("lqr", _lqr, False, "optimal linear damper: discrete LQR about the rest pose "
-               "(params [lqr], issue 13)", design=("lqr_gain",)),
+               "(params [lqr], issue 13)", design=("lqr_gain",), tunables=LQR_TUNABLES),
 )}
 
 

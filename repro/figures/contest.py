@@ -1,0 +1,98 @@
+"""The contest of issue 22 as small multiples: a panel per condition, every damper's front of
+residual vibration (over rigid-body control's) against dynamic joint-2/3 error, the bounds,
+rigid-body control, the NN's calibrated point and the tracking-error budgets. Drawn from
+``data/contest_points.csv`` (:mod:`repro.studies.contest`); never simulates."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from repro.figures.style import FORMATS, new_figure, save_figure, style
+
+#: File stem of the figure under the figures directory.
+FIGURE_NAME = "contest"
+#: How each contender is drawn, and its name on the figure: what it is and what it knows.
+STYLES = {
+    "pd": ("tab:green", "o", "PD of eq. 13 (deflection estimate and its rate)"),
+    "nn": ("tab:red", "D", "NN of section III.A, seed medians, p10-p90 (same information)"),
+    "lqg": ("tab:purple", "v", "same-information bound: LQG on the deflection estimate"),
+    "lqr": ("tab:blue", "s", "all-information bound: full-state LQR (exact joint errors too)"),
+}
+
+
+def _style(damper: str) -> tuple[str, str, str]:
+    return STYLES.get(damper, ("tab:brown", "^", f"{damper} (user's damper)"))
+
+
+def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | Path,
+                 formats: tuple[str, ...] = FORMATS) -> list[Path]:
+    """Save ``<out_dir>/contest.<fmt>``: one panel per condition (x: dynamic error, mrad, log;
+    y: vibration over rigid-body control's, log), every damper's stable points faint, its
+    front drawn through, the budgets as dashed verticals."""
+    conditions = list(dict.fromkeys(points.condition))
+    n = len(conditions)
+    cols = 2 if n > 1 else 1
+    rows = math.ceil(n / cols)
+    with style():
+        fig = new_figure(figsize=(7.5, 3.2 * rows + 0.6))
+        axes = fig.subplots(rows, cols, squeeze=False)
+        for i, cond in enumerate(conditions):
+            ax = axes[i // cols][i % cols]
+            here = points[points.condition == cond]
+            rigid = here[here.role == "rigid"].iloc[0]
+            v0, e0 = float(rigid.vibration_m), float(rigid.dynamic_error_rad)
+            grid = here[(here.role == "grid") & here.stable.astype(bool)]
+            for damper, pts in grid.groupby("damper", sort=False):
+                color, marker, name = _style(str(damper))
+                ax.scatter(1e3 * pts.dynamic_error_rad, pts.vibration_m / v0, s=9,
+                           color=color, alpha=0.25, marker=marker, linewidths=0)
+                front = pts[pts.on_front.astype(bool)].sort_values("dynamic_error_rad")
+                x, y = 1e3 * front.dynamic_error_rad, front.vibration_m / v0
+                if (front.seeds > 1).any():
+                    ax.errorbar(x, y, fmt=f"{marker}-", color=color, ms=4, lw=1.0,
+                                capsize=2, label=name if i == 0 else None,
+                                xerr=[x - 1e3 * front.dynamic_error_p10_rad,
+                                      1e3 * front.dynamic_error_p90_rad - x],
+                                yerr=[y - front.vibration_p10_m / v0,
+                                      front.vibration_p90_m / v0 - y])
+                else:
+                    ax.plot(x, y, f"{marker}-", color=color, ms=4, lw=1.0,
+                            label=name if i == 0 else None)
+            cal = here[here.role == "calibrated"]
+            if len(cal) and bool(cal.iloc[0].stable):
+                c = cal.iloc[0]
+                x, y = 1e3 * c.dynamic_error_rad, c.vibration_m / v0
+                ax.errorbar([x], [y], xerr=[[x - 1e3 * c.dynamic_error_p10_rad],
+                                            [1e3 * c.dynamic_error_p90_rad - x]],
+                            yerr=[[y - c.vibration_p10_m / v0], [c.vibration_p90_m / v0 - y]],
+                            fmt="*", color="k", ms=9, capsize=2, zorder=6,
+                            label=("NN at its calibrated gains (untuned, paper-faithful)"
+                                   if i == 0 else None))
+            ax.scatter([1e3 * e0], [1.0], marker="s", s=40, color="k", zorder=5,
+                       label="rigid-body control only" if i == 0 else None)
+            for b in budgets:
+                ax.axvline(1e3 * b * e0, color="0.4", ls="--", lw=0.7)
+                ax.annotate(f"{b:g}x", (1e3 * b * e0, 1.0), textcoords="offset points",
+                            xytext=(2, 6), fontsize=6, color="0.3")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_title(f"{cond} (rigid: {1e3 * v0:.3f} mm, {1e3 * e0:.1f} mrad)")
+            ax.set_xlabel("dynamic joint-2/3 error, RMS of E - E(0) (mrad)")
+            ax.set_ylabel("residual vibration / rigid's (-)")
+        for j in range(n, rows * cols):
+            axes[j // cols][j % cols].set_visible(False)
+        fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
+        fig.suptitle("One tuning rule for every damper: fronts at equal tracking error "
+                     "(residual vibration after the motion, m2 and m3, noise floor removed)",
+                     fontsize=8.5)
+        return save_figure(fig, out_dir, FIGURE_NAME, formats)
+
+
+def finite(x: np.ndarray) -> np.ndarray:
+    """The finite entries of ``x``."""
+    return x[np.isfinite(x)]

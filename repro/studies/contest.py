@@ -1,0 +1,847 @@
+"""The contest (issue 22): every damper tuned by the same rule, each read on its own front, at
+the same tracking-error budgets, in several operating conditions.
+
+The rule and its reason are stated once, in ``experiments/contest.toml``; the tunable
+parameters and their ranges are each damper's own declaration
+(:attr:`repro.control.registry.DamperKind.tunables`). In outline:
+
+- conditions are data: a trajectory, its duration and parameter overrides (``[[conditions]]``);
+  each has its own rigid-body reference run;
+- every damper's grid is a log grid of one density per decade over each declared range (plus 0
+  where declared), extended upwards while stable (:func:`axis_values`), a seeded damper (the
+  NN) over ``grid_seeds`` seeds, topped up to ``front_seeds`` on its front;
+- each point is measured the same way (:func:`measure`): the residual vibration after the
+  motion (:func:`repro.analysis.metrics.residual_vibration`, m) and the dynamic joint-2/3
+  error over the run (:func:`repro.analysis.metrics.dynamic_joint_error_rms`, rad);
+- a damper is read at a budget b (:func:`reading`): the least vibration of its stable points
+  whose error is at most b x rigid-body control's in that condition;
+- the point each damper is read at in one condition is run in the others (transfer);
+- the claims that compare dampers are judged in every condition at every budget, on the NN's
+  tuned point and on its calibrated one (:func:`judge_claims`).
+
+Every point is a run through the one runner (:func:`repro.runs.executors.run_points`), so a
+contest that is interrupted resumes, and one already run is re-read. The PD's grid in the
+first condition shares its runs with the PD sweep (``experiments/sweep.toml``): same configs.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import tomllib
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from repro.analysis.claims import (
+    NOISE_MULTIPLE,
+    SEED_AGREEMENT,
+    Claim,
+    GridClaim,
+    evaluate_claim,
+    grid_noise_level,
+    load_claims,
+)
+from repro.analysis.grid import gain_label
+from repro.analysis.metrics import (
+    dynamic_joint_error_rms,
+    reading_noise_rms,
+    residual_vibration,
+)
+from repro.control.registry import DamperKind, Tunable, damper_kind
+from repro.fileio import atomic_write_text
+from repro.identify.signs import SignMatrices
+from repro.model.params import EXPERIMENTS_DIR, MAX_DURATION, Params, ParamsError
+from repro.runs.executors import Executor, ProgressState, run_points
+from repro.runs.experiment import Experiment, RunSpec, run_config, stored_signs
+from repro.runs.store import RunStore, StoredRun
+from repro.studies.study_file import number, read_study_file
+
+#: The contest's study file.
+CONTEST_FILE = EXPERIMENTS_DIR / "contest.toml"
+#: Table file names under the data directory.
+POINTS_TABLE = "contest_points.csv"
+READINGS_TABLE = "contest_readings.csv"
+TRANSFER_TABLE = "contest_transfer.csv"
+CLAIMS_TABLE = "contest_claims.csv"
+#: The parameter through which each damper gets the contest's one deflection signal (issue 22
+#: section 5); the others read ``damper.deflection_reference``.
+REFERENCE_KEYS = {"lqr": "lqr.deflection_reference"}
+#: The label of the NN's calibrated point (base.toml's nn.k1, nn.k2): the paper-faithful,
+#: untuned reference, labelled as in the experiments so that its runs are theirs.
+CALIBRATED = "nn"
+#: The metric every point is read by, in words (printed beside every number).
+VIBRATION_METRIC = ("residual vibration: RMS of rope sensors m2, m3 about their mean from the "
+                    "motion's end to the run's end, combined in quadrature, the reading noise "
+                    "floor removed")
+ERROR_METRIC = "dynamic joint-2/3 error: RMS over the run of E - E(0) on joints 2 and 3"
+
+
+# ---------------------------------------------------------------------------------------------
+# The study file
+
+
+@dataclass(frozen=True)
+class Condition:
+    """An operating condition: its name, trajectory, simulated duration (s), the parameter
+    overrides that make it (dotted names) and their resolved parameter set."""
+
+    name: str
+    trajectory: str
+    duration: float
+    overrides: dict[str, Any]
+    params: Params
+    why: str = ""
+
+
+@dataclass(frozen=True)
+class ContestSpec:
+    """What the contest runs (see ``experiments/contest.toml`` for each number's reason)."""
+
+    params: Params
+    conditions: tuple[Condition, ...]
+    dampers: tuple[str, ...]
+    per_decade: int
+    max_extensions: int
+    grid_seeds: int
+    front_seeds: int
+    budgets: tuple[float, ...]
+    deflection_reference: str
+    front_rounds: int
+    claims: dict[str, str]
+    path: Path = CONTEST_FILE
+
+    def condition(self, name: str) -> Condition:
+        for c in self.conditions:
+            if c.name == name:
+                return c
+        raise KeyError(name)
+
+
+def _duration(entry: Any, where: str) -> float:
+    value = entry.get("value") if isinstance(entry, dict) else entry
+    if isinstance(value, bool) or not isinstance(value, int | float) or not (
+            0 < value <= MAX_DURATION):
+        raise ParamsError(f"{where}: expected a duration in s, 0 < d <= {MAX_DURATION:g}")
+    return float(value)
+
+
+def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None = None,
+                      grid_seeds: int | None = None, front_seeds: int | None = None,
+                      conditions: Sequence[str] | None = None,
+                      dampers: Sequence[str] | None = None) -> ContestSpec:
+    """The contest of a study file (default ``experiments/contest.toml``), with optional
+    overrides; errors are one-line :class:`ParamsError` naming the file and the key."""
+    from repro.loop.trajectories import TRAJECTORY_NAMES
+
+    params, v, path = read_study_file(path, "contest")
+    where = f"{path}: contest"
+    raw = tomllib.loads(Path(path).read_text())
+    entries = raw.get("conditions")
+    if not isinstance(entries, list) or not entries:
+        raise ParamsError(f"{path}: conditions: expected at least one [[conditions]] table")
+    conds = []
+    for i, e in enumerate(entries):
+        at = f"{path}: conditions[{i}]"
+        if not isinstance(e, dict):
+            raise ParamsError(f"{at}: expected a table")
+        unknown = set(e) - {"name", "trajectory", "duration", "overrides", "why"}
+        if unknown:
+            raise ParamsError(f"{at}.{sorted(unknown)[0]}: unknown key (known: duration, "
+                              f"name, overrides, trajectory, why)")
+        name = e.get("name")
+        if not isinstance(name, str) or not name.strip() or "/" in name:
+            raise ParamsError(f"{at}.name: expected a non-empty name without '/'")
+        traj = e.get("trajectory")
+        if traj not in TRAJECTORY_NAMES or traj == "hold":
+            raise ParamsError(f"{at}.trajectory: unknown trajectory {traj!r}")
+        overrides = e.get("overrides", {})
+        if not isinstance(overrides, dict):
+            raise ParamsError(f"{at}.overrides: expected a table of dotted parameter names")
+        try:
+            cparams = params.replace(**overrides) if overrides else params
+        except ParamsError as err:
+            raise ParamsError(f"{at}.overrides: {err}") from None
+        conds.append(Condition(name=name, trajectory=traj,
+                               duration=_duration(e.get("duration"), f"{at}.duration"),
+                               overrides=dict(overrides), params=cparams,
+                               why=str(e.get("why", ""))))
+    names = [c.name for c in conds]
+    if len(set(names)) != len(names):
+        raise ParamsError(f"{path}: conditions: names must be unique")
+    if conditions:
+        missing = [c for c in conditions if c not in names]
+        if missing:
+            raise ParamsError(f"{path}: no condition {missing[0]!r} (known: {', '.join(names)})")
+        conds = [c for c in conds if c.name in conditions]
+    names_d = tuple(dampers or v.get("dampers", ["pd", "nn", "lqr"]))
+    for d in names_d:
+        try:
+            kind = damper_kind(d)
+        except ValueError as err:
+            raise ParamsError(f"{where}.dampers: {err}") from None
+        if kind.build is None:
+            raise ParamsError(f"{where}.dampers: {d!r} is rigid-body control, every "
+                              f"condition's reference already")
+    budgets = v.get("budgets", [1.0, 1.5])
+    if (not isinstance(budgets, list) or not budgets
+            or not all(isinstance(b, int | float) and b > 0 for b in budgets)):
+        raise ParamsError(f"{where}.budgets: expected a list of positive numbers")
+    ref = v.get("deflection_reference", "high-pass")
+    if ref not in ("high-pass", "initial-rest"):
+        raise ParamsError(f"{where}.deflection_reference: 'high-pass' or 'initial-rest'")
+    claims = {str(k): str(x) for k, x in dict(v.get("claims", {})).items()}
+    for cid, against in claims.items():
+        if against not in ("rigid", "pd"):
+            raise ParamsError(f"{where}.claims.{cid}: 'rigid' or 'pd', got {against!r}")
+    return ContestSpec(
+        params=params, conditions=tuple(conds), dampers=names_d,
+        per_decade=per_decade or int(number(v, "per_decade", where, 1, True)),
+        max_extensions=int(number(v, "max_extensions", where, 0, True)),
+        grid_seeds=grid_seeds or int(number(v, "grid_seeds", where, 1, True)),
+        front_seeds=front_seeds or int(number(v, "front_seeds", where, 1, True)),
+        budgets=tuple(sorted(float(b) for b in budgets)), deflection_reference=ref,
+        front_rounds=int(number(v, "front_rounds", where, 1, True)), claims=claims,
+        path=Path(path))
+
+
+# ---------------------------------------------------------------------------------------------
+# The tuning grid
+
+
+def axis_values(t: Tunable, per_decade: int, extensions: int = 0) -> tuple[float, ...]:
+    """The grid of one tunable: ``per_decade`` points per decade anchored at the powers of ten,
+    from its range's low to its high end plus ``extensions`` steps beyond, 3 significant digits
+    (exact labels), preceded by 0 if the damper declares the term can be off."""
+    lo = math.ceil(math.log10(t.low) * per_decade - 1e-9)
+    hi = math.floor(math.log10(t.high) * per_decade + 1e-9) + extensions
+    values = sorted({float(f"{10 ** (k / per_decade):.3g}") for k in range(lo, hi + 1)})
+    return tuple(([0.0] if t.zero else []) + values)
+
+
+def point_label(damper: str, kind: DamperKind, point: Mapping[str, float]) -> str:
+    """The run label of a grid point: the PD sweep's ``kdp<p>-kdv<v>`` for the PD (its runs
+    are the sweep's), else ``<damper>-<name><value>...`` (``nn-k11000-k210``)."""
+    if damper == "pd":
+        return gain_label(point.get("damper.kdp", 0.0), point.get("damper.kdv", 0.0))
+    parts = [f"{t.key.rpartition('.')[2]}{point[t.key]:g}" for t in kind.tunables]
+    return "-".join([_short(damper), *parts])
+
+
+def _short(damper: str) -> str:
+    """A damper's name in labels (a user's class path by its class name)."""
+    return damper.rpartition(":")[2] if ":" in damper else damper
+
+
+def seed_label(label: str, i: int) -> str:
+    """The label of the i-th network seed of a point (0: the parameter set's nn.seed), as the
+    experiments name theirs (``nn``, ``nn.s1``, ...)."""
+    return label if i == 0 else f"{label}.s{i}"
+
+
+@dataclass
+class Axis:
+    """The state of one damper's grid in one condition: each tunable's values so far and how
+    many extension steps it took, and each point's seeds."""
+
+    values: dict[str, tuple[float, ...]]
+    extensions: dict[str, int]
+    bounded: dict[str, bool]
+
+
+def grid_points(kind: DamperKind, axis: Axis) -> list[dict[str, float]]:
+    """Every point of a grid (the all-zero point, rigid-body control, left out)."""
+    keys = [t.key for t in kind.tunables]
+    out = []
+    for combo in itertools.product(*(axis.values[k] for k in keys)):
+        if keys and all(x == 0 for x in combo):
+            continue
+        out.append(dict(zip(keys, combo, strict=True)))
+    return out or [{}]
+
+
+# ---------------------------------------------------------------------------------------------
+# Configs
+
+
+def _with_value(params: Params, key: str, value: float) -> dict[str, Any]:
+    """The override setting ``key`` to ``value`` (every entry of a vector parameter)."""
+    group, _, name = key.partition(".")
+    current = getattr(getattr(params, group), name)
+    if isinstance(current, np.ndarray | list | tuple):
+        return {key: [float(value)] * len(current)}
+    return {key: float(value)}
+
+
+def point_config(spec: ContestSpec, cond: Condition, damper: str, point: Mapping[str, float],
+                 seed: int, signs: SignMatrices, label: str | None = None) -> dict[str, Any]:
+    """The run config of one point of one damper in one condition (``seed``: the network seed's
+    index, 0 = the parameter set's nn.seed)."""
+    kind = damper_kind(damper) if damper != "none" else None
+    params = cond.params
+    changes: dict[str, Any] = {}
+    if kind is not None:
+        ref_key = REFERENCE_KEYS.get(damper, "damper.deflection_reference")
+        group, _, name = ref_key.partition(".")
+        if getattr(getattr(params, group), name) != spec.deflection_reference:
+            changes[ref_key] = spec.deflection_reference
+    kdp = kdv = 0.0
+    for key, value in point.items():
+        if key == "damper.kdp":
+            kdp = float(value)
+        elif key == "damper.kdv":
+            kdv = float(value)
+        else:
+            changes.update(_with_value(params, key, value))
+    if changes:
+        params = params.replace(**changes)
+    if label is None:
+        label = "none" if kind is None else point_label(damper, kind, point)
+    nn_seed = params.nn.seed + seed if seed else None
+    exp = Experiment(name="contest", path=spec.path, figure=0, title="contest", params=params,
+                     runs=())
+    run = RunSpec(label=seed_label(label, seed), damper=damper, kdp=kdp, kdv=kdv,
+                  trajectory=cond.trajectory, duration=cond.duration,
+                  seed=params.sensors.seed, source="repro contest (issue 22)", nn_seed=nn_seed)
+    return run_config(exp, run, signs)
+
+
+# ---------------------------------------------------------------------------------------------
+# Measures
+
+
+@dataclass(frozen=True)
+class Measure:
+    """One run's reading: status, residual vibration (m), dynamic joint-2/3 error (rad)."""
+
+    status: str
+    vibration: float
+    error: float
+    noise_floor: float
+
+
+def measure(run: StoredRun) -> Measure:
+    """The contest's two numbers of a run (:data:`VIBRATION_METRIC`, :data:`ERROR_METRIC`);
+    NaN for a run that did not end "ok"."""
+    floor = reading_noise_rms(run.config)
+    if run.status != "ok":
+        return Measure(run.status, math.nan, math.nan, floor)
+    return Measure("ok", residual_vibration(run, run.motion_time, math.inf)[0],
+                   dynamic_joint_error_rms(run), floor)
+
+
+@dataclass(frozen=True)
+class Point:
+    """A damper's point in a condition over its seeds: medians and p10/p90 of vibration (m)
+    and error (rad) over its stable seeds; ``stable`` only if every seed is."""
+
+    condition: str
+    damper: str
+    label: str
+    values: dict[str, float]
+    seeds: int
+    stable_seeds: int
+    vibration: float
+    vibration_p10: float
+    vibration_p90: float
+    error: float
+    error_p10: float
+    error_p90: float
+    runs: tuple[StoredRun, ...] = field(default=(), repr=False, compare=False)
+
+    @property
+    def stable(self) -> bool:
+        return self.seeds > 0 and self.stable_seeds == self.seeds
+
+
+def aggregate(condition: str, damper: str, label: str, values: Mapping[str, float],
+              runs: Sequence[StoredRun], measures: Sequence[Measure]) -> Point:
+    """A :class:`Point` of its seeds' runs and measures."""
+    ok = [m for m in measures if m.status == "ok"]
+    v = np.array([m.vibration for m in ok])
+    e = np.array([m.error for m in ok])
+
+    def q(x: np.ndarray, p: float) -> float:
+        return float(np.percentile(x, p)) if len(x) else math.nan
+
+    return Point(condition, damper, label, dict(values), len(measures), len(ok),
+                 q(v, 50), q(v, 10), q(v, 90), q(e, 50), q(e, 10), q(e, 90), tuple(runs))
+
+
+def pareto(points: Iterable[Point]) -> list[Point]:
+    """The stable points no other stable point beats on both vibration and error (ties to the
+    smaller error), by increasing error."""
+    out: list[Point] = []
+    best = math.inf
+    for p in sorted((p for p in points if p.stable), key=lambda p: (p.error, p.vibration)):
+        if p.vibration < best:
+            out.append(p)
+            best = p.vibration
+    return out
+
+
+def reading(points: Iterable[Point], error_limit: float) -> Point | None:
+    """The point a damper is read at: least vibration among its stable points whose dynamic
+    error is at most ``error_limit`` (rad); None if none is."""
+    within = [p for p in points if p.stable and p.error <= error_limit]
+    return min(within, key=lambda p: (p.vibration, p.error)) if within else None
+
+
+# ---------------------------------------------------------------------------------------------
+# Running it
+
+
+@dataclass
+class ContestResult:
+    """Everything the contest measured: points by (condition, damper), the rigid reference
+    and the NN's calibrated point per condition, each grid's axes, the readings, the
+    transfer and the claims; ``computed``/``cached``: how many runs were computed now / stored
+    before."""
+
+    spec: ContestSpec
+    points: dict[tuple[str, str], list[Point]]
+    rigid: dict[str, Point]
+    calibrated: dict[str, Point]
+    axes: dict[tuple[str, str], Axis]
+    readings: pd.DataFrame = field(default_factory=pd.DataFrame)
+    transfer: pd.DataFrame = field(default_factory=pd.DataFrame)
+    claims: pd.DataFrame = field(default_factory=pd.DataFrame)
+    computed: int = 0
+    cached: int = 0
+
+    def front(self, condition: str, damper: str) -> list[Point]:
+        return pareto(self.points.get((condition, damper), []))
+
+    def read(self, condition: str, damper: str, budget: float) -> Point | None:
+        limit = budget * self.rigid[condition].error
+        return reading(self.points.get((condition, damper), []), limit)
+
+
+class _Runner:
+    """Runs configs through the one runner, keeping every stored run and its measure by
+    label, so that each round asks only for what is new."""
+
+    def __init__(self, store: RunStore, executor: Executor | None, force: bool,
+                 retry_failed: bool, progress: Callable[[ProgressState], None] | None) -> None:
+        self.store, self.executor = store, executor
+        self.force, self.retry_failed, self.progress = force, retry_failed, progress
+        self.runs: dict[str, StoredRun] = {}
+        self.measures: dict[str, Measure] = {}
+        self.computed = self.cached = 0
+
+    def ensure(self, configs: Mapping[str, dict[str, Any]]) -> None:
+        todo = {k: c for k, c in configs.items() if k not in self.runs}
+        if not todo:
+            return
+        report = run_points(todo, self.store, self.executor, force=self.force,
+                            retry_failed=self.retry_failed, progress=self.progress)
+        report.raise_if_lost("contest")
+        self.computed += len(report.computed)
+        self.cached += len(report.cached)
+        for k, run in report.runs.items():
+            self.runs[k] = run
+            self.measures[k] = measure(run)
+
+
+def _key(cond: Condition, label: str) -> str:
+    return f"{cond.name}/{label}"
+
+
+def first_round_configs(spec: ContestSpec, signs: SignMatrices) -> dict[str, dict[str, Any]]:
+    """The configs of the contest's first round (every declared grid at ``grid_seeds`` seeds,
+    the rigid reference and the NN's calibrated point in every condition): what
+    ``repro reproduce`` hands to its workers ahead of the contest's turn."""
+    configs: dict[str, dict[str, Any]] = {}
+    axes = {(c.name, d): _initial_axis(damper_kind(d), spec.per_decade)
+            for c in spec.conditions for d in spec.dampers}
+    for cond in spec.conditions:
+        configs.update(_reference_configs(spec, cond, signs))
+        for d in spec.dampers:
+            configs.update(_grid_configs(spec, cond, d, axes[(cond.name, d)], {}, signs))
+    return configs
+
+
+def _initial_axis(kind: DamperKind, per_decade: int) -> Axis:
+    return Axis({t.key: axis_values(t, per_decade) for t in kind.tunables},
+                {t.key: 0 for t in kind.tunables}, {t.key: False for t in kind.tunables})
+
+
+def _seeds(spec: ContestSpec, kind: DamperKind, label: str, topped: set[str]) -> int:
+    if not kind.seeded:
+        return 1
+    return spec.front_seeds if label in topped else spec.grid_seeds
+
+
+def _grid_configs(spec: ContestSpec, cond: Condition, damper: str, axis: Axis,
+                  topped: Mapping[str, set[str]], signs: SignMatrices
+                  ) -> dict[str, dict[str, Any]]:
+    kind = damper_kind(damper)
+    out = {}
+    for point in grid_points(kind, axis):
+        label = point_label(damper, kind, point)
+        for s in range(_seeds(spec, kind, label, topped.get(cond.name, set()))):
+            out[_key(cond, seed_label(label, s))] = point_config(spec, cond, damper, point, s,
+                                                                  signs)
+    return out
+
+
+def _reference_configs(spec: ContestSpec, cond: Condition, signs: SignMatrices
+                       ) -> dict[str, dict[str, Any]]:
+    out = {_key(cond, "none"): point_config(spec, cond, "none", {}, 0, signs)}
+    if "nn" in spec.dampers:
+        for s in range(spec.front_seeds):
+            out[_key(cond, seed_label(CALIBRATED, s))] = point_config(
+                spec, cond, "nn", {}, s, signs, label=CALIBRATED)
+    return out
+
+
+def _point(runner: _Runner, spec: ContestSpec, cond: Condition, damper: str,
+           values: Mapping[str, float], label: str, seeds: int) -> Point:
+    keys = [_key(cond, seed_label(label, s)) for s in range(seeds)]
+    return aggregate(cond.name, damper, label, values, [runner.runs[k] for k in keys],
+                     [runner.measures[k] for k in keys])
+
+
+def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
+                executor: Executor | None = None, *, force: bool = False,
+                retry_failed: bool = False,
+                progress: Callable[[ProgressState], None] | None = None,
+                echo: Callable[[str], None] | None = None) -> ContestResult:
+    """Run (what is not stored of) the contest and read it (see the module docstring)."""
+    spec = spec if spec is not None else load_contest_spec()
+    store = store if store is not None else RunStore()
+    say = echo or (lambda line: None)
+    signs = stored_signs(store)
+    runner = _Runner(store, executor, force, retry_failed, progress)
+    kinds = {d: damper_kind(d) for d in spec.dampers}
+    axes = {(c.name, d): _initial_axis(kinds[d], spec.per_decade)
+            for c in spec.conditions for d in spec.dampers}
+    topped: dict[str, set[str]] = {c.name: set() for c in spec.conditions}
+
+    def all_configs() -> dict[str, dict[str, Any]]:
+        configs: dict[str, dict[str, Any]] = {}
+        for cond in spec.conditions:
+            configs.update(_reference_configs(spec, cond, signs))
+            for d in spec.dampers:
+                configs.update(_grid_configs(spec, cond, d, axes[(cond.name, d)], topped,
+                                             signs))
+        return configs
+
+    def points_of(cond: Condition, d: str) -> list[Point]:
+        kind = kinds[d]
+        out = []
+        for values in grid_points(kind, axes[(cond.name, d)]):
+            label = point_label(d, kind, values)
+            out.append(_point(runner, spec, cond, d, values, label,
+                              _seeds(spec, kind, label, topped[cond.name])))
+        return out
+
+    # 1. the grids, extended upwards while stable at their largest values
+    rounds = 0
+    while True:
+        rounds += 1
+        runner.ensure(all_configs())
+        grew = False
+        for cond in spec.conditions:
+            for d in spec.dampers:
+                axis, pts = axes[(cond.name, d)], points_of(cond, d)
+                for t in kinds[d].tunables:
+                    top = axis.values[t.key][-1]
+                    stable_at_top = any(p.stable for p in pts if p.values.get(t.key) == top)
+                    if not stable_at_top:
+                        axis.bounded[t.key] = True
+                    elif axis.extensions[t.key] < spec.max_extensions:
+                        axis.extensions[t.key] += 1
+                        axis.values[t.key] = axis_values(t, spec.per_decade,
+                                                         axis.extensions[t.key])
+                        grew = True
+        if not grew:
+            break
+        say(f"contest: round {rounds}: grids extended where their largest values were stable")
+    # 2. seeded dampers: the front's points topped up to front_seeds, the front read again
+    for _ in range(spec.front_rounds):
+        more = False
+        for cond in spec.conditions:
+            for d in spec.dampers:
+                if not kinds[d].seeded:
+                    continue
+                for p in pareto(points_of(cond, d)):
+                    if p.label not in topped[cond.name]:
+                        topped[cond.name].add(p.label)
+                        more = True
+        if not more:
+            break
+        runner.ensure(all_configs())
+    points = {(c.name, d): points_of(c, d) for c in spec.conditions for d in spec.dampers}
+    rigid = {c.name: _point(runner, spec, c, "none", {}, "none", 1) for c in spec.conditions}
+    calibrated = ({c.name: _point(runner, spec, c, "nn", {}, CALIBRATED, spec.front_seeds)
+                   for c in spec.conditions} if "nn" in spec.dampers else {})
+    result = ContestResult(spec, points, rigid, calibrated, axes)
+    # 3. transfer: each damper's reading in one condition run in the others
+    transfer_configs: dict[str, dict[str, Any]] = {}
+    chosen: list[tuple[str, str, float, Point]] = []
+    for src in spec.conditions:
+        for d in spec.dampers:
+            for b in spec.budgets:
+                p = result.read(src.name, d, b)
+                if p is None:
+                    continue
+                chosen.append((src.name, d, b, p))
+                seeds = spec.front_seeds if kinds[d].seeded else 1
+                for dst in spec.conditions:
+                    for s in range(seeds):
+                        transfer_configs[_key(dst, seed_label(p.label, s))] = point_config(
+                            spec, dst, d, p.values, s, signs)
+    runner.ensure(transfer_configs)
+    result.readings = readings_table(result)
+    rows = []
+    for src, d, b, p in chosen:
+        seeds = spec.front_seeds if kinds[d].seeded else 1
+        for dst in spec.conditions:
+            q = _point(runner, spec, dst, d, p.values, p.label, seeds)
+            own = result.read(dst.name, d, b)
+            r0 = rigid[dst.name]
+            rows.append({
+                "damper": d, "budget": b, "tuned_in": src, "run_in": dst.name,
+                "point": p.label, "seeds": q.seeds, "stable_seeds": q.stable_seeds,
+                "vibration_ratio": q.vibration / r0.vibration if q.stable else math.nan,
+                "error_ratio": q.error / r0.error if q.stable else math.nan,
+                "within_budget": bool(q.stable and q.error <= b * r0.error),
+                "own_point": own.label if own else "",
+                "own_vibration_ratio": own.vibration / r0.vibration if own else math.nan})
+    result.transfer = pd.DataFrame(rows)
+    result.claims = judge_claims(result)
+    result.computed, result.cached = runner.computed, runner.cached
+    return result
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+
+
+def points_table(result: ContestResult) -> pd.DataFrame:
+    """One row per point of every damper in every condition (SI units), with whether it is on
+    its damper's front, plus the rigid and calibrated references."""
+    rows = []
+
+    def row(p: Point, on_front: bool, role: str) -> dict[str, Any]:
+        return {"condition": p.condition, "damper": p.damper, "role": role, "label": p.label,
+                "values": ";".join(f"{k}={v:g}" for k, v in p.values.items()),
+                "seeds": p.seeds, "stable_seeds": p.stable_seeds, "stable": p.stable,
+                "vibration_m": p.vibration, "vibration_p10_m": p.vibration_p10,
+                "vibration_p90_m": p.vibration_p90, "dynamic_error_rad": p.error,
+                "dynamic_error_p10_rad": p.error_p10, "dynamic_error_p90_rad": p.error_p90,
+                "on_front": on_front}
+
+    for (cname, d), pts in result.points.items():
+        front = {p.label for p in pareto(pts)}
+        rows += [row(p, p.label in front, "grid") for p in pts]
+    for cname, p in result.rigid.items():
+        rows.append(row(p, False, "rigid"))
+    for cname, p in result.calibrated.items():
+        rows.append(row(p, False, "calibrated"))
+    return pd.DataFrame(rows)
+
+
+def readings_table(result: ContestResult) -> pd.DataFrame:
+    """Each damper (and the NN's calibrated point) read at each budget in each condition:
+    the point, its vibration and error and their ratios to rigid-body control's."""
+    rows = []
+    for cond in result.spec.conditions:
+        r0 = result.rigid[cond.name]
+        for b in result.spec.budgets:
+            entries: list[tuple[str, Point | None]] = [
+                (d, result.read(cond.name, d, b)) for d in result.spec.dampers]
+            if cond.name in result.calibrated:
+                entries.append(("nn (calibrated)", result.calibrated[cond.name]))
+            for name, p in entries:
+                ok = p is not None and p.stable
+                within = bool(ok and p.error <= b * r0.error)
+                rows.append({
+                    "condition": cond.name, "budget": b, "damper": name,
+                    "point": p.label if p else "",
+                    "values": ";".join(f"{k}={v:g}" for k, v in p.values.items()) if p else "",
+                    "seeds": p.seeds if p else 0,
+                    "vibration_m": p.vibration if ok else math.nan,
+                    "vibration_p10_m": p.vibration_p10 if ok else math.nan,
+                    "vibration_p90_m": p.vibration_p90 if ok else math.nan,
+                    "dynamic_error_rad": p.error if ok else math.nan,
+                    "vibration_ratio": p.vibration / r0.vibration if ok else math.nan,
+                    "error_ratio": p.error / r0.error if ok else math.nan,
+                    "within_budget": within,
+                    "rigid_vibration_m": r0.vibration, "rigid_error_rad": r0.error})
+    return pd.DataFrame(rows)
+
+
+# ---------------------------------------------------------------------------------------------
+# The claims, per condition
+
+
+def _claim_runs(claim: Claim, nn: Point, reference: Point) -> dict[str, dict[str, StoredRun]]:
+    """The runs a metric claim reads, under its own labels: the NN's seeds as ``<run>``,
+    ``<run>.s1`` ..., the reference (and band reference) as the claim names them."""
+    labels = {seed_label(claim.run, i): run for i, run in enumerate(nn.runs)}
+    for lb in (claim.reference, claim.band_reference):
+        if lb:
+            labels[lb] = reference.runs[0]
+    return {claim.experiment: labels}
+
+
+def _grid_verdict(claim: GridClaim, nn: Point, reference: Point, against: str
+                  ) -> tuple[str, float, str]:
+    """nn-vs-best-pd / nn-vs-rigid on the contest's points: the NN's median vibration over the
+    reference's below ``max_ratio`` (strictly for the PD, at most for rigid), "inconclusive"
+    when fewer than :data:`SEED_AGREEMENT` of the seeds agree or both are within the noise."""
+    limit = claim.thresholds["max_ratio"]
+    if not reference.stable:
+        return "n/a", math.nan, f"{against} reference not stable"
+    if not nn.stable:
+        return "fail", math.nan, f"{nn.seeds - nn.stable_seeds} of {nn.seeds} NN seeds unstable"
+    ratio = nn.vibration / reference.vibration if reference.vibration > 0 else math.inf
+    strict = against == "pd"
+
+    def ok(v: float) -> bool:
+        r = v / reference.vibration if reference.vibration > 0 else math.inf
+        return r < limit if strict else r <= limit
+
+    verdict_ok = ok(nn.vibration)
+    per_seed = [ok(measure(run).vibration) for run in nn.runs]
+    agree = sum(x == verdict_ok for x in per_seed) / len(per_seed)
+    note = f"median of {nn.seeds} seeds, {sum(per_seed)}/{len(per_seed)} seeds pass"
+    floor = reading_noise_rms(nn.runs[0].config)
+    level = grid_noise_level((nn.vibration, reference.vibration), floor)
+    if level < NOISE_MULTIPLE:
+        return "inconclusive", ratio, note + f"; within the noise ({level:.2f} x floor)"
+    if agree < SEED_AGREEMENT:
+        return "inconclusive", ratio, note + f"; only {agree:.0%} agree"
+    return ("pass" if verdict_ok else "fail"), ratio, note
+
+
+def judge_claims(result: ContestResult) -> pd.DataFrame:
+    """Every claim of ``spec.claims`` judged in every condition at every budget, on the NN's
+    tuned point (its reading at the budget) and on its calibrated point, against rigid-body
+    control or the PD's reading at the same budget (the claim's own criterion, window and
+    threshold from ``experiments/claims.toml``)."""
+    spec = result.spec
+    if "nn" not in spec.dampers or not spec.claims:
+        return pd.DataFrame()
+    claims = {c.id: c for c in load_claims()}
+    rows = []
+    for cond in spec.conditions:
+        rigid = result.rigid[cond.name]
+        for b in spec.budgets:
+            pd_point = result.read(cond.name, "pd", b) if "pd" in spec.dampers else None
+            tuned = result.read(cond.name, "nn", b)
+            for which, nn in (("tuned", tuned), ("calibrated", result.calibrated[cond.name])):
+                for cid, against in spec.claims.items():
+                    claim = claims.get(cid)
+                    ref = rigid if against == "rigid" else pd_point
+                    base = {"condition": cond.name, "budget": b, "nn": which, "claim": cid,
+                            "against": against,
+                            "nn_point": nn.label if nn else "", "reference": ref.label if ref
+                            else ""}
+                    if claim is None:
+                        rows.append({**base, "verdict": "n/a", "value": math.nan,
+                                     "note": "no such claim in experiments/claims.toml"})
+                        continue
+                    if nn is None or ref is None:
+                        rows.append({**base, "verdict": "n/a", "value": math.nan,
+                                     "note": "no point within the budget"})
+                        continue
+                    if isinstance(claim, GridClaim):
+                        verdict, value, note = _grid_verdict(claim, nn, ref, against)
+                    else:
+                        res = evaluate_claim(claim, _claim_runs(claim, nn, ref))
+                        verdict = res.verdict
+                        value = max(res.values.values()) if res.values else math.nan
+                        note = res.note
+                    if which == "calibrated" and not (nn.stable and nn.error <= b * rigid.error):
+                        note = (note + "; " if note else "") + "outside the budget"
+                    rows.append({**base, "verdict": verdict, "value": value, "note": note})
+    return pd.DataFrame(rows)
+
+
+def claim_counts(claims: pd.DataFrame) -> pd.DataFrame:
+    """Per claim, budget and NN point: in how many conditions it holds (k of n), fails, or is
+    inconclusive / n/a."""
+    if claims.empty:
+        return claims
+    g = claims.groupby(["claim", "budget", "nn"], sort=False)
+    return g.verdict.agg(
+        holds=lambda v: int((v == "pass").sum()), fails=lambda v: int((v == "fail").sum()),
+        undecided=lambda v: int((~v.isin(["pass", "fail"])).sum()), conditions="size"
+    ).reset_index()
+
+
+def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Path]:
+    """``contest_points.csv``, ``contest_readings.csv``, ``contest_transfer.csv`` and
+    ``contest_claims.csv`` under ``data_dir`` (SI units), written atomically."""
+    d = Path(data_dir)
+    return [atomic_write_text(d / POINTS_TABLE, points_table(result).to_csv(index=False)),
+            atomic_write_text(d / READINGS_TABLE, result.readings.to_csv(index=False)),
+            atomic_write_text(d / TRANSFER_TABLE, result.transfer.to_csv(index=False)),
+            atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False))]
+
+
+def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
+    """The four tables :func:`write_contest_tables` wrote, by name (``points``, ``readings``,
+    ``transfer``, ``claims``); FileNotFoundError if one is missing."""
+    d = Path(data_dir)
+    names = {"points": POINTS_TABLE, "readings": READINGS_TABLE, "transfer": TRANSFER_TABLE,
+             "claims": CLAIMS_TABLE}
+    out = {}
+    for name, file in names.items():
+        try:
+            out[name] = pd.read_csv(d / file, keep_default_na=True).fillna(
+                {"note": "", "point": "", "values": "", "own_point": ""})
+        except pd.errors.EmptyDataError:
+            out[name] = pd.DataFrame()
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# In words
+
+
+def _ratio_text(row: Mapping[str, Any]) -> str:
+    if not row.get("point") or not math.isfinite(row.get("vibration_ratio", math.nan)):
+        return "no stable point within the budget"
+    spread = ""
+    if row.get("seeds", 1) > 1:
+        lo = row["vibration_p10_m"] / row["rigid_vibration_m"]
+        hi = row["vibration_p90_m"] / row["rigid_vibration_m"]
+        spread = f" (p10-p90 {lo:.2f}-{hi:.2f}, {int(row['seeds'])} seeds)"
+    return (f"{row['vibration_ratio']:.2f}{spread} at {row['point']}, error "
+            f"{row['error_ratio']:.2f}x")
+
+
+def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
+                  claims: pd.DataFrame) -> list[str]:
+    """The contest's findings: per condition and budget each damper's vibration ratio to
+    rigid-body control (:data:`VIBRATION_METRIC`) and its error ratio; the transfer; the claims'
+    counts."""
+    lines = [f"vibration ratio = {VIBRATION_METRIC}, over rigid-body control's in the same "
+             f"condition; error ratio = {ERROR_METRIC}, over rigid's"]
+    for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
+        r0 = grp.iloc[0]
+        lines.append(f"[{cond}] budget {b:g}x rigid's error ({1e3 * r0.rigid_error_rad:.2f} "
+                     f"mrad; rigid vibration {1e3 * r0.rigid_vibration_m:.4f} mm):")
+        for row in grp.to_dict("records"):
+            lines.append(f"  {row['damper']:<16} {_ratio_text(row)}")
+    if not transfer.empty:
+        lines.append("transfer (vibration ratio in the condition run, the damper's own "
+                     "reading there in brackets; * = outside the budget there):")
+        for row in transfer[transfer.tuned_in != transfer.run_in].to_dict("records"):
+            mark = "" if row["within_budget"] else " *"
+            lines.append(f"  {row['damper']} @ {row['budget']:g}x tuned in {row['tuned_in']} "
+                         f"({row['point']}), run in {row['run_in']}: "
+                         f"{row['vibration_ratio']:.2f}{mark} [{row['own_vibration_ratio']:.2f}]")
+    for row in claim_counts(claims).to_dict("records"):
+        lines.append(f"claim {row['claim']} (NN {row['nn']}, budget {row['budget']:g}x): holds "
+                     f"in {row['holds']} of {row['conditions']} conditions, fails in "
+                     f"{row['fails']}, undecided in {row['undecided']}")
+    return lines
