@@ -47,6 +47,7 @@ class LinearLoop:
     pose: np.ndarray   # (6,) rad, theta_des
     q0: np.ndarray     # (9,) m, rad
     ts: float          # s
+    b_arm: np.ndarray | None = None  # (18, 6) per N m on joints 1-6 (a torque disturbance's B)
 
 
 def _state_transform() -> np.ndarray:
@@ -112,7 +113,8 @@ def linearise(params: Params, pose: np.ndarray | None = None) -> LinearLoop:
     # u = u_c + u_d, both held over the sample: u_c[k] = u_c0 + F x[k]
     a_cl = ad + bd @ _controller_jacobian(ct, pose, ref)
     t = _state_transform()
-    return LinearLoop(a=t @ a_cl @ t, b=t @ bd[:, list(INPUT_JOINTS)], pose=pose, q0=q0, ts=ts)
+    return LinearLoop(a=t @ a_cl @ t, b=t @ bd[:, list(INPUT_JOINTS)], pose=pose, q0=q0, ts=ts,
+                      b_arm=t @ bd)
 
 
 def weights(params: Params, rho: float | None = None) -> tuple[np.ndarray, np.ndarray]:

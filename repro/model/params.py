@@ -341,6 +341,18 @@ class Lqr:
 
 
 @dataclass(frozen=True)
+class Lqg:
+    """The same-information bound (:mod:`repro.identify.lqg_design`): a discrete LQG that sees
+    only the deflection estimate (after ``damper.deflection_reference``), with the LQR's cost
+    (``[lqr]``). Its Kalman filter's measurement noise comes from ``[sensors]``; its process
+    noise is white torque on the arm's six joints, held over each sample."""
+
+    joint_torque_noise_std: np.ndarray = _spec("N m", "std of the white torque disturbance on "
+                                               "joints 1-6 in the Kalman filter's model (held "
+                                               "over a sample)", shape=(6,), positive=True)
+
+
+@dataclass(frozen=True)
 class Trajectories:
     """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
     :mod:`repro.loop.trajectories`)."""
@@ -392,6 +404,7 @@ class Params:
     bench: Bench
     trajectories: Trajectories
     lqr: Lqr
+    lqg: Lqg
     sources: dict[str, str] = field(default_factory=dict, compare=False)
     files: tuple[str, ...] = field(default=(), compare=False)
 
@@ -458,7 +471,8 @@ _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm"
                                  "controller": Controller, "simulation": Simulation,
                                  "sensors": Sensors, "damper": Damper, "nn": NeuralNet,
                                  "bench": Bench,
-                                 "trajectories": Trajectories, "lqr": Lqr}
+                                 "trajectories": Trajectories, "lqr": Lqr,
+                                 "lqg": Lqg}
 
 
 def _to_plain(v: Any) -> Any:
