@@ -282,6 +282,10 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
         from repro.identify.lqr_design import resolve_lqr
 
         design = resolve_lqr(p)
+    if "lqg_controller" in damper_kind(damper).design:
+        from repro.identify.lqg_design import resolve_lqg
+
+        design = {**(design or {}), **resolve_lqg(p)}
     r = simulate(p, motion, duration or p.bench.duration,
                  damper=make_damper(p, damper, signs, design))
     end = getattr(motion, "motion_time", 0.0)

@@ -37,6 +37,7 @@ import numpy as np
 
 from repro.control.base import Damper
 from repro.control.deflection import DeflectionReference
+from repro.control.lqg_damper import LQGDamper
 from repro.control.lqr_damper import LQRDamper
 from repro.control.nn_damper import NNDamper
 from repro.control.pd_damper import PDDamper
@@ -83,6 +84,14 @@ def _lqr(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference,
     return LQRDamper(np.array(lqr_gain, dtype=float), si)
 
 
+def _lqg(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
+         lqg_controller: Any) -> Damper:
+    # the same deflection reference as the PD and NN (damper.*), in SI units as the design is
+    si = DeflectionReference(params.damper.deflection_reference, params.damper.highpass_cutoff,
+                             ts, "SI")
+    return LQGDamper.from_design(lqg_controller, si)
+
+
 #: The dampers, by name.
 DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("none", None, False, "no damper: rigid-body (computed-torque) control only"),
@@ -90,6 +99,9 @@ DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])"),
     DamperKind("lqr", _lqr, False, "optimal linear damper: discrete LQR about the rest pose "
                "(params [lqr], issue 13)", design=("lqr_gain",)),
+    DamperKind("lqg", _lqg, False, "same-information bound: discrete LQG on the deflection "
+               "estimate alone, joints 2 and 3, the LQR's cost (params [lqg], [lqr])",
+               design=("lqg_controller",)),
 )}
 
 

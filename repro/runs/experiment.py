@@ -300,6 +300,10 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
         from repro.identify.lqr_design import resolve_lqr
 
         config.setdefault("design", {}).update(resolve_lqr(params))
+    if "lqg_controller" in kind.design:
+        from repro.identify.lqg_design import resolve_lqg
+
+        config.setdefault("design", {}).update(resolve_lqg(params))
     return config
 
 
