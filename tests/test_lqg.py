@@ -1,0 +1,238 @@
+"""The same-information bound (an LQG damper on the deflection estimate alone): the Kalman filter
+against the scalar Riccati equation solved by hand, the damper's current-estimator convention,
+the design model's measurement against the damper's own high-pass filter, the closed loop's
+stability over the weight, its cost against every static PD feedback of eq. 13's form on the
+linear model, and a short closed-loop run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from repro.control.lqg_damper import MEASURED_STATES, LQGDamper
+from repro.control.registry import damper_kind, make_damper
+from repro.identify.lqg_design import (
+    LinearController,
+    closed_loop_radius,
+    design_lqg,
+    design_model,
+    estimate_noise_covariance,
+    expected_cost,
+    highpass_coefficient,
+    highpass_noise_gain,
+    kalman,
+    resolve_lqg,
+)
+from repro.identify.lqr_design import design_lqr, linearise
+from repro.model.params import load_params
+from repro.model.signals import Reference, SampledMeasurement
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def loop(params):
+    return linearise(params)
+
+
+# ---------------------------------------------------------------------------------------------
+# The Kalman filter on a known case
+
+
+def scalar_riccati(a: float, q: float, r: float) -> tuple[float, float]:
+    """x+ = a x + w, y = x + v (E w^2 = q, E v^2 = r): the a-priori P solves
+    P = a^2 P r / (P + r) + q, i.e. P^2 + (r (1 - a^2) - q) P - q r = 0 (positive root); the
+    current estimator's gain is M = P / (P + r), its a-posteriori variance (1 - M) P."""
+    b = r * (1 - a * a) - q
+    p = (-b + math.sqrt(b * b + 4 * q * r)) / 2
+    return p, p / (p + r)
+
+
+@pytest.mark.parametrize("a, q, r", [(0.9, 1.0, 1.0), (0.5, 0.1, 2.0), (1.0, 1.0, 1.0)])
+def test_scalar_kalman_closed_form(a: float, q: float, r: float) -> None:
+    p, m = scalar_riccati(a, q, r)
+    pk, mk, lk = kalman(np.array([[a]]), np.eye(1), np.eye(1), np.array([[q]]), np.array([[r]]))
+    assert pk[0, 0] == pytest.approx(p, rel=1e-10)
+    assert mk[0, 0] == pytest.approx(m, rel=1e-10)
+    assert lk[0, 0] == pytest.approx(a * m, rel=1e-10)  # dlqe's gain is the predictor's
+
+
+class _Identity:
+    """A deflection reference that passes [delta; delta_dot] through (for the filter test)."""
+
+    mode = "initial-rest"
+
+    def reset(self) -> None: ...
+
+    def vector(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
+        return np.concatenate([delta, delta_dot])
+
+
+def test_damper_is_a_current_estimator_with_the_control_in_its_prediction() -> None:
+    """Six copies of x+ = a x + b u + w, y = x + v, closed by the damper itself (u = its own
+    output on joints 2, 3): its estimate's error variance is the a-posteriori (1 - M) P, not the
+    a-priori P (a predictor), and its torque is -K times that estimate; an estimator that left
+    b u out of its prediction would be off by the control's effect."""
+    a, q, r = 0.9, 1.0, 1.0
+    p, m = scalar_riccati(a, q, r)
+    n = 6
+    b = np.zeros((n, 2))
+    b[0, 0], b[4, 1] = 1.0, 0.5
+    gain = np.zeros((2, n))
+    gain[0, 0], gain[1, 4] = 0.6, 0.8
+    _, mk, _ = kalman(a * np.eye(n), np.eye(n), np.eye(n), q * np.eye(n), r * np.eye(n))
+    damper = LQGDamper(a * np.eye(n), b, np.eye(n), gain, mk, _Identity())
+    rng = np.random.default_rng(1)
+    steps = 20000
+    x = np.zeros(n)
+    err = np.empty((steps, n))
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    zero6 = np.zeros(6)
+    for k in range(steps):
+        y = x + math.sqrt(r) * rng.standard_normal(n)
+        u = damper.step(SampledMeasurement(0.0, zero6, zero6, y[:3], y[3:]), ref)
+        x_hat = damper.estimate
+        np.testing.assert_allclose(u[[1, 2]], -gain @ x_hat, rtol=1e-12, atol=1e-12)
+        assert u[[0, 3, 4, 5]].tolist() == [0.0] * 4
+        err[k] = x - x_hat
+        x = a * x + b @ u[[1, 2]] + math.sqrt(q) * rng.standard_normal(n)
+    var = np.mean(err[100:] ** 2, axis=0)
+    np.testing.assert_allclose(var, (1 - m) * p, rtol=0.05)
+    assert np.all(np.abs(var - p) > 0.2 * p)
+
+
+# ---------------------------------------------------------------------------------------------
+# The design model
+
+
+def test_model_measurement_is_the_dampers_high_passed_signal(params, loop) -> None:
+    """An arbitrary z sequence: the augmented model's y (noise-free) equals the damper's own
+    deflection reference (high-pass, SI) applied to delta and delta_dot, sample by sample."""
+    from repro.control.deflection import DeflectionReference
+
+    md = design_model(params, loop=loop)
+    assert md.mode == "high-pass" and md.n == 24
+    ref = DeflectionReference("high-pass", params.damper.highpass_cutoff, loop.ts, "SI")
+    assert md.highpass == pytest.approx(ref._a, rel=1e-15)
+    rng = np.random.default_rng(0)
+    x = np.zeros(md.n)
+    x[:18] = 1e-3 * rng.standard_normal(18)
+    # the filter's first output is 0: s_0 = -a C z_0 (= 0 for a run starting at rest, z_0 = 0)
+    x[18:] = -md.highpass * x[list(MEASURED_STATES)]
+    for _ in range(50):
+        z = x[:18]
+        y_model = md.c @ x
+        y_ref = ref.vector(z[list(MEASURED_STATES[:3])], z[list(MEASURED_STATES[3:])])
+        np.testing.assert_allclose(y_model, y_ref, rtol=1e-10, atol=1e-15)
+        x = md.a @ x + md.b @ rng.standard_normal(2)
+
+
+def test_noise_and_gain_shapes(params, loop) -> None:
+    """The measurement noise: 1 LSB-ish per reading through A^-1 (gamma is read by sensor 3
+    alone: its std is the reading's); through the high-pass 2 a^2 / (1 + a) of it. The LQR
+    gain on the augmented model is the LQR's, with nothing on the filter's states."""
+    from repro.model.sensors import Adc, effective_noise_std
+
+    s = params.sensors
+    cov = estimate_noise_covariance(params)
+    pos = effective_noise_std(s.position_noise_std, Adc(s.adc_bits, s.position_full_scale))
+    assert math.sqrt(cov[0, 0]) == pytest.approx(pos, rel=1e-12)
+    md = design_model(params, loop=loop)
+    a = highpass_coefficient(params.damper.highpass_cutoff, loop.ts)
+    np.testing.assert_allclose(md.v_cov, highpass_noise_gain(a) * cov, rtol=1e-12)
+    # the filter's squared impulse response a, a (a - 1), a^2 (a - 1), ... summed
+    h = np.concatenate([[a], a ** np.arange(1, 2000) * (a - 1)])
+    assert np.sum(h**2) == pytest.approx(highpass_noise_gain(a), rel=1e-12)
+    d = design_lqg(params, loop=loop)
+    np.testing.assert_allclose(d.gain[:, :18], design_lqr(params).gain, rtol=1e-6, atol=1e-6)
+    assert np.max(np.abs(d.gain[:, 18:])) < 1e-9 * np.max(np.abs(d.gain))
+
+
+def test_process_noise_is_the_joints_coulomb_friction(params) -> None:
+    """lqg.joint_torque_noise_std is the link-side Coulomb level Tc |G| its source says."""
+    arm = params.arm
+    tc = (np.abs(arm.motor_coulomb_positive) + np.abs(arm.motor_coulomb_negative)) / 2
+    np.testing.assert_allclose(params.lqg.joint_torque_noise_std, tc * np.abs(arm.gear_ratio),
+                               rtol=5e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# The closed loop on the linear model
+
+
+@pytest.mark.parametrize("mode", ["high-pass", "initial-rest"])
+def test_lqg_closed_loop_is_stable_over_rho(params, loop, mode) -> None:
+    p = params.replace(**{"damper.deflection_reference": mode})
+    for rho in np.logspace(-2, 3, 6):
+        d = design_lqg(p, rho=rho, loop=loop)
+        assert d.closed_poles.size == 2 * d.model.n
+        assert d.spectral_radius < 1.0, (rho, d.spectral_radius)
+        assert closed_loop_radius(d.model, d.controller) == pytest.approx(d.spectral_radius)
+
+
+def _pd_costs(params, model) -> list[float]:
+    """Expected cost of u_d = -S (K_dp delta + K_dv delta_dot) on joints 2, 3 (S: rows 2 and 3
+    of eq. 15, both signs), K_dp, K_dv on log grids with 0, fed the model's measurement."""
+    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+    costs = []
+    for sign in (1.0, -1.0):
+        for kdp in [0.0, *np.logspace(-1, 4, 11)]:       # N m / m or N m / rad
+            for kdv in [0.0, *np.logspace(-2, 3, 11)]:   # N m s / m or N m s / rad
+                gain = sign * rows * np.array([kdp] * 3 + [kdv] * 3)
+                costs.append(expected_cost(model, LinearController.static(gain)))
+    return costs
+
+
+@pytest.mark.parametrize("mode, rho", [("high-pass", 1.0), ("high-pass", 1000.0),
+                                       ("initial-rest", 1.0)])
+def test_lqg_beats_every_static_pd(params, loop, mode, rho) -> None:
+    p = params.replace(**{"damper.deflection_reference": mode})
+    d = design_lqg(p, rho=rho, loop=loop)
+    lqg = expected_cost(d.model, d.controller)
+    pd = [c for c in _pd_costs(p, d.model) if math.isfinite(c)]
+    assert len(pd) > 100  # most of the grid is stable: the comparison is not vacuous
+    assert lqg <= min(pd) * (1 + 1e-9), (lqg, min(pd))
+    # and it is a real gain: below the undamped loop's cost
+    assert lqg < expected_cost(d.model, LinearController.static(np.zeros((2, 6))))
+
+
+# ---------------------------------------------------------------------------------------------
+# The damper in the loop
+
+
+def test_registry_and_run_config(params) -> None:
+    from pathlib import Path
+
+    from repro.runs.experiment import Experiment, RunSpec, run_config
+
+    kind = damper_kind("lqg")
+    assert kind.design == ("lqg_controller",) and not kind.uses_sign_matrix
+    with pytest.raises(ValueError, match="lqg_controller"):
+        make_damper(params, "lqg")
+    exp = Experiment("t", Path(__file__), 0, "t", params, ())
+    config = run_config(exp, RunSpec("l", "lqg", 0.0, 0.0, "T1-fast", 1.0, 3, "test"))
+    design = config["design"]
+    json.dumps(design)  # plain lists: the store hashes and keeps it
+    assert "sign_matrix" not in design and "LQG" in design["lqg_source"]
+    assert isinstance(make_damper(params, "lqg", design=design), LQGDamper)
+    other = params.replace(**{"damper.deflection_reference": "initial-rest"})
+    with pytest.raises(ValueError, match="deflection reference"):
+        make_damper(other, "lqg", design=design)
+
+
+def test_short_t1_fast_run(params) -> None:
+    """3 s of T1-fast with the LQG: "ok", u_d on joints 2 and 3 only and not zero."""
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import make_trajectory
+
+    damper = make_damper(params, "lqg", design=resolve_lqg(params))
+    r = simulate(params, make_trajectory(params, "T1-fast"), 3.0, damper=damper)
+    assert r.status == "ok", r.reason
+    assert np.all(r.u_d[:, [0, 3, 4, 5]] == 0.0)
+    assert np.all(np.max(np.abs(r.u_d[:, [1, 2]]), axis=0) > 1e-3)
