@@ -151,6 +151,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
 
     contest = stage("contest", [contest_study.CONTEST_FILE, claims_file],
                     [data_dir / contest_study.POINTS_TABLE,
+                     data_dir / contest_study.GRIDS_TABLE,
                      data_dir / contest_study.READINGS_TABLE,
                      data_dir / contest_study.TRANSFER_TABLE,
                      data_dir / contest_study.CLAIMS_TABLE, fig_dir / "contest.png"])

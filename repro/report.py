@@ -891,6 +891,168 @@ def frontier_section(data_dir: Path | None, figures_dir: Path, report_dir: Path)
     ])
 
 
+CONTEST_COMMAND = "repro contest"
+#: The claims of the contest in the order the verdict paragraph names them, and what each says.
+_CONTEST_WORDS = {
+    "nn-damps-vs-rigid": "the NN at least halves the residual vibration of rigid-body control",
+    "fig8-damped-rms": "the NN at least halves it on each of sensors 2 and 3 over the 2 s "
+                       "after the motion (Fig. 8)",
+    "nn-beats-best-pd": "the NN leaves less vibration than the PD tuned by the same rule",
+    "fig9-reduced-after": "the NN reduces the vibration after the motion by a fifth against "
+                          "that PD (Fig. 9)",
+    "fig9-reduced-during": "the NN reduces the oscillation during the motion by a fifth "
+                           "against that PD (Fig. 9)",
+    "fig10-endpoint": "the NN's end-point error is a third lower than that PD's (Fig. 10)",
+}
+
+
+def _contest_tables(data_dir: Path | None) -> dict[str, pd.DataFrame] | None:
+    from repro.studies.contest import READINGS_TABLE, read_contest_tables
+
+    if data_dir is None or not (Path(data_dir) / READINGS_TABLE).is_file():
+        return None
+    try:
+        return read_contest_tables(data_dir)
+    except (OSError, ValueError) as e:  # a damaged table: the section says so
+        raise ValueError(str(e)) from None
+
+
+def contest_verdict(data_dir: Path | None) -> str:
+    """The report's first paragraph: in plain words, which of the claims that compare dampers
+    hold in how many of the contest's conditions (its tables; empty without them)."""
+    try:
+        tables = _contest_tables(data_dir)
+    except ValueError:
+        return ""
+    if tables is None or tables["claims"].empty:
+        return ""
+    from repro.studies.contest import claim_counts
+
+    counts = claim_counts(tables["claims"])
+    readings = tables["readings"]
+    n = readings.condition.nunique()
+    budgets = sorted(readings.budget.unique())
+    b0 = budgets[0]
+
+    def told(cid: str, nn: str, b: float) -> str:
+        row = counts[(counts.claim == cid) & (counts.nn == nn) & (counts.budget == b)]
+        if not len(row):
+            return "not judged"
+        r = row.iloc[0]
+        extra = f", undecided in {r.undecided}" if r.undecided else ""
+        return f"{r.holds} of {r.conditions}{extra}"
+
+    parts = []
+    for cid, words in _CONTEST_WORDS.items():
+        if not (counts.claim == cid).any():
+            continue
+        tuned = "; ".join(f"{told(cid, 'tuned', b)} at {b:g}x" for b in budgets)
+        parts.append(f"{words}: holds in {tuned} (tuned NN), in "
+                     f"{told(cid, 'calibrated', b0)} at {b0:g}x at its calibrated gains")
+    bound = readings[readings.budget == b0]
+
+    def span(damper: str) -> str:
+        x = bound[bound.damper == damper].vibration_ratio.dropna()
+        return f"{x.min():.2f}-{x.max():.2f}" if len(x) else "n/a"
+
+    return ("**In plain words.** Every damper was tuned by one rule and read at the same "
+            f"tracking error in {n} operating conditions (`{CONTEST_COMMAND}`, "
+            "`experiments/contest.toml`; the section on the contest below has the tables). "
+            "Of the paper's claims that compare dampers, counted over those conditions: "
+            + "; ".join(parts) + ". "
+            f"At the {b0:g}x budget the residual vibration over rigid-body control's is "
+            f"{span('pd')} for the PD, {span('nn')} for the tuned NN, {span('lqg')} for the "
+            f"same-information bound (LQG on the same deflection estimate) and {span('lqr')} "
+            "for the all-information bound (full-state LQR, which also knows the joint "
+            "errors). Where a claim holds in some conditions and not in others, the claim is "
+            "a property of the condition, not of the NN: see the transfer table.")
+
+
+def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
+    """The contest of issue 22 (:mod:`repro.studies.contest`), from its tables: the rule, the
+    readings at each budget, the transfer, the claims per condition, the figure."""
+    from repro.figures.contest import FIGURE_NAME
+
+    try:
+        tables = _contest_tables(data_dir)
+    except ValueError as e:
+        return _unreadable(CONTEST_COMMAND, "the contest's tables", e)
+    if tables is None:
+        return _not_run(CONTEST_COMMAND, "`contest_readings.csv` in the data directory")
+    readings, transfer, claims = tables["readings"], tables["transfer"], tables["claims"]
+    points = tables["points"]
+    dampers = list(dict.fromkeys(readings.damper))
+    rows = []
+    for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
+        r0 = grp.iloc[0]
+        cells = [cond, f"{b:g}x ({_mrad(r0.rigid_error_rad)})", _mm(r0.rigid_vibration_m)]
+        for d in dampers:
+            x = grp[grp.damper == d]
+            if not len(x) or not isinstance(x.iloc[0].point, str) or not x.iloc[0].point \
+                    or math.isnan(x.iloc[0].vibration_ratio):
+                cells.append("none within")
+                continue
+            r = x.iloc[0]
+            spread = ""
+            if r.seeds > 1:
+                spread = (f" ({r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
+                          f"{r.vibration_p90_m / r.rigid_vibration_m:.2f})")
+            cells.append(f"{r.vibration_ratio:.2f}{spread} @ {r.point}, err "
+                         f"{r.error_ratio:.2f}x")
+        rows.append(cells)
+    grid = points[points.role == "grid"]
+    cost = [[d, int(len(grid[grid.damper == d])), int(grid[grid.damper == d].seeds.sum()),
+             int(grid[(grid.damper == d) & grid.stable.astype(bool)].shape[0]),
+             int(grid[(grid.damper == d) & grid.on_front.astype(bool)].shape[0])]
+            for d in dict.fromkeys(grid.damper)]
+    moved = transfer[transfer.tuned_in != transfer.run_in] if len(transfer) else transfer
+    trows = [[r.damper, f"{r.budget:g}x", r.tuned_in, r.point, r.run_in,
+              f"{r.vibration_ratio:.2f}" + ("" if r.within_budget else " (over budget)"),
+              f"{r.own_vibration_ratio:.2f}"] for r in moved.itertuples()]
+    crows = []
+    if len(claims):
+        for (cid, b, nn), grp in claims.groupby(["claim", "budget", "nn"], sort=False):
+            verdicts = "; ".join(f"{r.condition}: {r.verdict}" for r in grp.itertuples())
+            holds = int((grp.verdict == "pass").sum())
+            crows.append([cid, f"{b:g}x", nn, f"{holds} of {len(grp)}", verdicts])
+    png = figures_dir / f"{FIGURE_NAME}.png"
+    return "\n\n".join([
+        "The verdict on the paper's central claim must come from the dampers, not from how "
+        "each was set up. Every damper declares its tunable parameters and their ranges "
+        "(`repro.control.registry`: PD K_dp, K_dv; NN eta K1, eta K2; the bounds rho), and one "
+        "rule tunes all of them in every condition (stated with its reason in "
+        "`experiments/contest.toml`): a log grid of one density per decade, extended upwards "
+        "until instability bounds it, the NN over 5 network seeds at every grid point and 10 "
+        "at the points on its front (a point is stable only if every seed is). Each damper's "
+        "front is the Pareto set of residual vibration (sensors 2 and 3 after the motion, "
+        "noise floor removed) against dynamic joint-2/3 error (RMS of E - E(0)); each is read "
+        "at the same budgets: the least vibration among its points whose error is at most "
+        "the budget times rigid-body control's in that condition. Every damper gets the same "
+        "deflection signal (the 1 Hz high-passed estimate of eq. 12). The bounds are named "
+        "by what they know: the same-information bound (`lqg`, a Kalman filter on the "
+        "deflection estimate and the LQR's gain on the linearised loop) and the "
+        "all-information bound (`lqr`, which also feeds back the exact errors of all six "
+        "joints and so is a better joint servo too).",
+        "Readings (vibration over rigid-body control's, p10-p90 over the seeds for the NN, at "
+        "the point named, and its error over rigid's):",
+        _table(["condition", "budget (rigid error)", "rigid vibration", *dampers], rows),
+        "Grids (over all conditions): points, runs, stable points, points on the front:",
+        _table(["damper", "points", "runs", "stable", "on front"], cost),
+        "Transfer: the point each damper is read at in one condition, run in the others "
+        "(vibration ratio there; the damper's own reading there for comparison):",
+        _table(["damper", "budget", "tuned in", "point", "run in", "ratio there",
+                "own reading there"], trows) if trows else "- No transfer runs.",
+        "The claims that compare dampers, judged in every condition at every budget (their "
+        "criteria in `experiments/claims.toml`; the NN tuned = its reading at the budget, "
+        "calibrated = base.toml's gains):",
+        _table(["claim", "budget", "NN", "holds in", "per condition"], crows)
+        if crows else "- No claims judged.",
+        _figure(png, "The contest: each damper's front in each condition, the bounds, rigid-body "
+                "control, the NN's calibrated point and the budgets.", report_dir,
+                CONTEST_COMMAND),
+    ])
+
+
 # ---------------------------------------------------------------------------------------------
 # The report
 # ---------------------------------------------------------------------------------------------
@@ -956,6 +1118,7 @@ def render_report(inputs: ReportInputs) -> str:
     env_rows = [[k, v] for k, v in inputs.environment.items()]
     sections = [
         f"# {mark} {TITLE}",
+        *([verdict] if (verdict := contest_verdict(inputs.data_dir)) else []),
         f"A simulation reproduction of {AUTHORS}, \"{TITLE}\". Result: **{scope} "
         f"reproduction**, {passed} of {len(results)} claims reproduced (the claims table "
         f"below decides the mark: [Re] all, [~Re] some, [¬Re] none)"
@@ -1006,8 +1169,8 @@ def render_report(inputs: ReportInputs) -> str:
         + "\n".join(f"- {d}" for d in KNOWN_DEVIATIONS),
         "## Beyond the paper",
         studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
-        "## The achievable frontier: an optimal linear damper (`" + FRONTIER_COMMAND + "`)",
-        frontier_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
+        "## One fair contest between dampers (`" + CONTEST_COMMAND + "`)",
+        contest_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## Assumed and calibrated parameters",
         "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
         "reason for its value (`repro params` prints them all):\n\n"
@@ -1027,6 +1190,7 @@ def render_report(inputs: ReportInputs) -> str:
         "repro sweep pd-gains      # beyond the paper: the PD gain sweep and its claims\n"
         "repro montecarlo          # the robustness Monte Carlo (after the sweep)\n"
         "repro sensitivity         # the claim map over the assumed parameters (slow)\n"
+        "repro contest             # every damper tuned by one rule, read at equal error\n"
         "make update-baselines     # regenerate the CI figure references on purpose\n"
         "```\n\n"
         "Comparison with the published curves (`repro compare FIGURE CSV...`): one CSV file per "

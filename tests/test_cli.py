@@ -88,14 +88,19 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert "not asked for" not in r.output
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
-                    "robustness Monte Carlo", "achievable frontier", "units of the PD gains",
+                    "robustness Monte Carlo", "fair contest between dampers",
+                    "units of the PD gains",
                     "excitation: residual vibration", "undamped runs", "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
     assert (figs / "fig6.png").exists() and (figs / "placement.png").exists()
     assert (figs / "animation-fig8.mp4").stat().st_size > 0
-    assert (data / "frontier.csv").exists() and (figs / "frontier.png").exists()
-    assert "vibration reduction the optimal linear damper" in report.read_text()
+    assert (data / "contest_readings.csv").exists() and (figs / "contest.png").exists()
+    text = report.read_text()
+    # the report opens with the contest's verdict in words, before any table
+    opening = text.split("\n\n")[1]
+    assert opening.startswith("**In plain words.**") and "|" not in opening
+    assert "## One fair contest between dampers" in text
     poster = "](figures/animation-fig8.png)" if figs.parent == report.parent else "animation"
     assert poster in report.read_text()
     runs = sorted(data.glob("*.parquet"))
@@ -104,7 +109,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     first = r.output
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    # signs, placement, figures, animation, excitation, claims, sweep, Monte Carlo, frontier,
+    # signs, placement, figures, animation, excitation, claims, sweep, Monte Carlo, contest,
     # units, report
     assert r.output.count("up to date:") == 11
     # a reused study prints what it printed when it ran: the same claims table and verdicts
@@ -119,7 +124,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
 
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
-    assert sorted(done.reused) == ["animation", "claims", "excitation", "figures", "frontier",
+    assert sorted(done.reused) == ["animation", "claims", "contest", "excitation", "figures",
                                    "montecarlo", "placement", "report", "sign_matrix",
                                    "sweep_pd", "units"]
     assert done.claims_total == 9

@@ -9,7 +9,6 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
@@ -87,12 +86,8 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
         for j in range(n, rows * cols):
             axes[j // cols][j % cols].set_visible(False)
         fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
-        fig.suptitle("One tuning rule for every damper: fronts at equal tracking error "
-                     "(residual vibration after the motion, m2 and m3, noise floor removed)",
+        fig.suptitle("One tuning rule for every damper, read at equal tracking error\n"
+                     "(residual vibration after the motion: m2 and m3, noise floor removed)",
                      fontsize=8.5)
         return save_figure(fig, out_dir, FIGURE_NAME, formats)
 
-
-def finite(x: np.ndarray) -> np.ndarray:
-    """The finite entries of ``x``."""
-    return x[np.isfinite(x)]

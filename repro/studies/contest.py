@@ -68,6 +68,7 @@ POINTS_TABLE = "contest_points.csv"
 READINGS_TABLE = "contest_readings.csv"
 TRANSFER_TABLE = "contest_transfer.csv"
 CLAIMS_TABLE = "contest_claims.csv"
+GRIDS_TABLE = "contest_grids.csv"
 #: The parameter through which each damper gets the contest's one deflection signal (issue 22
 #: section 5); the others read ``damper.deflection_reference``.
 REFERENCE_KEYS = {"lqr": "lqr.deflection_reference"}
@@ -96,6 +97,7 @@ class Condition:
     overrides: dict[str, Any]
     params: Params
     why: str = ""
+    deflection_reference: str | None = None  # None: the contest's
 
 
 @dataclass(frozen=True)
@@ -149,10 +151,15 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         at = f"{path}: conditions[{i}]"
         if not isinstance(e, dict):
             raise ParamsError(f"{at}: expected a table")
-        unknown = set(e) - {"name", "trajectory", "duration", "overrides", "why"}
+        unknown = set(e) - {"name", "trajectory", "duration", "overrides", "why",
+                            "deflection_reference"}
         if unknown:
-            raise ParamsError(f"{at}.{sorted(unknown)[0]}: unknown key (known: duration, "
-                              f"name, overrides, trajectory, why)")
+            raise ParamsError(f"{at}.{sorted(unknown)[0]}: unknown key (known: "
+                              f"deflection_reference, duration, name, overrides, trajectory, "
+                              f"why)")
+        cref = e.get("deflection_reference")
+        if cref is not None and cref not in ("high-pass", "initial-rest"):
+            raise ParamsError(f"{at}.deflection_reference: 'high-pass' or 'initial-rest'")
         name = e.get("name")
         if not isinstance(name, str) or not name.strip() or "/" in name:
             raise ParamsError(f"{at}.name: expected a non-empty name without '/'")
@@ -169,7 +176,7 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         conds.append(Condition(name=name, trajectory=traj,
                                duration=_duration(e.get("duration"), f"{at}.duration"),
                                overrides=dict(overrides), params=cparams,
-                               why=str(e.get("why", ""))))
+                               why=str(e.get("why", "")), deflection_reference=cref))
     names = [c.name for c in conds]
     if len(set(names)) != len(names):
         raise ParamsError(f"{path}: conditions: names must be unique")
@@ -253,6 +260,25 @@ class Axis:
     bounded: dict[str, bool]
 
 
+def extend(axis: Axis, kind: DamperKind, points: Iterable[Point], per_decade: int,
+           max_extensions: int) -> bool:
+    """The rule's extension step: every tunable whose largest value has a stable point gets
+    one more grid step (at most ``max_extensions`` in all); one whose largest value has none is
+    bounded by instability. Returns whether the grid grew."""
+    points = list(points)
+    grew = False
+    for t in kind.tunables:
+        top = axis.values[t.key][-1]
+        if not any(p.stable for p in points if p.values.get(t.key) == top):
+            axis.bounded[t.key] = True
+        elif axis.extensions[t.key] < max_extensions:
+            axis.extensions[t.key] += 1
+            axis.values[t.key] = axis_values(t, per_decade, axis.extensions[t.key])
+            axis.bounded[t.key] = False
+            grew = True
+    return grew
+
+
 def grid_points(kind: DamperKind, axis: Axis) -> list[dict[str, float]]:
     """Every point of a grid (the all-zero point, rigid-body control, left out)."""
     keys = [t.key for t in kind.tunables]
@@ -285,10 +311,13 @@ def point_config(spec: ContestSpec, cond: Condition, damper: str, point: Mapping
     params = cond.params
     changes: dict[str, Any] = {}
     if kind is not None:
+        # one deflection signal for every damper (issue 22 section 5), set only where it
+        # differs, so that a config equals the sweep's or an experiment's where they agree
+        ref = cond.deflection_reference or spec.deflection_reference
         ref_key = REFERENCE_KEYS.get(damper, "damper.deflection_reference")
         group, _, name = ref_key.partition(".")
-        if getattr(getattr(params, group), name) != spec.deflection_reference:
-            changes[ref_key] = spec.deflection_reference
+        if getattr(getattr(params, group), name) != ref:
+            changes[ref_key] = ref
     kdp = kdv = 0.0
     for key, value in point.items():
         if key == "damper.kdp":
@@ -548,17 +577,8 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
         grew = False
         for cond in spec.conditions:
             for d in spec.dampers:
-                axis, pts = axes[(cond.name, d)], points_of(cond, d)
-                for t in kinds[d].tunables:
-                    top = axis.values[t.key][-1]
-                    stable_at_top = any(p.stable for p in pts if p.values.get(t.key) == top)
-                    if not stable_at_top:
-                        axis.bounded[t.key] = True
-                    elif axis.extensions[t.key] < spec.max_extensions:
-                        axis.extensions[t.key] += 1
-                        axis.values[t.key] = axis_values(t, spec.per_decade,
-                                                         axis.extensions[t.key])
-                        grew = True
+                grew |= extend(axes[(cond.name, d)], kinds[d], points_of(cond, d),
+                               spec.per_decade, spec.max_extensions)
         if not grew:
             break
         say(f"contest: round {rounds}: grids extended where their largest values were stable")
@@ -637,13 +657,26 @@ def points_table(result: ContestResult) -> pd.DataFrame:
                 "dynamic_error_p10_rad": p.error_p10, "dynamic_error_p90_rad": p.error_p90,
                 "on_front": on_front}
 
-    for (cname, d), pts in result.points.items():
+    for pts in result.points.values():
         front = {p.label for p in pareto(pts)}
         rows += [row(p, p.label in front, "grid") for p in pts]
-    for cname, p in result.rigid.items():
-        rows.append(row(p, False, "rigid"))
-    for cname, p in result.calibrated.items():
-        rows.append(row(p, False, "calibrated"))
+    rows += [row(p, False, "rigid") for p in result.rigid.values()]
+    rows += [row(p, False, "calibrated") for p in result.calibrated.values()]
+    return pd.DataFrame(rows)
+
+
+def grids_table(result: ContestResult) -> pd.DataFrame:
+    """Each damper's grid in each condition: per tunable its values, the extension steps the
+    rule took and whether instability bounded it (False: the cap was reached while stable)."""
+    rows = []
+    for (cname, d), axis in result.axes.items():
+        for t in damper_kind(d).tunables:
+            rows.append({"condition": cname, "damper": d, "parameter": t.key,
+                         "symbol": t.symbol, "unit": t.unit,
+                         "declared": f"{t.low:g} .. {t.high:g}" + (" and 0" if t.zero else ""),
+                         "values": " ".join(f"{v:g}" for v in axis.values[t.key]),
+                         "extensions": axis.extensions[t.key],
+                         "bounded_by_instability": axis.bounded[t.key]})
     return pd.DataFrame(rows)
 
 
@@ -778,21 +811,23 @@ def claim_counts(claims: pd.DataFrame) -> pd.DataFrame:
 
 
 def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Path]:
-    """``contest_points.csv``, ``contest_readings.csv``, ``contest_transfer.csv`` and
-    ``contest_claims.csv`` under ``data_dir`` (SI units), written atomically."""
+    """``contest_points.csv``, ``contest_grids.csv``, ``contest_readings.csv``,
+    ``contest_transfer.csv`` and ``contest_claims.csv`` under ``data_dir`` (SI units), written
+    atomically."""
     d = Path(data_dir)
     return [atomic_write_text(d / POINTS_TABLE, points_table(result).to_csv(index=False)),
+            atomic_write_text(d / GRIDS_TABLE, grids_table(result).to_csv(index=False)),
             atomic_write_text(d / READINGS_TABLE, result.readings.to_csv(index=False)),
             atomic_write_text(d / TRANSFER_TABLE, result.transfer.to_csv(index=False)),
             atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False))]
 
 
 def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
-    """The four tables :func:`write_contest_tables` wrote, by name (``points``, ``readings``,
-    ``transfer``, ``claims``); FileNotFoundError if one is missing."""
+    """The tables :func:`write_contest_tables` wrote, by name (``points``, ``grids``,
+    ``readings``, ``transfer``, ``claims``); FileNotFoundError if one is missing."""
     d = Path(data_dir)
-    names = {"points": POINTS_TABLE, "readings": READINGS_TABLE, "transfer": TRANSFER_TABLE,
-             "claims": CLAIMS_TABLE}
+    names = {"points": POINTS_TABLE, "grids": GRIDS_TABLE, "readings": READINGS_TABLE,
+             "transfer": TRANSFER_TABLE, "claims": CLAIMS_TABLE}
     out = {}
     for name, file in names.items():
         try:

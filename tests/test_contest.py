@@ -1,0 +1,294 @@
+"""The contest of issue 22: the tuning rule's grid and extension, fronts and readings at a
+budget, the claims per condition, and a tiny contest end to end (stored, re-read, drawn,
+reported)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pandas as pd
+import pytest
+
+from repro.control import registry
+from repro.control.registry import Tunable
+from repro.model.params import ParamsError
+from repro.studies import contest as ct
+from repro.studies.contest import Axis, Point, axis_values, extend, pareto, reading
+
+
+def _tunable(low: float, high: float, zero: bool = True, key: str = "damper.kdp") -> Tunable:
+    return Tunable(key, "K", low, high, "-", zero, "test")
+
+
+def test_axis_values_are_anchored_at_powers_of_ten_with_zero_and_extensions():
+    assert axis_values(_tunable(10.0, 1e4), 1) == (0.0, 10.0, 100.0, 1000.0, 10000.0)
+    # a range between powers of ten takes the grid's points inside it, never its own ends
+    assert axis_values(_tunable(3.0, 300.0, zero=False), 1) == (10.0, 100.0)
+    assert axis_values(_tunable(1.0, 10.0, zero=False), 2) == (1.0, 3.16, 10.0)
+    assert axis_values(_tunable(0.01, 1000.0, zero=False), 1, extensions=2) == (
+        0.01, 0.1, 1.0, 10.0, 100.0, 1000.0, 1e4, 1e5)
+    # the same density per decade for every range: two decades give 2 d + 1 points
+    for d in (1, 2, 3, 4):
+        assert len(axis_values(_tunable(1.0, 100.0, zero=False), d)) == 2 * d + 1
+
+
+def _point(label: str, vib: float, err: float, stable: bool = True, **values: float) -> Point:
+    seeds = 5
+    return Point("c", "pd", label, values, seeds, seeds if stable else seeds - 1, vib, vib, vib,
+                 err, err, err)
+
+
+def test_pareto_keeps_the_points_no_other_beats_on_both():
+    pts = [_point("a", 1.0, 1.0), _point("b", 0.5, 2.0), _point("c", 0.7, 3.0),
+           _point("d", 0.2, 5.0), _point("e", 0.1, 0.5, stable=False)]
+    assert [p.label for p in pareto(pts)] == ["a", "b", "d"]
+    assert pareto([]) == []
+
+
+def test_a_reading_is_the_least_vibration_within_the_error_budget():
+    pts = [_point("a", 1.0, 1.0), _point("b", 0.5, 2.0), _point("d", 0.2, 5.0),
+           _point("x", 0.05, 1.5, stable=False)]
+    assert reading(pts, 1.0).label == "a"
+    assert reading(pts, 2.0).label == "b"
+    assert reading(pts, 4.99).label == "b"
+    assert reading(pts, 10.0).label == "d"
+    assert reading(pts, 0.9) is None
+    # an unstable seed makes a point unstable: it is never read, whatever its numbers
+    assert reading([_point("x", 0.05, 1.5, stable=False)], 10.0) is None
+
+
+def test_the_grid_extends_while_its_largest_value_is_stable_and_stops_at_the_cap():
+    kdp, kdv = _tunable(10.0, 100.0), _tunable(1.0, 10.0, key="damper.kdv")
+    kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(kdp, kdv))
+    axis = Axis({kdp.key: axis_values(kdp, 1), kdv.key: axis_values(kdv, 1)},
+                {kdp.key: 0, kdv.key: 0}, {kdp.key: False, kdv.key: False})
+    # stable at K_dp = 100 (some K_dv), unstable everywhere at K_dv = 10
+    pts = [_point("p", 0.5, 1.0, **{kdp.key: 100.0, kdv.key: 0.0}),
+           _point("q", 0.5, 1.0, stable=False, **{kdp.key: 10.0, kdv.key: 10.0}),
+           _point("r", 0.5, 1.0, stable=False, **{kdp.key: 100.0, kdv.key: 10.0})]
+    assert extend(axis, kind, pts, 1, max_extensions=1)
+    assert axis.values[kdp.key][-1] == 1000.0 and axis.extensions[kdp.key] == 1
+    assert axis.values[kdv.key][-1] == 10.0 and axis.bounded[kdv.key]
+    # still stable at the new top, but the cap is reached: no more growth, not "bounded"
+    pts.append(_point("s", 0.4, 1.0, **{kdp.key: 1000.0, kdv.key: 0.0}))
+    assert not extend(axis, kind, pts, 1, max_extensions=1)
+    assert axis.values[kdp.key][-1] == 1000.0 and not axis.bounded[kdp.key]
+    # unstable at the top: bounded by instability
+    pts[-1] = _point("s", 0.4, 1.0, stable=False, **{kdp.key: 1000.0, kdv.key: 0.0})
+    assert not extend(axis, kind, pts, 1, max_extensions=5)
+    assert axis.bounded[kdp.key]
+
+
+def test_every_builtin_damper_declares_its_tunables_with_reasons():
+    for name in ("pd", "nn", "lqr", "lqg"):
+        kind = registry.DAMPERS[name]
+        assert kind.tunables, name
+        for t in kind.tunables:
+            assert 0 < t.low < t.high and t.why and t.unit
+    assert registry.DAMPERS["nn"].seeded and not registry.DAMPERS["pd"].seeded
+
+
+def test_the_shipped_study_file_names_its_conditions_with_reasons():
+    spec = ct.load_contest_spec()
+    assert len(spec.conditions) >= 4
+    trajectories = {c.trajectory for c in spec.conditions}
+    assert {"T1-fast", "T2"} <= trajectories
+    gains = {tuple(c.params.controller.kp) for c in spec.conditions}
+    assert len(gains) >= 2
+    assert all(c.why for c in spec.conditions)
+    assert spec.grid_seeds >= 5 and spec.front_seeds >= 10
+    assert set(spec.claims) >= {"fig8-damped-rms", "fig9-reduced-after", "fig9-reduced-during",
+                                "fig10-endpoint", "nn-beats-best-pd", "nn-damps-vs-rigid"}
+
+
+def _study_file(tmp_path, body: str):
+    path = tmp_path / "contest.toml"
+    path.write_text(f'params = "{ct.EXPERIMENTS_DIR / "base.toml"}"\n' + body)
+    return path
+
+
+@pytest.mark.parametrize("body, message", [
+    ("[contest]\nper_decade = 1\n", "conditions"),
+    ("[contest]\nper_decade = 1\n[[conditions]]\nname = 'a'\ntrajectory = 'T9'\n"
+     "duration = 3.0\n", "trajectory"),
+    ("[contest]\nper_decade = 1\n[[conditions]]\nname = 'a'\ntrajectory = 'T2'\n"
+     "duration = 3.0\noverrides = { 'platform.nope' = 1.0 }\n", "overrides"),
+    ("[contest]\nper_decade = 1\ndampers = ['nope']\n[[conditions]]\nname = 'a'\n"
+     "trajectory = 'T2'\nduration = 3.0\n", "dampers"),
+    ("[contest]\nper_decade = 1\n[[conditions]]\nname = 'a'\ntrajectory = 'T2'\n"
+     "duration = 0.0\n", "duration"),
+])
+def test_a_bad_study_file_is_one_line_naming_the_key(tmp_path, body, message):
+    with pytest.raises(ParamsError, match=message):
+        ct.load_contest_spec(_study_file(tmp_path, body))
+
+
+TINY = """
+[contest]
+dampers = ["pd", "nn"]
+per_decade = 1
+max_extensions = 1
+grid_seeds = 2
+front_seeds = 3
+budgets = [1.0, 1.5]
+deflection_reference = "high-pass"
+front_rounds = 2
+[contest.claims]
+nn-damps-vs-rigid = "rigid"
+nn-beats-best-pd = "pd"
+fig8-damped-rms = "rigid"
+fig10-endpoint = "pd"
+
+[[conditions]]
+name = "short T1"
+trajectory = "T1-fast"
+duration = 3.0
+why = "test"
+
+[[conditions]]
+name = "short T1, stiff"
+trajectory = "T1-fast"
+duration = 3.0
+why = "test"
+overrides = { "controller.kp" = [400.0, 400.0, 400.0, 400.0, 400.0, 400.0], \
+"controller.kv" = [40.0, 40.0, 40.0, 40.0, 40.0, 40.0] }
+"""
+
+
+@pytest.fixture
+def tiny_registry(monkeypatch):
+    """The PD and NN with one narrow tunable each, so a contest is a handful of runs."""
+    pd_kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(
+        Tunable("damper.kdp", "K_dp", 1000.0, 1000.0, "N m/m", False, "test"),))
+    nn_kind = dataclasses.replace(registry.DAMPERS["nn"], tunables=(
+        Tunable("nn.k1", "eta K1", 1000.0, 1000.0, "-", False, "test"),))
+    monkeypatch.setitem(registry.DAMPERS, "pd", pd_kind)
+    monkeypatch.setitem(registry.DAMPERS, "nn", nn_kind)
+
+
+def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
+    from repro.figures.contest import draw_contest
+    from repro.report import contest_section, contest_verdict
+    from repro.runs.store import RunStore
+
+    spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
+    store = RunStore(tmp_path / "data")
+    result = ct.run_contest(spec, store)
+    assert result.computed > 0
+    for cond in spec.conditions:
+        rigid = result.rigid[cond.name]
+        assert rigid.stable and rigid.vibration > 0 and rigid.error > 0
+        for d in spec.dampers:
+            pts = result.points[(cond.name, d)]
+            # the declared point, then extensions while stable (at most max_extensions)
+            values = sorted({p.values[next(iter(p.values))] for p in pts})
+            assert values[0] == 1000.0 and len(values) <= 1 + spec.max_extensions
+            for b in spec.budgets:
+                p = result.read(cond.name, d, b)
+                if p is not None:
+                    assert p.stable and p.error <= b * rigid.error
+                    # the reading is the least vibration within the budget
+                    within = [q for q in pts if q.stable and q.error <= b * rigid.error]
+                    assert p.vibration == min(q.vibration for q in within)
+        # the NN's front points have front_seeds seeds, the other grid points grid_seeds
+        front = {p.label for p in result.front(cond.name, "nn")}
+        for p in result.points[(cond.name, "nn")]:
+            assert p.seeds == (spec.front_seeds if p.label in front else spec.grid_seeds)
+        assert result.calibrated[cond.name].seeds == spec.front_seeds
+    # readings: every damper and the calibrated NN at every budget in every condition
+    r = result.readings
+    assert len(r) == len(spec.conditions) * len(spec.budgets) * (len(spec.dampers) + 1)
+    ok = r.dropna(subset=["vibration_ratio"])
+    assert (ok.vibration_ratio > 0).all()
+    # transfer: each read point run in every condition, its own row included
+    t = result.transfer
+    assert len(t) and set(t.run_in) == {c.name for c in spec.conditions}
+    same = t[t.tuned_in == t.run_in]
+    assert (same.vibration_ratio.round(12) == same.own_vibration_ratio.round(12)).all()
+    # claims: each judged in each condition at each budget for both NN points
+    c = result.claims
+    assert len(c) == len(spec.conditions) * len(spec.budgets) * 2 * len(spec.claims)
+    assert set(c.verdict) <= {"pass", "fail", "inconclusive", "n/a"}
+    counts = ct.claim_counts(c)
+    assert (counts.holds + counts.fails + counts.undecided == counts.conditions).all()
+    # written, re-read, drawn and reported
+    paths = ct.write_contest_tables(result, tmp_path / "data")
+    assert all(p.exists() for p in paths)
+    tables = ct.read_contest_tables(tmp_path / "data")
+    assert len(tables["readings"]) == len(r)
+    assert set(tables["grids"].damper) == {"pd", "nn"}
+    figs = draw_contest(ct.points_table(result), spec.budgets, tmp_path / "figures")
+    assert figs[0].stat().st_size > 0
+    text = contest_section(tmp_path / "data", tmp_path / "figures", tmp_path)
+    assert "Readings" in text and "short T1, stiff" in text and "holds in" in text
+    verdict = contest_verdict(tmp_path / "data")
+    assert verdict.startswith("**In plain words.**") and "of 2" in verdict
+    # a second contest reads the stored runs: nothing computed
+    again = ct.run_contest(spec, store)
+    assert again.computed == 0
+    pd.testing.assert_frame_equal(again.readings, result.readings)
+    lines = ct.summary_lines(again.readings, again.transfer, again.claims)
+    assert any("holds in" in x for x in lines)
+    assert ct.VIBRATION_METRIC in lines[0]
+
+
+def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_registry):
+    from repro.runs.experiment import stored_signs
+    from repro.runs.store import RunStore
+
+    spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
+    store = RunStore(tmp_path / "data")
+    configs = ct.first_round_configs(spec, stored_signs(store))
+    # per condition: rigid, the calibrated NN's seeds, the PD's point, the NN's point's seeds
+    per = 1 + spec.front_seeds + 1 + spec.grid_seeds
+    assert len(configs) == per * len(spec.conditions)
+    keys = {store.key_for(c) for c in configs.values()}
+    assert len(keys) == len(configs)
+    # one deflection signal for every damper: the NN and PD get the contest's
+    for c in configs.values():
+        if c["run"]["damper"] != "none":
+            assert c["params"]["damper"]["deflection_reference"] == spec.deflection_reference
+
+
+def test_the_pd_grid_of_the_first_condition_is_the_sweeps_own_runs():
+    """The contest's PD points on T1-fast with base.toml's gains are configs of the PD sweep
+    (experiments/sweep.toml): one run serves both."""
+    from repro.analysis.grid import gain_label
+    from repro.identify.signs import SignMatrices
+    from repro.studies.sweep import grid_configs, load_sweep_spec
+
+    spec = ct.load_contest_spec()
+    cond = spec.conditions[0]
+    sweep = load_sweep_spec()
+    signs = SignMatrices()
+    sweep_configs = grid_configs(sweep.params, "T1-fast", sweep.duration("T1-fast"),
+                                 [1000.0], [0.0], signs=signs)
+    mine = ct.point_config(spec, cond, "pd", {"damper.kdp": 1000.0, "damper.kdv": 0.0}, 0,
+                           signs)
+    assert mine == sweep_configs[f"T1-fast/{gain_label(1000.0, 0.0)}"]
+    rigid = ct.point_config(spec, cond, "none", {}, 0, signs)
+    assert rigid == sweep_configs["T1-fast/none"]
+
+
+def test_grid_claims_are_inconclusive_when_the_seeds_disagree(tmp_path):
+    from tests.synthetic_runs import run
+
+    claim = next(c for c in ct.load_claims() if c.id == "nn-beats-best-pd")
+    ref_run = run("pd", amp=3e-4)
+    ref = ct.aggregate("c", "pd", "pd", {}, [ref_run], [ct.measure(ref_run)])
+    # 3 of 5 seeds below the PD, 2 well above: the median passes but only 60 % agree
+    amps = [1e-4, 1.2e-4, 1.5e-4, 6e-4, 8e-4]
+    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate(amps)]
+    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
+    verdict, ratio, note = ct._grid_verdict(claim, nn, ref, "pd")
+    assert verdict == "inconclusive" and "agree" in note and ratio < 1
+    # all five below: pass
+    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate([1e-4] * 5)]
+    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
+    assert ct._grid_verdict(claim, nn, ref, "pd")[0] == "pass"
+    # all five above: fail
+    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate([6e-4] * 5)]
+    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
+    assert ct._grid_verdict(claim, nn, ref, "pd")[0] == "fail"
+    assert math.isfinite(ratio)
