@@ -892,20 +892,6 @@ def frontier_section(data_dir: Path | None, figures_dir: Path, report_dir: Path)
 
 
 CONTEST_COMMAND = "repro contest"
-#: The claims of the contest in the order the verdict paragraph names them, and what each says.
-_CONTEST_WORDS = {
-    "nn-damps-vs-rigid": "the NN at least halves the residual vibration of rigid-body control",
-    "fig8-damped-rms": "the NN at least halves it on each of sensors 2 and 3 over the 2 s "
-                       "after the motion (Fig. 8)",
-    "nn-beats-best-pd": "the NN leaves less vibration than the PD tuned by the same rule",
-    "fig9-reduced-after": "the NN reduces the vibration after the motion by a fifth against "
-                          "that PD (Fig. 9)",
-    "fig9-reduced-during": "the NN reduces the oscillation during the motion by a fifth "
-                           "against that PD (Fig. 9)",
-    "fig10-endpoint": "the NN's end-point error is a third lower than that PD's (Fig. 10)",
-}
-
-
 def _contest_tables(data_dir: Path | None) -> dict[str, pd.DataFrame] | None:
     from repro.studies.contest import READINGS_TABLE, read_contest_tables
 
@@ -919,7 +905,7 @@ def _contest_tables(data_dir: Path | None) -> dict[str, pd.DataFrame] | None:
 
 def contest_verdict(data_dir: Path | None) -> str:
     """The report's first paragraph: in plain words, which of the claims that compare dampers
-    hold in how many of the contest's conditions (its tables; empty without them)."""
+    hold in how many of the contest's conditions (from its tables; empty without them)."""
     try:
         tables = _contest_tables(data_dir)
     except ValueError:
@@ -930,48 +916,63 @@ def contest_verdict(data_dir: Path | None) -> str:
 
     counts = claim_counts(tables["claims"])
     readings = tables["readings"]
-    n = readings.condition.nunique()
+    names = list(dict.fromkeys(readings.condition))
+    n = len(names)
     budgets = sorted(readings.budget.unique())
-    b0 = budgets[0]
+    b0, b1 = budgets[0], budgets[-1]
 
-    def told(cid: str, nn: str, b: float) -> str:
+    def k(cid: str, b: float, nn: str = "tuned") -> str:
         row = counts[(counts.claim == cid) & (counts.nn == nn) & (counts.budget == b)]
         if not len(row):
-            return "not judged"
+            return "(not judged)"
         r = row.iloc[0]
-        extra = f", undecided in {r.undecided}" if r.undecided else ""
-        return f"{r.holds} of {r.conditions}{extra}"
+        undecided = f", undecided in {r.undecided}" if r.undecided else ""
+        return f"{r.holds} of {r.conditions}{undecided}"
 
-    parts = []
-    for cid, words in _CONTEST_WORDS.items():
-        if not (counts.claim == cid).any():
-            continue
-        tuned = "; ".join(f"{told(cid, 'tuned', b)} at {b:g}x" for b in budgets)
-        parts.append(f"{words}: holds in {tuned} (tuned NN), in "
-                     f"{told(cid, 'calibrated', b0)} at {b0:g}x at its calibrated gains")
-    bound = readings[readings.budget == b0]
+    at0 = readings[readings.budget == b0]
+    nn0 = at0[at0.damper == "nn"].vibration_ratio
+    less = int((nn0 < 1).sum())
 
     def span(damper: str) -> str:
-        x = bound[bound.damper == damper].vibration_ratio.dropna()
-        return f"{x.min():.2f}-{x.max():.2f}" if len(x) else "n/a"
+        x = at0[at0.damper == damper].vibration_ratio.dropna()
+        if not len(x):
+            return None
+        return f"{x.min():.2f}-{x.max():.2f}"
 
-    return ("**In plain words.** Every damper was tuned by one rule and read at the same "
-            f"tracking error in {n} operating conditions (`{CONTEST_COMMAND}`, "
-            "`experiments/contest.toml`; the section on the contest below has the tables). "
-            "Of the paper's claims that compare dampers, counted over those conditions: "
-            + "; ".join(parts) + ". "
-            f"At the {b0:g}x budget the residual vibration over rigid-body control's is "
-            f"{span('pd')} for the PD, {span('nn')} for the tuned NN, {span('lqg')} for the "
-            f"same-information bound (LQG on the same deflection estimate) and {span('lqr')} "
-            "for the all-information bound (full-state LQR, which also knows the joint "
-            "errors). Where a claim holds in some conditions and not in others, the claim is "
-            "a property of the condition, not of the NN: see the transfer table.")
+    lqg = span("lqg")
+    lqg_text = (f"leaves {lqg}" if lqg else "has no point that tracks as well as "
+                "rigid-body control")
+    return (
+        "**In plain words.** Tuned by the same rule as every other damper and read at the "
+        f"same tracking error in {n} operating conditions ({'; '.join(names)}), the paper's "
+        f"online NN damper leaves less residual vibration than rigid-body control in {less} "
+        f"of {n} and at most half of it in {k('nn-damps-vs-rigid', b0)}; the paper's Fig. 8 "
+        "claim that the base's oscillations are damped out (at least halved on both sensors) "
+        f"holds in {k('fig8-damped-rms', b0)}. Against the PD tuned by the same rule it "
+        f"leaves less vibration in {k('nn-beats-best-pd', b0)} conditions when neither may "
+        f"track worse than rigid-body control ({b0:g}x budget) and in "
+        f"{k('nn-beats-best-pd', b1)} when both may give up half as much again ({b1:g}x); "
+        "the reductions by a fifth against it that the paper's Fig. 9 shows hold in "
+        f"{k('fig9-reduced-after', b0)} after the motion and {k('fig9-reduced-during', b0)} "
+        f"during it, and Fig. 10's end-point improvement in {k('fig10-endpoint', b0)} "
+        f"({k('fig10-endpoint', b1)} at {b1:g}x). At its calibrated gains (the untuned, "
+        "paper-faithful point) the NN halves rigid-body control's vibration in "
+        f"{k('nn-damps-vs-rigid', b0, 'calibrated')} and beats the tuned PD in "
+        f"{k('nn-beats-best-pd', b0, 'calibrated')}. For scale, at the {b0:g}x budget the "
+        f"PD leaves {span('pd') or 'n/a'} of rigid-body control's vibration, the tuned NN "
+        f"{span('nn') or 'n/a'}, the all-information bound (a full-state LQR, which also "
+        f"knows the joints' exact errors) {span('lqr') or 'n/a'}, and the same-information "
+        f"bound (an LQG on the same deflection estimate) {lqg_text}. Where a claim holds in "
+        "some conditions and not in others it is a property of the condition as much as of "
+        "the damper: the contest's section below has every verdict per condition and the "
+        "transfer of tuned gains between conditions.")
 
 
 def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
     """The contest of issue 22 (:mod:`repro.studies.contest`), from its tables: the rule, the
     readings at each budget, the transfer, the claims per condition, the figure."""
     from repro.figures.contest import FIGURE_NAME
+    from repro.studies.contest import carry_over_lines
 
     try:
         tables = _contest_tables(data_dir)
@@ -1005,10 +1006,25 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
              int(grid[(grid.damper == d) & grid.stable.astype(bool)].shape[0]),
              int(grid[(grid.damper == d) & grid.on_front.astype(bool)].shape[0])]
             for d in dict.fromkeys(grid.damper)]
-    moved = transfer[transfer.tuned_in != transfer.run_in] if len(transfer) else transfer
-    trows = [[r.damper, f"{r.budget:g}x", r.tuned_in, r.point, r.run_in,
-              f"{r.vibration_ratio:.2f}" + ("" if r.within_budget else " (over budget)"),
-              f"{r.own_vibration_ratio:.2f}"] for r in moved.itertuples()]
+    conds = list(dict.fromkeys(readings.condition))
+    b0 = float(readings.budget.min())
+    trows = []
+    if len(transfer):
+        first = transfer[transfer.budget == b0]
+        for (d, src), grp in first.groupby(["damper", "tuned_in"], sort=False):
+            cells = [d, src, str(grp.point.iloc[0])]
+            for dst in conds:
+                x = grp[grp.run_in == dst]
+                if not len(x):
+                    cells.append("")
+                    continue
+                r = x.iloc[0]
+                there = "unstable" if math.isnan(r.vibration_ratio) else \
+                    f"{r.vibration_ratio:.2f}" + ("" if r.within_budget else "*")
+                own = "-" if math.isnan(r.own_vibration_ratio) else \
+                    f"{r.own_vibration_ratio:.2f}"
+                cells.append(f"{there} ({own})")
+            trows.append(cells)
     crows = []
     if len(claims):
         for (cid, b, nn), grp in claims.groupby(["claim", "budget", "nn"], sort=False):
@@ -1038,10 +1054,13 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
         _table(["condition", "budget (rigid error)", "rigid vibration", *dampers], rows),
         "Grids (over all conditions): points, runs, stable points, points on the front:",
         _table(["damper", "points", "runs", "stable", "on front"], cost),
-        "Transfer: the point each damper is read at in one condition, run in the others "
-        "(vibration ratio there; the damper's own reading there for comparison):",
-        _table(["damper", "budget", "tuned in", "point", "run in", "ratio there",
-                "own reading there"], trows) if trows else "- No transfer runs.",
+        f"Transfer at the {b0:g}x budget: the point each damper is read at in one condition "
+        "(a row), run in every condition (a column): its vibration ratio there, * where it "
+        "tracks worse than the budget there, and in brackets the damper's own reading there "
+        "(every budget in `contest_transfer.csv`):",
+        _table(["damper", "tuned in", "point", *conds], trows)
+        if trows else "- No transfer runs.",
+        "\n".join(f"- {line}" for line in carry_over_lines(transfer)) or "- No transfer.",
         "The claims that compare dampers, judged in every condition at every budget (their "
         "criteria in `experiments/claims.toml`; the NN tuned = its reading at the budget, "
         "calibrated = base.toml's gains):",

@@ -206,6 +206,9 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert len(t) and set(t.run_in) == {c.name for c in spec.conditions}
     same = t[t.tuned_in == t.run_in]
     assert (same.vibration_ratio.round(12) == same.own_vibration_ratio.round(12)).all()
+    # a point carries over to its own condition; elsewhere only within the budget there
+    assert same.carries_over.all()
+    assert not (t.carries_over & ~t.within_budget).any()
     # claims: each judged in each condition at each budget for both NN points
     c = result.claims
     assert len(c) == len(spec.conditions) * len(spec.budgets) * 2 * len(spec.claims)

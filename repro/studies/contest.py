@@ -476,6 +476,13 @@ class _Runner:
             self.measures[k] = measure(run)
 
 
+#: A transferred point "carries over" when it is stable and within the budget in the condition
+#: it is run in and leaves at most 1 / CARRY_OVER times the vibration of the damper's own
+#: reading there: the claims file's scale, where a change of an RMS amplitude by less than 20 %
+#: is hard to see on a plotted time series (experiments/claims.toml's header).
+CARRY_OVER = 0.8
+
+
 def _key(cond: Condition, label: str) -> str:
     return f"{cond.name}/{label}"
 
@@ -625,14 +632,17 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
             q = _point(runner, spec, dst, d, p.values, p.label, seeds)
             own = result.read(dst.name, d, b)
             r0 = rigid[dst.name]
+            within = bool(q.stable and q.error <= b * r0.error)
             rows.append({
                 "damper": d, "budget": b, "tuned_in": src, "run_in": dst.name,
                 "point": p.label, "seeds": q.seeds, "stable_seeds": q.stable_seeds,
                 "vibration_ratio": q.vibration / r0.vibration if q.stable else math.nan,
                 "error_ratio": q.error / r0.error if q.stable else math.nan,
-                "within_budget": bool(q.stable and q.error <= b * r0.error),
+                "within_budget": within,
                 "own_point": own.label if own else "",
-                "own_vibration_ratio": own.vibration / r0.vibration if own else math.nan})
+                "own_vibration_ratio": own.vibration / r0.vibration if own else math.nan,
+                "carries_over": bool(within and own is not None
+                                     and CARRY_OVER * q.vibration <= own.vibration)})
     result.transfer = pd.DataFrame(rows)
     result.claims = judge_claims(result)
     result.computed, result.cached = runner.computed, runner.cached
@@ -854,6 +864,20 @@ def _ratio_text(row: Mapping[str, Any]) -> str:
             f"{row['error_ratio']:.2f}x")
 
 
+def carry_over_lines(transfer: pd.DataFrame) -> list[str]:
+    """Per damper and budget: in how many of its transfers to another condition its tuned
+    point carries over (:data:`CARRY_OVER`)."""
+    if transfer.empty:
+        return []
+    moved = transfer[transfer.tuned_in != transfer.run_in]
+    out = []
+    for (d, b), grp in moved.groupby(["damper", "budget"], sort=False):
+        out.append(f"{d} tuned at {b:g}x carries over in {int(grp.carries_over.sum())} of "
+                   f"{len(grp)} transfers (stable and within the budget there, vibration at "
+                   f"most {1 / CARRY_OVER:.2f}x its own reading there)")
+    return out
+
+
 def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
                   claims: pd.DataFrame) -> list[str]:
     """The contest's findings: per condition and budget each damper's vibration ratio to
@@ -875,6 +899,8 @@ def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
             lines.append(f"  {row['damper']} @ {row['budget']:g}x tuned in {row['tuned_in']} "
                          f"({row['point']}), run in {row['run_in']}: "
                          f"{row['vibration_ratio']:.2f}{mark} [{row['own_vibration_ratio']:.2f}]")
+    for line in carry_over_lines(transfer):
+        lines.append(line)
     for row in claim_counts(claims).to_dict("records"):
         lines.append(f"claim {row['claim']} (NN {row['nn']}, budget {row['budget']:g}x): holds "
                      f"in {row['holds']} of {row['conditions']} conditions, fails in "
