@@ -102,7 +102,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
             echo(f"up to date: {', '.join(st.record.outputs or map(str, st.outputs))} "
                  f"(--force recomputes)")
             out.reused.append(st.name)
-            stamps[st.name] = st.record.key
+            stamps[st.name] = st.record.fingerprint
             return st.record.facts
         printed: list[str] = []
 

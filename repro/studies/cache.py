@@ -2,15 +2,25 @@
 
 A study (the placement study, the sign identification, the figures, the claims, the report)
 writes its files, then a small stamp ``<name>.key``: the hash of its inputs and of the
-simulation code, the files it wrote and the lines it printed. ``repro reproduce`` skips the
-study while the stamp matches and every file it names exists, and prints the recorded lines
-again (a warm run shows the same results as the run that computed them).
+simulation code, the files it wrote with the sha256 of each one's bytes, and the lines it
+printed. ``repro reproduce`` skips the study while the stamp matches, every file it names
+exists and still holds the bytes recorded, and prints the recorded lines again (a warm run
+shows the same results as the run that computed them).
+
+An output whose bytes differ from its stamp's record (a damaged file, a hand edit, or another
+command that wrote a variant of the study under the same name, e.g. ``repro units --scale
+cm-deg``) makes the study stale with a ``warning:`` line naming the file: the study is
+recomputed, never replayed over different data. A command that writes such a variant calls
+:func:`invalidate_stamps` after writing, which marks the stamps listing those files stale
+(with a note, and without the warning).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
-from collections.abc import Mapping, Sequence
+import warnings
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,56 +28,134 @@ from typing import Any
 from repro.fileio import atomic_write_text
 from repro.runs.store import code_version, config_hash
 
+#: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale).
+STAMP_FORMAT = 2
+#: Size of the blocks an output file is hashed in (bytes).
+_BLOCK = 1 << 20
+
 
 def study_key(config: Mapping[str, Any]) -> str:
+    """The hash of a study's inputs and the package's code (what its stamp is matched on)."""
     return f"{config_hash(config)}-{code_version()}"
+
+
+def file_digest(path: str | Path) -> str:
+    """sha256 (hex) of a file's bytes (``OSError`` if it cannot be read)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(_BLOCK), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 @dataclass(frozen=True)
 class StudyRecord:
-    """What a stamp recorded: the inputs' key, the files written, the lines printed and any
-    facts the caller needs without recomputing (e.g. how many claims pass)."""
+    """What a stamp recorded: the inputs' key, the files written with their sha256, the lines
+    printed and any facts the caller needs without recomputing (e.g. how many claims pass)."""
 
     key: str
     outputs: tuple[str, ...] = ()
     summary: tuple[str, ...] = ()
     facts: dict[str, Any] = field(default_factory=dict)
+    digests: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def fingerprint(self) -> str:
+        """The inputs' key and the outputs' content hashes in one string: what a later study
+        that reads these outputs (the report) records of them."""
+        body = json.dumps([self.key, sorted(self.digests.items())])
+        return f"{self.key}-{hashlib.sha256(body.encode()).hexdigest()[:16]}"
 
 
 def read_record(stamp: Path) -> StudyRecord | None:
-    """The stamp's record, or None if it is missing or unreadable (then the study is stale)."""
+    """The stamp's record, or None if it is missing, unreadable, of an older layout (no output
+    hashes) or marked stale (then the study is stale)."""
     try:
         data = json.loads(Path(stamp).read_text())
-        return StudyRecord(key=str(data["key"]), outputs=tuple(map(str, data["outputs"])),
-                           summary=tuple(map(str, data["summary"])), facts=dict(data["facts"]))
-    except (OSError, ValueError, KeyError, TypeError):
+        if data.get("format") != STAMP_FORMAT or data.get("stale"):
+            return None
+        digests = {str(k): str(v) for k, v in dict(data["sha256"]).items()}
+        record = StudyRecord(key=str(data["key"]), outputs=tuple(map(str, data["outputs"])),
+                             summary=tuple(map(str, data["summary"])),
+                             facts=dict(data["facts"]), digests=digests)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
+    if set(record.outputs) != set(record.digests):  # a stamp that lost an output's hash
+        return None
+    return record
+
+
+def damaged_outputs(record: StudyRecord) -> list[str]:
+    """The recorded outputs whose bytes are not the ones the stamp recorded (or that cannot
+    be read)."""
+    bad = []
+    for path in record.outputs:
+        try:
+            ok = file_digest(path) == record.digests[path]
+        except OSError:
+            ok = False
+        if not ok:
+            bad.append(path)
+    return bad
 
 
 def current_record(stamp: Path, config: Mapping[str, Any],
                    outputs: Sequence[Path] = ()) -> StudyRecord | None:
-    """The stamp's record if it holds ``config`` with the present code and every file it
-    recorded, and every one of ``outputs``, exists; else None."""
+    """The stamp's record if it holds ``config`` with the present code, every file it recorded
+    holds the bytes recorded, and every one of ``outputs`` exists; else None. A recorded file
+    that exists with other bytes is named in a warning (the study is then recomputed)."""
     record = read_record(stamp)
     if record is None or record.key != study_key(config):
         return None
     if not all(Path(p).exists() for p in (*record.outputs, *outputs)):
         return None
+    bad = damaged_outputs(record)
+    if bad:
+        warnings.warn(f"study output changed since its stamp {Path(stamp).name} (damaged, "
+                      f"edited or rewritten by another command), recomputing the study: "
+                      f"{', '.join(bad)}", stacklevel=2)
+        return None
     return record
 
 
 def is_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path] = ()) -> bool:
-    """True if ``stamp`` records ``config`` with the present code and all outputs exist."""
+    """True if ``stamp`` records ``config`` with the present code and all outputs exist with
+    the bytes recorded."""
     return current_record(stamp, config, outputs) is not None
 
 
 def mark_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path] = (),
                  summary: Sequence[str] = (), facts: Mapping[str, Any] | None = None) -> str:
     """Record that ``outputs`` now correspond to ``config`` (call after writing them), with the
-    lines the study printed and ``facts`` (JSON values) to give back when it is reused.
-    Returns the recorded key."""
+    sha256 of each one's bytes, the lines the study printed and ``facts`` (JSON values) to give
+    back when it is reused. Returns the record's :attr:`StudyRecord.fingerprint`."""
     key = study_key(config)
-    record = {"key": key, "outputs": [str(p) for p in outputs],
+    paths = [str(p) for p in outputs]
+    digests = {p: file_digest(p) for p in paths}
+    record = {"format": STAMP_FORMAT, "key": key, "outputs": paths, "sha256": digests,
               "summary": list(summary), "facts": dict(facts or {})}
     atomic_write_text(stamp, json.dumps(record, indent=1) + "\n")
-    return key
+    return StudyRecord(key, tuple(paths), digests=digests).fingerprint
+
+
+def invalidate_stamps(stamp_dir: str | Path, written: Iterable[str | Path]) -> list[Path]:
+    """Mark stale every stamp (``stamp_dir/*.key``) that lists one of the files just
+    ``written`` with other bytes than those now in it: a command that wrote a variant of a
+    study (fewer scales, another grid) under the study's names calls this, so the next
+    ``repro reproduce`` recomputes the full study. Returns the stamps marked stale."""
+    changed = {Path(p).resolve() for p in written}
+    marked: list[Path] = []
+    directory = Path(stamp_dir)
+    if not changed or not directory.is_dir():
+        return marked
+    for stamp in sorted(directory.glob("*.key")):
+        record = read_record(stamp)
+        if record is None:
+            continue
+        hit = [p for p in record.outputs if Path(p).resolve() in changed]
+        if hit and any(p in damaged_outputs(record) for p in hit):
+            data = json.loads(stamp.read_text())
+            data["stale"] = f"rewritten by another command: {', '.join(hit)}"
+            atomic_write_text(stamp, json.dumps(data, indent=1) + "\n")
+            marked.append(stamp)
+    return marked
