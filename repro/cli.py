@@ -196,6 +196,7 @@ def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
     out = atomic_write_text(data_dir / "sign_matrix.json", ident.to_json())
     fig = plot_sign_identification(ident, fig_dir / "sign_identification.png")
     click.echo(f"wrote {out} and {fig}")
+    _invalidate(data_dir, [out, fig])
 
 
 @main.command("calibrate-nn")
@@ -318,6 +319,12 @@ def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: 
                                  retry_failed=retry_failed, progress=StudyProgress("runs"))
     rows = [_run_row(name, stored) for name, stored in report.runs.items()]
     click.echo(format_table(rows, list(rows[0])))
+    failed = sorted(set(report.failed))
+    if failed:  # a failed run is no result: say so in the exit status too
+        click.echo(f"error: {len(failed)} of {len(report.runs)} runs failed "
+                   f"({', '.join(failed[:3])}{', ...' if len(failed) > 3 else ''}: see the "
+                   f"reason column; --retry-failed runs them again)", err=True)
+        sys.exit(1)
 
 
 @main.command("runs")
@@ -512,6 +519,17 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
     table, summary = write_study(study, data_dir)
     figure = plot_placement(study.table, fig_dir / FIGURE_NAME)
     click.echo(f"wrote {table}, {summary}, {figure}", err=True)
+    _invalidate(data_dir, [table, summary, figure])
+
+
+def _invalidate(stamp_dir: Path, written: list[Path]) -> None:
+    """Mark stale the ``repro reproduce`` stamps that list one of ``written`` with other bytes
+    (a variant of a study, e.g. another pulse scale, written under the study's names)."""
+    from repro.studies.cache import invalidate_stamps
+
+    for stamp in invalidate_stamps(stamp_dir, written):
+        click.echo(f"note: {stamp} marked stale (its study's files were rewritten here; the "
+                   f"next repro reproduce recomputes it)", err=True)
 
 
 _register_studies()

@@ -18,6 +18,7 @@ local one), shows progress with counts and an ETA on stderr, and writes its tabl
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -50,8 +51,29 @@ _TRAJECTORIES = ("T1-fast", "T1-slow", "T2")
 _study_errors = one_line_errors(lookup_exit=1)
 
 
-def _wrote(paths: list[Path]) -> None:
+def _wrote(paths: list[Path], stamp_dir: Path | None = None) -> None:
+    """Say what was written; the stamps under ``stamp_dir`` (``repro reproduce``'s) that list
+    one of ``paths`` with other bytes are marked stale: a variant of a study written under its
+    names (fewer scales, another grid) is never taken for the full study."""
     click.echo("wrote " + ", ".join(str(p) for p in paths), err=True)
+    if stamp_dir is not None:
+        from repro.studies.cache import invalidate_stamps
+
+        for stamp in invalidate_stamps(stamp_dir, paths):
+            click.echo(f"note: {stamp} marked stale (its study's files were rewritten here; "
+                       f"the next repro reproduce recomputes it)", err=True)
+
+
+def _require_results(what: str, *reports: Any) -> None:
+    """Exit 1 with one line (before anything is written) if every point of one of the
+    ``reports`` (:class:`repro.runs.executors.PointsReport`, None skipped) failed: such a
+    study's tables and figures would be meaningless."""
+    for report in reports:
+        if report is not None and report.all_failed():
+            label, run = next(iter(report.runs.items()))
+            click.echo(f"error: every one of the {len(report.runs)} points of the {what} "
+                       f"failed (e.g. {label}: {run.reason}); nothing written", err=True)
+            sys.exit(1)
 
 
 def _print_claims(claims: list[Any]) -> None:
@@ -123,11 +145,12 @@ def pd_gains_cmd(study_file: Path | None, trajectories: tuple[str, ...],
     rep = study.report
     click.echo(f"{len(rep.computed)} computed, {len(rep.cached)} stored before, "
                f"{len(rep.failed)} failed", err=True)
+    _require_results("sweep", rep)
     for line in summary_lines(study):
         click.echo(line)
     _print_claims([c for r in study.results.values() for c in r.claims])
     _wrote(write_sweep_tables(study, data_dir, tag)
-           + draw_sweep_maps(list(study.results.values()), fig_dir, tag=tag))
+           + draw_sweep_maps(list(study.results.values()), fig_dir, tag=tag), data_dir)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -177,6 +200,7 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
                                 retry_failed=retry_failed,
                                 progress=StudyProgress("montecarlo"),
                                 sweep_progress=StudyProgress("sweep (for the best PD gains)"))
+    _require_results("Monte Carlo", result.report)
     table = result.summary.copy()
     for col in table.columns:
         if table[col].dtype.kind == "f":
@@ -184,7 +208,8 @@ def montecarlo_cmd(study_file: Path | None, samples: int | None, seed: int | Non
     click.echo(format_table(table.to_dict("records"), list(table.columns), width=80))
     for line in summary_lines(result):
         click.echo(line)
-    _wrote(write_montecarlo_tables(result, data_dir) + draw_montecarlo(result, fig_dir))
+    _wrote(write_montecarlo_tables(result, data_dir) + draw_montecarlo(result, fig_dir),
+           data_dir)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -230,6 +255,7 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
         result = run_sensitivity(spec, RunStore(data_dir), executor, force=force,
                                  retry_failed=retry_failed,
                                  progress=StudyProgress("sensitivity"))
+    _require_results("sensitivity study", result.report)
     t = result.table
     rows = [{"setting": r.setting, "claim": r.claim, "verdict": r.verdict.upper(),
              "measured": r.measured} for r in t.itertuples()]
@@ -237,7 +263,8 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
     click.echo("")
     for line in result.summary:
         click.echo(line)
-    _wrote(write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir))
+    _wrote(write_sensitivity_tables(result, data_dir) + draw_sensitivity(result, fig_dir),
+           data_dir)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,9 +308,11 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
         result = run_frontier(spec, RunStore(data_dir), executor, force=force,
                               retry_failed=retry_failed, progress=StudyProgress("frontier"),
                               sweep_progress=StudyProgress("sweep (for the PD points)"))
+    _require_results("frontier", result.report)
     for line in summary_lines(result.table):
         click.echo(line)
-    _wrote(write_frontier_table(result, data_dir) + draw_frontier(result.table, fig_dir))
+    _wrote(write_frontier_table(result, data_dir) + draw_frontier(result.table, fig_dir),
+           data_dir)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -325,9 +354,13 @@ def units_cmd(scales: tuple[str, ...], prune: bool | None, data_dir: Path, fig_d
         click.echo(f"computing on {executor.describe()}", err=True)
         study = units_study(spec, RunStore(data_dir), executor, force=force,
                             retry_failed=retry_failed, progress=StudyProgress("units"))
+    if study.points and study.failed == study.points:
+        click.echo(f"error: every one of the {study.points} points of the units study failed "
+                   f"(see repro runs); nothing written", err=True)
+        sys.exit(1)
     for line in summary_lines(study):
         click.echo(line)
-    _wrote([write_units_table(study, data_dir), *draw_units_study(study, fig_dir)])
+    _wrote([write_units_table(study, data_dir), *draw_units_study(study, fig_dir)], data_dir)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -442,6 +475,7 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
     with open_executor(jobs, address) as executor:
         study = run_excitation(spec, store, executor, force=force, retry_failed=retry_failed,
                                progress=StudyProgress("excitation"))
+    _require_results("excitation study", study.report)
     for line in excitation_lines(study):
         click.echo(line)
     try:
@@ -449,7 +483,8 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
             click.echo(line)
     except LookupError as e:
         click.echo(f"undamped runs: {e}", err=True)
-    _wrote([write_excitation_table(study, data_dir), *draw_excitation(study, fig_dir)])
+    _wrote([write_excitation_table(study, data_dir), *draw_excitation(study, fig_dir)],
+           data_dir)
 
 
 #: The commands to register on the main group (``main.add_command``).

@@ -602,6 +602,11 @@ class PointsReport:
     elapsed: float = 0.0
     executor: str = ""
 
+    def all_failed(self) -> bool:
+        """True if there are points and every one's stored run is "failed" (a study of them
+        has nothing to show)."""
+        return bool(self.runs) and all(r.status == "failed" for r in self.runs.values())
+
     def raise_if_lost(self, what: str = "study") -> None:
         """Raise :class:`LookupError` if some points have no result (lost workers): they are
         not stored, so running the ``what`` again computes them."""

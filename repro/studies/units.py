@@ -316,6 +316,7 @@ class UnitsStudy:
     computed: int = 0
     cached: int = 0
     points: int = 0
+    failed: int = 0  # distinct points whose stored run is "failed"
     elapsed: float = 0.0
 
     def passing(self) -> list[str]:
@@ -440,6 +441,7 @@ def units_study(spec: UnitsSpec | None = None, store: RunStore | None = None,
     out.computed = distinct([lb for r in reports for lb in r.computed])
     out.cached = distinct([lb for r in reports for lb in r.cached])
     out.points = distinct(list(configs))
+    out.failed = distinct([lb for r in reports for lb in r.failed])
     out.elapsed = time.perf_counter() - start
     return out
 
