@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -183,7 +184,9 @@ class SignMatrices:
     ``damper.sign_source = "paper"``: eq. 15 as printed. ``"identified"``:
     :func:`identify_signs`, once per distinct :func:`identification_key` for this object, and
     kept in ``cache_dir/<key>.json`` if given (the run store's ``signs/``), so that reading
-    stored runs never repeats the six pulse runs. No state outside the object. The code's
+    stored runs never repeats the six pulse runs. Each file carries the sha256 of its content
+    (:func:`read_sign_file` verifies it): a damaged file is identified again with a warning,
+    never used. No state outside the object. The code's
     version is read once per object, when first needed (as :class:`repro.runs.store.RunStore`
     reads it once): hashing the source files for every run's config cost more than the rest
     of its key.
@@ -220,16 +223,17 @@ class SignMatrices:
         return self.cache_dir / f"{key}.json" if self.cache_dir is not None else None
 
     def _cached(self, key: str) -> list[list[float]] | None:
+        """The stored matrix of ``key``, or None if there is none; a file that is damaged
+        (unreadable, of another key, or not matching its checksum) is None with a warning
+        naming it, and is identified again."""
         path = self._path(key)
-        if path is None:
+        if path is None or not path.exists():
             return None
         try:
-            matrix = json.loads(path.read_text())["used_signs"]
-        except (OSError, ValueError, KeyError, TypeError):
-            return None  # missing or damaged: identify again
-        ok = (isinstance(matrix, list) and len(matrix) == 6
-              and all(isinstance(r, list) and len(r) == 6 for r in matrix))
-        return matrix if ok else None
+            return read_sign_file(path, key)
+        except ValueError as e:
+            warnings.warn(f"damaged sign matrix file, identifying it again: {e}", stacklevel=2)
+            return None
 
     def remember(self, params: Params, identification: SignIdentification) -> None:
         """Keep an identification made elsewhere (the pipeline's sign study) for ``params``,
@@ -243,8 +247,40 @@ class SignMatrices:
     def _store(self, key: str, matrix: list[list[float]]) -> list[list[float]]:
         path = self._path(key)
         if path is not None:
-            atomic_write_text(path, json.dumps({"key": key, "used_signs": matrix}) + "\n")
+            body = {"key": key, "used_signs": matrix}
+            atomic_write_text(path, json.dumps({**body, "sha256": _sign_checksum(body)}) + "\n")
         return matrix
+
+
+def _sign_checksum(body: dict[str, Any]) -> str:
+    """sha256 (hex) of a sign file's content (its key and matrix) as canonical JSON."""
+    return hashlib.sha256(json.dumps(body, sort_keys=True).encode()).hexdigest()
+
+
+def read_sign_file(path: Path, key: str) -> list[list[float]]:
+    """The used sign matrix stored in ``path`` for identification ``key``, its checksum
+    verified; ``ValueError`` naming the file if it is unreadable, of another key, not a 6 x 6
+    matrix of -1, 0, 1 or does not match its checksum."""
+    try:
+        data = json.loads(Path(path).read_text())
+        body = {"key": data["key"], "used_signs": data["used_signs"]}
+        checksum = data["sha256"]
+    except (OSError, UnicodeDecodeError) as e:
+        raise ValueError(f"{path}: unreadable ({e})") from None
+    except (ValueError, KeyError, TypeError):
+        raise ValueError(f"{path}: not a sign matrix file (bad JSON or missing entries)") from None
+    if checksum != _sign_checksum(body):
+        raise ValueError(f"{path}: content does not match its checksum")
+    if body["key"] != key:
+        raise ValueError(f"{path}: holds identification {str(body['key'])[:16]}, not {key[:16]}")
+    matrix = body["used_signs"]
+    ok = (isinstance(matrix, list) and len(matrix) == 6
+          and all(isinstance(r, list) and len(r) == 6
+                  and all(type(v) in (int, float) and v in (-1, 0, 1) for v in r)
+                  for r in matrix))
+    if not ok:
+        raise ValueError(f"{path}: used_signs is not a 6 x 6 matrix of -1, 0, 1")
+    return matrix
 
 
 def sign_matrix(params: Params, matrices: SignMatrices | None = None) -> np.ndarray:
