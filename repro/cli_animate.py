@@ -22,13 +22,20 @@ from repro.model.params import ParamsError
 #: Most runs drawn side by side (each takes a 560 px column).
 MAX_RUNS = 4
 _KEY = re.compile(r"[0-9a-f]{4,}")
+#: A run file's stem as the store names it: its full key (repro.runs.store.run_key).
+_STORE_NAME = re.compile(r"[0-9a-f]{20}")
 
 
 def _stored_file(path: Path, name: str) -> Any:
-    from repro.runs.store import StoredRun, StoreError, read_metadata
+    """The run in ``path``; a file named by a run key (``<20 hex>.parquet``, as the store names
+    them) must hold that key's run (:func:`repro.runs.store.check_key`)."""
+    from repro.runs.store import StoredRun, StoreError, check_key, read_metadata
 
     try:
-        return StoredRun(path, read_metadata(path))
+        meta = read_metadata(path)
+        if _STORE_NAME.fullmatch(path.stem):
+            check_key(path, meta)
+        return StoredRun(path, meta)
     except StoreError as e:
         raise ParamsError(f"{name}: {e}") from None
 

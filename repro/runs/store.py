@@ -543,6 +543,29 @@ def read_metadata(path: str | Path, file: pq.ParquetFile | None = None) -> dict[
     return meta
 
 
+def check_key(path: str | Path, meta: Mapping[str, Any]) -> None:
+    """:class:`StoreError` unless the run file ``path``, named by its key (``<key>.parquet``),
+    holds that key's run: its metadata's key is the file's stem and is the key of its stored
+    config hash and code version, and that hash is its config's (a file copied or renamed
+    over another key's is never read as that run)."""
+    path = Path(path)
+    key = path.stem
+    stored = meta.get("key")
+    chash, code = meta.get("config_hash"), meta.get("code_version")
+    if stored != key:
+        raise StoreError(f"{path}: holds run {str(stored)[:20]!r}, not {key!r} (a file renamed "
+                         f"or copied over another run's)")
+    if (not isinstance(chash, str) or not isinstance(code, str)
+            or run_key(chash, code) != key):
+        raise StoreError(f"{path}: its config hash and code version do not make the key {key!r}")
+    try:
+        actual = config_hash(meta.get("config", {}))
+    except StoreError:
+        actual = ""
+    if actual != chash:
+        raise StoreError(f"{path}: its config does not match its config hash")
+
+
 def verified_table(path: str | Path, meta: Mapping[str, Any],
                    columns: list[str] | None = None,
                    file: pq.ParquetFile | None = None) -> pa.Table:
