@@ -61,6 +61,14 @@ COLUMNS = {7: ("t_s", "value_mm"), 8: ("t_s", "value_mm"), 9: ("t_s", "value_mm"
            10: ("x_m", "z_m")}
 #: Panels that can be compared (Fig. 10's panel c is not in the paper).
 PANELS = ("a", "b")
+#: Most samples a digitized time curve may take once resampled on its uniform grid (its span
+#: over its median time step, :func:`repro.analysis.metrics.uniform_length`), for its
+#: frequency and decay: 2**18 is 8.7 min at 2 ms steps, far beyond any digitized figure (a
+#: reproduced run is at most 600 s at 64 Hz, 38 401 samples), while the spectrum's 8x
+#: zero-padded FFT stays within about 100 MB. Times a microsecond apart would need millions.
+MAX_RESAMPLED = 2**18
+#: Largest block (elements) of the point-to-path distance matrix of Fig. 10 held at once.
+_DISTANCE_BLOCK = 2**22
 
 
 class CompareError(ParamsError):
@@ -182,6 +190,12 @@ def read_digitized(path: str | Path, figure: int) -> Digitized:
         if repeated.size:
             raise CompareError(f"{path}: t_s = {x[repeated[0]]:g} s appears more than once "
                                f"(a time series needs one value per time)")
+        n = mt.uniform_length(x)
+        if n > MAX_RESAMPLED:
+            step = float(np.median(np.diff(x)))
+            raise CompareError(f"{path}: its median time step {step:.3g} s over a span of "
+                               f"{x[-1] - x[0]:.4g} s would resample to {n} samples (at most "
+                               f"{MAX_RESAMPLED}): digitize it with times further apart")
     return Digitized(path, panel, line, x, y)
 
 
@@ -208,7 +222,8 @@ def _name_tags(stem: str) -> tuple[str, str] | None:
 def align(t: np.ndarray, y: np.ndarray, t_ref: np.ndarray, y_ref: np.ndarray,
           max_shift: float = MAX_SHIFT, step: float = SHIFT_STEP) -> tuple[float, float]:
     """The shift s (within +-``max_shift``) minimising the RMS of y(t) - y_ref(t + s) over the
-    points whose shifted time lies inside the reference's span; returns (s, that RMS)."""
+    points whose shifted time lies inside the reference's span; returns (s, that RMS), (NaN,
+    inf) if no shift overlaps enough, and (s, inf) if every overlapping RMS overflows."""
     best = (math.nan, math.inf)
     k = int(math.floor(max_shift / step + 1e-9))
     for s in step * np.arange(-k, k + 1):  # 0 is on the grid
@@ -216,7 +231,8 @@ def align(t: np.ndarray, y: np.ndarray, t_ref: np.ndarray, y_ref: np.ndarray,
         if inside.sum() < max(2, len(t) // 2):  # most of the curve must overlap
             continue
         rms = float(np.sqrt(np.mean((y[inside] - np.interp(t[inside] + s, t_ref, y_ref)) ** 2)))
-        if rms < best[1] - 1e-15:
+        # an overlap whose RMS overflows (huge values) is kept, so the score says so
+        if rms < best[1] - 1e-15 or (math.isnan(best[0]) and not math.isfinite(rms)):
             best = (float(s), rms)
     return best
 
@@ -224,7 +240,7 @@ def align(t: np.ndarray, y: np.ndarray, t_ref: np.ndarray, y_ref: np.ndarray,
 def score_time_curve(dig: Digitized, rep: Curve, motion_time: float) -> Score:
     """Score a digitized sensor line (t in s, mm) against the reproduced one."""
     shift, rms = align(dig.x, dig.y, rep.x, rep.y)
-    if not math.isfinite(rms):
+    if math.isnan(shift):
         raise CompareError(f"{dig.path}: its time span {dig.x[0]:g} .. {dig.x[-1]:g} s does not "
                            f"overlap the reproduced run's {rep.x[0]:g} .. {rep.x[-1]:g} s (at "
                            f"least half of its points must fall inside, after a shift of up to "
@@ -251,14 +267,36 @@ def score_path(dig: Digitized, rep: Curve, refine: int = 10) -> Score:
     s = np.arange(len(rep.x))
     fine = np.linspace(0, len(rep.x) - 1, refine * (len(rep.x) - 1) + 1)
     px, pz = np.interp(fine, s, rep.x), np.interp(fine, s, rep.y)
-    d2 = (dig.x[:, None] - px[None, :]) ** 2 + (dig.y[:, None] - pz[None, :]) ** 2
-    rms = float(np.sqrt(np.mean(d2.min(axis=1)))) * 1e3
+    rows = max(1, _DISTANCE_BLOCK // len(px))  # memory bounded whatever the file's length
+    nearest = np.concatenate([
+        ((dig.x[i:i + rows, None] - px[None, :]) ** 2
+         + (dig.y[i:i + rows, None] - pz[None, :]) ** 2).min(axis=1)
+        for i in range(0, len(dig.x), rows)])
+    rms = float(np.sqrt(np.mean(nearest))) * 1e3
     extent_d = math.hypot(np.ptp(dig.x), np.ptp(dig.y))
     extent_r = math.hypot(np.ptp(rep.x), np.ptp(rep.y))
     ratio = extent_d / extent_r if extent_r > 0 else math.nan
     nan = math.nan
     return Score(dig.path.name, dig.panel, dig.line, len(dig.x), rms, nan, ratio, nan, nan, nan,
                  nan)
+
+
+def _finite(score: Score, path: Path) -> Score:
+    """``score`` if its RMS is finite and no other number is infinite (NaN marks what does
+    not apply); else :class:`CompareError` naming the file (e.g. values so large that their
+    squares overflow)."""
+    numbers = {"rms": score.rms_mm, "shift": score.shift_s,
+               "amplitude ratio": score.amplitude_ratio,
+               "digitized frequency": score.freq_digitized_hz,
+               "reproduced frequency": score.freq_reproduced_hz,
+               "digitized decay": score.decay_digitized_1_s,
+               "reproduced decay": score.decay_reproduced_1_s}
+    bad = [name for name, v in numbers.items()
+           if math.isinf(v) or (name == "rms" and not math.isfinite(v))]
+    if bad:
+        raise CompareError(f"{path}: its {', '.join(bad)} score is not a finite number "
+                           f"(values too large or degenerate; check the CSV's units)")
+    return score
 
 
 def _match(figure: int, dig: Digitized, curves: Iterable[Curve]) -> Curve:
@@ -293,10 +331,10 @@ def compare_figure(figure: int, csv_paths: Sequence[str | Path], runs: Mapping[s
     for dig in digitized:
         rep = _match(figure, dig, curves)
         if figure == 10:
-            scores.append(score_path(dig, rep))
+            score = score_path(dig, rep)
         else:
-            motion = runs[rep.line].motion_time
-            scores.append(score_time_curve(dig, rep, motion))
+            score = score_time_curve(dig, rep, motion_time=runs[rep.line].motion_time)
+        scores.append(_finite(score, dig.path))
     paths: list[Path] = []
     if out_dir is not None:
         with style():

@@ -249,6 +249,19 @@ def endpoint_error_rms(run: StoredRun, start: float, stop: float) -> float:
 # Shape of an oscillation (used to compare with digitized curves, repro.compare)
 # ---------------------------------------------------------------------------------------------
 
+def uniform_length(t: np.ndarray) -> int:
+    """How many samples the uniform grid of :func:`dominant_frequency` and :func:`decay_rate`
+    has for times ``t`` (their span over their median spacing, plus one): what their memory
+    grows with (0 for fewer than 2 distinct times)."""
+    t = np.sort(np.asarray(t, float))
+    if len(t) < 2:
+        return 0
+    dt = float(np.median(np.diff(t)))
+    if not dt > 0:
+        return 0
+    return int(math.floor((t[-1] - t[0]) / dt + 0.5)) + 1
+
+
 def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     """(t, x) resampled on a uniform grid at the median spacing; returns the spacing too."""
     order = np.argsort(t)
