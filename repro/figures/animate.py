@@ -17,6 +17,8 @@ from __future__ import annotations
 import io
 import math
 import os
+import subprocess
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -62,6 +64,11 @@ COLOURS = {"arm": "0.25", "platform": "C0", "rope": "C2", "end": "C3", "stop": "
 
 class AnimationError(ParamsError):
     """Bad animation input (rate, output path, format): one line, exit status 2 in the CLI."""
+
+
+class EncodingError(AnimationError):
+    """ffmpeg failed to encode the video (its exit status, its last message): one line, exit
+    status 2 in the CLI, and no video file left behind."""
 
 
 ProgressCallback = Callable[[int, int, str], None]
@@ -262,29 +269,82 @@ def ffmpeg_exe() -> str | None:
 
 
 class _Mp4Writer:
-    """H.264 MP4 through imageio-ffmpeg, written under a temporary name and renamed."""
+    """H.264 MP4 through the ffmpeg binary (:func:`ffmpeg_exe`), fed raw RGBA frames on its
+    standard input and written under a temporary name, renamed over ``path`` only when ffmpeg
+    exits with status 0 and left a non-empty file; otherwise :class:`EncodingError` (one line,
+    with ffmpeg's last message) and no file at ``path``."""
 
     def __init__(self, path: Path, size: tuple[int, int], fps: float) -> None:
-        import imageio_ffmpeg
+        from fractions import Fraction
 
+        exe = ffmpeg_exe()
+        if exe is None:
+            raise EncodingError(f"{path}: no ffmpeg binary found (imageio-ffmpeg)")
         self.path = path
         self.tmp = path.parent / f".{path.stem}.{os.getpid()}.tmp{path.suffix}"
-        # the canvas's RGBA bytes go to ffmpeg as they are (it drops the alpha channel)
-        self.gen = imageio_ffmpeg.write_frames(str(self.tmp), size, pix_fmt_in="rgba", fps=fps,
-                                               codec="libx264", pix_fmt_out="yuv420p",
-                                               quality=6, ffmpeg_log_level="error")
-        self.gen.send(None)
+        self.log = tempfile.TemporaryFile()
+        w, h = size
+        # the canvas's RGBA bytes go to ffmpeg as they are (it drops the alpha channel); the
+        # options are imageio-ffmpeg's write_frames(codec="libx264", pix_fmt_out="yuv420p",
+        # quality=6), whose generator never reports ffmpeg's exit status
+        cmd = [exe, "-y", "-f", "rawvideo", "-vcodec", "rawvideo", "-s", f"{w}x{h}",
+               "-pix_fmt", "rgba", "-r", str(Fraction(fps).limit_denominator()), "-i", "-",
+               "-an", "-vcodec", "libx264", "-pix_fmt", "yuv420p", "-crf", "20"]
+        if w % 16 or h % 16:  # H.264 players want whole macroblocks
+            cmd += ["-vf", f"scale={w + (-w) % 16}:{h + (-h) % 16}"]
+        cmd += ["-v", "error", str(self.tmp)]
+        try:
+            self.proc = subprocess.Popen(cmd, stdin=subprocess.PIPE,
+                                         stdout=subprocess.DEVNULL, stderr=self.log)
+        except OSError as e:
+            self.log.close()
+            raise EncodingError(f"{path}: cannot start ffmpeg {exe} ({e.strerror or e})") from None
+
+    def _message(self) -> str:
+        """ffmpeg's last line on stderr ("" if none)."""
+        self.log.seek(0)
+        lines = self.log.read().decode(errors="replace").strip().splitlines()
+        return lines[-1].strip() if lines else ""
+
+    def _fail(self, what: str) -> EncodingError:
+        self.abort()
+        message = self._message()
+        self.log.close()
+        return EncodingError(f"{self.path}: ffmpeg {what}" + (f": {message}" if message else "")
+                             + "; no video written")
 
     def add(self, rgba: np.ndarray) -> None:
-        self.gen.send(rgba.tobytes())
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.write(rgba.tobytes())
+        except OSError:  # BrokenPipeError: ffmpeg quit early
+            self.proc.wait()
+            raise self._fail(f"stopped (exit status {self.proc.returncode})") from None
 
     def close(self) -> Path:
-        self.gen.close()
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass  # its exit status says what happened
+        status = self.proc.wait()
+        if status != 0:
+            raise self._fail(f"failed (exit status {status})")
+        if not self.tmp.is_file() or self.tmp.stat().st_size == 0:
+            raise self._fail("exited 0 but wrote no video")
         os.replace(self.tmp, self.path)
+        self.log.close()
         return self.path
 
     def abort(self) -> None:
-        self.gen.close()
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        if self.proc.stdin is not None and not self.proc.stdin.closed:
+            try:
+                self.proc.stdin.close()
+            except OSError:
+                pass
         self.tmp.unlink(missing_ok=True)
 
 
