@@ -9,10 +9,12 @@ files once they are certainly abandoned, never a live writer's (see :func:`is_st
 
 from __future__ import annotations
 
+import errno
 import os
 import re
 import secrets
 import socket
+import stat
 import sys
 import time
 from collections.abc import Callable, Iterable
@@ -107,18 +109,36 @@ def fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
+def is_read_only(path: str | Path) -> bool:
+    """True if ``path`` exists and is read-only: no write permission bit set (what ``chmod
+    a-w`` does; checked on the bits, so also for root, whom ``os.access`` always lets write),
+    or not writable by this process."""
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return not mode & 0o222 or not os.access(path, os.W_OK)
+
+
+def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
+                 refuse_read_only: bool = False) -> Path:
     """Call ``write(f)`` on a new hidden temporary file beside ``path``, flush and fsync it, then
     rename it over ``path`` (atomic on POSIX). On any error, or if the process is killed, no
     partial file is ever at ``path``; an interrupted write leaves only a hidden ``.tmp`` file,
     removed as stale by a later write in the same directory (:func:`remove_stale_tmp`).
 
-    An ``OSError`` (read-only directory, full disk, ...) is re-raised naming ``path``.
+    An ``OSError`` (read-only directory, full disk, ...) is re-raised naming ``path``. With
+    ``refuse_read_only``, a read-only ``path`` (:func:`is_read_only`) is a ``PermissionError``
+    naming it and is left as it is (a rename would replace it regardless of its mode: for a
+    file a user edits, such as ``base.toml``, a read-only mode means "do not change").
 
     The temporary file is opened with "xb", not by ``tempfile.mkstemp`` (whose files are
-    private), so the result gets the umask's permissions like any other file.
+    private), so a new file gets the umask's permissions like any other file; a file that
+    replaces one keeps that one's permission bits (as an editor's save does).
     """
     path = Path(path)
+    if refuse_read_only and is_read_only(path):
+        raise PermissionError(errno.EACCES, "read-only file, not rewritten", str(path))
     tmp = path.parent / f".{path.name}.{os.getpid()}@{_host()}.{secrets.token_hex(4)}.tmp"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -126,6 +146,12 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
             write(f)
             f.flush()
             os.fsync(f.fileno())
+        try:
+            mode: int | None = stat.S_IMODE(os.stat(path).st_mode)
+        except FileNotFoundError:
+            mode = None
+        if mode is not None:
+            os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException as e:
         try:
@@ -140,14 +166,14 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None]) -> Path:
     return path
 
 
-def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically."""
-    return atomic_write(path, lambda f: f.write(data))
+def atomic_write_bytes(path: str | Path, data: bytes, *, refuse_read_only: bool = False) -> Path:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_write`)."""
+    return atomic_write(path, lambda f: f.write(data), refuse_read_only=refuse_read_only)
 
 
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    return atomic_write_bytes(path, text.encode())
+def atomic_write_text(path: str | Path, text: str, *, refuse_read_only: bool = False) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`atomic_write`)."""
+    return atomic_write_bytes(path, text.encode(), refuse_read_only=refuse_read_only)
 
 
 def main(directories: Iterable[str]) -> int:

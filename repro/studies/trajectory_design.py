@@ -139,7 +139,8 @@ def design_lines(params: Params) -> list[str]:
 
 def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
     """Replace the designed keys' lines of the ``[trajectories]`` table of ``path`` by
-    ``lines`` (each ``key = {...}``). Raises :class:`ParamsError` if a key is not there."""
+    ``lines`` (each ``key = {...}``), keeping the file's mode. Raises :class:`ParamsError` if a
+    key is not there, ``PermissionError`` (the file untouched) if ``path`` is read-only."""
     path = Path(path)
     text = path.read_text()
     head, sep, rest = text.partition("\n[trajectories]\n")
@@ -153,4 +154,5 @@ def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
                            flags=re.M)
         if n != 1:
             raise ParamsError(f"{path}: trajectories.{key}: expected one line, found {n}")
-    return atomic_write_text(path, head + sep + table + tail)
+    # a read-only parameter file is the user's "do not change": refused, one line, exit 2
+    return atomic_write_text(path, head + sep + table + tail, refuse_read_only=True)
