@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import re
 
+import pandas as pd
+import pytest
 from click.testing import CliRunner
 
 from repro import __version__
@@ -130,6 +132,28 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     done = reproduce(data, figs, report, echo=lines.append)
     assert "figures" not in done.reused and (figs / "fig7.png").exists()
     assert "claims" in done.reused and "sweep_pd" in done.reused
+    # issue 23: one flipped digit in the sweep's table: the sweep is recomputed with a warning
+    # naming the file, never replayed over other numbers
+    table = data / "sweep_pd_T1-fast.csv"
+    good = table.read_bytes()
+    at = next(k for k in range(good.index(b"\n"), len(good)) if chr(good[k]).isdigit())
+    table.write_bytes(good[:at] + (b"7" if good[at:at + 1] != b"7" else b"3") + good[at + 1:])
+    with pytest.warns(UserWarning, match="recomputing the study: .*sweep_pd_T1-fast.csv"):
+        done = reproduce(data, figs, report, echo=lines.append)
+    assert "sweep_pd" not in done.reused and "claims" in done.reused
+    assert table.read_bytes() == good
+    # a command that writes a variant of a study under its names (one scale of the units
+    # study) marks the study's stamp stale: the next reproduce recomputes the full study
+    units_table = data / "units_study.csv"
+    full = units_table.read_text()
+    scales = pd.read_csv(units_table)
+    scale = str(scales[scales["best_verdict"] != "not run"]["delta_units"].iloc[0])
+    r = run("units", "--scale", scale, "--data-dir", str(data), "--fig-dir", str(figs),
+            "-j", "1")
+    assert r.exit_code == 0, r.output
+    assert "units.key marked stale" in r.output and units_table.read_text() != full
+    done = reproduce(data, figs, report, echo=lines.append)
+    assert "units" not in done.reused and units_table.read_text() == full
 
 
 def test_a_stamp_records_outputs_printed_lines_and_facts(tmp_path):

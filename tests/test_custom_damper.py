@@ -139,7 +139,9 @@ def test_a_damper_returning_a_bad_torque_is_stored_as_failed(tmp_path, out, reas
     path = _experiment(tmp_path, "d.py:Fixed")
     data = tmp_path / "data"
     r = _run("run", str(path), "--data-dir", str(data), "--jobs", "1")
-    assert r.exit_code == 0, r.output
+    # a failed run is no result: the table, then one summary line, exit 1 (issue 23)
+    assert r.exit_code == 1, r.output
+    assert r.output.strip().splitlines()[-1].startswith("error: 1 of 1 runs failed (exp/mine")
     _, stored = _stored(path, data)["mine"]
     assert stored.status == "failed"
     assert "damper step returned" in stored.reason and reason in stored.reason

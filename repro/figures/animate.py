@@ -331,7 +331,7 @@ class _Mp4Writer:
         if status != 0:
             raise self._fail(f"failed (exit status {status})")
         if not self.tmp.is_file() or self.tmp.stat().st_size == 0:
-            raise self._fail("exited 0 but wrote no video")
+            raise self._fail("exited 0 but left no video file")
         os.replace(self.tmp, self.path)
         self.log.close()
         return self.path
