@@ -309,7 +309,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
 def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: bool,
             retry_failed: bool, jobs: int, address: str | None) -> None:
     """Run the runs of EXPERIMENTS (names such as fig7, or paths of experiment files) that are
-    not stored yet, and print their status and key numbers."""
+    not stored yet, and print their status and key numbers. Exit status 1 if a run failed."""
     from repro.runs.experiment import load_experiment, run_experiments
     from repro.runs.store import RunStore
 
