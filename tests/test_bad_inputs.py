@@ -524,8 +524,10 @@ def test_runs_stored_as_failed_show_their_reason(tmp_path):
                       reason=reason, label=spec.label)
     for argv in (["run", "fig7"], ["runs"], ["check"]):
         result = invoke(*argv, "--data-dir", tmp_path)
-        assert result.exit_code == 0, result.output
+        # repro run shows the reasons, then says how many failed: exit 1 (issue 23)
+        assert result.exit_code == (1 if argv[0] == "run" else 0), result.output
         assert "error: m2" not in result.output and "EstimationError" in result.output
+        assert ("error: 3 of 3 runs failed" in result.output) == (argv[0] == "run")
     result = invoke("fig7", "--data-dir", tmp_path, "--fig-dir", tmp_path / "figs")
     assert "failed: EstimationError" in result.output
 
