@@ -370,11 +370,16 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         result = run_contest(spec, RunStore(data_dir), executor, force=force,
                              retry_failed=retry_failed, progress=StudyProgress("contest"),
                              echo=lambda line: click.echo(line, err=True))
-    click.echo(f"{result.computed} runs computed, {result.cached} stored before", err=True)
+    click.echo(f"{result.computed} runs computed, {result.cached} stored before, "
+               f"{result.failed} failed", err=True)
+    if result.all_failed():
+        click.echo(f"error: every one of the {result.total} runs of the contest failed; "
+                   f"nothing written", err=True)
+        sys.exit(1)
     for line in summary_lines(result.readings, result.transfer, result.claims):
         click.echo(line)
     _wrote(write_contest_tables(result, data_dir)
-           + draw_contest(points_table(result), spec.budgets, fig_dir))
+           + draw_contest(points_table(result), spec.budgets, fig_dir), data_dir)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -441,6 +441,12 @@ class ContestResult:
     claims: pd.DataFrame = field(default_factory=pd.DataFrame)
     computed: int = 0
     cached: int = 0
+    failed: int = 0     # runs stored as "failed" (their task raised), of
+    total: int = 0      # every run the contest read
+
+    def all_failed(self) -> bool:
+        """True if every run failed: the contest has nothing to show."""
+        return self.total > 0 and self.failed == self.total
 
     def front(self, condition: str, damper: str) -> list[Point]:
         return pareto(self.points.get((condition, damper), []))
@@ -646,6 +652,8 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
     result.transfer = pd.DataFrame(rows)
     result.claims = judge_claims(result)
     result.computed, result.cached = runner.computed, runner.cached
+    result.total = len(runner.runs)
+    result.failed = sum(r.status == "failed" for r in runner.runs.values())
     return result
 
 
