@@ -295,3 +295,44 @@ def test_grid_claims_are_inconclusive_when_the_seeds_disagree(tmp_path):
     nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
     assert ct._grid_verdict(claim, nn, ref, "pd")[0] == "fail"
     assert math.isfinite(ratio)
+
+
+def test_a_contest_on_a_dask_cluster_reads_the_same(tmp_path, tiny_registry):
+    """The contest runs on any executor of the one runner: on a Dask LocalCluster it stores
+    the same runs and reads the same numbers as in this process."""
+    distributed = pytest.importorskip(
+        "distributed", reason="dask[distributed] is not installed (pip install -e '.[dask]')")
+    from repro.runs.executors import DaskExecutor
+    from repro.runs.store import RunStore
+
+    one = TINY.split("[[conditions]]")
+    spec = ct.load_contest_spec(_study_file(tmp_path, "[[conditions]]".join(one[:2])))
+    assert len(spec.conditions) == 1
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None)
+    try:
+        with DaskExecutor(cluster.scheduler_address) as dask:
+            on_dask = ct.run_contest(spec, RunStore(tmp_path / "dask"), dask)
+    finally:
+        cluster.close()
+    here = ct.run_contest(spec, RunStore(tmp_path / "serial"))
+    assert on_dask.computed == here.computed > 0
+    pd.testing.assert_frame_equal(on_dask.readings, here.readings)
+    pd.testing.assert_frame_equal(on_dask.claims, here.claims)
+
+
+def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_registry):
+    """A class named by its file joins the contest beside the built-ins: one point per
+    condition (it declares no tunables), read at the same budgets."""
+    from repro.runs.store import RunStore
+
+    damper = ct.EXPERIMENTS_DIR.parent / "examples" / "custom_damper" / "modal_damper.py"
+    one = "[[conditions]]".join(TINY.split("[[conditions]]")[:2])
+    spec = ct.load_contest_spec(_study_file(tmp_path, one),
+                                dampers=["pd", f"{damper}:ModalDamper"])
+    assert spec.dampers[1] == f"{damper.resolve()}:ModalDamper"
+    result = ct.run_contest(spec, RunStore(tmp_path / "data"))
+    (pts,) = [v for (c, d), v in result.points.items() if d == spec.dampers[1]]
+    assert len(pts) == 1 and pts[0].label == "ModalDamper" and pts[0].seeds == 1
+    r = result.readings
+    assert set(r.damper) >= {"pd", spec.dampers[1]}

@@ -185,7 +185,12 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         if missing:
             raise ParamsError(f"{path}: no condition {missing[0]!r} (known: {', '.join(names)})")
         conds = [c for c in conds if c.name in conditions]
-    names_d = tuple(dampers or v.get("dampers", ["pd", "nn", "lqr"]))
+    # a user's file damper is relative to the study file (or, given here, to the working
+    # directory), made absolute as the experiments' runs are
+    from repro.control.registry import resolve_damper_name
+
+    names_d = tuple(resolve_damper_name(d) for d in dampers) if dampers else tuple(
+        resolve_damper_name(d, Path(path).parent) for d in v.get("dampers", ["pd", "nn"]))
     for d in names_d:
         try:
             kind = damper_kind(d)
