@@ -523,26 +523,44 @@ def _seeds(spec: ContestSpec, kind: DamperKind, label: str, topped: set[str]) ->
     return spec.front_seeds if label in topped else spec.grid_seeds
 
 
+#: Run configs already built, by their key in the contest (``<condition>/<label>``): a config
+#: takes milliseconds (parameters, trajectory check, the bounds' designs), and every round of
+#: the rule asks for the earlier rounds' configs again.
+ConfigCache = dict[str, dict[str, Any]]
+
+
+def _cached(cache: ConfigCache | None, key: str,
+            build: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    if cache is None:
+        return build()
+    if key not in cache:
+        cache[key] = build()
+    return cache[key]
+
+
 def _grid_configs(spec: ContestSpec, cond: Condition, damper: str, axis: Axis,
-                  topped: Mapping[str, set[str]], signs: SignMatrices
-                  ) -> dict[str, dict[str, Any]]:
+                  topped: Mapping[str, set[str]], signs: SignMatrices,
+                  cache: ConfigCache | None = None) -> dict[str, dict[str, Any]]:
     kind = damper_kind(damper)
     out = {}
     for point in grid_points(kind, axis):
         label = point_label(damper, kind, point)
         for s in range(_seeds(spec, kind, label, topped.get(cond.name, set()))):
-            out[_key(cond, seed_label(label, s))] = point_config(spec, cond, damper, point, s,
-                                                                  signs)
+            key = _key(cond, seed_label(label, s))
+            out[key] = _cached(cache, key, lambda p=point, s=s: point_config(
+                spec, cond, damper, p, s, signs))
     return out
 
 
-def _reference_configs(spec: ContestSpec, cond: Condition, signs: SignMatrices
-                       ) -> dict[str, dict[str, Any]]:
-    out = {_key(cond, "none"): point_config(spec, cond, "none", {}, 0, signs)}
+def _reference_configs(spec: ContestSpec, cond: Condition, signs: SignMatrices,
+                       cache: ConfigCache | None = None) -> dict[str, dict[str, Any]]:
+    key = _key(cond, "none")
+    out = {key: _cached(cache, key, lambda: point_config(spec, cond, "none", {}, 0, signs))}
     if "nn" in spec.dampers:
         for s in range(spec.front_seeds):
-            out[_key(cond, seed_label(CALIBRATED, s))] = point_config(
-                spec, cond, "nn", {}, s, signs, label=CALIBRATED)
+            key = _key(cond, seed_label(CALIBRATED, s))
+            out[key] = _cached(cache, key, lambda s=s: point_config(
+                spec, cond, "nn", {}, s, signs, label=CALIBRATED))
     return out
 
 
@@ -568,14 +586,15 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
     axes = {(c.name, d): _initial_axis(kinds[d], spec.per_decade)
             for c in spec.conditions for d in spec.dampers}
     topped: dict[str, set[str]] = {c.name: set() for c in spec.conditions}
+    cache: ConfigCache = {}
 
     def all_configs() -> dict[str, dict[str, Any]]:
         configs: dict[str, dict[str, Any]] = {}
         for cond in spec.conditions:
-            configs.update(_reference_configs(spec, cond, signs))
+            configs.update(_reference_configs(spec, cond, signs, cache))
             for d in spec.dampers:
                 configs.update(_grid_configs(spec, cond, d, axes[(cond.name, d)], topped,
-                                             signs))
+                                             signs, cache))
         return configs
 
     def points_of(cond: Condition, d: str) -> list[Point]:
@@ -632,8 +651,10 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
                 seeds = spec.front_seeds if kinds[d].seeded else 1
                 for dst in spec.conditions:
                     for s in range(seeds):
-                        transfer_configs[_key(dst, seed_label(p.label, s))] = point_config(
-                            spec, dst, d, p.values, s, signs)
+                        key = _key(dst, seed_label(p.label, s))
+                        transfer_configs[key] = _cached(
+                            cache, key, lambda dst=dst, d=d, p=p, s=s: point_config(
+                                spec, dst, d, p.values, s, signs))
     runner.ensure(transfer_configs)
     result.readings = readings_table(result)
     rows = []
