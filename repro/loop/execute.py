@@ -60,8 +60,28 @@ def run_facts(result: Any) -> dict[str, Any]:
 
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
-    from repro.control.registry import damper_source_sha256, make_damper
     from repro.loop.simulate import simulate
+
+    parts = build_run(config)
+    return simulate(parts.params, parts.motion, parts.duration, damper=parts.damper)
+
+
+@dataclass
+class RunParts:
+    """What a run's config builds: the parameter set, the trajectory, the simulated duration
+    (s) and the damper (None: rigid-body control only)."""
+
+    params: Any    # repro.model.params.Params
+    motion: Any    # repro.loop.trajectories.JointTrajectory
+    duration: float
+    damper: Any    # repro.control.base.Damper | None
+
+
+def build_run(config: Mapping[str, Any]) -> RunParts:
+    """The parts of a run from its plain-dict config (:func:`execute_run`'s, and the real-time
+    controller process's, :mod:`repro.loop.realtime`); ValueError if a user's damper file
+    changed since the run was configured."""
+    from repro.control.registry import damper_source_sha256, make_damper
     from repro.loop.trajectories import make_trajectory
 
     params = load_params_from_dict(config["params"])
@@ -76,7 +96,7 @@ def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopRes
     signs = design.get("sign_matrix")
     damper = make_damper(params, run["damper"], None if signs is None else np.array(signs),
                          design)
-    return simulate(params, motion, run["duration"], damper=damper)
+    return RunParts(params, motion, float(run["duration"]), damper)
 
 
 def result_columns(result: Any) -> dict[str, np.ndarray]:

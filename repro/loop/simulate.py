@@ -155,8 +155,8 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # Nothing in a loop without a damper reads the rope sensors (computed torque uses the
     # joints only): they are then read after the run from the logged deflections, all samples
     # at once, with the same numbers (RopeSensors.measure_run).
-    sense_in_loop = damper is not None or getattr(controller, "reads_deflections", True)
-    zeros3 = np.zeros(3)
+    sense_in_loop = senses_in_loop(controller, damper)
+    step = SampleController(controller, damper, sensors, sense_in_loop)
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         ref = references[k]
@@ -169,21 +169,20 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
             return None
         start = time.perf_counter()
         if sense_in_loop:
-            m[k], m_dot[k], estimate, rate_estimate = sensors.measure1(qs[:N_BASE],
-                                                                      qds[:N_BASE])
-            delta_hat[k] = estimate = np.array(estimate)
-            delta_dot_hat[k] = rate_estimate = np.array(rate_estimate)
-            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], estimate, rate_estimate)
+            readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
+            m[k], m_dot[k] = readings
+            out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, qs[:N_BASE], qds[:N_BASE],
+                            ref)
+            delta_hat[k], delta_dot_hat[k] = out.delta_hat, out.delta_dot_hat
         else:
-            meas = SampledMeasurement(t, q[N_BASE:], qd[N_BASE:], zeros3, zeros3)
-        u = controller.step(meas, ref)
-        if damper is not None:
-            u_d[k] = _damper_output(damper.step(meas, ref), t)
+            out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, None, None, ref)
+        u = out.u_c
+        if out.u_d is not None:
+            u_d[k] = out.u_d
         compute_time[k] = time.perf_counter() - start
         u_c[k] = u
-        if damper is not None:
-            for key, value in damper.state().items():
-                damper_log.setdefault(key, np.zeros(rows))[k] = value
+        for key, value in step.state().items():
+            damper_log.setdefault(key, np.zeros(rows))[k] = value
         total = u + u_d[k]
         if disturbance is not None:
             total = total + disturbance(t)
@@ -206,6 +205,63 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
         damper_state={key: v[:n] for key, v in damper_log.items()},
         compute_time=compute_time[:n], status="unstable" if outcome["reason"] else "ok",
         reason=reason, stop_time=float(log.t[-1]), params=params, warnings=notes)
+
+
+def senses_in_loop(controller: Controller, damper: Damper | None) -> bool:
+    """Whether the loop reads the rope sensors at every sample: a damper reads the deflection
+    estimate, and so does a controller unless it says ``reads_deflections = False``."""
+    return damper is not None or getattr(controller, "reads_deflections", True)
+
+
+@dataclass
+class ControlOutput:
+    """What the controller side gives for one sample: u_c (6,) N m (eq. 2), u_d (6,) N m (the
+    damper's, None without a damper) and the deflection estimate it used (m, rad, rad; None
+    when nothing reads the sensors in the loop)."""
+
+    u_c: np.ndarray
+    u_d: np.ndarray | None
+    delta_hat: np.ndarray | None
+    delta_dot_hat: np.ndarray | None
+
+
+class SampleController:
+    """The controller's side of one sample, the one code the batch loop (:func:`simulate`)
+    and the real-time controller process (:mod:`repro.loop.realtime`) run: the deflection
+    estimate from the rope readings (eq. 12), computed torque (eq. 2) and the damper, whose
+    torque is checked (:func:`_damper_output`). Which torque is applied when (the zero-order
+    hold, saturation) is the caller's: the plant's."""
+
+    def __init__(self, controller: Controller, damper: Damper | None, sensors: RopeSensors,
+                 sense_in_loop: bool) -> None:
+        self.controller = controller
+        self.damper = damper
+        self.sensors = sensors
+        self.sense_in_loop = sense_in_loop
+        self._zeros3 = np.zeros(3)
+
+    def step(self, t: float, theta: np.ndarray, theta_dot: np.ndarray,
+             m: list[float] | None, m_dot: list[float] | None, delta: list[float] | None,
+             delta_dot: list[float] | None, ref: Reference) -> ControlOutput:
+        """One sample at time ``t`` (s): joint encoders ``theta`` (6,) rad and ``theta_dot``
+        rad/s, rope readings ``m`` (3) m and ``m_dot`` m/s (ignored when the loop does not
+        sense), the true deflections ``delta``, ``delta_dot`` (read only by the ``true``
+        estimator) and the reference of the sample."""
+        if self.sense_in_loop:
+            estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
+            estimate, rate_estimate = np.array(estimate), np.array(rate_estimate)
+            meas = SampledMeasurement(t, theta, theta_dot, estimate, rate_estimate)
+        else:
+            estimate = rate_estimate = None
+            meas = SampledMeasurement(t, theta, theta_dot, self._zeros3, self._zeros3)
+        u = self.controller.step(meas, ref)
+        u_d = (_damper_output(self.damper.step(meas, ref), t) if self.damper is not None
+               else None)
+        return ControlOutput(u, u_d, estimate, rate_estimate)
+
+    def state(self) -> dict[str, float]:
+        """The damper's loggable scalars after the last step ({} without a damper)."""
+        return self.damper.state() if self.damper is not None else {}
 
 
 def _damper_output(u_d: object, t: float) -> np.ndarray:

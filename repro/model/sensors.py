@@ -628,11 +628,27 @@ class RopeSensors:
                  delta_dot: list[float]) -> tuple[list[float], list[float], list[float],
                                                   list[float]]:
         """:meth:`measure` on one sample's plain floats, for the 64 Hz loop: (m, m_dot,
-        delta_hat, delta_dot_hat) as lists; the same numbers as :meth:`measure`."""
+        delta_hat, delta_dot_hat) as lists; the same numbers as :meth:`measure`. It is
+        :meth:`read1` then :meth:`estimate1`, the two halves a rig splits between the sensors'
+        side and the controller's (:mod:`repro.loop.realtime`)."""
         m, m_dot = self._read1(delta, delta_dot)
+        return (m, m_dot, *self.estimate1(m, m_dot, delta, delta_dot))
+
+    def read1(self, delta: list[float],
+              delta_dot: list[float]) -> tuple[list[float], list[float]]:
+        """The readings (m, m_dot) (m, m/s, as lists) of one sample at the true deflections
+        ``delta`` (m, rad, rad) and rates: noise, A/D and the velocity filter, as
+        :meth:`measure1` takes them."""
+        return self._read1(delta, delta_dot)
+
+    def estimate1(self, m: list[float], m_dot: list[float], delta: list[float],
+                  delta_dot: list[float]) -> tuple[list[float], list[float]]:
+        """(delta_hat, delta_dot_hat) as lists from one sample's readings (eq. 12 or the
+        configured estimator; ``true`` returns ``delta`` and ``delta_dot``, the true
+        deflections, which only that estimator reads)."""
         if self.config.estimator == "true":
-            return m, m_dot, list(delta), list(delta_dot)
-        return (m, m_dot, *self._estimate1(m, m_dot))
+            return list(delta), list(delta_dot)
+        return self._estimate1(m, m_dot)
 
     def measure_run(self, delta: np.ndarray, delta_dot: np.ndarray) -> tuple[np.ndarray, ...]:
         """A whole run's readings and estimates at once, from its true deflections ``delta``
