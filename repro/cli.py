@@ -29,6 +29,7 @@ from repro.cli_common import (
     friendly_errors,
     open_executor,
 )
+from repro.cli_realtime import realtime_cmd
 from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
 from repro.model.params import load_params
 from repro.text import format_table
@@ -516,6 +517,7 @@ def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None
 
 _register_studies()
 main.add_command(animate_cmd)  # repro animate (issue 15)
+main.add_command(realtime_cmd)  # repro realtime (issue 27)
 
 if __name__ == "__main__":
     main()

@@ -25,7 +25,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("figures",),                                                    # every plot
     ("report.py", "compare.py", "figure_gates.py"),
     ("pipeline.py",),
-    ("cli.py", "cli_common.py", "cli_studies.py", "cli_animate.py"),
+    ("cli.py", "cli_common.py", "cli_studies.py", "cli_animate.py", "cli_realtime.py"),
 ]
 
 

@@ -31,3 +31,22 @@ class Reference:
     theta: np.ndarray         # (6,) rad
     theta_dot: np.ndarray     # (6,) rad/s
     theta_ddot: np.ndarray    # (6,) rad/s^2
+
+
+#: The timing signals of a real-time run (:mod:`repro.loop.realtime`), one per sample, as
+#: (name, unit, description): the run store lists them with the other signals.
+TIMING_SIGNALS: tuple[tuple[str, str, str], ...] = (
+    ("rt_release_jitter", "s", "real time: release of the sample's measurement minus its ideal "
+     "instant t0 + k Ts (monotonic clock)"),
+    ("rt_compute_time", "s", "real time: the controller's compute time for the sample "
+     "(estimate, computed torque, damper), on the controller's clock"),
+    ("rt_latency", "s", "real time: release of the measurement to arrival of its torques at "
+     "the plant (NaN: never arrived)"),
+    ("rt_miss", "-", "real time: 1 if the sample's torque missed its deadline (the previous "
+     "torque was held), else 0"),
+    ("rt_safe", "-", "real time: 1 if the safe torque was applied (controller lost), else 0"),
+    ("rt_lost_messages", "-", "real time: messages detected lost (sample-counter gaps) at this "
+     "sample"),
+    ("rt_duplicate_messages", "-", "real time: duplicated messages detected (and discarded) at "
+     "this sample"),
+)

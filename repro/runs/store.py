@@ -41,6 +41,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from repro.fileio import atomic_write
+from repro.model.signals import TIMING_SIGNALS
 from repro.provenance import code_version, git_commit, package_versions
 
 #: Default data directory (relative to the working directory).
@@ -85,6 +86,7 @@ def _signal_table() -> list[tuple[str, str, str]]:
         rows += [(f"{c}_ee{suffix}", "m", f"end-effector {c}, world frame, {what}")
                  for c in "xyz"]
     rows += [("nn_weight_norm", "-", "Euclidean norm of the neural damper's weight vector")]
+    rows += list(TIMING_SIGNALS)  # a real-time run's (repro.loop.realtime)
     return rows
 
 

@@ -1,0 +1,156 @@
+"""``repro realtime EXPERIMENT:LABEL``: a run with its controller in its own process, paced at
+the sample rate by the wall clock (issue 27); registered on the main group by ``repro.cli``.
+
+A thin shell over :func:`repro.runs.realtime.run_realtime_stored`; the live view
+(``--live``) is :mod:`repro.figures.live` in a process of its own when a display exists, else a
+one-line status on the terminal.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from repro.cli_common import DURATION, friendly_errors
+from repro.model.params import ParamsError
+from repro.text import format_table
+
+#: Terminal status lines per second with --live and no display.
+STATUS_RATE = 4.0
+
+
+def has_display() -> bool:
+    """Whether a window can be opened (an X11 or Wayland display, or macOS/Windows)."""
+    if sys.platform in ("darwin", "win32"):
+        return True
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class TerminalStatus:
+    """``--live`` without a display: one status line, rewritten in place at STATUS_RATE."""
+
+    def __init__(self, stream: Any = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.last = -1.0
+        self.misses = 0
+        self.latency: list[float] = []
+
+    def __call__(self, k: int, t: float, m: np.ndarray, timing: Mapping[str, float]) -> None:
+        self.misses += int(timing["rt_miss"])
+        if timing["rt_latency"] == timing["rt_latency"]:  # not NaN
+            self.latency.append(timing["rt_latency"])
+        now = time.monotonic()
+        if now - self.last < 1.0 / STATUS_RATE:
+            return
+        self.last = now
+        lat = f"{1e3 * max(self.latency[-64:]):.2f} ms" if self.latency else "-"
+        safe = "  SAFE TORQUE" if timing["rt_safe"] else ""
+        self.stream.write(f"\rt = {t:6.2f} s  m2 = {1e3 * m[1]:+8.3f} mm  m3 = "
+                          f"{1e3 * m[2]:+8.3f} mm  latency (max, last 1 s) {lat}  misses "
+                          f"{self.misses}{safe}   ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+class LiveWindow:
+    """``--live`` with a display: the viewer program, fed one line per sample through a pipe
+    that never blocks the plant (a line the viewer cannot take yet is dropped)."""
+
+    def __init__(self) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "repro.figures.live"],
+                                     stdin=subprocess.PIPE)
+        assert self.proc.stdin is not None
+        os.set_blocking(self.proc.stdin.fileno(), False)
+        self.fd = self.proc.stdin.fileno()
+
+    def __call__(self, k: int, t: float, m: np.ndarray, timing: Mapping[str, float]) -> None:
+        line = f"{t:.6f} {m[0]:.9g} {m[1]:.9g} {m[2]:.9g} {int(timing['rt_miss'])}\n"
+        try:
+            os.write(self.fd, line.encode())
+        except (BlockingIOError, BrokenPipeError):
+            pass  # the viewer is behind or closed: the run goes on
+
+    def close(self) -> None:
+        assert self.proc.stdin is not None
+        try:
+            self.proc.stdin.close()
+        except OSError:
+            pass
+
+
+@click.command("realtime", short_help="A run with the controller in its own process, at 64 Hz "
+               "of wall-clock time.")
+@click.argument("run")
+@click.option("--duration", type=DURATION,
+              help="Simulated (= wall-clock) seconds (default: the experiment's duration).")
+@click.option("--live", is_flag=True,
+              help="Draw the sensors' traces as they arrive: a window when a display exists, "
+                   "a one-line terminal status otherwise.")
+@click.option("--safe-torque", type=click.Choice(["gravity", "hold"]), default="gravity",
+              show_default=True,
+              help="What the plant applies when the controller is lost: the controller "
+                   "model's gravity torque at the measured joints, or the last torque held.")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
+              show_default=True, help="The run store.")
+@friendly_errors
+def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
+                 data_dir: Path) -> None:
+    """Run RUN (EXPERIMENT:LABEL, e.g. fig8:nn) in real time: the plant (the same Exudyn
+    model) advances in lockstep with the monotonic clock, simulated time = wall time; the
+    controller and its damper run in a separate process and exchange measurements and torques
+    with it over ZeroMQ, once per sample. A torque that misses its deadline (0.75 Ts after the
+    measurement's release) is not applied: the plant holds the previous one. A controller
+    that dies or stalls is detected within two samples; the plant then applies the safe
+    torque for 0.5 s and the run ends as "failed: controller lost". The run is stored with the
+    batch run's columns, the timing columns (rt_*) and a timing summary (printed: p50, p99 and
+    max of compute time, latency and release jitter, in ms; misses)."""
+    from repro.loop.realtime import ControllerLost, RealtimeSettings
+    from repro.runs.realtime import resolve_run_name, run_realtime_stored, timing_rows
+    from repro.runs.store import RunStore
+
+    store = RunStore(data_dir)
+    label, config = resolve_run_name(run, duration, store)
+    try:
+        settings = RealtimeSettings(safe_torque=safe_torque)
+    except ValueError as e:
+        raise ParamsError(str(e)) from None
+    observer: Any = None
+    if live:
+        observer = LiveWindow() if has_display() else TerminalStatus()
+    click.echo(f"{label}: {config['run']['duration']:g} s in real time at "
+               f"{config['params']['simulation']['sample_rate']:g} Hz ...", err=True)
+    try:
+        stored, out = run_realtime_stored(config, store, settings, label=label,
+                                          observer=observer)
+    except ControllerLost as e:
+        click.echo(f"error: {e}", err=True)
+        sys.exit(1)
+    finally:
+        if observer is not None:
+            observer.close()
+    s = out.summary
+    click.echo(format_table(timing_rows(s), ["quantity", "p50", "p99", "max"]) + "  (ms)")
+    click.echo(f"samples {s['samples']}, deadline {s['deadline_s'] * 1e3:.2f} ms after "
+               f"release, misses {s['misses']}, late replies {s['late_replies']}, never "
+               f"answered {s['never_answered']}, messages lost "
+               f"{s['measurements_lost'] + s['replies_lost']}, duplicated "
+               f"{s['measurements_duplicated'] + s['replies_duplicated']}, safe samples "
+               f"{s['safe_samples']}")
+    click.echo(f"status {stored.status}{': ' + stored.reason if stored.reason else ''}")
+    click.echo(f"stored {stored.path} ({TRANSPORT_NOTE})")
+    if stored.status == "failed":
+        sys.exit(1)
+
+
+TRANSPORT_NOTE = "transport: ZeroMQ PAIR over ipc"

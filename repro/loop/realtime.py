@@ -1,0 +1,727 @@
+"""The closed loop in real time: the controller in its own process, paced by the wall clock,
+against the plant advancing in lockstep, over ZeroMQ (issue 27).
+
+Two processes:
+
+* **The plant side** (this process, :func:`run_realtime`): the Exudyn plant
+  (:class:`repro.model.plant.ExudynPlant`), the rope sensors' readings (noise, A/D: the sensors'
+  half of :meth:`repro.model.sensors.RopeSensors.read1`) and a supervisor. Simulated time is
+  wall time (times ``time_scale``): sample k is *released* (its measurement sent) at the
+  monotonic clock's ``t0 + k Ts``; the plant integrates much faster than real time, so it
+  waits for that instant.
+* **The controller process** (:func:`_controller_main`, started with ``spawn``): the deflection
+  estimate (eq. 12), computed torque (eq. 2) and the damper: the very per-sample code of the
+  batch loop (:class:`repro.loop.simulate.SampleController`), built from the same run config
+  (:func:`repro.loop.execute.build_run`). It answers each measurement with its torques.
+
+**Deadline.** The batch loop applies the torque computed from the measurement at t_k over
+[t_k, t_k+1) (zero-order hold, no computation delay). The real-time loop keeps that timing, so
+that batch and real time are the same run when nothing is late: the torque of sample k must
+reach the plant by its deadline ``t_k + DEADLINE_FRACTION Ts`` (wall clock); the plant then
+integrates the step [t_k, t_k+1) with it, in the rest of the period, and releases sample k+1
+at t_k+1. A torque that arrives after its deadline is not applied: the plant holds the torque
+it applied over the previous sample (a zero-order hold that was not refreshed; before the first
+sample, the torque that holds the closed loop's rest state), records a miss, and logs the late
+torque in the row it belonged to. A rig that applies u_k when it arrives would add up to the
+deadline's delay; this loop states the computation's timing, it does not model that delay.
+
+**Faults.** The supervisor declares the controller lost when a sample misses its deadline and
+the controller's process has ended, or no message at all came from it for
+``LOST_AFTER_SAMPLES`` consecutive samples (a stalled process): within two samples either way.
+From that sample on the plant applies the safe torque (``SAFE_TORQUES``), records it (column
+``rt_safe``), runs on for ``SAFE_STOP_TIME`` and ends the run as "failed: controller lost ...";
+every sample up to then is kept. Every message carries a counter (measurements: the sample
+index k; replies: their own sequence number), so a message lost or duplicated by the transport
+is detected by a gap or a repeat: measurements by the controller (it reports the counts in its
+replies), replies by the plant; duplicates are discarded.
+
+**Transport: ZeroMQ** (``pyzmq``, a PAIR socket over ``ipc://``). Chosen over shared memory
+because every receive then has a timeout (``poll``), so a killed or stalled peer is a timeout,
+never a lock held by a dead process or a segment left in /dev/shm; because messages are framed
+(no torn reads of a half-written sample); and because the same code runs over ``tcp://``
+between two machines, the step towards a controller on real hardware. Its cost (tens of
+microseconds per message here) is small against the 15.6 ms period, and it is measured: it is
+in the recorded latency.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import struct
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from repro.model.plant import N_BASE
+from repro.model.signals import TIMING_SIGNALS
+
+#: Fraction of the sample period Ts after a sample's release by which its torque must arrive.
+#: The rest of the period (25 %, 3.9 ms at 64 Hz) is the plant's: it integrates the step in
+#: about 0.2 ms here, so the margin covers a loaded two-core machine's scheduling delays.
+DEADLINE_FRACTION = 0.75
+#: Consecutive samples without any message from the controller after which it is lost (the
+#: issue's "within two samples"); a controller whose process has ended is lost at once.
+LOST_AFTER_SAMPLES = 2
+#: What the plant applies once the controller is lost: "gravity" (the controller model's
+#: gravity torque at the measured joint angles, recomputed each sample by the supervisor: the
+#: arm neither falls nor is driven; the default) or "hold" (the last applied torque, held).
+SAFE_TORQUES = ("gravity", "hold")
+DEFAULT_SAFE_TORQUE = "gravity"
+#: s the plant runs on under the safe torque after the controller is lost (or to the run's
+#: end), so the record shows what the arm does while the fault is handled; then the run ends.
+SAFE_STOP_TIME = 0.5
+#: s the plant waits for the controller process to start (spawn, imports, building the damper
+#: and the trajectory) and say hello: generous, a loaded machine takes seconds.
+STARTUP_TIMEOUT = 120.0
+#: s between the hello and the first release, so both sides start on the clock ready.
+START_LEAD = 0.05
+#: s the controller waits for a message before it concludes the plant is gone and exits.
+PLANT_SILENCE = 10.0
+#: s the plant waits for the controller process to exit after the stop message, then kills it.
+SHUTDOWN_TIMEOUT = 5.0
+#: The transport, as recorded with the run.
+TRANSPORT = "zeromq PAIR over ipc (pyzmq)"
+
+_NS = 1e-9  # s per ns
+# measurement: k, release time (ns, monotonic); then float64: t, theta(6), theta_dot(6),
+# m(3), m_dot(3), delta(3), delta_dot(3): 25 values
+_MEAS_HEAD = struct.Struct("<qq")
+_MEAS_LEN = 25
+# reply: k, reply sequence, received (ns), sent (ns), measurements missing, measurements
+# duplicated, measurements skipped (superseded while the controller was busy), all cumulative;
+# then float64: compute time (s), u_c(6), u_d(6), has u_d, delta_hat(3), delta_dot_hat(3)
+_REPLY_HEAD = struct.Struct("<qqqqqqq")
+_REPLY_LEN = 20
+
+
+@dataclass(frozen=True)
+class RealtimeSettings:
+    """How a real-time run is paced and what it does on a fault: stored in the run's config
+    (its ``realtime`` entry), so a real-time run is never mistaken for the batch run."""
+
+    deadline_fraction: float = DEADLINE_FRACTION   # of Ts, after the release
+    safe_torque: str = DEFAULT_SAFE_TORQUE          # one of SAFE_TORQUES
+    time_scale: float = 1.0   # wall s per simulated s: 1 is real time; > 1 slower (tests)
+    lost_after_samples: int = LOST_AFTER_SAMPLES
+    safe_stop_time: float = SAFE_STOP_TIME          # s simulated
+
+    def __post_init__(self) -> None:
+        if not 0.0 < self.deadline_fraction <= 1.0:
+            raise ValueError(f"realtime.deadline_fraction: expected 0 < f <= 1, got "
+                             f"{self.deadline_fraction!r}")
+        if self.safe_torque not in SAFE_TORQUES:
+            raise ValueError(f"realtime.safe_torque: expected one of {', '.join(SAFE_TORQUES)}"
+                             f", got {self.safe_torque!r}")
+        if not (math.isfinite(self.time_scale) and 0.1 <= self.time_scale <= 100.0):
+            raise ValueError(f"realtime.time_scale: expected 0.1 .. 100, got "
+                             f"{self.time_scale!r}")
+        if not 1 <= self.lost_after_samples <= 100:
+            raise ValueError("realtime.lost_after_samples: expected 1 .. 100")
+        if not (math.isfinite(self.safe_stop_time) and self.safe_stop_time >= 0.0):
+            raise ValueError("realtime.safe_stop_time: expected a finite number >= 0 s")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings as the run's config stores them (with the transport)."""
+        return {"deadline_fraction": self.deadline_fraction, "safe_torque": self.safe_torque,
+                "time_scale": self.time_scale, "lost_after_samples": self.lost_after_samples,
+                "safe_stop_time": self.safe_stop_time, "transport": TRANSPORT}
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> RealtimeSettings:
+        return cls(**{k: v for k, v in data.items() if k != "transport"})
+
+
+@dataclass(frozen=True)
+class Faults:
+    """Faults injected for the tests (a rig's transport and controller failures): at sample
+    index k, ``kill_at`` kills the controller process (SIGKILL) and ``stop_at`` stalls it
+    (SIGSTOP) just before the release; the plant does not send the measurements of
+    ``drop_measurements`` and sends those of ``duplicate_measurements`` twice; the controller
+    does not send the replies to ``drop_replies`` and sends those to ``duplicate_replies``
+    twice."""
+
+    kill_at: int | None = None
+    stop_at: int | None = None
+    drop_measurements: frozenset[int] = frozenset()
+    duplicate_measurements: frozenset[int] = frozenset()
+    drop_replies: frozenset[int] = frozenset()
+    duplicate_replies: frozenset[int] = frozenset()
+
+    def controller_side(self) -> dict[str, list[int]]:
+        return {"drop_replies": sorted(self.drop_replies),
+                "duplicate_replies": sorted(self.duplicate_replies)}
+
+
+#: The timing columns of a real-time run (name: unit), besides the batch run's (their
+#: descriptions: repro.model.signals.TIMING_SIGNALS).
+TIMING_COLUMNS = {name: unit for name, unit, _ in TIMING_SIGNALS}
+
+
+@dataclass
+class RealtimeResult:
+    """A real-time run: the batch loop's result (:class:`repro.loop.simulate.ClosedLoopResult`,
+    ``status`` "failed" with the reason when the controller was lost), the timing columns of
+    :data:`TIMING_COLUMNS` (each (N+1,)) and their summary (:func:`timing_summary`)."""
+
+    result: Any
+    timing: dict[str, np.ndarray]
+    summary: dict[str, Any]
+    settings: RealtimeSettings
+    events: list[str] = field(default_factory=list)
+
+
+def _percentiles(x: np.ndarray) -> dict[str, float | None]:
+    x = x[np.isfinite(x)]
+    if not len(x):
+        return {"p50": None, "p99": None, "max": None}
+    return {"p50": float(np.percentile(x, 50)), "p99": float(np.percentile(x, 99)),
+            "max": float(np.max(x))}
+
+
+def timing_summary(timing: Mapping[str, np.ndarray], counts: Mapping[str, Any]
+                   ) -> dict[str, Any]:
+    """p50, p99 and max (s) of the compute time, the latency and the release jitter, and the
+    counts (misses, safe samples, messages lost or duplicated, ...)."""
+    return {"compute_time_s": _percentiles(np.asarray(timing["rt_compute_time"])),
+            "latency_s": _percentiles(np.asarray(timing["rt_latency"])),
+            "release_jitter_s": _percentiles(np.asarray(timing["rt_release_jitter"])),
+            "misses": int(np.nansum(timing["rt_miss"])),
+            "safe_samples": int(np.nansum(timing["rt_safe"])),
+            **dict(counts)}
+
+
+# ---------------------------------------------------------------------------------------------
+# The controller process
+
+
+def _controller_main(endpoint: str, config: dict[str, Any], faults: dict[str, list[int]],
+                     parent: int) -> None:
+    """The controller process: build the run's controller side, say hello, then answer every
+    measurement (the newest one when several wait) until the stop message or the plant's
+    silence. Any error is sent as one line and ends the process."""
+    import zmq
+
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.PAIR)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(endpoint)
+    try:
+        _serve(sock, config, faults, parent)
+    except Exception as e:  # noqa: BLE001 - the plant records the reason, the run fails
+        try:
+            sock.send_multipart([b"E", " ".join(f"{type(e).__name__}: {e}".split()).encode()])
+        except zmq.ZMQError:
+            pass
+    finally:
+        sock.close(0)
+        ctx.term()
+
+
+def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], parent: int
+           ) -> None:
+    import zmq
+
+    from repro.control.computed_torque import ComputedTorque
+    from repro.loop.execute import build_run
+    from repro.loop.simulate import SampleController, senses_in_loop
+    from repro.loop.trajectories import sample
+    from repro.model.sensors import RopeSensors
+    from repro.model.signals import Reference
+
+    parts = build_run(config)
+    params = parts.params
+    ts = 1.0 / params.simulation.sample_rate
+    rows = int(round(parts.duration / ts)) + 1
+    theta_des, theta_dot_des, theta_ddot_des = sample(parts.motion, np.arange(rows) * ts)
+    references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
+                  for k in range(rows)]
+    controller = ComputedTorque.from_params(params)
+    sensors = RopeSensors.from_params(params)
+    controller.reset()  # as the batch loop: reset, (the plant's equilibrium), reset
+    controller.reset()
+    sensors.reset()
+    if parts.damper is not None:
+        parts.damper.reset()
+    sense = senses_in_loop(controller, parts.damper)
+    step = SampleController(controller, parts.damper, sensors, sense)
+    _warm_up(step, references[0])
+    drop = set(faults.get("drop_replies", ()))
+    duplicate = set(faults.get("duplicate_replies", ()))
+    sock.send_multipart([b"H", json.dumps({"pid": os.getpid(), "senses": sense}).encode()])
+    last_k, seq = -1, 0
+    missing = duplicated = skipped = 0
+    silence_ms = int(PLANT_SILENCE * 1000)
+    while True:
+        if not sock.poll(silence_ms) or os.getppid() != parent:
+            return  # the plant is gone
+        newest = None
+        while True:  # every waiting message: the newest measurement is answered
+            try:
+                frames = sock.recv_multipart(zmq.NOBLOCK)
+            except zmq.Again:
+                break
+            received = time.monotonic_ns()
+            if frames[0] == b"S":
+                return
+            if frames[0] != b"M":
+                continue
+            k, released = _MEAS_HEAD.unpack(frames[1])
+            if k <= last_k or (newest is not None and k <= newest[0]):
+                duplicated += 1
+                continue
+            gap_from = newest[0] if newest is not None else last_k
+            missing += k - gap_from - 1
+            if newest is not None:
+                skipped += 1
+            newest = (k, released, received, frames[2])
+        if newest is None:
+            continue
+        k, _released, received, payload = newest
+        last_k = k
+        v = np.frombuffer(payload, dtype=np.float64)
+        t = float(v[0])
+        start = time.perf_counter()
+        out = step.step(t, v[1:7].copy(), v[7:13].copy(), v[13:16].tolist(),
+                        v[16:19].tolist(), v[19:22].tolist(), v[22:25].tolist(),
+                        references[k])
+        compute = time.perf_counter() - start
+        state = step.state()
+        body = np.empty(_REPLY_LEN)
+        body[0] = compute
+        body[1:7] = out.u_c
+        body[7:13] = out.u_d if out.u_d is not None else 0.0
+        body[13] = 0.0 if out.u_d is None else 1.0
+        body[14:17] = out.delta_hat if out.delta_hat is not None else math.nan
+        body[17:20] = out.delta_dot_hat if out.delta_dot_hat is not None else math.nan
+        if k in drop:
+            seq += 1  # the reply is numbered and lost on the way
+            continue
+        for _ in range(2 if k in duplicate else 1):
+            head = _REPLY_HEAD.pack(k, seq, received, time.monotonic_ns(), missing, duplicated,
+                                    skipped)
+            try:  # never blocks: if the plant is gone, the silence ends this process
+                sock.send_multipart([b"R", head, body.tobytes(), json.dumps(state).encode()],
+                                    zmq.NOBLOCK)
+            except zmq.Again:
+                pass
+        seq += 1
+
+
+def _warm_up(step: Any, ref: Any) -> None:
+    """One step of a copy of the controller side at rest (first calls of numpy and Pinocchio
+    are slower than the rest): the real one starts untouched. A damper that cannot be copied
+    is not warmed."""
+    import copy
+
+    try:
+        twin = copy.deepcopy(step)
+        zeros3 = [0.0, 0.0, 0.0]
+        twin.step(0.0, np.array(ref.theta), np.zeros(6), zeros3, zeros3, zeros3, zeros3, ref)
+        twin.state()
+    except Exception:  # noqa: BLE001, S110 - warming is optional; the run itself reports
+        pass
+
+
+# ---------------------------------------------------------------------------------------------
+# The plant side
+
+
+class ControllerLost(RuntimeError):
+    """The controller process did not start or say hello in time."""
+
+
+class _Controller:
+    """The controller process: ``python -m repro.loop.realtime ENDPOINT`` (a program of its
+    own, as a controller on a rig would be, and independent of how the plant's program was
+    started), the run's config and the faults to inject on its stdin as JSON, its stderr kept
+    in ``folder`` for the failure's reason."""
+
+    def __init__(self, endpoint: str, config: Mapping[str, Any], faults: Faults,
+                 folder: Path) -> None:
+        import subprocess
+        import sys
+
+        env = dict(os.environ)
+        # the parent's import path: the package and a user's damper module import alike
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        self._stderr_path = folder / "controller.err"
+        self._stderr = open(self._stderr_path, "wb")  # noqa: SIM115 - closed in close()
+        self._popen = subprocess.Popen(
+            [sys.executable, "-m", "repro.loop.realtime", endpoint, str(os.getpid())],
+            stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._stderr, env=env)
+        assert self._popen.stdin is not None
+        with _suppress(BrokenPipeError):
+            self._popen.stdin.write(json.dumps({"config": config,
+                                                "faults": faults.controller_side()}).encode())
+            self._popen.stdin.close()
+        self.pid = self._popen.pid
+
+    @property
+    def exitcode(self) -> int | None:
+        """None while the process runs, else its exit code (-N: killed by signal N)."""
+        return self._popen.poll()
+
+    def stderr_tail(self, chars: int = 300) -> str:
+        """The end of what the process wrote on stderr, on one line."""
+        try:
+            text = self._stderr_path.read_text(errors="replace")
+        except OSError:
+            return ""
+        return " ".join(text.split())[-chars:]
+
+    def stop(self, sock: Any) -> None:
+        """The stop message, then SIGKILL if it has not exited within SHUTDOWN_TIMEOUT (a
+        stalled process is continued first, so it can read the stop)."""
+        import subprocess
+
+        import zmq
+
+        if self.exitcode is None:
+            with _suppress():
+                os.kill(self.pid, signal.SIGCONT)
+            with _suppress(zmq.ZMQError):
+                sock.send_multipart([b"S"], zmq.NOBLOCK)
+            try:
+                self._popen.wait(SHUTDOWN_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                self._popen.kill()
+                self._popen.wait(SHUTDOWN_TIMEOUT)
+
+    def close(self) -> None:
+        self._stderr.close()
+        with _suppress():
+            self._stderr_path.unlink()
+
+
+def _sleep_until(deadline_ns: int) -> None:
+    remaining = deadline_ns - time.monotonic_ns()
+    if remaining > 0:
+        time.sleep(remaining * _NS)
+
+
+#: Called after every sample with (k, t s, readings m (3,) m, the sample's timing row).
+Observer = Callable[[int, float, np.ndarray, Mapping[str, float]], None]
+
+
+def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = None,
+                 faults: Faults | None = None, observer: Observer | None = None
+                 ) -> RealtimeResult:
+    """Run the closed loop of the run ``config`` (the plain dict of
+    :func:`repro.runs.experiment.run_config`) in real time: the controller in its own process,
+    the plant paced by the wall clock (module docstring: deadline, faults, transport).
+
+    Returns the batch loop's result (same columns; "failed: controller lost ..." or "failed:
+    controller error ..." when it failed) with the timing columns and their summary.
+    ``observer(k, t, m, timing)`` is called after every sample (the live view); it runs in the
+    plant's slack and should take well under a millisecond. ``faults``: test hooks."""
+    import zmq
+
+    from repro.control.computed_torque import ComputedTorque
+    from repro.loop.simulate import ClosedLoopResult, _instability, closed_loop_equilibrium
+    from repro.loop.trajectories import make_trajectory, sample
+    from repro.model.params import load_params_from_dict
+    from repro.model.plant import ExudynPlant
+    from repro.model.puma import gravity_torques
+    from repro.model.sensors import RopeSensors
+    from repro.model.signals import Reference
+
+    settings = settings if settings is not None else RealtimeSettings()
+    faults = faults if faults is not None else Faults()
+    params = load_params_from_dict(config["params"])
+    run = config["run"]
+    motion = make_trajectory(params, run["trajectory"])
+    plant = ExudynPlant(params)
+    # the plant side's own copy of the controller model: the closed loop's rest state (as the
+    # batch loop computes it) and the gravity torque of the safe stop
+    model_ct = ComputedTorque.from_params(params)
+    sensors = RopeSensors.from_params(params)
+    ts = 1.0 / params.simulation.sample_rate
+    n_samples = int(round(float(run["duration"]) / ts))
+    rows = n_samples + 1
+    theta_des, theta_dot_des, theta_ddot_des = sample(motion, np.arange(rows) * ts)
+    ref0 = Reference(theta_des[0], theta_dot_des[0], theta_ddot_des[0])
+    model_ct.reset()
+    q0 = closed_loop_equilibrium(plant.tree, model_ct, ref0)
+    rest_torque = model_ct.step(_measurement(q0), ref0)  # holds q0: the hold before sample 0
+    delta0 = q0[:N_BASE].tolist()
+    theta_des_lists = theta_des.tolist()
+    bound_delta = params.simulation.unstable_deflection.tolist()
+    bound_error = params.simulation.unstable_joint_error
+    sensors.reset()
+
+    u_c = np.full((rows, 6), math.nan)
+    u_d = np.full((rows, 6), math.nan)
+    m = np.zeros((rows, 3))
+    m_dot = np.zeros((rows, 3))
+    delta_hat = np.full((rows, 3), math.nan)
+    delta_dot_hat = np.full((rows, 3), math.nan)
+    timing = {name: np.full(rows, math.nan) for name in TIMING_COLUMNS}
+    for name in ("rt_miss", "rt_safe", "rt_lost_messages", "rt_duplicate_messages"):
+        timing[name][:] = 0.0
+    damper_log: dict[str, np.ndarray] = {}
+    answered = np.zeros(rows, dtype=bool)   # a reply (on time or late) came for the sample
+    counts = {"late_replies": 0, "never_answered": 0, "measurements_lost": 0,
+              "measurements_duplicated": 0, "replies_lost": 0, "replies_duplicated": 0,
+              "controller_skipped": 0, "measurements_undeliverable": 0}
+    events: list[str] = []
+    period_ns = int(round(ts * settings.time_scale * 1e9))
+    deadline_ns = int(round(settings.deadline_fraction * ts * settings.time_scale * 1e9))
+    safe_samples = int(round(settings.safe_stop_time / ts))
+
+    tmp = tempfile.mkdtemp(prefix="repro-rt-")
+    endpoint = f"ipc://{Path(tmp) / 'loop'}"
+    zctx = zmq.Context()
+    sock = zctx.socket(zmq.PAIR)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.bind(endpoint)
+    proc = _Controller(endpoint, config, faults, Path(tmp))
+    state: dict[str, Any] = {"reason": "", "failed": "", "lost_at": None, "last_seq": -1,
+                             "last_message_k": -1, "prev": np.asarray(rest_torque, float),
+                             "end_at": None, "totals": (0, 0, 0)}
+    try:
+        hello = _wait_hello(sock, proc)
+        sense = bool(hello["senses"])
+
+        def handle(frames: list[bytes], arrived: int, k_now: int) -> bool:
+            """One message from the controller; True if it is sample ``k_now``'s torque."""
+            kind = frames[0]
+            if kind == b"E":
+                state["failed"] = f"controller error: {frames[1].decode(errors='replace')}"
+                return False
+            if kind != b"R":
+                return False
+            k, seq, _recv, _sent, missing, duplicated, skipped = _REPLY_HEAD.unpack(frames[1])
+            if seq <= state["last_seq"]:
+                counts["replies_duplicated"] += 1
+                timing["rt_duplicate_messages"][k_now] += 1
+                return False
+            if seq > state["last_seq"] + 1:
+                lost = seq - state["last_seq"] - 1
+                counts["replies_lost"] += lost
+                timing["rt_lost_messages"][k_now] += lost
+            state["last_seq"] = seq
+            state["last_message_k"] = k_now
+            old = state["totals"]
+            new_missing, new_dups = missing - old[0], duplicated - old[1]
+            if new_missing:
+                counts["measurements_lost"] += new_missing
+                timing["rt_lost_messages"][k_now] += new_missing
+            if new_dups:
+                counts["measurements_duplicated"] += new_dups
+                timing["rt_duplicate_messages"][k_now] += new_dups
+            counts["controller_skipped"] += skipped - old[2]
+            state["totals"] = (missing, duplicated, skipped)
+            if not 0 <= k < rows or answered[k]:
+                return False
+            body = np.frombuffer(frames[2], dtype=np.float64)
+            answered[k] = True
+            timing["rt_compute_time"][k] = body[0]
+            timing["rt_latency"][k] = (arrived - release_ns[k]) * _NS
+            u_c[k] = body[1:7]
+            u_d[k] = body[7:13]
+            delta_hat[k], delta_dot_hat[k] = body[14:17], body[17:20]
+            for key, value in json.loads(frames[3]).items():
+                damper_log.setdefault(key, np.full(rows, math.nan))[k] = value
+            if k != k_now:
+                counts["late_replies"] += 1
+            return k == k_now
+
+        release_ns = np.zeros(rows, dtype=np.int64)
+        t0 = time.monotonic_ns() + int(START_LEAD * 1e9)
+
+        def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
+            qs, qds = q.tolist(), qd.tolist()
+            reason = _instability(qs, qds, delta0, theta_des_lists[k], bound_delta,
+                                  bound_error)
+            if reason:
+                state["reason"] = f"{reason} at t = {t:.4f} s"
+                return None
+            if state["end_at"] is not None and k >= state["end_at"]:
+                return None  # the safe stop is over
+            readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
+            m[k], m_dot[k] = readings
+            ideal = t0 + k * period_ns
+            if state["lost_at"] is None and not state["failed"]:
+                if faults.kill_at == k:
+                    os.kill(proc.pid, signal.SIGKILL)
+                if faults.stop_at == k:
+                    os.kill(proc.pid, signal.SIGSTOP)
+            _sleep_until(ideal)
+            on_time = False
+            if state["lost_at"] is None and not state["failed"]:
+                payload = np.concatenate([[t], q[N_BASE:], qd[N_BASE:], *readings,
+                                          q[:N_BASE], qd[:N_BASE]])
+                message = [b"M", b"", payload.tobytes()]
+                release_ns[k] = time.monotonic_ns()
+                message[1] = _MEAS_HEAD.pack(k, int(release_ns[k]))
+                if k not in faults.drop_measurements:
+                    for _ in range(2 if k in faults.duplicate_measurements else 1):
+                        try:  # never blocks: a peer that is gone is the deadline's business
+                            sock.send_multipart(message, zmq.NOBLOCK)
+                        except zmq.Again:
+                            counts["measurements_undeliverable"] += 1
+                timing["rt_release_jitter"][k] = (release_ns[k] - ideal) * _NS
+                due = ideal + deadline_ns
+                while not on_time and not state["failed"]:
+                    wait_ms = (due - time.monotonic_ns()) / 1e6
+                    if wait_ms <= 0 or not sock.poll(max(1, math.ceil(wait_ms))):
+                        if time.monotonic_ns() >= due:
+                            break
+                        continue
+                    frames = sock.recv_multipart()
+                    arrived = time.monotonic_ns()
+                    if handle(frames, arrived, k) and arrived > due:
+                        # it came, but after its deadline: late, not applied
+                        counts["late_replies"] += 1
+                        break
+                    on_time = answered[k] and arrived <= due
+                if not on_time:
+                    timing["rt_miss"][k] = 1.0
+                    silent = k - max(state["last_message_k"], -1)
+                    if state["failed"]:
+                        _lose(state, k, t, state["failed"], safe_samples, events)
+                    elif proc.exitcode is not None:
+                        _lose(state, k, t, f"controller lost: its process ended (exit code "
+                              f"{proc.exitcode}) at t = {t:.4f} s", safe_samples, events)
+                    elif silent >= settings.lost_after_samples and k >= 1:
+                        _lose(state, k, t, f"controller lost: no message for "
+                              f"{settings.lost_after_samples} samples at t = {t:.4f} s",
+                              safe_samples, events)
+            if state["lost_at"] is not None:
+                timing["rt_safe"][k] = 1.0
+                if settings.safe_torque == "gravity":
+                    torque = gravity_torques(model_ct.model, q[N_BASE:])
+                else:
+                    torque = state["prev"]
+            elif on_time:
+                torque = u_c[k] + u_d[k]
+            else:
+                torque = state["prev"]  # the hold: the torque applied over the last sample
+            applied = np.minimum(np.maximum(torque, -plant.torque_limit), plant.torque_limit)
+            state["prev"] = applied
+            if observer is not None:
+                observer(k, t, m[k], {name: float(col[k]) for name, col in timing.items()})
+            return torque
+
+        log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample)
+    finally:
+        _shutdown(sock, proc)
+        zctx.term()
+        proc.close()
+        with _suppress():
+            (Path(tmp) / "loop").unlink(missing_ok=True)
+            os.rmdir(tmp)
+    n = len(log.t)
+    unstable = bool(state["reason"])
+    measured = n - 1 if unstable or (state["end_at"] is not None and n < rows) else n
+    counts["never_answered"] = int(np.sum(~answered[:measured] & (timing["rt_safe"][:measured]
+                                                                  == 0)))
+    if not sense:
+        # as the batch loop: nothing read the estimate in the loop; the estimates of the
+        # readings taken, sample by sample (the numbers of RopeSensors.measure_run)
+        for k in range(measured):
+            est, rate = sensors.estimate1(m[k].tolist(), m_dot[k].tolist(),
+                                          log.q[k, :N_BASE].tolist(),
+                                          log.qd[k, :N_BASE].tolist())
+            delta_hat[k], delta_dot_hat[k] = est, rate
+        u_d[~np.isnan(u_c[:, 0])] = 0.0
+    if n > measured:  # the row that stopped the run was never measured
+        m[measured:], m_dot[measured:] = 0.0, 0.0
+        delta_hat[measured:] = delta_dot_hat[measured:] = 0.0
+    notes = tuple(sensors.saturation(log.t[:measured], m[:measured], m_dot[:measured]))
+    if state["failed"] or state["lost_at"] is not None:
+        status, reason = "failed", "; ".join([state["failed"] or "controller lost", *notes])
+    elif unstable:
+        status, reason = "unstable", "; ".join([state["reason"], *notes])
+    else:
+        status, reason = "ok", "; ".join(notes)
+    result = ClosedLoopResult(
+        t=log.t, q=log.q, qd=log.qd, theta_des=theta_des[:n], theta_dot_des=theta_dot_des[:n],
+        u_c=u_c[:n], u_d=u_d[:n], u=log.u, m=m[:n], m_dot=m_dot[:n], delta_hat=delta_hat[:n],
+        delta_dot_hat=delta_dot_hat[:n],
+        damper_state={key: v[:n] for key, v in damper_log.items()},
+        compute_time=timing["rt_compute_time"][:n].copy(), status=status, reason=reason,
+        stop_time=float(log.t[-1]), params=params, warnings=notes)
+    cut = {name: col[:n] for name, col in timing.items()}
+    counts.update({"samples": n, "deadline_s": settings.deadline_fraction * ts,
+                   "sample_time_s": ts, "time_scale": settings.time_scale,
+                   "safe_torque": settings.safe_torque, "transport": TRANSPORT,
+                   "controller_lost_at_s": (None if state["lost_at"] is None
+                                            else float(state["lost_at"]))})
+    return RealtimeResult(result, cut, timing_summary(cut, counts), settings, events)
+
+
+def _lose(state: dict[str, Any], k: int, t: float, why: str, safe_samples: int,
+          events: list[str]) -> None:
+    """Declare the controller lost at sample ``k``: the safe torque from now on, for
+    ``safe_samples`` samples."""
+    state["lost_at"] = t
+    if not state["failed"]:
+        state["failed"] = why
+    state["end_at"] = k + safe_samples + 1
+    events.append(why)
+
+
+def _measurement(q: np.ndarray) -> Any:
+    from repro.model.signals import SampledMeasurement
+
+    return SampledMeasurement(0.0, q[N_BASE:], np.zeros(len(q) - N_BASE))
+
+
+def _wait_hello(sock: Any, proc: Any) -> dict[str, Any]:
+    """The controller's hello (its pid and whether it senses), or :class:`ControllerLost`
+    after STARTUP_TIMEOUT or when its process ends first."""
+    end = time.monotonic() + STARTUP_TIMEOUT
+    while time.monotonic() < end:
+        if sock.poll(100):
+            frames = sock.recv_multipart()
+            if frames[0] == b"H":
+                return json.loads(frames[1])
+            if frames[0] == b"E":
+                raise ControllerLost(f"controller failed to start: {frames[1].decode()}")
+        if proc.exitcode is not None:
+            raise ControllerLost(f"controller process ended at start (exit code "
+                                 f"{proc.exitcode}): {proc.stderr_tail()}")
+    raise ControllerLost(f"controller process did not start within {STARTUP_TIMEOUT:g} s")
+
+
+def _shutdown(sock: Any, proc: _Controller) -> None:
+    """Stop the controller process and close the plant's socket."""
+    proc.stop(sock)
+    sock.close(0)
+
+
+class _suppress:
+    """contextlib.suppress for OSError (and the given types), without the import."""
+
+    def __init__(self, *types: type[BaseException]) -> None:
+        self.types = (OSError, *types)
+
+    def __enter__(self) -> None:
+        return None
+
+    def __exit__(self, kind: Any, value: Any, tb: Any) -> bool:
+        return kind is not None and issubclass(kind, self.types)
+
+
+def _main(argv: list[str]) -> None:
+    """The controller process's entry: ``python -m repro.loop.realtime ENDPOINT PARENT_PID``
+    with ``{"config": ..., "faults": ...}`` as JSON on stdin."""
+    import sys
+
+    data = json.loads(sys.stdin.buffer.read())
+    _controller_main(argv[0], data["config"], data["faults"], int(argv[1]))
+
+
+if __name__ == "__main__":
+    import sys
+
+    _main(sys.argv[1:])
