@@ -1,0 +1,215 @@
+"""The real-time loop (issue 27): the controller in its own process over ZeroMQ, paced by the
+wall clock. Short runs (about 0.5 s) with bounded waits; the tests check the accounting
+(which torque was applied when, what was counted and detected), never a latency figure, so
+they hold on a slow or loaded machine too."""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from repro.cli import main
+from repro.loop.execute import execute_run, result_columns
+from repro.loop.realtime import (
+    DEADLINE_FRACTION,
+    TIMING_COLUMNS,
+    Faults,
+    RealtimeSettings,
+    run_realtime,
+)
+from repro.model.puma import ArmModel, gravity_torques
+from repro.runs.experiment import load_experiment, run_config
+from repro.runs.realtime import realtime_config, run_realtime_stored
+from repro.runs.store import SIGNALS, RunStore
+
+HERE = Path(__file__).resolve().parent
+#: wall seconds per simulated second in the agreement tests: twice the margins of real time
+SLOW = RealtimeSettings(time_scale=2.0)
+
+
+def _config(label: str = "nn", duration: float = 0.5, damper: str | None = None) -> dict:
+    exp = load_experiment("fig8")
+    # the paper's sign matrix (eq. 15): no identification needed for these tests
+    exp = dataclasses.replace(exp, params=exp.params.replace(**{"damper.sign_source": "paper"}))
+    spec = dataclasses.replace(exp.run(label), duration=duration)
+    if damper is not None:
+        spec = dataclasses.replace(spec, damper=damper)
+    return run_config(exp, spec)
+
+
+def _u(result) -> np.ndarray:
+    return np.asarray(result.u)
+
+
+def _first_miss(timing) -> int:
+    misses = np.flatnonzero(timing["rt_miss"])
+    return int(misses[0]) if len(misses) else len(timing["rt_miss"])
+
+
+@pytest.mark.parametrize("damper", ["nn", "none"])
+def test_batch_and_realtime_agree_where_no_deadline_is_missed(damper):
+    """The same config in batch and in real time: identical columns (to the bit) up to the
+    first missed deadline (all of them when none is missed, the usual case)."""
+    config = _config(damper=None if damper == "nn" else damper)
+    out = run_realtime(config, SLOW)
+    assert out.result.status == "ok", out.result.reason
+    batch = execute_run(config)
+    assert batch.status == "ok"
+    rt = result_columns(out.result)
+    assert set(rt) == set(batch.columns)
+    upto = _first_miss(out.timing)
+    assert upto >= 1
+    for name, values in batch.columns.items():
+        assert np.array_equal(values[:upto], rt[name][:upto], equal_nan=True), name
+    if upto == len(batch.columns["t"]):
+        assert out.summary["misses"] == 0
+
+
+def test_a_late_torque_is_not_applied_the_previous_one_is_held():
+    """A damper that overruns at given samples: those samples are counted as misses, their
+    late torques are logged in their rows, and the plant held the torque of the sample before;
+    every sample on time got its own (saturated) torque."""
+    import rt_dampers
+
+    config = _config(duration=0.5, damper=f"{HERE / 'rt_dampers.py'}:SlowDamper")
+    out = run_realtime(config, RealtimeSettings())
+    r, timing = out.result, out.timing
+    assert r.status == "ok", r.reason
+    miss = timing["rt_miss"].astype(bool)
+    assert all(miss[k] for k in rt_dampers.SLOW_SAMPLES)
+    assert out.summary["misses"] == int(miss.sum()) >= len(rt_dampers.SLOW_SAMPLES)
+    limit = np.asarray(r.params.arm.torque_limit)
+    u = _u(r)
+    last = len(u) - 1  # the last row's torque is never applied (it repeats)
+    for k in range(last):
+        if miss[k]:
+            held = u[k - 1] if k > 0 else u[k]
+            assert np.array_equal(u[k], held), k
+        else:
+            assert np.array_equal(u[k], np.clip(r.u_c[k] + r.u_d[k], -limit, limit)), k
+    for k in rt_dampers.SLOW_SAMPLES:  # the late torque came and is in its row
+        assert np.isfinite(r.u_c[k]).all()
+        assert timing["rt_latency"][k] > DEADLINE_FRACTION / r.params.simulation.sample_rate
+    assert out.summary["late_replies"] >= len(rt_dampers.SLOW_SAMPLES)
+
+
+def _gravity(params, theta: np.ndarray) -> np.ndarray:
+    return gravity_torques(ArmModel.controller_model(params), theta)
+
+
+@pytest.mark.parametrize("fault", ["kill", "stop"])
+def test_a_lost_controller_is_detected_within_two_samples(fault):
+    """The controller killed (SIGKILL) or stalled (SIGSTOP) at sample 10: the plant detects
+    it within two samples, applies the gravity torque from then on (recorded), runs on for the
+    safe stop and ends the run as failed: controller lost, every sample kept."""
+    at = 10
+    faults = Faults(kill_at=at) if fault == "kill" else Faults(stop_at=at)
+    settings = RealtimeSettings(safe_stop_time=0.1)
+    out = run_realtime(_config(duration=1.0), settings, faults)
+    r, timing = out.result, out.timing
+    ts = 1.0 / r.params.simulation.sample_rate
+    assert r.status == "failed" and r.reason.startswith("controller lost"), r.reason
+    safe = np.flatnonzero(timing["rt_safe"])
+    detected = int(safe[0])
+    assert at <= detected <= at + 1  # the fault's sample or the next: within two samples
+    assert out.summary["controller_lost_at_s"] == pytest.approx(detected * ts)
+    n_safe = round(settings.safe_stop_time / ts)
+    assert len(safe) == n_safe + 1 and len(r.t) == detected + n_safe + 2
+    assert np.array_equal(safe, np.arange(detected, detected + n_safe + 1))
+    limit = np.asarray(r.params.arm.torque_limit)
+    for k in safe:  # the stated safe torque: gravity compensation at the measured joints
+        assert np.array_equal(_u(r)[k], np.clip(_gravity(r.params, r.theta[k]), -limit, limit))
+    assert timing["rt_miss"][detected]  # the detecting sample missed its torque
+    why = "its process ended" if fault == "kill" else "no message for 2 samples"
+    assert why in r.reason and out.events == [r.reason.split("; ")[0]]
+    assert np.isfinite(r.theta).all()  # nothing else lost: every sample until the end
+
+
+def test_the_hold_policy_holds_the_last_torque():
+    out = run_realtime(_config(duration=1.0), RealtimeSettings(safe_torque="hold",
+                                                                safe_stop_time=0.1),
+                       Faults(kill_at=10))
+    safe = np.flatnonzero(out.timing["rt_safe"])
+    u = _u(out.result)
+    assert len(safe) and out.result.status == "failed"
+    for k in safe[:-1]:
+        assert np.array_equal(u[k], u[safe[0] - 1])
+
+
+@pytest.mark.parametrize(("fault", "count"), [
+    (Faults(drop_measurements=frozenset({8})), "measurements_lost"),
+    (Faults(duplicate_measurements=frozenset({8})), "measurements_duplicated"),
+    (Faults(drop_replies=frozenset({8})), "replies_lost"),
+    (Faults(duplicate_replies=frozenset({8})), "replies_duplicated"),
+])
+def test_a_dropped_or_duplicated_message_is_detected_by_its_counter(fault, count):
+    """One message dropped or duplicated at sample 8: its counter's gap or repeat is counted
+    once, a duplicate is discarded (the controller steps once per sample, the plant applies
+    one torque), a drop leaves sample 8 without its torque (a miss, the hold), and the run
+    goes on."""
+    out = run_realtime(_config(duration=0.5), SLOW, fault)
+    s, timing = out.summary, out.timing
+    assert out.result.status == "ok", out.result.reason
+    assert s[count] == 1
+    others = {"measurements_lost", "measurements_duplicated", "replies_lost",
+              "replies_duplicated"} - {count}
+    assert all(s[c] == 0 for c in others)
+    column = "rt_lost_messages" if count.endswith("lost") else "rt_duplicate_messages"
+    assert timing[column].sum() == 1 and np.flatnonzero(timing[column])[0] >= 8
+    if count.endswith("lost"):
+        assert timing["rt_miss"][8] == 1
+        assert np.array_equal(out.result.u[8], out.result.u[7])
+
+
+def test_a_realtime_run_is_stored_under_its_own_key(tmp_path):
+    """The store keeps the batch columns plus the timing columns, the summary in the
+    metadata, under a key that is not the batch run's; the checksum is verified on read."""
+    store = RunStore(tmp_path)
+    config = _config(damper="none", duration=0.3)
+    stored, out = run_realtime_stored(config, store, SLOW, label="fig8:nn")
+    assert store.key_for(realtime_config(config, SLOW)) == stored.key != store.key_for(config)
+    again = store.get(realtime_config(config, SLOW))
+    assert again is not None
+    frame = again.to_pandas()
+    assert set(TIMING_COLUMNS) <= set(frame.columns) and all(c in SIGNALS for c in frame)
+    summary = again.metadata["facts"]["realtime"]
+    assert summary["samples"] == len(frame) and summary["misses"] == out.summary["misses"]
+    assert set(summary["latency_s"]) == {"p50", "p99", "max"}
+    assert again.metadata["config"]["realtime"]["transport"].startswith("zeromq")
+    assert store.get(config) is None  # never mistaken for the batch run
+
+
+def test_cli_realtime(tmp_path):
+    from click.testing import CliRunner
+
+    runner = CliRunner()
+    r = runner.invoke(main, ["realtime", "--help"])
+    assert r.exit_code == 0 and "EXPERIMENT:LABEL" in r.output
+    for bad in (["fig8"], ["fig8:nosuch"], ["nosuch:nn"], ["fig8:nn", "--duration", "-1"],
+                ["fig8:nn", "--duration", "nan"], ["fig8:nn", "--safe-torque", "brake"]):
+        r = runner.invoke(main, ["realtime", *bad, "--data-dir", str(tmp_path)])
+        assert r.exit_code == 2, (bad, r.output)
+        assert "Traceback" not in r.output
+    r = runner.invoke(main, ["realtime", "fig8:kd0", "--duration", "0.3", "--live",
+                             "--data-dir", str(tmp_path)], env={"DISPLAY": ""})
+    assert r.exit_code == 0, r.output
+    assert "latency" in r.output and "misses" in r.output and "stored" in r.output
+
+
+def test_terminal_status_and_live_viewer(tmp_path):
+    from repro.cli_realtime import TerminalStatus
+    from repro.figures.live import draw
+
+    stream = io.StringIO()
+    status = TerminalStatus(stream)
+    row = {"rt_miss": 1.0, "rt_latency": 0.001, "rt_safe": 0.0}
+    status(0, 0.0, np.array([0.1, 0.2, 0.3]), row)
+    status.close()
+    assert "misses 1" in stream.getvalue() and "\n" in stream.getvalue()
+    png = tmp_path / "live.png"
+    lines = [f"{k / 64:.6f} 0.1 {0.2 + 1e-4 * k} 0.3 {int(k == 3)}\n" for k in range(20)]
+    assert draw(["garbage\n", *lines], png) == 20 and png.stat().st_size > 0
