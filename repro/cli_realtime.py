@@ -68,8 +68,9 @@ class LiveWindow:
     that never blocks the plant (a line the viewer cannot take yet is dropped)."""
 
     def __init__(self) -> None:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
         self.proc = subprocess.Popen([sys.executable, "-m", "repro.figures.live"],
-                                     stdin=subprocess.PIPE)
+                                     stdin=subprocess.PIPE, env=env)
         assert self.proc.stdin is not None
         os.set_blocking(self.proc.stdin.fileno(), False)
         self.fd = self.proc.stdin.fileno()
@@ -89,8 +90,27 @@ class LiveWindow:
             pass
 
 
-@click.command("realtime", short_help="A run with the controller in its own process, at 64 Hz "
-               "of wall-clock time.")
+def _help() -> str:
+    from repro.loop.realtime import DEADLINE_FRACTION, LOST_AFTER_SAMPLES, SAFE_STOP_TIME
+
+    return (
+        "Run RUN (EXPERIMENT:LABEL, e.g. fig8:nn; EXPERIMENT may be a file) in real time: the "
+        "plant (the same Exudyn model) advances in lockstep with the monotonic clock, "
+        "simulated time = wall time; the controller and its damper run in a separate process "
+        "and exchange measurements and torques with it over ZeroMQ, once per sample.\n\n"
+        f"A torque that misses its deadline ({DEADLINE_FRACTION:g} Ts after the measurement's "
+        "release) is not applied: the plant holds the previous one and counts a miss. A "
+        f"controller that dies, or is silent for {LOST_AFTER_SAMPLES} samples, is lost: the "
+        f"plant applies the safe torque for {SAFE_STOP_TIME:g} s and the run ends as "
+        "\"failed: controller lost\" (exit status 1).\n\n"
+        "The run is stored (always recomputed: it measures this machine) with the batch run's "
+        "columns, the timing columns rt_* and a timing summary in its metadata; printed: p50, "
+        "p99 and max of the controller's compute time, the measurement-to-torque latency and "
+        "the release jitter (ms), and the counts (misses, messages lost or duplicated).")
+
+
+@click.command("realtime", help=_help(), short_help="A run with the controller in its own "
+               "process, at 64 Hz of wall-clock time.")
 @click.argument("run")
 @click.option("--duration", type=DURATION,
               help="Simulated (= wall-clock) seconds (default: the experiment's duration).")
@@ -106,17 +126,14 @@ class LiveWindow:
 @friendly_errors
 def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                  data_dir: Path) -> None:
-    """Run RUN (EXPERIMENT:LABEL, e.g. fig8:nn) in real time: the plant (the same Exudyn
-    model) advances in lockstep with the monotonic clock, simulated time = wall time; the
-    controller and its damper run in a separate process and exchange measurements and torques
-    with it over ZeroMQ, once per sample. A torque that misses its deadline (0.75 Ts after the
-    measurement's release) is not applied: the plant holds the previous one. A controller
-    that dies or stalls is detected within two samples; the plant then applies the safe
-    torque for 0.5 s and the run ends as "failed: controller lost". The run is stored with the
-    batch run's columns, the timing columns (rt_*) and a timing summary (printed: p50, p99 and
-    max of compute time, latency and release jitter, in ms; misses)."""
-    from repro.loop.realtime import ControllerLost, RealtimeSettings
-    from repro.runs.realtime import resolve_run_name, run_realtime_stored, timing_rows
+    """The command's help is :func:`_help` (its numbers come from repro.loop.realtime)."""
+    from repro.loop.realtime import TRANSPORT, ControllerLost, RealtimeSettings
+    from repro.runs.realtime import (
+        RealtimeRunFailed,
+        resolve_run_name,
+        run_realtime_stored,
+        timing_rows,
+    )
     from repro.runs.store import RunStore
 
     store = RunStore(data_dir)
@@ -133,7 +150,7 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
     try:
         stored, out = run_realtime_stored(config, store, settings, label=label,
                                           observer=observer)
-    except ControllerLost as e:
+    except (ControllerLost, RealtimeRunFailed) as e:
         click.echo(f"error: {e}", err=True)
         sys.exit(1)
     finally:
@@ -146,11 +163,10 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                f"answered {s['never_answered']}, messages lost "
                f"{s['measurements_lost'] + s['replies_lost']}, duplicated "
                f"{s['measurements_duplicated'] + s['replies_duplicated']}, safe samples "
-               f"{s['safe_samples']}")
+               f"{s['safe_samples']}, releases after their deadline (the plant late) "
+               f"{s['releases_after_deadline']}")
     click.echo(f"status {stored.status}{': ' + stored.reason if stored.reason else ''}")
-    click.echo(f"stored {stored.path} ({TRANSPORT_NOTE})")
+    click.echo(f"stored {stored.path} (transport: {TRANSPORT})")
     if stored.status == "failed":
         sys.exit(1)
 
-
-TRANSPORT_NOTE = "transport: ZeroMQ PAIR over ipc"

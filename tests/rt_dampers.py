@@ -18,6 +18,7 @@ class SlowDamper:
     OVERRUN sample periods at the samples SLOW_SAMPLES (an injected deadline miss)."""
 
     uses_sign_matrix = False
+    slow_samples = SLOW_SAMPLES
 
     def __init__(self, params, sample_time, sign_matrix, reference) -> None:
         self.ts = sample_time
@@ -29,7 +30,7 @@ class SlowDamper:
     def step(self, measurement, reference) -> np.ndarray:
         self.calls += 1
         k = round(measurement.t / self.ts)
-        if k in SLOW_SAMPLES:
+        if k in self.slow_samples:
             time.sleep(OVERRUN * self.ts)
         u = np.zeros(6)
         u[1], u[2] = 0.5 * np.sin(7.0 * measurement.t), -0.5 * np.cos(5.0 * measurement.t)
@@ -37,3 +38,16 @@ class SlowDamper:
 
     def state(self) -> dict[str, float]:
         return {}
+
+
+class NaNDamper(SlowDamper):
+    """Test damper: a non-finite torque at sample NAN_SAMPLE (the controller's error)."""
+
+    NAN_SAMPLE = 6
+    slow_samples = ()
+
+    def step(self, measurement, reference) -> np.ndarray:
+        u = super().step(measurement, reference)
+        if round(measurement.t / self.ts) == self.NAN_SAMPLE:
+            u[1] = np.nan
+        return u

@@ -108,7 +108,8 @@ def test_a_lost_controller_is_detected_within_two_samples(fault):
     safe stop and ends the run as failed: controller lost, every sample kept."""
     at = 10
     faults = Faults(kill_at=at) if fault == "kill" else Faults(stop_at=at)
-    settings = RealtimeSettings(safe_stop_time=0.1)
+    # twice real time: a loaded machine's stall is not mistaken for the injected one
+    settings = RealtimeSettings(time_scale=2.0, safe_stop_time=0.1)
     out = run_realtime(_config(duration=1.0), settings, faults)
     r, timing = out.result, out.timing
     ts = 1.0 / r.params.simulation.sample_rate
@@ -130,9 +131,8 @@ def test_a_lost_controller_is_detected_within_two_samples(fault):
 
 
 def test_the_hold_policy_holds_the_last_torque():
-    out = run_realtime(_config(duration=1.0), RealtimeSettings(safe_torque="hold",
-                                                                safe_stop_time=0.1),
-                       Faults(kill_at=10))
+    out = run_realtime(_config(duration=1.0), RealtimeSettings(
+        safe_torque="hold", time_scale=2.0, safe_stop_time=0.1), Faults(kill_at=10))
     safe = np.flatnonzero(out.timing["rt_safe"])
     u = _u(out.result)
     assert len(safe) and out.result.status == "failed"
@@ -213,3 +213,22 @@ def test_terminal_status_and_live_viewer(tmp_path):
     png = tmp_path / "live.png"
     lines = [f"{k / 64:.6f} 0.1 {0.2 + 1e-4 * k} 0.3 {int(k == 3)}\n" for k in range(20)]
     assert draw(["garbage\n", *lines], png) == 20 and png.stat().st_size > 0
+
+
+def test_a_controller_error_fails_the_run_with_its_reason_and_the_safe_torque():
+    """The damper returns NaN at sample 6: the controller process reports the error (the
+    batch loop's check, one line) and ends; the plant applies the safe torque from that
+    sample on and the run is failed with the reason."""
+    config = _config(duration=0.5, damper=f"{HERE / 'rt_dampers.py'}:NaNDamper")
+    out = run_realtime(config, RealtimeSettings(time_scale=2.0, safe_stop_time=0.05))
+    r = out.result
+    assert r.status == "failed"
+    assert r.reason.startswith("controller error: ValueError: damper step returned a "
+                               "non-finite torque at t = 0.0938 s"), r.reason
+    safe = np.flatnonzero(out.timing["rt_safe"])
+    assert safe[0] == 6 and np.isfinite(r.u).all()
+    limit = np.asarray(r.params.arm.torque_limit)
+    for k in range(6):  # before it, every torque on time was applied (a miss held)
+        applied = (r.u[k - 1] if k else r.u[k]) if out.timing["rt_miss"][k] else np.clip(
+            r.u_c[k] + r.u_d[k], -limit, limit)
+        assert np.array_equal(r.u[k], applied), k

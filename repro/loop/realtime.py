@@ -470,7 +470,10 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     answered = np.zeros(rows, dtype=bool)   # a reply (on time or late) came for the sample
     counts = {"late_replies": 0, "never_answered": 0, "measurements_lost": 0,
               "measurements_duplicated": 0, "replies_lost": 0, "replies_duplicated": 0,
-              "controller_skipped": 0, "measurements_undeliverable": 0}
+              "controller_skipped": 0, "measurements_undeliverable": 0,
+              # the plant's own lateness: samples released after their deadline had passed
+              # (their misses are the plant's, not the controller's)
+              "releases_after_deadline": 0}
     events: list[str] = []
     period_ns = int(round(ts * settings.time_scale * 1e9))
     deadline_ns = int(round(settings.deadline_fraction * ts * settings.time_scale * 1e9))
@@ -570,6 +573,8 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                             counts["measurements_undeliverable"] += 1
                 timing["rt_release_jitter"][k] = (release_ns[k] - ideal) * _NS
                 due = ideal + deadline_ns
+                if release_ns[k] >= due:
+                    counts["releases_after_deadline"] += 1
                 while not on_time and not state["failed"]:
                     wait_ms = (due - time.monotonic_ns()) / 1e6
                     if wait_ms <= 0 or not sock.poll(max(1, math.ceil(wait_ms))):

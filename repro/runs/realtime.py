@@ -16,6 +16,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from repro.loop.realtime import (
+    ControllerLost,
     Faults,
     Observer,
     RealtimeResult,
@@ -24,6 +25,14 @@ from repro.loop.realtime import (
 )
 from repro.model.params import MAX_DURATION, ParamsError
 from repro.runs.store import RunStore, StoredRun
+
+
+class RealtimeRunFailed(RuntimeError):
+    """The plant's side raised during a real-time run: stored as "failed" (``stored``)."""
+
+    def __init__(self, reason: str, stored: StoredRun) -> None:
+        super().__init__(reason)
+        self.stored = stored
 
 
 def resolve_run_name(name: str, duration: float | None, store: RunStore
@@ -66,7 +75,16 @@ def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
     settings = settings if settings is not None else RealtimeSettings()
     batch = {k: v for k, v in config.items() if k != "realtime"}
     start = time.perf_counter()
-    out = run_realtime(batch, settings, faults, observer)
+    try:
+        out = run_realtime(batch, settings, faults, observer)
+    except ControllerLost:
+        raise  # nothing ran: the caller says so, nothing is stored
+    except Exception as e:  # noqa: BLE001 - as a batch run: stored as failed with the reason
+        reason = " ".join(f"{type(e).__name__}: {e}".split())
+        stored = store.put_run(realtime_config(batch, settings), {"t": []}, status="failed",
+                               reason=reason, wall_time=time.perf_counter() - start,
+                               label=f"{label} (realtime)" if label else "realtime")
+        raise RealtimeRunFailed(reason, stored) from e
     wall = time.perf_counter() - start
     columns = {**result_columns(out.result), **out.timing}
     facts = {**run_facts(out.result), "realtime": out.summary}
