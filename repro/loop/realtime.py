@@ -493,15 +493,20 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
         hello = _wait_hello(sock, proc)
         sense = bool(hello["senses"])
 
-        def handle(frames: list[bytes], arrived: int, k_now: int) -> bool:
-            """One message from the controller; True if it is sample ``k_now``'s torque."""
+        def handle(frames: list[bytes], arrived: int | None, k_now: int, due: int) -> bool:
+            """One message from the controller, read during sample ``k_now`` whose deadline is
+            ``due`` (ns); True if it is that sample's torque, on time. ``arrived``: when it came
+            (ns), the plant waiting for it; None if it was waiting already when the plant
+            looked (the plant was late itself): its arrival is then taken as its send time
+            (the same monotonic clock), so the plant's lateness is not the controller's."""
             kind = frames[0]
             if kind == b"E":
                 state["failed"] = f"controller error: {frames[1].decode(errors='replace')}"
                 return False
             if kind != b"R":
                 return False
-            k, seq, _recv, _sent, missing, duplicated, skipped = _REPLY_HEAD.unpack(frames[1])
+            k, seq, _recv, sent, missing, duplicated, skipped = _REPLY_HEAD.unpack(frames[1])
+            arrival = arrived if arrived is not None else sent
             if seq <= state["last_seq"]:
                 counts["replies_duplicated"] += 1
                 timing["rt_duplicate_messages"][k_now] += 1
@@ -527,15 +532,16 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
             body = np.frombuffer(frames[2], dtype=np.float64)
             answered[k] = True
             timing["rt_compute_time"][k] = body[0]
-            timing["rt_latency"][k] = (arrived - release_ns[k]) * _NS
+            timing["rt_latency"][k] = (arrival - release_ns[k]) * _NS
             u_c[k] = body[1:7]
             u_d[k] = body[7:13]
             delta_hat[k], delta_dot_hat[k] = body[14:17], body[17:20]
             for key, value in json.loads(frames[3]).items():
                 damper_log.setdefault(key, np.full(rows, math.nan))[k] = value
-            if k != k_now:
+            if k != k_now or arrival > due:
                 counts["late_replies"] += 1
-            return k == k_now
+                return False
+            return True
 
         release_ns = np.zeros(rows, dtype=np.int64)
         t0 = time.monotonic_ns() + int(START_LEAD * 1e9)
@@ -575,19 +581,16 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                 due = ideal + deadline_ns
                 if release_ns[k] >= due:
                     counts["releases_after_deadline"] += 1
-                while not on_time and not state["failed"]:
-                    wait_ms = (due - time.monotonic_ns()) / 1e6
-                    if wait_ms <= 0 or not sock.poll(max(1, math.ceil(wait_ms))):
-                        if time.monotonic_ns() >= due:
-                            break
+                while not on_time and not state["failed"] and not answered[k]:
+                    if sock.poll(0):  # waiting already: read it, its arrival is its send time
+                        on_time = handle(sock.recv_multipart(), None, k, due)
                         continue
-                    frames = sock.recv_multipart()
-                    arrived = time.monotonic_ns()
-                    if handle(frames, arrived, k) and arrived > due:
-                        # it came, but after its deadline: late, not applied
-                        counts["late_replies"] += 1
+                    wait_ms = (due - time.monotonic_ns()) / 1e6
+                    if wait_ms <= 0:
                         break
-                    on_time = answered[k] and arrived <= due
+                    if sock.poll(max(1, math.ceil(wait_ms))):
+                        frames = sock.recv_multipart()
+                        on_time = handle(frames, time.monotonic_ns(), k, due)
                 if not on_time:
                     timing["rt_miss"][k] = 1.0
                     silent = k - max(state["last_message_k"], -1)
