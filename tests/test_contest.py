@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 
 import pandas as pd
 import pytest
@@ -308,6 +309,7 @@ def test_a_contest_on_a_dask_cluster_reads_the_same(tmp_path, tiny_registry):
     one = TINY.split("[[conditions]]")
     spec = ct.load_contest_spec(_study_file(tmp_path, "[[conditions]]".join(one[:2])))
     assert len(spec.conditions) == 1
+    environ = dict(os.environ)  # distributed's nanny sets OMP_NUM_THREADS & co. here
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        host="127.0.0.1", dashboard_address=None)
     try:
@@ -315,6 +317,8 @@ def test_a_contest_on_a_dask_cluster_reads_the_same(tmp_path, tiny_registry):
             on_dask = ct.run_contest(spec, RunStore(tmp_path / "dask"), dask)
     finally:
         cluster.close()
+        os.environ.clear()
+        os.environ.update(environ)
     here = ct.run_contest(spec, RunStore(tmp_path / "serial"))
     assert on_dask.computed == here.computed > 0
     pd.testing.assert_frame_equal(on_dask.readings, here.readings)
