@@ -287,6 +287,10 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
         from repro.identify.lqg_design import resolve_lqg
 
         design = {**(design or {}), **resolve_lqg(p)}
+    if "sof_gain" in damper_kind(damper).design:
+        from repro.identify.sof_design import resolve_sof
+
+        design = {**(design or {}), **resolve_sof(p)}
     r = simulate(p, motion, duration or p.bench.duration,
                  damper=make_damper(p, damper, signs, design))
     end = getattr(motion, "motion_time", 0.0)

@@ -41,6 +41,7 @@ from repro.control.lqg_damper import LQGDamper
 from repro.control.lqr_damper import LQRDamper
 from repro.control.nn_damper import NNDamper
 from repro.control.pd_damper import PDDamper
+from repro.control.sof_damper import SOFDamper
 from repro.model.params import Params
 
 #: build(params, sample time s, sign matrix (6, 6), deflection reference) -> damper
@@ -111,6 +112,14 @@ def _lqg(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference,
     return LQGDamper.from_design(lqg_controller, si)
 
 
+def _sof(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
+         sof_gain: Any) -> Damper:
+    # as the LQG: the PD's and NN's deflection reference (damper.*), in SI units as the gain is
+    si = DeflectionReference(params.damper.deflection_reference, params.damper.highpass_cutoff,
+                             ts, "SI")
+    return SOFDamper.from_design(sof_gain, si)
+
+
 #: What each built-in damper declares tunable, with the range of its grid and why (issue 22:
 #: the reasons rest on the sizes of the signals and on earlier, documented studies, never on
 #: the contest's results).
@@ -152,6 +161,9 @@ DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("lqg", _lqg, False, "same-information bound: discrete LQG on the deflection "
                "estimate alone, joints 2 and 3, the LQR's cost (params [lqg], [lqr])",
                design=("lqg_controller",), tunables=LQR_TUNABLES),
+    DamperKind("sof", _sof, False, "same-information bound, static: the optimal output "
+               "feedback u_d = -F y on the deflection estimate, joints 2 and 3, the LQG's model "
+               "and cost (params [lqg], [lqr])", design=("sof_gain",), tunables=LQR_TUNABLES),
 )}
 
 

@@ -304,6 +304,10 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
         from repro.identify.lqg_design import resolve_lqg
 
         config.setdefault("design", {}).update(resolve_lqg(params))
+    if "sof_gain" in kind.design:
+        from repro.identify.sof_design import resolve_sof
+
+        config.setdefault("design", {}).update(resolve_sof(params))
     return config
 
 
