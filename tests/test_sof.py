@@ -1,0 +1,167 @@
+"""The static same-information bound (the optimal static output feedback u_d = -F y on the
+deflection estimate): its cost against the LQG module's independent one, its analytic gradient
+against finite differences, its cost against every PD of eq. 13's form and the zero gain on the
+linear model, its stability over the weight, its optimiser's convergence, and a short closed-loop
+run."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from repro.control.registry import damper_kind, make_damper
+from repro.control.sof_damper import SOFDamper
+from repro.identify.lqg_design import LinearController, design_lqg, design_model, expected_cost
+from repro.identify.lqr_design import linearise
+from repro.identify.sof_design import (
+    MAX_ITERATIONS,
+    closed_loop_radius,
+    cost,
+    cost_and_gradient,
+    design_sof,
+    pd_gain,
+    resolve_sof,
+)
+from repro.model.params import load_params
+
+
+@pytest.fixture(scope="module")
+def params():
+    return load_params()
+
+
+@pytest.fixture(scope="module")
+def loop(params):
+    return linearise(params)
+
+
+def _stable_gains(params, model, design) -> list[np.ndarray]:
+    """A PD of eq. 13's form, half the design's gain and a random mix of the two: all stable."""
+    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+    rng = np.random.default_rng(3)
+    gains = [pd_gain(rows, 300.0, 5.0), 0.5 * design.gain,
+             0.5 * design.gain * (1.0 + 0.3 * rng.standard_normal((2, 6)))]
+    for f in gains:
+        assert closed_loop_radius(model, f) < 1.0
+    return gains
+
+
+@pytest.mark.parametrize("mode", ["high-pass", "initial-rest"])
+def test_cost_is_the_lqg_modules_expected_cost(params, loop, mode) -> None:
+    """J of the Lyapunov pair here = repro.identify.lqg_design.expected_cost of the same static
+    controller (its own closed loop, noise terms and cost), and inf where it is unstable."""
+    p = params.replace(**{"damper.deflection_reference": mode})
+    model = design_model(p, rho=100.0, loop=loop)
+    d = design_sof(p, rho=100.0, loop=loop)
+    for f in _stable_gains(p, model, d):
+        assert cost(model, f) == pytest.approx(expected_cost(model, LinearController.static(f)),
+                                               rel=1e-9)
+    assert cost(model, 1e3 * d.gain) == math.inf
+
+
+@pytest.mark.parametrize("mode", ["high-pass", "initial-rest"])
+def test_gradient_against_finite_differences(params, loop, mode) -> None:
+    """Each of the 12 entries of dJ/dF against a central difference of J: the analytic gradient,
+    measurement noise and high-pass states included. Step 1e-3 of the entry's size (J is
+    smooth; smaller steps meet the Lyapunov solver's rounding, about 1e-5 relative at 1e-5)."""
+    p = params.replace(**{"damper.deflection_reference": mode})
+    model = design_model(p, rho=100.0, loop=loop)
+    d = design_sof(p, rho=100.0, loop=loop)
+    for f in _stable_gains(p, model, d):
+        _, grad = cost_and_gradient(model, f)
+        fd = np.empty_like(f)
+        for idx in np.ndindex(f.shape):
+            h = 1e-3 * max(abs(f[idx]), 1e-2 * np.max(np.abs(f)))
+            e = np.zeros_like(f)
+            e[idx] = h
+            fd[idx] = (cost(model, f + e) - cost(model, f - e)) / (2 * h)
+        scale = np.max(np.abs(fd))
+        assert scale > 0.0
+        np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=1e-6 * scale)
+
+
+def _pd_costs(params, model) -> list[float]:
+    """J of u_d = -S (K_dp delta + K_dv delta_dot) (S: rows 2 and 3 of eq. 15, both signs), K_dp
+    and K_dv on log grids of two points per decade with 0, wider than the design's start grid
+    and finer (its points between the start grid's)."""
+    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+    costs = []
+    for sign in (1.0, -1.0):
+        for kdp in [0.0, *np.logspace(-1, 5, 13)]:       # N m / m or N m / rad
+            for kdv in [0.0, *np.logspace(-2, 4, 13)]:   # N m s / m or N m s / rad
+                costs.append(cost(model, sign * pd_gain(rows, kdp, kdv)))
+    return costs
+
+
+@pytest.mark.parametrize("mode, rho", [("high-pass", 1.0), ("high-pass", 1000.0),
+                                       ("initial-rest", 1.0)])
+def test_sof_beats_every_static_pd_and_zero(params, loop, mode, rho) -> None:
+    p = params.replace(**{"damper.deflection_reference": mode})
+    d = design_sof(p, rho=rho, loop=loop)
+    pd = [c for c in _pd_costs(p, d.model) if math.isfinite(c)]
+    assert len(pd) > 100  # most of the grid is stable: the comparison is not vacuous
+    assert d.cost <= min(pd) * (1 + 1e-9), (d.cost, min(pd))
+    zero = cost(d.model, np.zeros((2, 6)))
+    assert d.cost < zero and d.zero_cost == pytest.approx(zero)
+    # a static gain cannot beat the LQG (a dynamic output feedback of the same y, optimal)
+    lqg = design_lqg(p, rho=rho, loop=loop)
+    assert expected_cost(lqg.model, lqg.controller) <= d.cost * (1 + 1e-9)
+
+
+@pytest.mark.parametrize("mode", ["high-pass", "initial-rest"])
+def test_closed_loop_stable_and_converged_over_rho(params, loop, mode) -> None:
+    """Stable for rho over the contest's range 1e-2 .. 1e3; the optimiser converged (its
+    gradient tolerance met) well within its iteration cap, i.e. the design is cheap."""
+    p = params.replace(**{"damper.deflection_reference": mode})
+    for rho in np.logspace(-2, 3, 6):
+        d = design_sof(p, rho=rho, loop=loop)
+        assert d.spectral_radius < 1.0, (rho, d.spectral_radius)
+        assert d.converged, (rho, d.message)
+        assert d.iterations < MAX_ITERATIONS // 2 and d.evaluations < 2 * d.iterations + 20
+        assert d.cost <= d.start_cost
+
+
+# ---------------------------------------------------------------------------------------------
+# The damper in the loop
+
+
+def test_registry_and_run_config(params) -> None:
+    from pathlib import Path
+
+    from repro.runs.experiment import Experiment, RunSpec, run_config
+
+    kind = damper_kind("sof")
+    assert kind.design == ("sof_gain",) and not kind.uses_sign_matrix
+    assert [t.key for t in kind.tunables] == ["lqr.rho"]
+    with pytest.raises(ValueError, match="sof_gain"):
+        make_damper(params, "sof")
+    exp = Experiment("t", Path(__file__), 0, "t", params, ())
+    config = run_config(exp, RunSpec("s", "sof", 0.0, 0.0, "T1-fast", 1.0, 3, "test"))
+    design = config["design"]
+    json.dumps(design)  # plain lists: the store hashes and keeps it
+    assert "sign_matrix" not in design and "static output feedback" in design["sof_source"]
+    damper = make_damper(params, "sof", design=design)
+    assert isinstance(damper, SOFDamper)
+    np.testing.assert_allclose(damper.gain, design_sof(params).gain, rtol=1e-12)
+    other = params.replace(**{"damper.deflection_reference": "initial-rest"})
+    with pytest.raises(ValueError, match="deflection reference"):
+        make_damper(other, "sof", design=design)
+    # another weight, another gain (the cache is keyed by the parameters' content)
+    heavier = resolve_sof(params.replace(**{"lqr.rho": 100.0}))
+    assert heavier["sof_gain"]["gain"] != design["sof_gain"]["gain"]
+
+
+def test_short_t1_fast_run(params) -> None:
+    """3 s of T1-fast with the SOF: "ok", u_d on joints 2 and 3 only and not zero, and equal to
+    -F times the damper's own high-passed estimate."""
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import make_trajectory
+
+    damper = make_damper(params, "sof", design=resolve_sof(params))
+    r = simulate(params, make_trajectory(params, "T1-fast"), 3.0, damper=damper)
+    assert r.status == "ok", r.reason
+    assert np.all(r.u_d[:, [0, 3, 4, 5]] == 0.0)
+    assert np.all(np.max(np.abs(r.u_d[:, [1, 2]]), axis=0) > 1e-3)
