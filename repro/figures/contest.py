@@ -20,6 +20,8 @@ STYLES = {
     "pd": ("tab:green", "o", "PD of eq. 13 (deflection estimate and its rate)"),
     "nn": ("tab:red", "D", "NN of section III.A, seed medians, p10-p90 (same information)"),
     "lqg": ("tab:purple", "v", "same-information bound: LQG on the deflection estimate"),
+    "sof": ("tab:olive", "<", "same-information bound, static: optimal gain on the deflection "
+            "estimate"),
     "lqr": ("tab:blue", "s", "all-information bound: full-state LQR (exact joint errors too)"),
 }
 
