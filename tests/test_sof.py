@@ -83,11 +83,12 @@ def test_gradient_against_finite_differences(params, loop, mode) -> None:
         np.testing.assert_allclose(grad, fd, rtol=2e-5, atol=1e-6 * scale)
 
 
-def _pd_costs(params, model) -> list[float]:
-    """J of u_d = -S (K_dp delta + K_dv delta_dot) (S: rows 2 and 3 of eq. 15, both signs), K_dp
-    and K_dv on log grids of two points per decade with 0, wider than the design's start grid
-    and finer (its points between the start grid's)."""
-    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+def _pd_costs(params, model, rows: np.ndarray | None = None) -> list[float]:
+    """J of u_d = -S (K_dp delta + K_dv delta_dot) (S: rows 2 and 3 of eq. 15 or ``rows``, both
+    signs), K_dp and K_dv on log grids of two points per decade with 0, wider than the design's
+    start grid and finer (its points between the start grid's)."""
+    if rows is None:
+        rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
     costs = []
     for sign in (1.0, -1.0):
         for kdp in [0.0, *np.logspace(-1, 5, 13)]:       # N m / m or N m / rad
@@ -106,6 +107,13 @@ def test_sof_beats_every_static_pd_and_zero(params, loop, mode, rho) -> None:
     assert d.cost <= min(pd) * (1 + 1e-9), (d.cost, min(pd))
     zero = cost(d.model, np.zeros((2, 6)))
     assert d.cost < zero and d.zero_cost == pytest.approx(zero)
+    # the runs' PD uses the identified sign matrix (not eq. 15's, which the design starts
+    # from): the optimum is below those PDs too, though not by construction
+    from repro.identify.signs import sign_matrix
+
+    identified = np.asarray(sign_matrix(p), dtype=float)[1:3]
+    pd_identified = [c for c in _pd_costs(p, d.model, identified) if math.isfinite(c)]
+    assert len(pd_identified) > 100 and d.cost <= min(pd_identified)
     # a static gain cannot beat the LQG (a dynamic output feedback of the same y, optimal)
     lqg = design_lqg(p, rho=rho, loop=loop)
     assert expected_cost(lqg.model, lqg.controller) <= d.cost * (1 + 1e-9)
