@@ -939,9 +939,10 @@ def contest_verdict(data_dir: Path | None) -> str:
             return None
         return f"{x.min():.2f}-{x.max():.2f}"
 
-    lqg = span("lqg")
-    lqg_text = (f"leaves {lqg}" if lqg else "has no point that tracks as well as "
-                "rigid-body control")
+    def bound(damper: str) -> str:
+        x = span(damper)
+        return f"leaves {x}" if x else "has no point that tracks as well as rigid-body control"
+
     return (
         "**In plain words.** Tuned by the same rule as every other damper and read at the "
         f"same tracking error in {n} operating conditions ({'; '.join(names)}), the paper's "
@@ -961,8 +962,9 @@ def contest_verdict(data_dir: Path | None) -> str:
         f"{k('nn-beats-best-pd', b0, 'calibrated')}. For scale, at the {b0:g}x budget the "
         f"PD leaves {span('pd') or 'n/a'} of rigid-body control's vibration, the tuned NN "
         f"{span('nn') or 'n/a'}, the all-information bound (a full-state LQR, which also "
-        f"knows the joints' exact errors) {span('lqr') or 'n/a'}, and the same-information "
-        f"bound (an LQG on the same deflection estimate) {lqg_text}. Where a claim holds in "
+        f"knows the joints' exact errors) {span('lqr') or 'n/a'}; of the same-information "
+        f"bounds, which see what the PD and NN see, the best static gain {bound('sof')} and "
+        f"the LQG {bound('lqg')}. Where a claim holds in "
         "some conditions and not in others it is a property of the condition as much as of "
         "the damper: the contest's section below has every verdict per condition and the "
         "transfer of tuned gains between conditions.")
@@ -1045,10 +1047,14 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
         "at the same budgets: the least vibration among its points whose error is at most "
         "the budget times rigid-body control's in that condition. Every damper gets the same "
         "deflection signal (the 1 Hz high-passed estimate of eq. 12). The bounds are named "
-        "by what they know: the same-information bound (`lqg`, a Kalman filter on the "
-        "deflection estimate and the LQR's gain on the linearised loop) and the "
+        "by what they know: two same-information bounds, which see only the deflection "
+        "estimate and its rate as the PD and NN do, designed on the loop linearised about the "
+        "rest pose for the LQR's cost (`sof`, the best static 2 x 6 gain, a superset of eq. "
+        "13's form; `lqg`, a Kalman filter and the LQR's gain, a dynamic one), and the "
         "all-information bound (`lqr`, which also feeds back the exact errors of all six "
-        "joints and so is a better joint servo too).",
+        "joints and so is a better joint servo too). They are optimal on their linear model; "
+        "on the moving, nonlinear loop they are read like every other damper, and a bound "
+        "that a damper beats there says what its model leaves out.",
         "Readings (vibration over rigid-body control's, p10-p90 over the seeds for the NN, at "
         "the point named, and its error over rigid's):",
         _table(["condition", "budget (rigid error)", "rigid vibration", *dampers], rows),
