@@ -29,6 +29,7 @@ durations are designed from the arm's torque limits by ``repro trajectories --de
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -64,7 +65,7 @@ def minimum_jerk(s: float) -> tuple[float, float, float]:
 
 
 #: The time laws of a move, by ``trajectories.profile``.
-PROFILES = ("minimum-jerk", "trapezoidal")
+PROFILES = ("minimum-jerk", "trapezoidal", "ruckig")
 
 
 def trapezoidal(s: float, blend: float) -> tuple[float, float, float]:
@@ -90,24 +91,82 @@ def trapezoidal(s: float, blend: float) -> tuple[float, float, float]:
     return 1.0 - 0.5 * a * r * r, a * r, -a
 
 
-def time_law(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - a callable s -> triple
+@functools.lru_cache(maxsize=256)
+def _ruckig_plan(blend: float, jerk: float) -> tuple[object, float]:
+    """Ruckig's time-optimal jerk-limited move of s from 0 to 1 at rest (time in units of the
+    move time T of the trapezoid of ``blend``): velocity limit 1 / (1 - b) and acceleration
+    limit 1 / (b (1 - b)), the trapezoid's peaks, jerk limit the acceleration limit over
+    ``jerk`` (the ramp time / T). Returns (ruckig.Trajectory, its duration in units of T)."""
+    from ruckig import InputParameter, Result, Ruckig
+    from ruckig import Trajectory as RuckigTrajectory
+
+    v = 1.0 / (1.0 - blend)
+    a = v / blend
+    inp = InputParameter(1)
+    inp.current_position, inp.target_position = [0.0], [1.0]
+    inp.current_velocity, inp.target_velocity = [0.0], [0.0]
+    inp.current_acceleration, inp.target_acceleration = [0.0], [0.0]
+    inp.max_velocity, inp.max_acceleration, inp.max_jerk = [v], [a], [a / jerk]
+    out = RuckigTrajectory(1)
+    result = Ruckig(1).calculate(inp, out)
+    if result != Result.Working:
+        raise ValueError(f"ruckig: no trajectory for blend {blend!r}, jerk fraction {jerk!r}: "
+                         f"{result}")
+    return out, float(out.duration)
+
+
+def ruckig_stretch(blend: float, jerk: float) -> float:
+    """How much longer the ruckig move is than the trapezoid whose limits it takes (its duration
+    over the trapezoid's move time T; ``jerk``: the acceleration ramp time / T)."""
+    if not 0.0 < blend <= 0.5:
+        raise ValueError(f"trapezoid blend must be in (0, 0.5], got {blend!r}")
+    if not jerk > 0.0:
+        raise ValueError(f"ruckig jerk fraction must be > 0, got {jerk!r}")
+    return _ruckig_plan(float(blend), float(jerk))[1]
+
+
+def ruckig_law(s: float, blend: float, jerk: float) -> tuple[float, float, float]:
+    """The ruckig move (:func:`_ruckig_plan`) on its own normalised time s in [0, 1]: value,
+    d/ds, d2/ds2; at rest before 0 and after 1."""
+    plan, duration = _ruckig_plan(float(blend), float(jerk))
+    if s <= 0.0:
+        return 0.0, 0.0, 0.0
+    if s >= 1.0:
+        return 1.0, 0.0, 0.0
+    p, v, a = plan.at_time(s * duration)  # type: ignore[attr-defined]
+    return float(p[0]), float(v[0]) * duration, float(a[0]) * duration * duration
+
+
+def time_law(profile: str, blend: float = 1.0 / 3.0,  # noqa: ANN201 - a callable s -> triple
+             jerk: float = 0.1):
     """The normalised time law ``s -> (value, d/ds, d2/ds2)`` of ``profile`` (:data:`PROFILES`;
-    ``blend``: the trapezoid's acceleration-time fraction). Raises ``ValueError``."""
+    ``blend``: the trapezoid's acceleration-time fraction; ``jerk``: the ruckig profile's
+    acceleration ramp time over the trapezoid's move time). Raises ``ValueError``."""
     if profile == "minimum-jerk":
         return minimum_jerk
     if profile == "trapezoidal":
         if not 0.0 < blend <= 0.5:
             raise ValueError(f"trapezoid blend must be in (0, 0.5], got {blend!r}")
         return lambda s: trapezoidal(s, blend)
+    if profile == "ruckig":
+        ruckig_stretch(blend, jerk)  # the checks, and the plan cached
+        return lambda s: ruckig_law(s, blend, jerk)
     raise ValueError(f"unknown profile {profile!r} (known: {', '.join(PROFILES)})")
 
 
-def time_law_many(profile: str, blend: float = 1.0 / 3.0):  # noqa: ANN201 - arrays -> triple
+def time_law_many(profile: str, blend: float = 1.0 / 3.0,  # noqa: ANN201 - arrays -> triple
+                  jerk: float = 0.1):
     """:func:`time_law` on an array of s at once: (value, d/ds, d2/ds2) arrays, the very
     numbers of the scalar law at each s (the same operations in the same order, elementwise:
     IEEE arithmetic rounds them alike). For the closed loop's sample instants and the
     joint-limit check's grid, where one Python call per point cost more than the rest."""
-    time_law(profile, blend)  # the same checks and errors
+    law1 = time_law(profile, blend, jerk)  # the same checks and errors
+    if profile == "ruckig":
+        def ruckig_many(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            rows = np.array([law1(float(x)) for x in np.atleast_1d(s)]).reshape(-1, 3)
+            return rows[:, 0], rows[:, 1], rows[:, 2]
+
+        return ruckig_many
     if profile == "minimum-jerk":
         def law(s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             s = np.asarray(s, dtype=float)
@@ -215,6 +274,7 @@ class SegmentPath:
     durations: np.ndarray  # (n,) s
     profile: str = "minimum-jerk"
     blend: float = 1.0 / 3.0  # trapezoid: acceleration time / move time
+    jerk: float = 0.1  # ruckig: acceleration ramp time / the trapezoid's move time
     _ends: np.ndarray = field(init=False, repr=False, compare=False)
     _law: object = field(init=False, repr=False, compare=False)
 
@@ -225,7 +285,7 @@ class SegmentPath:
             raise ValueError("SegmentPath: need waypoints (n+1, 6) and durations (n,), n >= 1")
         if not np.all(d > 0.0):
             raise ValueError("SegmentPath: durations must be > 0")
-        object.__setattr__(self, "_law", time_law(self.profile, self.blend))
+        object.__setattr__(self, "_law", time_law(self.profile, self.blend, self.jerk))
         for name, arr in (("waypoints", w), ("durations", d)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
@@ -255,7 +315,8 @@ class SegmentPath:
         k = np.clip(k, 0, n - 1)
         length = self.durations[k]
         start = self._ends[k] - length
-        value, ds, dds = time_law_many(self.profile, self.blend)((times - start) / length)
+        value, ds, dds = time_law_many(self.profile, self.blend, self.jerk)(
+            (times - start) / length)
         move = self.waypoints[k + 1] - self.waypoints[k]
         theta = self.waypoints[k] + value[:, None] * move
         theta_dot = (ds / length)[:, None] * move
@@ -271,6 +332,33 @@ class SegmentPath:
         return float(self._ends[-1])
 
 
+def ruckig_timing(params: Params, move_time: float) -> tuple[float, float]:
+    """(duration s, jerk fraction) of a move designed to take ``move_time`` s: unchanged (and
+    the default fraction) for the trapezoidal and minimum-jerk profiles; for ``ruckig`` the
+    time-optimal jerk-limited move under the limits of the trapezoid of that move time (its
+    peak speed and acceleration, the ones the 90 % torque rule of ``repro trajectories
+    --design`` sets) and the jerk limit acceleration / ``trajectories.ruckig_jerk_time``: the
+    fraction is the ramp time over ``move_time`` and the duration the ruckig move's."""
+    tr = params.trajectories
+    if tr.profile != "ruckig":
+        return move_time, 0.1
+    jerk = tr.ruckig_jerk_time / move_time
+    return move_time * ruckig_stretch(tr.trapezoid_blend, jerk), jerk
+
+
+def ruckig_limits(params: Params, name: str) -> dict[str, np.ndarray]:
+    """The ruckig profile's limits on each joint (rad/s, rad/s^2, rad/s^3; (6,) each) for the
+    T1 moves ("T1-fast", "T1-slow"): the trapezoid's peaks of its move time and the jerk
+    limit from ``trajectories.ruckig_jerk_time``; joints that do not move have zero limits."""
+    tr = params.trajectories
+    move_time = {"T1-fast": tr.t1_fast_move_time, "T1-slow": tr.t1_slow_move_time}[name]
+    b = tr.trapezoid_blend
+    move = np.abs(np.asarray(tr.t1_move, dtype=float))
+    v = move / ((1.0 - b) * move_time)
+    a = v / (b * move_time)
+    return {"velocity": v, "acceleration": a, "jerk": a / tr.ruckig_jerk_time}
+
+
 def t1(params: Params, speed: str) -> SegmentPath:
     """Trajectory T1 (section V, Fig. 6a), ``speed`` "slow" or "fast": out from the rest pose by
     ``trajectories.t1_move`` (rad), dwell ``t1_dwell`` s, back, each move taking
@@ -281,14 +369,14 @@ def t1(params: Params, speed: str) -> SegmentPath:
         raise ValueError(f"T1 speed must be 'slow' or 'fast', got {speed!r}")
     rest = np.array(params.arm.rest_pose, dtype=float)
     far = rest + np.asarray(tr.t1_move, dtype=float)
-    move_time = times[speed]
+    move_time, jerk = ruckig_timing(params, times[speed])
     if tr.t1_dwell > 0.0:
         path = SegmentPath(np.array([rest, far, far, rest]),
                            np.array([move_time, tr.t1_dwell, move_time]), tr.profile,
-                           tr.trapezoid_blend)
+                           tr.trapezoid_blend, jerk)
     else:
         path = SegmentPath(np.array([rest, far, rest]), np.array([move_time, move_time]),
-                           tr.profile, tr.trapezoid_blend)
+                           tr.profile, tr.trapezoid_blend, jerk)
     try:
         _check_joint_limits(params, path, f"T1-{speed}")
     except ValueError as e:
@@ -314,10 +402,11 @@ class CircleContour:
     duration: float     # s
     profile: str = "minimum-jerk"
     blend: float = 1.0 / 3.0  # trapezoid: acceleration time / traversal time
+    jerk: float = 0.1  # ruckig: acceleration ramp time / the trapezoid's traversal time
 
     def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position (m), velocity (m/s) and acceleration (m/s^2) in the plane, each (2,)."""
-        s, ds, dds = time_law(self.profile, self.blend)(t / self.duration)
+        s, ds, dds = time_law(self.profile, self.blend, self.jerk)(t / self.duration)
         phi = self.start_angle + self.sweep * s
         w = self.sweep * ds / self.duration
         wd = self.sweep * dds / self.duration**2
@@ -374,7 +463,7 @@ class ContourTrajectory:
         sin, cos and arctan2 may differ from the scalar ones in the last bit), in one vectorised
         pass (the joint-limit check's 1001-point grid; the closed loop's sample instants)."""
         c = self.contour
-        s, ds, dds = time_law_many(c.profile, c.blend)(
+        s, ds, dds = time_law_many(c.profile, c.blend, c.jerk)(
             np.atleast_1d(np.asarray(times, dtype=float)) / c.duration)
         phi = c.start_angle + c.sweep * s
         w = c.sweep * ds / c.duration
@@ -436,9 +525,10 @@ def t2(params: Params) -> ContourTrajectory:
     direction = tr.t2_centre_direction
     centre = np.array([float(x0), float(z0)]) + tr.t2_radius * np.array(
         [math.cos(direction), math.sin(direction)])
+    duration, jerk = ruckig_timing(params, tr.t2_duration)
     contour = CircleContour(centre=centre, radius=tr.t2_radius, start_angle=direction + math.pi,
-                            sweep=tr.t2_sweep, duration=tr.t2_duration, profile=tr.profile,
-                            blend=tr.trapezoid_blend)
+                            sweep=tr.t2_sweep, duration=duration, profile=tr.profile,
+                            blend=tr.trapezoid_blend, jerk=jerk)
     traj = ContourTrajectory(model=model, rest=rest, contour=contour)
     try:
         _check_joint_limits(params, traj, "T2")
@@ -468,15 +558,30 @@ def make_trajectory(params: Params, name: str) -> Trajectory:
 
     "hold" stays at the rest pose (motion_time 0). Raises ``ValueError`` for an unknown name.
     """
-    if name == "T1-slow":
-        return t1(params, "slow")
-    if name == "T1-fast":
-        return t1(params, "fast")
-    if name == "T2":
-        return t2(params)
+    if name in ("T1-slow", "T1-fast", "T2"):
+        motion = t1(params, name[3:]) if name != "T2" else t2(params)
+        return shaped(params, motion)
     if name == "hold":
         return Hold(np.array(params.arm.rest_pose, dtype=float))
     raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORY_NAMES)})")
+
+
+def shaped(params: Params, motion: Trajectory) -> Trajectory:
+    """``motion`` convolved with the input shaper of ``trajectories.shaper`` (designed from
+    ``shaper_frequencies``, ``shaper_damping``, ``shaper_tolerance``;
+    :mod:`repro.loop.shaping`), or ``motion`` itself for "none". A convex combination of
+    delayed copies of a motion stays within the joint limits the motion keeps."""
+    from repro.loop.shaping import ShapedTrajectory, design_shaper
+
+    tr = params.trajectories
+    if tr.shaper == "none":
+        return motion
+    try:
+        shaper = design_shaper(tr.shaper, tr.shaper_frequencies, tr.shaper_damping,
+                               tr.shaper_tolerance)
+    except ValueError as e:
+        raise ParamsError(f"trajectories.shaper: {e}") from None
+    return ShapedTrajectory(motion, shaper)  # type: ignore[return-value]
 
 
 def sample(trajectory: JointTrajectory, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,

@@ -358,7 +358,7 @@ class Trajectories:
     :mod:`repro.loop.trajectories`)."""
 
     profile: str = _spec("-", "time law of every T1 move and of T2's traversal",
-                         kind="str", choices=("minimum-jerk", "trapezoidal"))
+                         kind="str", choices=("minimum-jerk", "trapezoidal", "ruckig"))
     trapezoid_blend: float = _spec("-", "trapezoidal profile: acceleration (and deceleration) "
                                    "time as a fraction of the move time", positive=True,
                                    max=0.5)
@@ -387,6 +387,20 @@ class Trajectories:
     t2_duration: float = _spec("s", "T2: time to traverse the contour (repro "
                                "trajectories --design)",
                                positive=True, max=MAX_DURATION)
+    ruckig_jerk_time: float = _spec("s", "ruckig profile: time over which the acceleration "
+                                    "ramps to its limit (jerk limit = acceleration limit / "
+                                    "this)", positive=True, max=10.0)
+    shaper: str = _spec("-", "input shaper convolved with every T1 and T2 joint reference "
+                        "(repro.loop.shaping)", kind="str",
+                        choices=("none", "zv", "zvd", "ei", "multi"))
+    shaper_frequencies: np.ndarray = _spec("Hz", "the shaper's design modes (natural "
+                                           "frequencies; zv, zvd, ei use the first, multi all; "
+                                           "repro resonance)", shape=(3,), positive=True,
+                                           max=1000.0)
+    shaper_damping: np.ndarray = _spec("-", "the design modes' damping ratios", shape=(3,),
+                                       min=0.0, max=0.9)
+    shaper_tolerance: float = _spec("-", "EI shaper: residual vibration allowed at the design "
+                                    "frequency (V)", positive=True, max=0.3)
 
 
 @dataclass(frozen=True)
