@@ -37,7 +37,13 @@ def small(tmp_path_factory):
 def test_study_runs_every_profile_and_duration_once(small):
     spec, store, study = small
     t = study.table
-    assert len(t) == 4 and set(t.profile) == {"trapezoidal", "minimum-jerk"}
+    assert len(t) == 6 and set(t.profile) == {"trapezoidal", "minimum-jerk", "ruckig"}
+    # each move's own duration: the ruckig move lasts the ramp time longer (issue 26)
+    tr = spec.params.trajectories
+    plain = t[t.profile != "ruckig"]
+    assert (plain.move_s - plain.move_time_s).abs().max() < 1e-6
+    jerky = t[t.profile == "ruckig"]
+    assert ((jerky.move_s - jerky.move_time_s) > 0.5 * tr.ruckig_jerk_time).all()
     assert set(t.move_time_s) == {spec.params.trajectories.t1_fast_move_time,
                                   spec.params.trajectories.t1_slow_move_time}
     assert (t.status == "ok").all()
@@ -55,7 +61,7 @@ def test_study_runs_every_profile_and_duration_once(small):
         assert rows.residual_mm.iloc[0] > rows.residual_mm.iloc[1]
     # stored: a second call computes nothing
     again = run_excitation(spec, store)
-    assert again.report.computed == [] and len(again.report.cached) == 4
+    assert again.report.computed == [] and len(again.report.cached) == 6
     pd.testing.assert_frame_equal(again.table, study.table)
 
 

@@ -23,7 +23,8 @@ def plot_excitation(study: ExcitationStudy) -> Figure:
     for k, profile in enumerate(study.spec.profiles):
         rows = t[t.profile == profile]
         raw = rows.residual_to_noise * rows.noise_mm
-        ax.plot(rows.move_time_s, raw, "o-", color=f"C{k}", label=profile)
+        x = rows.move_s if "move_s" in rows else rows.move_time_s
+        ax.plot(x, raw, "o-", color=f"C{k}", label=profile)
     noise = t.noise_mm.dropna()
     if len(noise):
         ax.axhline(float(noise.iloc[0]), color="k", linestyle="--", linewidth=0.9,
@@ -34,7 +35,7 @@ def plot_excitation(study: ExcitationStudy) -> Figure:
         ax.annotate(f"{name} ({tr.profile})", (x, 1.0), xycoords=("data", "axes fraction"),
                     rotation=90, va="top", ha="right", fontsize=8)
     ax.set_yscale("log")
-    ax.set_xlabel("move time of each T1 move (s)")
+    ax.set_xlabel("duration of each T1 move (s)")
     ax.set_ylabel(f"residual RMS m2/m3, {study.spec.window:g} s after the motion (mm)")
     ax.set_title("T1 under rigid-body control only: excitation against move time")
     ax.legend(fontsize=8)

@@ -132,8 +132,9 @@ def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = 
                    retry_failed: bool = False,
                    progress: Callable[[ProgressState], None] | None = None) -> ExcitationStudy:
     """Run (what is not stored of) the study and tabulate it: one row per profile and move
-    time (profile, move_time_s, motion_time_s, status, noise_mm, residual_mm, residual_to_noise,
-    peak_to_noise, designed: "T1-fast" / "T1-slow" / "")."""
+    time (profile, move_time_s, move_s: each move's own duration, motion_time_s, status,
+    noise_mm, residual_mm, residual_to_noise, peak_to_noise, designed: "T1-fast" /
+    "T1-slow" / "")."""
     spec = spec if spec is not None else load_excitation_spec()
     store = store if store is not None else RunStore()
     configs = excitation_configs(spec)
@@ -147,7 +148,10 @@ def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = 
     for profile in spec.profiles:
         for move_time in spec.move_times:
             run = report.runs[_label(profile, move_time)]
-            row = {"profile": profile, "move_time_s": move_time,
+            # each move's own duration: the ruckig move lasts longer than the move time whose
+            # trapezoid limits it takes (T1 is two moves and a dwell)
+            own = 0.5 * (run.motion_time - spec.params.trajectories.t1_dwell)
+            row = {"profile": profile, "move_time_s": move_time, "move_s": round(own, 6),
                    "motion_time_s": run.motion_time, "status": run.status,
                    "designed": designed.get(move_time, "") if profile == tr.profile else ""}
             if run.status == "ok":
@@ -202,7 +206,9 @@ def excitation_lines(study: ExcitationStudy) -> list[str]:
            if study.table.noise_mm.notna().any() else "no stable run"]
     for r in study.table.itertuples():
         mark = f"  <- {r.designed}" if r.designed else ""
-        out.append(f"{r.profile:13s} move {r.move_time_s:6.3f} s: residual {r.residual_mm:.4f} mm"
+        own = f" (lasts {r.move_s:.3f} s)" if abs(r.move_s - r.move_time_s) > 1e-6 else ""
+        out.append(f"{r.profile:13s} move {r.move_time_s:6.3f} s{own}: residual "
+                   f"{r.residual_mm:.4f} mm"
                    f" = {r.residual_to_noise:5.2f} x noise, peak {r.peak_to_noise:6.1f} x noise"
                    f" ({r.status}){mark}")
     return out
