@@ -554,6 +554,37 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
            data_dir)
 
 
+@click.command("resonance", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Study file (default experiments/resonance.toml).")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("data"), show_default=True, help="Where the tables go.")
+@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("figures"), show_default=True, help="Where the figure goes.")
+@_study_errors
+def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path) -> None:
+    """The platform's modes identified from the rope sensors (matrix pencil on free decays
+    after a pulse on joints 2 and 3 at the poses of T1 and T2, and after a rigid-only T1-fast)
+    against the linearised model's, the model's spread over the motions' poses, and the input
+    shapers (ZV, ZVD, EI, multi-mode) designed from the rest pose's modes with their residuals
+    and sensitivity curves (data/resonance.csv, data/shapers.csv, figures/shapers.png)."""
+    from repro.figures.shapers import draw_shapers
+    from repro.studies.resonance import (
+        RESONANCE_FILE,
+        load_resonance_spec,
+        resonance_lines,
+        run_resonance,
+        write_resonance_tables,
+    )
+
+    spec = load_resonance_spec(study_file or RESONANCE_FILE)
+    study = run_resonance(spec)
+    for line in resonance_lines(study):
+        click.echo(line)
+    _wrote([*write_resonance_tables(study, data_dir), *draw_shapers(study, fig_dir)],
+           data_dir)
+
+
 #: The commands to register on the main group (``main.add_command``).
 STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd, frontier_cmd,
-                  contest_cmd, units_cmd, trajectories_cmd, excitation_cmd)
+                  contest_cmd, units_cmd, trajectories_cmd, excitation_cmd, resonance_cmd)

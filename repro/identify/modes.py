@@ -131,11 +131,27 @@ def matrix_pencil(signals: np.ndarray, ts: float, order: int | None = None,
 def dominant_modes(fit: PencilFit, n_samples: int, count: int = 3,
                    max_damping: float = MAX_MODE_DAMPING,
                    min_frequency: float = MIN_MODE_FREQUENCY) -> list[Mode]:
-    """The ``count`` strongest lightly damped oscillating modes of a fit (damping ratio below
-    ``max_damping``, damped frequency above ``min_frequency`` Hz), ascending in frequency."""
+    """The ``count`` strongest lightly damped oscillating modes of a fit (decaying, damping
+    ratio below ``max_damping``, damped frequency above ``min_frequency`` Hz; a growing pole is
+    the noise's), ascending in frequency."""
     modes = [m for m in fit.modes(n_samples)
-             if m.damping < max_damping and m.frequency > min_frequency]
+             if 0.0 < m.damping < max_damping and m.frequency > min_frequency]
     return sorted(modes[:count], key=lambda m: m.frequency)
+
+
+def match_modes(found: list[Mode], model: list[Mode], rel: float = 0.05
+                ) -> list[Mode | None]:
+    """For each model mode the identified mode nearest in natural frequency, if within ``rel``
+    of it and not taken by a nearer model mode; None where the record does not show it."""
+    out: list[Mode | None] = [None] * len(model)
+    pairs = sorted((abs(f.natural_frequency / m.natural_frequency - 1), i, j)
+                   for i, m in enumerate(model) for j, f in enumerate(found))
+    used: set[int] = set()
+    for gap, i, j in pairs:
+        if gap <= rel and out[i] is None and j not in used:
+            out[i] = found[j]
+            used.add(j)
+    return out
 
 
 def identify_modes(signals: np.ndarray, ts: float, count: int = 3, **kwargs: float
