@@ -335,12 +335,15 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
               help="Network seeds at every grid point of a seeded damper (default 5).")
 @click.option("--front-seeds", type=click.IntRange(min=1, max=100),
               help="Network seeds at the points on its front (default 10).")
+@click.option("--motions/--no-motions", default=True,
+              help="Also run the study file's motion variants (input shapers, the ruckig "
+                   "profile) with every damper at its tuned point (default: on).")
 @executor_options
 @_study_errors
 def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                 dampers: tuple[str, ...], per_decade: int | None, grid_seeds: int | None,
-                front_seeds: int | None, data_dir: Path, fig_dir: Path, force: bool,
-                retry_failed: bool, jobs: int, address: str | None) -> None:
+                front_seeds: int | None, motions: bool, data_dir: Path, fig_dir: Path,
+                force: bool, retry_failed: bool, jobs: int, address: str | None) -> None:
     """One fair contest between dampers: each damper's declared tunable parameters tuned by
     the same rule (a log grid of one density per decade over its ranges, extended upwards
     until instability bounds it, seeded dampers over several seeds), its front of residual
@@ -348,7 +351,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
     at the same tracking-error budgets (x rigid-body control's), the tuned points run in the
     other conditions (transfer) and the claims that compare dampers judged per condition.
     Tables data/contest_*.csv, figure figures/contest.png."""
-    from repro.figures.contest import draw_contest
+    from repro.figures.contest import draw_contest, draw_motions
     from repro.runs.store import RunStore
     from repro.studies.contest import (
         CONTEST_FILE,
@@ -361,7 +364,8 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
 
     spec = load_contest_spec(study_file or CONTEST_FILE, per_decade=per_decade,
                              grid_seeds=grid_seeds, front_seeds=front_seeds,
-                             conditions=conditions or None, dampers=dampers or None)
+                             conditions=conditions or None, dampers=dampers or None,
+                             with_motions=motions)
     click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
                f"decade, budgets {', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
@@ -376,10 +380,12 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         click.echo(f"error: every one of the {result.total} runs of the contest failed; "
                    f"nothing written", err=True)
         sys.exit(1)
-    for line in summary_lines(result.readings, result.transfer, result.claims):
+    for line in summary_lines(result.readings, result.transfer, result.claims,
+                              result.motions):
         click.echo(line)
     _wrote(write_contest_tables(result, data_dir)
-           + draw_contest(points_table(result), spec.budgets, fig_dir), data_dir)
+           + draw_contest(points_table(result), spec.budgets, fig_dir)
+           + draw_motions(result.motions, fig_dir), data_dir)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -154,7 +154,8 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                      data_dir / contest_study.GRIDS_TABLE,
                      data_dir / contest_study.READINGS_TABLE,
                      data_dir / contest_study.TRANSFER_TABLE,
-                     data_dir / contest_study.CLAIMS_TABLE, fig_dir / "contest.png"])
+                     data_dir / contest_study.CLAIMS_TABLE,
+                     data_dir / contest_study.MOTIONS_TABLE, fig_dir / "contest.png"])
     units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
                             EXPERIMENTS_DIR / "fig9.toml"],
                   [data_dir / "units_study.csv", fig_dir / "units_study.png"])
@@ -429,7 +430,7 @@ def _sensitivity_study(store: RunStore, executor: Executor, force: bool, progres
 
 def _contest_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
                    data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
-    from repro.figures.contest import draw_contest
+    from repro.figures.contest import draw_contest, draw_motions
     from repro.studies.contest import (
         points_table,
         run_contest,
@@ -440,10 +441,12 @@ def _contest_study(store: RunStore, executor: Executor, force: bool, progress: P
     result = run_contest(store=store, executor=executor, force=force,
                          progress=progress("contest"), echo=echo)
     echo(f"{result.computed} runs computed, {result.cached} stored before")
-    for line in summary_lines(result.readings, result.transfer, result.claims):
+    for line in summary_lines(result.readings, result.transfer, result.claims,
+                              result.motions):
         echo(line)
     return (write_contest_tables(result, data_dir)
-            + draw_contest(points_table(result), result.spec.budgets, fig_dir))
+            + draw_contest(points_table(result), result.spec.budgets, fig_dir)
+            + draw_motions(result.motions, fig_dir))
 
 
 def _units_study(store: RunStore, executor: Executor, force: bool, progress: Progress,

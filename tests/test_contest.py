@@ -135,6 +135,7 @@ front_seeds = 3
 budgets = [1.0, 1.5]
 deflection_reference = "high-pass"
 front_rounds = 2
+motions_in = ["short T1"]
 [contest.claims]
 nn-damps-vs-rigid = "rigid"
 nn-beats-best-pd = "pd"
@@ -154,6 +155,10 @@ duration = 3.0
 why = "test"
 overrides = { "controller.kp" = [400.0, 400.0, 400.0, 400.0, 400.0, 400.0], \
 "controller.kv" = [40.0, 40.0, 40.0, 40.0, 40.0, 40.0] }
+
+[[motions]]
+name = "ZV"
+overrides = { "trajectories.shaper" = "zv" }
 """
 
 
@@ -216,6 +221,17 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert set(c.verdict) <= {"pass", "fail", "inconclusive", "n/a"}
     counts = ct.claim_counts(c)
     assert (counts.holds + counts.fails + counts.undecided == counts.conditions).all()
+    # the motion variants: rigid and every damper's tuned point on the designed and the
+    # shaped motion; the shaper's added time is in the move time
+    m = result.motions
+    assert set(m.motion) == {"as designed", "ZV"} and set(m.condition) == {"short T1"}
+    read = {d for d in spec.dampers if result.read("short T1", d, spec.budgets[0])}
+    assert read and set(m.damper) == {"none", *read}
+    designed = m[(m.motion == "as designed") & (m.damper == "none")].iloc[0]
+    zv = m[(m.motion == "ZV") & (m.damper == "none")].iloc[0]
+    assert zv.move_time_s > designed.move_time_s
+    assert designed.vibration_ratio == pytest.approx(1.0)
+    assert ct.motion_lines(m)
     # written, re-read, drawn and reported
     paths = ct.write_contest_tables(result, tmp_path / "data")
     assert all(p.exists() for p in paths)
@@ -224,6 +240,9 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert set(tables["grids"].damper) == {"pd", "nn"}
     figs = draw_contest(ct.points_table(result), spec.budgets, tmp_path / "figures")
     assert figs[0].stat().st_size > 0
+    from repro.figures.contest import draw_motions
+
+    assert draw_motions(result.motions, tmp_path / "figures")[0].stat().st_size > 0
     text = contest_section(tmp_path / "data", tmp_path / "figures", tmp_path)
     assert "Readings" in text and "short T1, stiff" in text and "holds in" in text
     verdict = contest_verdict(tmp_path / "data")

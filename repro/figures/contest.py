@@ -93,3 +93,44 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
                      fontsize=8.5)
         return save_figure(fig, out_dir, FIGURE_NAME, formats)
 
+
+
+#: File stem of the motion variants' figure.
+MOTIONS_FIGURE = "contest_motions"
+
+
+def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
+                 formats: tuple[str, ...] = FORMATS) -> list[Path]:
+    """Save ``<out_dir>/contest_motions.<fmt>`` (issue 26): per condition, residual vibration
+    over the unshaped motion's rigid-body control against the move time, for every motion
+    variant and damper (hollow: over the tracking budget); nothing if there are no variants."""
+    if motions is None or motions.empty:
+        return []
+    conditions = list(dict.fromkeys(motions.condition))
+    with style():
+        fig = new_figure(figsize=(7.5, 3.4))
+        axes = fig.subplots(1, len(conditions), squeeze=False)[0]
+        for i, (ax, cond) in enumerate(zip(axes, conditions, strict=True)):
+            here = motions[motions.condition == cond]
+            for damper, grp in here.groupby("damper", sort=False):
+                color, marker, name = (("k", "s", "rigid-body control only")
+                                       if damper == "none" else _style(str(damper)))
+                grp = grp.sort_values("move_time_s")
+                inside = grp.within_budget.astype(bool) | (damper == "none")
+                ax.plot(grp.move_time_s, grp.vibration_ratio, ":", color=color, lw=0.8)
+                ax.scatter(grp.move_time_s[inside], grp.vibration_ratio[inside], color=color,
+                           marker=marker, s=22, label=name if i == 0 else None, zorder=4)
+                ax.scatter(grp.move_time_s[~inside], grp.vibration_ratio[~inside],
+                           facecolors="none", edgecolors=color, marker=marker, s=22, zorder=4)
+            rigid = here[here.damper == "none"]
+            for row in rigid.itertuples():
+                ax.annotate(row.motion, (row.move_time_s, row.vibration_ratio), fontsize=6,
+                            textcoords="offset points", xytext=(3, 3), color="0.3")
+            ax.set_yscale("log")
+            ax.set_title(cond)
+            ax.set_xlabel("move time, the shaper's added time included (s)")
+            ax.set_ylabel("residual vibration / unshaped rigid's (-)")
+        fig.legend(loc="outside lower center", ncol=3, fontsize=6.5)
+        fig.suptitle("Shape the motion, damp it, or both: each damper at its tuned point "
+                     "(hollow: tracks worse than the budget)", fontsize=8.5)
+        return save_figure(fig, out_dir, MOTIONS_FIGURE, formats)

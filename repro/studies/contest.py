@@ -69,6 +69,7 @@ READINGS_TABLE = "contest_readings.csv"
 TRANSFER_TABLE = "contest_transfer.csv"
 CLAIMS_TABLE = "contest_claims.csv"
 GRIDS_TABLE = "contest_grids.csv"
+MOTIONS_TABLE = "contest_motions.csv"
 #: The parameter through which each damper gets the contest's one deflection signal (issue 22
 #: section 5); the others read ``damper.deflection_reference``.
 REFERENCE_KEYS = {"lqr": "lqr.deflection_reference"}
@@ -101,6 +102,16 @@ class Condition:
 
 
 @dataclass(frozen=True)
+class Motion:
+    """A variant of a condition's motion (issue 26): a name and the trajectory parameters that
+    make it (``trajectories.shaper``, ``trajectories.profile`` ...), and why."""
+
+    name: str
+    overrides: dict[str, Any]
+    why: str = ""
+
+
+@dataclass(frozen=True)
 class ContestSpec:
     """What the contest runs (see ``experiments/contest.toml`` for each number's reason)."""
 
@@ -116,6 +127,8 @@ class ContestSpec:
     front_rounds: int
     claims: dict[str, str]
     path: Path = CONTEST_FILE
+    motions: tuple[Motion, ...] = ()
+    motions_in: tuple[str, ...] = ()   # the conditions whose motion is varied
 
     def condition(self, name: str) -> Condition:
         for c in self.conditions:
@@ -135,9 +148,11 @@ def _duration(entry: Any, where: str) -> float:
 def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None = None,
                       grid_seeds: int | None = None, front_seeds: int | None = None,
                       conditions: Sequence[str] | None = None,
-                      dampers: Sequence[str] | None = None) -> ContestSpec:
+                      dampers: Sequence[str] | None = None,
+                      with_motions: bool = True) -> ContestSpec:
     """The contest of a study file (default ``experiments/contest.toml``), with optional
-    overrides; errors are one-line :class:`ParamsError` naming the file and the key."""
+    overrides (``with_motions=False``: without its motion variants); errors are one-line
+    :class:`ParamsError` naming the file and the key."""
     from repro.loop.trajectories import TRAJECTORY_NAMES
 
     params, v, path = read_study_file(path, "contest")
@@ -210,6 +225,27 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
     for cid, against in claims.items():
         if against not in ("rigid", "pd"):
             raise ParamsError(f"{where}.claims.{cid}: 'rigid' or 'pd', got {against!r}")
+    motions = []
+    for i, e in enumerate(raw.get("motions", []) if with_motions else []):
+        at = f"{path}: motions[{i}]"
+        if not isinstance(e, dict) or not isinstance(e.get("name"), str):
+            raise ParamsError(f"{at}: expected a table with a name")
+        overrides = e.get("overrides", {})
+        bad = [k for k in overrides if not k.startswith("trajectories.")]
+        if bad or not overrides:
+            raise ParamsError(f"{at}.overrides: a motion changes trajectories.* parameters "
+                              f"only{f' (got {bad[0]})' if bad else ''}")
+        try:
+            params.replace(**overrides)
+        except ParamsError as err:
+            raise ParamsError(f"{at}.overrides: {err}") from None
+        motions.append(Motion(e["name"], dict(overrides), str(e.get("why", ""))))
+    motions_in = tuple(v.get("motions_in", [])) if motions else ()
+    unknown = [c for c in motions_in if c not in [x.name for x in conds]]
+    if unknown:
+        motions_in = tuple(c for c in motions_in if c not in unknown)
+        if conditions is None:
+            raise ParamsError(f"{where}.motions_in: no condition {unknown[0]!r}")
     return ContestSpec(
         params=params, conditions=tuple(conds), dampers=names_d,
         per_decade=per_decade or int(number(v, "per_decade", where, 1, True)),
@@ -218,7 +254,7 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         front_seeds=front_seeds or int(number(v, "front_seeds", where, 1, True)),
         budgets=tuple(sorted(float(b) for b in budgets)), deflection_reference=ref,
         front_rounds=int(number(v, "front_rounds", where, 1, True)), claims=claims,
-        path=Path(path))
+        path=Path(path), motions=tuple(motions), motions_in=motions_in)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -443,6 +479,7 @@ class ContestResult:
     axes: dict[tuple[str, str], Axis]
     readings: pd.DataFrame = field(default_factory=pd.DataFrame)
     transfer: pd.DataFrame = field(default_factory=pd.DataFrame)
+    motions: pd.DataFrame = field(default_factory=pd.DataFrame)
     claims: pd.DataFrame = field(default_factory=pd.DataFrame)
     computed: int = 0
     cached: int = 0
@@ -676,11 +713,103 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
                 "carries_over": bool(within and own is not None
                                      and CARRY_OVER * q.vibration <= own.vibration)})
     result.transfer = pd.DataFrame(rows)
+    result.motions = _run_motions(spec, result, runner, signs, cache)
     result.claims = judge_claims(result)
     result.computed, result.cached = runner.computed, runner.cached
     result.total = len(runner.runs)
     result.failed = sum(r.status == "failed" for r in runner.runs.values())
     return result
+
+
+def motion_condition(cond: Condition, motion: Motion) -> Condition:
+    """``cond`` with its motion varied (its name ``<condition> / <motion>``)."""
+    params = cond.params.replace(**motion.overrides) if motion.overrides else cond.params
+    return Condition(name=f"{cond.name} / {motion.name}", trajectory=cond.trajectory,
+                     duration=cond.duration, overrides={**cond.overrides, **motion.overrides},
+                     params=params, why=motion.why,
+                     deflection_reference=cond.deflection_reference)
+
+
+def _run_motions(spec: ContestSpec, result: ContestResult, runner: _Runner,
+                 signs: SignMatrices, cache: ConfigCache) -> pd.DataFrame:
+    """Issue 26's axis: in each condition of ``spec.motions_in``, every motion variant run
+    with rigid-body control and with each damper at the point it is read at on the unshaped
+    motion at the first budget (tuned once, then the motion shaped: what a user of a tuned
+    damper does); the move time, the vibration over the unshaped motion's rigid-body control
+    and the error over the same motion's rigid-body control."""
+    if not spec.motions or not spec.motions_in:
+        return pd.DataFrame()
+    b0 = spec.budgets[0]
+    plan: list[tuple[Condition, Condition, str, Point | None]] = []
+    configs: dict[str, dict[str, Any]] = {}
+    designed = Motion("as designed", {}, "the condition's own motion, for reference")
+    for name in spec.motions_in:
+        base = spec.condition(name)
+        for motion in (designed, *spec.motions):
+            cond = motion_condition(base, motion)
+            key = _key(cond, "none")
+            configs[key] = _cached(cache, key, lambda c=cond: point_config(spec, c, "none", {},
+                                                                           0, signs))
+            plan.append((base, cond, "none", None))
+            for d in spec.dampers:
+                p = result.read(base.name, d, b0)
+                if p is None:
+                    continue
+                plan.append((base, cond, d, p))
+                for s in range(spec.front_seeds if damper_kind(d).seeded else 1):
+                    key = _key(cond, seed_label(p.label, s))
+                    configs[key] = _cached(cache, key, lambda c=cond, d=d, p=p, s=s:
+                                           point_config(spec, c, d, p.values, s, signs))
+    runner.ensure(configs)
+    rows = []
+    rigid_of: dict[str, Point] = {}
+    for _, cond, d, _ in plan:
+        if d == "none":
+            rigid_of[cond.name] = _point(runner, spec, cond, "none", {}, "none", 1)
+    for base, cond, d, p in plan:
+        seeds = spec.front_seeds if d != "none" and damper_kind(d).seeded else 1
+        q = rigid_of[cond.name] if p is None else _point(runner, spec, cond, d, p.values,
+                                                        p.label, seeds)
+        r_base, r_here = result.rigid[base.name], rigid_of[cond.name]
+        run = q.runs[0]
+        rows.append({
+            "condition": base.name, "motion": cond.name[len(base.name) + 3:],
+            "move_time_s": float(run.motion_time), "damper": d,
+            "point": "" if p is None else p.label, "seeds": q.seeds,
+            "stable_seeds": q.stable_seeds,
+            "vibration_m": q.vibration if q.stable else math.nan,
+            "vibration_ratio": q.vibration / r_base.vibration if q.stable else math.nan,
+            "vibration_p10_ratio": q.vibration_p10 / r_base.vibration if q.stable else math.nan,
+            "vibration_p90_ratio": q.vibration_p90 / r_base.vibration if q.stable else math.nan,
+            "error_ratio": q.error / r_here.error if q.stable and r_here.stable else math.nan,
+            "within_budget": bool(q.stable and r_here.stable and q.error <= b0 * r_here.error),
+            "budget": b0})
+    return pd.DataFrame(rows)
+
+
+def motion_lines(motions: pd.DataFrame) -> list[str]:
+    """Per condition: the least vibration at each motion, and what the NN adds on top of each
+    motion (its vibration over rigid-body control's on the same motion)."""
+    if motions.empty:
+        return []
+    out = []
+    for cond, grp in motions.groupby("condition", sort=False):
+        ok = grp[grp.within_budget | (grp.damper == "none")].dropna(subset=["vibration_ratio"])
+        if len(ok):
+            best = ok.loc[ok.vibration_ratio.idxmin()]
+            out.append(f"[{cond}] least vibration within the budget: {best.damper} on "
+                       f"{best.motion} ({best.vibration_ratio:.2f} of the unshaped rigid run's, "
+                       f"move {best.move_time_s:.2f} s)")
+        for motion, m in grp.groupby("motion", sort=False):
+            rigid = m[m.damper == "none"]
+            nn = m[m.damper == "nn"]
+            if len(rigid) and len(nn) and math.isfinite(rigid.iloc[0].vibration_ratio):
+                r0, r1 = rigid.iloc[0], nn.iloc[0]
+                adds = r1.vibration_ratio / r0.vibration_ratio
+                out.append(f"[{cond}] {motion} (move {r0.move_time_s:.2f} s): rigid "
+                           f"{r0.vibration_ratio:.2f}, NN {r1.vibration_ratio:.2f} (NN / rigid "
+                           f"on this motion {adds:.2f})")
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -856,14 +985,15 @@ def claim_counts(claims: pd.DataFrame) -> pd.DataFrame:
 
 def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Path]:
     """``contest_points.csv``, ``contest_grids.csv``, ``contest_readings.csv``,
-    ``contest_transfer.csv`` and ``contest_claims.csv`` under ``data_dir`` (SI units), written
-    atomically."""
+    ``contest_transfer.csv``, ``contest_claims.csv`` and ``contest_motions.csv`` under
+    ``data_dir`` (SI units), written atomically."""
     d = Path(data_dir)
     return [atomic_write_text(d / POINTS_TABLE, points_table(result).to_csv(index=False)),
             atomic_write_text(d / GRIDS_TABLE, grids_table(result).to_csv(index=False)),
             atomic_write_text(d / READINGS_TABLE, result.readings.to_csv(index=False)),
             atomic_write_text(d / TRANSFER_TABLE, result.transfer.to_csv(index=False)),
-            atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False))]
+            atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False)),
+            atomic_write_text(d / MOTIONS_TABLE, result.motions.to_csv(index=False))]
 
 
 def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
@@ -871,7 +1001,7 @@ def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
     ``readings``, ``transfer``, ``claims``); FileNotFoundError if one is missing."""
     d = Path(data_dir)
     names = {"points": POINTS_TABLE, "grids": GRIDS_TABLE, "readings": READINGS_TABLE,
-             "transfer": TRANSFER_TABLE, "claims": CLAIMS_TABLE}
+             "transfer": TRANSFER_TABLE, "claims": CLAIMS_TABLE, "motions": MOTIONS_TABLE}
     out = {}
     for name, file in names.items():
         try:
@@ -913,7 +1043,7 @@ def carry_over_lines(transfer: pd.DataFrame) -> list[str]:
 
 
 def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
-                  claims: pd.DataFrame) -> list[str]:
+                  claims: pd.DataFrame, motions: pd.DataFrame | None = None) -> list[str]:
     """The contest's findings: per condition and budget each damper's vibration ratio to
     rigid-body control (:data:`VIBRATION_METRIC`) and its error ratio; the transfer; the claims'
     counts."""
@@ -935,6 +1065,7 @@ def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
                          f"{row['vibration_ratio']:.2f}{mark} [{row['own_vibration_ratio']:.2f}]")
     for line in carry_over_lines(transfer):
         lines.append(line)
+    lines += motion_lines(motions if motions is not None else pd.DataFrame())
     for row in claim_counts(claims).to_dict("records"):
         lines.append(f"claim {row['claim']} (NN {row['nn']}, budget {row['budget']:g}x): holds "
                      f"in {row['holds']} of {row['conditions']} conditions, fails in "
