@@ -4,6 +4,7 @@ file is recomputed."""
 
 from __future__ import annotations
 
+import importlib.util
 import shutil
 import sys
 from pathlib import Path
@@ -17,6 +18,7 @@ from repro.control.registry import DAMPERS, damper_kind, make_damper, resolve_da
 from repro.loop.execute import execute_run
 from repro.model.params import BASE_FILE, ParamsError, load_params
 from repro.model.plant import build_tree, natural_frequencies
+from repro.model.signals import Reference, SampledMeasurement
 from repro.runs.experiment import experiment_configs, load_experiment, stored_signs
 from repro.runs.store import RunStore
 
@@ -77,7 +79,9 @@ def test_example_runs_end_to_end_and_an_edited_damper_is_recomputed(tmp_path, mo
     runs = _stored(EXAMPLE / "fig8_modal.toml", data)
     key, modal = runs["modal"]
     assert modal is not None and modal.status == "ok", modal and modal.reason
-    assert modal.config["run"]["damper"] == f"{EXAMPLE / 'modal_damper.py'}:ModalDamper"
+    # the key names the file relative to the experiment file, never where it is (issue 23)
+    assert modal.config["run"]["damper"] == "modal_damper.py:ModalDamper"
+    assert "runtime" not in modal.config
     u_d = modal.to_pandas()[["u_d2", "u_d3"]].to_numpy()
     assert np.max(np.abs(u_d)) > 0.1  # N m: the damper acted
     assert np.max(np.abs(u_d)) <= 10.0 + 1e-12  # its U_MAX
@@ -172,12 +176,23 @@ def test_built_ins_and_user_classes_share_one_resolution(tmp_path):
     params = load_params()
     with pytest.raises(ValueError, match="needs the sign matrix"):
         make_damper(params, resolved)
-    d = make_damper(params, resolved, np.ones((6, 6)))
+    d = make_damper(params, resolved, np.ones((6, 6)))  # contained: in a process of its own
+    try:
+        d.reset()
+        assert d.step(SampledMeasurement(0.0, np.zeros(6), np.zeros(6)),
+                      Reference(np.zeros(6), np.zeros(6), np.zeros(6))).shape == (6,)
+    finally:
+        d.close()
     # the example's damping matrix adds ZETA_ADD to each platform mode: Phi' C Phi diagonal
+    # (the test imports the example itself: the package never does)
+    spec = importlib.util.spec_from_file_location("modal_example", EXAMPLE / "modal_damper.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    own = module.ModalDamper(params=params, sample_time=1 / 64, sign_matrix=np.ones((6, 6)),
+                             reference=None)
     freqs, phi = natural_frequencies(build_tree(params, locked_arm=True))
-    zeta = sys.modules[type(d).__module__].ZETA_ADD
-    assert np.allclose(phi.T @ d.c @ phi, np.diag(2 * zeta * 2 * np.pi * freqs), rtol=1e-9,
-                       atol=1e-9 * np.max(d.c))
+    assert np.allclose(phi.T @ own.c @ phi, np.diag(2 * module.ZETA_ADD * 2 * np.pi * freqs),
+                       rtol=1e-9, atol=1e-9 * np.max(own.c))
 
 
 def test_a_damper_file_edited_after_configuring_fails_rather_than_mislabels(tmp_path):

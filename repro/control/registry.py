@@ -17,17 +17,21 @@ it absolute for the run's config). The class is called with keyword arguments::
 
 and its instances provide ``reset``, ``step`` and ``state`` as above. A class attribute
 ``uses_sign_matrix`` (default True) says whether it needs the sign matrix (None is passed
-otherwise). Its description is the first line of its docstring. The run store keys its runs by
-the sha256 of the file that defines the class (:attr:`DamperKind.source_file`), so editing that
-file recomputes them; what the file imports is not part of the key.
+otherwise). Its description is the first line of its docstring.
+
+A user's class is foreign code: it is never imported in this process. Checking it
+(:func:`damper_kind`) imports it in a process of its own with a time limit, and a run's damper
+is a :class:`repro.control.contain.ContainedDamper` (its own process, a time budget, read-only
+inputs, checked outputs, captured output streams). The run store keys its runs by the sha256 of
+the file that defines the class (:attr:`DamperKind.source_file`) and, for a file, by its path
+relative to the experiment file (:func:`relative_damper_name`), so editing that file recomputes
+them and moving the project does not; what the file imports is not part of the key.
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib
-import sys
-import types
+import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -188,41 +192,46 @@ def resolve_damper_name(name: str, base_dir: str | Path | None = None) -> str:
     return f"{path.resolve()}:{cls}"
 
 
-#: Modules loaded from files, by (absolute path, sha256 of its bytes): an edited file loads anew.
-_FILE_MODULES: dict[tuple[str, str], Any] = {}
+def relative_damper_name(name: str, base_dir: str | Path) -> str:
+    """``name`` as a run's key sees it: a ``/abs/file.py:Class`` with its file relative to
+    ``base_dir`` (the experiment file's folder, POSIX separators), so the same damper beside
+    its experiment gives the same key in any folder and a moved project keeps its runs;
+    anything else unchanged."""
+    if not is_class_path(name):
+        return name
+    where, cls, is_file = _split(name)
+    if not is_file or not Path(where).is_absolute():
+        return name
+    rel = os.path.relpath(where, Path(base_dir).resolve())
+    return f"{Path(rel).as_posix()}:{cls}"
 
 
-def _one_line(e: BaseException) -> str:
-    return " ".join(f"{type(e).__name__}: {e}".split())
+#: Checked user classes: by (name, sha256 of its file) for a file, by name for a module.
+_CHECKED: dict[tuple[str, str | None], DamperKind] = {}
 
 
-def _load_file(path: Path) -> Any:
-    """The module of a damper file, executed from the very bytes its sha256 is taken of (no
-    bytecode cache: a same-size edit within a second must not run the old code)."""
-    try:
-        code = path.read_bytes()
-    except OSError as e:
-        raise ValueError(f"{path}: cannot read the damper's file ({e.strerror or e})") from None
-    key = (str(path), hashlib.sha256(code).hexdigest())
-    if key not in _FILE_MODULES:
-        module_name = f"repro_user_damper_{key[1][:16]}"
-        module = types.ModuleType(module_name)
-        module.__file__ = str(path)
-        module.__repro_sha256__ = key[1]
-        sys.modules[module_name] = module  # dataclasses and pickling look the module up
-        try:
-            exec(compile(code, str(path), "exec"), module.__dict__)  # noqa: S102 - the user's
-        except Exception as e:  # noqa: BLE001 - any error in the user's file is one line
-            del sys.modules[module_name]
-            raise ValueError(f"{path}: does not import ({_one_line(e)})") from None
-        _FILE_MODULES[key] = module
-    return _FILE_MODULES[key]
+def _contained_build(name: str) -> DamperFactory:
+    def build(params: Params, ts: float, signs: np.ndarray | None,
+              ref: DeflectionReference) -> Damper:
+        from repro.control.contain import ContainedDamper, damper_budget
+
+        return ContainedDamper(name, params, ts, signs, damper_budget(DEFAULT_RUN_SECONDS))
+    return build
+
+
+#: s of simulated time a contained damper's budget assumes when its caller gives no duration.
+DEFAULT_RUN_SECONDS = 60.0
 
 
 def _custom_kind(name: str) -> DamperKind:
+    """A user's class, checked in a process of its own (:func:`repro.control.contain.
+    probe_damper`: its import cannot hang, print into or end this process)."""
+    from repro.control.contain import DamperError, probe_damper
+
     where, cls_name, is_file = _split(name)
     if not where or not cls_name.isidentifier():
         raise ValueError(f"damper {name!r}: expected 'package.module:Class' or 'file.py:Class'")
+    key: tuple[str, str | None] = (name, None)
     if is_file:
         path = Path(where)
         if not path.is_absolute():
@@ -230,39 +239,23 @@ def _custom_kind(name: str) -> DamperKind:
                              f"(resolve_damper_name makes it so)")
         if not path.is_file():
             raise ValueError(f"damper {name!r}: no such file {path}")
-        module = _load_file(path)
-    else:
         try:
-            module = importlib.import_module(where)
-        except Exception as e:  # noqa: BLE001 - an import error is the user's, one line
-            raise ValueError(f"damper {name!r}: module {where!r} does not import "
-                             f"({_one_line(e)})") from None
-    cls = getattr(module, cls_name, None)
-    if not isinstance(cls, type):
-        raise ValueError(f"damper {name!r}: {where} defines no class {cls_name!r}")
-    missing = [m for m in DAMPER_METHODS if not callable(getattr(cls, m, None))]
-    if missing:
-        raise ValueError(f"damper {name!r}: class {cls_name} has no method "
-                         f"{', '.join(missing)} (a damper needs {', '.join(DAMPER_METHODS)})")
-    uses = getattr(cls, "uses_sign_matrix", True)
-    if not isinstance(uses, bool):
-        raise ValueError(f"damper {name!r}: {cls_name}.uses_sign_matrix must be True or False")
-    source = getattr(module, "__file__", None)
-    sha = getattr(module, "__repro_sha256__", None)
-    if sha is None and source is not None:  # an imported module: the file it came from
-        try:
-            sha = hashlib.sha256(Path(source).read_bytes()).hexdigest()
+            key = (name, hashlib.sha256(path.read_bytes()).hexdigest())
         except OSError as e:
-            raise ValueError(f"damper {name!r}: cannot read {source} ({e.strerror or e})"
+            raise ValueError(f"{path}: cannot read the damper's file ({e.strerror or e})"
                              ) from None
-
-    def build(params: Params, ts: float, signs: np.ndarray | None,
-              ref: DeflectionReference) -> Damper:
-        return cls(params=params, sample_time=ts, sign_matrix=signs, reference=ref)
-
-    doc = (cls.__doc__ or "").strip().splitlines()
-    return DamperKind(name, build, uses, doc[0] if doc else f"user damper {cls_name}",
-                      Path(source).resolve() if source else None, sha)
+    if key in _CHECKED:
+        return _CHECKED[key]
+    try:
+        info = probe_damper(name)
+    except DamperError as e:
+        raise ValueError(str(e)) from None
+    source = info.get("source_file")
+    kind = DamperKind(name, _contained_build(name), bool(info.get("uses_sign_matrix")),
+                      str(info.get("description") or f"user damper {cls_name}"),
+                      Path(source) if source else None, info.get("sha256"))
+    _CHECKED[key] = kind
+    return kind
 
 
 def damper_kind(name: str) -> DamperKind:
@@ -285,10 +278,25 @@ def damper_source_sha256(name: str) -> str | None:
 
 
 def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None,
-                design: Mapping[str, Any] | None = None) -> Damper | None:
+                design: Mapping[str, Any] | None = None, *, duration: float | None = None,
+                budget: float | None = None) -> Damper | None:
     """The damper ``kind`` for a parameter set, or None for "none". ``sign_matrix`` (6, 6) is
     required by the dampers that use it (see :mod:`repro.identify.signs`), ``design`` (the
-    run's ``config["design"]``) by those with design numbers (``DamperKind.design``)."""
+    run's ``config["design"]``) by those with design numbers (``DamperKind.design``).
+
+    A user's class (``module:Class``, ``/abs/file.py:Class``) is a
+    :class:`repro.control.contain.ContainedDamper`: it runs in a process of its own with the
+    time budget :func:`repro.control.contain.damper_budget` gives a run of ``duration`` s (or
+    ``budget`` s); its caller ends it with ``close()``. If ``design`` has its
+    ``damper_source_sha256``, a file with other bytes is refused."""
+    if is_class_path(kind):
+        from repro.control.contain import ContainedDamper, damper_budget
+
+        ts = 1.0 / params.simulation.sample_rate
+        expected = (design or {}).get("damper_source_sha256")
+        return ContainedDamper(kind, params, ts, sign_matrix,
+                               damper_budget(duration if duration is not None
+                                             else DEFAULT_RUN_SECONDS, budget), expected)
     entry = damper_kind(kind)
     if entry.build is None:
         return None

@@ -34,16 +34,31 @@ class RunOutcome:
 
 def execute_run(config: Mapping[str, Any]) -> RunOutcome:
     """Simulate one run from its plain-dict config (builds everything itself: safe in a worker
-    process). A run that raises is returned as status "failed" with the reason."""
+    process). A run that raises is returned as status "failed" with the reason. A user's
+    damper class runs contained (:mod:`repro.control.contain`): what it does wrong is a failed
+    run with the reason, what it printed is kept in ``facts["damper_output"]``."""
+    from repro.control.contain import DamperError
+
     start = time.perf_counter()
+    opened: list[Any] = []
+    facts: dict[str, Any] = {}
     try:
-        result = _simulate_config(config)
+        try:
+            result = _simulate_config(config, opened)
+        finally:
+            for damper in opened:
+                output = damper.close()
+                if output:
+                    facts["damper_output"] = output
+    except DamperError as e:  # the user's damper: its reason as it is
+        return RunOutcome({"t": np.zeros(0)}, "failed", str(e), time.perf_counter() - start,
+                          facts)
     except Exception as e:  # noqa: BLE001 - a failed point is recorded, the rest go on
         return RunOutcome({"t": np.zeros(0)}, "failed", f"{type(e).__name__}: {e}",
-                          time.perf_counter() - start)
+                          time.perf_counter() - start, facts)
     columns = result_columns(result)
     return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start,
-                      run_facts(result))
+                      {**run_facts(result), **facts})
 
 
 def run_facts(result: Any) -> dict[str, Any]:
@@ -59,8 +74,8 @@ def run_facts(result: Any) -> dict[str, Any]:
     return {"start_readings": [float(v) for v in start]}
 
 
-def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
-    from repro.control.registry import damper_source_sha256, make_damper
+def _simulate_config(config: Mapping[str, Any], opened: list[Any]):  # noqa: ANN202
+    from repro.control.registry import is_class_path, make_damper
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import make_trajectory
 
@@ -68,14 +83,18 @@ def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopRes
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
     design = config.get("design", {})
-    expected = design.get("damper_source_sha256")
-    if expected is not None and damper_source_sha256(run["damper"]) != expected:
-        # the run would be stored under the key of code it did not run
-        raise ValueError(f"damper {run['damper']!r}: its file changed after the run was "
-                         f"configured (sha256 differs); run again")
+    runtime = config.get("runtime", {})
+    # a user's file damper: the key holds its path relative to the experiment file, the
+    # runtime section (not hashed) where it is now
+    name = runtime.get("damper", run["damper"])
     signs = design.get("sign_matrix")
-    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs),
-                         design)
+    signs = None if signs is None else np.array(signs)
+    if is_class_path(name):
+        damper = make_damper(params, name, signs, design, duration=float(run["duration"]),
+                             budget=runtime.get("damper_budget"))
+        opened.append(damper)  # ContainedDamper: ended (and its output read) by the caller
+    else:
+        damper = make_damper(params, name, signs, design)
     return simulate(params, motion, run["duration"], damper=damper)
 
 

@@ -41,6 +41,8 @@ from repro.control.registry import (
     damper_kind,
     damper_names,
     damper_source_sha256,
+    is_class_path,
+    relative_damper_name,
     resolve_damper_name,
 )
 from repro.identify.signs import SignMatrices
@@ -269,13 +271,17 @@ def _number_with_unit(entry: Any, unit: str, at: str) -> float:
 # One run
 
 
-def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None = None
-               ) -> dict[str, Any]:
+def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None = None,
+               damper_budget: float | None = None) -> dict[str, Any]:
     """The plain-dict configuration of a run: everything
     :func:`repro.loop.execute.execute_run` needs, and what the store hashes: the resolved
     parameters with the run's gains and seed, the run, and the design-time numbers its damper
     takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``,
-    and for a user's damper class the sha256 of the file defining it)."""
+    and for a user's damper class the sha256 of the file defining it). A user's damper file
+    is named in ``run.damper`` relative to the experiment file (the key's part); where it is
+    now, and ``damper_budget`` (s, the contained damper's time budget, default
+    :func:`repro.control.contain.damper_budget`), go into ``runtime``, which the key leaves
+    out (:data:`repro.runs.store.UNHASHED`)."""
     from repro.loop.trajectories import make_trajectory
 
     changes: dict[str, Any] = {"damper.kdp": run.kdp, "damper.kdv": run.kdv,
@@ -286,7 +292,9 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     motion = make_trajectory(params, run.trajectory)
     config: dict[str, Any] = {
         "params": params.to_dict(),
-        "run": {"label": run.label, "damper": run.damper, "kdp": run.kdp, "kdv": run.kdv,
+        "run": {"label": run.label,
+                "damper": relative_damper_name(run.damper, experiment.path.parent),
+                "kdp": run.kdp, "kdv": run.kdv,
                 "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
                 "motion_time": float(motion.motion_time)}}
     kind = damper_kind(run.damper)
@@ -296,6 +304,10 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     if source_sha is not None:
         # the user's damper code is part of the key: an edited damper file is recomputed
         config.setdefault("design", {})["damper_source_sha256"] = source_sha
+    if is_class_path(run.damper):
+        config["runtime"] = {"damper": run.damper}
+        if damper_budget is not None:
+            config["runtime"]["damper_budget"] = float(damper_budget)
     if "lqr_gain" in kind.design:
         from repro.identify.lqr_design import resolve_lqr
 
@@ -316,30 +328,33 @@ def stored_signs(store: RunStore) -> SignMatrices:
     return SignMatrices(store.root / "signs")
 
 
-def experiment_configs(experiment: Experiment, signs: SignMatrices | None = None
-                       ) -> dict[str, dict[str, Any]]:
+def experiment_configs(experiment: Experiment, signs: SignMatrices | None = None,
+                       damper_budget: float | None = None) -> dict[str, dict[str, Any]]:
     """The run configs of an experiment by label (``signs``: resolves the sign matrix; a
-    fresh in-memory one by default)."""
+    fresh in-memory one by default; ``damper_budget``: :func:`run_config`)."""
     signs = signs if signs is not None else SignMatrices()
-    return {r.label: run_config(experiment, r, signs) for r in experiment.runs}
+    return {r.label: run_config(experiment, r, signs, damper_budget) for r in experiment.runs}
 
 
-def experiments_configs(experiments: Sequence[Experiment],
-                        signs: SignMatrices) -> dict[str, dict[str, Any]]:
+def experiments_configs(experiments: Sequence[Experiment], signs: SignMatrices,
+                        damper_budget: float | None = None) -> dict[str, dict[str, Any]]:
     """The run configs of several experiments, labelled ``<experiment>/<label>``."""
     return {f"{e.name}/{label}": config for e in experiments
-            for label, config in experiment_configs(e, signs).items()}
+            for label, config in experiment_configs(e, signs, damper_budget).items()}
 
 
 def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = None,
                     executor: Executor | None = None, *, force: bool = False,
                     retry_failed: bool = False,
-                    progress: Callable[[ProgressState], None] | None = None) -> PointsReport:
+                    progress: Callable[[ProgressState], None] | None = None,
+                    damper_budget: float | None = None) -> PointsReport:
     """Compute what is not stored of the experiments' runs on ``executor`` (serial by default;
     a local process pool or Dask: :func:`repro.runs.executors.make_executor`), storing each as
-    it completes. The report's runs are labelled ``<experiment>/<label>``."""
+    it completes. The report's runs are labelled ``<experiment>/<label>``. ``damper_budget``:
+    s a user's damper may take in each run (:mod:`repro.control.contain`)."""
     store = store if store is not None else RunStore()
-    report = run_points(experiments_configs(experiments, stored_signs(store)), store, executor,
+    configs = experiments_configs(experiments, stored_signs(store), damper_budget)
+    report = run_points(configs, store, executor,
                         force=force, retry_failed=retry_failed, progress=progress)
     report.raise_if_lost("experiment")
     return report
@@ -348,12 +363,13 @@ def run_experiments(experiments: Sequence[Experiment], store: RunStore | None = 
 def run_experiment(experiment: Experiment, store: RunStore | None = None,
                    executor: Executor | None = None, *, force: bool = False,
                    retry_failed: bool = False,
-                   progress: Callable[[ProgressState], None] | None = None
-                   ) -> dict[str, StoredRun]:
+                   progress: Callable[[ProgressState], None] | None = None,
+                   damper_budget: float | None = None) -> dict[str, StoredRun]:
     """Run what is missing of one experiment (:func:`run_experiments`); its stored runs by
     label."""
     report = run_experiments([experiment], store, executor, force=force,
-                             retry_failed=retry_failed, progress=progress)
+                             retry_failed=retry_failed, progress=progress,
+                             damper_budget=damper_budget)
     prefix = f"{experiment.name}/"
     return {name[len(prefix):]: run for name, run in report.runs.items()}
 

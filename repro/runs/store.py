@@ -160,11 +160,24 @@ def _plain_named(value: Any, where: str) -> Any:
     raise TypeError(f"{where}: cannot store a {type(value).__name__} in a config")
 
 
+#: Top-level config keys that are not part of a run's identity: ``runtime`` holds where a
+#: user's damper file is on this machine and its time budget (issue 23: the key has the file's
+#: path relative to the experiment file and its sha256, never its absolute location).
+UNHASHED = ("runtime",)
+
+
+def hashed_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """``config`` without its :data:`UNHASHED` keys: what the key and the stored metadata
+    hold."""
+    return {k: v for k, v in config.items() if k not in UNHASHED}
+
+
 def canonical_json(config: Mapping[str, Any]) -> str:
-    """The config as canonical JSON: sorted keys, no spaces, floats by ``repr`` (exact: the
-    shortest string that reads back to the same double)."""
-    return json.dumps(_plain(config), sort_keys=True, separators=(",", ":"), allow_nan=False,
-                      ensure_ascii=True)
+    """The config (without its :data:`UNHASHED` keys) as canonical JSON: sorted keys, no
+    spaces, floats by ``repr`` (exact: the shortest string that reads back to the same
+    double)."""
+    return json.dumps(_plain(hashed_config(config)), sort_keys=True, separators=(",", ":"),
+                      allow_nan=False, ensure_ascii=True)
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
@@ -422,7 +435,7 @@ class RunStore:
             "format": FORMAT_VERSION,
             "key": key,
             "label": label,
-            "config": _plain(config),
+            "config": _plain(hashed_config(config)),
             "config_hash": chash,
             "code_version": self.code_version,
             "status": status,
