@@ -29,6 +29,7 @@ from repro.cli_common import (
     friendly_errors,
     open_executor,
 )
+from repro.control.contain import BUDGET_BASE, BUDGET_ENV, BUDGET_PER_SECOND
 from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
 from repro.model.params import load_params
 from repro.text import format_table
@@ -49,14 +50,22 @@ def main() -> None:
 def params_cmd(file: Path | None, as_json: bool) -> None:
     """Validate a parameter FILE (default experiments/base.toml) and print every resolved
     parameter with its value, unit and source."""
-    from repro.runs.experiment import check_file
+    from repro.model.params import read_toml
+    from repro.runs.experiment import check_file, foreign_code_lines, load_experiment
 
     p = check_file(file)
+    # the foreign code the file's runs execute (issue 23); beside the JSON, never in it
+    foreign = (foreign_code_lines(load_experiment(file))
+               if file is not None and "runs" in read_toml(file) else [])
     if as_json:
         click.echo(p.to_json())
+        for line in foreign:
+            click.echo(line, err=True)
         return
     rows = p.rows()
     click.echo(format_table(rows, ["name", "value", "unit", "source"]))
+    for line in foreign:
+        click.echo(line)
 
 
 @main.command("bench")
@@ -132,9 +141,13 @@ def plant_cmd(param_file: Path | None) -> None:
               show_default=True, help="Where the report is written.")
 @click.option("--sensitivity", is_flag=True,
               help="Also the claim sensitivity map (about 600 runs: minutes).")
+@click.option("--every-experiment-file", is_flag=True,
+              help="Also run every other experiment file in experiments/ (by default only "
+                   "the pipeline's own, fig7 .. fig10).")
 @friendly_errors
 def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
-                  address: str | None, report: Path, sensitivity: bool) -> None:
+                  address: str | None, report: Path, sensitivity: bool,
+                  every_experiment_file: bool) -> None:
     """Everything: the plant's summary, the sign identification, the sensor-placement study,
     every experiment (stored runs are reused), figures 6-10, the claims, the PD gain sweep and
     the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md
@@ -142,8 +155,9 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
     from repro.pipeline import reproduce
 
     with open_executor(jobs, address) as executor:
-        reproduce(data_dir, fig_dir, report, executor, force=force, retry_failed=retry_failed,
-                  sensitivity=sensitivity, echo=click.echo, progress=StudyProgress)
+        reproduce(data_dir, fig_dir, report, executor, force=force,
+                  retry_failed=retry_failed, sensitivity=sensitivity, echo=click.echo,
+                  progress=StudyProgress, every_experiment_file=every_experiment_file)
 
 
 @main.command("identify-signs",
@@ -309,18 +323,32 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
 @main.command("run")
 @click.argument("experiments", nargs=-1, required=True)
 @executor_options
+@click.option("--damper-budget", type=click.FloatRange(min=0.0, min_open=True, max=1e6),
+              metavar="S",
+              help="s of its own time a user's damper may take in each run (default "
+                   f"{BUDGET_BASE:g} s + {BUDGET_PER_SECOND:g} x the run's simulated s; "
+                   f"also ${BUDGET_ENV}); a damper over it is killed and its run stored "
+                   "failed.")
 @friendly_errors
 def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: bool,
-            retry_failed: bool, jobs: int, address: str | None) -> None:
+            retry_failed: bool, jobs: int, address: str | None,
+            damper_budget: float | None) -> None:
     """Run the runs of EXPERIMENTS (names such as fig7, or paths of experiment files) that are
-    not stored yet, and print their status and key numbers. Exit status 1 if a run failed."""
-    from repro.runs.experiment import load_experiment, run_experiments
+    not stored yet, and print their status and key numbers. Exit status 1 if a run failed.
+    A damper that is not built in (``file.py:Class``, ``module:Class``) is listed with its
+    file's sha256 and runs contained (its own process, a time budget: --damper-budget)."""
+    from repro.runs.experiment import foreign_code_lines, load_experiment, run_experiments
     from repro.runs.store import RunStore
 
+    data_dir = data_dir.absolute()  # before any damper runs (a damper's chdir moves nothing)
     loaded = [load_experiment(e) for e in experiments]  # all errors before any work
+    for experiment in loaded:
+        for line in foreign_code_lines(experiment):
+            click.echo(line, err=True)
     with open_executor(jobs, address) as executor:
         report = run_experiments(loaded, RunStore(data_dir), executor, force=force,
-                                 retry_failed=retry_failed, progress=StudyProgress("runs"))
+                                 retry_failed=retry_failed, progress=StudyProgress("runs"),
+                                 damper_budget=damper_budget)
     rows = [_run_row(name, stored) for name, stored in report.runs.items()]
     click.echo(format_table(rows, list(rows[0])))
     failed = sorted(set(report.failed))

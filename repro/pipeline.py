@@ -60,12 +60,19 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
               report: str | Path = "REPORT.md", executor: Executor | None = None, *,
               force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
               echo: Echo = print,
-              progress: Progress | None = None) -> Reproduction:
+              progress: Progress | None = None,
+              every_experiment_file: bool = False) -> Reproduction:
     """Run everything (see the module docstring); print what happens through ``echo``;
     ``progress(label)`` gives the progress callback of a batch of runs (None: silent);
-    ``retry_failed`` recomputes the experiments' runs stored as failed."""
+    ``retry_failed`` recomputes the experiments' runs stored as failed; the experiments run
+    are the declared ones (``PIPELINE_EXPERIMENTS``), with ``every_experiment_file`` also any
+    other experiment file in ``experiments/``."""
     from repro.analysis.claims import CLAIMS_FILE as claims_file
-    from repro.runs.experiment import experiment_names, load_experiment, run_experiments
+    from repro.runs.experiment import (
+        load_experiment,
+        pipeline_experiment_names,
+        run_experiments,
+    )
     from repro.studies.cache import current_record, mark_current
 
     data_dir, fig_dir = Path(data_dir), Path(fig_dir)
@@ -158,7 +165,8 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
                             EXPERIMENTS_DIR / "fig9.toml"],
                   [data_dir / "units_study.csv", fig_dir / "units_study.png"])
-    experiments = [load_experiment(n) for n in experiment_names()]
+    experiments = [load_experiment(n)
+                   for n in pipeline_experiment_names(every_experiment_file)]
     # Every point whose config is known now (they need the sign matrix just identified) is
     # handed to the pool at once: its workers compute the later studies' points while this
     # process writes the studies' tables and figures, and each study then takes its results

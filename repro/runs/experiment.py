@@ -99,6 +99,20 @@ class Experiment:
         raise KeyError(f"{self.name}: no run labelled {label!r}")
 
 
+#: The experiments the pipeline declares (``repro reproduce`` runs these, figures 7-10, and
+#: no other file that lies in ``experiments/`` unless asked to: issue 23).
+PIPELINE_EXPERIMENTS = ("fig7", "fig8", "fig9", "fig10")
+
+
+def pipeline_experiment_names(every_file: bool = False) -> list[str]:
+    """:data:`PIPELINE_EXPERIMENTS`; with ``every_file`` also every other experiment file in
+    ``experiments/`` (:func:`experiment_names`)."""
+    names = list(PIPELINE_EXPERIMENTS)
+    if every_file:
+        names += [n for n in experiment_names() if n not in names]
+    return names
+
+
 def experiment_names() -> list[str]:
     """Experiments shipped in ``experiments/`` (every TOML file with an [experiment] table)."""
     names = []
@@ -149,6 +163,30 @@ def check_file(path: str | Path | None = None) -> Params:
     if "experiment" in data or "runs" in data:
         experiment_from_tables(path, data, params)
     return params
+
+
+def foreign_dampers(experiment: Experiment) -> list[dict[str, str]]:
+    """Every damper of the experiment that is not built in (foreign code, which its runs
+    execute, contained: :mod:`repro.control.contain`), once each: the name as the experiment
+    file gives it (a file relative to it), where its code is (the file, or the module's file)
+    and the sha256 of that file."""
+    out: dict[str, dict[str, str]] = {}
+    for r in experiment.runs:
+        if not is_class_path(r.damper) or r.damper in out:
+            continue
+        kind = damper_kind(r.damper)
+        out[r.damper] = {"damper": relative_damper_name(r.damper, experiment.path.parent),
+                         "code": str(kind.source_file) if kind.source_file else "?",
+                         "sha256": kind.source_sha256 or "?",
+                         "runs": ", ".join(x.label for x in experiment.runs
+                                           if x.damper == r.damper)}
+    return list(out.values())
+
+
+def foreign_code_lines(experiment: Experiment) -> list[str]:
+    """:func:`foreign_dampers` as lines for the commands (``repro params``, ``repro run``)."""
+    return [f"foreign code: {experiment.name}: damper {d['damper']} (runs {d['runs']}) "
+            f"executes {d['code']} sha256 {d['sha256']}" for d in foreign_dampers(experiment)]
 
 
 def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) -> Experiment:
