@@ -284,6 +284,10 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     changes = {k: v for k, v in (("damper.kdp", kdp), ("damper.kdv", kdv)) if v is not None}
     if changes:
         p = p.replace(**changes)
+    ts = 1.0 / p.simulation.sample_rate
+    if duration is not None and round(duration / ts) < 1:
+        raise click.BadParameter(f"{duration:g} s is less than one sample (Ts = {ts:g} s)",
+                                 param_hint="--duration")
     if trajectory == "bench":
         motion = bench_motion(p)
     else:

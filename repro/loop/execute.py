@@ -9,6 +9,7 @@ plant itself, so it runs in any process, and returns the store's columns
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -41,11 +42,13 @@ def execute_run(config: Mapping[str, Any]) -> RunOutcome:
 
     start = time.perf_counter()
     opened: list[Any] = []
+    _OPENED.stack = [*getattr(_OPENED, "stack", []), opened]
     facts: dict[str, Any] = {}
     try:
         try:
-            result = _simulate_config(config, opened)
+            result = _simulate_config(config)
         finally:
+            _OPENED.stack = _OPENED.stack[:-1]
             for damper in opened:
                 output = damper.close()
                 if output:
@@ -74,7 +77,11 @@ def run_facts(result: Any) -> dict[str, Any]:
     return {"start_readings": [float(v) for v in start]}
 
 
-def _simulate_config(config: Mapping[str, Any], opened: list[Any]):  # noqa: ANN202
+#: Per thread, the contained dampers each running :func:`execute_run` opened (it ends them).
+_OPENED = threading.local()
+
+
+def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
     from repro.control.registry import is_class_path, make_damper
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import make_trajectory
@@ -92,7 +99,9 @@ def _simulate_config(config: Mapping[str, Any], opened: list[Any]):  # noqa: ANN
     if is_class_path(name):
         damper = make_damper(params, name, signs, design, duration=float(run["duration"]),
                              budget=runtime.get("damper_budget"))
-        opened.append(damper)  # ContainedDamper: ended (and its output read) by the caller
+        stack = getattr(_OPENED, "stack", None)
+        if stack:  # a ContainedDamper: execute_run ends it and keeps what it printed
+            stack[-1].append(damper)
     else:
         damper = make_damper(params, name, signs, design)
     return simulate(params, motion, run["duration"], damper=damper)

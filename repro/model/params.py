@@ -705,6 +705,10 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
                           f"before the first sample after the pulse starts (Ts = {ts:g} s)")
     if not pulses:
         return
+    if p.files and where != "override":
+        # a parameter file (repro params, run, the experiments), not a study's or a test's
+        # derived set (Params.replace: e.g. a stiff base run at its own substeps)
+        _check_step(p, where)
     torques = identification_pulses(p)
     over = np.flatnonzero(torques > a.torque_limit)
     if over.size:
@@ -712,6 +716,57 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
         raise ParamsError(f"{where}: damper.identify_pulse_acceleration: the pulse on joint "
                           f"{j + 1} would be {torques[j]:.4g} N m, beyond its torque limit "
                           f"arm.torque_limit = {a.torque_limit[j]:g} N m")
+
+
+#: The explicit integrators' rule (experiments/base.toml, arm.friction_zone and
+#: simulation.substeps): every joint's stiffest rate lambda (1/s) times the step h = Ts /
+#: substeps at most this, so that RK44 resolves the friction's decay (and is far inside its
+#: stability bound, |lambda| h < 2.78 on the real axis).
+STEP_RULE = 0.75
+
+
+def stiffest_rates(p: Params) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Each plant joint's stiffest rate (1/s) at the rest pose, with its name: the decay rate
+    of its friction and damping, (B G^2 + Tc |G| / (zone / |G|) + damping) / M_jj (the law's
+    slope at rest on the joint's inertia, armature included), or the spring's sqrt(K / M_jj)
+    where that is larger; inf for a joint without inertia."""
+    from repro.model.plant import N_BASE, build_tree  # the plant imports this module
+
+    tree = build_tree(p)
+    q = np.concatenate([np.zeros(N_BASE), np.asarray(p.arm.rest_pose, dtype=float)])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        m = np.diag(tree.mass_matrix(q)).astype(float)
+        slope = tree.damping + tree.viscous + tree.coulomb / tree.friction_zone
+        decay = np.where(m > 0, slope / np.where(m > 0, m, 1.0), np.inf)
+        spring = np.where(m > 0, np.sqrt(np.abs(tree.stiffness) / np.where(m > 0, m, 1.0)),
+                          np.inf)
+    decay = np.where((slope == 0) & (m <= 0), 0.0, decay)
+    spring = np.where((tree.stiffness == 0) & (m <= 0), 0.0, spring)
+    names = ("gamma", "alpha", "beta", *(f"joint {j}" for j in range(1, tree.n - N_BASE + 1)))
+    return np.nan_to_num(np.maximum(decay, spring), nan=np.inf), names
+
+
+def _check_step(p: Params, where: str) -> None:
+    """The explicit step's rule :data:`STEP_RULE` on every joint's stiffest rate; one line
+    naming the rule, the joint and the substeps that would meet it otherwise."""
+    if p.simulation.integrator == "GeneralizedAlpha":  # implicit: no such bound
+        return
+    ts = 1.0 / p.simulation.sample_rate
+    h = ts / p.simulation.substeps
+    rates, names = stiffest_rates(p)
+    worst = int(np.argmax(rates))
+    lam = float(rates[worst])
+    if lam * h <= STEP_RULE:
+        return
+    need = math.ceil(lam * ts / STEP_RULE) if math.isfinite(lam) else math.inf
+    fix = (f"simulation.substeps >= {need} meets it" if need <= MAX_SUBSTEPS else
+           f"no substeps up to {MAX_SUBSTEPS} meet it: check arm.friction_zone, the "
+           f"motors' inertia and friction, the joint's mass")
+    raise ParamsError(f"{where}: the explicit step's rule lambda h <= {STEP_RULE:g} "
+                      f"(experiments/base.toml, arm.friction_zone) fails on {names[worst]}: "
+                      f"its stiffest rate lambda = {lam:.3g} 1/s (friction and damping "
+                      f"slope, or spring, on its inertia at the rest pose) with h = "
+                      f"{h * 1e3:.3g} ms gives lambda h = {lam * h:.3g}; {fix}")
 
 
 def identification_pulses(p: Params, scale: float = 1.0) -> np.ndarray:
