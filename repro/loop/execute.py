@@ -9,6 +9,7 @@ plant itself, so it runs in any process, and returns the store's columns
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -34,16 +35,33 @@ class RunOutcome:
 
 def execute_run(config: Mapping[str, Any]) -> RunOutcome:
     """Simulate one run from its plain-dict config (builds everything itself: safe in a worker
-    process). A run that raises is returned as status "failed" with the reason."""
+    process). A run that raises is returned as status "failed" with the reason. A user's
+    damper class runs contained (:mod:`repro.control.contain`): what it does wrong is a failed
+    run with the reason, what it printed is kept in ``facts["damper_output"]``."""
+    from repro.control.contain import DamperError
+
     start = time.perf_counter()
+    opened: list[Any] = []
+    _OPENED.stack = [*getattr(_OPENED, "stack", []), opened]
+    facts: dict[str, Any] = {}
     try:
-        result = _simulate_config(config)
+        try:
+            result = _simulate_config(config)
+        finally:
+            _OPENED.stack = _OPENED.stack[:-1]
+            for damper in opened:
+                output = damper.close()
+                if output:
+                    facts["damper_output"] = output
+    except DamperError as e:  # the user's damper: its reason as it is
+        return RunOutcome({"t": np.zeros(0)}, "failed", str(e), time.perf_counter() - start,
+                          facts)
     except Exception as e:  # noqa: BLE001 - a failed point is recorded, the rest go on
         return RunOutcome({"t": np.zeros(0)}, "failed", f"{type(e).__name__}: {e}",
-                          time.perf_counter() - start)
+                          time.perf_counter() - start, facts)
     columns = result_columns(result)
     return RunOutcome(columns, result.status, result.reason, time.perf_counter() - start,
-                      run_facts(result))
+                      {**run_facts(result), **facts})
 
 
 def run_facts(result: Any) -> dict[str, Any]:
@@ -57,6 +75,10 @@ def run_facts(result: Any) -> dict[str, Any]:
     s = result.params.sensors
     start = exact_readings(Layout(s.sx, s.sz), result.delta[0]) + np.asarray(s.offset)
     return {"start_readings": [float(v) for v in start]}
+
+
+#: Per thread, the contained dampers each running :func:`execute_run` opened (it ends them).
+_OPENED = threading.local()
 
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
@@ -81,21 +103,27 @@ def build_run(config: Mapping[str, Any]) -> RunParts:
     """The parts of a run from its plain-dict config (:func:`execute_run`'s, and the real-time
     controller process's, :mod:`repro.loop.realtime`); ValueError if a user's damper file
     changed since the run was configured."""
-    from repro.control.registry import damper_source_sha256, make_damper
+    from repro.control.registry import is_class_path, make_damper
     from repro.loop.trajectories import make_trajectory
 
     params = load_params_from_dict(config["params"])
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
     design = config.get("design", {})
-    expected = design.get("damper_source_sha256")
-    if expected is not None and damper_source_sha256(run["damper"]) != expected:
-        # the run would be stored under the key of code it did not run
-        raise ValueError(f"damper {run['damper']!r}: its file changed after the run was "
-                         f"configured (sha256 differs); run again")
+    runtime = config.get("runtime", {})
+    # a user's file damper: the key holds its path relative to the experiment file, the
+    # runtime section (not hashed) where it is now
+    name = runtime.get("damper", run["damper"])
     signs = design.get("sign_matrix")
-    damper = make_damper(params, run["damper"], None if signs is None else np.array(signs),
-                         design)
+    signs = None if signs is None else np.array(signs)
+    if is_class_path(name):
+        damper = make_damper(params, name, signs, design, duration=float(run["duration"]),
+                             budget=runtime.get("damper_budget"))
+        stack = getattr(_OPENED, "stack", None)
+        if stack:  # a ContainedDamper: execute_run ends it and keeps what it printed
+            stack[-1].append(damper)
+    else:
+        damper = make_damper(params, name, signs, design)
     return RunParts(params, motion, float(run["duration"]), damper)
 
 
