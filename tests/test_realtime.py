@@ -226,8 +226,9 @@ def test_a_controller_error_fails_the_run_with_its_reason_and_the_safe_torque():
     out = run_realtime(config, RealtimeSettings(time_scale=2.0, safe_stop_time=0.05))
     r = out.result
     assert r.status == "failed"
-    assert r.reason.startswith("controller error: ValueError: damper step returned a "
-                               "non-finite torque at t = 0.0938 s"), r.reason
+    # a user's damper runs contained (repro.control.contain): its check is DamperError's
+    assert r.reason.startswith("controller error: "), r.reason
+    assert "damper step returned a non-finite torque at t = 0.0938 s" in r.reason, r.reason
     safe = np.flatnonzero(out.timing["rt_safe"])
     assert safe[0] == 6 and np.isfinite(r.u).all()
     limit = np.asarray(r.params.arm.torque_limit)
