@@ -974,7 +974,6 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
     """The contest of issue 22 (:mod:`repro.studies.contest`), from its tables: the rule, the
     readings at each budget, the transfer, the claims per condition, the figure."""
     from repro.figures.contest import FIGURE_NAME
-    from repro.studies.contest import carry_over_lines
 
     try:
         tables = _contest_tables(data_dir)
@@ -1034,7 +1033,60 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
             holds = int((grp.verdict == "pass").sum())
             crows.append([cid, f"{b:g}x", nn, f"{holds} of {len(grp)}", verdicts])
     png = figures_dir / f"{FIGURE_NAME}.png"
-    return "\n\n".join([
+    motions = tables.get("motions", pd.DataFrame())
+    return "\n\n".join([*_contest_body(readings, rows, dampers, cost, trows, conds, b0,
+                                        transfer, crows, png, report_dir),
+                         *_motions_part(motions, figures_dir, report_dir)])
+
+
+def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) -> list[str]:
+    """Issue 26's axis in the contest's section: residual vibration against move time for
+    every motion variant and damper (``contest_motions.csv``)."""
+    from repro.figures.contest import MOTIONS_FIGURE
+    from repro.studies.contest import motion_lines
+
+    if motions is None or motions.empty:
+        return ["### Shaping the motion\n\n- No motion variants were run (the study file's "
+                "`motions_in` and `[[motions]]`)."]
+    dampers = list(dict.fromkeys(motions.damper))
+    rows = []
+    for (cond, motion), grp in motions.groupby(["condition", "motion"], sort=False):
+        cells = [cond, motion, f"{grp.move_time_s.iloc[0]:.2f} s"]
+        for d in dampers:
+            x = grp[grp.damper == d]
+            if not len(x) or math.isnan(x.iloc[0].vibration_ratio):
+                cells.append("unstable" if len(x) else "")
+                continue
+            r = x.iloc[0]
+            cells.append(f"{r.vibration_ratio:.2f}"
+                         + ("" if r.within_budget or d == "none" else "*"))
+        rows.append(cells)
+    names = {"none": "rigid"}
+    return [
+        "### Shaping the motion (issue 26)",
+        "The industrial answer to a motion that excites the base is feedforward: shape the "
+        "command so it does not excite the modes (input shapers designed from the modes "
+        "`repro resonance` identifies in the rope sensors' record, or a jerk-limited `ruckig` "
+        "motion). Every damper runs each motion variant at the point it is read at on the "
+        "unshaped motion at the first budget (tuned once, then the motion shaped). Residual "
+        "vibration over the unshaped motion's rigid-body control; * where the damper tracks "
+        "the shaped motion worse than the budget times rigid-body control on it:",
+        _table(["condition", "motion", "move time", *[names.get(d, d) for d in dampers]],
+               rows),
+        "\n".join(f"- {line}" for line in motion_lines(motions)),
+        _figure(figures_dir / f"{MOTIONS_FIGURE}.png", "Residual vibration against move time: "
+                "each motion variant with every damper at its tuned point.", report_dir,
+                CONTEST_COMMAND),
+    ]
+
+
+def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[str],
+                  cost: list[list[Any]], trows: list[list[str]], conds: list[str], b0: float,
+                  transfer: pd.DataFrame, crows: list[list[str]], png: Path,
+                  report_dir: Path) -> list[str]:
+    from repro.studies.contest import carry_over_lines
+
+    return [
         "The verdict on the paper's central claim must come from the dampers, not from how "
         "each was set up. Every damper declares its tunable parameters and their ranges "
         "(`repro.control.registry`: PD K_dp, K_dv; NN eta K1, eta K2; the bounds rho), and one "
@@ -1075,7 +1127,7 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
         _figure(png, "The contest: each damper's front in each condition, the bounds, rigid-body "
                 "control, the NN's calibrated point and the budgets.", report_dir,
                 CONTEST_COMMAND),
-    ])
+    ]
 
 
 # ---------------------------------------------------------------------------------------------

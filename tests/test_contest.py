@@ -245,6 +245,7 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert draw_motions(result.motions, tmp_path / "figures")[0].stat().st_size > 0
     text = contest_section(tmp_path / "data", tmp_path / "figures", tmp_path)
     assert "Readings" in text and "short T1, stiff" in text and "holds in" in text
+    assert "### Shaping the motion" in text and "| short T1 | ZV |" in text
     verdict = contest_verdict(tmp_path / "data")
     assert verdict.startswith("**In plain words.**") and "of 2" in verdict
     # a second contest reads the stored runs: nothing computed
