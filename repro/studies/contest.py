@@ -735,8 +735,9 @@ def _run_motions(spec: ContestSpec, result: ContestResult, runner: _Runner,
     """Issue 26's axis: in each condition of ``spec.motions_in``, every motion variant run
     with rigid-body control and with each damper at the point it is read at on the unshaped
     motion at the first budget (tuned once, then the motion shaped: what a user of a tuned
-    damper does); the move time, the vibration over the unshaped motion's rigid-body control
-    and the error over the same motion's rigid-body control."""
+    damper does; a seeded damper over ``grid_seeds`` seeds, as a grid point: these are
+    readings, not verdicts); the move time, the vibration over the unshaped motion's
+    rigid-body control and the error over the same motion's rigid-body control."""
     if not spec.motions or not spec.motions_in:
         return pd.DataFrame()
     b0 = spec.budgets[0]
@@ -756,7 +757,7 @@ def _run_motions(spec: ContestSpec, result: ContestResult, runner: _Runner,
                 if p is None:
                     continue
                 plan.append((base, cond, d, p))
-                for s in range(spec.front_seeds if damper_kind(d).seeded else 1):
+                for s in range(spec.grid_seeds if damper_kind(d).seeded else 1):
                     key = _key(cond, seed_label(p.label, s))
                     configs[key] = _cached(cache, key, lambda c=cond, d=d, p=p, s=s:
                                            point_config(spec, c, d, p.values, s, signs))
@@ -767,7 +768,7 @@ def _run_motions(spec: ContestSpec, result: ContestResult, runner: _Runner,
         if d == "none":
             rigid_of[cond.name] = _point(runner, spec, cond, "none", {}, "none", 1)
     for base, cond, d, p in plan:
-        seeds = spec.front_seeds if d != "none" and damper_kind(d).seeded else 1
+        seeds = spec.grid_seeds if d != "none" and damper_kind(d).seeded else 1
         q = rigid_of[cond.name] if p is None else _point(runner, spec, cond, d, p.values,
                                                         p.label, seeds)
         r_base, r_here = result.rigid[base.name], rigid_of[cond.name]
