@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
+from matplotlib.ticker import NullFormatter
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 
@@ -82,6 +83,8 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
                             xytext=(2, 6), fontsize=6, color="0.3")
             ax.set_xscale("log")
             ax.set_yscale("log")
+            # minor labels of a short log axis overlap: the major ones and the grid suffice
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_title(f"{cond} (rigid: {1e3 * v0:.3f} mm, {1e3 * e0:.1f} mrad)")
             ax.set_xlabel("dynamic joint-2/3 error, RMS of E - E(0) (mrad)")
             ax.set_ylabel("residual vibration / rigid's (-)")
@@ -130,7 +133,7 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
             ax.set_title(cond)
             ax.set_xlabel("move time, the shaper's added time included (s)")
             ax.set_ylabel("residual vibration / unshaped rigid's (-)")
-        fig.legend(loc="outside lower center", ncol=3, fontsize=6.5)
+        fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
         fig.suptitle("Shape the motion, damp it, or both: each damper at its tuned point "
                      "(hollow: tracks worse than the budget)", fontsize=8.5)
         return save_figure(fig, out_dir, MOTIONS_FIGURE, formats)
