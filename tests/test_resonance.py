@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from repro.cli import main
-from repro.model.params import BASE_FILE, ParamsError
+from repro.model.params import BASE_FILE, ParamsError, load_params
 from repro.studies.resonance import (
     load_resonance_spec,
     resonance_lines,
@@ -34,6 +34,13 @@ def test_short_study_finds_the_model_modes(tmp_path):
     assert len(write_resonance_tables(study, tmp_path)) == 3
     assert any("shaper_frequencies" in line for line in resonance_lines(study))
     assert all(math.isfinite(m.natural_frequency) for m in study.designed[0])
+    # the shapers' design numbers in base.toml are this identification, as written there (a
+    # changed model or study that moves them makes this test fail: nothing hand-copied goes
+    # stale unseen)
+    shaping = load_params().trajectories
+    found = study.designed[0]
+    assert [round(m.natural_frequency, 4) for m in found] == list(shaping.shaper_frequencies)
+    assert [round(m.damping, 4) for m in found] == list(shaping.shaper_damping)
 
 
 def test_bad_study_file_is_one_line_exit_2(tmp_path):
