@@ -338,12 +338,18 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @click.option("--motions/--no-motions", default=True,
               help="Also run the study file's motion variants (input shapers, the ruckig "
                    "profile) with every damper at its tuned point (default: on).")
+@click.option("--robustness", "robustness_plants", type=click.IntRange(min=0, max=1000),
+              help="Also run the motion variants with the PD and NN on this many of the "
+                   "Monte Carlo's perturbed plants (experiments/montecarlo.toml's draws; the "
+                   "shapers stay designed on the nominal modes). Default: the study file's, "
+                   "0.")
 @executor_options
 @_study_errors
 def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                 dampers: tuple[str, ...], per_decade: int | None, grid_seeds: int | None,
-                front_seeds: int | None, motions: bool, data_dir: Path, fig_dir: Path,
-                force: bool, retry_failed: bool, jobs: int, address: str | None) -> None:
+                front_seeds: int | None, motions: bool, robustness_plants: int | None,
+                data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
+                address: str | None) -> None:
     """One fair contest between dampers: each damper's declared tunable parameters tuned by
     the same rule (a log grid of one density per decade over its ranges, extended upwards
     until instability bounds it, seeded dampers over several seeds), its front of residual
@@ -365,7 +371,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
     spec = load_contest_spec(study_file or CONTEST_FILE, per_decade=per_decade,
                              grid_seeds=grid_seeds, front_seeds=front_seeds,
                              conditions=conditions or None, dampers=dampers or None,
-                             with_motions=motions)
+                             with_motions=motions, robustness_plants=robustness_plants)
     click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
                f"decade, budgets {', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
@@ -381,7 +387,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                    f"nothing written", err=True)
         sys.exit(1)
     for line in summary_lines(result.readings, result.transfer, result.claims,
-                              result.motions):
+                              result.motions, result.robustness):
         click.echo(line)
     _wrote(write_contest_tables(result, data_dir)
            + draw_contest(points_table(result), spec.budgets, fig_dir)

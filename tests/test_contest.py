@@ -360,3 +360,24 @@ def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_regi
     assert len(pts) == 1 and pts[0].label == "ModalDamper" and pts[0].seeds == 1
     r = result.readings
     assert set(r.damper) >= {"pd", spec.dampers[1]}
+
+
+def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry):
+    """Issue 26 item 5: the motion variants with the tuned PD and NN on Monte Carlo plants
+    (sample i drawn as the Monte Carlo draws it); the bounds, designed on a plant model, are
+    left out; each plant's ratios are over its own unshaped rigid-body control."""
+    from repro.runs.store import RunStore
+
+    one = "[[conditions]]".join(TINY.split("[[conditions]]")[:2]) + TINY.split(
+        "[[conditions]]")[-1][TINY.split("[[conditions]]")[-1].index("[[motions]]"):]
+    spec = ct.load_contest_spec(_study_file(tmp_path, one), robustness_plants=2)
+    assert spec.robustness_plants == 2 and spec.motions
+    result = ct.run_contest(spec, RunStore(tmp_path / "data"))
+    r = result.robustness
+    assert set(r.plant) == {0, 1} and set(r.motion) == {"as designed", "ZV"}
+    assert "none" in set(r.damper) and not set(r.damper) & {"lqr", "lqg", "sof"}
+    rigid = r[(r.damper == "none") & (r.motion == "as designed")]
+    assert (rigid.vibration_ratio == 1.0).all()
+    # the plants differ: their rigid-body vibration differs
+    assert r[(r.damper == "none")].vibration_m.nunique() > 1
+    assert ct.robustness_lines(r)

@@ -70,6 +70,7 @@ TRANSFER_TABLE = "contest_transfer.csv"
 CLAIMS_TABLE = "contest_claims.csv"
 GRIDS_TABLE = "contest_grids.csv"
 MOTIONS_TABLE = "contest_motions.csv"
+ROBUSTNESS_TABLE = "contest_robustness.csv"
 #: The parameter through which each damper gets the contest's one deflection signal (issue 22
 #: section 5); the others read ``damper.deflection_reference``.
 REFERENCE_KEYS = {"lqr": "lqr.deflection_reference"}
@@ -129,6 +130,7 @@ class ContestSpec:
     path: Path = CONTEST_FILE
     motions: tuple[Motion, ...] = ()
     motions_in: tuple[str, ...] = ()   # the conditions whose motion is varied
+    robustness_plants: int = 0         # Monte Carlo plants the motion variants also run on
 
     def condition(self, name: str) -> Condition:
         for c in self.conditions:
@@ -149,7 +151,8 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
                       grid_seeds: int | None = None, front_seeds: int | None = None,
                       conditions: Sequence[str] | None = None,
                       dampers: Sequence[str] | None = None,
-                      with_motions: bool = True) -> ContestSpec:
+                      with_motions: bool = True,
+                      robustness_plants: int | None = None) -> ContestSpec:
     """The contest of a study file (default ``experiments/contest.toml``), with optional
     overrides (``with_motions=False``: without its motion variants); errors are one-line
     :class:`ParamsError` naming the file and the key."""
@@ -254,7 +257,10 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         front_seeds=front_seeds or int(number(v, "front_seeds", where, 1, True)),
         budgets=tuple(sorted(float(b) for b in budgets)), deflection_reference=ref,
         front_rounds=int(number(v, "front_rounds", where, 1, True)), claims=claims,
-        path=Path(path), motions=tuple(motions), motions_in=motions_in)
+        path=Path(path), motions=tuple(motions), motions_in=motions_in,
+        robustness_plants=int(robustness_plants if robustness_plants is not None
+                              else number(v, "robustness_plants", where, 0, True)
+                              if "robustness_plants" in v else 0))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -480,6 +486,7 @@ class ContestResult:
     readings: pd.DataFrame = field(default_factory=pd.DataFrame)
     transfer: pd.DataFrame = field(default_factory=pd.DataFrame)
     motions: pd.DataFrame = field(default_factory=pd.DataFrame)
+    robustness: pd.DataFrame = field(default_factory=pd.DataFrame)
     claims: pd.DataFrame = field(default_factory=pd.DataFrame)
     computed: int = 0
     cached: int = 0
@@ -714,6 +721,7 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
                                      and CARRY_OVER * q.vibration <= own.vibration)})
     result.transfer = pd.DataFrame(rows)
     result.motions = _run_motions(spec, result, runner, signs, cache)
+    result.robustness = _run_robustness(spec, result, runner, signs, cache)
     result.claims = judge_claims(result)
     result.computed, result.cached = runner.computed, runner.cached
     result.total = len(runner.runs)
@@ -786,6 +794,82 @@ def _run_motions(spec: ContestSpec, result: ContestResult, runner: _Runner,
             "within_budget": bool(q.stable and r_here.stable and q.error <= b0 * r_here.error),
             "budget": b0})
     return pd.DataFrame(rows)
+
+
+def _run_robustness(spec: ContestSpec, result: ContestResult, runner: _Runner,
+                    signs: SignMatrices, cache: ConfigCache) -> pd.DataFrame:
+    """Issue 26 item 5: the motion variants and the dampers under the Monte Carlo's perturbed
+    plants (``experiments/montecarlo.toml``'s draws, sample i the same as the Monte Carlo's):
+    the shapers stay designed on the nominal modes (``trajectories.shaper_frequencies``) while
+    the plant's modes shift, and each damper keeps its point tuned on the nominal plant. Only
+    the dampers without a design-time plant model (the PD, the NN, a user's) run here: the
+    bounds would be designed anew on each perturbed plant, which no shaper or tuned gain is.
+    Vibration over the same plant's rigid-body control on the unshaped motion."""
+    if spec.robustness_plants < 1 or not spec.motions or not spec.motions_in:
+        return pd.DataFrame()
+    from repro.studies.montecarlo import draw_sample, load_montecarlo_spec, perturbed_params
+
+    mc = load_montecarlo_spec()
+    b0 = spec.budgets[0]
+    dampers = [d for d in spec.dampers if not damper_kind(d).design]
+    designed = Motion("as designed", {}, "the condition's own motion")
+    rows = []
+    plan = []
+    configs: dict[str, dict[str, Any]] = {}
+    for name in spec.motions_in:
+        base = spec.condition(name)
+        for i in range(spec.robustness_plants):
+            draw = draw_sample(mc, i)
+            plant = perturbed_params(base.params, draw, mc.vary_nn_seed)
+            pcond = Condition(name=f"{base.name} / plant {i}", trajectory=base.trajectory,
+                              duration=base.duration, overrides=dict(base.overrides),
+                              params=plant, why="Monte Carlo plant",
+                              deflection_reference=base.deflection_reference)
+            for motion in (designed, *spec.motions):
+                cond = motion_condition(pcond, motion)
+                entries = [("none", {}, "none")] + [
+                    (d, p.values, p.label) for d in dampers
+                    if (p := result.read(base.name, d, b0)) is not None]
+                for d, values, label in entries:
+                    key = _key(cond, label)
+                    configs[key] = _cached(cache, key, lambda c=cond, d=d, v=values:
+                                           point_config(spec, c, d, v, 0, signs))
+                    plan.append((base.name, i, motion.name, cond, d, values, label))
+    runner.ensure(configs)
+    rigid: dict[tuple[str, int], Point] = {}
+    for cname, i, mname, cond, d, _, _ in plan:
+        if d == "none" and mname == designed.name:
+            rigid[(cname, i)] = _point(runner, spec, cond, "none", {}, "none", 1)
+    for cname, i, mname, cond, d, values, label in plan:
+        q = _point(runner, spec, cond, d, values, label, 1)
+        r0 = rigid[(cname, i)]
+        ok = q.stable and r0.stable
+        rows.append({"condition": cname, "plant": i, "motion": mname, "damper": d,
+                     "point": label if d != "none" else "",
+                     "move_time_s": float(q.runs[0].motion_time),
+                     "vibration_m": q.vibration if q.stable else math.nan,
+                     "vibration_ratio": q.vibration / r0.vibration if ok else math.nan,
+                     "stable": q.stable})
+    return pd.DataFrame(rows)
+
+
+def robustness_lines(robustness: pd.DataFrame) -> list[str]:
+    """Per condition, motion and damper: the median and p10-p90 over the perturbed plants of
+    the vibration over each plant's own unshaped rigid-body control, and how many stayed
+    stable."""
+    if robustness is None or robustness.empty:
+        return []
+    out = []
+    for (cond, motion, d), grp in robustness.groupby(["condition", "motion", "damper"],
+                                                     sort=False):
+        x = grp.vibration_ratio.dropna()
+        if len(x):
+            out.append(f"[{cond}] {motion}, {'rigid' if d == 'none' else d}: median "
+                       f"{x.median():.2f} (p10-p90 {x.quantile(0.1):.2f}-{x.quantile(0.9):.2f})"
+                       f" over {len(grp)} perturbed plants, {int(grp.stable.sum())} stable")
+        else:
+            out.append(f"[{cond}] {motion}, {d}: unstable on every perturbed plant")
+    return out
 
 
 def motion_lines(motions: pd.DataFrame) -> list[str]:
@@ -994,7 +1078,9 @@ def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Pa
             atomic_write_text(d / READINGS_TABLE, result.readings.to_csv(index=False)),
             atomic_write_text(d / TRANSFER_TABLE, result.transfer.to_csv(index=False)),
             atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False)),
-            atomic_write_text(d / MOTIONS_TABLE, result.motions.to_csv(index=False))]
+            atomic_write_text(d / MOTIONS_TABLE, result.motions.to_csv(index=False)),
+            *([atomic_write_text(d / ROBUSTNESS_TABLE, result.robustness.to_csv(index=False))]
+              if not result.robustness.empty else [])]
 
 
 def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
@@ -1044,7 +1130,8 @@ def carry_over_lines(transfer: pd.DataFrame) -> list[str]:
 
 
 def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
-                  claims: pd.DataFrame, motions: pd.DataFrame | None = None) -> list[str]:
+                  claims: pd.DataFrame, motions: pd.DataFrame | None = None,
+                  robustness: pd.DataFrame | None = None) -> list[str]:
     """The contest's findings: per condition and budget each damper's vibration ratio to
     rigid-body control (:data:`VIBRATION_METRIC`) and its error ratio; the transfer; the claims'
     counts."""
@@ -1067,6 +1154,7 @@ def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
     for line in carry_over_lines(transfer):
         lines.append(line)
     lines += motion_lines(motions if motions is not None else pd.DataFrame())
+    lines += robustness_lines(robustness if robustness is not None else pd.DataFrame())
     for row in claim_counts(claims).to_dict("records"):
         lines.append(f"claim {row['claim']} (NN {row['nn']}, budget {row['budget']:g}x): holds "
                      f"in {row['holds']} of {row['conditions']} conditions, fails in "
