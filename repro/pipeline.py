@@ -162,7 +162,8 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                      data_dir / contest_study.READINGS_TABLE,
                      data_dir / contest_study.TRANSFER_TABLE,
                      data_dir / contest_study.CLAIMS_TABLE,
-                     data_dir / contest_study.MOTIONS_TABLE, fig_dir / "contest.png"])
+                     data_dir / contest_study.MOTIONS_TABLE,
+                     data_dir / contest_study.ROBUSTNESS_TABLE, fig_dir / "contest.png"])
     units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
                             EXPERIMENTS_DIR / "fig9.toml"],
                   [data_dir / "units_study.csv", fig_dir / "units_study.png"])

@@ -1036,7 +1036,24 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
     motions = tables.get("motions", pd.DataFrame())
     return "\n\n".join([*_contest_body(readings, rows, dampers, cost, trows, conds, b0,
                                         transfer, crows, png, report_dir),
-                         *_motions_part(motions, figures_dir, report_dir)])
+                         *_motions_part(motions, figures_dir, report_dir),
+                         *_robustness_part(tables.get("robustness", pd.DataFrame()))])
+
+
+def _robustness_part(robustness: pd.DataFrame) -> list[str]:
+    """The motion variants on the Monte Carlo's perturbed plants (``repro contest
+    --robustness N``), when that was run; nothing otherwise."""
+    from repro.studies.contest import robustness_lines
+
+    if robustness is None or robustness.empty:
+        return []
+    n = robustness.plant.nunique()
+    return ["### Shapers and dampers on perturbed plants",
+            f"The motion variants on {n} of the Monte Carlo's perturbed plants "
+            "(`experiments/montecarlo.toml`'s draws), the shapers designed on the nominal "
+            "modes and the PD and NN at their nominal tuned points; vibration over each "
+            "plant's own rigid-body control on the unshaped motion:",
+            "\n".join(f"- {line}" for line in robustness_lines(robustness))]
 
 
 def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) -> list[str]:

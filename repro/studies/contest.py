@@ -1070,8 +1070,8 @@ def claim_counts(claims: pd.DataFrame) -> pd.DataFrame:
 
 def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Path]:
     """``contest_points.csv``, ``contest_grids.csv``, ``contest_readings.csv``,
-    ``contest_transfer.csv``, ``contest_claims.csv`` and ``contest_motions.csv`` under
-    ``data_dir`` (SI units), written atomically."""
+    ``contest_transfer.csv``, ``contest_claims.csv``, ``contest_motions.csv`` and
+    ``contest_robustness.csv`` under ``data_dir`` (SI units), written atomically."""
     d = Path(data_dir)
     return [atomic_write_text(d / POINTS_TABLE, points_table(result).to_csv(index=False)),
             atomic_write_text(d / GRIDS_TABLE, grids_table(result).to_csv(index=False)),
@@ -1079,8 +1079,9 @@ def write_contest_tables(result: ContestResult, data_dir: str | Path) -> list[Pa
             atomic_write_text(d / TRANSFER_TABLE, result.transfer.to_csv(index=False)),
             atomic_write_text(d / CLAIMS_TABLE, result.claims.to_csv(index=False)),
             atomic_write_text(d / MOTIONS_TABLE, result.motions.to_csv(index=False)),
-            *([atomic_write_text(d / ROBUSTNESS_TABLE, result.robustness.to_csv(index=False))]
-              if not result.robustness.empty else [])]
+            # always written (empty when not run), so no earlier contest's robustness is
+            # read as this one's
+            atomic_write_text(d / ROBUSTNESS_TABLE, result.robustness.to_csv(index=False))]
 
 
 def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
@@ -1088,7 +1089,8 @@ def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
     ``readings``, ``transfer``, ``claims``); FileNotFoundError if one is missing."""
     d = Path(data_dir)
     names = {"points": POINTS_TABLE, "grids": GRIDS_TABLE, "readings": READINGS_TABLE,
-             "transfer": TRANSFER_TABLE, "claims": CLAIMS_TABLE, "motions": MOTIONS_TABLE}
+             "transfer": TRANSFER_TABLE, "claims": CLAIMS_TABLE, "motions": MOTIONS_TABLE,
+             "robustness": ROBUSTNESS_TABLE}
     out = {}
     for name, file in names.items():
         try:
