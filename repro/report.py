@@ -47,23 +47,104 @@ FIGURE_FILES = (
     ("fig10", "Fig. 10: T2 end point in the X-Z plane; desired (solid), with NN (dash), "
               "without NN (+); panel (c), not in the paper, the end-point error over time."),
 )
-#: Known modelling deviations from the paper's test-bed (fixed, not measured).
-KNOWN_DEVIATIONS = (
-    "No motor or armature inertia, gear friction or joint flexibility: the plant's PUMA 560 is "
-    "the rigid-link model of Corke & Armstrong-Helouvry (1994) driven by ideal torques, "
-    "saturated at the motors' limits.",
-    "Lateral platform motions are neglected, as in the paper (section II): the base has only "
-    "the heave gamma and the two tilts alpha, beta.",
-    "The platform's mass, inertia, springs and damping are not in the paper; they are assumed "
-    "(table below) for a steel X on four coil springs carrying a PUMA 560, so the platform's "
-    "natural frequencies, and with them every vibration in Fig. 7-10, are the model's, not the "
-    "test-bed's.",
-    "The trajectories T1 and T2 are assumed (Fig. 6's curves are not in our copy of the paper), "
-    "as are the units the dampers' gains act on and the NN's learning gains (calibrated on "
-    "their own target, never on Fig. 7-10).",
-    "The controller's model of the arm differs from the plant by assumed 5 % mass and inertia "
-    "errors (section III's 'uncertainties in the dynamic parameters').",
-)
+def _percent_list(scales: Any) -> str:
+    """The largest deviation of model scales from 1, in %, e.g. "5 %"."""
+    return f"{max(abs(1.0 - float(x)) for x in np.ravel(scales)) * 100:.3g} %"
+
+
+def _joints(values: Any, fmt: str = ".3g") -> str:
+    return " / ".join(format(float(v), fmt) for v in values)
+
+
+def model_statements(params: Params) -> dict[str, str]:
+    """What the report says about the model, from the parameters (never written by hand):
+    ``plant`` (links, motors, friction), ``motors``, ``control`` (the controller's model, its
+    mismatch, Coulomb compensation), ``integrator`` and ``units`` (what the dampers' gains act
+    on)."""
+    from repro.model.puma import link_side_motors
+
+    a, c, sim, d = params.arm, params.controller, params.simulation, params.damper
+    m = link_side_motors(params)
+    has_armature = bool(np.any(m["armature"] > 0))
+    has_viscous = bool(np.any(m["viscous"] > 0))
+    has_coulomb = bool(np.any(m["coulomb"] > 0))
+    parts = []
+    if has_armature:
+        parts.append(f"the motors' armature Jm G^2 ({_joints(m['armature'])} kg m^2 at the "
+                     f"links, `arm.motor_inertia`, `arm.gear_ratio`)")
+    if has_viscous:
+        parts.append(f"viscous friction B G^2 ({_joints(m['viscous'])} N m s/rad, "
+                     f"`arm.motor_viscous`)")
+    if has_coulomb:
+        parts.append(f"Coulomb friction Tc |G| ({_joints(m['coulomb'])} N m, the mean of the "
+                     f"two directions) regularised as Tc tanh(rate / zone) with a motor-shaft "
+                     f"zone of {a.friction_zone:g} rad/s (`arm.friction_zone`)")
+    if parts:
+        motors = ("Motors (Corke & Armstrong-Helouvry 1994, published at the motor): "
+                  + "; ".join(parts) + "; torques saturate at the motors' limits "
+                  f"({_joints(a.torque_limit, 'g')} N m at the links), friction acting on top.")
+    else:
+        motors = ("No motors: the joints are driven by ideal torques, saturated at "
+                  f"{_joints(a.torque_limit, 'g')} N m.")
+    missing = [name for name, present in (("motor armature", has_armature),
+                                          ("viscous friction", has_viscous),
+                                          ("Coulomb friction", has_coulomb)) if not present]
+    ctrl_parts = ["the PUMA on a fixed base"]
+    if has_armature and np.any(np.asarray(c.model_armature_scale) > 0):
+        ctrl_parts.append("with the armature")
+    if has_viscous and np.any(np.asarray(c.model_viscous_scale) > 0):
+        ctrl_parts.append("and viscous friction")
+    ctrl_parts.append(f"Coulomb compensation {c.coulomb_compensation}")
+    control = (" ".join(ctrl_parts[:-1]) + f" ({ctrl_parts[-1]}), with "
+               f"mass errors up to {_percent_list(c.model_mass_scale)} and inertia errors up "
+               f"to {_percent_list(c.model_inertia_scale)} against the plant "
+               f"(`controller.model_*_scale`)")
+    h = 1.0 / sim.sample_rate / sim.substeps
+    integrator = (f"{sim.integrator} at h = Ts/{sim.substeps} = {h * 1e3:.2g} ms, the "
+                  f"controller sampling at {sim.sample_rate:g} Hz with zero-order hold")
+    units = ("m and rad" if d.delta_units == "SI" else
+             " and ".join(d.delta_units.split("-"))) + \
+        f" (`damper.delta_units` = \"{d.delta_units}\")"
+    plant = ("the platform's heave gamma and tilts alpha, beta on linear springs with light "
+             "damping, then the six joints of the PUMA 560 (standard DH, Corke & "
+             "Armstrong-Helouvry 1994 link parameters), gravity on")
+    sn = params.sensors
+    noise = (f"Gaussian noise of {sn.position_noise_std * 1e6:.3g} um std"
+             if sn.position_noise_std > 0 else "no noise")
+    adc = (f"{sn.adc_bits}-bit quantisation over +-{sn.position_full_scale * 1e3:g} mm"
+           if sn.adc_bits else "an ideal converter (no quantisation)")
+    estimate = {"exact": "recovered by eq. 12", "newton": "recovered by the exact inverse of "
+                "eq. 6 (Newton)", "linear": "estimated by the linear eq. 9",
+                "true": "taken from the plant's state (sensing bypassed)"}[sn.estimator]
+    sensing = (f"{noise} and {adc}, sampled at {sim.sample_rate:g} Hz; the deflections the "
+               f"dampers see are {estimate} (`sensors.estimator` = \"{sn.estimator}\")")
+    return {"plant": plant, "motors": motors, "control": control, "integrator": integrator,
+            "units": units, "sensing": sensing, "missing": ", ".join(missing)}
+
+
+def known_deviations(params: Params) -> list[str]:
+    """Known modelling deviations from the paper's test-bed (by construction, from the
+    parameters)."""
+    s = model_statements(params)
+    rigid = ("No joint flexibility: links and gears are rigid"
+             + (f"; no {s['missing']} in the plant" if s["missing"] else "")
+             + (". The Coulomb friction is symmetric, the mean of the published levels for the "
+                "two directions (Exudyn's friction element is symmetric)"
+                if "Coulomb friction" not in s["missing"] else "") + ".")
+    return [
+        rigid,
+        "Lateral platform motions are neglected, as in the paper (section II): the base has "
+        "only the heave gamma and the two tilts alpha, beta.",
+        "The platform's mass, inertia, springs and damping are not in the paper; they are "
+        "assumed (table below) for a steel X on four coil springs carrying a PUMA 560, so the "
+        "platform's natural frequencies, and with them every vibration in Fig. 7-10, are the "
+        "model's, not the test-bed's.",
+        "The trajectories T1 and T2 are assumed (Fig. 6's curves are not in our copy of the "
+        f"paper), as are the units the dampers' gains act on, here {s['units']}, and the "
+        "NN's learning gains (calibrated on their own target, never on Fig. 7-10).",
+        f"The controller's model of the arm is {s['control']} (section III's 'uncertainties in "
+        "the dynamic parameters').",
+    ]
 
 
 @dataclass(frozen=True)
@@ -1134,6 +1215,7 @@ def render_report(inputs: ReportInputs) -> str:
     scope = {"[Re]": "full", "[~Re]": "partial", "[¬Re]": "failed"}[mark]
     figs = _figures_section(inputs.figures_dir, inputs.report_dir)
     notes = deviation_notes(results, inputs.runs)
+    model = model_statements(inputs.params)
     env_rows = [[k, v] for k, v in inputs.environment.items()]
     sections = [
         f"# {mark} {TITLE}",
@@ -1147,18 +1229,15 @@ def render_report(inputs: ReportInputs) -> str:
         "The paper's test-bed (a PUMA 560 on an X-shaped platform supported by four springs) is "
         "replaced by a simulation; every number the simulation uses is in "
         "`experiments/base.toml` with its unit and source.\n\n"
-        "- Plant (section II, eq. 1): an Exudyn kinematic tree in minimal coordinates, the "
-        "platform's heave gamma and tilts alpha, beta on linear springs with light damping, "
-        "then the six joints of the PUMA 560 (standard DH, Corke & Armstrong-Helouvry 1994 "
-        "link parameters), gravity on.\n"
-        "- Sensing (section IV.A): three vertical rope sensors read the z of three platform "
-        "points (eq. 8) with Gaussian noise and 12-bit quantisation; the deflections are "
-        "recovered by eq. 12 and sampled at 64 Hz.\n"
-        "- Control (sections III and V): computed torque (eq. 2) on a rigid fixed-base model "
-        "with 5 % parameter errors, plus either the PD damper of eq. 13 with the sign matrix of "
-        "eq. 14/15 or the online neural damper of section III.A (6 sigmoid hidden neurons, 2 "
-        "linear outputs on joints 2 and 3, steepest descent on J with the sign of the plant "
-        "Jacobian), at 64 Hz with zero-order hold.\n"
+        f"- Plant (section II, eq. 1): an Exudyn kinematic tree in minimal coordinates, "
+        f"{model['plant']}. {model['motors']} Integrated by explicit {model['integrator']}.\n"
+        f"- Sensing (section IV.A): three vertical rope sensors read the z of three platform "
+        f"points (eq. 8); {model['sensing']}.\n"
+        f"- Control (sections III and V): computed torque (eq. 2) on {model['control']}, plus "
+        "either the PD damper of eq. 13 with the sign matrix of eq. 14/15 or the online neural "
+        "damper of section III.A (6 sigmoid hidden neurons, 2 linear outputs on joints 2 and "
+        "3, steepest descent on J with the sign of the plant Jacobian); the dampers' gains act "
+        f"on delta in {model['units']}.\n"
         "- Experiments (section V): one file per figure (`experiments/fig7.toml` ... "
         "`fig10.toml`) names the runs; each run is simulated once and stored as a Parquet file "
         "with its full configuration and provenance. Figures, claims and this report are "
@@ -1185,7 +1264,7 @@ def render_report(inputs: ReportInputs) -> str:
         + "\n\nWhat the dampers did (torque on joints 2 and 3, the only joints they drive):"
         "\n\n" + ("\n".join(damper_notes(inputs.runs)) or "- No damper run.")
         + "\n\nKnown modelling deviations (by construction):\n\n"
-        + "\n".join(f"- {d}" for d in KNOWN_DEVIATIONS),
+        + "\n".join(f"- {d}" for d in known_deviations(inputs.params)),
         "## Beyond the paper",
         studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## One fair contest between dampers (`" + CONTEST_COMMAND + "`)",

@@ -14,9 +14,10 @@ import repro.loop.simulate
 from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims
 from repro.model.params import load_params
 from repro.report import (
-    KNOWN_DEVIATIONS,
     ReportInputs,
     environment,
+    known_deviations,
+    model_statements,
     render_report,
     reproduction_mark,
     write_report,
@@ -78,13 +79,37 @@ def test_report_sections(tmp_path):
         if row["source"].startswith(("assumed", "calibrated")):
             assert f"| `{row['name']}` |" in md
     assert "| `gravity.g` |" not in md
-    for d in KNOWN_DEVIATIONS:
+    for d in known_deviations(P):
         assert d in md
     assert "| numpy | 9.9 |" in md and "abc123" in md
     assert "make reproduce" in md and "t_s,value_mm" in md and "x_m,z_m" in md
     # the studies beyond the paper: not run here (no data dir), each with its command
     for command in ("repro sweep pd-gains", "repro montecarlo", "repro sensitivity"):
         assert f"- Not run here: `{command}`" in md
+
+
+def test_the_model_is_described_from_the_parameters(tmp_path):
+    """What REPORT.md says about motors, friction, the integrator, sensing and units follows
+    the parameters, so it cannot contradict `repro plant` or the README."""
+    md = render_report(inputs(tmp_path))
+    what = md.split("## What was reproduced and how")[1].split("## Figures")[0]
+    s = model_statements(P)
+    assert "armature Jm G^2" in s["motors"] and "Coulomb friction" in s["motors"]
+    assert "2.32" in s["motors"]          # joint 2's link-side armature, 200e-6 x 107.8^2
+    for key in ("motors", "integrator", "sensing", "units"):
+        assert s[key] in what
+    assert f"{P.simulation.integrator} at h = Ts/{P.simulation.substeps}" in what
+    assert "No motor or armature inertia" not in md and "ideal torques" not in md
+    # without motors the same text says so, and the deviations name what is missing
+    bare = P.replace(**{f"arm.motor_{k}": [0.0] * 6
+                        for k in ("inertia", "viscous", "coulomb_positive",
+                                  "coulomb_negative")})
+    assert model_statements(bare)["motors"].startswith("No motors")
+    assert "no motor armature, viscous friction, Coulomb friction" in known_deviations(bare)[0]
+    other = P.replace(**{"simulation.integrator": "RK67", "simulation.substeps": 2,
+                         "damper.delta_units": "mm-mrad"})
+    assert "RK67 at h = Ts/2" in model_statements(other)["integrator"]
+    assert model_statements(other)["units"].startswith("mm and mrad")
 
 
 def test_deviations_are_computed_from_the_data(tmp_path):
