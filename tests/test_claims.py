@@ -300,6 +300,11 @@ def test_nn_claims_are_judged_on_the_median_of_their_seeds():
     assert r.verdict == "pass", r.measured()
     assert "median of 10 seeds" in r.note and "8/10 seeds pass" in r.note
     assert r.values["m2"] == pytest.approx(0.2, rel=1e-6)
+    # the raw values behind the median are the seeds' medians, said to be
+    one_seed = evaluate_claim(claim, _seeded([0.6e-4]))
+    assert r.raw["m2"] == pytest.approx(one_seed.raw["m2"])
+    assert r.details().startswith("m2: nn ") and "(medians over the 10 seeds measured)" in \
+        r.details()
     # the median fails where most seeds fail, whatever the first seed (the one drawn) says
     r = evaluate_claim(claim, _seeded([0.6e-4] + [3e-4] * 9))
     assert r.verdict == "fail" and "1/10 seeds pass" in r.note

@@ -31,6 +31,7 @@ from repro.analysis.grid import PointMetrics, SweepResult
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
 from repro.runs.experiment import experiments_runs
 from repro.runs.store import RunStore, StoredRun
+from repro.text import format_table
 
 #: The committed claims file.
 CLAIMS_FILE = EXPERIMENTS_DIR / "claims.toml"
@@ -190,6 +191,7 @@ class ClaimResult:
     value: float = math.nan     # grid kinds: the claim's main number (for maps)
     trajectory: str = ""        # grid kinds: the trajectory of the grid
     noise: dict[str, float] = field(default_factory=dict)  # larger run's RMS / noise floor
+    raw_note: str = ""          # what ``raw`` is when not one run's (e.g. medians over seeds)
 
     @property
     def id(self) -> str:
@@ -238,7 +240,8 @@ class ClaimResult:
             else:
                 text = f"{_fmt(vals[0])} {unit}"
             parts.append(f"{k}: {text}")
-        return "; ".join(parts)
+        text = "; ".join(parts)
+        return f"{text} ({self.raw_note})" if text and self.raw_note else text
 
     def row(self) -> dict[str, str]:
         """One row of the claims table."""
@@ -485,7 +488,20 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
     if agree < SEED_AGREEMENT:
         note += f"; only {agree:.0%} agree with the median's {verdict}"
         verdict = "inconclusive"
-    return ClaimResult(claim, values, {}, verdict, note)
+    return ClaimResult(claim, values, _median_raw(decided), verdict, note,
+                       raw_note=f"medians over the {len(decided)} seeds measured")
+
+
+def _median_raw(results: list[ClaimResult]) -> dict[str, tuple[float, ...]]:
+    """Per signal, the element-wise median over ``results`` of their raw values (the run's
+    value and the reference's, or the settling time and its band), where all have them."""
+    out: dict[str, tuple[float, ...]] = {}
+    with_raw = [r.raw for r in results if r.raw]
+    for name in (with_raw[0] if with_raw else {}):
+        rows = [raw[name] for raw in with_raw if name in raw]
+        n = min(len(x) for x in rows)
+        out[name] = tuple(float(np.nanmedian([x[i] for x in rows])) for i in range(n))
+    return out
 
 
 def _metric_claim_one(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]
@@ -740,6 +756,14 @@ def claims_rows(results: Iterable[ClaimResult]) -> list[dict[str, str]]:
 
 #: The columns ``repro check`` prints.
 TABLE_COLUMNS = ["claim", "criterion", "measured", "threshold", "verdict"]
+#: Characters per line of a cell of the claims table before it wraps.
+TABLE_CELL_WIDTH = 44
+
+
+def claims_table(rows: list[dict[str, str]]) -> str:
+    """The claims table as plain text (``repro check``, ``data/claims.txt``): every column
+    whole, long cells wrapped onto more lines rather than cut."""
+    return format_table(rows, TABLE_COLUMNS, width=TABLE_CELL_WIDTH, wrap=True)
 
 
 def check_claims(store: RunStore, path: str | Path | None = None
