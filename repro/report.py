@@ -222,7 +222,9 @@ def _claims_section(results: list[ClaimResult]) -> str:
     out.append("\nWhy each criterion and threshold (from `experiments/claims.toml`), and the "
                "raw values behind each statistic:\n")
     for r in results:
-        out.append(f"- `{r.claim.id}`: {r.claim.why} Raw values: {r.details() or 'none'}.")
+        raw = r.details()
+        out.append(f"- `{r.claim.id}`: {r.claim.why}" + (f" Raw values: {raw}." if raw else
+                                                           f" No raw values: {r.measured()}."))
     return "\n".join(out)
 
 
@@ -413,11 +415,33 @@ def _endpoint_cause(result: ClaimResult, involved: Mapping[str, StoredRun]) -> l
                          f"N m then, which the computed torque, having no integral action, "
                          f"balances only with a joint error")
             out.append(text + ".")
-        if d_run > d_ref:
-            out.append(f"During the motion `{c.run}`'s error is larger too: its torque "
-                       f"disturbs the computed-torque tracking more than it removes "
-                       f"vibration.")
+        out.append(_compare_errors(c.run, c.reference, (d_run, d_ref), (a_run, a_ref)))
     return out
+
+
+#: Relative difference below which two end-point errors are called about equal in words.
+SAME_ERROR = 0.05
+
+
+def _compare_errors(run: str, ref: str, during: tuple[float, float],
+                    after: tuple[float, float]) -> str:
+    """``run``'s end-point error against ``ref``'s during and after the motion, in words with
+    the numbers (RMS, mm): "larger", "smaller" or "about equal" (within ``SAME_ERROR``)."""
+    def word(a: float, b: float) -> str:
+        if not (math.isfinite(a) and math.isfinite(b)):
+            return "not comparable"
+        if abs(a - b) <= SAME_ERROR * max(abs(a), abs(b)):
+            return "about equal"
+        return "larger" if a > b else "smaller"
+
+    parts = []
+    for when, (a, b) in (("during the motion", during), ("after it", after)):
+        parts.append(f"{when} {word(a, b)} ({a:.3g} against {b:.3g} mm)")
+    text = f"`{run}`'s end-point error against `{ref}`'s: " + ", ".join(parts) + "."
+    if word(*during) == "larger":
+        text += (f" During the motion `{run}`'s torque disturbs the computed-torque tracking "
+                 f"more than it removes vibration.")
+    return text
 
 
 def deviation_notes(results: Iterable[ClaimResult],
@@ -704,7 +728,7 @@ def montecarlo_part(data_dir: Path | None, figures_dir: Path, report_dir: Path,
             gains += (f" (not the best point of the sweep above, K_dp = {best[0]:g}, K_dv = "
                       f"{best[1]:g}: set by --kdp/--kdv, or the sweep was rerun since)")
     head = (f"{mc.n_samples} perturbed plants x {len(CONTROLLERS)} controllers ("
-            f"{', '.join(CONTROLLERS.values())}){on}{each}; best PD fixed at {gains}. "
+            f"{', '.join(CONTROLLERS.values())}){on}{each}; PD gains fixed at {gains}. "
             f"Each sample perturbs the "
             f"platform's spring rates and mass, adds an end-effector payload, detunes the "
             f"controller's model masses and scales the sensor noise, over the ranges of "

@@ -153,3 +153,15 @@ def test_write_report_from_the_store_without_simulating(tmp_path, monkeypatch):
     assert not list(out.parent.glob(".*"))  # atomic write, no temporary file left
     with pytest.raises(LookupError, match="not stored"):
         write_report(tmp_path / "R.md", RunStore(tmp_path / "none", code="test"))
+
+
+def test_endpoint_errors_are_compared_in_words_that_match_the_numbers():
+    from repro.report import _compare_errors
+
+    text = _compare_errors("nn", "kdp4", (20.2, 20.1), (3.0, 4.0))
+    assert "during the motion about equal (20.2 against 20.1 mm)" in text
+    assert "after it smaller (3 against 4 mm)" in text
+    assert "larger" not in text and "too" not in text
+    text = _compare_errors("nn", "kdp4", (25.0, 20.0), (5.0, 4.0))
+    assert "during the motion larger (25 against 20 mm)" in text
+    assert "after it larger" in text and "disturbs the computed-torque tracking" in text
