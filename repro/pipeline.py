@@ -26,7 +26,6 @@ from repro.provenance import source_version
 from repro.runs.executors import Executor, ProgressState, SerialExecutor
 from repro.runs.store import RunStore
 from repro.studies.cache import StudyRecord
-from repro.text import format_table
 
 Echo = Callable[[str], None]
 Progress = Callable[[str], Callable[[ProgressState], None] | None]
@@ -197,14 +196,14 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     claims: dict[str, int] = {}
 
     def claims_study(say: Echo) -> list[Path]:
-        from repro.analysis.claims import TABLE_COLUMNS, check_claims
+        from repro.analysis.claims import check_claims, claims_table
         from repro.fileio import atomic_write_text
         from repro.studies.excitation import undamped_lines
 
         for line in undamped_lines(store):
             say(line)
         results, rows = check_claims(store)
-        table = format_table(rows, TABLE_COLUMNS, width=70)
+        table = claims_table(rows)
         say(table)
         claims.update(passed=sum(r.verdict == "pass" for r in results), total=len(results),
                       unsure=sum(r.verdict == "inconclusive" for r in results))

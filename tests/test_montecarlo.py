@@ -118,17 +118,20 @@ def test_tiny_study_end_to_end(tiny_study, tmp_path):
     # the paired comparisons are the samples' own numbers, sample by sample
     vib = s.pivot(index="sample", columns="controller", values="vibration_m")
     paired = result.paired.set_index("comparison")
-    for name, a, b in (("NN vibration < best PD", "nn", "pd"),
+    # the tiny study gives its PD gains: they are "PD", not the sweep's "best PD"
+    for name, a, b in (("NN vibration < PD", "nn", "pd"),
                        ("NN vibration < rigid only", "nn", "none"),
-                       ("best PD vibration < rigid only", "pd", "none")):
+                       ("PD vibration < rigid only", "pd", "none")):
         assert paired.loc[name, "fraction"] == (vib[a] < vib[b]).mean(), name
         assert paired.loc[name, "median ratio"] == pytest.approx((vib[a] / vib[b]).median())
-    assert list(result.summary.controller) == list(CONTROLLERS.values())
+    assert list(result.summary.controller) == ["NN damper", "PD (eq. 13)", "rigid only"]
     comparisons = list(result.paired.comparison)
-    assert "NN vibration < best PD" in comparisons
+    assert "NN vibration < PD" in comparisons and not any("best" in c for c in comparisons[:3])
     assert "claim nn-beats-best-pd passes" in comparisons
     assert all(0.0 <= f <= 1.0 for f in result.paired.fraction)
     assert summary_lines(result)[0].startswith("2 samples (seed 5)")
+    assert "PD gains as given (not from the sweep): K_dp = 100, K_dv = 1" in summary_lines(
+        result)[0] and "best PD" not in summary_lines(result)[0]
     paths = write_montecarlo_tables(result, tmp_path / "out")
     assert [p.name for p in paths] == ["montecarlo_samples.csv", "montecarlo_summary.csv",
                                        "montecarlo_paired.csv"]

@@ -12,7 +12,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from repro.figures.style import FORMATS, new_figure, save_figure, style
-from repro.studies.montecarlo import CONTROLLERS, MonteCarloResult
+from repro.studies.montecarlo import MonteCarloResult, controller_names, pd_label
 
 FIGURE_NAME = "montecarlo"
 
@@ -22,7 +22,7 @@ def _distribution(ax: Axes, result: MonteCarloResult, column: str, scale: float,
     s = result.samples
     data, labels = [], []
     rng = np.random.default_rng(0)  # fixed jitter: the same figure every time
-    for k, (ctrl, name) in enumerate(CONTROLLERS.items()):
+    for k, (ctrl, name) in enumerate(controller_names(result.spec).items()):
         rows = s[s.controller == ctrl]
         ok = rows[rows.status == "ok"][column].to_numpy(dtype=float) * scale
         data.append(ok)
@@ -43,15 +43,16 @@ def plot_montecarlo(result: MonteCarloResult) -> Figure:
     ax_v, ax_e, ax_r = fig.subplots(1, 3)
     n = result.spec.samples
     kdp, kdv = result.pd_gains
+    pd_ = pd_label(result.spec)
     _distribution(ax_v, result, "vibration_m", 1e3, "residual vibration m2/m3 (mm)",
                   f"(a) residual vibration after the motion, {n} samples")
     _distribution(ax_e, result, "joint_error_rad", 1e3, "RMS joint-2/3 error (mrad)",
-                  f"(b) RMS joint-2/3 error (best PD: K_dp = {kdp:g}, K_dv = {kdv:g})")
+                  f"(b) RMS joint-2/3 error ({pd_}: K_dp = {kdp:g}, K_dv = {kdv:g})")
     s = result.samples
     wide = s.pivot(index="sample", columns="controller", values="vibration_m")
     status = s.pivot(index="sample", columns="controller", values="status")
-    pairs = [("nn", "pd", "NN / best PD"), ("nn", "none", "NN / rigid"),
-             ("pd", "none", "best PD / rigid")]
+    pairs = [("nn", "pd", f"NN / {pd_}"), ("nn", "none", "NN / rigid"),
+             ("pd", "none", f"{pd_} / rigid")]
     rng = np.random.default_rng(1)
     for k, (a, b, _) in enumerate(pairs):
         ok = (status[a] == "ok") & (status[b] == "ok")
@@ -66,7 +67,7 @@ def plot_montecarlo(result: MonteCarloResult) -> Figure:
     ax_r.set_xlim(0.4, len(pairs) + 0.6)
     ax_r.set_ylabel("vibration ratio, same perturbed plant (-)")
     ax_r.set_title("(c) paired ratios (both runs stable); dashed: 0.5,\n"
-                   "the nn-damps-vs-rigid threshold")
+                   "the threshold of 'the NN damps' (NN / rigid)")
     return fig
 
 

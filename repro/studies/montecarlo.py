@@ -46,6 +46,17 @@ from repro.studies.sweep import best_pd_gains, load_sweep_spec, pd_gain_sweep
 MONTECARLO_FILE = EXPERIMENTS_DIR / "montecarlo.toml"
 #: The controllers compared, in display order: damper name -> description.
 CONTROLLERS = {"nn": "NN damper", "pd": "best PD (eq. 13)", "none": "rigid only"}
+
+
+def pd_label(spec: MonteCarloSpec) -> str:
+    """"best PD" when the PD gains are the nominal sweep's best point, "PD" when they were
+    given (--kdp/--kdv or the study file's ``pd_gains``)."""
+    return "best PD" if spec.pd_gains is None else "PD"
+
+
+def controller_names(spec: MonteCarloSpec) -> dict[str, str]:
+    """:data:`CONTROLLERS` with the PD controller named by :func:`pd_label`."""
+    return {**CONTROLLERS, "pd": f"{pd_label(spec)} (eq. 13)"}
 _RANGES = ("platform_stiffness_scale", "platform_mass_scale", "payload_mass",
            "model_mass_factor", "noise_scale")
 
@@ -239,7 +250,8 @@ def run_montecarlo(spec: MonteCarloSpec | None = None, store: RunStore | None = 
                          "key": m.key})
     samples = pd.DataFrame(rows)
     return MonteCarloResult(spec=spec, pd_gains=gains, samples=samples,
-                            summary=summarise(samples), paired=paired(samples, spec, gains),
+                            summary=summarise(samples, controller_names(spec)),
+                            paired=paired(samples, spec, gains),
                             report=report)
 
 
@@ -248,11 +260,12 @@ def _q(x: pd.Series, q: float) -> float:
     return float(x.quantile(q)) if len(x) else math.nan
 
 
-def summarise(samples: pd.DataFrame) -> pd.DataFrame:
-    """Per controller: runs, stable fraction, vibration (mm) and joint error (mrad) median,
-    10 % and 90 % quantiles over the stable runs."""
+def summarise(samples: pd.DataFrame, names: dict[str, str] | None = None) -> pd.DataFrame:
+    """Per controller (named by ``names``, default :data:`CONTROLLERS`): runs, stable
+    fraction, vibration (mm) and joint error (mrad) median, 10 % and 90 % quantiles over the
+    stable runs."""
     rows = []
-    for ctrl, name in CONTROLLERS.items():
+    for ctrl, name in (names or CONTROLLERS).items():
         s = samples[samples.controller == ctrl]
         ok = s[s.status == "ok"]
         stops = (s[s.status != "ok"].reason.str.replace(r" at t = .*", "", regex=True)
@@ -290,9 +303,10 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
                      "median ratio": float(r.median()) if len(r) else math.nan,
                      "p10 ratio": _q(r, 0.1), "p90 ratio": _q(r, 0.9)})
 
-    frac(vib["nn"] < vib["pd"], "NN vibration < best PD", vib["nn"] / vib["pd"])
+    pd_ = pd_label(spec)
+    frac(vib["nn"] < vib["pd"], f"NN vibration < {pd_}", vib["nn"] / vib["pd"])
     frac(vib["nn"] < vib["none"], "NN vibration < rigid only", vib["nn"] / vib["none"])
-    frac(vib["pd"] < vib["none"], "best PD vibration < rigid only", vib["pd"] / vib["none"])
+    frac(vib["pd"] < vib["none"], f"{pd_} vibration < rigid only", vib["pd"] / vib["none"])
     frac(err["nn"] <= err["none"] * tol, f"NN joint error <= {tol:g}x rigid",
          err["nn"] / err["none"])
     # the claims, per sample, on a one-point "grid" (the fixed PD gains) and the references
@@ -345,8 +359,10 @@ def summary_lines(result: MonteCarloResult) -> list[str]:
     """A few lines for the terminal and the report."""
     s = result.spec
     lines = [f"{s.samples} samples (seed {s.seed}) on {s.trajectory}, {s.duration:g} s each; "
-             f"best PD from the nominal sweep: K_dp = {result.pd_gains[0]:g}, "
-             f"K_dv = {result.pd_gains[1]:g}"]
+             + (f"best PD from the nominal sweep: K_dp = {result.pd_gains[0]:g}, "
+                f"K_dv = {result.pd_gains[1]:g}" if s.pd_gains is None else
+                f"PD gains as given (not from the sweep): K_dp = {result.pd_gains[0]:g}, "
+                f"K_dv = {result.pd_gains[1]:g}")]
     for row in result.paired.to_dict("records"):
         med = row["median ratio"]
         extra = (f", median ratio {med:.2f} (p10 {row['p10 ratio']:.2f}, p90 "
