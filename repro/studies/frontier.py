@@ -172,14 +172,20 @@ def run_frontier(spec: FrontierSpec | None = None, store: RunStore | None = None
                  sweep_progress: Callable[[ProgressState], None] | None = None
                  ) -> FrontierResult:
     """Run (what is not stored of) the frontier's points and the PD sweep on the spec's
-    trajectory (``sweep_spec``: default ``experiments/sweep.toml``), and tabulate them."""
+    trajectory (``sweep_spec``: default ``experiments/sweep.toml`` at the spec's duration; one
+    of another duration is refused), and tabulate them."""
     spec = spec if spec is not None else load_frontier_spec()
     store = store if store is not None else RunStore()
+    # the PD points at the frontier's own duration: a --duration applies to every point drawn
+    sweep_spec = sweep_spec if sweep_spec is not None else load_sweep_spec(
+        trajectories=[spec.trajectory], duration=spec.duration)
+    if sweep_spec.durations.get(spec.trajectory) != spec.duration:
+        raise ParamsError(f"frontier: the PD sweep's {spec.trajectory} runs last "
+                          f"{sweep_spec.durations.get(spec.trajectory)} s, the frontier's "
+                          f"{spec.duration:g} s: points of different lengths are not comparable")
     report = run_points(frontier_configs(spec, stored_signs(store)), store, executor,
                         force=force, retry_failed=retry_failed, progress=progress)
     report.raise_if_lost("frontier")
-    sweep_spec = sweep_spec if sweep_spec is not None else load_sweep_spec(
-        trajectories=[spec.trajectory])
     sweep = pd_gain_sweep(sweep_spec, store, executor, force=force, retry_failed=retry_failed,
                           progress=sweep_progress)
     radii = pose_radii(spec)
