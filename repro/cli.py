@@ -25,7 +25,9 @@ from repro.cli_common import (
     SEED,
     SUBSTEPS,
     StudyProgress,
+    data_dir_option,
     executor_options,
+    fig_dir_option,
     friendly_errors,
     open_executor,
 )
@@ -136,10 +138,29 @@ def plant_cmd(param_file: Path | None) -> None:
 @friendly_errors
 def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
                   address: str | None, report: Path, sensitivity: bool) -> None:
-    """Everything: the plant's summary, the sign identification, the sensor-placement study,
-    every experiment (stored runs are reused), figures 6-10, the claims, the PD gain sweep and
-    the robustness Monte Carlo (the sensitivity map with --sensitivity), and REPORT.md
-    (repro.pipeline.reproduce)."""
+    """Everything, in order (repro.pipeline.reproduce; what make reproduce runs). Stored runs
+    and up-to-date studies are reused (a study's stamp DATA_DIR/<study>.key); DATA_DIR and
+    FIG_DIR below are --data-dir and --fig-dir.
+
+    \b
+    the plant's summary          printed only
+    the sign matrix (eq. 14)     DATA_DIR/sign_matrix.json, FIG_DIR/sign_identification.png
+    sensor placement (IV.A)      DATA_DIR/placement.csv, placement.txt, FIG_DIR/placement.png
+    every experiment's runs      DATA_DIR/<key>.parquet (experiments/fig7.toml ... fig10.toml)
+    excitation                   DATA_DIR/excitation.csv, FIG_DIR/excitation.png
+    the paper's claims           DATA_DIR/claims.txt (the table repro check prints)
+    PD gain sweep (T1-fast)      DATA_DIR/sweep_pd_*.csv, FIG_DIR/sweep_pd_*.png
+    robustness Monte Carlo       DATA_DIR/montecarlo_*.csv, FIG_DIR/montecarlo.png
+    the contest between dampers  DATA_DIR/contest_*.csv, FIG_DIR/contest.png
+    units of the PD gains        DATA_DIR/units_study.csv, FIG_DIR/units_study.png
+    claim sensitivity map        DATA_DIR/sensitivity.csv, FIG_DIR/sensitivity*.png
+                                 (only with --sensitivity)
+    figures 6-10                 FIG_DIR/fig6.png ... fig10.png and .svg
+    Fig. 8 animated              FIG_DIR/animation-fig8.mp4 and .png
+    the report                   --report (REPORT.md)
+
+    --force recomputes every run and study; --retry-failed only the runs stored as failed;
+    --jobs and --address say where the runs are computed."""
     from repro.pipeline import reproduce
 
     with open_executor(jobs, address) as executor:
@@ -151,10 +172,8 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
               short_help="Identify the sign matrix (eq 14) by pulsing the joints.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="Where sign_matrix.json is written.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where the evidence figure is written.")
+@data_dir_option("Where sign_matrix.json is written.")
+@fig_dir_option("Where the evidence figure is written.")
 @click.option("--pulse-scale", type=SCALE, default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
 @click.option("--quiet", is_flag=True, help="Print only the comparison with eq. 15.")
@@ -251,8 +270,10 @@ def calibrate_nn_cmd(param_file: Path | None, jobs: int) -> None:
 @click.option("--damper", type=click.Choice(damper_names()), default="none",
               show_default=True, help="u_d: " + "; ".join(
                   f"{k.name}: {k.description}" for k in DAMPERS.values()) + ".")
-@click.option("--kdp", type=GAIN, help="K_dp of eq. 13 (default: the parameter file's).")
-@click.option("--kdv", type=GAIN, help="K_dv of eq. 13 (default: the parameter file's).")
+@click.option("--kdp", type=GAIN, help="K_dp of eq. 13, with --damper pd (default: the "
+              "parameter file's).")
+@click.option("--kdv", type=GAIN, help="K_dv of eq. 13, with --damper pd (default: the "
+              "parameter file's).")
 @click.option("--trajectory", default="bench", show_default=True,
               help="Desired motion: bench (the benchmark's moves), T1-fast, T1-slow, T2, hold.")
 @click.option("--duration", type=DURATION,
@@ -267,6 +288,11 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import bench_motion, make_trajectory
 
+    given = [name for name, v in (("--kdp", kdp), ("--kdv", kdv)) if v is not None]
+    if given and damper != "pd":
+        click.echo(f"error: {' and '.join(given)}: the PD damper's gains (eq. 13); --damper "
+                   f"{damper} does not use them (add --damper pd)", err=True)
+        sys.exit(2)
     p = load_params(param_file)
     changes = {k: v for k, v in (("damper.kdp", kdp), ("damper.kdv", kdv)) if v is not None}
     if changes:
@@ -333,8 +359,7 @@ def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: 
 
 
 @main.command("runs")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
+@data_dir_option("The run store.")
 @friendly_errors
 def runs_cmd(data_dir: Path) -> None:
     """List the stored runs: label, status, duration, wall time and key numbers."""
@@ -373,8 +398,7 @@ def _run_row(name: str, stored: Any) -> dict[str, Any]:
 
 
 @main.command("fig6", short_help="Draw Fig 6: the trajectories T1 (slow, fast) and T2.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where the figure goes.")
+@fig_dir_option("Where the figure goes.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
 @friendly_errors
@@ -388,10 +412,8 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
 def _figure_command(n: int) -> click.Command:
     @click.command(f"fig{n}", short_help=f"Draw Fig {n} from stored runs (runs what is missing).")
-    @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
-                  default="data", show_default=True, help="The run store.")
-    @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-                  default="figures", show_default=True, help="Where the figure goes.")
+    @data_dir_option("The run store.")
+    @fig_dir_option("Where the figure goes.")
     @click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
                   help="Runs computed in parallel, if any are missing.")
     @friendly_errors
@@ -424,19 +446,18 @@ def _register_studies() -> None:
 
 
 @main.command("check")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
+@data_dir_option("The run store.")
 @click.option("--claims", "claims_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Claims file (default experiments/claims.toml).")
 @friendly_errors
 def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
     """Check the paper's claims on the stored runs: claim, criterion, measured value,
     threshold and verdict (run the experiments first: repro reproduce)."""
-    from repro.analysis.claims import TABLE_COLUMNS, check_claims
+    from repro.analysis.claims import check_claims, claims_table
     from repro.runs.store import RunStore
 
     results, rows = check_claims(RunStore(data_dir), claims_file)
-    click.echo(format_table(rows, TABLE_COLUMNS, width=70))
+    click.echo(claims_table(rows))
     passed = sum(1 for r in rows if r["verdict"] == "pass")
     unsure = sum(1 for r in rows if r["verdict"] == "inconclusive")
     click.echo(f"{passed} of {len(rows)} claims pass"
@@ -444,10 +465,8 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 
 
 @main.command("report")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="The figures the report links to.")
+@data_dir_option("The run store.")
+@fig_dir_option("The figures the report links to.")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
               default="REPORT.md", show_default=True, help="The report's path.")
 @friendly_errors
@@ -464,10 +483,8 @@ def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
 @click.argument("figure", type=click.IntRange(7, 10))
 @click.argument("csv_files", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where the overlay figure goes.")
+@data_dir_option("The run store.")
+@fig_dir_option("Where the overlay figure goes.")
 @friendly_errors
 def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_dir: Path) -> None:
     """Overlay digitized curves of the published FIGURE (CSV files; format in
@@ -492,10 +509,8 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
 @click.option("--seed", type=SEED,
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="Where placement.csv and placement.txt are written.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where placement.png is written.")
+@data_dir_option("Where placement.csv and placement.txt are written.")
+@fig_dir_option("Where placement.png is written.")
 @friendly_errors
 def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None,
                   data_dir: Path, fig_dir: Path) -> None:

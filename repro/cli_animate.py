@@ -16,7 +16,7 @@ from typing import Any
 
 import click
 
-from repro.cli_common import friendly_errors
+from repro.cli_common import data_dir_option, fig_dir_option, friendly_errors
 from repro.model.params import ParamsError
 
 #: Most runs drawn side by side (each takes a 560 px column).
@@ -116,10 +116,8 @@ def _kb(n: int) -> str:
               help="Also write a still frame (PNG) beside the video.")
 @click.option("--poster-time", type=float,
               help="Time (s) of the poster frame (default: the largest sensor change).")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
-@click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path), default="figures",
-              show_default=True, help="Where the default output goes.")
+@data_dir_option("The run store.")
+@fig_dir_option("Where the default output goes.")
 @friendly_errors
 def animate_cmd(runs: tuple[str, ...], out: Path | None, fmt: str | None, fps: float | None,
                 magnification: float | None, duration: float | None, sensors: tuple[str, ...],

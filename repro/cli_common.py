@@ -124,6 +124,43 @@ REPEATS = click.IntRange(min=1, max=100)
 # Where runs are computed, and their progress (repro run, the figures and the studies)
 
 
+#: Where figures go by default: beside the default run store.
+DEFAULT_FIG_DIR = Path("figures")
+DEFAULT_DATA_DIR = Path("data")
+
+
+def figures_dir_for(data_dir: Path | None) -> Path:
+    """The figures' folder when --fig-dir is not given: ``figures`` beside the default store
+    ``data``; for any other --data-dir X a folder ``X-figures`` beside X, so a study written
+    to another store never overwrites the default figures (nor lands inside the store)."""
+    if data_dir is None or Path(data_dir).resolve() == DEFAULT_DATA_DIR.resolve():
+        return DEFAULT_FIG_DIR
+    d = Path(data_dir)
+    if not d.name:  # ".", "/": name it from the resolved path
+        d = d.resolve()
+    return d.with_name(f"{d.name}-figures") if d.name else DEFAULT_FIG_DIR
+
+
+def _fig_dir_default(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
+    return value if value is not None else figures_dir_for(ctx.params.get("data_dir"))
+
+
+def data_dir_option(help_text: str = "The run store.") -> Callable[..., Any]:
+    """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it)."""
+    return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+                        default=str(DEFAULT_DATA_DIR), show_default=True, is_eager=True,
+                        help=help_text)
+
+
+def fig_dir_option(help_text: str = "Where figures go.") -> Callable[..., Any]:
+    """``--fig-dir``; by default ``figures``, or ``X-figures`` beside a ``--data-dir X``
+    (:func:`figures_dir_for`)."""
+    return click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
+                        default=None, callback=_fig_dir_default,
+                        show_default="figures, or DATA_DIR-figures beside a --data-dir",
+                        help=help_text)
+
+
 def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     func = click.option("--address", metavar="URL",
                         help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
@@ -136,11 +173,8 @@ def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
                         help="Recompute points stored as failed.")(func)
     func = click.option("--force", is_flag=True,
                         help="Recompute every point, even if stored.")(func)
-    func = click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default="figures", show_default=True, help="Where figures go.")(func)
-    func = click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default="data", show_default=True,
-                        help="The run store and the study's tables.")(func)
+    func = fig_dir_option()(func)
+    func = data_dir_option("The run store and the study's tables.")(func)
     return func
 
 

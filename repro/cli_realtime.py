@@ -19,7 +19,7 @@ from typing import Any
 import click
 import numpy as np
 
-from repro.cli_common import DURATION, friendly_errors
+from repro.cli_common import DURATION, data_dir_option, friendly_errors
 from repro.model.params import ParamsError
 from repro.text import format_table
 
@@ -121,8 +121,7 @@ def _help() -> str:
               show_default=True,
               help="What the plant applies when the controller is lost: the controller "
                    "model's gravity torque at the measured joints, or the last torque held.")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default="data",
-              show_default=True, help="The run store.")
+@data_dir_option("The run store.")
 @friendly_errors
 def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                  data_dir: Path) -> None:

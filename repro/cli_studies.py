@@ -279,13 +279,14 @@ def sensitivity_cmd(study_file: Path | None, factors: tuple[str, ...], no_pairs:
 @click.option("--seeds", type=click.IntRange(min=1, max=1000),
               help="NN seeds (default: the study file's, 10).")
 @click.option("--duration", type=DURATION,
-              help="Simulated time per run in s (default: the study file's).")
+              help="Simulated time per run in s, the PD grid's points included (default: the "
+                   "study file's).")
 @executor_options
 @_study_errors
 def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
                  duration: float | None, data_dir: Path, fig_dir: Path, force: bool,
                  retry_failed: bool, jobs: int, address: str | None) -> None:
-    """The achievable frontier (issue 13): the optimal linear damper (discrete LQR, damper
+    """The achievable frontier: the optimal linear damper (discrete LQR, damper
     "lqr") swept over its vibration-vs-tracking weight, residual vibration against dynamic
     joint error, with the PD grid of the default sweep, the NN over seeds and rigid-body
     control on the same axes; table data/frontier.csv, figure figures/frontier.png."""
@@ -397,7 +398,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
 @_study_errors
 def units_cmd(scales: tuple[str, ...], prune: bool | None, data_dir: Path, fig_dir: Path,
               force: bool, retry_failed: bool, jobs: int, address: str | None) -> None:
-    """Units study (issue 13): for which units of delta (m, cm, mm x rad, mrad, deg) do the
+    """Units study: for which units of delta (m, cm, mm x rad, mrad, deg) do the
     paper's three PD statements hold together (Kdp = 8 negligible; Kdp = 4, Kdv = 0.25 the
     best; larger gains unstable)? A reading of the paper, not a measurement. Writes
     units_study.csv and figures/units_study.png (and fig7_units/fig9_units at a scale where

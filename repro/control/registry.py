@@ -148,7 +148,7 @@ DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])",
                tunables=NN_TUNABLES, seeded=True),
     DamperKind("lqr", _lqr, False, "optimal linear damper: discrete LQR about the rest pose "
-               "(params [lqr], issue 13)", design=("lqr_gain",), tunables=LQR_TUNABLES),
+               "(params [lqr])", design=("lqr_gain",), tunables=LQR_TUNABLES),
     DamperKind("lqg", _lqg, False, "same-information bound: discrete LQG on the deflection "
                "estimate alone, joints 2 and 3, the LQR's cost (params [lqg], [lqr])",
                design=("lqg_controller",), tunables=LQR_TUNABLES),
