@@ -117,3 +117,17 @@ def test_one_definition_each():
     assert defining("def _eq12(") == ["model/sensors.py"]
     assert defining("ProcessPoolExecutor(") == ["runs/executors.py"]
     assert not (PACKAGE.parent / "experiments" / "claims_sweep.toml").exists()
+
+
+def test_no_two_modules_import_each_other():
+    """Each dependency has one direction: no pair of modules imports the other (at any depth,
+    function-local and type-checking imports included), so none is an import circle."""
+    edges: dict[str, set[str]] = {}
+    for path in MODULES:
+        rel = path.relative_to(PACKAGE).as_posix()
+        targets = {_module_path(name) for _, name in _imports(path)}
+        edges[rel] = {t for t in targets if t is not None and t != rel}
+    pairs = sorted({tuple(sorted((a, b))) for a, deps in edges.items() for b in deps
+                    if a in edges.get(b, set())})
+    assert not pairs, "modules importing each other: " + "; ".join(
+        f"{a} <-> {b}" for a, b in pairs)

@@ -9,16 +9,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from repro.analysis.metrics import reading_noise_rms, residual_vibration, window_mask
 from repro.runs.store import StoredRun
-
-if TYPE_CHECKING:
-    from repro.analysis.claims import ClaimResult
 
 
 def gain_label(kdp: float, kdv: float) -> str:
@@ -93,7 +90,9 @@ class SweepResult:
     rigid: PointMetrics
     tracking_tolerance: float
     delta_units: str = "SI"
-    claims: list[ClaimResult] = field(default_factory=list)
+    #: The grid claims' results (:class:`repro.analysis.claims.ClaimResult`; claims imports
+    #: this module, so the type is not imported here: one direction only).
+    claims: list[Any] = field(default_factory=list)
 
     def grid(self, column: str) -> np.ndarray:
         """``column`` as a (len(kdv), len(kdp)) array: rows K_dv, columns K_dp."""

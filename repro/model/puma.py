@@ -22,13 +22,15 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
-if TYPE_CHECKING:
-    from repro.model.params import Params
+#: A :class:`repro.model.params.Params` (read for ``arm``, ``gravity`` and ``controller``). Not
+#: imported, not even for type checking: the parameters' own validation uses this module's
+#: dynamics (the identification pulses' torques), so the dependency runs params -> puma only.
+Params = Any
 
 #: Number of joints.
 N_JOINTS = 6
