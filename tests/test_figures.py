@@ -82,7 +82,7 @@ def test_fig10_desired_solid_nn_dashed_without_nn_plus():
     la, lb = lines_by_label(a), lines_by_label(b)
     assert la["desired"].get_linestyle() == "-" and lb["desired"].get_linestyle() == "-"
     assert la["with NN (dash)"].get_linestyle() == "--"
-    plus = lb["without NN (+), Kdp = 4, Kdv = 0.25"]
+    plus = lb["without NN (+)\nKdp = 4, Kdv = 0.25"]  # two lines: it fits inside the contour
     assert plus.get_marker() == "+" and plus.get_linestyle() == "None"
     assert "world frame" in a.get_xlabel() and "world frame" in a.get_ylabel()
     assert c.get_title().startswith("(c) not in the paper")

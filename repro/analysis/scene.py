@@ -212,6 +212,31 @@ class RunView:
     trace_t: np.ndarray
     traces: dict[str, np.ndarray]
     stopped: np.ndarray
+    title: str = ""             # what the run is, from its config (run_title)
+
+
+def run_title(config: Mapping[str, Any]) -> str:
+    """What a run is, in words, from its stored config: the damper (with its gains, the NN's
+    seed or the LQR's weight) and the trajectory, e.g. "PD damper, K_dp = 8, K_dv = 0, T1-fast"
+    (panel titles: a run key or file name says nothing)."""
+    run = config.get("run", {}) or {}
+    params = config.get("params", {}) or {}
+    damper = str(run.get("damper", "?"))
+    if damper == "none":
+        text = "rigid-body control only"
+    elif damper == "pd":
+        kdp, kdv = run.get("kdp", math.nan), run.get("kdv", math.nan)
+        text = f"PD damper, K_dp = {kdp:g}, K_dv = {kdv:g}"
+    elif damper == "nn":
+        seed = (params.get("nn", {}) or {}).get("seed")
+        text = "NN damper" + (f" (seed {seed})" if seed is not None else "")
+    elif damper in ("lqr", "lqg"):
+        rho = (params.get("lqr", {}) or {}).get("rho")
+        text = f"{damper.upper()} damper" + (f" (rho = {rho:g})" if rho is not None else "")
+    else:
+        text = f"damper {damper.rsplit(':', 1)[-1]}"
+    trajectory = run.get("trajectory")
+    return f"{text}, {trajectory}" if trajectory else text
 
 
 @dataclass(frozen=True)
@@ -307,7 +332,7 @@ def build_scene(runs: Sequence[Any], times: np.ndarray, magnification: float,
             note=f"{r.status} at t = {t_last:.2f} s" if done else "",
             last_time=t_last, geometry=geometry, trace_t=r.t[: last + 1],
             traces={c: relative_reading(r, c)[: last + 1] * 1e3 for c in sensors},  # m -> mm
-            stopped=(times >= t_last - _TIME_EPS) & done))
+            stopped=(times >= t_last - _TIME_EPS) & done, title=run_title(r.config)))
     lower, upper = scene_bounds([v.geometry for v in views])
     if span is None:
         span = ((float(times[0]), float(times[-1])) if len(times) > 1 else

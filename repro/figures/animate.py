@@ -123,7 +123,8 @@ class _Panel:
         ax.set_ylabel("y (m)", labelpad=-4)
         ax.set_zlabel("z (m)", labelpad=-2)
         ax.tick_params(pad=-1)
-        title = view.name if view.status == "ok" else f"{view.name} ({view.status})"
+        what = view.title or view.name
+        title = what if view.status == "ok" else f"{what} ({view.status})"
         ax.set_title(title)
         # the floor the ropes stand on, and the sensors' feet (fixed)
         fx = [lo[0], hi[0], hi[0], lo[0], lo[0]]

@@ -8,6 +8,7 @@ simulates).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -71,6 +72,30 @@ def legend_label(line: Line, run: StoredRun | None) -> str:
     if run is not None and run.status != "ok":
         return f"{line.legend} ({run.stop_note})"
     return line.legend
+
+
+def seed_labels(label: str, runs: Mapping[str, Any]) -> list[str]:
+    """``label`` and its extra network seeds' labels (``<label>.s1``, ...) present in ``runs``,
+    in seed order."""
+    extra = sorted((int(lb[len(label) + 2:]), lb) for lb in runs
+                   if lb.startswith(f"{label}.s") and lb[len(label) + 2:].isdigit())
+    return [label, *(lb for _, lb in extra)]
+
+
+def seed_of(run: StoredRun) -> int | None:
+    """The NN's network seed of a run (``nn.seed`` of its parameters), if it has one."""
+    seed = run.config.get("params", {}).get("nn", {}).get("seed")
+    return int(seed) if seed is not None else None
+
+
+def seeded_legend(line: Line, runs: Mapping[str, Any]) -> str:
+    """The line's legend, naming the seed it draws when the run comes in several seeds."""
+    labels = seed_labels(line.run, runs)
+    seed = seed_of(runs[line.run])
+    if len(labels) < 2 or seed is None:
+        return legend_label(line, runs[line.run])
+    return legend_label(Line(line.run, f"{line.legend}, seed {seed} (1 of {len(labels)})",
+                             line.style), runs[line.run])
 
 
 def require_runs(figure: int, lines: tuple[Line, ...], runs: dict[str, StoredRun]) -> None:

@@ -21,7 +21,7 @@ from typing import Any
 from matplotlib.figure import Figure
 
 from repro.analysis.metrics import endpoint_error, endpoint_xz
-from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
+from repro.figures.curves import Curve, Line, mark_stop, require_runs, seeded_legend
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 
 FIGURE = 10
@@ -36,6 +36,8 @@ LINES = (
          {"linestyle": "none", "marker": "+", "markersize": 4, "color": "C0"}),
 )
 PANEL_OF = {"nn": "a", "kdp4-kdv0.25": "b"}
+#: Legends of panels (a) and (b), short enough to fit inside the contour, clear of its path.
+PATH_LEGENDS = {"nn": "with NN (dash)", "kdp4-kdv0.25": "without NN (+)\nKdp = 4, Kdv = 0.25"}
 X_NAME, Z_NAME = "X, world frame (m)", "Z, world frame (m)"
 T_NAME, E_NAME = "t (s)", "X-Z end-point error (mm)"
 
@@ -74,13 +76,16 @@ def plot(runs: Mapping[str, Any]) -> Figure:
         d = cs[f"{panel}/desired"]
         ax.plot(d.x, d.y, label=DESIRED.legend, **DESIRED.style)
         c = cs[f"{panel}/{line.run}"]
-        ax.plot(c.x, c.y, label=legend_label(line, run), **line.style)
+        short = Line(line.run, PATH_LEGENDS[line.run], line.style)
+        ax.plot(c.x, c.y, label=seeded_legend(short, runs).replace(", seed", "\nseed"),
+                **line.style)
         mark_stop(ax, run, c.x, c.y)
         ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(titles[panel])
         ax.set_xlabel(X_NAME)
         ax.set_ylabel(Z_NAME)
-        ax.legend(loc="center", fontsize=6)
+        # inside the closed contour, where no point of the path is
+        ax.legend(loc="center", fontsize=6, frameon=False)
     ax = axes["c"]
     for line in LINES:
         run = runs[line.run]
@@ -88,7 +93,7 @@ def plot(runs: Mapping[str, Any]) -> Figure:
         style_c = dict(line.style)
         if style_c.get("linestyle") == "none":  # markers of panel (b) as a thin line here
             style_c = {"linestyle": "-", "color": style_c.get("color", "C0"), "linewidth": 0.8}
-        ax.plot(c.x, c.y, label=legend_label(line, run), **style_c)
+        ax.plot(c.x, c.y, label=seeded_legend(line, runs), **style_c)
         mark_stop(ax, run, c.x, c.y)
     motion_end = max(runs[ln.run].motion_time for ln in LINES)
     if motion_end > 0:

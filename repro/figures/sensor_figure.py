@@ -5,7 +5,10 @@ t = 0, in mm: the closed loop's static equilibrium at the start, taken noise-fre
 (:func:`repro.analysis.metrics.start_value`) so that one noise sample does not offset the curve. The
 line styles follow the captions (:mod:`repro.figures.fig7` ... ``fig9`` hold each figure's
 lines). A dotted vertical line marks the end of the trajectory's motion; an unstable run ends
-with a red cross where it was stopped.
+with a red cross where it was stopped. A line whose run comes in several network seeds (runs
+``nn``, ``nn.s1``, ... of ``nn_seeds``) names the seed it draws and shows the seeds' p10-p90
+band about it (curves ``<run>.p10`` and ``<run>.p90``), the spread the claims' medians are
+taken over.
 """
 
 from __future__ import annotations
@@ -14,10 +17,18 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from matplotlib.figure import Figure
 
 from repro.analysis.metrics import relative_reading
-from repro.figures.curves import Curve, Line, legend_label, mark_stop, require_runs
+from repro.figures.curves import (
+    Curve,
+    Line,
+    mark_stop,
+    require_runs,
+    seed_labels,
+    seeded_legend,
+)
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.runs.store import StoredRun
 
@@ -31,8 +42,22 @@ def y_name(column: str) -> str:
     return f"{column} - {column}(0) (mm)"
 
 
+def _seed_band(run: StoredRun, seeds: list[StoredRun], column: str
+               ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The p10 and p90 over ``seeds`` (ok runs on ``run``'s samples) of the relative reading
+    (mm), or None if fewer than two seeds have them."""
+    ys = [relative_reading(r, column) * 1e3 for r in seeds
+          if r.status == "ok" and len(r.t) == len(run.t)]
+    if len(ys) < 2:
+        return None
+    stack = np.vstack(ys)
+    return np.percentile(stack, 10, axis=0), np.percentile(stack, 90, axis=0)
+
+
 def sensor_curves(figure: int, lines: tuple[Line, ...], runs: Mapping[str, Any]) -> list[Curve]:
-    """The plotted curves: per panel and line, t (s) and the reading relative to t = 0 (mm)."""
+    """The plotted curves: per panel and line, t (s) and the reading relative to t = 0 (mm);
+    for a line with several network seeds also the seeds' p10 and p90 (lines
+    ``<run>.p10``, ``<run>.p90``)."""
     runs = dict(runs)
     require_runs(figure, lines, runs)
     out = []
@@ -42,6 +67,11 @@ def sensor_curves(figure: int, lines: tuple[Line, ...], runs: Mapping[str, Any])
             y = relative_reading(run, column) * 1e3  # m -> mm
             out.append(Curve(panel=panel, line=line.run, x=run.t, y=y, x_name=X_NAME,
                              y_name=y_name(column), status=run.status, note=run.stop_note))
+            band = _seed_band(run, [runs[lb] for lb in seed_labels(line.run, runs)], column)
+            if band is not None:
+                for q, yq in zip(("p10", "p90"), band, strict=True):
+                    out.append(Curve(panel=panel, line=f"{line.run}.{q}", x=run.t, y=yq,
+                                     x_name=X_NAME, y_name=y_name(column)))
     return out
 
 
@@ -58,7 +88,12 @@ def plot_sensor_figure(figure: int, title: str, lines: tuple[Line, ...],
         for line in lines:
             run: StoredRun = runs[line.run]
             c = curves[f"{panel}/{line.run}"]
-            ax.plot(c.x, c.y, label=legend_label(line, run), **line.style)
+            lo, hi = curves.get(f"{panel}/{line.run}.p10"), curves.get(f"{panel}/{line.run}.p90")
+            if lo is not None and hi is not None:
+                n = len(seed_labels(line.run, runs))
+                ax.fill_between(lo.x, lo.y, hi.y, color="0.6", alpha=0.45, linewidth=0,
+                                label=f"{line.legend}: p10-p90 of the {n} seeds")
+            ax.plot(c.x, c.y, label=seeded_legend(line, runs), **line.style)
             mark_stop(ax, run, c.x, c.y)
         if motion_end > 0:
             ax.axvline(motion_end, color="0.5", linestyle=":", linewidth=0.8,

@@ -8,6 +8,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Patch  # noqa: E402
 
 from repro.control.nn_damper import DAMPED_JOINTS  # noqa: E402
 from repro.fileio import atomic_write  # noqa: E402
@@ -35,9 +37,20 @@ def plot_sign_identification(ident: SignIdentification, path: str | Path) -> Pat
             ax.grid(alpha=0.4)
     for ax in axes[-1]:
         ax.set_xlabel("time (s)")
+    fig.suptitle("Sign identification (eq. 14): the deflections' change after a torque pulse "
+                 "on joint 2 (top) and joint 3 (bottom); the sign is read at the dotted line",
+                 fontsize=9)
+    handles = [Line2D([], [], lw=1.0, color="C0", label="change of the deflection"),
+               Patch(color="0.9", label=f"pulse, 0-{ident.pulse_time * 1e3:.3g} ms"),
+               Line2D([], [], color="k", ls=":", lw=0.8,
+                      label=f"read instant, t = {ident.read_time * 1e3:.3g} ms: the sign of "
+                            "the change")]
+    fig.legend(handles=handles, loc="lower center", ncol=3, fontsize=8, frameon=False,
+               bbox_to_anchor=(0.5, -0.06))
     try:  # atomically: an unwritable or full disk leaves no partial PNG
         atomic_write(path, lambda f: fig.savefig(f, format="png", dpi=120,
-                                                 metadata={"Software": None}))
+                                                 metadata={"Software": None},
+                                                 bbox_inches="tight"))
     finally:
         plt.close(fig)
     return path

@@ -61,6 +61,9 @@ def _value_map(fig: Figure, ax: Axes, r: SweepResult, values: np.ndarray, scale:
     nn = nn_value * scale
     if np.isfinite(nn) and nn > 0:
         lo, hi = min(lo, nn), max(hi, nn)
+    if limit is not None and np.isfinite(limit) and limit > 0:
+        # the colour scale reaches past the limit, so its dashed line is always drawn
+        lo, hi = min(lo, limit * scale / 1.05), max(hi, limit * scale * 1.05)
     if hi <= lo:
         hi = lo * 1.01
     cmap = colormaps["viridis"].with_extremes(bad="0.8")
@@ -71,6 +74,10 @@ def _value_map(fig: Figure, ax: Axes, r: SweepResult, values: np.ndarray, scale:
         cbar.ax.axhline(limit * scale, color="k", linewidth=1.2, linestyle="--")
         cbar.ax.text(1.05, limit * scale, " limit", color="k", fontsize=6, va="center",
                      transform=cbar.ax.get_yaxis_transform())
+        if ok.sum() >= 4 and np.nanmin(v[ok]) < limit * scale < np.nanmax(v[ok]):
+            ax.contour(np.arange(len(r.kdp)), np.arange(len(r.kdv)),
+                       np.ma.masked_invalid(np.where(ok, v, np.nan)), levels=[limit * scale],
+                       colors="k", linewidths=1.0, linestyles="--")
     if np.isfinite(nn) and nn > 0:
         cbar.ax.axhline(nn, color="r", linewidth=1.5)
         cbar.ax.text(1.05, nn, " NN", color="r", fontsize=6, va="center",
