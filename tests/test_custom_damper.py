@@ -69,11 +69,55 @@ def _stored(path: Path, data: Path) -> dict:
             for label, config in experiment_configs(experiment, stored_signs(store)).items()}
 
 
+def _readme_table_is_the_output(output: str) -> None:
+    """Every row of the README's table is the row `repro run` printed now (same rounding)."""
+    readme = (EXAMPLE / "README.md").read_text()
+    for label in ("modal", "kd0"):
+        printed = next(line.split() for line in output.splitlines()
+                       if line.startswith(f"fig8_modal/{label} "))
+        row = f"| {label} | {printed[2]} | {printed[3]} | {printed[4]} |"
+        assert row in readme, f"README table is stale: expected {row!r}"
+
+
+def _readme_ratios_are_the_claims(data: Path) -> None:
+    """The ratios and verdicts the README states are the claims' current ones."""
+    from repro.analysis.claims import check_claims
+
+    readme = " ".join((EXAMPLE / "README.md").read_text().split())
+    results = {r.id: r for r in check_claims(RunStore(data), EXAMPLE / "claims.toml")[0]}
+    rms = results["modal-fig8-damped-rms"].values
+    assert f"is {rms['m2']:.3g} (m2) and {rms['m3']:.3g} (m3) times" in readme
+    track = results["modal-fig8-joint-tracking"].values
+    assert f"{track['joint 2']:.3g} / {track['joint 3']:.3g} of inverse dynamics" in readme
+    verdicts = {cid: r.verdict for cid, r in results.items()}
+    assert verdicts == {"modal-fig8-damped-rms": "fail", "modal-fig8-damped-quickly": "fail",
+                        "modal-fig8-joint-tracking": "pass"}, "README's verdicts are stale"
+
+
+def test_example_claims_are_the_papers_claims_field_for_field():
+    """The example's claims file is Fig. 8's claims with only id, experiment and run changed,
+    so it cannot keep criteria the main file has revised."""
+    import tomllib
+
+    main_claims = {c["id"]: c for c in
+                   tomllib.loads((BASE_FILE.parent / "claims.toml").read_text())["claims"]}
+    example = tomllib.loads((EXAMPLE / "claims.toml").read_text())["claims"]
+    assert [c["id"] for c in example] == ["modal-fig8-damped-rms", "modal-fig8-damped-quickly",
+                                          "modal-fig8-joint-tracking"]
+    for c in example:
+        original = main_claims[c["id"].removeprefix("modal-")]
+        assert c["run"] == "modal" and c["experiment"].endswith("fig8_modal.toml")
+        same = {k: v for k, v in c.items() if k not in ("id", "experiment", "run")}
+        assert same == {k: v for k, v in original.items()
+                        if k not in ("id", "experiment", "run")}, c["id"]
+
+
 def test_example_runs_end_to_end_and_an_edited_damper_is_recomputed(tmp_path, monkeypatch):
     monkeypatch.chdir(EXAMPLE.parents[1])  # the claims file names the experiment from the root
     data = tmp_path / "data"
     r = _run("run", str(EXAMPLE / "fig8_modal.toml"), "--data-dir", str(data), "--jobs", "1")
     assert r.exit_code == 0, r.output
+    _readme_table_is_the_output(r.output)
     runs = _stored(EXAMPLE / "fig8_modal.toml", data)
     key, modal = runs["modal"]
     assert modal is not None and modal.status == "ok", modal and modal.reason
@@ -88,6 +132,7 @@ def test_example_runs_end_to_end_and_an_edited_damper_is_recomputed(tmp_path, mo
     for claim in ("modal-fig8-damped-rms", "modal-fig8-damped-quickly",
                   "modal-fig8-joint-tracking"):
         assert claim in r.output
+    _readme_ratios_are_the_claims(data)
 
     # a copy of the example; editing its damper file changes the key and recomputes the run
     copy = tmp_path / "mine"
