@@ -135,3 +135,21 @@ def test_the_frontier_runs_its_pd_points_at_its_own_duration(monkeypatch, tmp_pa
     with pytest.raises(ParamsError, match="not comparable"):
         fr.run_frontier(spec, RunStore(tmp_path / "data"),
                         sweep_spec=load_sweep_spec(trajectories=[spec.trajectory]))
+
+
+def test_check_prints_every_cell_whole(tmp_path):
+    import synthetic_runs as syn
+
+    from repro.analysis.claims import TABLE_COLUMNS, check_claims, claims_table
+    from repro.runs.store import RunStore
+
+    store = RunStore(tmp_path / "data", code="test")
+    syn.store_figure_runs(store)
+    _, rows = check_claims(store)
+    table = claims_table(rows)
+    assert "..." not in table
+    flat = " ".join(table.split())
+    for row in rows:
+        for column in TABLE_COLUMNS:
+            for word in str(row[column]).split():
+                assert word in flat, (row["claim"], column, word)
