@@ -91,6 +91,7 @@ def test_sign_identification_has_a_title_and_a_legend(tmp_path, monkeypatch):
 def test_the_animation_names_runs_by_what_they_are():
     assert run_title(syn.config("x", "pd", 8.0, 0.0)) == "PD damper, K_dp = 8, K_dv = 0, T1-fast"
     assert run_title(syn.config("x", "none")) == "rigid-body control only, T1-fast"
+    assert run_title(syn.config("x", "pd")) == "inverse dynamics alone (K_dp = K_dv = 0), T1-fast"
     nn = syn.config("x", "nn")
     nn["params"]["nn"] = {"seed": 7}
     assert run_title(nn) == "NN damper (seed 7), T1-fast"

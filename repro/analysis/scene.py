@@ -226,7 +226,8 @@ def run_title(config: Mapping[str, Any]) -> str:
         text = "rigid-body control only"
     elif damper == "pd":
         kdp, kdv = run.get("kdp", math.nan), run.get("kdv", math.nan)
-        text = f"PD damper, K_dp = {kdp:g}, K_dv = {kdv:g}"
+        text = ("inverse dynamics alone (K_dp = K_dv = 0)" if kdp == kdv == 0 else
+                f"PD damper, K_dp = {kdp:g}, K_dv = {kdv:g}")
     elif damper == "nn":
         seed = (params.get("nn", {}) or {}).get("seed")
         text = "NN damper" + (f" (seed {seed})" if seed is not None else "")
