@@ -1,7 +1,7 @@
 """The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
 ``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
 study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
-Carlo, the contest between dampers (issue 22), the units study of the PD gains (the
+Carlo, the contest between dampers, the units study of the PD gains (the
 sensitivity map on request) and REPORT.md.
 
 Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
@@ -244,10 +244,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
         handed = prefetch_second_stage(load_units_spec(), store, executor)
         if handed:
             echo(f"\n{handed} points of the units study's second stage handed to the workers")
-    run_stage("beyond the paper: one fair contest between dampers (issue 22)", contest,
+    run_stage("beyond the paper: one fair contest between dampers", contest,
               lambda say: _contest_study(store, executor, force, progress, data_dir, fig_dir,
                                          say))
-    run_stage("beyond the paper: the units of the PD gains (issue 13)", units,
+    run_stage("beyond the paper: the units of the PD gains", units,
               lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir,
                                        say))
     if sensitivity:

@@ -219,14 +219,12 @@ class ShapedTrajectory:
         return Reference(theta, rate, accel)
 
     def samples(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        from repro.loop.trajectories import sample
-
         times = np.atleast_1d(np.asarray(times, dtype=float))
         theta = np.zeros((len(times), 6))
         rate = np.zeros_like(theta)
         accel = np.zeros_like(theta)
         for ti, ai in zip(self.shaper.times, self.shaper.amplitudes, strict=True):
-            q, qd, qdd = sample(self.base, np.maximum(times - ti, 0.0))  # type: ignore[arg-type]
+            q, qd, qdd = _sample(self.base, np.maximum(times - ti, 0.0))
             theta += ai * q
             rate += ai * qd
             accel += ai * qdd
@@ -236,3 +234,16 @@ class ShapedTrajectory:
     def motion_time(self) -> float:
         """s: the designed motion's end plus the shaper's duration."""
         return float(self.base.motion_time) + self.shaper.duration  # type: ignore[attr-defined]
+
+
+def _sample(trajectory: object, times: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                            np.ndarray]:
+    """theta, theta_dot, theta_ddot (N, 6) of a trajectory at ``times`` (s): vectorised where
+    it has ``samples`` (as :func:`repro.loop.trajectories.sample` does; repeated here so that
+    the trajectories, which shape their motions with this module, are imported by it, not the
+    other way round)."""
+    if hasattr(trajectory, "samples"):
+        return trajectory.samples(times)  # type: ignore[attr-defined]
+    refs = [trajectory(float(t)) for t in times]  # type: ignore[operator]
+    return (np.array([r.theta for r in refs]), np.array([r.theta_dot for r in refs]),
+            np.array([r.theta_ddot for r in refs]))

@@ -740,24 +740,28 @@ STEP_RULE = 0.75
 
 
 def stiffest_rates(p: Params) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Each plant joint's stiffest rate (1/s) at the rest pose, with its name: the decay rate
-    of its friction and damping, (B G^2 + Tc |G| / (zone / |G|) + damping) / M_jj (the law's
-    slope at rest on the joint's inertia, armature included), or the spring's sqrt(K / M_jj)
-    where that is larger; inf for a joint without inertia."""
-    from repro.model.plant import N_BASE, build_tree  # the plant imports this module
+    """Each plant joint's stiffest rate (1/s) at the rest pose, with its name. For an arm
+    joint: the decay rate of its friction, (B G^2 + Tc |G| / (zone / |G|)) / M_jj (the law's
+    slope at rest on the joint's inertia, armature included; M_jj of an arm joint in the
+    9-joint tree at rest is the fixed-base arm's, since only the bodies beyond a joint enter
+    its diagonal term). For a platform coordinate: an upper bound, sqrt(K / M) and its damping
+    2 zeta sqrt(K / M) with M the platform's own mass or inertia (the arm's left out), so
+    that no plant passes the rule that a full model would reject. inf without inertia."""
+    from repro.model.puma import ArmModel, link_side_motors, mass_matrix  # arm dynamics
 
-    tree = build_tree(p)
-    q = np.concatenate([np.zeros(N_BASE), np.asarray(p.arm.rest_pose, dtype=float)])
+    motors = link_side_motors(p)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        m = np.diag(tree.mass_matrix(q)).astype(float)
-        slope = tree.damping + tree.viscous + tree.coulomb / tree.friction_zone
-        decay = np.where(m > 0, slope / np.where(m > 0, m, 1.0), np.inf)
-        spring = np.where(m > 0, np.sqrt(np.abs(tree.stiffness) / np.where(m > 0, m, 1.0)),
-                          np.inf)
-    decay = np.where((slope == 0) & (m <= 0), 0.0, decay)
-    spring = np.where((tree.stiffness == 0) & (m <= 0), 0.0, spring)
-    names = ("gamma", "alpha", "beta", *(f"joint {j}" for j in range(1, tree.n - N_BASE + 1)))
-    return np.nan_to_num(np.maximum(decay, spring), nan=np.inf), names
+        m_arm = np.diag(mass_matrix(ArmModel.from_params(p), p.arm.rest_pose)).astype(float)
+        slope = motors["viscous"] + motors["coulomb"] / motors["zone"]
+        arm = np.where(m_arm > 0, slope / np.where(m_arm > 0, m_arm, 1.0), np.inf)
+        arm = np.where((slope == 0) & (m_arm <= 0), 0.0, arm)
+        m_base = np.array([p.platform.mass, p.platform.inertia[0], p.platform.inertia[1]],
+                          dtype=float)
+        k = np.abs(np.asarray(p.platform.stiffness, dtype=float))
+        omega = np.where(m_base > 0, np.sqrt(k / np.where(m_base > 0, m_base, 1.0)), np.inf)
+        base = omega * np.maximum(1.0, 2.0 * np.asarray(p.platform.damping_ratio, float))
+    names = ("gamma", "alpha", "beta", *(f"joint {j}" for j in range(1, 7)))
+    return np.nan_to_num(np.concatenate([base, arm]), nan=np.inf), names
 
 
 def _check_step(p: Params, where: str) -> None:
