@@ -157,6 +157,8 @@ def _run_field_change(field: str, draw: float):
         return old + 1 + int(draw * 100)
     if field == "nn_seed":   # None: the parameter set's nn.seed; another seed is another run
         return BASE_PARAMS.nn.seed + 1 + int(draw * 100)
+    if field == "damper_args":  # a user's class's keyword arguments: other values, other run
+        return (*old, ("gain", draw))
     return float(old) + draw * max(abs(float(old)), 1.0)
 
 

@@ -254,7 +254,7 @@ def probe_damper(name: str) -> dict[str, Any]:
     finally:
         proc.close()
     return {k: answer.get(k) for k in ("uses_sign_matrix", "description", "source_file",
-                                       "sha256")}
+                                       "sha256", "tunables")}
 
 
 class ContainedDamper:
@@ -265,7 +265,8 @@ class ContainedDamper:
 
     def __init__(self, name: str, params: Any, sample_time: float,
                  sign_matrix: np.ndarray | None, budget: float,
-                 expected_sha256: str | None = None) -> None:
+                 expected_sha256: str | None = None,
+                 kwargs: Mapping[str, Any] | None = None) -> None:
         self.name = name
         self.process = DamperProcess(budget)
         self._state: dict[str, float] = {}
@@ -278,8 +279,8 @@ class ContainedDamper:
             self.sha256 = info.get("sha256")
             signs = None if sign_matrix is None else np.asarray(sign_matrix, float).tolist()
             self.process.request({"op": "build", "params": params.to_dict(),
-                                  "sample_time": float(sample_time), "sign_matrix": signs},
-                                 "construction")
+                                  "sample_time": float(sample_time), "sign_matrix": signs,
+                                  "kwargs": dict(kwargs or {})}, "construction")
         except BaseException:
             self.process.kill()
             raise

@@ -105,7 +105,30 @@ def _load(name: str, sys_path: list[str]) -> tuple[type, dict[str, Any]]:
     doc = str(cls.__doc__ or "").strip().splitlines()
     return cls, {"uses_sign_matrix": uses,
                  "description": doc[0] if doc else f"user damper {cls_name}",
-                 "source_file": source, "sha256": sha}
+                 "source_file": source, "sha256": sha,
+                 "tunables": _declared_tunables(cls, name)}
+
+
+def _declared_tunables(cls: type, name: str) -> dict[str, dict[str, Any]]:
+    """The class's ``tunables``: keyword -> {"range": [low, high], "unit": str, "zero": bool,
+    "why": str} (what the contest tunes it over), checked to plain JSON values."""
+    raw = getattr(cls, "tunables", {}) or {}
+    if not isinstance(raw, dict):
+        raise _Failure(f"damper {name!r}: tunables must be a dict of keyword -> "
+                       f"{{'range': [low, high], 'unit': ..., 'why': ...}}")
+    out = {}
+    for key, entry in raw.items():
+        rng = entry.get("range") if isinstance(entry, dict) else None
+        if (not isinstance(key, str) or not key.isidentifier()
+                or not isinstance(rng, list | tuple) or len(rng) != 2
+                or not all(isinstance(v, int | float) and v > 0 for v in rng)
+                or rng[0] > rng[1]):
+            raise _Failure(f"damper {name!r}: tunables[{key!r}] needs a keyword name and "
+                           f"'range': [low, high] with 0 < low <= high")
+        out[key] = {"range": [float(rng[0]), float(rng[1])],
+                    "unit": str(entry.get("unit", "-")), "zero": bool(entry.get("zero", False)),
+                    "why": str(entry.get("why", ""))}
+    return out
 
 
 def _read_only(values: list[float]) -> Any:
@@ -186,7 +209,7 @@ class _Session:
                 raise _Failure(f"sign matrix must be 6x6, got {signs.shape}")
             reference = DeflectionReference.from_params(params.damper, ts)
             self.damper = self.cls(params=params, sample_time=ts, sign_matrix=signs,
-                                   reference=reference)
+                                   reference=reference, **dict(req.get("kwargs") or {}))
             return {}
         if op == "reset":
             self.damper.reset()

@@ -231,6 +231,9 @@ def _contained_build(name: str) -> DamperFactory:
     return build
 
 
+#: The prefix of a user damper's tunable keys (``damper_args.<keyword>``): the contest passes
+#: them to its class as keyword arguments (an experiment file's ``[[runs]]`` ``damper_args``).
+DAMPER_ARGS = "damper_args"
 #: s of simulated time a contained damper's budget assumes when its caller gives no duration.
 DEFAULT_RUN_SECONDS = 60.0
 
@@ -263,9 +266,13 @@ def _custom_kind(name: str) -> DamperKind:
     except DamperError as e:
         raise ValueError(str(e)) from None
     source = info.get("source_file")
+    tunables = tuple(Tunable(f"{DAMPER_ARGS}.{k}", k, v["range"][0], v["range"][1], v["unit"],
+                             v["zero"], v["why"] or f"declared by {cls_name}.tunables")
+                     for k, v in (info.get("tunables") or {}).items())
     kind = DamperKind(name, _contained_build(name), bool(info.get("uses_sign_matrix")),
                       str(info.get("description") or f"user damper {cls_name}"),
-                      Path(source) if source else None, info.get("sha256"))
+                      Path(source) if source else None, info.get("sha256"),
+                      tunables=tunables)
     _CHECKED[key] = kind
     return kind
 
@@ -291,7 +298,8 @@ def damper_source_sha256(name: str) -> str | None:
 
 def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None,
                 design: Mapping[str, Any] | None = None, *, duration: float | None = None,
-                budget: float | None = None) -> Damper | None:
+                budget: float | None = None,
+                damper_args: Mapping[str, Any] | None = None) -> Damper | None:
     """The damper ``kind`` for a parameter set, or None for "none". ``sign_matrix`` (6, 6) is
     required by the dampers that use it (see :mod:`repro.identify.signs`), ``design`` (the
     run's ``config["design"]``) by those with design numbers (``DamperKind.design``).
@@ -308,7 +316,8 @@ def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None
         expected = (design or {}).get("damper_source_sha256")
         return ContainedDamper(kind, params, ts, sign_matrix,
                                damper_budget(duration if duration is not None
-                                             else DEFAULT_RUN_SECONDS, budget), expected)
+                                             else DEFAULT_RUN_SECONDS, budget), expected,
+                               kwargs=damper_args)
     entry = damper_kind(kind)
     if entry.build is None:
         return None

@@ -118,7 +118,8 @@ def build_run(config: Mapping[str, Any]) -> RunParts:
     signs = None if signs is None else np.array(signs)
     if is_class_path(name):
         damper = make_damper(params, name, signs, design, duration=float(run["duration"]),
-                             budget=runtime.get("damper_budget"))
+                             budget=runtime.get("damper_budget"),
+                             damper_args=run.get("damper_args"))
         stack = getattr(_OPENED, "stack", None)
         if stack:  # a ContainedDamper: execute_run ends it and keeps what it printed
             stack[-1].append(damper)

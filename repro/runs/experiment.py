@@ -59,7 +59,8 @@ from repro.model.params import (
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
 from repro.runs.store import RunStore, StoredRun
 
-_RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "nn_seeds", "source"}
+_RUN_KEYS = {"label", "damper", "kdp", "kdv", "trajectory", "seed", "nn_seeds", "source",
+             "damper_args"}
 #: Most network seeds one run may ask for (each is a run of its own).
 MAX_NN_SEEDS = 100
 #: Label of the i-th extra network seed of a run labelled ``label`` (i = 1, 2, ...).
@@ -81,6 +82,8 @@ class RunSpec:
     seed: int            # sensor-noise seed
     source: str          # where the run's gains come from
     nn_seed: int | None = None   # the network's seed (nn.seed) if not the parameter set's
+    # a user's damper class's keyword arguments ([[runs]] damper_args; part of the run key)
+    damper_args: tuple[tuple[str, Any], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -267,7 +270,9 @@ def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) 
         if not isinstance(source, str):
             raise ParamsError(f"{at}.source: expected a string")
         spec = RunSpec(label=label, damper=damper, kdp=gains[0], kdv=gains[1],
-                       trajectory=traj, duration=duration, seed=seed, source=source)
+                       trajectory=traj, duration=duration, seed=seed, source=source,
+                       damper_args=_damper_args(r.get("damper_args", {}), damper,
+                                                f"{at}.damper_args"))
         runs.append(spec)
         seeds = r.get("nn_seeds", 1)
         if (isinstance(seeds, bool) or not isinstance(seeds, int)
@@ -285,6 +290,27 @@ def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) 
         raise ParamsError(f"{where}: runs: labels must be unique ({dup!r} repeats)")
     return Experiment(name=path.stem, path=path, figure=figure, title=str(title),
                       params=params, runs=tuple(runs))
+
+
+def _damper_args(entry: Any, damper: str, at: str) -> tuple[tuple[str, Any], ...]:
+    """A ``[[runs]]`` table's ``damper_args``: keyword arguments for a user's damper class
+    (finite numbers, booleans or strings), sorted by name; one-line error otherwise."""
+    from repro.control.registry import is_class_path
+
+    if not isinstance(entry, dict):
+        raise ParamsError(f"{at}: expected a table of keyword arguments")
+    if entry and not is_class_path(damper):
+        raise ParamsError(f"{at}: only a user's damper class takes keyword arguments "
+                          f"(a built-in's numbers are parameters: damper.kdp, nn.k1, ...)")
+    out = []
+    for key, value in sorted(entry.items()):
+        ok = isinstance(value, bool | str) or (isinstance(value, int | float)
+                                               and math.isfinite(value))
+        if not key.isidentifier() or not ok:
+            raise ParamsError(f"{at}.{key}: expected a keyword name and a finite number, a "
+                              f"boolean or a string, got {value!r:.40}")
+        out.append((key, value))
+    return tuple(out)
 
 
 def _number_with_unit(entry: Any, unit: str, at: str) -> float:
@@ -335,6 +361,8 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
                 "kdp": run.kdp, "kdv": run.kdv,
                 "trajectory": run.trajectory, "duration": run.duration, "seed": run.seed,
                 "motion_time": float(motion.motion_time)}}
+    if run.damper_args:  # only then: the other runs' configs (and keys) stay as they were
+        config["run"]["damper_args"] = dict(run.damper_args)
     kind = damper_kind(run.damper)
     if kind.uses_sign_matrix:
         config["design"] = (signs if signs is not None else SignMatrices()).resolve(params)

@@ -52,7 +52,7 @@ from repro.analysis.metrics import (
     reading_noise_rms,
     residual_vibration,
 )
-from repro.control.registry import DamperKind, Tunable, damper_kind
+from repro.control.registry import DAMPER_ARGS, DamperKind, Tunable, damper_kind
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, MAX_DURATION, Params, ParamsError
@@ -366,11 +366,14 @@ def point_config(spec: ContestSpec, cond: Condition, damper: str, point: Mapping
         if getattr(getattr(params, group), name) != ref:
             changes[ref_key] = ref
     kdp = kdv = 0.0
+    args: list[tuple[str, Any]] = []
     for key, value in point.items():
         if key == "damper.kdp":
             kdp = float(value)
         elif key == "damper.kdv":
             kdv = float(value)
+        elif key.startswith(f"{DAMPER_ARGS}."):  # a user's class's keyword argument
+            args.append((key[len(DAMPER_ARGS) + 1:], float(value)))
         else:
             changes.update(_with_value(params, key, value))
     if changes:
@@ -382,7 +385,8 @@ def point_config(spec: ContestSpec, cond: Condition, damper: str, point: Mapping
                      runs=())
     run = RunSpec(label=seed_label(label, seed), damper=damper, kdp=kdp, kdv=kdv,
                   trajectory=cond.trajectory, duration=cond.duration,
-                  seed=params.sensors.seed, source="repro contest (issue 22)", nn_seed=nn_seed)
+                  seed=params.sensors.seed, source="repro contest", nn_seed=nn_seed,
+                  damper_args=tuple(sorted(args)))
     return run_config(exp, run, signs)
 
 
