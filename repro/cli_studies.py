@@ -339,6 +339,10 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @click.option("--motions/--no-motions", default=True,
               help="Also run the study file's motion variants (input shapers, the ruckig "
                    "profile) with every damper at its tuned point (default: on).")
+@click.option("--add", "added", multiple=True, metavar="EXPERIMENT:LABEL",
+              help="Place an experiment's run (e.g. fig8:nn, or my.toml:mine) on the "
+                   "contest's axes: read in the condition with its trajectory, duration and "
+                   "computed-torque gains (repeat for several; data/contest_added.csv).")
 @click.option("--robustness", "robustness_plants", type=click.IntRange(min=0, max=1000),
               help="Also run the motion variants with the PD and NN on this many of the "
                    "Monte Carlo's perturbed plants (experiments/montecarlo.toml's draws; the "
@@ -348,9 +352,9 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @_study_errors
 def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                 dampers: tuple[str, ...], per_decade: int | None, grid_seeds: int | None,
-                front_seeds: int | None, motions: bool, robustness_plants: int | None,
-                data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool, jobs: int,
-                address: str | None) -> None:
+                front_seeds: int | None, motions: bool, added: tuple[str, ...],
+                robustness_plants: int | None, data_dir: Path, fig_dir: Path, force: bool,
+                retry_failed: bool, jobs: int, address: str | None) -> None:
     """One fair contest between dampers: each damper's declared tunable parameters tuned by
     the same rule (a log grid of one density per decade over its ranges, extended upwards
     until instability bounds it, seeded dampers over several seeds), its front of residual
@@ -361,8 +365,11 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
     from repro.figures.contest import draw_contest, draw_motions
     from repro.runs.store import RunStore
     from repro.studies.contest import (
+        ADDED_TABLE,
         CONTEST_FILE,
         load_contest_spec,
+        place_runs,
+        placed_lines,
         points_table,
         run_contest,
         summary_lines,
@@ -378,9 +385,11 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                f"decade, budgets {', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
     with open_executor(jobs, address) as executor:
         click.echo(f"computing on {executor.describe()}", err=True)
-        result = run_contest(spec, RunStore(data_dir), executor, force=force,
+        store = RunStore(data_dir)
+        result = run_contest(spec, store, executor, force=force,
                              retry_failed=retry_failed, progress=StudyProgress("contest"),
                              echo=lambda line: click.echo(line, err=True))
+        placed = place_runs(result, added, store, executor) if added else None
     click.echo(f"{result.computed} runs computed, {result.cached} stored before, "
                f"{result.failed} failed", err=True)
     if result.all_failed():
@@ -390,9 +399,16 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
     for line in summary_lines(result.readings, result.transfer, result.claims,
                               result.motions, result.robustness):
         click.echo(line)
+    extra = []
+    if placed is not None:
+        from repro.fileio import atomic_write_text
+
+        for line in placed_lines(placed):
+            click.echo(line)
+        extra = [atomic_write_text(Path(data_dir) / ADDED_TABLE, placed.to_csv(index=False))]
     _wrote(write_contest_tables(result, data_dir)
            + draw_contest(points_table(result), spec.budgets, fig_dir)
-           + draw_motions(result.motions, fig_dir), data_dir)
+           + draw_motions(result.motions, fig_dir) + extra, data_dir)
 
 
 # ---------------------------------------------------------------------------------------------

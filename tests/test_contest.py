@@ -381,3 +381,32 @@ def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry
     # the plants differ: their rigid-body vibration differs
     assert r[(r.damper == "none")].vibration_m.nunique() > 1
     assert ct.robustness_lines(r)
+
+
+def test_an_experiments_run_is_placed_on_the_contests_axes(tmp_path, tiny_registry):
+    """repro contest --add EXP:LABEL: the run is read in the condition with its trajectory,
+    duration and gains, over that condition's rigid-body control; a run that matches no
+    condition is one line."""
+    from repro.model.params import BASE_FILE
+    from repro.runs.store import RunStore
+
+    exp = tmp_path / "mine.toml"
+    exp.write_text(f'inherits = "{BASE_FILE}"\n[experiment]\nfigure = 0\ntitle = "t"\n'
+                   f'trajectory = "T1-fast"\nduration = {{ value = 3.0, unit = "s", source = '
+                   f'"test" }}\n[[runs]]\nlabel = "none"\ndamper = "none"\n[[runs]]\n'
+                   f'label = "pd"\ndamper = "pd"\nkdp = 1000.0\n[[runs]]\nlabel = "slow"\n'
+                   f'damper = "none"\ntrajectory = "T1-slow"\n')
+    one = "[[conditions]]".join(TINY.split("[[conditions]]")[:2]).replace(
+        "motions_in = [\"short T1\"]\n", "")
+    store = RunStore(tmp_path / "data")
+    result = ct.run_contest(ct.load_contest_spec(_study_file(tmp_path, one)), store)
+    placed = ct.place_runs(result, [f"{exp}:none", f"{exp}:pd"], store)
+    assert list(placed.condition) == ["short T1", "short T1"]
+    # the experiment's rigid run is the condition's own reference: ratio 1 to the bit
+    assert placed.vibration_ratio.iloc[0] == pytest.approx(1.0, abs=1e-12)
+    assert placed["within_1x"].iloc[0]
+    assert ct.placed_lines(placed)[1].startswith(f"{exp}:pd in [short T1]")
+    with pytest.raises(ParamsError, match="no condition"):
+        ct.place_runs(result, [f"{exp}:slow"], store)
+    with pytest.raises(ParamsError, match="EXPERIMENT:LABEL"):
+        ct.place_runs(result, ["fig8"], store)

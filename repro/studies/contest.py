@@ -876,6 +876,65 @@ def robustness_lines(robustness: pd.DataFrame) -> list[str]:
     return out
 
 
+ADDED_TABLE = "contest_added.csv"
+
+
+def place_runs(result: ContestResult, names: Sequence[str], store: RunStore,
+               executor: Executor | None = None) -> pd.DataFrame:
+    """Experiments' runs named ``EXPERIMENT:LABEL`` placed on the contest's axes (``repro
+    contest --add``): each run (computed if it is not stored) is read in the condition with
+    the same trajectory, duration and computed-torque gains, as the contest reads its points:
+    vibration and error over that condition's rigid-body control, and whether it is within
+    each budget. A one-line :class:`ParamsError` if a name is bad or no condition matches."""
+    from repro.runs.experiment import load_experiment
+
+    rows = []
+    for name in names:
+        if ":" not in name:
+            raise ParamsError(f"--add {name}: expected EXPERIMENT:LABEL (e.g. fig8:nn)")
+        exp_name, label = name.rsplit(":", 1)
+        exp = load_experiment(exp_name)
+        try:
+            spec = exp.run(label)
+        except KeyError:
+            raise ParamsError(f"--add {name}: experiment {exp.name} has no run labelled "
+                              f"{label!r}") from None
+        c = exp.params.controller
+        match = [cond for cond in result.spec.conditions
+                 if cond.trajectory == spec.trajectory and cond.duration == spec.duration
+                 and np.array_equal(cond.params.controller.kp, c.kp)
+                 and np.array_equal(cond.params.controller.kv, c.kv)]
+        if not match:
+            raise ParamsError(f"--add {name}: no condition of the contest has its trajectory "
+                              f"({spec.trajectory}), duration ({spec.duration:g} s) and "
+                              f"computed-torque gains")
+        cond = match[0]
+        report = run_points({name: run_config(exp, spec, stored_signs(store))}, store,
+                            executor)
+        report.raise_if_lost("run")
+        m = measure(report.runs[name])
+        r0 = result.rigid[cond.name]
+        row = {"run": name, "condition": cond.name, "status": m.status,
+               "vibration_m": m.vibration, "dynamic_error_rad": m.error,
+               "vibration_ratio": m.vibration / r0.vibration,
+               "error_ratio": m.error / r0.error}
+        for b in result.spec.budgets:
+            row[f"within_{b:g}x"] = bool(m.status == "ok" and m.error <= b * r0.error)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def placed_lines(placed: pd.DataFrame) -> list[str]:
+    """One line per placed run: its condition, its ratios and the budgets it is within."""
+    out = []
+    for row in placed.to_dict("records"):
+        within = [k[len("within_"):] for k, v in row.items() if k.startswith("within_") and v]
+        out.append(f"{row['run']} in [{row['condition']}]: {row['status']}, vibration ratio "
+                   f"{row['vibration_ratio']:.2f}, error ratio {row['error_ratio']:.2f} "
+                   f"(within {', '.join(within) if within else 'no'} budget)")
+    return out
+
+
 def motion_lines(motions: pd.DataFrame) -> list[str]:
     """Per condition: the least vibration at each motion, and what the NN adds on top of each
     motion (its vibration over rigid-body control's on the same motion)."""
