@@ -184,6 +184,29 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
                   progress=StudyProgress, every_experiment_file=every_experiment_file)
 
 
+@main.command("status")
+@data_dir_option()
+@fig_dir_option()
+@click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
+              show_default=True, help="The report whose stamp is checked.")
+@click.option("--sensitivity", is_flag=True, help="Also the claim sensitivity map's stage.")
+@friendly_errors
+def status_cmd(data_dir: Path, fig_dir: Path, report: Path, sensitivity: bool) -> None:
+    """What repro reproduce would recompute, and why, without computing or writing anything
+    (like make -n): for every stage, "up to date" or "stale" with the reason (never run
+    here, its inputs changed, an output missing or changed since its stamp), and how many of
+    the experiments' runs are stored. Exit status 0 either way; the last line counts the
+    stale stages."""
+    from repro.pipeline import reproduce
+
+    done = reproduce(data_dir, fig_dir, report, sensitivity=sensitivity, echo=click.echo,
+                     dry_run=True)
+    n = len(done.stale)
+    click.echo(f"{n} stage{'s' * (n != 1)} stale" + (f" ({', '.join(done.stale)}): repro "
+                                                     f"reproduce recomputes them" if n else
+                                                     ": nothing to do"))
+
+
 @main.command("identify-signs",
               short_help="Identify the sign matrix (eq 14) by pulsing the joints.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),

@@ -40,6 +40,7 @@ class Reproduction:
     claims_passed: int = 0
     claims_total: int = 0
     timings: dict[str, float] = field(default_factory=dict)  # s, wall time of each study run
+    stale: dict[str, str] = field(default_factory=dict)  # dry run: stale stage -> why
 
 
 def study_inputs(name: str, params: Params, files: Sequence[Path] = ()) -> dict[str, Any]:
@@ -60,19 +61,21 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
               force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
               echo: Echo = print,
               progress: Progress | None = None,
-              every_experiment_file: bool = False) -> Reproduction:
+              every_experiment_file: bool = False, dry_run: bool = False) -> Reproduction:
     """Run everything (see the module docstring); print what happens through ``echo``;
     ``progress(label)`` gives the progress callback of a batch of runs (None: silent);
     ``retry_failed`` recomputes the experiments' runs stored as failed; the experiments run
     are the declared ones (``PIPELINE_EXPERIMENTS``), with ``every_experiment_file`` also any
-    other experiment file in ``experiments/``."""
+    other experiment file in ``experiments/``. ``dry_run`` (``repro status``): compute
+    nothing and write nothing, say for each stage whether it is up to date and why not
+    (``Reproduction.stale``), and how many of the experiments' runs are stored."""
     from repro.analysis.claims import CLAIMS_FILE as claims_file
     from repro.runs.experiment import (
         load_experiment,
         pipeline_experiment_names,
         run_experiments,
     )
-    from repro.studies.cache import current_record, mark_current
+    from repro.studies.cache import current_record, mark_current, read_record, stale_reason
 
     data_dir, fig_dir = Path(data_dir), Path(fig_dir)
     executor = executor if executor is not None else SerialExecutor()
@@ -81,8 +84,9 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     params = load_params()
     out = Reproduction()
 
-    echo("== plant ==")
-    echo(plant_text(params))
+    if not dry_run:
+        echo("== plant ==")
+        echo(plant_text(params))
 
     def stage(name: str, files: Sequence[Path], outputs: Sequence[Path] = (),
               extra: dict[str, Any] | None = None) -> _Stage:
@@ -90,6 +94,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
         runs it reads) and, unless ``force``, the stamp's record if that is current."""
         inputs = {**study_inputs(name, params, files), **(extra or {})}
         stamp = data_dir / f"{name}.key"
+        if dry_run:  # the same decision, in words, with no warning
+            why = stale_reason(stamp, inputs, outputs)
+            return _Stage(name, stamp, inputs, list(outputs),
+                          read_record(stamp) if why is None else None, why)
         return _Stage(name, stamp, inputs, list(outputs),
                       None if force else current_record(stamp, inputs, outputs))
 
@@ -102,6 +110,15 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                   facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
         """Run ``run(echo)`` unless the stage's stamp is current (then print what it printed).
         Returns the study's ``facts`` (recorded with the stamp)."""
+        if dry_run:
+            if st.record is not None:
+                echo(f"up to date  {title}")
+                stamps[st.name] = st.record.fingerprint
+                return st.record.facts
+            echo(f"stale       {title}: {st.reason}")
+            out.stale[st.name] = st.reason or "stale"
+            stamps[st.name] = "stale"
+            return {}
         echo(f"\n== {title} ==")
         if st.record is not None:
             for line in st.record.summary:
@@ -132,8 +149,8 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
         """The ``run`` of a study that prints nothing and simulates nothing: if it is stale,
         ``job(*args)`` starts now as the executor's side job (on a worker of its own, while
         this process goes on), and the study's turn waits for its files."""
-        if st.record is not None:
-            return lambda say: job(*args)  # not called: the study is reused
+        if st.record is not None or dry_run:
+            return lambda say: job(*args)  # not called: the study is reused (or a dry run)
         future = executor.side_job(job, *args)
         return lambda say: future.result()
 
@@ -172,22 +189,26 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     # handed to the pool at once: its workers compute the later studies' points while this
     # process writes the studies' tables and figures, and each study then takes its results
     # (nothing changes with -j 1 or on Dask)
-    ahead = _prefetch(experiments, [st for st in (excitation, sweep, contest, units)
-                                    if st.record is None], store, executor, force)
+    ahead = 0 if dry_run else _prefetch(
+        experiments, [st for st in (excitation, sweep, contest, units) if st.record is None],
+        store, executor, force)
 
     run_stage("sensor placement (section IV.A)", placement, placement_run)
 
-    echo("\n== experiments ==")
-    if ahead:
-        echo(f"{ahead} points of this and later studies handed to the workers at once")
-    runs = run_experiments(experiments, store, executor, force=force,
-                           retry_failed=retry_failed, progress=progress("experiments"))
-    echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
-         f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
-    # what the figures, the claims and the report read: the experiments' stored runs, each
-    # named by its key (its config and the simulation code), and their experiment files
     experiment_files = [e.path for e in experiments]
-    stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
+    if dry_run:
+        stored = _stored_keys_dry(experiments, store, "sign_matrix" in out.stale, echo)
+    else:
+        echo("\n== experiments ==")
+        if ahead:
+            echo(f"{ahead} points of this and later studies handed to the workers at once")
+        runs = run_experiments(experiments, store, executor, force=force,
+                               retry_failed=retry_failed, progress=progress("experiments"))
+        echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
+             f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
+        # what the figures, the claims and the report read: the experiments' stored runs,
+        # each named by its key (its config and the simulation code), and their files
+        stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
 
     # Figs. 6-10 and the animation read only stored runs and print nothing: they are drawn
     # on the side worker while this process goes on with the studies, and their turns come
@@ -221,10 +242,11 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
 
     verdicts = study("the paper's claims", "claims", [claims_file, *experiment_files], [],
                      claims_study, extra=stored, facts=lambda: dict(claims))
-    out.claims_passed, out.claims_total = verdicts["passed"], verdicts["total"]
-    echo(f"{out.claims_passed} of {out.claims_total} claims pass"
-         + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
-            if verdicts["unsure"] else ""))
+    out.claims_passed, out.claims_total = verdicts.get("passed", 0), verdicts.get("total", 0)
+    if not dry_run:
+        echo(f"{out.claims_passed} of {out.claims_total} claims pass"
+             + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
+                if verdicts.get("unsure") else ""))
 
     run_stage("beyond the paper: PD gain sweep (T1-fast)", sweep,
               lambda say: _sweep_study(store, executor, force, progress, data_dir, fig_dir,
@@ -234,7 +256,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
           lambda say: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir,
                                         say))
-    if units.record is None and not force:
+    if units.record is None and not force and not dry_run:
         # the units study's second stage depends on its first (prefetched above, done by
         # now): its points go to the workers now, to be computed while this process works on
         # the contest, whose first round is all in (with --force the first stage would be
@@ -269,7 +291,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
           extra={**stored, "studies": dict(sorted(stamps.items())),
                  "paths": [str(Path(report).resolve()), str(fig_dir.resolve())],
                  "environment": environment()})
-    unclaimed = executor.unclaimed()
+    unclaimed = 0 if dry_run else executor.unclaimed()
     if unclaimed:  # a prefetched config that no study asked for: computed for nothing
         echo(f"warning: {unclaimed} points handed to the workers ahead were not asked for by "
              f"any study")
@@ -307,13 +329,34 @@ def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunSto
 @dataclass
 class _Stage:
     """One study's stamp in :func:`reproduce`: its name, stamp file, inputs, expected outputs
-    and the stamp's record if it is current (None: the study runs)."""
+    and the stamp's record if it is current (None: the study runs); a dry run's reason."""
 
     name: str
     stamp: Path
     inputs: dict[str, Any]
     outputs: list[Path]
     record: StudyRecord | None
+    reason: str | None = None
+
+
+def _stored_keys_dry(experiments: Sequence[Any], store: RunStore, signs_stale: bool,
+                     echo: Echo) -> dict[str, Any]:
+    """A dry run's view of the experiments' runs: how many are stored, and the keys the
+    figures', claims' and report's stamps hold (unknown while the sign matrix that keys them
+    is not identified here: nothing is identified in a dry run)."""
+    if signs_stale:
+        echo("stale       experiments: the sign matrix their runs are keyed by is not "
+             "identified here")
+        return {"runs": ["unknown: the sign matrix is not identified"]}
+    from repro.runs.experiment import experiments_configs, stored_signs
+
+    configs = experiments_configs(experiments, stored_signs(store))
+    keys = {label: store.key_for(c) for label, c in configs.items()}
+    have = sum(store.path_for(k).exists() for k in set(keys.values()))
+    total = len(set(keys.values()))
+    echo(f"{'up to date' if have == total else 'stale':<11} experiments: {have} of {total} "
+         f"runs stored")
+    return {"runs": sorted(f"{label}={key}" for label, key in keys.items())}
 
 
 def _write_report(report: str | Path, store: RunStore, fig_dir: Path) -> Path:

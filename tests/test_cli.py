@@ -132,8 +132,19 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     assert done.claims_total == 9
     assert any(x.startswith(f"{done.claims_passed} of 9 claims pass") for x in lines)
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes
+    # repro status: nothing to do, then one stage stale with its reason, nothing written
+    where = ["--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report)]
+    r = run("status", *where)
+    assert r.exit_code == 0, r.output
+    assert "0 stages stale: nothing to do" in r.output and "stale  " not in r.output
     # a file a study wrote goes missing: that study runs again, the others are reused
     (figs / "fig7.png").unlink()
+    before = sorted(p.name for p in data.iterdir())
+    r = run("status", *where)
+    assert r.exit_code == 0, r.output
+    assert re.search(r"stale +figures: output missing: .*fig7\.png", r.output), r.output
+    assert "1 stage stale (figures)" in r.output
+    assert sorted(p.name for p in data.iterdir()) == before and not (figs / "fig7.png").exists()
     done = reproduce(data, figs, report, echo=lines.append)
     assert "figures" not in done.reused and (figs / "fig7.png").exists()
     assert "claims" in done.reused and "sweep_pd" in done.reused
@@ -182,6 +193,29 @@ def test_a_stamp_records_outputs_printed_lines_and_facts(tmp_path):
     out.write_text("x")
     stamp.write_text("not json\n")
     assert current_record(stamp, inputs) is None
+
+
+def test_a_stale_stamp_says_which_input_changed(tmp_path):
+    """repro status's reasons: no stamp, the part of the inputs that changed, an output
+    missing or changed."""
+    from repro.studies.cache import mark_current, stale_reason
+
+    out = tmp_path / "table.csv"
+    out.write_text("x\n")
+    stamp = tmp_path / "s.key"
+    inputs = {"params": {"a": 1}, "files": {"sweep.toml": "abc", "claims.toml": "def"},
+              "code": "c1"}
+    assert "never run" in stale_reason(stamp, inputs, [out])
+    mark_current(stamp, inputs, [out])
+    assert stale_reason(stamp, inputs, [out]) is None
+    assert stale_reason(stamp, {**inputs, "params": {"a": 2}}) == \
+        "changed since it ran: the parameters"
+    files = {**inputs["files"], "sweep.toml": "abd"}
+    assert stale_reason(stamp, {**inputs, "files": files}) == "changed since it ran: sweep.toml"
+    out.write_text("y\n")
+    assert stale_reason(stamp, inputs).startswith("output changed since its stamp")
+    out.unlink()
+    assert stale_reason(stamp, inputs).startswith("output missing")
 
 
 def test_a_study_is_stale_when_any_input_it_reads_changes(tmp_path):

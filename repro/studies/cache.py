@@ -118,6 +118,53 @@ def current_record(stamp: Path, config: Mapping[str, Any],
     return record
 
 
+#: The words for an input part that changed (``repro status``).
+_PART_WORDS = {"params": "the parameters", "code": "the package's code",
+               "runs": "the runs it reads", "studies": "the studies it reads",
+               "environment": "the environment it records", "paths": "where it links to"}
+
+
+def input_parts(config: Mapping[str, Any]) -> dict[str, str]:
+    """A hash of each part of a stage's inputs (each top-level entry; each of its study
+    files), so that a stale stamp can say which changed."""
+    parts = {}
+    for k, v in config.items():
+        if k == "files" and isinstance(v, Mapping):
+            parts.update({f"files/{name}": config_hash({name: d}) for name, d in v.items()})
+        else:
+            parts[k] = config_hash({k: v})
+    return parts
+
+
+def stale_reason(stamp: Path, config: Mapping[str, Any],
+                 outputs: Sequence[Path] = ()) -> str | None:
+    """Why the stamp is not current (the reasons :func:`current_record` returns None for, in
+    words: which of its inputs changed where the stamp recorded them), or None if it is;
+    never warns and never writes (``repro status``)."""
+    record = read_record(stamp)
+    if record is None:
+        return "never run with this data directory (no readable stamp)"
+    if record.key != study_key(config):
+        try:
+            before = dict(json.loads(Path(stamp).read_text()).get("parts") or {})
+        except (OSError, ValueError, AttributeError):
+            before = {}
+        now = input_parts(config)
+        changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+        if not before or not changed:  # an older stamp, or only the code version differs
+            return ("its inputs or the package's code changed since it ran")
+        words = [_PART_WORDS.get(k, k[len("files/"):] if k.startswith("files/") else k)
+                 for k in changed]
+        return f"changed since it ran: {', '.join(words)}"
+    missing = [str(p) for p in (*record.outputs, *outputs) if not Path(p).exists()]
+    if missing:
+        return f"output missing: {', '.join(missing)}"
+    bad = damaged_outputs(record)
+    if bad:
+        return f"output changed since its stamp: {', '.join(bad)}"
+    return None
+
+
 def is_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path] = ()) -> bool:
     """True if ``stamp`` records ``config`` with the present code and all outputs exist with
     the bytes recorded."""
@@ -133,7 +180,8 @@ def mark_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path]
     paths = [str(p) for p in outputs]
     digests = {p: file_digest(p) for p in paths}
     record = {"format": STAMP_FORMAT, "key": key, "outputs": paths, "sha256": digests,
-              "summary": list(summary), "facts": dict(facts or {})}
+              "summary": list(summary), "facts": dict(facts or {}),
+              "parts": input_parts(config)}
     atomic_write_text(stamp, json.dumps(record, indent=1) + "\n")
     return StudyRecord(key, tuple(paths), digests=digests).fingerprint
 
