@@ -143,7 +143,9 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     r = run("status", *where)
     assert r.exit_code == 0, r.output
     assert re.search(r"stale +figures: output missing: .*fig7\.png", r.output), r.output
-    assert "1 stage stale (figures)" in r.output
+    # and the report, which reads the figures' stamp
+    assert re.search(r"stale +report: changed since it ran: the studies it reads", r.output)
+    assert "2 stages stale (figures, report)" in r.output
     assert sorted(p.name for p in data.iterdir()) == before and not (figs / "fig7.png").exists()
     done = reproduce(data, figs, report, echo=lines.append)
     assert "figures" not in done.reused and (figs / "fig7.png").exists()
