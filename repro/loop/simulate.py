@@ -24,7 +24,7 @@ import numpy as np
 from repro.control.base import Controller, Damper
 from repro.control.computed_torque import ComputedTorque
 from repro.loop.trajectories import JointTrajectory, sample
-from repro.model.params import Params
+from repro.model.params import Params, ParamsError
 from repro.model.plant import N_ARM, N_BASE, ExudynPlant, Tree
 from repro.model.sensors import RopeSensors
 from repro.model.signals import Reference, SampledMeasurement
@@ -102,7 +102,12 @@ def closed_loop_equilibrium(tree: Tree, controller: Controller, reference: Refer
             e = np.zeros(tree.n)
             e[k] = h
             jac[:, k] = (residual(q + e) - residual(q - e)) / (2 * h)
-        q = q - np.linalg.solve(jac, r)
+        try:
+            q = q - np.linalg.solve(jac, r)
+        except np.linalg.LinAlgError:  # no stiffness left on a coordinate: no rest state
+            raise ParamsError("closed-loop equilibrium: singular (a coordinate with no "
+                              "restoring force, or lost in rounding): check controller.kp, "
+                              "platform.stiffness and the masses and inertias") from None
     raise RuntimeError("closed-loop equilibrium: Newton iteration did not converge")
 
 

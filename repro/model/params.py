@@ -62,6 +62,14 @@ MAX_HIDDEN = 1000
 #: Moves of the benchmark motion: the default is 4; more than 1000 moves do not fit in
 #: MAX_DURATION at any sensible move time.
 MAX_MOVES = 1000
+#: kg. Largest mass of the platform, a link or the pedestal: 10 t, 180 times the whole
+#: 54 kg PUMA (the platform carrying it is about 30 kg); a platform of 10 t on the base
+#: springs already sags 2 m. Far beyond (1e14 kg and more) the closed loop's rest state is
+#: lost in rounding (a singular Newton step) instead of being a result.
+MAX_MASS = 1.0e4
+#: kg m^2. Largest principal inertia of the platform, a link or the pedestal: that of MAX_MASS
+#: spread over a 1 m radius.
+MAX_INERTIA = 1.0e4
 
 
 #: Units of the heave gamma the dampers' gains may act on (damper.delta_units): factor from m.
@@ -103,9 +111,9 @@ class Gravity:
 class Platform:
     """The spring-supported X-shaped platform (section II, eq. 1: K, delta = [gamma alpha beta])."""
 
-    mass: float = _spec("kg", "mass of the platform body", positive=True)
+    mass: float = _spec("kg", "mass of the platform body", positive=True, max=MAX_MASS)
     inertia: np.ndarray = _spec("kg m^2", "principal inertia about the platform COM, world axes at "
-                                "rest (x, y, z)", shape=(3,), min=0.0)
+                                "rest (x, y, z)", shape=(3,), min=0.0, max=MAX_INERTIA)
     com_height: float = _spec("m", "height of the platform COM above the rotation centre "
                               "(frame {0})")
     stiffness: np.ndarray = _spec("N/m, N m/rad, N m/rad", "diagonal K of eq. 1 for gamma, alpha, "
@@ -121,10 +129,11 @@ class Arm:
     dh_a: np.ndarray = _spec("m", "DH link length a_i", shape=(6,))
     dh_d: np.ndarray = _spec("m", "DH link offset d_i", shape=(6,))
     dh_alpha: np.ndarray = _spec("rad", "DH link twist alpha_i", shape=(6,))
-    mass: np.ndarray = _spec("kg", "link masses", shape=(6,), min=0.0)
+    mass: np.ndarray = _spec("kg", "link masses", shape=(6,), min=0.0, max=MAX_MASS)
     com: np.ndarray = _spec("m", "link COM in the DH link frame i", shape=(6, 3))
     inertia: np.ndarray = _spec("kg m^2", "principal link inertia about its COM, DH link frame i "
-                                "axes (Ixx, Iyy, Izz)", shape=(6, 3), min=0.0)
+                                "axes (Ixx, Iyy, Izz)", shape=(6, 3), min=0.0,
+                                max=MAX_INERTIA)
     torque_limit: np.ndarray = _spec("N m", "motor torque limit (saturation) per joint", shape=(6,),
                                      positive=True)
     joint_lower: np.ndarray = _spec("rad", "lower joint limit", shape=(6,))
@@ -132,10 +141,10 @@ class Arm:
     mount_offset: np.ndarray = _spec("m", "position of the arm's base (DH frame 0 before d_1) "
                                      "relative to frame {0}, platform at rest", shape=(3,))
     pedestal_mass: float = _spec("kg", "mass of the arm's pedestal and waist, rigid with the "
-                                 "platform", min=0.0)
+                                 "platform", min=0.0, max=MAX_MASS)
     pedestal_com_height: float = _spec("m", "height of the pedestal COM above the arm's base")
     pedestal_inertia: np.ndarray = _spec("kg m^2", "principal pedestal inertia about its COM",
-                                         shape=(3,), min=0.0)
+                                         shape=(3,), min=0.0, max=MAX_INERTIA)
     rest_pose: np.ndarray = _spec("rad", "joint angles theta at the start of a run (static "
                                   "equilibrium)", shape=(6,))
     # Motors and joint friction, motor side as published (Corke & Armstrong-Helouvry 1994).
@@ -162,7 +171,9 @@ class Arm:
 class Controller:
     """Computed-torque controller (eq. 2) and its model of the arm."""
 
-    kp: np.ndarray = _spec("1/s^2", "position gain Kp of eq. 2 (diagonal)", shape=(6,), min=0.0)
+    kp: np.ndarray = _spec("1/s^2", "position gain Kp of eq. 2 (diagonal; > 0 on every joint: "
+                           "without it the servo holds no position and the closed loop has no "
+                           "rest state to start from)", shape=(6,), positive=True)
     kv: np.ndarray = _spec("1/s", "velocity gain Kv of eq. 2 (diagonal)", shape=(6,), min=0.0)
     model_mass_scale: np.ndarray = _spec("-", "controller-model link mass / plant link mass "
                                          "(section III: parameter uncertainty)", shape=(6,),
@@ -705,6 +716,12 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
                                   f"principal inertias")
     if np.any(a.gear_ratio == 0.0):
         raise ParamsError(f"{where}: arm.gear_ratio: must be non-zero")
+    from repro.model.sensors import Layout  # the sensing model imports this module
+
+    try:  # collinear or numerically singular sensors: eq. 9's A cannot be inverted
+        Layout(p.sensors.sx, p.sensors.sz).check()
+    except ParamsError as e:  # a LayoutError, naming sensors.sx, sensors.sz
+        raise type(e)(f"{where}: {e}") from None
     ts = 1.0 / p.simulation.sample_rate
     if not math.isfinite(ts / p.simulation.substeps):
         raise ParamsError(f"{where}: simulation.substeps: invalid step")
