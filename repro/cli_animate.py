@@ -27,17 +27,21 @@ _STORE_NAME = re.compile(r"[0-9a-f]{20}")
 
 
 def _stored_file(path: Path, name: str) -> Any:
-    """The run in ``path``; a file named by a run key (``<20 hex>.parquet``, as the store names
-    them) must hold that key's run (:func:`repro.runs.store.check_key`)."""
+    """The run in ``path``, its columns read and verified against their checksums; a file named
+    by a run key (``<20 hex>.parquet``, as the store names them) must hold that key's run
+    (:func:`repro.runs.store.check_key`)."""
     from repro.runs.store import StoredRun, StoreError, check_key, read_metadata
 
     try:
         meta = read_metadata(path)
         if _STORE_NAME.fullmatch(path.stem):
             check_key(path, meta)
-        return StoredRun(path, meta)
+        stored = StoredRun(path, meta)
+        stored.to_pandas()  # every column verified now: damage is an input error, before work
+        return stored
     except StoreError as e:
-        raise ParamsError(f"{name}: {e}") from None
+        text = str(e)  # the store's messages mostly name the file already
+        raise ParamsError(text if text.startswith(str(path)) else f"{name}: {text}") from None
 
 
 def resolve_run(name: str, store: Any) -> Any:

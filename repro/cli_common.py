@@ -31,6 +31,12 @@ def _one_line_warning(message: Warning | str, category: type[Warning], filename:
     click.echo(f"warning: {text}", err=True)
 
 
+def one_line(text: str) -> str:
+    """``text`` on one line: a decoder's message that spans lines (e.g. pyarrow's on a damaged
+    file) joined with spaces, so an error stays one ``error:`` line."""
+    return " ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
 def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Callable[..., Any]]:
     """Decorator: the library's input errors (:class:`ParamsError`) and failed file operations
     (``OSError``: an unwritable path, a read-only store, a full disk) become one line on stderr
@@ -45,10 +51,10 @@ def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Call
                 try:
                     return func(*args, **kwargs)
                 except ParamsError as e:
-                    click.echo(f"error: {e}", err=True)
+                    click.echo(f"error: {one_line(str(e))}", err=True)
                     sys.exit(2)
                 except LookupError as e:
-                    click.echo(f"error: {e.args[0] if e.args else e}", err=True)
+                    click.echo(f"error: {one_line(str(e.args[0] if e.args else e))}", err=True)
                     sys.exit(lookup_exit)
                 except OSError as e:
                     where = e.filename if e.filename is not None else ""

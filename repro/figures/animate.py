@@ -50,6 +50,12 @@ DEFAULT_FPS = 20.0
 #: turns into 0.2 rad (11 degrees) and 3 cm on screen; the residual vibration of 0.1 mm after
 #: the motion stays small, as it is.
 DEFAULT_MAGNIFICATION = 50.0
+#: Most frames per second: beyond a video player's rates (and 4x the 64 Hz samples, so more
+#: frames only repeat samples); 1e9 would allocate a frame list the size of the memory.
+MAX_FPS = 240.0
+#: Largest magnification: 1e5 draws a 0.1 mm residual vibration as 10 m, already off the
+#: view; beyond it the drawn platform's coordinates overflow the renderer's transforms.
+MAX_MAGNIFICATION = 1e5
 #: Size of one run's column, inches at ``DPI``: 560 x 720 px, multiples of 16 (H.264's
 #: macroblocks, so ffmpeg need not rescale).
 PANEL_SIZE = (5.6, 7.2)
@@ -398,11 +404,14 @@ def _check_output(out: Path) -> None:
         raise AnimationError(f"{out}: its directory {parent} is not writable")
 
 
-def _check_number(name: str, value: float, minimum: float, strict: bool, unit: str) -> None:
+def _check_number(name: str, value: float, minimum: float, strict: bool, unit: str,
+                  maximum: float = math.inf) -> None:
     ok = math.isfinite(value) and (value > minimum if strict else value >= minimum)
     if not ok:
         rel = ">" if strict else ">="
         raise AnimationError(f"{name}: expected a number {rel} {minimum:g}{unit}, got {value:g}")
+    if value > maximum:
+        raise AnimationError(f"{name}: expected at most {maximum:g}{unit}, got {value:g}")
 
 
 def render_animation(runs: Sequence[Any], out: str | Path, *, fps: float = DEFAULT_FPS,
@@ -421,8 +430,8 @@ def render_animation(runs: Sequence[Any], out: str | Path, *, fps: float = DEFAU
     An MP4 is written with ffmpeg; if there is none, a GIF instead (said in ``notes``).
     ``progress(done, total, message)`` is called after each frame.
     """
-    _check_number("fps", fps, 0.0, True, " frames per second")
-    _check_number("magnification", magnification, 0.0, False, "")
+    _check_number("fps", fps, 0.0, True, " frames per second", MAX_FPS)
+    _check_number("magnification", magnification, 0.0, False, "", MAX_MAGNIFICATION)
     if duration is not None:
         _check_number("duration", duration, 0.0, True, " s")
     _check_number("dpi", dpi, 0.0, True, "")
@@ -480,7 +489,7 @@ def render_poster(runs: Sequence[Any], out: str | Path, *, time: float | None = 
     ``out`` and return its path. ``time`` (s): the instant shown, by default the largest change
     of a rope reading from t = 0 in any run (up to ``stop`` s), where the deflection is most
     visible (:func:`repro.analysis.scene.peak_time`)."""
-    _check_number("magnification", magnification, 0.0, False, "")
+    _check_number("magnification", magnification, 0.0, False, "", MAX_MAGNIFICATION)
     _check_number("dpi", dpi, 0.0, True, "")
     out = Path(out)
     _check_output(out)
