@@ -4,12 +4,11 @@ source."""
 
 from __future__ import annotations
 
-import tomllib
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from repro.model.params import Params, ParamsError, load_params
+from repro.model.params import Params, ParamsError, load_params, read_toml
 
 
 def read_study_file(path: str | Path, table: str) -> tuple[Params, dict[str, Any], Path]:
@@ -18,12 +17,7 @@ def read_study_file(path: str | Path, table: str) -> tuple[Params, dict[str, Any
     plain values (sub-tables kept as dicts of plain values) and the path. Errors are one-line
     :class:`ParamsError`."""
     path = Path(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise ParamsError(f"{path}: file not found") from None
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise ParamsError(f"{path}: cannot read ({e})") from None
+    data = read_toml(path)  # missing, unreadable, binary (not UTF-8) or malformed: one line
     ref = data.get("params", "base.toml")
     if not isinstance(ref, str):
         raise ParamsError(f"{path}: params: must be a parameter file name")
