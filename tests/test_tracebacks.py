@@ -15,7 +15,7 @@ from click.testing import CliRunner
 import repro.runs.store
 from repro.cli import main
 from repro.model.params import BASE_FILE
-from repro.runs.experiment import load_experiment, run_config
+from repro.runs.experiment import EXPERIMENTS_DIR, _resolve, load_experiment, run_config
 from repro.runs.store import RunStore, StoredRun
 
 
@@ -136,3 +136,45 @@ def test_params_rejects_collinear_sensors(tmp_path, sx, sz) -> None:
     path = inherit(tmp_path, f'[sensors]\nsx = {sx}\nsz = {sz}\nestimator = "newton"\n')
     line = invoke("params", str(path))
     assert str(path) in line and "sensors.sx, sensors.sz" in line and "collinear" in line
+
+
+# --- run-time layout and trajectory errors name the experiment file -----------------------------
+
+def fig7_copy(tmp_path: Path, extra: str) -> Path:
+    """experiments/fig7.toml, inheriting the shipped base by its path, with ``extra`` added."""
+    text = (EXPERIMENTS_DIR / "fig7.toml").read_text()
+    text = text.replace('inherits = "base.toml"', f'inherits = "{BASE_FILE.as_posix()}"')
+    path = tmp_path / "mine.toml"
+    path.write_text(text + extra)
+    return path
+
+
+@pytest.mark.parametrize(("extra", "key"), [
+    ("\n[trajectories]\nt1_move = [0.0, 0.6, -9.0, 0.0, 0.0, 0.0]\n", "trajectories.t1_move"),
+    # a general layout with eq. 12's estimator: accepted as parameters, not for a run
+    ("\n[sensors]\nsx = [0.1, 0.6, 0.0]\n", "sensors.sx, sensors.sz"),
+])
+def test_run_time_errors_name_the_experiment_file(tmp_path, extra, key) -> None:
+    path = fig7_copy(tmp_path, extra)
+    line = invoke("run", str(path), "--data-dir", str(tmp_path / "data"), "-j", "1")
+    assert line.startswith(f"error: {path}: ") and key in line
+    assert not list((tmp_path / "data").glob("*.parquet"))  # no run started
+
+
+# --- a folder named like an experiment ----------------------------------------------------------
+
+def test_a_folder_does_not_shadow_an_experiment(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fig7").mkdir()
+    assert _resolve("fig7") == EXPERIMENTS_DIR / "fig7.toml"
+    assert load_experiment("fig7").path == EXPERIMENTS_DIR / "fig7.toml"
+    # the experiment is found (its run is just not stored here), not the folder
+    line = invoke("animate", "fig7:kd0", "--data-dir", str(tmp_path / "data"))
+    assert "not stored" in line and "directory" not in line
+
+
+def test_a_file_path_is_still_an_experiment_file(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    fig7_copy(tmp_path, "").rename(tmp_path / "fig7")  # a file without the suffix
+    assert _resolve("fig7") == Path("fig7")
+    assert _resolve("other.toml") == Path("other.toml")

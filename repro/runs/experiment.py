@@ -126,8 +126,10 @@ def experiment_names() -> list[str]:
 
 
 def _resolve(name_or_path: str | Path) -> Path:
+    """An experiment file: a path if it ends in ``.toml`` or is an existing file, else
+    ``experiments/<name>.toml`` (a folder ``./fig7`` does not shadow experiment ``fig7``)."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():
         return p
     candidate = EXPERIMENTS_DIR / f"{name_or_path}.toml"
     if not candidate.exists():
@@ -320,7 +322,17 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
     now, and ``damper_budget`` (s, the contained damper's time budget, default
     :func:`repro.control.contain.damper_budget`), go into ``runtime``, which the key leaves
     out (:data:`repro.runs.store.UNHASHED`)."""
+    try:
+        return _run_config(experiment, run, signs, damper_budget)
+    except ParamsError as e:  # a trajectory or sensor layout of this file's run: name the file
+        text, where = str(e), str(experiment.path)
+        raise type(e)(text if text.startswith(where) else f"{where}: {text}") from None
+
+
+def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None,
+                damper_budget: float | None) -> dict[str, Any]:
     from repro.loop.trajectories import make_trajectory
+    from repro.model.sensors import RopeSensors
 
     changes: dict[str, Any] = {"damper.kdp": run.kdp, "damper.kdv": run.kdv,
                                "sensors.seed": run.seed}
@@ -328,6 +340,9 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
         changes["nn.seed"] = run.nn_seed
     params = experiment.params.replace(**changes)
     motion = make_trajectory(params, run.trajectory)
+    # the layout against the estimator (eq. 12 needs the paper's form): one line naming the
+    # file before any run, not a failed run per label
+    RopeSensors.from_params(params)
     config: dict[str, Any] = {
         "params": params.to_dict(),
         "run": {"label": run.label,
