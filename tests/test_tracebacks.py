@@ -178,3 +178,23 @@ def test_a_file_path_is_still_an_experiment_file(tmp_path, monkeypatch) -> None:
     fig7_copy(tmp_path, "").rename(tmp_path / "fig7")  # a file without the suffix
     assert _resolve("fig7") == Path("fig7")
     assert _resolve("other.toml") == Path("other.toml")
+
+
+def test_no_rest_state_is_a_params_error_not_a_linalg_error() -> None:
+    """A controller without position gains (built past the parameter checks): the closed
+    loop's rest state is singular; one line naming the keys to check."""
+    import numpy as np
+
+    from repro.control.computed_torque import ComputedTorque
+    from repro.loop.simulate import closed_loop_equilibrium
+    from repro.model.params import ParamsError, load_params
+    from repro.model.plant import ExudynPlant
+    from repro.model.puma import ArmModel
+    from repro.model.signals import Reference
+
+    p = load_params()
+    ct = ComputedTorque(ArmModel.controller_model(p), np.zeros(6), np.zeros(6))
+    rest = np.array(p.arm.rest_pose)
+    with pytest.raises(ParamsError, match="controller.kp") as e:
+        closed_loop_equilibrium(ExudynPlant(p).tree, ct, Reference(rest, np.zeros(6), np.zeros(6)))
+    assert "\n" not in str(e.value)
