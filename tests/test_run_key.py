@@ -123,16 +123,25 @@ def changed(params: Params, dotted: str, idx: tuple[int, ...], how: str, size: f
     return p
 
 
+#: A base set on which the sensors' coordinates can change alone: eq. 12's exact estimator
+#: needs the paper's layout form (Sx1 = Sx3 = 0, Sz2 = Sz3 = 0), so a run config refuses a
+#: change of those coordinates unless the estimator is one of a general layout.
+GENERAL_LAYOUT = BASE_PARAMS.replace(**{"sensors.estimator": "newton"})
+
+
 @pytest.mark.parametrize("dotted, idx", LEAVES, ids=[f"{d}{list(i) if i else ''}"
                                                    for d, i in LEAVES])
 def test_every_parameter_changes_the_key(dotted, idx):
     """Each leaf in turn, changed a little (the direction that keeps the set valid)."""
+    base, base_key = BASE_PARAMS, BASE_KEY
+    if dotted in ("sensors.sx", "sensors.sz"):
+        base, base_key = GENERAL_LAYOUT, key_of(GENERAL_LAYOUT)
     for how in ("up", "down"):
-        p = changed(BASE_PARAMS, dotted, idx, how, 1e-3)
+        p = changed(base, dotted, idx, how, 1e-3)
         if p is not None:
             break
     assert p is not None, f"no valid change of {dotted}{idx}"
-    assert key_of(p) != BASE_KEY, f"{dotted}{list(idx)} does not change the run key"
+    assert key_of(p) != base_key, f"{dotted}{list(idx)} does not change the run key"
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])

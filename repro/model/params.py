@@ -716,12 +716,6 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
                                   f"principal inertias")
     if np.any(a.gear_ratio == 0.0):
         raise ParamsError(f"{where}: arm.gear_ratio: must be non-zero")
-    from repro.model.sensors import Layout  # the sensing model imports this module
-
-    try:  # collinear or numerically singular sensors: eq. 9's A cannot be inverted
-        Layout(p.sensors.sx, p.sensors.sz).check()
-    except ParamsError as e:  # a LayoutError, naming sensors.sx, sensors.sz
-        raise type(e)(f"{where}: {e}") from None
     ts = 1.0 / p.simulation.sample_rate
     if not math.isfinite(ts / p.simulation.substeps):
         raise ParamsError(f"{where}: simulation.substeps: invalid step")

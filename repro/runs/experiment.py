@@ -156,9 +156,14 @@ def check_file(path: str | Path | None = None) -> Params:
     reach and joint limits) and, if it has them, its ``[experiment]`` and ``[[runs]]`` tables.
     Returns the parameters; a mistake is a one-line :class:`ParamsError`."""
     from repro.loop.trajectories import TRAJECTORY_NAMES, make_trajectory
+    from repro.model.sensors import Layout
 
     path = Path(path) if path is not None else BASE_FILE
     params = load_params(path)
+    try:  # collinear or numerically singular sensors: eq. 9's A cannot be inverted
+        Layout(params.sensors.sx, params.sensors.sz).check()
+    except ParamsError as e:  # a LayoutError, naming sensors.sx, sensors.sz
+        raise type(e)(f"{path}: {e}") from None
     for name in TRAJECTORY_NAMES:
         try:
             make_trajectory(params, name)
