@@ -167,13 +167,13 @@ def test_lqr_reduces_free_decay_vibration(params) -> None:
 
 def test_frontier_end_to_end_tiny(tmp_path) -> None:
     from repro.figures.frontier import draw_frontier
-    from repro.report import frontier_section
     from repro.runs.store import RunStore
     from repro.studies.frontier import (
         frontier_summary,
         load_frontier_spec,
         read_frontier_table,
         run_frontier,
+        share_sentence,
         summary_lines,
         write_frontier_table,
     )
@@ -198,8 +198,8 @@ def test_frontier_end_to_end_tiny(tmp_path) -> None:
     assert summary_lines(back)
     paths = draw_frontier(back, tmp_path / "fig", formats=("png",))
     assert paths[0].is_file()
-    text = frontier_section(tmp_path, tmp_path / "fig", tmp_path)
-    assert "vibration reduction the optimal linear damper" in text
+    # the sentence repro frontier prints (REPORT.md now reads the contest instead)
+    assert "vibration reduction the optimal linear damper" in share_sentence(s)
     # a second call only reads the stored runs
     again = run_frontier(spec, RunStore(tmp_path), sweep_spec=sweep)
     assert not again.report.computed and not again.sweep_report.computed
