@@ -5,8 +5,9 @@ A *point* is one closed-loop run given by its plain-dict config (:func:`repro.ru
 run_config`). Workers receive only that dict, build the model themselves
 (:func:`repro.runs.experiment.execute_run`) and send back the columns; the store
 (:class:`repro.runs.store.RunStore`) is written only by the client process, one atomic file per
-point as soon as it arrives. So a study killed at any moment (even by SIGKILL) loses at most
-the points in flight, and restarting it recomputes only what is not stored.
+point as soon as it arrives, a point handed to the workers ahead of its study
+(:func:`prefetch_points`) included. So a study killed at any moment (even by SIGKILL) loses at
+most the points in flight, and restarting it recomputes only what is not stored.
 
 Executors (:func:`make_executor`):
 
@@ -38,6 +39,7 @@ a worker whose code differs from the client's returns results that are refused, 
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import signal
 import socket
@@ -72,6 +74,8 @@ THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THRE
 
 Config = Mapping[str, Any]
 Item = tuple[str, Config]
+#: Stores a point's result as it arrives: (config, result) -> the stored run, or None.
+Keep = Callable[[Config, "TaskResult | TaskFailure"], "StoredRun | None"]
 
 
 @contextlib.contextmanager
@@ -154,15 +158,24 @@ class Executor:
         first asked for (so it runs in its turn)."""
         return DeferredJob(fn, args)
 
-    def prefetch(self, items: Iterable[Item], task: Task = run_task) -> int:
+    def prefetch(self, items: Iterable[Item], task: Task = run_task,
+                 keep: Keep | None = None) -> int:
         """Start computing points that a later :meth:`map` will ask for (the same key and
         task), so that workers are busy while this process does other work; returns how many
-        were started. Here: none (a serial executor has no spare workers)."""
+        were started. ``keep(config, result)``, if given, stores a point's result as soon as it
+        arrives (and returns the stored run, or None if it leaves the result to the map's
+        caller); the map then yields the result with that run as its ``stored``. Here: none
+        (a serial executor has no spare workers)."""
         return 0
 
     def unclaimed(self) -> int:
         """Prefetched points no :meth:`map` has asked for yet."""
         return 0
+
+    def has_ahead(self, key: str, task: Task = run_task) -> bool:
+        """Whether the point ``key`` was prefetched with ``task`` and no :meth:`map` has asked
+        for it yet."""
+        return False
 
     def describe(self) -> str:
         return f"{self.name} ({self.workers} worker{'s' if self.workers != 1 else ''})"
@@ -213,6 +226,34 @@ def _interrupt_flag() -> Iterator[Callable[[], bool]]:
         signal.signal(signal.SIGINT, previous)
 
 
+#: s a :meth:`ProcessExecutor.map` waits for a prefetched point's result to be stored (a write
+#: takes milliseconds; past this the claim stores it itself, which is as good: atomic, the same).
+KEEP_WAIT = 60.0
+
+
+class _Keeper:
+    """The done-callback of a point computed ahead: stores its result at once with ``keep``
+    (in the pool's result thread, before the pool hands over any later result), so a kill
+    before its study claims it loses nothing; :attr:`done` is set once that is over (a
+    failed write is left to the claim, which stores the result again and reports the error)."""
+
+    def __init__(self, config: Config, keep: Keep | None) -> None:
+        self.config, self.keep = config, keep
+        self.done = threading.Event()
+
+    def __call__(self, future: Future) -> None:
+        try:
+            if self.keep is not None and not future.cancelled() and future.exception() is None:
+                result = future.result()
+                stored = self.keep(self.config, result)
+                if stored is not None and isinstance(result, TaskResult):
+                    result.stored = stored
+        except Exception:  # noqa: BLE001, S110 - the claim stores it and raises there
+            pass
+        finally:
+            self.done.set()
+
+
 class ProcessExecutor(Executor):
     """A pool of ``jobs`` spawned processes (each imports and builds its own Exudyn system).
 
@@ -224,8 +265,10 @@ class ProcessExecutor(Executor):
     Points may also be handed over ahead of their :meth:`map` (:meth:`prefetch`): the workers
     compute them while this process does other work (draws figures, say), and the map that
     asks for them takes their results as they are. If the pool breaks, a prefetched point is
-    computed again in its turn, as if it had never been prefetched. Side jobs run on a pool of
-    their own (one worker), so that they never wait behind prefetched points.
+    computed again in its turn, as if it had never been prefetched. A prefetched point's
+    result is stored as soon as it arrives (``keep``, see :func:`prefetch_points`), so a kill
+    between its completion and its claim loses nothing. Side jobs run on a pool of their own
+    (one worker), so that they never wait behind prefetched points.
     """
 
     name = "process pool"
@@ -237,8 +280,9 @@ class ProcessExecutor(Executor):
         self.jobs = jobs
         self._pool: ProcessPoolExecutor | None = None
         self._side_pool: ProcessPoolExecutor | None = None
-        # prefetched points not yet asked for: (run key, task) -> its future
-        self._ahead: dict[tuple[str, Task], Future] = {}
+        # prefetched points not yet asked for: (run key, task) -> its future and the
+        # callback that stores its result as it arrives
+        self._ahead: dict[tuple[str, Task], tuple[Future, _Keeper]] = {}
 
     @property
     def workers(self) -> int:
@@ -306,21 +350,29 @@ class ProcessExecutor(Executor):
             self._side_pool = self._new_pool(1)
         return self._side_pool.submit(fn, *args)
 
-    def prefetch(self, items: Iterable[Item], task: Task = run_task) -> int:
+    def prefetch(self, items: Iterable[Item], task: Task = run_task,
+                 keep: Keep | None = None) -> int:
         """Queue the points on the pool now (in this order); a later :meth:`map` with the
-        same task takes their results instead of computing them again."""
+        same task takes their results instead of computing them again; ``keep`` stores each
+        result as it arrives (:meth:`Executor.prefetch`)."""
         started = 0
         for key, config in items:
             if (key, task) in self._ahead:
                 continue
             if self._pool is None:
                 self._pool = self._new_pool(self.jobs)
-            self._ahead[key, task] = self._pool.submit(task, dict(config))
+            future = self._pool.submit(task, dict(config))
+            keeper = _Keeper(config, keep)
+            future.add_done_callback(keeper)
+            self._ahead[key, task] = (future, keeper)
             started += 1
         return started
 
     def unclaimed(self) -> int:
         return len(self._ahead)
+
+    def has_ahead(self, key: str, task: Task = run_task) -> bool:
+        return (key, task) in self._ahead
 
     def map(self, items: Iterable[Item], task: Task = run_task
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
@@ -335,9 +387,10 @@ class ProcessExecutor(Executor):
             if self._pool is None:
                 self._pool = self._new_pool(self.jobs)
             inflight: dict[Future, Item] = {}
-            prefetched: set[Future] = set()
+            prefetched: dict[Future, _Keeper] = {}
 
-            def broke(future: Future, item: Item, prefetched: set[Future] = prefetched) -> None:
+            def broke(future: Future, item: Item,
+                      prefetched: dict[Future, _Keeper] = prefetched) -> None:
                 # the pool broke: a prefetched point is computed again in its turn, one of
                 # this map's own points is a suspect
                 if future in prefetched:
@@ -351,8 +404,9 @@ class ProcessExecutor(Executor):
                     key, config = queue.popleft()
                     ahead = self._ahead.pop((key, task), None)
                     if ahead is not None:
-                        prefetched.add(ahead)
-                        inflight[ahead] = (key, config)
+                        future, keeper = ahead
+                        prefetched[future] = keeper
+                        inflight[future] = (key, config)
                     else:
                         inflight[self._pool.submit(task, dict(config))] = (key, config)
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
@@ -366,6 +420,8 @@ class ProcessExecutor(Executor):
                         continue
                     except Exception as e:  # noqa: BLE001 - e.g. the result did not unpickle
                         result = TaskFailure(f"{type(e).__name__}: {e}")
+                    if future in prefetched:  # its result may be being stored: let that end
+                        prefetched[future].done.wait(timeout=KEEP_WAIT)
                     yield key, result
             if broken:
                 for future, item in inflight.items():
@@ -633,13 +689,18 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
     report = PointsReport(runs={}, executor=executor.describe())
     todo: dict[str, list[str]] = {}
     first: dict[str, Config] = {}
+    ahead = executor.unclaimed() > 0
     for label, config in configs.items():
-        hit = None if force else store.get(config)
+        key = store.key_for(config) if ahead else None
+        # a point handed ahead is claimed even if its run is stored already (stored as it
+        # arrived): it was computed for this study, now
+        claim = key is not None and executor.has_ahead(key, task)
+        hit = None if force or claim else store.get(config)
         if hit is not None and not (retry_failed and hit.status == "failed"):
             report.runs[label] = hit
             report.cached.append(label)
             continue
-        key = store.key_for(config)
+        key = key if key is not None else store.key_for(config)
         todo.setdefault(key, []).append(label)
         first.setdefault(key, config)
     state = ProgressState(total=len(report.runs) + len(todo), done=len(report.runs),
@@ -656,15 +717,10 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
     for key, result in executor.map(items, task):
         labels = todo[key]
         config = first[key]
-        if isinstance(result, TaskResult) and result.code_version != store.code_version:
-            result = TaskFailure(f"worker {result.worker} runs another code version "
-                                 f"({result.code_version[:12]} != {store.code_version[:12]}); "
-                                 f"install the same repro on every worker", record=False)
-        if isinstance(result, TaskFailure):
-            if result.record:
-                outcome = RunOutcome({"t": np.zeros(0)}, "failed", result.reason,
-                                     float("nan"))
-            else:
+        stored = result.stored if isinstance(result, TaskResult) else None
+        if stored is None:  # not stored as it arrived (a point computed ahead): store it now
+            result = _checked(result, store)
+            if isinstance(result, TaskFailure) and not result.record:
                 for label in labels:
                     report.lost[label] = result.reason
                 state.lost += 1
@@ -674,25 +730,55 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
                 if progress:
                     progress(state)
                 continue
-        else:
-            outcome = result.outcome
-        stored = store.put_run(config, outcome.columns, status=outcome.status,
-                               reason=outcome.reason, wall_time=outcome.wall_time,
-                               label=labels[0], facts=outcome.facts)
+            stored = _store(store, config, result, labels[0])
         for label in labels:
             report.runs[label] = stored
         report.computed.extend(labels)
-        if outcome.status == "failed":
+        if stored.status == "failed":
             report.failed.extend(labels)
             state.failed += 1
-        state.unstable += outcome.status == "unstable"
+        state.unstable += stored.status == "unstable"
         state.done += 1
         state.elapsed = time.perf_counter() - start
-        state.message = f"{labels[0]}: {outcome.status}"
+        state.message = f"{labels[0]}: {stored.status}"
         if progress:
             progress(state)
     report.elapsed = time.perf_counter() - start
     return report
+
+
+def _checked(result: TaskResult | TaskFailure, store: RunStore) -> TaskResult | TaskFailure:
+    """``result``, or a lost point (not stored) if a worker with another code version than
+    ``store``'s computed it."""
+    if isinstance(result, TaskResult) and result.code_version != store.code_version:
+        return TaskFailure(f"worker {result.worker} runs another code version "
+                           f"({result.code_version[:12]} != {store.code_version[:12]}); "
+                           f"install the same repro on every worker", record=False)
+    return result
+
+
+def _store(store: RunStore, config: Config, result: TaskResult | TaskFailure,
+           label: str) -> StoredRun:
+    """Store a point's result (a recorded failure as a "failed" run) and return the run."""
+    if isinstance(result, TaskFailure):
+        outcome = RunOutcome({"t": np.zeros(0)}, "failed", result.reason, float("nan"))
+    else:
+        outcome = result.outcome
+    return store.put_run(config, outcome.columns, status=outcome.status, reason=outcome.reason,
+                         wall_time=outcome.wall_time, label=label, facts=outcome.facts)
+
+
+def _keep_ahead(store: RunStore, label: str, config: Config,
+                result: TaskResult | TaskFailure) -> StoredRun | None:
+    """Store a point computed ahead as soon as it arrives (:func:`prefetch_points`), if it is
+    "ok" or "unstable" and of ``store``'s code version; None (its study's :func:`run_points`
+    stores it, as before) for the rest: a failed point may be an interrupt the simulator
+    turned into an error of its own (see :class:`SerialExecutor`), and an interrupt is never
+    stored as a failure."""
+    result = _checked(result, store)
+    if not isinstance(result, TaskResult) or result.outcome.status not in ("ok", "unstable"):
+        return None
+    return _store(store, config, result, label)
 
 
 def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
@@ -702,15 +788,27 @@ def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Ex
     them while this process does other work; returns how many were handed over (0 on an
     executor without spare workers). Only the file's existence is looked at (a warm run costs
     a hash and a stat per point): a damaged or failed stored run is computed in its turn by
-    the :func:`run_points` that asks for it, which also stores what was prefetched."""
+    the :func:`run_points` that asks for it.
+
+    A handed point's run is stored as soon as the workers return it ("ok" and "unstable"
+    ones; a failed one by the :func:`run_points` that asks for it), so a kill before any
+    study asks for it loses nothing: under repeated kills every resume keeps more."""
     if not executor.prefetches:
         return 0
     items: dict[str, Config] = {}
-    for config in configs.values():
+    labels: dict[str, str] = {}
+    for label, config in configs.items():
         key = store.key_for(config)
         if force or not store.path_for(key).exists():
             items.setdefault(key, config)
-    return executor.prefetch(items.items()) if items else 0
+            labels.setdefault(key, label)
+    if not items:
+        return 0
+    handed = 0
+    for key, config in items.items():  # one keep per point: it stores under the point's label
+        handed += executor.prefetch([(key, config)],
+                                    keep=functools.partial(_keep_ahead, store, labels[key]))
+    return handed
 
 
 def warn_notes(executor: Executor) -> None:

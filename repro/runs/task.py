@@ -29,6 +29,9 @@ class TaskResult:
     outcome: RunOutcome
     code_version: str
     worker: str          # host:pid
+    #: the run this result was stored as when it arrived (a point computed ahead, see
+    #: :meth:`repro.runs.executors.ProcessExecutor.prefetch`), else None: its study stores it
+    stored: Any = None
 
 
 @dataclass
