@@ -68,3 +68,42 @@ def test_simulate_shorter_than_a_sample_is_exit_2():
     r = CliRunner().invoke(main, ["simulate", "--duration", "0.001"])
     assert r.exit_code == 2 and "less than one sample" in r.output
     assert "Traceback" not in r.output
+
+
+# a derived set (Params.replace): what the Monte Carlo, the sweeps and per-run overrides make
+DERIVED = [({"arm.friction_zone": 1e-9}, "joint 4"),
+           ({"arm.motor_viscous": [1e6] * 6}, "joint"),
+           ({"platform.stiffness": [1e15] * 3}, "alpha")]
+
+
+@pytest.mark.parametrize("changes, joint", DERIVED)
+def test_a_derived_set_breaking_the_rule_is_a_failed_run_naming_it(tmp_path, changes, joint):
+    """Issue 23: the rule was checked for parameter files only; a derived set breaking it ran
+    "ok" but unconverged (friction_zone 1e-9: wrist errors 4-16x off a finer step). Every
+    run's config is now checked where the run is built: a stored "failed" run with the rule."""
+    from repro.model.params import load_params_from_dict
+    from repro.runs.executors import SerialExecutor, run_points
+    from repro.runs.experiment import experiment_configs, load_experiment
+    from repro.runs.store import RunStore
+
+    derived = load_params().replace(**changes)  # a set in the making is not checked
+    with pytest.raises(ParamsError, match=r"lambda h <= 0\.75") as e:
+        load_params_from_dict(derived.to_dict())
+    assert joint in str(e.value) and len(str(e.value).splitlines()) == 1
+    config = experiment_configs(load_experiment("fig7"))["kd0"]
+    config = dict(config, params=derived.to_dict(),
+                  run=dict(config["run"], duration=0.25))
+    report = run_points({"derived": config}, RunStore(tmp_path), SerialExecutor())
+    stored = report.runs["derived"]
+    assert stored.status == "failed", stored.status
+    assert "lambda h <= 0.75" in stored.reason and joint in stored.reason
+
+
+def test_a_derived_set_meeting_the_rule_still_runs(tmp_path):
+    from repro.model.params import load_params_from_dict
+
+    p = load_params()
+    derived = p.replace(**{"arm.friction_zone": 1e-9, "simulation.substeps": 48,
+                           "simulation.integrator": "GeneralizedAlpha"})
+    load_params_from_dict(derived.to_dict())  # implicit: not held to the explicit rule
+    load_params_from_dict(p.replace(**{"platform.mass": p.platform.mass * 1.2}).to_dict())

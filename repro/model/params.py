@@ -730,9 +730,12 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
                           f"before the first sample after the pulse starts (Ts = {ts:g} s)")
     if not pulses:
         return
-    if p.files and where != "override":
-        # a parameter file (repro params, run, the experiments), not a study's or a test's
-        # derived set (Params.replace: e.g. a stiff base run at its own substeps)
+    if (p.files and where != "override") or where == "config":
+        # a parameter file (repro params, run, the experiments) and every run's config (what a
+        # run is built from, load_params_from_dict: derived sets included, e.g. the Monte
+        # Carlo's perturbed plants, a sweep's points, an experiment's per-run overrides, so
+        # that such a run is "failed" with the rule, never "ok" unconverged); not a set in
+        # the making (Params.replace: a study or test may change the step in a later call)
         _check_step(p, where)
     torques = identification_pulses(p)
     over = np.flatnonzero(torques > a.torque_limit)
@@ -819,7 +822,9 @@ def load_params(path: str | Path | None = None) -> Params:
 
 def load_params_from_dict(values: dict[str, dict[str, Any]],
                           sources: dict[str, str] | None = None) -> Params:
-    """Validate a plain nested dict of values (the form of :meth:`Params.to_dict`)."""
+    """Validate a plain nested dict of values (the form of :meth:`Params.to_dict`): a run's
+    config, so the explicit step's rule (:data:`STEP_RULE`) is checked too, whichever way the
+    set was derived."""
     return _build(values, dict(sources or {}), "config", ())
 
 
