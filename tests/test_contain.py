@@ -31,6 +31,9 @@ from repro.runs.store import RunStore
 BUDGET = 2.0
 #: s any one command of these tests must end within (a hang would otherwise block the suite).
 BOUND = 90.0
+#: s the budget of a damper that does not hang: its import and construction in a fresh process
+#: (numpy) took over BUDGET on a loaded machine, failing the run for the wrong reason.
+LOOSE = 60.0
 
 DAMPER = '''
 import numpy as np
@@ -94,12 +97,13 @@ def _stored(path: Path, data: Path):
     return store.key_for(config), store.get(config)
 
 
-def _run(tmp_path: Path, body: str = "        pass", jobs: str = "1", **kw: str):
+def _run(tmp_path: Path, body: str = "        pass", jobs: str = "1", budget: float = LOOSE,
+         **kw: str):
     _damper(tmp_path, body, **kw)
     path = _experiment(tmp_path)
     data = tmp_path / "data"
     r = _invoke("run", str(path), "--data-dir", str(data), "--jobs", jobs,
-                "--damper-budget", str(BUDGET))
+                "--damper-budget", str(budget))
     return r, _stored(path, data)[1]
 
 
@@ -114,7 +118,7 @@ def _run(tmp_path: Path, body: str = "        pass", jobs: str = "1", **kw: str)
 ])
 def test_a_hanging_step_is_a_failed_run_within_its_budget(tmp_path, jobs, body):
     start = time.perf_counter()
-    r, stored = _run(tmp_path, body, jobs)
+    r, stored = _run(tmp_path, body, jobs, BUDGET)
     assert r.exit_code == 1, (r.stdout, r.stderr)
     assert "exp/mine" in r.stdout  # the command went on to its table
     assert stored.status == "failed"
@@ -208,11 +212,20 @@ def test_a_damper_forcing_its_inputs_writable_corrupts_no_column(tmp_path):
      "        raise ValueError('closed')", "ValueError: closed"),
 ])
 def test_a_misbehaving_step_is_a_failed_run_and_the_command_goes_on(tmp_path, body, reason):
-    r, stored = _run(tmp_path, body)
+    # the damper says where it runs first: in a process of its own, never the command's (the
+    # earlier code gave some of these cases the same failed run, from inside the command)
+    where = "        import os as _os\n        print('PID', _os.getpid(), flush=True)\n"
+    r, stored = _run(tmp_path, where + body)
     assert r.exit_code == 1, (r.exit_code, r.stdout, r.stderr)  # not 3, not an interrupt
     assert "exp/mine" in r.stdout
     assert r.stderr.strip().splitlines()[-1].startswith("error: 1 of 1 runs failed")
     assert stored.status == "failed" and reason in stored.reason, stored.reason
+    if reason.split(":")[0] in ("SystemExit", "KeyboardInterrupt", "RuntimeError", "ValueError"):
+        assert stored.reason.startswith("damper step raised"), stored.reason
+    said = stored.metadata["facts"].get("damper_output", "")
+    pids = [int(w) for line in said.splitlines() if line.startswith("PID ")
+            for w in line.split()[1:2]]
+    assert pids and os.getpid() not in pids, said
 
 
 @pytest.mark.parametrize("body, reason", [
@@ -344,7 +357,7 @@ def test_built_in_dampers_stay_in_process(monkeypatch):
 
 
 def test_no_damper_process_outlives_its_run(tmp_path):
-    r, stored = _run(tmp_path, "        import time\n        time.sleep(1e6)")
+    r, stored = _run(tmp_path, "        import time\n        time.sleep(1e6)", budget=BUDGET)
     assert stored.status == "failed"
     mine = [p for p in Path("/proc").iterdir() if p.name.isdigit()]
     left = []
