@@ -18,6 +18,7 @@ local one), shows progress with counts and an ETA on stderr, and writes its tabl
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
@@ -590,24 +591,40 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
               default=Path("data"), show_default=True, help="Where the tables go.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("figures"), show_default=True, help="Where the figure goes.")
+@click.option("--write", is_flag=True,
+              help="Write the identified modes into experiments/base.toml "
+                   "(trajectories.shaper_frequencies, shaper_damping), keeping its comments.")
 @_study_errors
-def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path) -> None:
+def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write: bool) -> None:
     """The platform's modes identified from the rope sensors (matrix pencil on free decays
     after a pulse on joints 2 and 3 at the poses of T1 and T2, and after a rigid-only T1-fast)
     against the linearised model's, the model's spread over the motions' poses, and the input
     shapers (ZV, ZVD, EI, multi-mode) designed from the rest pose's modes with their residuals
-    and sensitivity curves (data/resonance.csv, data/shapers.csv, figures/shapers.png)."""
+    and sensitivity curves (data/resonance.csv, data/shapers.csv, figures/shapers.png). A
+    warning: line where base.toml's shaper design numbers differ from the identification
+    beyond the study file's tolerances; --write writes the identified ones there."""
     from repro.figures.shapers import draw_shapers
+    from repro.model.params import BASE_FILE, load_params
     from repro.studies.resonance import (
         RESONANCE_FILE,
+        design_lines,
         load_resonance_spec,
         resonance_lines,
         run_resonance,
+        write_design,
         write_resonance_tables,
     )
 
     spec = load_resonance_spec(study_file or RESONANCE_FILE)
     study = run_resonance(spec)
+    if write:  # the lines first: a refused write leaves no table half-updated beside it
+        click.echo("[trajectories]")
+        for line in design_lines(study):
+            click.echo(line)
+        _wrote([write_design(study, BASE_FILE)])
+        # the check below then reads the file as written
+        study = dataclasses.replace(study, spec=dataclasses.replace(
+            study.spec, params=load_params(BASE_FILE)))
     for line in resonance_lines(study):
         click.echo(line)
     _wrote([*write_resonance_tables(study, data_dir), *draw_shapers(study, fig_dir)],

@@ -1,8 +1,9 @@
 """The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
 ``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
 study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
-Carlo, the contest between dampers, the units study of the PD gains (the
-sensitivity map on request) and REPORT.md.
+Carlo, the platform's modes from the sensors and the shapers (``repro resonance``), the
+contest between dampers, the units study of the PD gains (the sensitivity map on request) and
+REPORT.md.
 
 Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
 ``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
@@ -194,6 +195,16 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
         store, executor, force)
 
     run_stage("sensor placement (section IV.A)", placement, placement_run)
+    # the platform's modes from the sensors (issue 26): computed here, in this process, while
+    # the workers compute the points handed to them above
+    from repro.figures.shapers import FIGURE_NAME as SHAPERS_FIGURE
+    from repro.studies.resonance import CURVES_TABLE, MODES_TABLE, RESONANCE_FILE, SHAPERS_TABLE
+
+    study("beyond the paper: the platform's modes from the sensors, and the shapers",
+          "resonance", [RESONANCE_FILE],
+          [data_dir / MODES_TABLE, data_dir / SHAPERS_TABLE, data_dir / CURVES_TABLE,
+           fig_dir / f"{SHAPERS_FIGURE}.png"],
+          lambda say: _resonance_study(data_dir, fig_dir, say))
 
     experiment_files = [e.path for e in experiments]
     if dry_run:
@@ -510,6 +521,19 @@ def _units_study(store: RunStore, executor: Executor, force: bool, progress: Pro
     for line in summary_lines(result):
         echo(line)
     return [write_units_table(result, data_dir), *draw_units_study(result, fig_dir)]
+
+
+def _resonance_study(data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
+    """``repro resonance``: the modes identified from the sensors against the model's at T1's
+    and T2's poses, the shapers designed from them; a ``warning:`` line where base.toml's
+    shaper design numbers differ from the identification beyond the study file's tolerances."""
+    from repro.figures.shapers import draw_shapers
+    from repro.studies.resonance import resonance_lines, run_resonance, write_resonance_tables
+
+    result = run_resonance()
+    for line in resonance_lines(result):
+        echo(line)
+    return [*write_resonance_tables(result, data_dir), *draw_shapers(result, fig_dir)]
 
 
 def _excitation_study(store: RunStore, executor: Executor, force: bool, progress: Progress,

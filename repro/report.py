@@ -925,6 +925,87 @@ def studies_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
 
 
 CONTEST_COMMAND = "repro contest"
+RESONANCE_COMMAND = "repro resonance"
+
+
+def resonance_section(data_dir: Path | None, figures_dir: Path, report_dir: Path,
+                      params: Params) -> str:
+    """The platform's modes identified from the rope sensors against the linearised model's
+    at T1's and T2's poses, the model's spread over the motions' poses, the shapers designed
+    from them and whether ``params``' design numbers are the identification's (issue 26;
+    read from ``resonance.csv`` and ``shapers.csv``, never simulates)."""
+    from repro.figures.shapers import FIGURE_NAME as SHAPERS_FIGURE
+    from repro.studies.resonance import MODES_TABLE, SHAPERS_TABLE, load_resonance_spec
+
+    if data_dir is None or not (Path(data_dir) / MODES_TABLE).is_file():
+        return _not_run(RESONANCE_COMMAND, f"`{MODES_TABLE}` in the data directory")
+    try:
+        table = pd.read_csv(Path(data_dir) / MODES_TABLE)
+        shapers = pd.read_csv(Path(data_dir) / SHAPERS_TABLE)
+        spec = load_resonance_spec()
+        modes = table[table.record.notna()]
+        spread = table[table.motion.notna()]
+        rows = [[r.record, r.pose, int(r.mode), _fmt(r.identified_hz, 5), _fmt(r.model_hz, 5),
+                 "n/a" if math.isnan(r.difference_pct) else f"{r.difference_pct:+.2f} %",
+                 _fmt(r.identified_zeta), _fmt(r.model_zeta)] for r in modes.itertuples()]
+        srows = [[r.motion, int(r.spread_mode), f"{r.min_hz:.3f} .. {r.max_hz:.3f}"]
+                 for r in spread.itertuples()]
+        n = sum(1 for c in shapers.columns if c.startswith("V_mode") and "worst" not in c)
+        hrows = [[r["shaper"], f"{r['duration_s']:.3f}", int(r["impulses"]),
+                  *[f"{r[f'V_mode{k + 1}']:.3f} ({r[f'V_mode{k + 1}_worst_over_poses']:.3f})"
+                    for k in range(n)]] for r in shapers.to_dict("records")]
+        rest = modes[(modes.record == "pulse") & (modes.pose == "rest")].sort_values("mode")
+    except (OSError, ValueError, KeyError, AttributeError) as e:
+        return _unreadable(RESONANCE_COMMAND, "the resonance study's tables", e)
+    seen = modes.difference_pct.dropna().abs()
+    missed = int(modes.identified_hz.isna().sum())
+    tr = params.trajectories
+    found_f, found_z = list(rest.identified_hz), list(rest.identified_zeta)
+    agree = (len(found_f) == len(tr.shaper_frequencies) == len(tr.shaper_damping) and all(
+        abs(f / g - 1) <= spec.frequency_tolerance and abs(z - y) <= spec.damping_tolerance
+        for f, g, z, y in zip(tr.shaper_frequencies, found_f, tr.shaper_damping, found_z,
+                              strict=True)))
+    design = ("`trajectories.shaper_frequencies` = "
+              + ", ".join(f"{f:g}" for f in tr.shaper_frequencies) + " Hz and "
+              "`shaper_damping` = " + ", ".join(f"{z:g}" for z in tr.shaper_damping)
+              + " in `experiments/base.toml`, the shapers' design numbers the shaped runs use, "
+              + ("agree with this identification at the rest pose (within "
+                 f"{100 * spec.frequency_tolerance:g} % and {spec.damping_tolerance:g} in "
+                 "damping, the study file's tolerances; `repro resonance --write` writes them)."
+                 if agree else "**differ from this identification** at the rest pose beyond "
+                 f"the study file's tolerances ({100 * spec.frequency_tolerance:g} %, "
+                 f"{spec.damping_tolerance:g} in damping): the shapers are designed on stale "
+                 "modes; `repro resonance --write` writes the identified ones."))
+    headline = (f"Of {len(modes)} modes sought, {len(seen)} were identified, the largest "
+                f"frequency difference to the linearised model {seen.max():.2f} % (median "
+                f"{seen.median():.2f} %)" if len(seen) else "No mode was identified")
+    headline += (f"; {missed} not seen in its record."
+                 if missed else ".")
+    return "\n\n".join([
+        "What a user would do on the real rig: record the rope sensors (with their noise and "
+        "quantisation) while the platform rings, after a short pulse on joints 2 and 3 with "
+        "the servo holding a pose of T1 or T2, or after a rigid-only T1-fast, and fit the "
+        "record with a sum of damped sinusoids (the matrix pencil, "
+        "`repro/identify/modes.py`, which says why it and not a PSD peak). The model's "
+        "modes: the sampled closed loop linearised at the same pose. " + headline,
+        _table(["record", "pose", "mode", "identified (Hz)", "model (Hz)", "difference",
+                "identified zeta", "model zeta"], rows),
+        "The model's frequency of each mode over the poses each motion passes through (a "
+        "shaper designed at one pose meets these):",
+        _table(["motion", "mode", "model frequency (Hz)"], srows),
+        "The shapers designed from the rest pose's identified modes (`repro/loop/shaping.py`): "
+        "added duration, impulses, and the residual vibration each leaves on each identified "
+        "mode relative to the unshaped motion (in brackets the worst over the mode's spread "
+        "above):",
+        _table(["shaper", "added (s)", "impulses", *[f"mode {k + 1}" for k in range(n)]],
+               hrows),
+        design,
+        _figure(figures_dir / f"{SHAPERS_FIGURE}.png", "The shapers' sensitivity curves: "
+                "residual vibration against frequency, the identified modes and their spread "
+                "over the motions' poses marked.", report_dir, RESONANCE_COMMAND),
+    ])
+
+
 def _contest_tables(data_dir: Path | None) -> dict[str, pd.DataFrame] | None:
     from repro.studies.contest import READINGS_TABLE, read_contest_tables
 
@@ -1294,6 +1375,10 @@ def render_report(inputs: ReportInputs) -> str:
         + "\n".join(f"- {d}" for d in known_deviations(inputs.params)),
         "## Beyond the paper",
         studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
+        "## The platform's modes from the sensors, and the shapers (`" + RESONANCE_COMMAND
+        + "`)",
+        resonance_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir,
+                          inputs.params),
         "## One fair contest between dampers (`" + CONTEST_COMMAND + "`)",
         contest_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## Assumed and calibrated parameters",
@@ -1315,6 +1400,7 @@ def render_report(inputs: ReportInputs) -> str:
         "repro sweep pd-gains      # beyond the paper: the PD gain sweep and its claims\n"
         "repro montecarlo          # the robustness Monte Carlo (after the sweep)\n"
         "repro sensitivity         # the claim map over the assumed parameters (slow)\n"
+        "repro resonance           # the platform's modes from the sensors, the shapers\n"
         "repro contest             # every damper tuned by one rule, read at equal error\n"
         "make update-baselines     # regenerate the CI figure references on purpose\n"
         "```\n\n"

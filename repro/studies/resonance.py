@@ -54,6 +54,8 @@ class ResonanceSpec:
     poses: tuple[str, ...]
     spread_points: int
     max_order: int
+    frequency_tolerance: float = 0.01  # -, relative
+    damping_tolerance: float = 0.01    # -, absolute
     path: Path = RESONANCE_FILE
 
 
@@ -73,7 +75,9 @@ def load_resonance_spec(path: str | Path = RESONANCE_FILE) -> ResonanceSpec:
     order = v.get("max_order")
     if not (isinstance(order, int) and not isinstance(order, bool) and 3 <= order <= 100):
         raise ParamsError(f"{where}.max_order: expected an integer in 3 .. 100")
-    return ResonanceSpec(params, record, tuple(poses), points, order, path)
+    f_tol = number(v, "frequency_tolerance", where, minimum=0.0)
+    z_tol = number(v, "damping_tolerance", where, minimum=0.0)
+    return ResonanceSpec(params, record, tuple(poses), points, order, f_tol, z_tol, path)
 
 
 def pose_of(params: Params, name: str) -> np.ndarray:
@@ -238,4 +242,66 @@ def resonance_lines(study: ResonanceStudy) -> list[str]:
                "shaper_damping = [" + ", ".join(f"{m.damping:.4f}" for m in found) + "]")
     if not all(math.isfinite(m.natural_frequency) for m in found):
         out.append("warning: a mode was not found")
+    return out + design_check(study)
+
+
+#: The ``[trajectories]`` keys of ``base.toml`` the identification sets (``--write``).
+DESIGN_KEYS = ("shaper_frequencies", "shaper_damping")
+
+
+def design_lines(study: ResonanceStudy) -> list[str]:
+    """The ``base.toml`` lines of the shapers' design numbers (Hz; -), 4 decimals, from the
+    rest pose's identified modes, with this command and the record as their source."""
+    found = study.designed[0]
+    where = (f"the {len(found)} modes the rope sensors see, identified by the matrix pencil "
+             f"from a {study.spec.record:g} s free decay after a pulse on joints 2 and 3 at the "
+             "rest pose (T1's and T2's start and end, where the residual vibration is "
+             "measured), sensors with their noise and quantisation")
+    freqs = ", ".join(f"{m.natural_frequency:.4f}" for m in found)
+    damps = ", ".join(f"{m.damping:.4f}" for m in found)
+    return [f'shaper_frequencies = {{ value = [{freqs}], unit = "Hz", source = "repro resonance '
+            f'--write (issue 26): {where}" }}',
+            f'shaper_damping = {{ value = [{damps}], unit = "-", source = "repro resonance '
+            f'--write (issue 26): the identified modes\' damping ratios (same record as '
+            f'shaper_frequencies)" }}']
+
+
+def write_design(study: ResonanceStudy, path: str | Path) -> Path:
+    """Write :func:`design_lines` over their lines in ``path``'s ``[trajectories]`` table,
+    keeping the rest of the file and its mode (:func:`repro.studies.trajectory_design.
+    write_design`: a missing key is a :class:`ParamsError`, a read-only file refused)."""
+    from repro.studies.trajectory_design import write_design as write_lines
+
+    if not all(math.isfinite(m.natural_frequency) for m in study.designed[0]):
+        raise ParamsError(f"{path}: a mode was not identified; nothing written")
+    return write_lines(design_lines(study), path)
+
+
+def design_check(study: ResonanceStudy) -> list[str]:
+    """``warning:`` lines where the parameter set's ``trajectories.shaper_frequencies`` /
+    ``shaper_damping`` (what the shaped runs use) differ from this identification by more than
+    the study file's ``frequency_tolerance`` (relative) / ``damping_tolerance`` (absolute), or
+    hold another number of modes; no lines when they agree."""
+    tr = study.spec.params.trajectories
+    freqs, damps = list(tr.shaper_frequencies), list(tr.shaper_damping)
+    found = study.designed[0]
+    fix = "`repro resonance --write` writes the identified ones into base.toml"
+    if len(freqs) != len(found) or len(damps) != len(found):
+        return [f"warning: trajectories.shaper_frequencies / shaper_damping hold {len(freqs)} / "
+                f"{len(damps)} modes, the identification {len(found)}: {fix}"]
+    f_tol, z_tol = study.spec.frequency_tolerance, study.spec.damping_tolerance
+    out = []
+    for k, (m, f, z) in enumerate(zip(found, freqs, damps, strict=True)):
+        if not math.isfinite(m.natural_frequency):
+            continue  # resonance_lines says a mode was not found
+        df = f / m.natural_frequency - 1.0
+        if abs(df) > f_tol:
+            out.append(f"warning: trajectories.shaper_frequencies[{k}] = {f:g} Hz is "
+                       f"{100 * df:+.2f} % off the identified {m.natural_frequency:.4f} Hz "
+                       f"(tolerance {100 * f_tol:g} %): the shapers are designed on stale "
+                       f"modes; {fix}")
+        if abs(z - m.damping) > z_tol:
+            out.append(f"warning: trajectories.shaper_damping[{k}] = {z:g} differs from the "
+                       f"identified {m.damping:.4f} by {z - m.damping:+.4f} (tolerance "
+                       f"{z_tol:g}); {fix}")
     return out
