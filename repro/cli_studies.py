@@ -347,8 +347,8 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @click.option("--robustness", "robustness_plants", type=click.IntRange(min=0, max=1000),
               help="Also run the motion variants with the PD and NN on this many of the "
                    "Monte Carlo's perturbed plants (experiments/montecarlo.toml's draws; the "
-                   "shapers stay designed on the nominal modes). Default: the study file's, "
-                   "0.")
+                   "shapers stay designed on the nominal modes). Default: the study file's "
+                   "robustness_plants.")
 @executor_options
 @_study_errors
 def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],

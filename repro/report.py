@@ -1155,8 +1155,8 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
 
 
 def _robustness_part(robustness: pd.DataFrame) -> list[str]:
-    """The motion variants on the Monte Carlo's perturbed plants (``repro contest
-    --robustness N``), when that was run; nothing otherwise."""
+    """The motion variants on the Monte Carlo's perturbed plants (the contest's
+    ``robustness_plants``, ``repro contest --robustness N``), when run; nothing otherwise."""
     from repro.studies.contest import robustness_lines
 
     if robustness is None or robustness.empty:

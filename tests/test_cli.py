@@ -91,7 +91,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     for section in ("== plant ==", "== sign matrix", "== sensor placement", "== experiments ==",
                     "== figures ==", "== the paper's claims ==", "PD gain sweep",
                     "robustness Monte Carlo", "fair contest between dampers",
-                    "units of the PD gains",
+                    "units of the PD gains", "platform's modes from the sensors",
                     "excitation: residual vibration", "undamped runs", "== report =="):
         assert section in r.output
     assert (data / "sign_matrix.json").exists() and (data / "placement.csv").exists()
@@ -103,6 +103,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     opening = text.split("\n\n")[1]
     assert opening.startswith("**In plain words.**") and "|" not in opening
     assert "## One fair contest between dampers" in text
+    assert "## The platform's modes from the sensors" in text and "| pulse | rest | 1 |" in text
+    assert (data / "resonance.csv").exists() and (figs / "shapers.png").exists()
     poster = "](figures/animation-fig8.png)" if figs.parent == report.parent else "animation"
     assert poster in report.read_text()
     runs = sorted(data.glob("*.parquet"))
@@ -111,9 +113,9 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     first = r.output
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report))
     assert r.exit_code == 0
-    # signs, placement, figures, animation, excitation, claims, sweep, Monte Carlo, contest,
-    # units, report
-    assert r.output.count("up to date:") == 11
+    # signs, placement, resonance, figures, animation, excitation, claims, sweep, Monte
+    # Carlo, contest, units, report
+    assert r.output.count("up to date:") == 12
     # a reused study prints what it printed when it ran: the same claims table and verdicts
     claims_section = first.split("== the paper's claims ==")[1].split("\n== ")[0]
     assert claims_section.split("\nwrote ")[0] in r.output
@@ -127,8 +129,8 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
     lines: list[str] = []
     done = reproduce(data, figs, report, echo=lines.append)
     assert sorted(done.reused) == ["animation", "claims", "contest", "excitation", "figures",
-                                   "montecarlo", "placement", "report", "sign_matrix",
-                                   "sweep_pd", "units"]
+                                   "montecarlo", "placement", "report", "resonance",
+                                   "sign_matrix", "sweep_pd", "units"]
     assert done.claims_total == 9
     assert any(x.startswith(f"{done.claims_passed} of 9 claims pass") for x in lines)
     assert [p.stat().st_mtime_ns for p in sorted(data.glob("*.parquet"))] == mtimes

@@ -410,3 +410,14 @@ def test_an_experiments_run_is_placed_on_the_contests_axes(tmp_path, tiny_regist
         ct.place_runs(result, [f"{exp}:slow"], store)
     with pytest.raises(ParamsError, match="EXPERIMENT:LABEL"):
         ct.place_runs(result, ["fig8"], store)
+
+
+def test_the_shipped_study_file_runs_the_robustness_part_with_its_reason():
+    """Issue 26 item 5 is part of the contest's stage of make reproduce: the shipped file sets
+    how many of the Monte Carlo's perturbed plants the motion variants run on, and why."""
+    from repro.model.params import read_toml
+
+    spec = ct.load_contest_spec()
+    assert spec.robustness_plants >= 3 and spec.motions and spec.motions_in
+    entry = read_toml(ct.CONTEST_FILE)["contest"]["robustness_plants"]
+    assert entry["value"] == spec.robustness_plants and "spread" in entry["source"]

@@ -163,3 +163,21 @@ def test_resonance_is_a_stage_of_reproduce_and_status(tmp_path):
     assert any(x.startswith("stale") and "platform's modes from the sensors" in x
                for x in lines)
     assert not (tmp_path / "data").exists() or not any((tmp_path / "data").iterdir())
+
+
+def test_report_section_gives_identified_against_model_modes(tmp_path, short_study):
+    from repro.report import resonance_section
+
+    assert resonance_section(tmp_path, tmp_path, tmp_path, load_params()) == (
+        "- Not run here: `repro resonance` (no `resonance.csv` in the data directory).")
+    write_resonance_tables(short_study, tmp_path)
+    md = resonance_section(tmp_path, tmp_path, tmp_path, load_params())
+    for r in short_study.modes.itertuples():
+        assert (f"| {r.record} | {r.pose} | {r.mode} | {r.identified_hz:.5g} | "
+                f"{r.model_hz:.5g} | {r.difference_pct:+.2f} % |") in md
+    assert "agree with this identification" in md and "differ from" not in md
+    for shaper in ("zv", "zvd", "ei", "multi"):
+        assert f"| {shaper} | " in md
+    off = load_params().replace(**{"trajectories.shaper_frequencies": [2.0, 3.0, 4.0]})
+    assert "**differ from this identification**" in resonance_section(tmp_path, tmp_path,
+                                                                       tmp_path, off)
