@@ -14,6 +14,7 @@ from click.testing import CliRunner
 from repro.cli import main
 from repro.model.params import BASE_FILE, ParamsError, load_params
 from repro.studies.resonance import (
+    DESIGN_KEYS,
     design_check,
     design_lines,
     load_resonance_spec,
@@ -116,9 +117,13 @@ def test_write_round_trips_and_the_check_warns_when_off(tmp_path, short_study):
     after = copy.read_text().splitlines()
     assert stat.S_IMODE(copy.stat().st_mode) == 0o640
     assert len(after) == len(before)
-    changed = [i for i, (a, b) in enumerate(zip(before, after, strict=True)) if a != b]
-    assert [after[i] for i in changed] == design_lines(short_study)
-    assert all("repro resonance --write" in after[i] for i in changed)
+    keys = tuple(f"{k} = " for k in DESIGN_KEYS)
+    mine = [i for i, line in enumerate(after) if line.startswith(keys)]
+    assert [after[i] for i in mine] == design_lines(short_study)
+    assert all("repro resonance --write" in after[i] for i in mine)
+    assert [x for i, x in enumerate(after) if i not in mine] == [
+        x for i, x in enumerate(before) if i not in mine]
+    assert before[mine[0]] != after[mine[0]]  # the 3 % off frequencies were replaced
     # ... and then the guard holds on the written file: its numbers are the identification
     shaping = load_params(copy).trajectories
     assert [round(m.natural_frequency, 4) for m in found] == list(shaping.shaper_frequencies)

@@ -256,7 +256,7 @@ def design_lines(study: ResonanceStudy) -> list[str]:
     where = (f"the {len(found)} modes the rope sensors see, identified by the matrix pencil "
              f"from a {study.spec.record:g} s free decay after a pulse on joints 2 and 3 at the "
              "rest pose (T1's and T2's start and end, where the residual vibration is "
-             "measured), sensors with their noise and quantisation")
+             "measured), sensors with their noise and quantisation; ascending")
     freqs = ", ".join(f"{m.natural_frequency:.4f}" for m in found)
     damps = ", ".join(f"{m.damping:.4f}" for m in found)
     return [f'shaper_frequencies = {{ value = [{freqs}], unit = "Hz", source = "repro resonance '
