@@ -83,9 +83,13 @@ _OPENED = threading.local()
 
 def _simulate_config(config: Mapping[str, Any]):  # noqa: ANN202 - ClosedLoopResult
     from repro.loop.simulate import simulate
+    from repro.model.plant import shared_plant
 
     parts = build_run(config)
-    return simulate(parts.params, parts.motion, parts.duration, damper=parts.damper)
+    # the worker's plant for these plant parameters, built once (repro.model.memo)
+    with shared_plant(parts.params) as plant:
+        return simulate(parts.params, parts.motion, parts.duration, damper=parts.damper,
+                        plant=plant)
 
 
 @dataclass

@@ -24,6 +24,7 @@ import numpy as np
 from repro.control.base import Controller, Damper
 from repro.control.computed_torque import ComputedTorque
 from repro.loop.trajectories import JointTrajectory, sample
+from repro.model.memo import Memo, params_key
 from repro.model.params import Params, ParamsError
 from repro.model.plant import N_ARM, N_BASE, ExudynPlant, Tree
 from repro.model.sensors import RopeSensors
@@ -111,6 +112,26 @@ def closed_loop_equilibrium(tree: Tree, controller: Controller, reference: Refer
     raise RuntimeError("closed-loop equilibrium: Newton iteration did not converge")
 
 
+#: Closed-loop equilibria of the default controller (computed torque from the parameters) by
+#: its values, the plant's tree and the reference at t = 0.
+_EQUILIBRIA = Memo("simulate.equilibria", size=16)
+
+
+def start_equilibrium(params: Params, tree: Tree, controller: Controller,
+                      reference: Reference) -> np.ndarray:
+    """:func:`closed_loop_equilibrium` for ``controller`` = computed torque from ``params``
+    (:meth:`ComputedTorque.from_params`, built from ``arm``, ``gravity``, ``controller``),
+    found once per thread for the same values, tree and reference (rad, rad/s, rad/s^2)."""
+    key = (params_key(params, "arm", "gravity", "controller"), id(tree),
+           np.concatenate([reference.theta, reference.theta_dot,
+                           reference.theta_ddot]).tobytes())
+    kept_tree, q0 = _EQUILIBRIA.get(key, lambda: (tree, closed_loop_equilibrium(
+        tree, controller, reference)))
+    if kept_tree is not tree:  # another tree at a reused address: not this one's
+        q0 = closed_loop_equilibrium(tree, controller, reference)
+    return q0.copy()
+
+
 def simulate(params: Params, trajectory: JointTrajectory, duration: float,
              controller: Controller | None = None, damper: Damper | None = None,
              sensors: RopeSensors | None = None, substeps: int | None = None,
@@ -124,6 +145,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     added to the torques (used to identify the sign matrix).
     """
     plant = plant if plant is not None else ExudynPlant(params)
+    default_controller = controller is None
     controller = controller if controller is not None else ComputedTorque.from_params(params)
     sensors = sensors if sensors is not None else RopeSensors.from_params(params)
     ts = 1.0 / params.simulation.sample_rate
@@ -151,7 +173,9 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                   for k in range(rows)]
     theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
     controller.reset()
-    q0 = closed_loop_equilibrium(plant.tree, controller, references[0])
+    q0 = (start_equilibrium(params, plant.tree, controller, references[0])
+          if default_controller else closed_loop_equilibrium(plant.tree, controller,
+                                                             references[0]))
     delta0 = q0[:N_BASE].tolist()
     controller.reset()
     sensors.reset()

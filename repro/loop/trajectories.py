@@ -36,6 +36,7 @@ from typing import Protocol
 
 import numpy as np
 
+from repro.model.memo import Memo, params_key
 from repro.model.params import Params, ParamsError
 from repro.model.puma import (
     ArmModel,
@@ -557,7 +558,18 @@ def make_trajectory(params: Params, name: str) -> Trajectory:
     """The trajectory called ``name`` (one of :data:`TRAJECTORY_NAMES`) for a parameter set.
 
     "hold" stays at the rest pose (motion_time 0). Raises ``ValueError`` for an unknown name.
+    Designed and checked once per thread for the same name and values of ``trajectories``,
+    ``arm`` and ``gravity`` (the trajectories are immutable).
     """
+    return _TRAJECTORIES.get((name, params_key(params, "trajectories", "arm", "gravity")),
+                             lambda: _make_trajectory(params, name))
+
+
+#: Trajectories by name and the values they are designed from.
+_TRAJECTORIES = Memo("trajectories", size=16)
+
+
+def _make_trajectory(params: Params, name: str) -> Trajectory:
     if name in ("T1-slow", "T1-fast", "T2"):
         motion = t1(params, name[3:]) if name != "T2" else t2(params)
         return shaped(params, motion)

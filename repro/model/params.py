@@ -21,6 +21,7 @@ import dataclasses
 import functools
 import json
 import math
+import pickle
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,6 +29,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from repro.model.memo import Memo, keep_key
 
 #: Folder of the experiment files shipped with the package's repository.
 EXPERIMENTS_DIR = Path(__file__).resolve().parents[2] / "experiments"
@@ -689,9 +692,28 @@ def _build_group(gname: str, cls: type, values: dict, sources: dict, where: str)
     return cls(**kwargs)
 
 
+#: Built parameter groups by (name, their values' pickle): a worker builds the runs of a study
+#: from their plain dicts, and most groups (the arm, the platform, ...) are the same in every run
+#: (immutable, so shared; a value that failed its checks is never kept).
+_GROUPS = Memo("params.groups", size=64)
+
+
 def _build(values: dict, sources: dict, where: str, files: tuple[str, ...]) -> Params:
-    groups = {gname: _build_group(gname, cls, values, sources, where)
-              for gname, cls in _GROUP_TYPES.items()}
+    groups = {}
+    for gname, cls in _GROUP_TYPES.items():
+        raw = values.get(gname)
+        try:
+            key = (gname, pickle.dumps(raw, 5))
+        except Exception:  # noqa: BLE001 - not plain data: built (and checked) as it is
+            groups[gname] = _build_group(gname, cls, values, sources, where)
+            continue
+
+        def build(gname: str = gname, cls: type = cls, key: tuple = key) -> Any:
+            group = _build_group(gname, cls, values, sources, where)
+            keep_key(group, key)
+            return group
+
+        groups[gname] = _GROUPS.get(key, build)
     params = Params(**groups, sources=sources, files=files)
     _check_relations(params, where)
     return params

@@ -34,13 +34,14 @@ import io
 import math
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
 
+from repro.model.memo import Memo, params_key
 from repro.model.params import Params
 from repro.model.puma import link_side_motors, regularised_coulomb
 
@@ -203,9 +204,24 @@ def _composite(bodies: list[tuple[float, np.ndarray, np.ndarray]]) -> tuple[floa
     return m, com, inertia
 
 
+#: What a tree and a plant are built from: the groups :func:`build_tree` reads.
+TREE_GROUPS = ("gravity", "platform", "arm")
+#: ... and :class:`ExudynPlant` (its step, sampling rate and integrator).
+PLANT_GROUPS = (*TREE_GROUPS, "simulation")
+#: Trees by the values they are built from (the tree is immutable; its methods copy what they
+#: read from Pinocchio's workspace).
+_TREES = Memo("plant.trees", size=16)
+
+
 def build_tree(params: Params, locked_arm: bool = False) -> Tree:
     """The plant's tree from the parameters: 9 joints, or 3 with the arm rigidly locked at
-    ``params.arm.rest_pose`` (for the natural frequencies "with the arm at rest")."""
+    ``params.arm.rest_pose`` (for the natural frequencies "with the arm at rest"). Built once
+    per thread for the same values of :data:`TREE_GROUPS`."""
+    return _TREES.get((params_key(params, *TREE_GROUPS), bool(locked_arm)),
+                      lambda: _build_tree(params, locked_arm))
+
+
+def _build_tree(params: Params, locked_arm: bool) -> Tree:
     pf, arm = params.platform, params.arm
     pedestal_com = arm.mount_offset + np.array([0.0, 0.0, arm.pedestal_com_height])
     # The platform link's frame is _FLIP-ed with respect to world axes at rest.
@@ -694,6 +710,33 @@ class ExudynPlant:
         mbs.Assemble()
         mbs.systemData.SetODE2Coordinates(list(q), exu.ConfigurationType.Current)
         return np.array(mbs.GetSensorValues(sensor))
+
+
+#: Each thread's plants by the values they are built from (:data:`PLANT_GROUPS`), with
+#: whether one is in use: a few, each an Exudyn system of its own.
+_PLANTS = Memo("plant.exudyn", size=4)
+
+
+@contextlib.contextmanager
+def shared_plant(params: Params) -> Iterator[ExudynPlant]:
+    """This thread's plant for the values of :data:`PLANT_GROUPS` of ``params``, built once
+    and reused by every run that shares them ("build once per worker, reset per run":
+    :meth:`ExudynPlant.run` sets the whole state and the solver afresh each time; the runs are
+    the same to the bit as on a new plant, tests/test_memo.py). A plant in use (a run inside a
+    run) is not shared: the inner one gets a new plant. Use it only to run (``run``), not for
+    :meth:`ExudynPlant.point_world`, which adds a sensor to the system."""
+    slot = _PLANTS.get(params_key(params, *PLANT_GROUPS),
+                       lambda: [ExudynPlant(params, tree=build_tree(params)), False])
+    if slot[1]:
+        yield ExudynPlant(params)
+        return
+    plant = slot[0]
+    plant.params = params  # the run's own set (equal to the builder's in PLANT_GROUPS)
+    slot[1] = True
+    try:
+        yield plant
+    finally:
+        slot[1] = False
 
 
 def platform_point_local(sx: float, sz: float) -> np.ndarray:

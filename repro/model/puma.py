@@ -27,6 +27,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from repro.model.memo import Memo, params_key
+
 #: A :class:`repro.model.params.Params` (read for ``arm``, ``gravity`` and ``controller``). Not
 #: imported, not even for type checking: the parameters' own validation uses this module's
 #: dynamics (the identification pulses' torques), so the dependency runs params -> puma only.
@@ -156,7 +158,21 @@ class ArmModel:
 
         The scales (6,) multiply the link masses, link inertias, armatures and viscous
         frictions (the controller's model mismatch); COMs and kinematics are left unchanged.
+        Built once per thread for the same values (:data:`_MODELS`): the model is immutable
+        and every function here copies what it reads from Pinocchio's workspace.
         """
+        scales = [None if x is None else np.asarray(x, dtype=float).tolist()
+                  for x in (mass_scale, inertia_scale, armature_scale, viscous_scale)]
+        key = (cls, params_key(params, "arm", "gravity"), repr(scales),
+               bool(coulomb_compensation))
+        return _MODELS.get(key, lambda: cls._from_params(params, mass_scale, inertia_scale,
+                                                         armature_scale, viscous_scale,
+                                                         coulomb_compensation))
+
+    @classmethod
+    def _from_params(cls, params: Params, mass_scale: ArrayLike | None,
+                     inertia_scale: ArrayLike | None, armature_scale: ArrayLike | None,
+                     viscous_scale: ArrayLike | None, coulomb_compensation: bool) -> ArmModel:
         arm = params.arm
         motors = link_side_motors(params)
         mass = np.array(arm.mass, dtype=float)
@@ -185,6 +201,10 @@ class ArmModel:
                                armature_scale=c.model_armature_scale,
                                viscous_scale=c.model_viscous_scale,
                                coulomb_compensation=c.coulomb_compensation == "on")
+
+
+#: Arm models by the values they are built from (``arm``, ``gravity``, the scales).
+_MODELS = Memo("puma.arm_models", size=16)
 
 
 def _as6(x: ArrayLike, name: str) -> np.ndarray:
