@@ -7,6 +7,7 @@ convention); library code raises :class:`repro.model.params.ParamsError` or
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ from repro.cli_realtime import realtime_cmd
 from repro.control.contain import BUDGET_BASE, BUDGET_ENV, BUDGET_PER_SECOND
 from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
 from repro.model.params import load_params
+from repro.studies.bench import CASES as BENCH_CASES
 from repro.text import format_table
 
 
@@ -75,36 +77,53 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
 @click.option("--runs", default=5, show_default=True, type=click.IntRange(min=3, max=100),
-              help="Timed runs; the median wall time is reported.")
+              help="Timed runs (with --sweep: timed rounds); the median is reported.")
 @click.option("--substeps", type=SUBSTEPS,
               help="Integrator steps per 64 Hz sample (default: the parameter file's).")
-@click.option("--sweep", is_flag=True, help="Instead: sweep points per second on 1 and 2 "
-              "workers (as repro bench-sweep).")
+@click.option("--damper", "-d", "dampers", multiple=True, type=click.Choice(tuple(BENCH_CASES)),
+              help="Loops to time (repeat; default all): rigid (computed torque alone) and "
+              "each damper with the rope sensors in the loop.")
+@click.option("--sweep", is_flag=True, help="Instead: the contest's throughput, runs per "
+              "second of its first round's runs on 1 and 2 workers against the loop alone.")
+@click.option("--points", default=12, show_default=True, type=click.IntRange(min=1, max=1000),
+              help="With --sweep: contest runs per timed round.")
+@click.option("--duration", type=DURATION,
+              help="With --sweep: simulated s per run (default: the contest condition's).")
 @friendly_errors
-def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: bool) -> None:
+def bench_cmd(param_file: Path | None, runs: int, substeps: int | None,
+              dampers: tuple[str, ...], sweep: bool, points: int,
+              duration: float | None) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
-    joint-2/3 bench motion) and compare it with a run at a 4x finer step."""
+    joint-2/3 bench motion) and compare it with a run at a 4x finer step and with the plant
+    alone (the ceiling), for rigid-body control and each damper."""
     from repro.studies.bench import run_bench
 
     if sweep:
-        from repro.cli_studies import echo_bench_sweep
+        from repro.cli_studies import echo_contest_throughput
 
-        echo_bench_sweep(param_file=param_file)
+        if param_file is not None:
+            raise click.BadParameter("the contest's runs use its own study file "
+                                     "(experiments/contest.toml)", param_hint="--params")
+        echo_contest_throughput(points=points, rounds=runs, duration=duration)
         return
 
     p = load_params(param_file)
+    cases = [c for c in BENCH_CASES if not dampers or c in dampers]
     click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs per loop",
                err=True)
     targets = {"rigid": 300, "nn": 250}
     results = [run_bench(p, runs=runs, substeps=substeps, case=case,
                          progress=lambda msg: click.echo(f"  {msg}", err=True))
-               for case in targets]
+               for case in cases]
+    load = os.getloadavg()[0]
     h = results[0].sample_time / results[0].substeps
     click.echo(f"integrator step        {h * 1e3:.3f} ms ({results[0].substeps} per sample, "
                f"{p.simulation.integrator})")
     titles = {"rigid": "rigid-only (computed torque, sensors read after the run)",
               "nn": "NN damper and rope sensors in the loop"}
     for r in results:
+        if r.case not in titles:
+            continue
         click.echo(f"{titles[r.case]}:")
         click.echo(f"  wall time per run      {r.wall_median:.3f} s (median of {r.runs}; "
                    f"min {min(r.wall_times):.3f}, max {max(r.wall_times):.3f})")
@@ -123,6 +142,16 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None, sweep: b
         click.echo(f"  loop / plant alone     {r.loop_share_of_ceiling:.2f} (median of "
                    f"{r.runs} pairs run in turn; 1 = the controller, dampers and sensors "
                    f"cost nothing)")
+    click.echo(f"each loop against its plant alone (CPU real-time factors, medians of {runs} "
+               f"pairs run in turn; load average {load:.2f}; issue 25's targets: rigid >= "
+               f"0.9, nn >= 0.8):")
+    click.echo(format_table([{"loop": r.case, "loop x": f"{r.cpu_real_time_factor:.1f}",
+                              "plant alone x": f"{r.plant_real_time_factor:.1f}",
+                              "loop / plant alone": f"{r.loop_share_of_ceiling:.2f}",
+                              "vs plant (rad)": f"{r.replay_max_difference:.1e}"}
+                             for r in results],
+                            ["loop", "loop x", "plant alone x", "loop / plant alone",
+                             "vs plant (rad)"]))
 
 
 @main.command("plant", short_help="The plant (eq 1): mass, static sag, frequencies.")

@@ -491,6 +491,41 @@ def echo_bench_sweep(points: int = 8, repeats: int = 3, workers: tuple[int, ...]
                f"workers)")
 
 
+def echo_contest_throughput(points: int = 12, rounds: int = 3, duration: float | None = None,
+                            workers: tuple[int, ...] = (1, 2), condition: str | None = None
+                            ) -> None:
+    """Print the contest's throughput (``repro bench --sweep``): runs per second of its first
+    round's runs on each pool against the loop alone, with the load average."""
+    import os
+
+    from repro.studies.bench import contest_configs, run_contest_throughput
+
+    configs = contest_configs(duration, condition)
+    first = next(iter(configs.values()))
+    click.echo(f"bench --sweep: {points} contest runs per round ({len(configs)} in its first "
+               f"round in one condition, taken in turn), {first['run']['duration']:g} s "
+               f"each, {rounds} rounds, warm workers, results stored", err=True)
+    b = run_contest_throughput(configs, workers=workers, points=points, rounds=rounds,
+                               progress=lambda m: click.echo(f"  {m}", err=True))
+    rows = [{"": "loop alone (in process)", "runs/s (median)": f"{b.loop_rate:.2f}",
+             "rounds": ", ".join(f"{1 / t:.2f}" for t in b.loop_times),
+             "per worker / loop": "1", "load avg": "-", "start-up (s)": "-"}]
+    for n in sorted(b.rates):
+        loads = b.loads[n]
+        rows.append({"": f"{n} worker{'s' if n > 1 else ''}",
+                     "runs/s (median)": f"{b.median_rate(n):.2f}",
+                     "rounds": ", ".join(f"{r:.2f}" for r in b.rates[n]),
+                     "per worker / loop": f"{b.per_worker_share(n):.2f}",
+                     "load avg": f"{min(loads):.2f}-{max(loads):.2f}",
+                     "start-up (s)": f"{b.startup[n]:.1f}"})
+    click.echo(format_table(rows, list(rows[0])))
+    most = max(b.rates)
+    click.echo(f"dampers {', '.join(b.dampers)}; per worker / loop: each round's runs/s per "
+               f"worker times its runs' loop alone (s per run), median of {b.rounds} rounds "
+               f"(target >= 0.8); speed-up {most} workers / 1 worker {b.speedup:.2f}x (rounds "
+               f"in turn; target >= 1.8x); load average now {os.getloadavg()[0]:.2f}")
+
+
 def _median(values: tuple[float, ...]) -> float:
     import statistics
 

@@ -47,7 +47,7 @@ def test_plant_reports_the_analytic_sag():
 
 
 def test_bench_prints_real_time_factor_and_error():
-    r = run("bench", "--runs", "3")
+    r = run("bench", "--runs", "3", "-d", "rigid", "-d", "nn")
     assert r.exit_code == 0, r.output
     rtf = [float(v) for v in re.findall(r"real-time factor\s+([\d.]+)x wall, ([\d.]+)x CPU",
                                         r.output)[0]]

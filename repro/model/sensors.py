@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from repro.model.memo import Memo
 from repro.model.params import Params, ParamsError, Sensors
 
 #: Names of the deflection components, in the code's order (eq. 1).
@@ -493,6 +494,25 @@ def _solve_many(a_: np.ndarray, b_: np.ndarray, sx: tuple[float, ...], sz: tuple
     return np.column_stack([x0 / det, x1 / det, x2 / det])
 
 
+#: Checked layouts by their coordinates (immutable; a layout that fails is not kept).
+_LAYOUTS = Memo("sensors.layouts", size=16)
+
+
+def _checked_layout(config: Sensors) -> Layout:
+    """The layout of ``config`` (sensors.sx, sensors.sz), checked (:meth:`Layout.check`),
+    once per thread for the same coordinates."""
+    def build() -> Layout:
+        layout = Layout.from_config(config)
+        layout.check()
+        return layout
+
+    try:
+        sx, sz = np.asarray(config.sx, dtype=float), np.asarray(config.sz, dtype=float)
+    except (TypeError, ValueError):
+        return build()  # raises the layout's own error
+    return _LAYOUTS.get((sx.shape, sx.tobytes(), sz.shape, sz.tobytes()), build)
+
+
 class RopeSensors:
     """The three rope sensors on the card, sampled once per control period (64 Hz).
 
@@ -503,8 +523,7 @@ class RopeSensors:
 
     def __init__(self, config: Sensors, sample_rate: float, seed: int | None = None) -> None:
         self.config = config
-        self.layout = Layout.from_config(config)
-        self.layout.check()
+        self.layout = _checked_layout(config)
         if config.estimator == "exact" and not self.layout.is_paper_form():
             estimate_eq12(self.layout, np.zeros(3))  # raises the LayoutError explaining why
         if config.estimator not in ESTIMATORS:
