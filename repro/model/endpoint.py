@@ -72,13 +72,9 @@ def arm_end_points(params: Params, theta: np.ndarray, tree: Tree | None = None) 
     by the plant's own tree at delta = 0: what :func:`deflect` moves with the platform."""
     th = _rows(theta, 6, "theta")
     tree = tree if tree is not None else build_tree(params)
-    local = _ee_local(params)
-    q = np.zeros(N_BASE + 6)
-    out = np.empty((len(th), 3))
-    for i, ti in enumerate(th):
-        q[N_BASE:] = ti
-        out[i] = tree.point_world(q, EE_LINK, local)
-    return out
+    q = np.zeros((len(th), N_BASE + 6))
+    q[:, N_BASE:] = th
+    return tree.points_world(q, EE_LINK, _ee_local(params))
 
 
 def deflect(delta: np.ndarray, p0: np.ndarray) -> np.ndarray:

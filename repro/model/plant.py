@@ -179,6 +179,19 @@ class Tree:
         pin.forwardKinematics(self._pin, self._data, np.asarray(q, dtype=float))
         return np.array(self._data.oMi[link + 1].act(np.asarray(local, dtype=float)))
 
+    def points_world(self, qs: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
+        """World positions (N, 3) m of a point given in joint frame ``link`` at each row of
+        ``qs`` (N, n): :meth:`point_world` row by row (the same numbers), without its per-call
+        conversions."""
+        model, data = self._pin, self._data
+        local = np.asarray(local, dtype=float)
+        rows = np.asarray(qs, dtype=float).reshape(-1, self.n)
+        out = np.empty((len(rows), 3))
+        for i, q in enumerate(rows):
+            pin.forwardKinematics(model, data, q)
+            out[i] = data.oMi[link + 1].act(local)
+        return out
+
     @property
     def total_mass(self) -> float:
         return float(np.sum(self.masses))
