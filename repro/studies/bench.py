@@ -264,7 +264,6 @@ def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = 
         raise ValueError("contest throughput: no configs to run")
     workers = tuple(sorted({1, *workers}))
     keys = list(configs)
-
     points = min(points, len(keys))  # a run twice in one round would be computed once
 
     def chunk(i: int) -> dict[str, dict]:
@@ -284,9 +283,6 @@ def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = 
     loop_times = []
     for c in warm(1).values():
         _loop_alone(c)  # this process's warm-up
-    for i in range(rounds):
-        runs = list(chunk(i).values())
-        loop_times.append(sum(_loop_alone(c) for c in runs) / len(runs))
     rates: dict[int, list[float]] = {n: [] for n in workers}
     loads: dict[int, list[float]] = {n: [] for n in workers}
     startup: dict[int, float] = {}
@@ -299,6 +295,9 @@ def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = 
                 run_points(warm(n), RunStore(tmp), executors[n], force=True)
             startup[n] = time.perf_counter() - start
         for i in range(rounds):
+            # the round's runs' loops alone right before it (the pools' workers idle)
+            runs = list(chunk(i).values())
+            loop_times.append(sum(_loop_alone(c) for c in runs) / len(runs))
             for n in workers:
                 with tempfile.TemporaryDirectory() as tmp:
                     start = time.perf_counter()
@@ -309,7 +308,8 @@ def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = 
                     progress(f"{executors[n].describe()}: round {i + 1}/{rounds}: "
                              f"{rates[n][-1]:.2f} runs/s (loop alone {loop_times[i]:.3f} s "
                              f"per run; load {loads[n][-1]:.2f})")
-    dampers = tuple(dict.fromkeys(c["run"]["damper"] for c in configs.values()))
+    dampers = tuple(dict.fromkeys(c["run"]["damper"] for i in range(rounds)
+                                  for c in chunk(i).values()))
     return ContestThroughput(points=points, duration=float(configs[keys[0]]["run"]["duration"]),
                              dampers=dampers, rates={n: tuple(r) for n, r in rates.items()},
                              loop_times=tuple(loop_times),
