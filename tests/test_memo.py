@@ -71,7 +71,8 @@ def cached(configs) -> dict[str, dict[str, dict[str, np.ndarray]]]:
 
 def test_runs_from_the_caches_equal_fresh_ones_to_the_bit(cached):
     assert cached["hits"]["plant.exudyn"] == 3 and cached["misses"]["plant.exudyn"] == 0
-    for name in ("trajectories", "simulate.equilibria", "params.groups", "plant.trees"):
+    for name in ("trajectories", "simulate.equilibria", "params.groups", "plant.trees",
+                 "endpoint.desired", "puma.arm_models", "sensors.layouts"):
         assert cached["hits"][name] > 0, name
     for label, fresh in cached["fresh"].items():
         _assert_identical(fresh, cached["first"][label], f"{label}, first run")

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from repro.model.memo import Memo, params_key
 from repro.model.params import Params
 from repro.model.plant import N_BASE, Tree, build_tree
 from repro.model.puma import ArmModel, end_effector_positions
@@ -93,9 +94,21 @@ def desired_end_effector_world(params: Params, theta: np.ndarray,
                                model: ArmModel | None = None) -> np.ndarray:
     """End-effector position (m) in the world frame of joint angles ``theta`` (6,) or (N, 6)
     (rad) on the undeflected base: the arm's base at ``params.arm.mount_offset``, axes along the
-    world's. Returns (3,) or (N, 3)."""
+    world's. Returns (3,) or (N, 3). With the default model, found once per thread for the
+    same ``arm``, ``gravity`` and angles (the runs of a study share their desired motion)."""
     th = _rows(theta, 6, "theta")
-    model = model if model is not None else ArmModel.from_params(params)
-    offset = np.asarray(params.arm.mount_offset, dtype=float)
-    out = end_effector_positions(model, th) + offset
+    if model is None:
+        key = (params_key(params, "arm", "gravity"), th.shape, th.tobytes())
+        out = _DESIRED.get(key, lambda: _desired(params, th, ArmModel.from_params(params)))
+        out = out.copy()
+    else:
+        out = _desired(params, th, model)
     return out[0] if np.ndim(theta) == 1 else out
+
+
+#: Desired end-effector paths by the values and angles they are computed from.
+_DESIRED = Memo("endpoint.desired", size=16)
+
+
+def _desired(params: Params, th: np.ndarray, model: ArmModel) -> np.ndarray:
+    return end_effector_positions(model, th) + np.asarray(params.arm.mount_offset, dtype=float)
