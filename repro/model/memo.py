@@ -39,12 +39,10 @@ class Memo:
     what is reset before each use)."""
 
     def __init__(self, name: str, size: int = 8) -> None:
-        if name in _ALL:
-            raise ValueError(f"memo {name!r} exists already")
         self.name = name
         self.size = size
         self._local = threading.local()
-        _ALL[name] = self
+        _ALL[name] = self  # a module imported again replaces its caches
 
     def _entries(self) -> OrderedDict[Hashable, object]:
         entries = getattr(self._local, "entries", None)
