@@ -271,6 +271,8 @@ def calibrate_nn_cmd(param_file: Path | None, jobs: int) -> None:
     repro/studies/calibration.py) and print the grid, the margin and the ablation."""
     import time
 
+    from repro.analysis.metric_registry import REGISTRY, value_text
+    from repro.analysis.metric_registry import name as metric_name
     from repro.studies.calibration import MARGIN, calibrate_nn
 
     start = time.perf_counter()
@@ -278,19 +280,21 @@ def calibrate_nn_cmd(param_file: Path | None, jobs: int) -> None:
     with open_executor(jobs, None) as executor:
         res = calibrate_nn(p, executor, progress=lambda msg: click.echo(f"  {msg}", err=True))
     pulses = [s for s in res.scenarios if s.is_pulse]
-    click.echo(f"{len(pulses)} pulse scenarios (ratio: elastic RMS with NN / without, "
-               f"mean over them) and {len(res.scenarios) - len(pulses)} motion scenario")
+    click.echo(f"{len(pulses)} pulse scenarios ({REGISTRY['calibration_ratio'].describe()}) "
+               f"and {len(res.scenarios) - len(pulses)} motion scenario")
     rows = [{"eta K1": pt.k1, "eta K2": pt.k2,
              "status": "ok" if pt.stable else f"unstable ({pt.first_unstable()})",
-             "mean ratio": f"{pt.residual_ratio:.3f}",
-             "max ratio": f"{max(pt.ratios.values()):.3f}" if pt.stable else "nan",
+             metric_name("calibration_ratio"): f"{pt.residual_ratio:.3f}",
+             "max over the scenarios": f"{max(pt.ratios.values()):.3f}" if pt.stable
+             else "nan",
              f"stable at {MARGIN:g}x": "yes" if pt.stable_at_margin else
              f"no ({pt.first_unstable(True) or '-'})"}
             for pt in res.points]
     click.echo(format_table(rows, list(rows[0]), width=80))
     best = res.chosen
-    click.echo(f"chosen: eta K1 = {best.k1:g}, eta K2 = {best.k2:g} (mean residual ratio "
-               f"{best.residual_ratio:.3f}); set nn.eta = 1, nn.k1, nn.k2")
+    click.echo(f"chosen: eta K1 = {best.k1:g}, eta K2 = {best.k2:g} "
+               f"({value_text('calibration_ratio', best.residual_ratio, 3)}); set nn.eta = 1, "
+               f"nn.k1, nn.k2")
     beyond = (f"unstable at {res.margin_unstable:g}x ({res.margin_failure})"
               if res.margin_failure else "no probe unstable")
     click.echo(f"margin: stable on every scenario up to {res.margin_stable:g}x the chosen "
@@ -322,6 +326,8 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
                  trajectory: str, duration: float | None) -> None:
     """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
     numbers: status, residual vibration, joint error and controller time per sample."""
+    from repro.analysis.metric_registry import label as metric_label
+    from repro.analysis.metric_registry import name as metric_name
     from repro.analysis.metrics import rms_about_mean
     from repro.identify.signs import sign_matrix
     from repro.loop.simulate import simulate
@@ -368,11 +374,13 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))
     if np.any(after):
         rms = [rms_about_mean(r.delta[after, i]) for i in range(3)]
-        click.echo(f"residual vibration (RMS after t = {end:g} s)  gamma {1e3 * rms[0]:.4f} mm, "
-                   f"alpha {1e3 * rms[1]:.4f} mrad, beta {1e3 * rms[2]:.4f} mrad")
+        click.echo(f"{metric_name('residual_deflection')} (motion end t = {end:g} s)  gamma "
+                   f"{1e3 * rms[0]:.4f} mm, alpha {1e3 * rms[1]:.4f} mrad, beta "
+                   f"{1e3 * rms[2]:.4f} mrad")
     err = np.sqrt(np.mean(r.joint_error**2, axis=0))
-    click.echo("RMS joint error (mrad)      " + ", ".join(f"{1e3 * v:.3f}" for v in err))
-    click.echo(f"max |u_d| (N m)             {np.max(np.abs(r.u_d)):.3f}")
+    click.echo(f"{metric_label('joint_error_each')} joints 1-6  "
+               + ", ".join(f"{1e3 * v:.3f}" for v in err))
+    click.echo(f"{metric_label('peak_damper_torque')} all joints  {np.max(np.abs(r.u_d)):.3f}")
     for key, values in r.damper_state.items():
         click.echo(f"{key:28s}{values[-1]:.4g} (final)")
     ct = r.compute_time
@@ -442,18 +450,19 @@ def runs_cmd(data_dir: Path) -> None:
 
 def _run_row(name: str, stored: Any) -> dict[str, Any]:
     """One line of key numbers of a stored run."""
-    from repro.analysis.metrics import joint_error_rms, residual_rms
+    from repro.analysis.metric_registry import label as metric_label
+    from repro.analysis.metric_registry import measure
+    from repro.analysis.metrics import residual_rms
 
     row: dict[str, Any] = {"run": name, "status": stored.status}
     end = stored.end_time
     have = set(stored.to_pandas().columns) if end == end else set()  # a failed run: t only
     for c in ("m2", "m3"):
         r = residual_rms(stored, c, stored.motion_time, end) if c in have else float("nan")
-        row[f"{c} residual RMS (mm)"] = "-" if r != r else f"{1e3 * r:.4f}"
-    joints = [j for j in (2, 3) if {f"theta{j}", f"theta_des{j}"} <= have]
-    err = (np.sqrt(np.mean([joint_error_rms(stored, j, 0.0, end) ** 2 for j in joints]))
-           if joints else float("nan"))
-    row["RMS joint 2/3 error (mrad)"] = "-" if err != err else f"{1e3 * float(err):.3f}"
+        row[f"{c} {metric_label('sensor_residual')}"] = "-" if r != r else f"{1e3 * r:.4f}"
+    joints = {f"theta{j}" for j in (2, 3)} | {f"theta_des{j}" for j in (2, 3)}
+    err = measure("joint_error", stored) if joints <= have else float("nan")
+    row[metric_label("joint_error")] = "-" if err != err else f"{1e3 * float(err):.3f}"
     row["reason"] = stored.reason
     return row
 

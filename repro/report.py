@@ -29,6 +29,9 @@ import pandas as pd
 
 from repro.analysis import metrics as mt
 from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims, settling_band
+from repro.analysis.metric_registry import glossary_markdown, seeds_text
+from repro.analysis.metric_registry import label as metric_label
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.model.params import Params, load_params
 from repro.runs.store import StoredRun
@@ -586,9 +589,9 @@ def best_pd_criterion(r: Any) -> str:
     floor = r.rigid.noise_floor
     noise = f"noise floor {1e3 * floor:.4f} mm removed" if floor == floor else (
         "noise floor removed")
-    return (f"least residual vibration (RMS of rope sensors m2, m3 after the motion, {noise}) "
-            f"among stable points whose RMS joint-2/3 error is at most "
-            f"{r.tracking_tolerance:g}x rigid-only control's {_mrad(r.rigid.joint_error)}")
+    return (f"least {metric_name('residual_vibration')} ({noise}) among stable points whose "
+            f"{metric_name('joint_error')} is at most {r.tracking_tolerance:g}x rigid-only "
+            f"control's {_mrad(r.rigid.joint_error)}")
 
 
 def _nn_against_best(r: Any) -> str:
@@ -596,22 +599,22 @@ def _nn_against_best(r: Any) -> str:
     ``nn-beats-best-pd`` as the sweep's claims table gives it."""
     best = r.best()
     nn, rigid = r.nn, r.rigid
-    text = (f"NN damper ({nn.status}): vibration {_mm(nn.vibration)}, joint error "
-            f"{_mrad(nn.joint_error)}")
+    text = (f"NN damper {seeds_text(1)} ({nn.status}): {metric_name('residual_vibration')} "
+            f"{_mm(nn.vibration)}, {metric_name('joint_error')} {_mrad(nn.joint_error)}")
     if rigid.joint_error > 0:
         text += f" ({nn.joint_error / rigid.joint_error:.2f}x rigid's)"
     if best is not None and best.vibration_m > 0 and nn.vibration == nn.vibration:
         ratio = nn.vibration / best.vibration_m
         than = "less" if ratio < 1 else ("more" if ratio > 1 else "as much")
-        text += (f"; {ratio:.2f}x the best PD point's vibration: the NN vibrates {than} than "
-                 f"with the best PD gains")
+        text += (f"; {ratio:.2f}x the best PD point's {metric_name('residual_vibration')}: "
+                 f"the NN (1 seed) vibrates {than} than with the best PD gains")
     elif best is None:
         text += "; no PD point qualifies as best, so there is nothing to beat"
     verdict = next((c.verdict for c in r.claims if c.id == "nn-beats-best-pd"), None)
     if verdict is not None:
         text += f" (claim `nn-beats-best-pd`: **{verdict}**)"
-    return (text + f". Rigid only: vibration {_mm(rigid.vibration)}, joint error "
-            f"{_mrad(rigid.joint_error)}.")
+    return (text + f". Rigid only: {metric_name('residual_vibration')} "
+            f"{_mm(rigid.vibration)}, {metric_name('joint_error')} {_mrad(rigid.joint_error)}.")
 
 
 def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
@@ -625,8 +628,9 @@ def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
     if best is None:
         best_text = f"none qualifies. Criterion: {best_pd_criterion(r)}."
     else:
-        best_text = (f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: vibration "
-                     f"{_mm(best.vibration_m)}, joint error {_mrad(best.joint_error_rad)}. "
+        best_text = (f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: "
+                     f"{metric_name('residual_vibration')} {_mm(best.vibration_m)}, "
+                     f"{metric_name('joint_error')} {_mrad(best.joint_error_rad)}. "
                      f"Criterion: {best_pd_criterion(r)}.")
     command = SWEEP_COMMAND + (f" --tag {tag}" if tag else "")
     caption = (f"PD gain sweep on {r.trajectory}{f' (tag {tag})' if tag else ''}: residual "
@@ -1205,13 +1209,14 @@ def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Pa
         rows = undamped_excitation(runs)
     except LookupError as e:
         rows, tr_text = [], tr_text + f"({e})\n\n"
-    table = _table(["figure", "run", "trajectory", "what", "noise (mm)", "peak (mm)",
-                    "peak / noise", "residual (mm)", "residual / noise"],
+    table = _table(["figure", "run", "trajectory", "what", metric_label("noise_floor"),
+                    metric_label("peak_oscillation"), metric_label("peak_to_noise"),
+                    metric_label("excitation_rms"), metric_label("excitation_to_noise")],
                    [[r["figure"], f"`{r['run']}`", r["trajectory"], r["what"],
                      _fmt(r.get("noise_mm", math.nan), 3),
                      _fmt(r.get("peak_mm", math.nan), 3),
                      _fmt(r.get("peak_to_noise", math.nan), 3),
-                     _fmt(r.get("residual_mm", math.nan), 3),
+                     _fmt(r.get("residual_raw_mm", math.nan), 3),
                      _fmt(r.get("residual_to_noise", math.nan), 3)] for r in rows])
     out = [tr_text + table]
     path = data_dir / TABLE_NAME if data_dir is not None else None
@@ -1224,8 +1229,10 @@ def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Pa
                    "under rigid-body control only for each velocity profile and move time, the "
                    "residual RMS after the motion against the noise floor; a reader sees "
                    "whether an experiment sits at a notch of its profile's spectrum.\n\n"
-                   + link + _table(["profile", "move time (s)", "residual (mm, noise removed)",
-                                   "residual / noise", "peak / noise", "status", "designed"],
+                   + link + _table(["profile", "move time (s)",
+                                    metric_label("excitation_vibration"),
+                                    metric_label("excitation_to_noise"),
+                                    metric_label("peak_to_noise"), "status", "designed"],
                                   [[r.profile, _fmt(r.move_time_s, 4), _fmt(r.residual_mm, 3),
                                     _fmt(r.residual_to_noise, 3), _fmt(r.peak_to_noise, 3),
                                     r.status, r.designed if isinstance(r.designed, str) else ""]
@@ -1296,6 +1303,8 @@ def render_report(inputs: ReportInputs) -> str:
         studies_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
         "## One fair contest between dampers (`" + CONTEST_COMMAND + "`)",
         contest_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
+        "## Glossary of the numbers",
+        glossary_markdown(),
         "## Assumed and calibrated parameters",
         "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
         "reason for its value (`repro params` prints them all):\n\n"

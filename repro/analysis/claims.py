@@ -28,6 +28,8 @@ import numpy as np
 
 from repro.analysis import metrics as mt
 from repro.analysis.grid import PointMetrics, SweepResult
+from repro.analysis.metric_registry import REGISTRY, seeds_text
+from repro.analysis.metric_registry import name as metric_name
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
 from repro.runs.experiment import experiments_runs
 from repro.runs.store import RunStore, StoredRun
@@ -51,16 +53,12 @@ _NOISY_METRICS = ("residual_rms", "oscillation_rms", "settling_time")
 #: Comparison operators of the criteria.
 OPS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
-#: Metric name -> (display unit, factor from SI, description for the criterion text).
+#: Metric key -> (display unit, factor from SI, printed name): the registry's
+#: (:mod:`repro.analysis.metric_registry`), for the metrics a claims file may name.
 METRICS: dict[str, tuple[str, float, str]] = {
-    "residual_rms": ("mm", 1e3, "residual RMS"),
-    "oscillation_rms": ("mm", 1e3, "RMS high-passed at {cutoff:g} Hz"),
-    "settling_time": ("s", 1.0, "settling time after the motion"),
-    "joint_error_rms": ("mrad", 1e3, "RMS joint error theta_d - theta"),
-    "dynamic_joint_error_rms": ("mrad", 1e3, "RMS dynamic joint error (theta_d - theta minus "
-                                "its value at t = 0)"),
-    "endpoint_error_rms": ("mm", 1e3, "RMS X-Z end-point error"),
-}
+    k: (REGISTRY[k].shown, REGISTRY[k].factor, REGISTRY[k].name)
+    for k in ("residual_rms", "oscillation_rms", "settling_time", "joint_error_rms",
+              "dynamic_joint_error_rms", "endpoint_error_rms")}
 _KEYS = {"id", "figure", "section", "sentence", "experiment", "metric", "signals", "run",
          "reference", "statistic", "window", "op", "threshold", "combine", "if_unstable", "why",
          "cutoff", "band_reference", "band_fraction", "band_noise_factor"}
@@ -131,7 +129,9 @@ class Claim:
     def criterion(self) -> str:
         """The criterion in words, e.g. "residual RMS (...) of m2, m3 over [motion end, +2 s]:
         kdp8 / kd0 >= 0.8 on each"."""
-        what = METRICS[self.metric][2].format(cutoff=self.cutoff)
+        what = METRICS[self.metric][2]
+        if self.metric == "oscillation_rms":
+            what += f" high-passed at {self.cutoff:g} Hz"
         sig = ", ".join(_signal_name(s) for s in self.signals)
         if self.metric == "settling_time":
             band = (f"band max({self.band_fraction:g} x peak envelope of {self.band_reference}, "
@@ -669,9 +669,11 @@ def _eval_nn_best(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, 
         return "no stable PD point within the tracking tolerance", threshold, None, math.nan
     ratio = _ratio(r.nn.vibration, best.vibration_m)
     nn_track = r.nn.joint_error <= r.tracking_limit
-    measured = (f"NN {fmt_mm(r.nn.vibration)} vs best PD {fmt_mm(best.vibration_m)} mm at "
-                f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g} (ratio {ratio:.2f}); NN joint error "
-                f"{r.nn.joint_error / r.rigid.joint_error:.2f}x rigid")
+    measured = (f"{metric_name('residual_vibration')}: NN {seeds_text(1)} "
+                f"{fmt_mm(r.nn.vibration)} vs best PD {fmt_mm(best.vibration_m)} mm at "
+                f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g} (ratio {ratio:.2f}); NN "
+                f"{metric_name('joint_error')} {r.nn.joint_error / r.rigid.joint_error:.2f}x "
+                f"rigid's")
     if not r.nn.stable:
         return f"NN run {r.nn.status}", threshold, False, math.nan
     if not nn_track:
@@ -689,7 +691,8 @@ def _eval_nn_rigid(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None,
     if not r.nn.stable:
         return f"NN run {r.nn.status}", threshold, False, math.nan
     ratio = _ratio(r.nn.vibration, r.rigid.vibration)
-    measured = (f"NN {fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
+    measured = (f"{metric_name('residual_vibration')}: NN {seeds_text(1)} "
+                f"{fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
                 f"(ratio {ratio:.2f})")
     measured, ok = _within_noise(measured, bool(ratio <= limit), r.nn, r.rigid.vibration)
     return measured, threshold, ok, ratio

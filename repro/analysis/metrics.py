@@ -204,6 +204,16 @@ def joint_error_rms(run: StoredRun, joint: int, start: float, stop: float) -> fl
     return _rms(err[mask])
 
 
+def joint_error_rms_over(run: StoredRun, joints: tuple[int, ...] = (2, 3),
+                         start: float = 0.0, stop: float = math.inf) -> float:
+    """RMS (rad) over [start, stop] s and ``joints`` (1..6) together of the tracking error
+    E = theta_des - theta (the sweep's and the frontier's joint-2/3 error over the run)."""
+    mask = window_mask(run.t, start, stop)
+    parts = [(run.column(f"theta_des{j}") - run.column(f"theta{j}"))[mask] for j in joints]
+    parts = [p for p in parts if len(p)]
+    return _rms(np.concatenate(parts)) if parts else math.nan
+
+
 def dynamic_joint_error_rms(run: StoredRun, joints: tuple[int, ...] = (2, 3),
                             start: float = 0.0, stop: float = math.inf) -> float:
     """RMS (rad) over [start, stop] s and ``joints`` (1..6) of the dynamic tracking error: E

@@ -12,6 +12,7 @@ from pathlib import Path
 import pandas as pd
 from matplotlib.ticker import NullFormatter
 
+from repro.analysis.metric_registry import label
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 
 #: File stem of the figure under the figures directory.
@@ -86,8 +87,8 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
             # minor labels of a short log axis overlap: the major ones and the grid suffice
             ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_title(f"{cond} (rigid: {1e3 * v0:.3f} mm, {1e3 * e0:.1f} mrad)")
-            ax.set_xlabel("dynamic joint-2/3 error, RMS of E - E(0) (mrad)")
-            ax.set_ylabel("residual vibration / rigid's (-)")
+            ax.set_xlabel(label("dynamic_error"))
+            ax.set_ylabel(label("vibration_ratio"))
         for j in range(n, rows * cols):
             axes[j // cols][j % cols].set_visible(False)
         fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
@@ -132,7 +133,7 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
             ax.set_yscale("log")
             ax.set_title(cond)
             ax.set_xlabel("move time, the shaper's added time included (s)")
-            ax.set_ylabel("residual vibration / unshaped rigid's (-)")
+            ax.set_ylabel(label("motion_vibration_ratio"))
         fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
         fig.suptitle("Shape the motion, damp it, or both: each damper at its tuned point "
                      "(hollow: tracks worse than the budget)", fontsize=8.5)

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from repro.analysis.metric_registry import label
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.frontier import frontier_summary, frontier_vibration, pareto_front
 
@@ -51,8 +52,8 @@ def draw_frontier(table: pd.DataFrame, out_dir: str | Path,
                         color="tab:red", capsize=3, zorder=6,
                         label=f"NN, median and p10-p90 over {s.nn_stable} seeds")
         ax.set_xscale("log")
-        ax.set_xlabel("dynamic joint-2/3 error, RMS of E - E(0) (mrad)")
-        ax.set_ylabel("residual vibration after the motion (mm)")
+        ax.set_xlabel(label("dynamic_error"))
+        ax.set_ylabel(label("residual_vibration"))
         ax.set_title("What a linear damper on joints 2-3 at 64 Hz achieves (T1-fast)")
         ax.legend(fontsize=7, loc="best")
         return save_figure(fig, out_dir, FIGURE_NAME, formats)

@@ -11,6 +11,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from repro.analysis.metric_registry import label
+from repro.analysis.metric_registry import name as metric_name
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.montecarlo import MonteCarloResult, controller_names, pd_label
 
@@ -44,9 +46,9 @@ def plot_montecarlo(result: MonteCarloResult) -> Figure:
     n = result.spec.samples
     kdp, kdv = result.pd_gains
     pd_ = pd_label(result.spec)
-    _distribution(ax_v, result, "vibration_m", 1e3, "residual vibration m2/m3 (mm)",
+    _distribution(ax_v, result, "vibration_m", 1e3, label("residual_vibration"),
                   f"(a) residual vibration after the motion, {n} samples")
-    _distribution(ax_e, result, "joint_error_rad", 1e3, "RMS joint-2/3 error (mrad)",
+    _distribution(ax_e, result, "joint_error_rad", 1e3, label("joint_error"),
                   f"(b) RMS joint-2/3 error ({pd_}: K_dp = {kdp:g}, K_dv = {kdv:g})")
     s = result.samples
     wide = s.pivot(index="sample", columns="controller", values="vibration_m")
@@ -65,7 +67,7 @@ def plot_montecarlo(result: MonteCarloResult) -> Figure:
     ax_r.axhline(0.5, color="r", linewidth=0.8, linestyle="--")
     ax_r.set_xticks(range(1, len(pairs) + 1), [p[2] for p in pairs])
     ax_r.set_xlim(0.4, len(pairs) + 0.6)
-    ax_r.set_ylabel("vibration ratio, same perturbed plant (-)")
+    ax_r.set_ylabel(f"{metric_name('residual_vibration')} ratio\nsame perturbed plant (-)")
     ax_r.set_title("(c) paired ratios (both runs stable); dashed: 0.5,\n"
                    "the threshold of 'the NN damps' (NN / rigid)")
     return fig

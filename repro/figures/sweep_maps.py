@@ -19,6 +19,7 @@ from matplotlib.axes import Axes
 from matplotlib.colors import BoundaryNorm, ListedColormap, LogNorm
 from matplotlib.figure import Figure
 
+from repro.analysis.metric_registry import label, name
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.sweep import SweepResult
 
@@ -97,12 +98,13 @@ def plot_sweep(r: SweepResult) -> Figure:
     fig = new_figure(figsize=(13.0, 4.4))
     ax_v, ax_e, ax_s = fig.subplots(1, 3)
     status = r.grid("status")
-    nn_note = f"NN {r.nn.status}" if not r.nn.stable else "red: NN, dashed: PD = NN"
-    _value_map(fig, ax_v, r, r.grid("vibration_m"), 1e3, "mm",
-               f"(a) {r.trajectory}: residual vibration m2/m3 after the motion\n"
+    nn_note = (f"NN (1 seed) {r.nn.status}" if not r.nn.stable
+               else "red: NN (1 seed), dashed: PD = NN")
+    _value_map(fig, ax_v, r, r.grid("vibration_m"), 1e3, label("residual_vibration"),
+               f"(a) {r.trajectory}: {name('residual_vibration')}\n"
                f"({nn_note}; star: best PD; U unstable)", r.nn.vibration, status, True)
-    _value_map(fig, ax_e, r, r.grid("joint_error_rad"), 1e3, "mrad",
-               f"(b) {r.trajectory}: RMS joint-2/3 error\n(red: NN; dashed: best-PD limit "
+    _value_map(fig, ax_e, r, r.grid("joint_error_rad"), 1e3, label("joint_error"),
+               f"(b) {r.trajectory}: {name('joint_error')}\n(red: NN; dashed: best-PD limit "
                f"{r.tracking_tolerance:g}x rigid; U unstable)",
                r.nn.joint_error, status, False, r.tracking_limit)
     codes = {"ok": 0, "unstable": 1, "failed": 2}

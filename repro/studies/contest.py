@@ -11,8 +11,8 @@ parameters and their ranges are each damper's own declaration
   where declared), extended upwards while stable (:func:`axis_values`), a seeded damper (the
   NN) over ``grid_seeds`` seeds, topped up to ``front_seeds`` on its front;
 - each point is measured the same way (:func:`measure`): the residual vibration after the
-  motion (:func:`repro.analysis.metrics.residual_vibration`, m) and the dynamic joint-2/3
-  error over the run (:func:`repro.analysis.metrics.dynamic_joint_error_rms`, rad);
+  motion and the dynamic joint-2/3 error over the run (the registry's ``residual_vibration``,
+  m, and ``dynamic_error``, rad: :mod:`repro.analysis.metric_registry`);
 - a damper is read at a budget b (:func:`reading`): the least vibration of its stable points
   whose error is at most b x rigid-body control's in that condition;
 - the point each damper is read at in one condition is run in the others (transfer);
@@ -47,11 +47,10 @@ from repro.analysis.claims import (
     load_claims,
 )
 from repro.analysis.grid import gain_label
-from repro.analysis.metrics import (
-    dynamic_joint_error_rms,
-    reading_noise_rms,
-    residual_vibration,
-)
+from repro.analysis.metric_registry import REGISTRY, seeds_text, value_text
+from repro.analysis.metric_registry import measure as measure_metric
+from repro.analysis.metric_registry import name as metric_name
+from repro.analysis.metrics import reading_noise_rms
 from repro.control.registry import DAMPER_ARGS, DamperKind, Tunable, damper_kind
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
@@ -77,11 +76,10 @@ REFERENCE_KEYS = {"lqr": "lqr.deflection_reference"}
 #: The label of the NN's calibrated point (base.toml's nn.k1, nn.k2): the paper-faithful,
 #: untuned reference, labelled as in the experiments so that its runs are theirs.
 CALIBRATED = "nn"
-#: The metric every point is read by, in words (printed beside every number).
-VIBRATION_METRIC = ("residual vibration: RMS of rope sensors m2, m3 about their mean from the "
-                    "motion's end to the run's end, combined in quadrature, the reading noise "
-                    "floor removed")
-ERROR_METRIC = "dynamic joint-2/3 error: RMS over the run of E - E(0) on joints 2 and 3"
+#: The metrics every point is read by, in words (printed beside every number): the
+#: registry's (:mod:`repro.analysis.metric_registry`).
+VIBRATION_METRIC = REGISTRY["residual_vibration"].describe()
+ERROR_METRIC = REGISTRY["dynamic_error"].describe()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -410,8 +408,8 @@ def measure(run: StoredRun) -> Measure:
     floor = reading_noise_rms(run.config)
     if run.status != "ok":
         return Measure(run.status, math.nan, math.nan, floor)
-    return Measure("ok", residual_vibration(run, run.motion_time, math.inf)[0],
-                   dynamic_joint_error_rms(run), floor)
+    return Measure("ok", measure_metric("residual_vibration", run),
+                   measure_metric("dynamic_error", run), floor)
 
 
 @dataclass(frozen=True)
@@ -868,7 +866,8 @@ def robustness_lines(robustness: pd.DataFrame) -> list[str]:
                                                      sort=False):
         x = grp.vibration_ratio.dropna()
         if len(x):
-            out.append(f"[{cond}] {motion}, {'rigid' if d == 'none' else d}: median "
+            out.append(f"[{cond}] {motion}, {'rigid' if d == 'none' else d}: "
+                       f"{metric_name('motion_vibration_ratio')} median over plants "
                        f"{x.median():.2f} (p10-p90 {x.quantile(0.1):.2f}-{x.quantile(0.9):.2f})"
                        f" over {len(grp)} perturbed plants, {int(grp.stable.sum())} stable")
         else:
@@ -929,8 +928,9 @@ def placed_lines(placed: pd.DataFrame) -> list[str]:
     out = []
     for row in placed.to_dict("records"):
         within = [k[len("within_"):] for k, v in row.items() if k.startswith("within_") and v]
-        out.append(f"{row['run']} in [{row['condition']}]: {row['status']}, vibration ratio "
-                   f"{row['vibration_ratio']:.2f}, error ratio {row['error_ratio']:.2f} "
+        out.append(f"{row['run']} in [{row['condition']}]: {row['status']}, "
+                   f"{value_text('vibration_ratio', row['vibration_ratio'], 2)}, "
+                   f"{value_text('error_ratio', row['error_ratio'], 2)} "
                    f"(within {', '.join(within) if within else 'no'} budget)")
     return out
 
@@ -945,8 +945,9 @@ def motion_lines(motions: pd.DataFrame) -> list[str]:
         ok = grp[grp.within_budget | (grp.damper == "none")].dropna(subset=["vibration_ratio"])
         if len(ok):
             best = ok.loc[ok.vibration_ratio.idxmin()]
-            out.append(f"[{cond}] least vibration within the budget: {best.damper} on "
-                       f"{best.motion} ({best.vibration_ratio:.2f} of the unshaped rigid run's, "
+            out.append(f"[{cond}] least {metric_name('motion_vibration_ratio')} within the "
+                       f"budget: {best.damper} on {best.motion} "
+                       f"({value_text('motion_vibration_ratio', best.vibration_ratio, 2)}, "
                        f"move {best.move_time_s:.2f} s)")
         for motion, m in grp.groupby("motion", sort=False):
             rigid = m[m.damper == "none"]
@@ -954,9 +955,10 @@ def motion_lines(motions: pd.DataFrame) -> list[str]:
             if len(rigid) and len(nn) and math.isfinite(rigid.iloc[0].vibration_ratio):
                 r0, r1 = rigid.iloc[0], nn.iloc[0]
                 adds = r1.vibration_ratio / r0.vibration_ratio
-                out.append(f"[{cond}] {motion} (move {r0.move_time_s:.2f} s): rigid "
-                           f"{r0.vibration_ratio:.2f}, NN {r1.vibration_ratio:.2f} (NN / rigid "
-                           f"on this motion {adds:.2f})")
+                out.append(f"[{cond}] {motion} (move {r0.move_time_s:.2f} s) "
+                           f"{metric_name('motion_vibration_ratio')}: rigid "
+                           f"{r0.vibration_ratio:.2f}, NN {seeds_text(int(r1.get('seeds', 1)))} "
+                           f"{r1.vibration_ratio:.2f} (NN / rigid on this motion {adds:.2f})")
     return out
 
 
@@ -1171,13 +1173,15 @@ def read_contest_tables(data_dir: str | Path) -> dict[str, pd.DataFrame]:
 def _ratio_text(row: Mapping[str, Any]) -> str:
     if not row.get("point") or not math.isfinite(row.get("vibration_ratio", math.nan)):
         return "no stable point within the budget"
-    spread = ""
-    if row.get("seeds", 1) > 1:
+    spread, seeds = "", int(row.get("seeds", 1))
+    if seeds > 1:
         lo = row["vibration_p10_m"] / row["rigid_vibration_m"]
         hi = row["vibration_p90_m"] / row["rigid_vibration_m"]
-        spread = f" (p10-p90 {lo:.2f}-{hi:.2f}, {int(row['seeds'])} seeds)"
-    return (f"{row['vibration_ratio']:.2f}{spread} at {row['point']}, error "
-            f"{row['error_ratio']:.2f}x")
+        spread = f" (p10-p90 {lo:.2f}-{hi:.2f})"
+    seeded = seeds > 1 or str(row.get("damper", "")) == CALIBRATED
+    return (f"{value_text('vibration_ratio', row['vibration_ratio'], 2, seeds if seeded else None)}"
+            f"{spread} at {row['point']}, "
+            f"{value_text('error_ratio', row['error_ratio'], 2, seeds if seeded else None)}")
 
 
 def carry_over_lines(transfer: pd.DataFrame) -> list[str]:
@@ -1200,17 +1204,19 @@ def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
     """The contest's findings: per condition and budget each damper's vibration ratio to
     rigid-body control (:data:`VIBRATION_METRIC`) and its error ratio; the transfer; the claims'
     counts."""
-    lines = [f"vibration ratio = {VIBRATION_METRIC}, over rigid-body control's in the same "
-             f"condition; error ratio = {ERROR_METRIC}, over rigid's"]
+    lines = [f"{metric_name('vibration_ratio')} = {VIBRATION_METRIC} / rigid-body control's "
+             f"in the same condition", f"{metric_name('error_ratio')} = {ERROR_METRIC} / "
+             f"rigid-body control's in the same condition"]
     for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
         r0 = grp.iloc[0]
-        lines.append(f"[{cond}] budget {b:g}x rigid's error ({1e3 * r0.rigid_error_rad:.2f} "
-                     f"mrad; rigid vibration {1e3 * r0.rigid_vibration_m:.4f} mm):")
+        lines.append(f"[{cond}] budget {b:g}x rigid's {metric_name('dynamic_error')} (rigid: "
+                     f"{value_text('dynamic_error', r0.rigid_error_rad, 2)}; "
+                     f"{value_text('residual_vibration', r0.rigid_vibration_m)}):")
         for row in grp.to_dict("records"):
             lines.append(f"  {row['damper']:<16} {_ratio_text(row)}")
     if not transfer.empty:
-        lines.append("transfer (vibration ratio in the condition run, the damper's own "
-                     "reading there in brackets; * = outside the budget there):")
+        lines.append(f"transfer ({metric_name('vibration_ratio')} in the condition run, the "
+                     f"damper's own reading there in brackets; * = outside the budget there):")
         for row in transfer[transfer.tuned_in != transfer.run_in].to_dict("records"):
             mark = "" if row["within_budget"] else " *"
             lines.append(f"  {row['damper']} @ {row['budget']:g}x tuned in {row['tuned_in']} "

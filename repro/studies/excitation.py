@@ -26,6 +26,8 @@ import numpy as np
 import pandas as pd
 
 from repro.analysis import metrics as mt
+from repro.analysis.metric_registry import name as metric_name
+from repro.analysis.metric_registry import value_text
 from repro.fileio import atomic_write_text
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.runs.executors import Executor, PointsReport, ProgressState, run_points
@@ -133,8 +135,9 @@ def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = 
                    progress: Callable[[ProgressState], None] | None = None) -> ExcitationStudy:
     """Run (what is not stored of) the study and tabulate it: one row per profile and move
     time (profile, move_time_s, move_s: each move's own duration, motion_time_s, status,
-    noise_mm, residual_mm, residual_to_noise, peak_to_noise, designed: "T1-fast" /
-    "T1-slow" / "")."""
+    noise_mm, residual_mm (the registry's ``excitation_vibration``, noise removed),
+    residual_raw_mm (``excitation_rms``, noise included), residual_to_noise, peak_to_noise,
+    designed: "T1-fast" / "T1-slow" / "")."""
     spec = spec if spec is not None else load_excitation_spec()
     store = store if store is not None else RunStore()
     configs = excitation_configs(spec)
@@ -157,10 +160,11 @@ def run_excitation(spec: ExcitationSpec | None = None, store: RunStore | None = 
             if run.status == "ok":
                 v = vibration_to_noise(run, spec.window)
                 row.update(noise_mm=1e3 * v["noise_m"], residual_mm=1e3 * v["residual_m"],
+                           residual_raw_mm=1e3 * v["residual_raw_m"],
                            residual_to_noise=v["residual_to_noise"],
                            peak_to_noise=v["peak_to_noise"])
             else:
-                row.update(noise_mm=math.nan, residual_mm=math.nan,
+                row.update(noise_mm=math.nan, residual_mm=math.nan, residual_raw_mm=math.nan,
                            residual_to_noise=math.nan, peak_to_noise=math.nan)
             rows.append(row)
     return ExcitationStudy(spec, pd.DataFrame(rows), report)
@@ -177,7 +181,7 @@ def undamped_excitation(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore,
     """:func:`vibration_to_noise` of each figure's undamped run (:data:`UNDAMPED_RUNS`), from
     ``runs[experiment][label]`` or a run store (never simulates; a missing run raises
     ``LookupError``). Rows: figure, run, what, trajectory, status, noise_mm, peak_mm,
-    peak_to_noise, residual_mm (raw), residual_to_noise."""
+    peak_to_noise, residual_raw_mm (noise included), residual_to_noise."""
     if isinstance(runs, RunStore):
         from repro.runs.experiment import experiments_runs
 
@@ -194,7 +198,7 @@ def undamped_excitation(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore,
             v = vibration_to_noise(run, window)
             row.update(noise_mm=1e3 * v["noise_m"], peak_mm=1e3 * v["peak_m"],
                        peak_to_noise=v["peak_to_noise"],
-                       residual_mm=1e3 * v["residual_raw_m"],
+                       residual_raw_mm=1e3 * v["residual_raw_m"],
                        residual_to_noise=v["residual_to_noise"])
         rows.append(row)
     return rows
@@ -202,14 +206,16 @@ def undamped_excitation(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore,
 
 def excitation_lines(study: ExcitationStudy) -> list[str]:
     """The table in words, for the command line and the pipeline's log."""
-    out = [f"noise floor {study.table.noise_mm.dropna().iloc[0]:.4f} mm per reading"
+    out = [value_text("noise_floor", 1e-3 * study.table.noise_mm.dropna().iloc[0])
            if study.table.noise_mm.notna().any() else "no stable run"]
+    out.append(f"per move time: {metric_name('excitation_vibration')} (mm); "
+               f"{metric_name('excitation_to_noise')}; {metric_name('peak_to_noise')} "
+               f"(window {study.spec.window:g} s)")
     for r in study.table.itertuples():
         mark = f"  <- {r.designed}" if r.designed else ""
         own = f" (lasts {r.move_s:.3f} s)" if abs(r.move_s - r.move_time_s) > 1e-6 else ""
-        out.append(f"{r.profile:13s} move {r.move_time_s:6.3f} s{own}: residual "
-                   f"{r.residual_mm:.4f} mm"
-                   f" = {r.residual_to_noise:5.2f} x noise, peak {r.peak_to_noise:6.1f} x noise"
+        out.append(f"{r.profile:13s} move {r.move_time_s:6.3f} s{own}: "
+                   f"{r.residual_mm:.4f} mm; {r.residual_to_noise:5.2f}; {r.peak_to_noise:6.1f}"
                    f" ({r.status}){mark}")
     return out
 
@@ -221,7 +227,9 @@ def undamped_lines(runs: Mapping[str, Mapping[str, StoredRun]] | RunStore) -> li
         if r["status"] != "ok":
             out.append(f"{r['figure']}:{r['run']} {r['status']}")
             continue
-        out.append(f"{r['figure']:5s} {r['run']:13s} {r['trajectory']:8s} peak "
-                   f"{r['peak_mm']:.4f} mm = {r['peak_to_noise']:6.1f} x noise, residual "
-                   f"{r['residual_mm']:.4f} mm = {r['residual_to_noise']:5.2f} x noise")
+        out.append(f"{r['figure']:5s} {r['run']:13s} {r['trajectory']:8s} "
+                   f"{value_text('peak_oscillation', 1e-3 * r['peak_mm'])} = "
+                   f"{r['peak_to_noise']:6.1f} x noise, "
+                   f"{value_text('excitation_rms', 1e-3 * r['residual_raw_mm'])} = "
+                   f"{r['residual_to_noise']:5.2f} x noise")
     return out

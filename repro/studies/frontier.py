@@ -7,8 +7,8 @@ closed-loop run through the one runner (:func:`repro.runs.executors.run_points`)
 the default sweep's (:func:`repro.studies.sweep.pd_gain_sweep`, stored runs re-read), the NN is
 run over ``nn_seeds`` seeds of its initial weights, rigid-body control alone is the reference.
 Every point is measured the same way: residual vibration
-(:func:`repro.analysis.metrics.residual_vibration`, m, after the motion) against the dynamic
-joint-2/3 error (:func:`repro.analysis.metrics.dynamic_joint_error_rms`, rad, over the run).
+(the registry's ``residual_vibration``, m, after the motion) against the dynamic joint-2/3
+error (``dynamic_error``, rad, over the run): :mod:`repro.analysis.metric_registry`.
 
 The frontier is the Pareto set (none has both less vibration and less error than another) of the
 LQR points and rigid-body control (u_d = 0, the LQR's limit of an infinite torque weight),
@@ -28,7 +28,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.analysis.metrics import dynamic_joint_error_rms, residual_vibration
+from repro.analysis.metric_registry import measure, seeds_text, value_text
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
@@ -138,11 +139,9 @@ def point_row(run: StoredRun, damper: str, label: str, **extra: Any) -> dict[str
            "peak_ud3_Nm": nan, "radius_rest": nan, "radius_worst_pose": nan,
            "wall_time_s": float(run.metadata.get("wall_time", nan)), "key": run.key, **extra}
     if run.status == "ok":
-        row["vibration_m"] = residual_vibration(run, run.motion_time, math.inf)[0]
-        row["dynamic_error_rad"] = dynamic_joint_error_rms(run)
-        errors = np.concatenate([run.column(f"theta_des{j}") - run.column(f"theta{j}")
-                                 for j in (2, 3)])
-        row["joint_error_rad"] = float(np.sqrt(np.mean(errors**2)))
+        row["vibration_m"] = measure("residual_vibration", run)
+        row["dynamic_error_rad"] = measure("dynamic_error", run)
+        row["joint_error_rad"] = measure("joint_error", run)
         row["peak_ud2_Nm"] = float(np.max(np.abs(run.column("u_d2"))))
         row["peak_ud3_Nm"] = float(np.max(np.abs(run.column("u_d3"))))
     return row
@@ -311,24 +310,29 @@ def frontier_summary(table: pd.DataFrame) -> FrontierSummary:
 
 
 def summary_lines(table: pd.DataFrame) -> list[str]:
-    """The frontier's findings in a few lines (lengths in mm, angles in mrad)."""
+    """The frontier's findings in a few lines, each value beside its registered name
+    (:mod:`repro.analysis.metric_registry`; lengths in mm, angles in mrad)."""
     s = frontier_summary(table)
+    vib, err = metric_name("residual_vibration"), metric_name("dynamic_error")
     lines = []
     for row in table[table.damper == "lqr"].itertuples():
-        lines.append(f"LQR rho = {row.rho:g}: {row.status}, vibration "
-                     f"{1e3 * row.vibration_m:.4f} mm, dynamic error "
-                     f"{1e3 * row.dynamic_error_rad:.2f} mrad, peak u_d2 {row.peak_ud2_Nm:.1f} "
+        lines.append(f"LQR rho = {row.rho:g}: {row.status}, "
+                     f"{value_text('residual_vibration', row.vibration_m)}, "
+                     f"{value_text('dynamic_error', row.dynamic_error_rad, 2)}, "
+                     f"{metric_name('peak_damper_torque')} u_d2 {row.peak_ud2_Nm:.1f} "
                      f"N m; spectral radius {row.radius_rest:.4f} at rest, "
                      f"{row.radius_worst_pose:.4f} at worst over the motion's poses")
-    lines.append(f"rigid-body control: vibration {1e3 * s.rigid_vibration:.4f} mm, dynamic "
-                 f"error {1e3 * s.rigid_error:.2f} mrad")
-    lines.append(f"NN over {s.nn_seeds} seeds ({s.nn_stable} stable): vibration median "
-                 f"{1e3 * s.nn_vibration[0]:.4f} mm (p10-p90 {1e3 * s.nn_vibration[1]:.4f}-"
-                 f"{1e3 * s.nn_vibration[2]:.4f}), dynamic error median "
-                 f"{1e3 * s.nn_error[0]:.2f} mrad ({1e3 * s.nn_error[1]:.2f}-"
-                 f"{1e3 * s.nn_error[2]:.2f}); frontier there {1e3 * s.nn_frontier:.4f} mm")
-    lines.append(f"least-vibration PD point {s.pd_label}: {1e3 * s.pd_vibration:.4f} mm at "
-                 f"{1e3 * s.pd_error:.2f} mrad; frontier there {1e3 * s.pd_frontier:.4f} mm")
+    lines.append(f"rigid-body control: {value_text('residual_vibration', s.rigid_vibration)}, "
+                 f"{value_text('dynamic_error', s.rigid_error, 2)}")
+    lines.append(f"NN {seeds_text(s.nn_seeds)} ({s.nn_stable} stable, medians over them): "
+                 f"{vib} {1e3 * s.nn_vibration[0]:.4f} mm (p10-p90 "
+                 f"{1e3 * s.nn_vibration[1]:.4f}-{1e3 * s.nn_vibration[2]:.4f}), "
+                 f"{err} {1e3 * s.nn_error[0]:.2f} mrad ({1e3 * s.nn_error[1]:.2f}-"
+                 f"{1e3 * s.nn_error[2]:.2f}); frontier's {vib} there "
+                 f"{1e3 * s.nn_frontier:.4f} mm")
+    lines.append(f"PD point of least {vib} {s.pd_label}: {1e3 * s.pd_vibration:.4f} mm at "
+                 f"{err} {1e3 * s.pd_error:.2f} mrad; frontier's {vib} there "
+                 f"{1e3 * s.pd_frontier:.4f} mm")
     lines.append(share_sentence(s))
     return lines
 

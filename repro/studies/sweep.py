@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from repro.analysis.claims import ClaimResult, GridClaim, evaluate_claims, fmt_mm, load_claims
+from repro.analysis.claims import ClaimResult, GridClaim, evaluate_claims, load_claims
 from repro.analysis.grid import (
     TABLE_COLUMNS,
     PointMetrics,
@@ -48,6 +48,8 @@ from repro.analysis.grid import (
     gain_label,
     sweep_result,
 )
+from repro.analysis.metric_registry import name as metric_name
+from repro.analysis.metric_registry import seeds_text, value_text
 from repro.analysis.metrics import reading_noise_rms
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
@@ -262,20 +264,20 @@ def summary_lines(study: SweepStudy) -> list[str]:
     for traj, r in study.results.items():
         lines.append(f"[{traj}] stability: {r.boundary_text()}")
         best = r.best()
-        crit = (f"least vibration (m2/m3 RMS after the motion, noise floor "
-                f"{1e3 * r.rigid.noise_floor:.4f} mm removed) among stable points with RMS "
-                f"joint-2/3 error <= {r.tracking_tolerance:g}x rigid's "
-                f"{1e3 * r.rigid.joint_error:.2f} mrad")
+        vib, err = metric_name("residual_vibration"), metric_name("joint_error")
+        crit = (f"least {vib} among stable points with {err} <= {r.tracking_tolerance:g}x "
+                f"rigid's; {value_text('noise_floor', r.rigid.noise_floor)}")
         if best is None:
             lines.append(f"[{traj}] best PD: none qualifies ({crit})")
         else:
             lines.append(f"[{traj}] best PD: K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: "
-                         f"vibration {fmt_mm(best.vibration_m)} mm, joint error "
-                         f"{1e3 * best.joint_error_rad:.2f} mrad ({crit})")
-        lines.append(f"[{traj}] NN: {r.nn.status}, vibration {fmt_mm(r.nn.vibration)} mm, joint "
-                     f"error {1e3 * r.nn.joint_error:.2f} mrad; rigid only: vibration "
-                     f"{fmt_mm(r.rigid.vibration)} mm, joint error "
-                     f"{1e3 * r.rigid.joint_error:.2f} mrad")
+                         f"{value_text('residual_vibration', best.vibration_m)}, "
+                         f"{value_text('joint_error', best.joint_error_rad, 2)} ({crit})")
+        lines.append(f"[{traj}] NN {seeds_text(1)}: {r.nn.status}, "
+                     f"{value_text('residual_vibration', r.nn.vibration)}, "
+                     f"{value_text('joint_error', r.nn.joint_error, 2)}; rigid only: "
+                     f"{value_text('residual_vibration', r.rigid.vibration)}, "
+                     f"{value_text('joint_error', r.rigid.joint_error, 2)}")
         for c in r.claims:
             lines.append(f"[{traj}] claim {c.id}: {c.verdict.upper()}: {c.measured()}")
     return lines
