@@ -607,7 +607,7 @@ def _nn_against_best(r: Any) -> str:
         ratio = nn.vibration / best.vibration_m
         than = "less" if ratio < 1 else ("more" if ratio > 1 else "as much")
         text += (f"; {ratio:.2f}x the best PD point's {metric_name('residual_vibration')}: "
-                 f"the NN (1 seed) vibrates {than} than with the best PD gains")
+                 f"the NN vibrates {than} than with the best PD gains")
     elif best is None:
         text += "; no PD point qualifies as best, so there is nothing to beat"
     verdict = next((c.verdict for c in r.claims if c.id == "nn-beats-best-pd"), None)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from repro.analysis.metric_registry import name as metric_name
 from repro.model.params import BASE_FILE, ParamsError
 from repro.runs.executors import SerialExecutor
 from repro.runs.store import RunStore
@@ -119,14 +120,15 @@ def test_tiny_study_end_to_end(tiny_study, tmp_path):
     vib = s.pivot(index="sample", columns="controller", values="vibration_m")
     paired = result.paired.set_index("comparison")
     # the tiny study gives its PD gains: they are "PD", not the sweep's "best PD"
-    for name, a, b in (("NN vibration < PD", "nn", "pd"),
-                       ("NN vibration < rigid only", "nn", "none"),
-                       ("PD vibration < rigid only", "pd", "none")):
+    v = metric_name("residual_vibration")
+    for name, a, b in ((f"{v}: NN < PD", "nn", "pd"),
+                       (f"{v}: NN < rigid only", "nn", "none"),
+                       (f"{v}: PD < rigid only", "pd", "none")):
         assert paired.loc[name, "fraction"] == (vib[a] < vib[b]).mean(), name
         assert paired.loc[name, "median ratio"] == pytest.approx((vib[a] / vib[b]).median())
     assert list(result.summary.controller) == ["NN damper", "PD (eq. 13)", "rigid only"]
     comparisons = list(result.paired.comparison)
-    assert "NN vibration < PD" in comparisons and not any("best" in c for c in comparisons[:3])
+    assert f"{v}: NN < PD" in comparisons and not any("best" in c for c in comparisons[:3])
     assert "claim nn-beats-best-pd passes" in comparisons
     assert all(0.0 <= f <= 1.0 for f in result.paired.fraction)
     assert summary_lines(result)[0].startswith("2 samples (seed 5)")

@@ -17,6 +17,7 @@ import synthetic_runs as syn
 import repro.loop.simulate
 from repro.analysis.claims import evaluate_claims, load_claims
 from repro.analysis.grid import PointMetrics, SweepResult
+from repro.analysis.metric_registry import name as metric_name
 from repro.analysis.metrics import reading_noise_rms
 from repro.report import render_report, studies_section, write_report
 from repro.runs.executors import PointsReport
@@ -27,6 +28,7 @@ from repro.studies.montecarlo import (
     montecarlo_configs,
     paired,
     read_montecarlo_tables,
+    summary_column,
     write_montecarlo_tables,
 )
 from repro.studies.montecarlo import summarise as mc_summarise
@@ -230,12 +232,13 @@ def test_sweep_part_shows_best_point_boundary_nn_claims_and_map(tmp_path):
     sweep = md.split("### PD gain sweep")[1].split("### Robustness")[0]
     assert "Not run here" not in sweep
     assert f"- Stability boundary: {r.boundary_text()}." in sweep
-    assert "- Best PD point: K_dp = 10, K_dv = 10: vibration 0.0700 mm, joint error 12.00 mrad" \
-        in sweep
+    vib, err = metric_name("residual_vibration"), metric_name("joint_error")
+    assert (f"- Best PD point: K_dp = 10, K_dv = 10: {vib} 0.0700 mm, {err} 12.00 mrad"
+            in sweep)
     # the criterion, with the tolerance and the noise floor of the stored reference run
     assert "at most 1.5x rigid-only control's 10.00 mrad" in sweep
     assert f"noise floor {1e3 * r.rigid.noise_floor:.4f} mm removed" in sweep
-    assert "0.71x the best PD point's vibration: the NN vibrates less" in sweep
+    assert f"0.71x the best PD point's {vib}: the NN vibrates less" in sweep
     # NN 0.05 mm against best PD 0.07 mm on a 0.026 mm noise floor: both below 3x the noise
     assert "(claim `nn-beats-best-pd`: **inconclusive**)" in sweep
     assert "](figures/sweep_pd_T1-fast.png)" in sweep and "`data/sweep_pd_T1-fast.csv`" in sweep
@@ -291,9 +294,10 @@ def test_montecarlo_part_shows_summary_paired_and_figure(tmp_path):
     s = result.summary.set_index("controller")
     nn = s.loc["NN damper"]
     assert (f"| NN damper | 3 | 2/3 | 1 x joint 5 error beyond bound | "
-            f"{nn['vibration median (mm)']:.3g} |") in mc
+            f"{nn[summary_column('residual_vibration', 'median')]:.3g} |") in mc
     assert "| rigid only | 3 | 3/3 |  |" in mc
-    row = next(x for x in mc.splitlines() if x.startswith("| NN vibration < best PD |"))
+    row = next(x for x in mc.splitlines()
+               if x.startswith(f"| {metric_name('residual_vibration')}: NN < best PD |"))
     assert "| 0/3 |" in row
     assert "](figures/montecarlo.png)" in mc
     # gains other than the sweep's best are said to be so

@@ -34,6 +34,8 @@ import pandas as pd
 
 from repro.analysis.claims import evaluate_claims, load_claims
 from repro.analysis.grid import PointMetrics, SweepResult, point_metrics
+from repro.analysis.metric_registry import label
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
@@ -260,6 +262,16 @@ def _q(x: pd.Series, q: float) -> float:
     return float(x.quantile(q)) if len(x) else math.nan
 
 
+#: The quantiles of :func:`summarise`, by the word its columns use.
+QUANTILES = {"median": 0.5, "p10": 0.1, "p90": 0.9}
+
+
+def summary_column(key: str, quantile: str) -> str:
+    """A column of :func:`summarise`: the quantile of a registered metric with its unit, e.g.
+    "median of residual vibration m2+m3 to run end (noise removed) (mm)"."""
+    return f"{quantile} of {label(key)}"
+
+
 def summarise(samples: pd.DataFrame, names: dict[str, str] | None = None) -> pd.DataFrame:
     """Per controller (named by ``names``, default :data:`CONTROLLERS`): runs, stable
     fraction, vibration (mm) and joint error (mrad) median, 10 % and 90 % quantiles over the
@@ -274,12 +286,10 @@ def summarise(samples: pd.DataFrame, names: dict[str, str] | None = None) -> pd.
                      "stable": f"{len(ok)}/{len(s)}",
                      "not stable": "; ".join(f"{n} x {why}" for why, n
                                              in stops.value_counts().items()),
-                     "vibration median (mm)": 1e3 * _q(ok.vibration_m, 0.5),
-                     "vibration p10 (mm)": 1e3 * _q(ok.vibration_m, 0.1),
-                     "vibration p90 (mm)": 1e3 * _q(ok.vibration_m, 0.9),
-                     "joint error median (mrad)": 1e3 * _q(ok.joint_error_rad, 0.5),
-                     "joint error p10 (mrad)": 1e3 * _q(ok.joint_error_rad, 0.1),
-                     "joint error p90 (mrad)": 1e3 * _q(ok.joint_error_rad, 0.9)})
+                     **{summary_column("residual_vibration", q): 1e3 * _q(ok.vibration_m, x)
+                        for q, x in QUANTILES.items()},
+                     **{summary_column("joint_error", q): 1e3 * _q(ok.joint_error_rad, x)
+                        for q, x in QUANTILES.items()}})
     return pd.DataFrame(rows)
 
 
@@ -304,10 +314,11 @@ def paired(samples: pd.DataFrame, spec: MonteCarloSpec, gains: tuple[float, floa
                      "p10 ratio": _q(r, 0.1), "p90 ratio": _q(r, 0.9)})
 
     pd_ = pd_label(spec)
-    frac(vib["nn"] < vib["pd"], f"NN vibration < {pd_}", vib["nn"] / vib["pd"])
-    frac(vib["nn"] < vib["none"], "NN vibration < rigid only", vib["nn"] / vib["none"])
-    frac(vib["pd"] < vib["none"], f"{pd_} vibration < rigid only", vib["pd"] / vib["none"])
-    frac(err["nn"] <= err["none"] * tol, f"NN joint error <= {tol:g}x rigid",
+    v, e = metric_name("residual_vibration"), metric_name("joint_error")
+    frac(vib["nn"] < vib["pd"], f"{v}: NN < {pd_}", vib["nn"] / vib["pd"])
+    frac(vib["nn"] < vib["none"], f"{v}: NN < rigid only", vib["nn"] / vib["none"])
+    frac(vib["pd"] < vib["none"], f"{v}: {pd_} < rigid only", vib["pd"] / vib["none"])
+    frac(err["nn"] <= err["none"] * tol, f"{e}: NN <= {tol:g}x rigid",
          err["nn"] / err["none"])
     # the claims, per sample, on a one-point "grid" (the fixed PD gains) and the references
     claims = [c for c in load_claims(evidence="grid") if c.kind != "gain-instability"]
