@@ -549,6 +549,30 @@ def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
     click.echo(f"wrote {write_report(out, RunStore(data_dir), fig_dir)}")
 
 
+@main.command("glossary")
+@click.option("--write", "readme", type=click.Path(dir_okay=False, path_type=Path),
+              is_flag=False, flag_value="README.md", default=None,
+              help="Rewrite the glossary block of this file (default README.md) instead of "
+                   "printing.")
+@friendly_errors
+def glossary_cmd(readme: Path | None) -> None:
+    """Print the glossary of the metrics every command prints (name, formula, window, sensors,
+    noise handling, unit: repro/analysis/metric_registry.py), or write it into README.md's
+    generated block (--write)."""
+    from repro.analysis.metric_registry import glossary_markdown, with_glossary
+    from repro.fileio import atomic_write_text
+
+    if readme is None:
+        click.echo(glossary_markdown())
+        return
+    try:
+        text = with_glossary(readme.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as e:
+        click.echo(f"error: {readme}: {e}", err=True)
+        sys.exit(2)
+    click.echo(f"wrote {atomic_write_text(readme, text)}")
+
+
 @main.command("compare")
 @click.argument("figure", type=click.IntRange(7, 10))
 @click.argument("csv_files", nargs=-1, required=True,

@@ -174,7 +174,7 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
            "contest"),
     Metric("calibration_ratio", "elastic RMS ratio NN / none (calibration pulses)",
            "mean over the pulse scenarios of RMS sqrt(d' K d) with the NN / without a damper, "
-           "d = delta - delta(0), K the springs' rates", "1 s to 5 s after the pulse "
+           "d = delta - delta(0), K the springs' rates", "t = 1 s to 5 s of each pulse scenario "
            "(repro.studies.calibration.WINDOW)", "the simulated deflection gamma, alpha, beta",
            "noise-free: the plant's state", "-", "-", 1.0, "calibrate-nn"),
     Metric("peak_damper_torque", "peak damper torque",
@@ -237,3 +237,20 @@ def glossary_markdown() -> str:
     return ("Every number the commands print or plot is one of these metrics, printed beside "
             "its name (`repro.analysis.metric_registry`). A value of the NN damper says whether "
             "it is one seed's or a median over seeds.\n\n" + "\n".join(lines))
+
+
+#: The markers of README.md's generated glossary block.
+GLOSSARY_START = ("<!-- glossary: generated from repro/analysis/metric_registry.py by "
+                  "`repro glossary --write`; tests/test_metric_registry.py checks it -->")
+GLOSSARY_END = "<!-- glossary end -->"
+
+
+def with_glossary(text: str) -> str:
+    """``text`` (README.md's) with the block between :data:`GLOSSARY_START` and
+    :data:`GLOSSARY_END` replaced by :func:`glossary_markdown` (ValueError if a marker is
+    missing)."""
+    start, end = text.find(GLOSSARY_START), text.find(GLOSSARY_END)
+    if start < 0 or end < start:
+        raise ValueError("no glossary block (its start and end markers) in the text")
+    head = text[:start + len(GLOSSARY_START)]
+    return f"{head}\n{glossary_markdown()}\n{text[end:]}"

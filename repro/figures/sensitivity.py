@@ -12,15 +12,16 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
 from repro.analysis.claims import load_claims
+from repro.analysis.metric_registry import name
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.sensitivity import FACTORS, SensitivityResult, nominal_value, thresholds
 
 FIGURE_NAME = "sensitivity"
 PAIRS_FIGURE_NAME = "sensitivity_pairs"
 _MARK = {"pass": ("o", "#4daf4a"), "fail": ("X", "#e41a1c"), "n/a": ("s", "0.6")}
-_VALUE = {"pd-gains-unstable": "joint error growth (x K_d = 0)",
-          "nn-beats-best-pd": "NN / best PD vibration",
-          "nn-damps-vs-rigid": "NN / rigid vibration"}
+_VALUE = {"pd-gains-unstable": f"{name('joint_error')}\ngrowth (x K_d = 0)",
+          "nn-beats-best-pd": f"NN (1 seed) / best PD\n{name('residual_vibration')}",
+          "nn-damps-vs-rigid": f"NN (1 seed) / rigid\n{name('residual_vibration')}"}
 
 
 def plot_sensitivity(result: SensitivityResult) -> Figure:

@@ -41,6 +41,7 @@ import pandas as pd
 
 from repro.analysis.claims import Claim, evaluate_claim, load_claims
 from repro.analysis.grid import gain_label, point_metrics
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.identify.signs import SignMatrices
 from repro.model.params import (
@@ -203,7 +204,8 @@ def best_statement(points: Mapping[Gains, StoredRun], best: Gains, tolerance: fl
     ratio = ok[least] / ok[best]
     unstable = sum(not x.stable for x in metrics.values())
     verdict = "pass" if ratio >= tolerance else "fail"
-    return Statement(verdict, ratio, f"least {gain_label(*least)} {1e3 * ok[least]:.4g} mm / "
+    return Statement(verdict, ratio, f"{metric_name('residual_vibration')}: least "
+                                     f"{gain_label(*least)} {1e3 * ok[least]:.4g} mm / "
                                      f"{gain_label(*best)} {1e3 * ok[best]:.4g} mm = "
                                      f"{ratio:.3g} (>= {tolerance:g}); {unstable} of "
                                      f"{len(metrics)} points unstable")
