@@ -1034,7 +1034,8 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
             r = x.iloc[0]
             spread = ""
             if r.seeds > 1:
-                spread = (f" ({r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
+                spread = (f" (median of {int(r.seeds)} seeds, p10-p90 "
+                          f"{r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
                           f"{r.vibration_p90_m / r.rigid_vibration_m:.2f})")
             cells.append(f"{r.vibration_ratio:.2f}{spread} @ {r.point}, err "
                          f"{r.error_ratio:.2f}x")
@@ -1088,8 +1089,9 @@ def _robustness_part(robustness: pd.DataFrame) -> list[str]:
     return ["### Shapers and dampers on perturbed plants",
             f"The motion variants on {n} of the Monte Carlo's perturbed plants "
             "(`experiments/montecarlo.toml`'s draws), the shapers designed on the nominal "
-            "modes and the PD and NN at their nominal tuned points; vibration over each "
-            "plant's own rigid-body control on the unshaped motion:",
+            "modes and the PD and NN at their nominal tuned points; "
+            f"{metric_name('motion_vibration_ratio')} (each plant's own rigid-body control on "
+            "the unshaped motion):",
             "\n".join(f"- {line}" for line in robustness_lines(robustness))]
 
 
@@ -1122,8 +1124,8 @@ def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) ->
         "command so it does not excite the modes (input shapers designed from the modes "
         "`repro resonance` identifies in the rope sensors' record, or a jerk-limited `ruckig` "
         "motion). Every damper runs each motion variant at the point it is read at on the "
-        "unshaped motion at the first budget (tuned once, then the motion shaped). Residual "
-        "vibration over the unshaped motion's rigid-body control; * where the damper tracks "
+        "unshaped motion at the first budget (tuned once, then the motion shaped). "
+        f"{metric_name('motion_vibration_ratio')}; * where the damper tracks "
         "the shaped motion worse than the budget times rigid-body control on it:",
         _table(["condition", "motion", "move time", *[names.get(d, d) for d in dampers]],
                rows),
@@ -1161,13 +1163,16 @@ def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[s
         "joints and so is a better joint servo too). They are optimal on their linear model; "
         "on the moving, nonlinear loop they are read like every other damper, and a bound "
         "that a damper beats there says what its model leaves out.",
-        "Readings (vibration over rigid-body control's, p10-p90 over the seeds for the NN, at "
-        "the point named, and its error over rigid's):",
-        _table(["condition", "budget (rigid error)", "rigid vibration", *dampers], rows),
+        f"Readings: per damper its {metric_name('vibration_ratio')} (the NN's a median over "
+        f"its seeds, with p10-p90), at the point named, and err = its "
+        f"{metric_name('error_ratio')}:",
+        _table(["condition", f"budget (rigid's {metric_name('dynamic_error')})",
+                f"rigid's {metric_name('residual_vibration')}", *dampers], rows),
         "Grids (over all conditions): points, runs, stable points, points on the front:",
         _table(["damper", "points", "runs", "stable", "on front"], cost),
         f"Transfer at the {b0:g}x budget: the point each damper is read at in one condition "
-        "(a row), run in every condition (a column): its vibration ratio there, * where it "
+        f"(a row), run in every condition (a column): its {metric_name('vibration_ratio')} "
+        "there, * where it "
         "tracks worse than the budget there, and in brackets the damper's own reading there "
         "(every budget in `contest_transfer.csv`):",
         _table(["damper", "tuned in", "point", *conds], trows)

@@ -16,6 +16,7 @@ or failed reference run, or a failed run, fails the claim.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import tomllib
@@ -454,7 +455,11 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
     exp_runs = runs.get(claim.experiment, {})
     labels = _seed_runs(claim, exp_runs) if claim.run in exp_runs else [claim.run]
     if len(labels) == 1:
-        return _metric_claim_one(claim, runs)
+        one = _metric_claim_one(claim, runs)
+        if claim.run in exp_runs and _seeded(exp_runs[claim.run]):
+            note = f"{one.note}; {seeds_text(1)}" if one.note else seeds_text(1)
+            return dataclasses.replace(one, note=note)
+        return one
     each = [_metric_claim_one(claim, {**runs, claim.experiment: {**exp_runs,
                                                                  claim.run: exp_runs[lb]}})
             for lb in labels]
@@ -490,6 +495,12 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
         verdict = "inconclusive"
     return ClaimResult(claim, values, _median_raw(decided), verdict, note,
                        raw_note=f"medians over the {len(decided)} seeds measured")
+
+
+def _seeded(run: StoredRun) -> bool:
+    """Whether ``run``'s damper depends on a network seed (the NN): its values then say how
+    many seeds they stand for."""
+    return run.config.get("run", {}).get("damper") == "nn"
 
 
 def _median_raw(results: list[ClaimResult]) -> dict[str, tuple[float, ...]]:

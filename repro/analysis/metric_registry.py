@@ -177,6 +177,11 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
            "d = delta - delta(0), K the springs' rates", "t = 1 s to 5 s of each pulse scenario "
            "(repro.studies.calibration.WINDOW)", "the simulated deflection gamma, alpha, beta",
            "noise-free: the plant's state", "-", "-", 1.0, "calibrate-nn"),
+    Metric("shaper_residual", "shaper residual V (model)",
+           "|sum_i A_i exp(zeta w (t_i - t_n)) exp(j w_d t_i)|: the shaped impulse's residual "
+           "amplitude on a mode over the unshaped impulse's (Singer & Seering 1990)",
+           "after the shaper's last impulse", "one mode of given frequency and damping",
+           "noise-free: a model, no sensor", "-", "-", 1.0, "resonance (lines, figure)"),
     Metric("peak_damper_torque", "peak damper torque",
            "max |u_d| of one joint (or all joints)", "the whole run", "the damper's torque",
            "-", "N m", "N m", 1.0, "simulate, frontier"),

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
+from repro.analysis.metric_registry import label
 from repro.figures.style import FORMATS, new_figure, save_figure, style
 from repro.studies.resonance import ResonanceStudy
 
@@ -36,7 +37,7 @@ def plot_shapers(study: ResonanceStudy) -> Figure:
     ax.set_xlim(c.f_hz.min(), c.f_hz.max())
     ax.set_ylim(0.0, 100.0)
     ax.set_xlabel("mode frequency (Hz)")
-    ax.set_ylabel("residual vibration / unshaped (%)")
+    ax.set_ylabel(label("shaper_residual", "%"))
     ax.set_title("Input shapers' sensitivity (damping of the first identified mode)")
     ax.legend(fontsize=7, ncol=2)
     return fig

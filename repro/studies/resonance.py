@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.identify.modes import Mode, identify_modes, match_modes, model_modes, pulse_record
 from repro.loop import shaping
@@ -224,8 +225,8 @@ def resonance_lines(study: ResonanceStudy) -> list[str]:
     out.append("model's frequency spread over the motions' poses:")
     for r in study.spread.itertuples():
         out.append(f"  {r.motion} mode {r.mode}: {r.min_hz:.4f} .. {r.max_hz:.4f} Hz")
-    out.append("shapers designed from the rest pose's identified modes (V: residual / "
-               "unshaped; worst: over the mode's spread):")
+    out.append(f"shapers designed from the rest pose's identified modes (per mode: "
+               f"{metric_name('shaper_residual')}; worst: over the mode's spread):")
     n = sum(1 for c in study.shapers.columns if c.startswith("V_mode") and "worst" not in c)
     for r in study.shapers.to_dict("records"):
         vs = ", ".join(f"mode {k + 1} {r[f'V_mode{k + 1}']:.3f} (worst "
