@@ -45,6 +45,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from repro.analysis import metrics as mt
+from repro.analysis.metric_registry import label
 from repro.figures.curves import Curve
 from repro.figures.results import figure_curves, module
 from repro.figures.style import FORMATS, new_figure, save_figure, style
@@ -107,12 +108,13 @@ class Score:
         def f(v: float) -> str:
             return "nan" if math.isnan(v) else f"{v:.4g}"
         return {"file": self.file, "panel": self.panel, "line": self.line,
-                "points": str(self.points), "rms (mm)": f(self.rms_mm),
-                "shift (s)": f(self.shift_s), "amplitude ratio": f(self.amplitude_ratio),
-                "f dig (Hz)": f(self.freq_digitized_hz),
-                "f rep (Hz)": f(self.freq_reproduced_hz),
-                "decay dig (1/s)": f(self.decay_digitized_1_s),
-                "decay rep (1/s)": f(self.decay_reproduced_1_s)}
+                "points": str(self.points), label("compare_rms"): f(self.rms_mm),
+                label("compare_shift"): f(self.shift_s),
+                label("compare_ratio"): f(self.amplitude_ratio),
+                f"published {label('dominant_frequency')}": f(self.freq_digitized_hz),
+                f"reproduced {label('dominant_frequency')}": f(self.freq_reproduced_hz),
+                f"published {label('decay_rate')}": f(self.decay_digitized_1_s),
+                f"reproduced {label('decay_rate')}": f(self.decay_reproduced_1_s)}
 
 
 @dataclass(frozen=True)

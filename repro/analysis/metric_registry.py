@@ -182,6 +182,26 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
            "amplitude on a mode over the unshaped impulse's (Singer & Seering 1990)",
            "after the shaper's last impulse", "one mode of given frequency and damping",
            "noise-free: a model, no sensor", "-", "-", 1.0, "resonance (lines, figure)"),
+    Metric("compare_rms", "RMS difference to the published curve after alignment",
+           "RMS of digitized(t) - reproduced(t + shift) at the shift that minimises it (Fig. 10: "
+           "RMS distance of the digitized points to the reproduced path)",
+           "the digitized curve's span", "one digitized line and its reproduced signal",
+           "the reproduced signal as stored (noise included)", _M, "mm", 1e3, "compare"),
+    Metric("compare_shift", "alignment time shift",
+           "the time shift of the reproduced curve that minimises compare_rms",
+           "the digitized curve's span", "one digitized line", "-", "s", "s", 1.0, "compare"),
+    Metric("compare_ratio", "peak-to-peak ratio published / reproduced",
+           "peak-to-peak of the digitized curve / that of the reproduced one (Fig. 10: the "
+           "paths' extents)", "the digitized curve's span", "one digitized line",
+           "the reproduced signal as stored (noise included)", "-", "-", 1.0, "compare"),
+    Metric("dominant_frequency", "dominant frequency",
+           "the largest peak above 0.5 Hz of the Hann-windowed amplitude spectrum, "
+           "parabolically refined", "the digitized curve's span", "one curve",
+           "the signal as given", "Hz", "Hz", 1.0, "compare"),
+    Metric("decay_rate", "decay rate after the motion",
+           "minus the slope of log(peak) against time over the consecutive peaks above 3x the "
+           "last quarter's RMS", "the motion's end to the curve's end", "one curve",
+           "peaks within 3x the tail's RMS (noise) are left out", "1/s", "1/s", 1.0, "compare"),
     Metric("peak_damper_torque", "peak damper torque",
            "max |u_d| of one joint (or all joints)", "the whole run", "the damper's torque",
            "-", "N m", "N m", 1.0, "simulate, frontier"),
