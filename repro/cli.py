@@ -374,7 +374,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     click.echo(f"status                      {r.status}" + (f" ({r.reason})" if r.reason else ""))
     if np.any(after):
         rms = [rms_about_mean(r.delta[after, i]) for i in range(3)]
-        click.echo(f"{metric_name('residual_deflection')} (motion end t = {end:g} s)  gamma "
+        click.echo(f"{metric_name('residual_deflection')}, motion end t = {end:g} s:  gamma "
                    f"{1e3 * rms[0]:.4f} mm, alpha {1e3 * rms[1]:.4f} mrad, beta "
                    f"{1e3 * rms[2]:.4f} mrad")
     err = np.sqrt(np.mean(r.joint_error**2, axis=0))

@@ -216,6 +216,19 @@ def test_every_printed_metric_name_is_registered(runs):
         "m2 residual RMS (mm)"]
 
 
+def test_simulate_prints_registered_names():
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    r = CliRunner().invoke(main, ["simulate", "--trajectory", "hold", "--duration", "0.25"])
+    assert r.exit_code == 0, r.output
+    lines = r.output.splitlines()
+    assert any(ln.startswith(reg.name("residual_deflection")) for ln in lines)
+    assert any(ln.startswith(reg.label("joint_error_each")) for ln in lines)
+    assert unregistered(lines) == []
+
+
 def test_contest_names_are_the_registrys():
     from repro.studies.contest import ERROR_METRIC, VIBRATION_METRIC
 
