@@ -1090,7 +1090,7 @@ def _robustness_part(robustness: pd.DataFrame) -> list[str]:
             f"The motion variants on {n} of the Monte Carlo's perturbed plants "
             "(`experiments/montecarlo.toml`'s draws), the shapers designed on the nominal "
             "modes and the PD and NN at their nominal tuned points; "
-            f"{metric_name('motion_vibration_ratio')} (each plant's own rigid-body control on "
+            f"{metric_name('vibration_ratio')} (each plant's own rigid-body control on "
             "the unshaped motion):",
             "\n".join(f"- {line}" for line in robustness_lines(robustness))]
 
@@ -1125,7 +1125,7 @@ def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) ->
         "`repro resonance` identifies in the rope sensors' record, or a jerk-limited `ruckig` "
         "motion). Every damper runs each motion variant at the point it is read at on the "
         "unshaped motion at the first budget (tuned once, then the motion shaped). "
-        f"{metric_name('motion_vibration_ratio')}; * where the damper tracks "
+        f"{metric_name('vibration_ratio')}; * where the damper tracks "
         "the shaped motion worse than the budget times rigid-body control on it:",
         _table(["condition", "motion", "move time", *[names.get(d, d) for d in dampers]],
                rows),

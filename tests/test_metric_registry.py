@@ -229,6 +229,20 @@ def test_simulate_prints_registered_names():
     assert unregistered(lines) == []
 
 
+def test_table_columns_holding_metrics_are_in_the_glossary(runs):
+    """The sweep's and the frontier's table columns with a length or angle unit are listed
+    under a registered metric (the glossary's "table columns")."""
+    from repro.analysis.grid import TABLE_COLUMNS as SWEEP_COLUMNS
+    from repro.studies.frontier import point_row
+
+    assert set(reg.TABLE_COLUMNS) <= set(reg.REGISTRY)
+    listed = " ".join(reg.TABLE_COLUMNS.values())
+    frontier = list(point_row(runs["none"], "none", "none"))
+    for col in [*SWEEP_COLUMNS, *frontier]:
+        if col.endswith(("_m", "_rad", "_mm", "_Nm")) and col != "stop_time_s":
+            assert re.search(rf"\b{col}\b", listed), col
+
+
 def test_contest_names_are_the_registrys():
     from repro.studies.contest import ERROR_METRIC, VIBRATION_METRIC
 

@@ -161,13 +161,10 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
            "noise-free (the simulated end point)", _M, "mm", 1e3, "check (claims.toml)"),
     Metric("vibration_ratio", "vibration ratio to rigid",
            "residual_vibration / rigid-body control's residual_vibration in the same "
-           "condition", "the motion's end to the run's end", _ROPES, _NOISE_REMOVED, "-", "-",
-           1.0, "contest"),
-    Metric("motion_vibration_ratio", "vibration ratio to unshaped rigid",
-           "residual_vibration / the unshaped rigid-body control's residual_vibration in the "
-           "same condition (on the same plant in the robustness runs)",
-           "the motion's end to the run's end", _ROPES, _NOISE_REMOVED, "-", "-", 1.0,
-           "contest (motions, robustness)"),
+           "condition on the condition's own (unshaped) motion and the same plant (a shaped "
+           "motion's ratio includes what the shaping removes)",
+           "the motion's end to the run's end", _ROPES, _NOISE_REMOVED, "-", "-",
+           1.0, "contest (readings, transfer, motions, robustness, --add)"),
     Metric("error_ratio", "error ratio to rigid",
            "dynamic_error / rigid-body control's dynamic_error in the same condition",
            "the whole run", "joints 2 and 3", "noise-free (joint encoders)", "-", "-", 1.0,
@@ -208,6 +205,30 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
 )}
 
 
+#: The study tables' columns (CSV files under the data directory) that hold each metric, in
+#: SI units unless the column's name ends in its unit (``_mm``); the glossary lists them.
+TABLE_COLUMNS: dict[str, str] = {
+    "residual_vibration": "vibration_m (sweep_pd_*.csv, frontier.csv, montecarlo_samples.csv, "
+                          "contest_points.csv, contest_added.csv); rigid_vibration_m "
+                          "(contest_readings.csv)",
+    "excitation_vibration": "residual_mm (excitation.csv)",
+    "excitation_rms": "residual_raw_mm (excitation.csv)",
+    "excitation_to_noise": "residual_to_noise (excitation.csv)",
+    "peak_to_noise": "peak_to_noise (excitation.csv)",
+    "noise_floor": "noise_mm (excitation.csv); noise_floor_m (montecarlo_samples.csv)",
+    "sensor_residual": "residual_m2_m, residual_m3_m (sweep_pd_*.csv)",
+    "joint_error": "joint_error_rad (sweep_pd_*.csv, frontier.csv, montecarlo_samples.csv)",
+    "dynamic_error": "dynamic_error_rad (frontier.csv, contest_points.csv, contest_added.csv); "
+                     "rigid_error_rad (contest_readings.csv)",
+    "vibration_ratio": "vibration_ratio (contest_readings.csv, contest_transfer.csv, "
+                       "contest_motions.csv, contest_robustness.csv, contest_added.csv)",
+    "error_ratio": "error_ratio (contest_readings.csv, contest_transfer.csv, "
+                   "contest_motions.csv, contest_added.csv)",
+    "peak_damper_torque": "peak_ud2_Nm, peak_ud3_Nm (frontier.csv)",
+    "shaper_residual": "V_mode<k>, V_mode<k>_worst_over_poses (shapers.csv)",
+}
+
+
 def metric(key: str) -> Metric:
     """The registered metric ``key`` (KeyError naming the known keys if none)."""
     try:
@@ -246,10 +267,12 @@ def seeds_text(n: int) -> str:
 
 
 def glossary_rows() -> list[dict[str, str]]:
-    """One row per metric: name, key, formula, window, signals, noise, unit, shown by."""
+    """One row per metric: name, key, formula, window, signals, noise, unit, shown by, table
+    columns."""
     return [{"name": m.name, "key": m.key, "formula": m.formula, "window": m.window,
              "signals": m.signals, "noise": m.noise, "unit": m.shown,
-             "shown by": m.shown_by} for m in REGISTRY.values()]
+             "shown by": m.shown_by, "table columns": TABLE_COLUMNS.get(m.key, "")}
+            for m in REGISTRY.values()]
 
 
 def glossary_markdown() -> str:

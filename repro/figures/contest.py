@@ -133,7 +133,7 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
             ax.set_yscale("log")
             ax.set_title(cond)
             ax.set_xlabel("move time, the shaper's added time included (s)")
-            ax.set_ylabel(label("motion_vibration_ratio"))
+            ax.set_ylabel(label("vibration_ratio"))
         fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
         fig.suptitle("Shape the motion, damp it, or both: each damper at its tuned point "
                      "(hollow: tracks worse than the budget)", fontsize=8.5)

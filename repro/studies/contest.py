@@ -867,7 +867,7 @@ def robustness_lines(robustness: pd.DataFrame) -> list[str]:
         x = grp.vibration_ratio.dropna()
         if len(x):
             out.append(f"[{cond}] {motion}, {'rigid' if d == 'none' else d}: "
-                       f"{metric_name('motion_vibration_ratio')} median over plants "
+                       f"{metric_name('vibration_ratio')} median over plants "
                        f"{x.median():.2f} (p10-p90 {x.quantile(0.1):.2f}-{x.quantile(0.9):.2f})"
                        f" over {len(grp)} perturbed plants, {int(grp.stable.sum())} stable")
         else:
@@ -945,9 +945,9 @@ def motion_lines(motions: pd.DataFrame) -> list[str]:
         ok = grp[grp.within_budget | (grp.damper == "none")].dropna(subset=["vibration_ratio"])
         if len(ok):
             best = ok.loc[ok.vibration_ratio.idxmin()]
-            out.append(f"[{cond}] least {metric_name('motion_vibration_ratio')} within the "
+            out.append(f"[{cond}] least {metric_name('vibration_ratio')} within the "
                        f"budget: {best.damper} on {best.motion} "
-                       f"({value_text('motion_vibration_ratio', best.vibration_ratio, 2)}, "
+                       f"({value_text('vibration_ratio', best.vibration_ratio, 2)}, "
                        f"move {best.move_time_s:.2f} s)")
         for motion, m in grp.groupby("motion", sort=False):
             rigid = m[m.damper == "none"]
@@ -956,7 +956,7 @@ def motion_lines(motions: pd.DataFrame) -> list[str]:
                 r0, r1 = rigid.iloc[0], nn.iloc[0]
                 adds = r1.vibration_ratio / r0.vibration_ratio
                 out.append(f"[{cond}] {motion} (move {r0.move_time_s:.2f} s) "
-                           f"{metric_name('motion_vibration_ratio')}: rigid "
+                           f"{metric_name('vibration_ratio')}: rigid "
                            f"{r0.vibration_ratio:.2f}, NN {seeds_text(int(r1.get('seeds', 1)))} "
                            f"{r1.vibration_ratio:.2f} (NN / rigid on this motion {adds:.2f})")
     return out
