@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from repro.analysis.claims import NOISE_MULTIPLE
+from repro.analysis.metric_registry import name
 from repro.model.params import load_params
 from repro.model.plant import describe_plant
 
@@ -99,10 +100,12 @@ def test_excitation_numbers_are_the_runs(undamped_runs):
     by_trajectory = {r["trajectory"]: r for r in rows.values()}
     fast, slow, t2 = by_trajectory["T1-fast"], by_trajectory["T1-slow"], by_trajectory["T2"]
     text = _bullet("repro excitation")
-    expected = (f"T1-fast's undamped residual vibration is {fast['residual_to_noise']:.1f}x the "
-                f"noise floor (peak {fast['peak_to_noise']:.1f}x), T1-slow's "
-                f"{slow['residual_to_noise']:.1f}x, T2's PD baseline "
-                f"{t2['residual_to_noise']:.1f}x (peak {t2['peak_to_noise']:.1f}x)")
+    # the numbers under their registered names (repro.analysis.metric_registry)
+    expected = (f"({name('excitation_to_noise')}; peak: {name('peak_to_noise')}): T1-fast's "
+                f"undamped run {fast['residual_to_noise']:.1f}x (peak "
+                f"{fast['peak_to_noise']:.1f}x), T1-slow's {slow['residual_to_noise']:.1f}x, "
+                f"T2's PD baseline {t2['residual_to_noise']:.1f}x (peak "
+                f"{t2['peak_to_noise']:.1f}x)")
     assert expected in text, f"README's excitation line is stale: expected {expected!r}"
 
 
