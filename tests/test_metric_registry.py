@@ -298,3 +298,18 @@ def test_glossary_command_writes_the_block(tmp_path):
     assert r.exit_code == 2 and r.output.startswith("error:")
     r = CliRunner().invoke(main, ["glossary"])
     assert r.exit_code == 0 and reg.name("residual_vibration") in r.output
+
+
+def test_an_nn_claim_says_how_many_seeds():
+    """A claim on the NN's run says "1 seed" with one seed and "median of n seeds" with more."""
+    from repro.analysis.claims import evaluate_claims, load_claims
+
+    one = {"fig8": syn.figure_runs(8)}
+    claims = [c for c in load_claims(evidence="runs")
+              if c.experiment == "fig8" and c.run == "nn"]
+    assert claims
+    for r in evaluate_claims(claims, one):
+        assert "1 seed" in r.measured(), r.id
+    three = {"fig8": {**one["fig8"], "nn.s1": one["fig8"]["nn"], "nn.s2": one["fig8"]["nn"]}}
+    for r in evaluate_claims(claims, three):
+        assert "median of 3 seeds" in r.measured() or "3 seeds" in r.measured(), r.id

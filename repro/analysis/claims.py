@@ -457,7 +457,7 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
     if len(labels) == 1:
         one = _metric_claim_one(claim, runs)
         if claim.run in exp_runs and _seeded(exp_runs[claim.run]):
-            note = f"{one.note}; {seeds_text(1)}" if one.note else seeds_text(1)
+            note = f"{one.note}; 1 seed" if one.note else "1 seed"
             return dataclasses.replace(one, note=note)
         return one
     each = [_metric_claim_one(claim, {**runs, claim.experiment: {**exp_runs,
