@@ -29,6 +29,9 @@ import pandas as pd
 
 from repro.analysis import metrics as mt
 from repro.analysis.claims import ClaimResult, evaluate_claims, load_claims, settling_band
+from repro.analysis.metric_registry import glossary_markdown, seeds_text
+from repro.analysis.metric_registry import label as metric_label
+from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.model.params import Params, load_params
 from repro.runs.store import StoredRun
@@ -586,9 +589,9 @@ def best_pd_criterion(r: Any) -> str:
     floor = r.rigid.noise_floor
     noise = f"noise floor {1e3 * floor:.4f} mm removed" if floor == floor else (
         "noise floor removed")
-    return (f"least residual vibration (RMS of rope sensors m2, m3 after the motion, {noise}) "
-            f"among stable points whose RMS joint-2/3 error is at most "
-            f"{r.tracking_tolerance:g}x rigid-only control's {_mrad(r.rigid.joint_error)}")
+    return (f"least {metric_name('residual_vibration')} ({noise}) among stable points whose "
+            f"{metric_name('joint_error')} is at most {r.tracking_tolerance:g}x rigid-only "
+            f"control's {_mrad(r.rigid.joint_error)}")
 
 
 def _nn_against_best(r: Any) -> str:
@@ -596,22 +599,22 @@ def _nn_against_best(r: Any) -> str:
     ``nn-beats-best-pd`` as the sweep's claims table gives it."""
     best = r.best()
     nn, rigid = r.nn, r.rigid
-    text = (f"NN damper ({nn.status}): vibration {_mm(nn.vibration)}, joint error "
-            f"{_mrad(nn.joint_error)}")
+    text = (f"NN damper {seeds_text(1)} ({nn.status}): {metric_name('residual_vibration')} "
+            f"{_mm(nn.vibration)}, {metric_name('joint_error')} {_mrad(nn.joint_error)}")
     if rigid.joint_error > 0:
         text += f" ({nn.joint_error / rigid.joint_error:.2f}x rigid's)"
     if best is not None and best.vibration_m > 0 and nn.vibration == nn.vibration:
         ratio = nn.vibration / best.vibration_m
         than = "less" if ratio < 1 else ("more" if ratio > 1 else "as much")
-        text += (f"; {ratio:.2f}x the best PD point's vibration: the NN vibrates {than} than "
-                 f"with the best PD gains")
+        text += (f"; {ratio:.2f}x the best PD point's {metric_name('residual_vibration')}: "
+                 f"the NN vibrates {than} than with the best PD gains")
     elif best is None:
         text += "; no PD point qualifies as best, so there is nothing to beat"
     verdict = next((c.verdict for c in r.claims if c.id == "nn-beats-best-pd"), None)
     if verdict is not None:
         text += f" (claim `nn-beats-best-pd`: **{verdict}**)"
-    return (text + f". Rigid only: vibration {_mm(rigid.vibration)}, joint error "
-            f"{_mrad(rigid.joint_error)}.")
+    return (text + f". Rigid only: {metric_name('residual_vibration')} "
+            f"{_mm(rigid.vibration)}, {metric_name('joint_error')} {_mrad(rigid.joint_error)}.")
 
 
 def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
@@ -625,8 +628,9 @@ def _sweep_trajectory(r: Any, tag: str, table: Path, figures_dir: Path,
     if best is None:
         best_text = f"none qualifies. Criterion: {best_pd_criterion(r)}."
     else:
-        best_text = (f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: vibration "
-                     f"{_mm(best.vibration_m)}, joint error {_mrad(best.joint_error_rad)}. "
+        best_text = (f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g}: "
+                     f"{metric_name('residual_vibration')} {_mm(best.vibration_m)}, "
+                     f"{metric_name('joint_error')} {_mrad(best.joint_error_rad)}. "
                      f"Criterion: {best_pd_criterion(r)}.")
     command = SWEEP_COMMAND + (f" --tag {tag}" if tag else "")
     caption = (f"PD gain sweep on {r.trajectory}{f' (tag {tag})' if tag else ''}: residual "
@@ -1111,7 +1115,8 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
             r = x.iloc[0]
             spread = ""
             if r.seeds > 1:
-                spread = (f" ({r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
+                spread = (f" (median of {int(r.seeds)} seeds, p10-p90 "
+                          f"{r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
                           f"{r.vibration_p90_m / r.rigid_vibration_m:.2f})")
             cells.append(f"{r.vibration_ratio:.2f}{spread} @ {r.point}, err "
                          f"{r.error_ratio:.2f}x")
@@ -1165,8 +1170,9 @@ def _robustness_part(robustness: pd.DataFrame) -> list[str]:
     return ["### Shapers and dampers on perturbed plants",
             f"The motion variants on {n} of the Monte Carlo's perturbed plants "
             "(`experiments/montecarlo.toml`'s draws), the shapers designed on the nominal "
-            "modes and the PD and NN at their nominal tuned points; vibration over each "
-            "plant's own rigid-body control on the unshaped motion:",
+            "modes and the PD and NN at their nominal tuned points; "
+            f"{metric_name('vibration_ratio')} (each plant's own rigid-body control on "
+            "the unshaped motion):",
             "\n".join(f"- {line}" for line in robustness_lines(robustness))]
 
 
@@ -1199,8 +1205,8 @@ def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) ->
         "command so it does not excite the modes (input shapers designed from the modes "
         "`repro resonance` identifies in the rope sensors' record, or a jerk-limited `ruckig` "
         "motion). Every damper runs each motion variant at the point it is read at on the "
-        "unshaped motion at the first budget (tuned once, then the motion shaped). Residual "
-        "vibration over the unshaped motion's rigid-body control; * where the damper tracks "
+        "unshaped motion at the first budget (tuned once, then the motion shaped). "
+        f"{metric_name('vibration_ratio')}; * where the damper tracks "
         "the shaped motion worse than the budget times rigid-body control on it:",
         _table(["condition", "motion", "move time", *[names.get(d, d) for d in dampers]],
                rows),
@@ -1238,13 +1244,16 @@ def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[s
         "joints and so is a better joint servo too). They are optimal on their linear model; "
         "on the moving, nonlinear loop they are read like every other damper, and a bound "
         "that a damper beats there says what its model leaves out.",
-        "Readings (vibration over rigid-body control's, p10-p90 over the seeds for the NN, at "
-        "the point named, and its error over rigid's):",
-        _table(["condition", "budget (rigid error)", "rigid vibration", *dampers], rows),
+        f"Readings: per damper its {metric_name('vibration_ratio')} (the NN's a median over "
+        f"its seeds, with p10-p90), at the point named, and err = its "
+        f"{metric_name('error_ratio')}:",
+        _table(["condition", f"budget (rigid's {metric_name('dynamic_error')})",
+                f"rigid's {metric_name('residual_vibration')}", *dampers], rows),
         "Grids (over all conditions): points, runs, stable points, points on the front:",
         _table(["damper", "points", "runs", "stable", "on front"], cost),
         f"Transfer at the {b0:g}x budget: the point each damper is read at in one condition "
-        "(a row), run in every condition (a column): its vibration ratio there, * where it "
+        f"(a row), run in every condition (a column): its {metric_name('vibration_ratio')} "
+        "there, * where it "
         "tracks worse than the budget there, and in brackets the damper's own reading there "
         "(every budget in `contest_transfer.csv`):",
         _table(["damper", "tuned in", "point", *conds], trows)
@@ -1286,13 +1295,14 @@ def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Pa
         rows = undamped_excitation(runs)
     except LookupError as e:
         rows, tr_text = [], tr_text + f"({e})\n\n"
-    table = _table(["figure", "run", "trajectory", "what", "noise (mm)", "peak (mm)",
-                    "peak / noise", "residual (mm)", "residual / noise"],
+    table = _table(["figure", "run", "trajectory", "what", metric_label("noise_floor"),
+                    metric_label("peak_oscillation"), metric_label("peak_to_noise"),
+                    metric_label("excitation_rms"), metric_label("excitation_to_noise")],
                    [[r["figure"], f"`{r['run']}`", r["trajectory"], r["what"],
                      _fmt(r.get("noise_mm", math.nan), 3),
                      _fmt(r.get("peak_mm", math.nan), 3),
                      _fmt(r.get("peak_to_noise", math.nan), 3),
-                     _fmt(r.get("residual_mm", math.nan), 3),
+                     _fmt(r.get("residual_raw_mm", math.nan), 3),
                      _fmt(r.get("residual_to_noise", math.nan), 3)] for r in rows])
     out = [tr_text + table]
     path = data_dir / TABLE_NAME if data_dir is not None else None
@@ -1305,8 +1315,10 @@ def excitation_section(runs: Mapping[str, Mapping[str, StoredRun]], data_dir: Pa
                    "under rigid-body control only for each velocity profile and move time, the "
                    "residual RMS after the motion against the noise floor; a reader sees "
                    "whether an experiment sits at a notch of its profile's spectrum.\n\n"
-                   + link + _table(["profile", "move time (s)", "residual (mm, noise removed)",
-                                   "residual / noise", "peak / noise", "status", "designed"],
+                   + link + _table(["profile", "move time (s)",
+                                    metric_label("excitation_vibration"),
+                                    metric_label("excitation_to_noise"),
+                                    metric_label("peak_to_noise"), "status", "designed"],
                                   [[r.profile, _fmt(r.move_time_s, 4), _fmt(r.residual_mm, 3),
                                     _fmt(r.residual_to_noise, 3), _fmt(r.peak_to_noise, 3),
                                     r.status, r.designed if isinstance(r.designed, str) else ""]
@@ -1381,6 +1393,8 @@ def render_report(inputs: ReportInputs) -> str:
                           inputs.params),
         "## One fair contest between dampers (`" + CONTEST_COMMAND + "`)",
         contest_section(inputs.data_dir, inputs.figures_dir, inputs.report_dir),
+        "## Glossary of the numbers",
+        glossary_markdown(),
         "## Assumed and calibrated parameters",
         "Every parameter whose value is not from the paper or the PUMA 560 literature, with the "
         "reason for its value (`repro params` prints them all):\n\n"

@@ -16,6 +16,7 @@ or failed reference run, or a failed run, fails the claim.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import tomllib
@@ -28,6 +29,8 @@ import numpy as np
 
 from repro.analysis import metrics as mt
 from repro.analysis.grid import PointMetrics, SweepResult
+from repro.analysis.metric_registry import REGISTRY, seeds_text
+from repro.analysis.metric_registry import name as metric_name
 from repro.model.params import EXPERIMENTS_DIR, ParamsError
 from repro.runs.experiment import experiments_runs
 from repro.runs.store import RunStore, StoredRun
@@ -51,16 +54,12 @@ _NOISY_METRICS = ("residual_rms", "oscillation_rms", "settling_time")
 #: Comparison operators of the criteria.
 OPS: dict[str, Callable[[float, float], bool]] = {
     "<=": operator.le, "<": operator.lt, ">=": operator.ge, ">": operator.gt}
-#: Metric name -> (display unit, factor from SI, description for the criterion text).
+#: Metric key -> (display unit, factor from SI, printed name): the registry's
+#: (:mod:`repro.analysis.metric_registry`), for the metrics a claims file may name.
 METRICS: dict[str, tuple[str, float, str]] = {
-    "residual_rms": ("mm", 1e3, "residual RMS"),
-    "oscillation_rms": ("mm", 1e3, "RMS high-passed at {cutoff:g} Hz"),
-    "settling_time": ("s", 1.0, "settling time after the motion"),
-    "joint_error_rms": ("mrad", 1e3, "RMS joint error theta_d - theta"),
-    "dynamic_joint_error_rms": ("mrad", 1e3, "RMS dynamic joint error (theta_d - theta minus "
-                                "its value at t = 0)"),
-    "endpoint_error_rms": ("mm", 1e3, "RMS X-Z end-point error"),
-}
+    k: (REGISTRY[k].shown, REGISTRY[k].factor, REGISTRY[k].name)
+    for k in ("residual_rms", "oscillation_rms", "settling_time", "joint_error_rms",
+              "dynamic_joint_error_rms", "endpoint_error_rms")}
 _KEYS = {"id", "figure", "section", "sentence", "experiment", "metric", "signals", "run",
          "reference", "statistic", "window", "op", "threshold", "combine", "if_unstable", "why",
          "cutoff", "band_reference", "band_fraction", "band_noise_factor"}
@@ -131,7 +130,9 @@ class Claim:
     def criterion(self) -> str:
         """The criterion in words, e.g. "residual RMS (...) of m2, m3 over [motion end, +2 s]:
         kdp8 / kd0 >= 0.8 on each"."""
-        what = METRICS[self.metric][2].format(cutoff=self.cutoff)
+        what = METRICS[self.metric][2]
+        if self.metric == "oscillation_rms":
+            what += f" high-passed at {self.cutoff:g} Hz"
         sig = ", ".join(_signal_name(s) for s in self.signals)
         if self.metric == "settling_time":
             band = (f"band max({self.band_fraction:g} x peak envelope of {self.band_reference}, "
@@ -454,7 +455,11 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
     exp_runs = runs.get(claim.experiment, {})
     labels = _seed_runs(claim, exp_runs) if claim.run in exp_runs else [claim.run]
     if len(labels) == 1:
-        return _metric_claim_one(claim, runs)
+        one = _metric_claim_one(claim, runs)
+        if claim.run in exp_runs and _seeded(exp_runs[claim.run]):
+            note = f"{one.note}; 1 seed" if one.note else "1 seed"
+            return dataclasses.replace(one, note=note)
+        return one
     each = [_metric_claim_one(claim, {**runs, claim.experiment: {**exp_runs,
                                                                  claim.run: exp_runs[lb]}})
             for lb in labels]
@@ -490,6 +495,12 @@ def _metric_claim(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]) -> 
         verdict = "inconclusive"
     return ClaimResult(claim, values, _median_raw(decided), verdict, note,
                        raw_note=f"medians over the {len(decided)} seeds measured")
+
+
+def _seeded(run: StoredRun) -> bool:
+    """Whether ``run``'s damper depends on a network seed (the NN): its values then say how
+    many seeds they stand for."""
+    return run.config.get("run", {}).get("damper") == "nn"
 
 
 def _median_raw(results: list[ClaimResult]) -> dict[str, tuple[float, ...]]:
@@ -669,9 +680,11 @@ def _eval_nn_best(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None, 
         return "no stable PD point within the tracking tolerance", threshold, None, math.nan
     ratio = _ratio(r.nn.vibration, best.vibration_m)
     nn_track = r.nn.joint_error <= r.tracking_limit
-    measured = (f"NN {fmt_mm(r.nn.vibration)} vs best PD {fmt_mm(best.vibration_m)} mm at "
-                f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g} (ratio {ratio:.2f}); NN joint error "
-                f"{r.nn.joint_error / r.rigid.joint_error:.2f}x rigid")
+    measured = (f"{metric_name('residual_vibration')}: NN {seeds_text(1)} "
+                f"{fmt_mm(r.nn.vibration)} vs best PD {fmt_mm(best.vibration_m)} mm at "
+                f"K_dp = {best.kdp:g}, K_dv = {best.kdv:g} (ratio {ratio:.2f}); NN "
+                f"{metric_name('joint_error')} {r.nn.joint_error / r.rigid.joint_error:.2f}x "
+                f"rigid's")
     if not r.nn.stable:
         return f"NN run {r.nn.status}", threshold, False, math.nan
     if not nn_track:
@@ -689,7 +702,8 @@ def _eval_nn_rigid(r: SweepResult, c: GridClaim) -> tuple[str, str, bool | None,
     if not r.nn.stable:
         return f"NN run {r.nn.status}", threshold, False, math.nan
     ratio = _ratio(r.nn.vibration, r.rigid.vibration)
-    measured = (f"NN {fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
+    measured = (f"{metric_name('residual_vibration')}: NN {seeds_text(1)} "
+                f"{fmt_mm(r.nn.vibration)} vs rigid {fmt_mm(r.rigid.vibration)} mm "
                 f"(ratio {ratio:.2f})")
     measured, ok = _within_noise(measured, bool(ratio <= limit), r.nn, r.rigid.vibration)
     return measured, threshold, ok, ratio
