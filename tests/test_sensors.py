@@ -201,6 +201,24 @@ def test_rope_sensors_noise_matches_the_configuration():
     assert np.allclose(v.std(axis=0), math.sqrt(1e-3**2 + qv**2 / 12), rtol=0.06)
 
 
+def test_the_readings_noise_is_the_generators_stream_six_normals_a_sample():
+    # ideal converter, no deflection: each reading is offset + std * the sample's normal,
+    # the 6 normals of a sample drawn in turn, whatever the loop reads ahead (issue 25: the
+    # loop draws them a block at a time), through reads and measure_run mixed
+    p = sensors_config(position_noise_std=1.0, velocity_noise_std=1.0, adc_bits=0,
+                       offset=[0.0, 0.0, 0.0], estimator="true")
+    s = RopeSensors.from_params(p)
+    zeros = np.zeros(3)
+    first = [s.read(zeros, zeros) for _ in range(100)]
+    middle = s.measure_run(np.zeros((50, 3)), np.zeros((50, 3)))
+    last = [s.read(zeros, zeros) for _ in range(80)]
+    got = np.vstack([np.array([np.concatenate([r.m, r.m_dot]) for r in first]),
+                     np.hstack([middle[0], middle[1]]),
+                     np.array([np.concatenate([r.m, r.m_dot]) for r in last])])
+    stream = np.random.default_rng(p.sensors.seed).standard_normal((230, 6))
+    assert np.array_equal(got, stream)
+
+
 def test_noise_off_and_ideal_adc_reads_eq6_exactly():
     p = sensors_config(position_noise_std=0.0, velocity_noise_std=0.0, adc_bits=0)
     s = RopeSensors.from_params(p)

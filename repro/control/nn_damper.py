@@ -56,6 +56,11 @@ class Network:
             i += size
         self._views = tuple(views)
         self._grad_views = tuple(grad_views)
+        # train_step's constant views: w2' and the gradient's b1, b2 slots as columns
+        self._w2t = views[2].T
+        self._gb1_col = grad_views[1].reshape(n_hidden, 1)
+        self._gb2_col = grad_views[3].reshape(n_out, 1)
+        self._tanh = activation == "tanh"
 
     # the layers' parameters: views of w; assigning one writes into w
     def _get(i: int):  # noqa: ANN202, N805 - a property factory, used in the class body only
@@ -103,23 +108,28 @@ class Network:
         """One steepest-descent step w <- w - rate (e' dPhi/dw)' at the input x, then the
         output Phi(x) of the updated net: the numbers of :meth:`output_gradient`,
         :meth:`descend` and :meth:`forward` in turn, computed into preallocated buffers (this
-        runs at every sample of a damped run)."""
+        runs at every sample of a damped run: each numpy call costs about 1 us, so the
+        gradient's pieces are written where they belong, e straight into b2's slot and dz
+        into b1's, and the outer products read those slots as columns)."""
         w1, b1, w2, b2 = self._views
         g1, gb1, g2, gb2 = self._grad_views
+        gb2[...] = e
         z = w1 @ x
         z += b1
-        h, dh = self._sigma(z)
-        dz = (w2.T @ e) * dh
-        np.multiply(dz[:, None], x, out=g1)
-        gb1[...] = dz
-        np.multiply(e[:, None], h, out=g2)
-        gb2[...] = e
+        if self._tanh:
+            h = np.tanh(z)
+            dh = 1.0 - h * h
+        else:
+            h, dh = self._sigma(z)
+        np.multiply(self._w2t @ gb2, dh, out=gb1)  # dz = (w2' e) * dh
+        np.multiply(self._gb1_col, x, out=g1)
+        np.multiply(self._gb2_col, h, out=g2)
         grad = self._grad
         np.multiply(rate, grad, out=grad)
         np.subtract(self._w, grad, out=self._w)
         z = w1 @ x
         z += b1
-        y = w2 @ self._sigma(z)[0]
+        y = w2 @ (np.tanh(z) if self._tanh else self._sigma(z)[0])
         y += b2
         return y
 
@@ -144,6 +154,13 @@ class NNDamper:
         self.sgn_delta_dot = s[rows, 3:].T
         self.reference = reference
         self.sample_time = sample_time
+        # per-run constants of step, as plain floats where step works on floats
+        self._input_scale = np.array(nn.input_scale, dtype=float)
+        self._k1 = tuple(float(v) for v in nn.k1)
+        self._k2 = tuple(float(v) for v in nn.k2)
+        self._sgn_delta = tuple(tuple(float(v) for v in row) for row in self.sgn_delta)
+        self._sgn_delta_dot = tuple(tuple(float(v) for v in row) for row in self.sgn_delta_dot)
+        self._rate = nn.eta * sample_time
         self.reset()
 
     def reset(self) -> None:
@@ -160,12 +177,18 @@ class NNDamper:
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         regulated = self.reference.vector(measurement.delta, measurement.delta_dot)
-        delta, delta_dot = regulated[:3], regulated[3:]
-        x = self.params.input_scale * regulated
-        e = self.cost_gradient_signal(delta, delta_dot)
-        y = self.net.train_step(x, e, self.params.eta * self.sample_time)
-        self._last_cost = 0.5 * float(delta @ (self.params.k1 * delta)
-                                      + delta_dot @ (self.params.k2 * delta_dot))
+        x = self._input_scale * regulated
+        # e (:meth:`cost_gradient_signal`) and the cost on plain floats: the same products
+        # and sums in numpy's order (SGN's entries are 0 and +-1, so each product is exact)
+        d0, d1, d2, v0, v1, v2 = regulated.tolist()
+        (k10, k11, k12), (k20, k21, k22) = self._k1, self._k2
+        a0, a1, a2, b0, b1, b2 = k10 * d0, k11 * d1, k12 * d2, k20 * v0, k21 * v1, k22 * v2
+        (s00, s01), (s10, s11), (s20, s21) = self._sgn_delta
+        (t00, t01), (t10, t11), (t20, t21) = self._sgn_delta_dot
+        e = np.array([(a0 * s00 + a1 * s10 + a2 * s20) + (b0 * t00 + b1 * t10 + b2 * t20),
+                      (a0 * s01 + a1 * s11 + a2 * s21) + (b0 * t01 + b1 * t11 + b2 * t21)])
+        y = self.net.train_step(x, e, self._rate)
+        self._last_cost = 0.5 * ((d0 * a0 + d1 * a1 + d2 * a2) + (v0 * b0 + v1 * b1 + v2 * b2))
         u = np.zeros(6)
         u[_DAMPED] = y
         return u

@@ -60,6 +60,8 @@ _COLLINEAR_TOL = 1e-9    # triangle area / longest side^2 below this: the sensor
 _MAX_COND = 1e12         # cond(A) above this: A is numerically singular
 _NEWTON_TOL = 1e-13      # relative step size at which Newton has converged
 _NEWTON_MAX_ITER = 30
+_NOISE_BLOCK = 64        # noise rows drawn from the generator at a time (not a parameter:
+#                          the readings are the same for any block size)
 
 
 class SensorError(ValueError):
@@ -515,6 +517,11 @@ class RopeSensors:
         self.seed = config.seed if seed is None else seed
         self.position_adc = Adc(config.adc_bits, config.position_full_scale)
         self.velocity_adc = Adc(config.adc_bits, config.velocity_full_scale)
+        # (bits, half range in codes, LSB) of each converter, for the per-sample _convert
+        self._position_codes = (config.adc_bits, 2 ** (config.adc_bits - 1) if config.adc_bits
+                                else 0, self.position_adc.step)
+        self._velocity_codes = (config.adc_bits, 2 ** (config.adc_bits - 1) if config.adc_bits
+                                else 0, self.velocity_adc.step)
         # Exact discretisation of the first-order lag 1/(tau s + 1) for a signal held over Ts.
         self._lag = 1.0 - math.exp(-2.0 * math.pi * config.velocity_filter_cutoff
                                    * self.sample_time)
@@ -534,8 +541,17 @@ class RopeSensors:
     def reset(self) -> None:
         """Restart the noise generator from the seed and clear the differentiator."""
         self._rng = np.random.default_rng(self.seed)
+        # rows of 6 normals drawn ahead from the generator, next row last (:meth:`_read1`)
+        self._noise: list[list[float]] = []
         self._previous_m: list[float] | None = None
         self._velocity = [0.0, 0.0, 0.0]
+
+    def _noise_rows(self, n: int) -> np.ndarray:
+        """The next ``n`` rows (n, 6) of the noise stream, the rows drawn ahead first: the
+        generator's stream is the same whether it is drawn 6 or 6 N normals at a time."""
+        take = min(n, len(self._noise))
+        head = np.array([self._noise.pop() for _ in range(take)], dtype=float).reshape(take, 6)
+        return np.concatenate([head, self._rng.standard_normal((n - take, 6))])
 
     def read(self, delta: Any, delta_dot: Any) -> Readings:
         """Sample the sensors at the true deflections ``delta`` (m, rad, rad) and rates."""
@@ -554,7 +570,9 @@ class RopeSensors:
         g, a, b = d
         r0, r1, r2 = rates
         isfinite = math.isfinite
-        if not (isfinite(g) and isfinite(a) and isfinite(b) and isfinite(r0)
+        # a finite sum has finite terms (a sum that overflows gets the full check)
+        if not isfinite(g + a + b + r0 + r1 + r2) and not (
+                isfinite(g) and isfinite(a) and isfinite(b) and isfinite(r0)
                 and isfinite(r1) and isfinite(r2)):
             raise SensorError(f"read: non-finite deflections {_fmt(np.array(d))}, "
                               f"{_fmt(np.array(rates))}")
@@ -562,13 +580,18 @@ class RopeSensors:
         sx, sz, off = self._sx, self._sz, self._offset
         ca, sa, sb, cb = math.cos(a), math.sin(a), math.sin(b), math.cos(b)
         ca_sb, sa_sb, ca_cb = ca * sb, sa * sb, -ca * cb
-        # One draw of 6 normals per sample (positions, then velocities), whatever is used.
-        n0, n1, n2, n3, n4, n5 = self._rng.standard_normal(6).tolist()
+        # One row of 6 normals per sample (positions, then velocities), whatever is used;
+        # drawn 64 rows at a time (one generator call a second of samples, not one a sample)
+        noise = self._noise
+        if not noise:
+            noise += self._rng.standard_normal((_NOISE_BLOCK, 6)).tolist()
+            noise.reverse()
+        n0, n1, n2, n3, n4, n5 = noise.pop()
         pos_std = c.position_noise_std
         m = self._convert([g - ca_sb * sx[0] - sa * sz[0] + off[0] + pos_std * n0,
                            g - ca_sb * sx[1] - sa * sz[1] + off[1] + pos_std * n1,
                            g - ca_sb * sx[2] - sa * sz[2] + off[2] + pos_std * n2],
-                          self.position_adc)
+                          self._position_codes)
         if c.velocity_source == "measured":
             # zdot_i = sum(J_i . rates): 0 + 1.0 r0 + J_i1 r1 + J_i2 r2, as sum() adds them
             vel_std = c.velocity_noise_std
@@ -578,7 +601,7 @@ class RopeSensors:
                  0.0 + r0 + (sa_sb * sx[1] - ca * sz[1]) * r1 + (ca_cb * sx[1]) * r2
                  + vel_std * n4,
                  0.0 + r0 + (sa_sb * sx[2] - ca * sz[2]) * r1 + (ca_cb * sx[2]) * r2
-                 + vel_std * n5], self.velocity_adc)
+                 + vel_std * n5], self._velocity_codes)
         else:
             # Backward difference (zero on the first sample: the run starts at rest), then the
             # low-pass that keeps the differentiated quantisation steps out of the controller.
@@ -592,12 +615,17 @@ class RopeSensors:
         return m, m_dot
 
     @staticmethod
-    def _convert(x: list[float], adc: Adc) -> list[float]:
-        """:meth:`Adc.convert` on three floats (same rounding: half to even)."""
-        if adc.bits == 0:
+    def _convert(x: list[float], adc: Adc | tuple[int, int, float]) -> list[float]:
+        """:meth:`Adc.convert` on three floats (same rounding: half to even); ``adc`` may be
+        the converter's (bits, half range in codes, LSB) as :meth:`__init__` keeps them."""
+        bits, half, step = ((adc.bits, 2 ** (adc.bits - 1) if adc.bits else 0, adc.step)
+                            if isinstance(adc, Adc) else adc)
+        if bits == 0:
             return x
-        half, step = 2 ** (adc.bits - 1), adc.step
-        return [min(max(round(v / step), -half), half - 1) * step for v in x]
+        low, high = -half, half - 1
+        return [min(max(round(x[0] / step), low), high) * step,
+                min(max(round(x[1] / step), low), high) * step,
+                min(max(round(x[2] / step), low), high) * step]
 
     def estimate(self, readings: Readings) -> tuple[np.ndarray, np.ndarray]:
         """(delta_hat, delta_dot_hat) by the configured estimator; ``true`` returns the truth."""
@@ -610,7 +638,9 @@ class RopeSensors:
         """:meth:`estimate` on one sample's plain floats (not for the ``true`` estimator)."""
         method = self.config.estimator
         isfinite = math.isfinite
-        if not (isfinite(m[0]) and isfinite(m[1]) and isfinite(m[2]) and isfinite(m_dot[0])
+        # a finite sum has finite terms (a sum that overflows gets the full check)
+        if not isfinite(m[0] + m[1] + m[2] + m_dot[0] + m_dot[1] + m_dot[2]) and not (
+                isfinite(m[0]) and isfinite(m[1]) and isfinite(m[2]) and isfinite(m_dot[0])
                 and isfinite(m_dot[1]) and isfinite(m_dot[2])):
             raise EstimationError(f"readings are not finite: {_fmt(np.array(m))}, "
                                   f"{_fmt(np.array(m_dot))}")
@@ -672,7 +702,7 @@ class RopeSensors:
         g, a, b = delta[:, 0], delta[:, 1], delta[:, 2]
         ca, sa, sb, cb = _map(math.cos, a), _map(math.sin, a), _map(math.sin, b), _map(math.cos, b)
         ca_sb = ca * sb
-        noise = self._rng.standard_normal((n, 6))
+        noise = self._noise_rows(n)
         z = np.empty((n, 3))
         zdot = np.empty((n, 3))
         for i in range(3):  # the order of _z1, _jac1 and read's sum
