@@ -114,6 +114,25 @@ def test_vectorised_samples_are_the_per_call_values(name, profile):
             np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * scale)
 
 
+@pytest.mark.parametrize("moves", [4, 3])
+def test_the_bench_moves_and_a_hold_sampled_at_once_are_the_per_call_values(moves):
+    """The bench's moves and a hold have ``samples`` too (issue 25: the loop evaluates its
+    references up front), the per-call numbers to the bit, -0.0 included, at the moves'
+    ends and within them."""
+    bench = bench_motion(P)
+    moving = MinimumJerkMoves(bench.start, np.array([0.1, -0.3, 0.2, 0.0, 0.5, -1.0]), 0.37,
+                              moves)
+    for traj in (bench, moving, Hold(np.array(P.arm.rest_pose))):
+        ends = np.arange(6) * getattr(traj, "move_time", 0.5)
+        t = np.r_[np.arange(800) / 64.0, np.linspace(0.0, 5.0, 1001), ends, ends - 1e-9,
+                  ends + 1e-9]
+        per_call = [np.array([getattr(traj(float(x)), f) for x in t])
+                    for f in ("theta", "theta_dot", "theta_ddot")]
+        for got, want in zip(traj.samples(t), per_call, strict=True):
+            np.testing.assert_array_equal(got, want)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+
+
 @pytest.mark.parametrize("profile, blend", [("minimum-jerk", 1 / 3), ("trapezoidal", 1 / 3),
                                             ("trapezoidal", 0.5), ("trapezoidal", 0.1)])
 def test_the_time_law_on_arrays_is_the_scalar_law_to_the_bit(profile, blend):

@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import sub
 
 import numpy as np
 
@@ -163,31 +164,48 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     sense_in_loop = senses_in_loop(controller, damper)
     step = SampleController(controller, damper, sensors, sense_in_loop)
 
+    (z0, z1, z2), (b0, b1, b2) = delta0, bound_delta
+    # m, m_dot, delta_hat, delta_dot_hat of a sample in one row (one write a sample)
+    sensed = np.zeros((rows, 12))
+    perf_counter, isfinite = time.perf_counter, math.isfinite
+    add_damper = damper is not None or disturbance is not None
+
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
-        ref = references[k]
         qs, qds = q.tolist(), qd.tolist()
-        reason = _instability(qs, qds, delta0, theta_des_lists[k], bound_delta, bound_error)
-        if reason:
-            outcome["reason"] = f"{reason} at t = {t:.4f} s"
-            for values in damper_log.values():  # the last state the damper had
-                values[k] = values[k - 1] if k > 0 else 0.0
-            return None
-        start = time.perf_counter()
+        # the bounds on plain floats; only a state outside them (or one whose sum is not
+        # finite) gets the full check, which names the reason (a finite sum has finite terms)
+        des = theta_des_lists[k]
+        if not (isfinite(sum(qs) + sum(qds)) and abs(qs[0] - z0) <= b0
+                and abs(qs[1] - z1) <= b1 and abs(qs[2] - z2) <= b2
+                and max(map(abs, map(sub, des, qs[N_BASE:]))) <= bound_error):
+            reason = _instability(qs, qds, delta0, des, bound_delta, bound_error)
+            if reason:
+                outcome["reason"] = f"{reason} at t = {t:.4f} s"
+                for values in damper_log.values():  # the last state the damper had
+                    values[k] = values[k - 1] if k > 0 else 0.0
+                return None
+        ref = references[k]
+        start = perf_counter()
         if sense_in_loop:
             readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
-            m[k], m_dot[k] = readings
             out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, qs[:N_BASE], qds[:N_BASE],
                             ref)
-            delta_hat[k], delta_dot_hat[k] = out.delta_hat, out.delta_dot_hat
+            sensed[k] = readings[0] + readings[1] + out.delta_hat + out.delta_dot_hat
         else:
             out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, None, None, ref)
         u = out.u_c
         if out.u_d is not None:
             u_d[k] = out.u_d
-        compute_time[k] = time.perf_counter() - start
+        compute_time[k] = perf_counter() - start
         u_c[k] = u
-        for key, value in step.state().items():
-            damper_log.setdefault(key, np.zeros(rows))[k] = value
+        if damper is not None:
+            for key, value in step.state().items():
+                values = damper_log.get(key)
+                if values is None:
+                    values = damper_log[key] = np.zeros(rows)
+                values[k] = value
+        if not add_damper:
+            return u  # u_d = 0 (a torque of -0.0 would read +0.0 with the zero added)
         total = u + u_d[k]
         if disturbance is not None:
             total = total + disturbance(t)
@@ -197,7 +215,10 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     n = len(log.t)
     # the last row of an unstable run was never measured: only rows with readings count
     measured = n - 1 if outcome["reason"] else n
-    if not sense_in_loop:
+    if sense_in_loop:
+        m, m_dot, delta_hat, delta_dot_hat = (np.ascontiguousarray(sensed[:, i:i + 3])
+                                              for i in range(0, 12, 3))
+    else:
         (m[:measured], m_dot[:measured], delta_hat[:measured],
          delta_dot_hat[:measured]) = sensors.measure_run(log.q[:measured, :N_BASE],
                                                          log.qd[:measured, :N_BASE])
@@ -221,13 +242,13 @@ def senses_in_loop(controller: Controller, damper: Damper | None) -> bool:
 @dataclass
 class ControlOutput:
     """What the controller side gives for one sample: u_c (6,) N m (eq. 2), u_d (6,) N m (the
-    damper's, None without a damper) and the deflection estimate it used (m, rad, rad; None
-    when nothing reads the sensors in the loop)."""
+    damper's, None without a damper) and the deflection estimate it used (3 floats each, m,
+    rad, rad and their rates; None when nothing reads the sensors in the loop)."""
 
     u_c: np.ndarray
     u_d: np.ndarray | None
-    delta_hat: np.ndarray | None
-    delta_dot_hat: np.ndarray | None
+    delta_hat: list[float] | None
+    delta_dot_hat: list[float] | None
 
 
 class SampleController:
@@ -254,8 +275,8 @@ class SampleController:
         estimator) and the reference of the sample."""
         if self.sense_in_loop:
             estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
-            estimate, rate_estimate = np.array(estimate), np.array(rate_estimate)
-            meas = SampledMeasurement(t, theta, theta_dot, estimate, rate_estimate)
+            meas = SampledMeasurement(t, theta, theta_dot, np.array(estimate),
+                                      np.array(rate_estimate))
         else:
             estimate = rate_estimate = None
             meas = SampledMeasurement(t, theta, theta_dot, self._zeros3, self._zeros3)
@@ -284,7 +305,7 @@ def _damper_output(u_d: object, t: float) -> np.ndarray:
         if u.shape != (6,):
             raise ValueError(f"damper step returned shape {u.shape} at t = {t:.4f} s, "
                              f"expected (6,) N m")
-    if not math.isfinite(float(u.sum())):
+    if not math.isfinite(sum(u.tolist())):  # numpy's sum() costs more on 6 numbers
         raise ValueError(f"damper step returned a non-finite torque at t = {t:.4f} s: "
                          f"{u.tolist()}")
     return u

@@ -211,6 +211,13 @@ class Hold:
         z = np.zeros(6)
         return Reference(np.array(self.theta, dtype=float), z, z)
 
+    def samples(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """theta (rad), theta_dot, theta_ddot (zero) at ``times`` (s), each (N, 6)."""
+        n = len(np.atleast_1d(times))
+        theta = np.empty((n, 6))
+        theta[:] = np.asarray(self.theta, dtype=float)
+        return theta, np.zeros((n, 6)), np.zeros((n, 6))
+
     @property
     def motion_time(self) -> float:
         """No motion: 0 s."""
@@ -241,6 +248,26 @@ class MinimumJerkMoves:
         theta = origin + sign * value * self.move
         return Reference(theta, sign * ds / self.move_time * self.move,
                          sign * dds / self.move_time**2 * self.move)
+
+    def samples(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """theta (rad), theta_dot (rad/s), theta_ddot (rad/s^2) at ``times`` (s), each (N, 6):
+        the numbers of calling the moves at every time (the same operations in the same
+        order, elementwise), vectorised."""
+        times = np.atleast_1d(np.asarray(times, dtype=float))
+        k = np.floor_divide(times, self.move_time)  # Python's t // move_time
+        held = k >= self.moves
+        odd = k % 2 == 1
+        s = (times - k * self.move_time) / self.move_time
+        value, ds, dds = time_law_many("minimum-jerk")(s)
+        sign = np.where(odd, -1.0, 1.0)
+        origin = np.where(odd[:, None], self.start + self.move, self.start)
+        theta = origin + (sign * value)[:, None] * self.move
+        theta_dot = (sign * ds / self.move_time)[:, None] * self.move
+        theta_ddot = (sign * dds / self.move_time**2)[:, None] * self.move
+        theta[held] = self.start + self.move if self.moves % 2 else self.start
+        theta_dot[held] = 0.0
+        theta_ddot[held] = 0.0
+        return theta, theta_dot, theta_ddot
 
     @property
     def motion_time(self) -> float:
