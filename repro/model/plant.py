@@ -531,8 +531,10 @@ class ExudynPlant:
         if np.any(t.armature != 0.0):
             # the rotors' reflected inertia: a constant diagonal mass matrix on the tree's own
             # coordinates, added by Exudyn to the tree's M(q)
+            # (stored sparse: its 9 entries, not 81; the same numbers, about 1 % less time
+            # a step, issue 25)
             armature = exu.MatrixContainer()
-            armature.SetWithDenseMatrix(np.diag(t.armature), useDenseMatrix=True)
+            armature.SetWithDenseMatrix(np.diag(t.armature), useDenseMatrix=False)
             mbs.AddObject(items.ObjectGenericODE2(nodeNumbers=[self._node],
                                                   massMatrix=armature))
         # the symbolic friction laws: kept alive with the plant (Exudyn evaluates their
@@ -600,17 +602,23 @@ class ExudynPlant:
         coord_t = exu.OutputVariableType.Coordinates_t
         state = {"stopped": False}
 
+        arm_force = force[N_BASE:]  # the arm joints' entries (a locked arm has none)
+        set_parameter = mbs.SetObjectParameter
+
         def sample(k: int, q: np.ndarray, qd: np.ndarray) -> bool:
             q_log[k], qd_log[k] = q, qd
-            requested = on_sample(k, k * ts, q_log[k], qd_log[k])
+            requested = on_sample(k, k * ts, q, qd)
             if requested is None:
                 state["stopped"] = True
                 return False
-            u = np.minimum(np.maximum(requested, low), limit)  # np.clip without its overhead
-            u_log[k] = u
-            if n > N_BASE:  # a locked-arm tree has no arm joints to drive
-                force[N_BASE:] = u
-                mbs.SetObjectParameter(tree_obj, "jointForceVector", force)
+            if n > N_BASE:
+                # saturated into the force vector: np.clip's numbers without its overhead
+                np.maximum(requested, low, out=arm_force)
+                np.minimum(arm_force, limit, out=arm_force)
+                u_log[k] = arm_force
+                set_parameter(tree_obj, "jointForceVector", force.tolist())
+            else:  # a locked-arm tree has no arm joints to drive
+                u_log[k] = np.minimum(np.maximum(requested, low), limit)
             return True
 
         h = ts / substeps
@@ -634,25 +642,37 @@ class ExudynPlant:
         solver = (exu.MainSolverImplicitSecondOrder() if self._solver_type
                   == exu.DynamicSolverType.GeneralizedAlpha else exu.MainSolverExplicit())
         solver.InitializeSolver(mbs, s)
+        # the solver's iteration settings (a reference: setting its end time here sets the
+        # solver's) and its step method, looked up once
+        iteration, solve_steps = solver.it, solver.SolveSteps
+        # the state: the system's coordinates are the tree node's (the only node with any),
+        # read without the node output's lookup
+        system = mbs.systemData
+        if system.ODE2Size() == n:
+            get_q, get_qd = system.GetODE2Coordinates, system.GetODE2Coordinates_t
+        else:  # pragma: no cover - a system with other coordinates
+            def get_q() -> np.ndarray:
+                return mbs.GetNodeOutput(node, coord)
+
+            def get_qd() -> np.ndarray:
+                return mbs.GetNodeOutput(node, coord_t)
         try:
             for k in range(n_samples):
-                if not sample(k, mbs.GetNodeOutput(node, coord),
-                              mbs.GetNodeOutput(node, coord_t)):
+                if not sample(k, get_q(), get_qd()):
                     # the log ends with the stopping sample (its torque row stays zero)
                     return SampleLog(t=t_log[:k + 1], q=q_log[:k + 1], qd=qd_log[:k + 1],
                                      u=u_log[:k + 1])
                 # SolveSteps goes on from where the last call ended, at the step size fixed by
                 # InitializeSolver: only its end is set (the runs are the same to the bit as
                 # with it.startTime set too, and the tests count the steps per sample)
-                solver.it.endTime = (k + 1) * ts
-                solver.SolveSteps(mbs, s)
+                iteration.endTime = (k + 1) * ts
+                solve_steps(mbs, s)
         finally:
             solver.FinalizeSolver(mbs, s)
             if on_step is not None:
                 mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
         # the final state: sample it without applying its torque
-        sample(n_samples, np.array(mbs.GetNodeOutput(node, coord)),
-               np.array(mbs.GetNodeOutput(node, coord_t)))
+        sample(n_samples, np.array(get_q()), np.array(get_qd()))
         if state["stopped"]:
             u_log[n_samples] = 0.0
         return SampleLog(t=t_log, q=q_log, qd=qd_log, u=u_log)
