@@ -57,11 +57,10 @@ class DeflectionReference:
         if self._zero is None:
             # the sensors are zeroed at the initial rest: the static sag is not vibration
             self._zero = np.concatenate([delta, np.zeros(3)])
-            self._prev = x
+            self._prev = x.copy()  # x itself is written in place below
         if self.mode == "initial-rest":
-            y = x - self._zero
-        else:
-            self._out = self._a * (self._out + x - self._prev)
-            self._prev = x
-            y = self._out
-        return y * self._scale6
+            np.subtract(x, self._zero, out=x)  # x is this call's own array: no copies
+            return np.multiply(x, self._scale6, out=x)
+        self._out = self._a * (self._out + x - self._prev)
+        self._prev = x
+        return self._out * self._scale6

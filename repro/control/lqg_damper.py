@@ -45,6 +45,7 @@ class LQGDamper:
         # per sample: x_c = phi x_p + M y, u = -K x_c, x_p = (A - B K) x_c
         self._phi = np.eye(n) - self.kalman_gain @ self.c
         self._a_bk = self.a - self.b @ self.gain
+        self._minus_gain = -self.gain  # (-K) x: the signs of its zeros as -K @ x gives them
         self._joints = list(INPUT_JOINTS)
         self.reset()
 
@@ -67,9 +68,10 @@ class LQGDamper:
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         y = self.reference.vector(measurement.delta, measurement.delta_dot)
-        x = self._phi @ self._x_pred + self.kalman_gain @ y   # update with y[k]
-        v = -self.gain @ x                                  # u_d[k], held to t_k+1
-        self._x_pred = self._a_bk @ x                       # predict x_hat[k+1|k]
+        # (ndarray.dot: matmul's BLAS calls and numbers at less overhead)
+        x = self._phi.dot(self._x_pred) + self.kalman_gain.dot(y)  # update with y[k]
+        v = self._minus_gain.dot(x)          # u_d[k] = (-K) x, held to t_k+1
+        self._x_pred = self._a_bk.dot(x)     # predict x_hat[k+1|k]
         self._x_hat = x
         u = np.zeros(6)
         u[self._joints] = v

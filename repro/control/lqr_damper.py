@@ -23,6 +23,9 @@ INPUT_JOINTS = (1, 2)
 STATE = ("gamma", "alpha", "beta", *(f"e{j}" for j in range(1, 7)),
          "gamma_dot", "alpha_dot", "beta_dot", *(f"e_dot{j}" for j in range(1, 7)))
 N_STATE = len(STATE)
+# the input joints as a slice (a slice costs less than a fancy index at every sample)
+_INPUTS = slice(INPUT_JOINTS[0], INPUT_JOINTS[-1] + 1)
+assert tuple(range(6)[_INPUTS]) == INPUT_JOINTS
 
 
 class LQRDamper:
@@ -34,6 +37,7 @@ class LQRDamper:
             raise ValueError(f"LQR gain must be {len(INPUT_JOINTS)}x{N_STATE}, got "
                              f"{self.gain.shape}")
         self.reference = reference
+        self._minus_gain = -self.gain
         self.reset()
 
     def reset(self) -> None:
@@ -48,7 +52,9 @@ class LQRDamper:
         e_dot = np.asarray(reference.theta_dot) - measurement.theta_dot
         z = np.concatenate([delta, e - self._e0, delta_dot, e_dot])
         u = np.zeros(6)
-        u[list(INPUT_JOINTS)] = -self.gain @ z
+        # (-gain) @ z as before (its zeros keep their signs), by ndarray.dot: matmul's BLAS
+        # call and numbers at less overhead
+        u[_INPUTS] = self._minus_gain.dot(z)
         return u
 
     def state(self) -> dict[str, float]:

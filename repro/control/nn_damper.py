@@ -102,7 +102,7 @@ class Network:
     def weight_norm(self) -> float:
         """|w|, Euclidean: sqrt(w . w), what np.linalg.norm computes for a vector, without its
         argument handling (this is logged at every sample)."""
-        return math.sqrt(float(self._w @ self._w))
+        return math.sqrt(float(self._w.dot(self._w)))
 
     def train_step(self, x: np.ndarray, e: np.ndarray, rate: float) -> np.ndarray:
         """One steepest-descent step w <- w - rate (e' dPhi/dw)' at the input x, then the
@@ -114,22 +114,22 @@ class Network:
         w1, b1, w2, b2 = self._views
         g1, gb1, g2, gb2 = self._grad_views
         gb2[...] = e
-        z = w1 @ x
+        z = w1.dot(x)  # ndarray.dot: matmul's BLAS call and numbers at half its overhead
         z += b1
         if self._tanh:
             h = np.tanh(z)
             dh = 1.0 - h * h
         else:
             h, dh = self._sigma(z)
-        np.multiply(self._w2t @ gb2, dh, out=gb1)  # dz = (w2' e) * dh
+        np.multiply(self._w2t.dot(gb2), dh, out=gb1)  # dz = (w2' e) * dh
         np.multiply(self._gb1_col, x, out=g1)
         np.multiply(self._gb2_col, h, out=g2)
         grad = self._grad
         np.multiply(rate, grad, out=grad)
         np.subtract(self._w, grad, out=self._w)
-        z = w1 @ x
+        z = w1.dot(x)
         z += b1
-        y = w2 @ (np.tanh(z) if self._tanh else self._sigma(z)[0])
+        y = w2.dot(np.tanh(z) if self._tanh else self._sigma(z)[0])
         y += b2
         return y
 

@@ -27,7 +27,7 @@ class PDDamper:
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         y = self.reference.vector(measurement.delta, measurement.delta_dot)
-        return self.sign_matrix @ (self._gains * y)
+        return self.sign_matrix.dot(self._gains * y)  # matmul's numbers, less overhead
 
     def state(self) -> dict[str, float]:
         return {}

@@ -46,7 +46,7 @@ class SOFDamper:
         self.reference.reset()
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
-        return self._full @ self.reference.vector(measurement.delta, measurement.delta_dot)
+        return self._full.dot(self.reference.vector(measurement.delta, measurement.delta_dot))
 
     def state(self) -> dict[str, float]:
         return {}
