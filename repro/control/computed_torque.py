@@ -37,8 +37,13 @@ class ComputedTorque:
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         """u_c (6,) in N m."""
-        e = reference.theta - measurement.theta
-        e_dot = reference.theta_dot - measurement.theta_dot
-        v = reference.theta_ddot + self.kv * e_dot + self.kp * e
+        # v = theta_dd_des + Kv E_dot + Kp E in that order, each step into this call's own
+        # two arrays (no temporaries: this runs at every sample)
+        e = np.subtract(reference.theta, measurement.theta)
+        v = np.subtract(reference.theta_dot, measurement.theta_dot)
+        np.multiply(self.kv, v, out=v)
+        np.add(reference.theta_ddot, v, out=v)
+        np.multiply(self.kp, e, out=e)
+        np.add(v, e, out=v)
         return inverse_dynamics(self.model, np.asarray(measurement.theta, dtype=float),
                                 np.asarray(measurement.theta_dot, dtype=float), v)

@@ -264,7 +264,8 @@ def inverse_dynamics(model: ArmModel, q: np.ndarray, qd: np.ndarray,
                      qdd: np.ndarray) -> np.ndarray:
     """:func:`rnea` without the argument checks, for the controller's per-sample call: ``q``,
     ``qd``, ``qdd`` must be float arrays of shape (6,)."""
-    tau = pin.rnea(model._pin, model._data, q, qd, qdd) + model.viscous * qd
+    tau = pin.rnea(model._pin, model._data, q, qd, qdd)
+    tau += model.viscous * qd  # rnea's array is ours to add into
     if model.coulomb_compensation:
         tau += regularised_coulomb(model.coulomb, model.friction_zone, qd)
     return tau
