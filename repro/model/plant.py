@@ -590,8 +590,10 @@ class ExudynPlant:
         ts = self.sample_time
         n = self.n
         t_log = np.arange(n_samples + 1) * ts
-        q_log = np.empty((n_samples + 1, n))
-        qd_log = np.empty((n_samples + 1, n))
+        # the sampled states as the fresh arrays Exudyn returns, stacked after the run (an
+        # append costs less than a row write)
+        q_rows: list[np.ndarray] = []
+        qd_rows: list[np.ndarray] = []
         u_log = np.zeros((n_samples + 1, N_ARM))
         force = np.zeros(n)
         limit = self.torque_limit
@@ -606,7 +608,8 @@ class ExudynPlant:
         set_parameter = mbs.SetObjectParameter
 
         def sample(k: int, q: np.ndarray, qd: np.ndarray) -> bool:
-            q_log[k], qd_log[k] = q, qd
+            q_rows.append(q)
+            qd_rows.append(qd)
             requested = on_sample(k, k * ts, q, qd)
             if requested is None:
                 state["stopped"] = True
@@ -660,8 +663,8 @@ class ExudynPlant:
             for k in range(n_samples):
                 if not sample(k, get_q(), get_qd()):
                     # the log ends with the stopping sample (its torque row stays zero)
-                    return SampleLog(t=t_log[:k + 1], q=q_log[:k + 1], qd=qd_log[:k + 1],
-                                     u=u_log[:k + 1])
+                    return SampleLog(t=t_log[:k + 1], q=_stack(q_rows, n),
+                                     qd=_stack(qd_rows, n), u=u_log[:k + 1])
                 # SolveSteps goes on from where the last call ended, at the step size fixed by
                 # InitializeSolver: only its end is set (the runs are the same to the bit as
                 # with it.startTime set too, and the tests count the steps per sample)
@@ -675,7 +678,7 @@ class ExudynPlant:
         sample(n_samples, np.array(get_q()), np.array(get_qd()))
         if state["stopped"]:
             u_log[n_samples] = 0.0
-        return SampleLog(t=t_log, q=q_log, qd=qd_log, u=u_log)
+        return SampleLog(t=t_log, q=_stack(q_rows, n), qd=_stack(qd_rows, n), u=u_log)
 
     def mass_matrix_and_forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray,
                                                                              np.ndarray]:
@@ -714,6 +717,11 @@ class ExudynPlant:
         mbs.Assemble()
         mbs.systemData.SetODE2Coordinates(list(q), exu.ConfigurationType.Current)
         return np.array(mbs.GetSensorValues(sensor))
+
+
+def _stack(rows: list[np.ndarray], n: int) -> np.ndarray:
+    """The sampled states (each (n,)) as one float array (len(rows), n)."""
+    return np.array(rows, dtype=float).reshape(len(rows), n)
 
 
 def platform_point_local(sx: float, sz: float) -> np.ndarray:
