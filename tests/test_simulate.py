@@ -158,3 +158,22 @@ def test_bench_ceiling_replays_the_loop_exactly(params, case):
     assert result.replay_max_difference == 0.0
     assert len(result.replay_cpu_times) == 2
     assert result.plant_real_time_factor > 0 and 0 < result.loop_share_of_ceiling
+
+
+def test_a_measurement_made_by_of_is_the_dataclass_s():
+    """SampledMeasurement.of (the loop's cheaper constructor) gives the dataclass's object:
+    equal, frozen, pickled alike (a contained damper receives it pickled)."""
+    import dataclasses
+    import pickle
+
+    from repro.model.signals import SampledMeasurement
+
+    args = (0.25, np.arange(6.0), -np.arange(6.0), np.ones(3), np.full(3, 2.0))
+    fast, made = SampledMeasurement.of(*args), SampledMeasurement(*args)
+    for f in dataclasses.fields(SampledMeasurement):
+        assert getattr(fast, f.name) is getattr(made, f.name)
+    assert repr(fast) == repr(made)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.t = 1.0
+    again = pickle.loads(pickle.dumps(fast))
+    assert repr(again) == repr(made) and type(again) is SampledMeasurement

@@ -275,11 +275,11 @@ class SampleController:
         estimator) and the reference of the sample."""
         if self.sense_in_loop:
             estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
-            meas = SampledMeasurement(t, theta, theta_dot, np.array(estimate),
-                                      np.array(rate_estimate))
+            meas = SampledMeasurement.of(t, theta, theta_dot, np.array(estimate),
+                                         np.array(rate_estimate))
         else:
             estimate = rate_estimate = None
-            meas = SampledMeasurement(t, theta, theta_dot, self._zeros3, self._zeros3)
+            meas = SampledMeasurement.of(t, theta, theta_dot, self._zeros3, self._zeros3)
         u = self.controller.step(meas, ref)
         u_d = (_damper_output(self.damper.step(meas, ref), t) if self.damper is not None
                else None)

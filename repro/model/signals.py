@@ -23,6 +23,17 @@ class SampledMeasurement:
     delta: np.ndarray = field(default_factory=lambda: np.zeros(3))
     delta_dot: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    @classmethod
+    def of(cls, t: float, theta: np.ndarray, theta_dot: np.ndarray, delta: np.ndarray,
+           delta_dot: np.ndarray) -> SampledMeasurement:
+        """The measurement ``cls(t, theta, theta_dot, delta, delta_dot)`` (equal to it, as
+        frozen), made at half the cost: the frozen dataclass's ``__init__`` sets each field
+        through ``object.__setattr__``, and the loop makes one a sample."""
+        m = object.__new__(cls)
+        m.__dict__.update(t=t, theta=theta, theta_dot=theta_dot, delta=delta,
+                          delta_dot=delta_dot)
+        return m
+
 
 @dataclass(frozen=True)
 class Reference:
