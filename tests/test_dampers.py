@@ -260,3 +260,31 @@ def test_a_remembered_identification_is_resolved_without_pulsing_again(params, t
     other = params.replace(**{"platform.mass": params.platform.mass * 1.1})
     with pytest.raises(AssertionError, match="identified again"):
         fresh.matrix(other)
+
+
+@pytest.mark.parametrize("mode", ["initial-rest", "high-pass"])
+@pytest.mark.parametrize("units", ["SI", "mm-mrad", "cm-deg"])
+def test_deflection_reference_is_the_numpy_recursion_to_the_bit(mode, units):
+    """The reference's plain-float arithmetic (issue 25) gives numpy's elementwise numbers:
+    [delta; delta_dot] - zero times the scale, or the high-pass y = a ((y + x) - x_prev), for
+    arrays and for lists alike."""
+    from repro.control.deflection import UNIT_SCALE, DeflectionReference
+
+    rng = np.random.default_rng(5)
+    rows = rng.normal(0.0, 1e-3, (200, 6))
+    rows[7] = -0.0
+    ref = DeflectionReference(mode, 0.5, 1 / 64, units)
+    listed = DeflectionReference(mode, 0.5, 1 / 64, units)
+    scale = np.concatenate([UNIT_SCALE[units]] * 2)
+    a = ref._a
+    zero, prev, out = np.concatenate([rows[0, :3], np.zeros(3)]), rows[0], np.zeros(6)
+    for x in rows:
+        if mode == "initial-rest":
+            want = (x - zero) * scale
+        else:
+            out = a * (out + x - prev)
+            prev = x
+            want = out * scale
+        got = ref.vector(x[:3].copy(), x[3:].copy())
+        assert got.tobytes() == want.tobytes()
+        assert listed.vector(list(x[:3]), list(x[3:])).tobytes() == want.tobytes()

@@ -53,6 +53,10 @@ def _configs(duration: float) -> dict[str, dict[str, Any]]:
                                             "sensors.velocity_noise_std": 0.0,
                                             "sensors.adc_bits": 0}),
         "nn-highpass": ({"damper": "nn"}, {"damper.deflection_reference": "high-pass"}),
+        "nn-cm-deg": ({"damper": "nn"}, {"damper.delta_units": "cm-deg"}),
+        "nn-initial-rest": ({"damper": "nn"}, {"damper.deflection_reference": "initial-rest",
+                                               "damper.delta_units": "mm-mrad"}),
+        "pd-mm-mrad": ({"damper": "pd", "kdp": 8.0, "kdv": 2.0}, {"damper.delta_units": "mm-mrad"}),
         "rigid-newton": ({"damper": "none"}, {"sensors.estimator": "newton"}),
         # stopped early by a tight bound: the loop's "unstable" path
         "pd-unstable": ({"damper": "pd", "kdp": 8.0}, {"simulation.unstable_joint_error": 0.02}),
