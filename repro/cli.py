@@ -54,20 +54,23 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
     """Validate a parameter FILE (default experiments/base.toml) and print every resolved
     parameter with its value, unit and source."""
     from repro.model.params import read_toml
+    from repro.pipeline import design_warnings
     from repro.runs.experiment import check_file, foreign_code_lines, load_experiment
 
     p = check_file(file)
     # the foreign code the file's runs execute (issue 23); beside the JSON, never in it
     foreign = (foreign_code_lines(load_experiment(file))
                if file is not None and "runs" in read_toml(file) else [])
+    # a designed duration that no longer meets its rule after an edit (issue 24)
+    warned = design_warnings(p)
     if as_json:
         click.echo(p.to_json())
-        for line in foreign:
+        for line in foreign + warned:
             click.echo(line, err=True)
         return
     rows = p.rows()
     click.echo(format_table(rows, ["name", "value", "unit", "source"]))
-    for line in foreign:
+    for line in foreign + warned:
         click.echo(line)
 
 

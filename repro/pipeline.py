@@ -1,22 +1,33 @@
 """The whole reproduction as one library call, :func:`reproduce` (what ``repro reproduce`` and
-``make reproduce`` run): the plant's summary, the sign identification, the sensor-placement
-study, every experiment, Figs. 6-10, the paper's claims, the PD gain sweep, the robustness Monte
-Carlo, the contest between dampers, the units study of the PD gains (the
-sensitivity map on request) and REPORT.md.
+``make reproduce`` run), walking a declared table of stages, :data:`STAGES`: the sign
+identification, the sensor-placement study, every experiment, the excitation study, the
+paper's claims, the PD gain sweep, the robustness Monte Carlo, the contest between dampers, the
+units study of the PD gains (the sensitivity map on request), Figs. 6-10, the animation and
+REPORT.md. ``repro status`` walks the same table without computing (``dry_run``).
 
-Stored runs are reused (:mod:`repro.runs.store`). A study's outputs are reused while a stamp
-``<data_dir>/<study>.key`` records the hash of everything the study reads (:func:`study_inputs`:
-the parameter set, the study's own files, the claims file and the package's code) and its
-outputs exist; ``force`` recomputes everything. The figures, the claims and the report are
-stamped the same way, their stamps also holding the keys of the stored runs they read (and the
-report's the other studies' stamps): when nothing changed, a warm run only computes the run keys
-and prints the recorded results again.
+A :class:`Stage` names what it reads and writes: its own files, the parameters it reads
+(``reads``: e.g. every group but ``trajectories`` and, of that group, only the entries the
+motions it runs read, :func:`repro.loop.trajectories.trajectory_reads`), the experiments'
+stored runs it reads (their keys), the stages it waits for (``needs``), its outputs and the
+function that writes them. Its outputs are reused while a stamp ``<data_dir>/<name>.key``
+records the hash of those inputs and the package's code (:func:`stage_inputs`) and the
+outputs hold the bytes recorded; ``force`` recomputes everything. So an edit of one number
+reruns the stages that read it: ``trajectories.t2_radius`` the T2 runs (the others are stored
+under unchanged keys, :func:`repro.runs.experiment.run_config`), the studies that run T2 and
+what reads them (the figures, the claims, the report), not the T1-only studies.
+
+The walk: before each stage's turn, every stage whose ``needs`` are done is decided (current
+or stale); a stale stage that prints and simulates nothing (``side``) starts then as the
+executor's side job, and a stale stage's points known up front (``prefetch``) are handed to
+the executor's workers then, so that they compute later studies' points while this process
+writes the earlier ones' tables. Adding a stage is one entry of :data:`STAGES`.
 """
 
 from __future__ import annotations
 
+import json
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,322 +52,166 @@ class Reproduction:
     claims_total: int = 0
     timings: dict[str, float] = field(default_factory=dict)  # s, wall time of each study run
     stale: dict[str, str] = field(default_factory=dict)  # dry run: stale stage -> why
+    rerun: list[str] = field(default_factory=list)  # the stages run (not reused)
+    runs_computed: int = 0  # the experiments' runs computed (not stored before)
+    warnings: list[str] = field(default_factory=list)  # design rules no longer met
 
 
-def study_inputs(name: str, params: Params, files: Sequence[Path] = ()) -> dict[str, Any]:
-    """What a study's outputs depend on: the parameter set, the contents of ``files`` (the
-    study's own file, the claims file, ...) and every source file of the package (a study's
-    own code decides its tables as much as the simulation's does)."""
+def study_inputs(name: str, params: Params | Mapping[str, Any],
+                 files: Sequence[Path] = ()) -> dict[str, Any]:
+    """What a study's outputs depend on: the parameters it reads (a :class:`Params`: all of
+    them; or a mapping, e.g. :func:`reads_without_trajectories`), the contents of ``files``
+    (the study's own file, the claims file, ...) and every source file of the package (a
+    study's own code decides its tables as much as the simulation's does)."""
     import hashlib
 
     def digest(path: Path) -> str:
         return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
-    return {"study": name, "params": params.to_dict(),
+    values = params.to_dict() if isinstance(params, Params) else dict(params)
+    return {"study": name, "params": values,
             "files": {Path(f).name: digest(f) for f in files}, "code": source_version()}
 
 
-def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
-              report: str | Path = "REPORT.md", executor: Executor | None = None, *,
-              force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
-              echo: Echo = print,
-              progress: Progress | None = None,
-              every_experiment_file: bool = False, dry_run: bool = False) -> Reproduction:
-    """Run everything (see the module docstring); print what happens through ``echo``;
-    ``progress(label)`` gives the progress callback of a batch of runs (None: silent);
-    ``retry_failed`` recomputes the experiments' runs stored as failed; the experiments run
-    are the declared ones (``PIPELINE_EXPERIMENTS``), with ``every_experiment_file`` also any
-    other experiment file in ``experiments/``. ``dry_run`` (``repro status``): compute
-    nothing and write nothing, say for each stage whether it is up to date and why not
-    (``Reproduction.stale``), and how many of the experiments' runs are stored."""
-    from repro.analysis.claims import CLAIMS_FILE as claims_file
-    from repro.runs.experiment import (
-        load_experiment,
-        pipeline_experiment_names,
-        run_experiments,
-    )
-    from repro.studies.cache import current_record, mark_current, read_record, stale_reason
-
-    data_dir, fig_dir = Path(data_dir), Path(fig_dir)
-    executor = executor if executor is not None else SerialExecutor()
-    progress = progress or (lambda label: None)
-    store = RunStore(data_dir)
-    params = load_params()
-    out = Reproduction()
-
-    if not dry_run:
-        echo("== plant ==")
-        echo(plant_text(params))
-
-    def stage(name: str, files: Sequence[Path], outputs: Sequence[Path] = (),
-              extra: dict[str, Any] | None = None) -> _Stage:
-        """A study's stamp: what it reads (``study_inputs`` and ``extra``, e.g. the keys of the
-        runs it reads) and, unless ``force``, the stamp's record if that is current."""
-        inputs = {**study_inputs(name, params, files), **(extra or {})}
-        stamp = data_dir / f"{name}.key"
-        if dry_run:  # the same decision, in words, with no warning
-            why = stale_reason(stamp, inputs, outputs)
-            return _Stage(name, stamp, inputs, list(outputs),
-                          read_record(stamp) if why is None else None, why)
-        return _Stage(name, stamp, inputs, list(outputs),
-                      None if force else current_record(stamp, inputs, outputs))
-
-    def study(title: str, name: str, files: Sequence[Path], outputs: Sequence[Path],
-              run: Callable[[Echo], list[Path]], extra: dict[str, Any] | None = None,
-              facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
-        return run_stage(title, stage(name, files, outputs, extra), run, facts)
-
-    def run_stage(title: str, st: _Stage, run: Callable[[Echo], list[Path]],
-                  facts: Callable[[], dict[str, Any]] | None = None) -> dict[str, Any]:
-        """Run ``run(echo)`` unless the stage's stamp is current (then print what it printed).
-        Returns the study's ``facts`` (recorded with the stamp)."""
-        if dry_run:
-            if st.record is not None:
-                echo(f"up to date  {title}")
-                stamps[st.name] = st.record.fingerprint
-                return st.record.facts
-            echo(f"stale       {title}: {st.reason}")
-            out.stale[st.name] = st.reason or "stale"
-            stamps[st.name] = "stale"
-            return {}
-        echo(f"\n== {title} ==")
-        if st.record is not None:
-            for line in st.record.summary:
-                echo(line)
-            echo(f"up to date: {', '.join(st.record.outputs or map(str, st.outputs))} "
-                 f"(--force recomputes)")
-            out.reused.append(st.name)
-            stamps[st.name] = st.record.fingerprint
-            return st.record.facts
-        printed: list[str] = []
-
-        def tee(line: str) -> None:
-            printed.append(line)
-            echo(line)
-
-        start = time.perf_counter()
-        written = run(tee)
-        found = facts() if facts is not None else {}
-        stamps[st.name] = mark_current(st.stamp, st.inputs, written, printed, found)
-        out.written.extend(written)
-        out.timings[st.name] = time.perf_counter() - start
-        echo("wrote " + ", ".join(str(p) for p in written)
-             + f" ({out.timings[st.name]:.1f} s)")
-        return found
-
-    def beside(st: _Stage, job: Callable[..., list[Path]],
-               *args: Any) -> Callable[[Echo], list[Path]]:
-        """The ``run`` of a study that prints nothing and simulates nothing: if it is stale,
-        ``job(*args)`` starts now as the executor's side job (on a worker of its own, while
-        this process goes on), and the study's turn waits for its files."""
-        if st.record is not None or dry_run:
-            return lambda say: job(*args)  # not called: the study is reused (or a dry run)
-        future = executor.side_job(job, *args)
-        return lambda say: future.result()
-
-    stamps: dict[str, str] = {}
-    placement = stage("placement", [BASE_FILE], [data_dir / "placement.csv",
-                                                 data_dir / "placement.txt",
-                                                 fig_dir / "placement.png"])
-    placement_run = beside(placement, _placement_study, params, data_dir, fig_dir)
-    study("sign matrix (eq. 14), identified", "sign_matrix", [BASE_FILE],
-          [data_dir / "sign_matrix.json", fig_dir / "sign_identification.png"],
-          lambda say: _sign_study(params, store, data_dir, fig_dir, say))
-    from repro.studies.excitation import EXCITATION_FILE, TABLE_NAME
-
-    sweep_file = EXPERIMENTS_DIR / "sweep.toml"
-    units_file = EXPERIMENTS_DIR / "units.toml"
-    excitation = stage("excitation", [EXCITATION_FILE],
-                       [data_dir / TABLE_NAME, fig_dir / "excitation.png"])
-    sweep = stage("sweep_pd", [sweep_file, claims_file],
-                  [data_dir / "sweep_pd_T1-fast.csv", fig_dir / "sweep_pd_T1-fast.png"])
-    from repro.studies import contest as contest_study
-
-    contest = stage("contest", [contest_study.CONTEST_FILE, claims_file],
-                    [data_dir / contest_study.POINTS_TABLE,
-                     data_dir / contest_study.GRIDS_TABLE,
-                     data_dir / contest_study.READINGS_TABLE,
-                     data_dir / contest_study.TRANSFER_TABLE,
-                     data_dir / contest_study.CLAIMS_TABLE,
-                     data_dir / contest_study.MOTIONS_TABLE,
-                     data_dir / contest_study.ROBUSTNESS_TABLE, fig_dir / "contest.png"])
-    units = stage("units", [units_file, claims_file, EXPERIMENTS_DIR / "fig7.toml",
-                            EXPERIMENTS_DIR / "fig9.toml"],
-                  [data_dir / "units_study.csv", fig_dir / "units_study.png"])
-    experiments = [load_experiment(n)
-                   for n in pipeline_experiment_names(every_experiment_file)]
-    # Every point whose config is known now (they need the sign matrix just identified) is
-    # handed to the pool at once: its workers compute the later studies' points while this
-    # process writes the studies' tables and figures, and each study then takes its results
-    # (nothing changes with -j 1 or on Dask)
-    ahead = 0 if dry_run else _prefetch(
-        experiments, [st for st in (excitation, sweep, contest, units) if st.record is None],
-        store, executor, force)
-
-    run_stage("sensor placement (section IV.A)", placement, placement_run)
-
-    experiment_files = [e.path for e in experiments]
-    if dry_run:
-        stored = _stored_keys_dry(experiments, store, "sign_matrix" in out.stale, echo)
-    else:
-        echo("\n== experiments ==")
-        if ahead:
-            echo(f"{ahead} points of this and later studies handed to the workers at once")
-        runs = run_experiments(experiments, store, executor, force=force,
-                               retry_failed=retry_failed, progress=progress("experiments"))
-        echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
-             f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
-        # what the figures, the claims and the report read: the experiments' stored runs,
-        # each named by its key (its config and the simulation code), and their files
-        stored = {"runs": sorted(f"{label}={run.key}" for label, run in runs.runs.items())}
-
-    # Figs. 6-10 and the animation read only stored runs and print nothing: they are drawn
-    # on the side worker while this process goes on with the studies, and their turns come
-    # before the report's (with -j 1 or on Dask they are drawn then, in this process)
-    figures = stage("figures", [BASE_FILE, *experiment_files], [], stored)
-    figures_run = beside(figures, _figures, params, store, fig_dir)
-    animation = stage("animation", [BASE_FILE],
-                      [fig_dir / f"{ANIMATION}.mp4", fig_dir / f"{ANIMATION}.png"], stored)
-    animation_run = beside(animation, _animation, store, fig_dir)
-
-    run_stage("excitation: residual vibration against move time, rigid-body control only",
-              excitation,
-              lambda say: _excitation_study(store, executor, force, progress, data_dir,
-                                            fig_dir, say))
-
-    claims: dict[str, int] = {}
-
-    def claims_study(say: Echo) -> list[Path]:
-        from repro.analysis.claims import check_claims, claims_table
-        from repro.fileio import atomic_write_text
-        from repro.studies.excitation import undamped_lines
-
-        for line in undamped_lines(store):
-            say(line)
-        results, rows = check_claims(store)
-        table = claims_table(rows)
-        say(table)
-        claims.update(passed=sum(r.verdict == "pass" for r in results), total=len(results),
-                      unsure=sum(r.verdict == "inconclusive" for r in results))
-        return [atomic_write_text(data_dir / "claims.txt", table + "\n")]
-
-    verdicts = study("the paper's claims", "claims", [claims_file, *experiment_files], [],
-                     claims_study, extra=stored, facts=lambda: dict(claims))
-    out.claims_passed, out.claims_total = verdicts.get("passed", 0), verdicts.get("total", 0)
-    if not dry_run:
-        echo(f"{out.claims_passed} of {out.claims_total} claims pass"
-             + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
-                if verdicts.get("unsure") else ""))
-
-    run_stage("beyond the paper: PD gain sweep (T1-fast)", sweep,
-              lambda say: _sweep_study(store, executor, force, progress, data_dir, fig_dir,
-                                       say))
-    study("beyond the paper: robustness Monte Carlo", "montecarlo",
-          [EXPERIMENTS_DIR / "montecarlo.toml", sweep_file, claims_file],
-          [data_dir / "montecarlo_summary.csv", fig_dir / "montecarlo.png"],
-          lambda say: _montecarlo_study(store, executor, force, progress, data_dir, fig_dir,
-                                        say))
-    if units.record is None and not force and not dry_run:
-        # the units study's second stage depends on its first (prefetched above, done by
-        # now): its points go to the workers now, to be computed while this process works on
-        # the contest, whose first round is all in (with --force the first stage would be
-        # computed twice: then the study runs both in its turn)
-        from repro.studies.units import load_units_spec, prefetch_second_stage
-
-        handed = prefetch_second_stage(load_units_spec(), store, executor)
-        if handed:
-            echo(f"\n{handed} points of the units study's second stage handed to the workers")
-    run_stage("beyond the paper: one fair contest between dampers", contest,
-              lambda say: _contest_study(store, executor, force, progress, data_dir, fig_dir,
-                                         say))
-    run_stage("beyond the paper: the units of the PD gains", units,
-              lambda say: _units_study(store, executor, force, progress, data_dir, fig_dir,
-                                       say))
-    if sensitivity:
-        study("beyond the paper: claim sensitivity map", "sensitivity",
-              [EXPERIMENTS_DIR / "sensitivity.toml", sweep_file, claims_file],
-              [data_dir / "sensitivity.csv", data_dir / "sensitivity_summary.txt"],
-              lambda say: _sensitivity_study(store, executor, force, progress, data_dir,
-                                             fig_dir, say))
-
-    run_stage("figures", figures, figures_run)
-    run_stage("Fig. 8 animated (NN beside rigid-body control)", animation, animation_run)
-
-    # the report reads every study's tables and figures: its stamp holds their stamps, the
-    # runs' keys, where it links to and the environment it records
-    from repro.report import environment
-
-    study("report", "report", [claims_file, *experiment_files], [Path(report)],
-          lambda say: [_write_report(report, store, fig_dir)],
-          extra={**stored, "studies": dict(sorted(stamps.items())),
-                 "paths": [str(Path(report).resolve()), str(fig_dir.resolve())],
-                 "environment": environment()})
-    unclaimed = 0 if dry_run else executor.unclaimed()
-    if unclaimed:  # a prefetched config that no study asked for: computed for nothing
-        echo(f"warning: {unclaimed} points handed to the workers ahead were not asked for by "
-             f"any study")
-    return out
+# --------------------------------------------------------------------------------------------
+# What a stage reads of the parameters
 
 
-def _prefetch(experiments: Sequence[Any], stale: Sequence[_Stage], store: RunStore,
-              executor: Executor, force: bool) -> int:
-    """Hand the missing points of the experiments and of the ``stale`` studies (among
-    excitation, sweep_pd, contest and units: their points whose configs need no earlier
-    results; the contest: its first round; units: its first stage) to ``executor`` ahead of
-    time; how many were handed."""
-    if not executor.prefetches:  # then building the configs would be work for nothing
-        return 0
-    from repro.runs.executors import prefetch_points
-    from repro.runs.experiment import experiments_configs, stored_signs
-    from repro.studies.contest import first_round_configs, load_contest_spec
-    from repro.studies.excitation import excitation_configs, load_excitation_spec
-    from repro.studies.sweep import load_sweep_spec, sweep_configs
-    from repro.studies.units import first_stage_configs, load_units_spec
+def reads_without_trajectories(params: Params) -> dict[str, Any]:
+    """Every parameter group but ``trajectories`` (a stage that runs no motion of its own, or
+    whose motions' entries are added by :func:`reads_of_motions`)."""
+    return {g: v for g, v in params.to_dict().items() if g != "trajectories"}
 
-    signs = stored_signs(store)
-    builders: dict[str, Callable[[], dict[str, Any]]] = {
-        "excitation": lambda: excitation_configs(load_excitation_spec()),
-        "sweep_pd": lambda: sweep_configs(load_sweep_spec(), signs),
-        "contest": lambda: first_round_configs(load_contest_spec(), signs),
-        "units": lambda: first_stage_configs(load_units_spec(), signs)}
-    handed = prefetch_points(experiments_configs(experiments, signs), store, executor,
-                             force=force)
-    for st in stale:
-        handed += prefetch_points(builders[st.name](), store, executor, force=force)
-    return handed
+
+_READS: dict[str, dict[str, Any]] = {}  # trajectory_reads' records by their inputs' text
+
+
+def motion_reads(params: Params, name: str) -> dict[str, Any]:
+    """The ``trajectories`` entries motion ``name`` reads on ``params`` with their values
+    (:func:`repro.loop.trajectories.trajectory_reads`; memoised on the group, the arm and
+    the name: a stage's decision builds each motion once)."""
+    from repro.loop.trajectories import trajectory_reads
+
+    full = params.to_dict()
+    memo = json.dumps([name, full["trajectories"], full["arm"]], sort_keys=True)
+    if memo not in _READS:
+        _READS[memo] = trajectory_reads(params, name)[1]
+    return _READS[memo]
+
+
+def reads_of_motions(params: Params, motions: Sequence[tuple[Params, str]]
+                     ) -> dict[str, Any]:
+    """A stage's parameter inputs when it runs ``motions`` ((parameters, trajectory name)
+    pairs, e.g. a contest condition's overrides): every group of ``params`` but
+    ``trajectories``, and the distinct records of what each motion reads of that group (so
+    an entry no motion reads leaves the stage up to date)."""
+    records = {json.dumps({"trajectory": name, "reads": motion_reads(p, name)},
+                          sort_keys=True) for p, name in motions}
+    return {**reads_without_trajectories(params),
+            "trajectories": [json.loads(r) for r in sorted(records)]}
+
+
+# --------------------------------------------------------------------------------------------
+# The stages
 
 
 @dataclass
-class _Stage:
-    """One study's stamp in :func:`reproduce`: its name, stamp file, inputs, expected outputs
-    and the stamp's record if it is current (None: the study runs); a dry run's reason."""
+class Context:
+    """What the stages of one :func:`reproduce` share: where things go, the executor and the
+    store, the parameters, the options, the experiments and what earlier stages found."""
+
+    data_dir: Path
+    fig_dir: Path
+    report: Path
+    executor: Executor
+    store: RunStore
+    params: Params
+    force: bool
+    retry_failed: bool
+    progress: Progress
+    dry_run: bool
+    sensitivity: bool
+    experiments: list[Any]  # repro.runs.experiment.Experiment
+    stored: dict[str, list[str]] = field(default_factory=dict)  # experiment -> label=key
+    stamps: dict[str, str] = field(default_factory=dict)  # stage -> stamp fingerprint
+    facts: dict[str, dict[str, Any]] = field(default_factory=dict)  # stage -> its facts
+    out: Reproduction = field(default_factory=Reproduction)
+
+    def signs(self) -> Any:
+        """The store's sign matrices (repro.identify.signs.SignMatrices)."""
+        from repro.runs.experiment import stored_signs
+
+        return stored_signs(self.store)
+
+
+@dataclass(frozen=True)
+class Prefetch:
+    """Points of a stale stage handed to the executor ahead of its turn: ``configs(ctx)``
+    once every stage of ``after`` is done (``with_force``: also with ``--force``; ``say``:
+    the line printed, with ``{n}`` the points handed; None: counted with the first batch)."""
+
+    configs: Callable[[Context], Mapping[str, dict[str, Any]] | int]
+    after: tuple[str, ...] = ()
+    with_force: bool = True
+    say: str | None = None
+
+
+def _none(ctx: Context) -> list[Path]:
+    return []
+
+
+def _no_reads(ctx: Context) -> dict[str, Any]:
+    return {}
+
+
+def _all_reads(ctx: Context) -> dict[str, Any]:
+    return ctx.params.to_dict()
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One stage of the pipeline: its stamp's name, title, the function writing its outputs
+    (``run(ctx, echo)`` -> files written), its own files (their bytes are inputs), the files
+    it must find to be current (``outputs``), the parameters it reads (``reads``), the
+    experiments whose stored runs it reads (``runs``: names, ``"*"`` all; their keys are
+    inputs), the stages decided and done before it is decided (``needs``; ``"*"``: every
+    earlier stage, whose stamps become inputs), whether it runs beside the others (``side``:
+    prints and simulates nothing), its points handed ahead (``prefetch``), the facts recorded
+    with its stamp (``facts``) and when it is part of the pipeline (``enabled``).
+    ``kind = "runs"``: the experiments' runs (no stamp: the store decides per run)."""
 
     name: str
-    stamp: Path
-    inputs: dict[str, Any]
-    outputs: list[Path]
-    record: StudyRecord | None
-    reason: str | None = None
+    title: str
+    run: Callable[[Context, Echo], list[Path]]
+    files: Callable[[Context], Sequence[Path]] = _none
+    outputs: Callable[[Context], Sequence[Path]] = _none
+    reads: Callable[[Context], dict[str, Any]] = _all_reads
+    runs: tuple[str, ...] = ()
+    needs: tuple[str, ...] = ()
+    side: bool = False
+    prefetch: tuple[Prefetch, ...] = ()
+    facts: Callable[[Context], dict[str, Any]] | None = None
+    enabled: Callable[[Context], bool] = lambda ctx: True
+    kind: str = "study"
+    after: Callable[[Context, dict[str, Any], Echo], None] | None = None
 
 
-def _stored_keys_dry(experiments: Sequence[Any], store: RunStore, signs_stale: bool,
-                     echo: Echo) -> dict[str, Any]:
-    """A dry run's view of the experiments' runs: how many are stored, and the keys the
-    figures', claims' and report's stamps hold (unknown while the sign matrix that keys them
-    is not identified here: nothing is identified in a dry run)."""
-    if signs_stale:
-        echo("stale       experiments: the sign matrix their runs are keyed by is not "
-             "identified here")
-        return {"runs": ["unknown: the sign matrix is not identified"]}
-    from repro.runs.experiment import experiments_configs, stored_signs
+def stage_inputs(stage: Stage, ctx: Context) -> dict[str, Any]:
+    """What a stage's stamp is matched on: :func:`study_inputs` of what it reads, the keys of
+    the stored runs it reads and, for a stage that needs every earlier one (the report), their
+    stamps, where it links to and the environment it records."""
+    inputs = study_inputs(stage.name, stage.reads(ctx), stage.files(ctx))
+    if stage.runs:
+        names = ctx.stored if "*" in stage.runs else {n: ctx.stored.get(n, [])
+                                                      for n in stage.runs}
+        inputs["runs"] = sorted(f"{n}/{entry}" for n, keys in names.items() for entry in keys)
+    if "*" in stage.needs:
+        from repro.report import environment
 
-    configs = experiments_configs(experiments, stored_signs(store))
-    keys = {label: store.key_for(c) for label, c in configs.items()}
-    have = sum(store.path_for(k).exists() for k in set(keys.values()))
-    total = len(set(keys.values()))
-    echo(f"{'up to date' if have == total else 'stale':<11} experiments: {have} of {total} "
-         f"runs stored")
-    return {"runs": sorted(f"{label}={key}" for label, key in keys.items())}
+        inputs["studies"] = dict(sorted(ctx.stamps.items()))
+        inputs["paths"] = [str(ctx.report.resolve()), str(ctx.fig_dir.resolve())]
+        inputs["environment"] = environment()
+    return inputs
 
 
 def _write_report(report: str | Path, store: RunStore, fig_dir: Path) -> Path:
@@ -522,3 +377,501 @@ def _excitation_study(store: RunStore, executor: Executor, force: bool, progress
     for line in excitation_lines(study):
         echo(line)
     return [write_excitation_table(study, data_dir), *draw_excitation(study, fig_dir)]
+
+
+# --------------------------------------------------------------------------------------------
+# The walk
+
+
+@dataclass
+class _Decision:
+    """A stage's decision: its stamp, inputs, expected outputs and the stamp's record if it is
+    current (None: the stage runs); a dry run's reason; the side job's result when started."""
+
+    stamp: Path
+    inputs: dict[str, Any]
+    outputs: list[Path]
+    record: StudyRecord | None
+    reason: str | None = None
+    job: Callable[[], list[Path]] | None = None
+
+
+def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
+              report: str | Path = "REPORT.md", executor: Executor | None = None, *,
+              force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
+              echo: Echo = print,
+              progress: Progress | None = None,
+              every_experiment_file: bool = False, dry_run: bool = False,
+              stages: Sequence[Stage] | None = None,
+              experiments: Sequence[str | Path] | None = None,
+              params_file: str | Path | None = None) -> Reproduction:
+    """Walk the stages (:data:`STAGES`, or ``stages``) as the module docstring says; print
+    what happens through ``echo``; ``progress(label)`` gives the progress callback of a batch
+    of runs (None: silent); ``retry_failed`` recomputes the experiments' runs stored as
+    failed; the experiments run are the declared ones (``PIPELINE_EXPERIMENTS``), with
+    ``every_experiment_file`` also any other experiment file in ``experiments/`` (or
+    ``experiments``: names or paths); ``params_file``: the parameters the stages read
+    (default ``experiments/base.toml``). ``dry_run`` (``repro status``): compute nothing and
+    write nothing, say for each stage whether it is up to date and why not
+    (``Reproduction.stale``), and how many of the experiments' runs are stored."""
+    from repro.runs.experiment import load_experiment, pipeline_experiment_names
+
+    table = list(STAGES if stages is None else stages)
+    names = (list(experiments) if experiments is not None
+             else pipeline_experiment_names(every_experiment_file))
+    params = load_params(params_file)
+    ctx = Context(data_dir=Path(data_dir), fig_dir=Path(fig_dir), report=Path(report),
+                  executor=executor if executor is not None else SerialExecutor(),
+                  store=RunStore(data_dir), params=params, force=force,
+                  retry_failed=retry_failed, progress=progress or (lambda label: None),
+                  dry_run=dry_run, sensitivity=sensitivity,
+                  experiments=[load_experiment(n) for n in names])
+    out = ctx.out
+    for line in design_warnings(params):
+        out.warnings.append(line)
+        echo(line)
+    if not dry_run and stages is None:
+        echo("== plant ==")
+        echo(plant_text(params))
+    table = [st for st in table if st.enabled(ctx)]
+    decided: dict[str, _Decision | None] = {}  # None: a runs stage (no stamp)
+    done: list[str] = []
+    handed: set[tuple[str, int]] = set()
+    ahead = [0]  # points handed with no line of their own, printed at the next turn
+
+    def ready(st: Stage, i: int) -> bool:
+        wanted = [x.name for x in table[:i]] if "*" in st.needs else st.needs
+        return all(n in done or n not in {x.name for x in table} for n in wanted)
+
+    def advance() -> None:
+        for i, st in enumerate(table):
+            if st.name not in decided and ready(st, i):
+                decided[st.name] = None if st.kind == "runs" else decide(st)
+                d = decided[st.name]
+                if d is not None and d.record is None and st.side and not dry_run:
+                    future = ctx.executor.side_job(_side, st, ctx)
+                    d.job = future.result
+            if dry_run or st.name not in decided or not ctx.executor.prefetches:
+                continue
+            d = decided[st.name]
+            if d is not None and d.record is not None:
+                continue  # current: its points are not asked for
+            for k, pf in enumerate(st.prefetch):
+                if ((st.name, k) in handed or not all(n in done for n in pf.after)
+                        or (force and not pf.with_force)):
+                    continue
+                handed.add((st.name, k))
+                n = _hand(pf.configs(ctx), ctx)
+                if pf.say is None:
+                    ahead[0] += n
+                elif n:
+                    echo(pf.say.format(n=n))
+
+    def decide(st: Stage) -> _Decision:
+        from repro.studies.cache import current_record, read_record, stale_reason
+
+        inputs = stage_inputs(st, ctx)
+        stamp = ctx.data_dir / f"{st.name}.key"
+        outputs = list(st.outputs(ctx))
+        if dry_run:  # the same decision, in words, with no warning
+            why = stale_reason(stamp, inputs, outputs)
+            return _Decision(stamp, inputs, outputs, read_record(stamp) if why is None else None,
+                             why)
+        return _Decision(stamp, inputs, outputs,
+                         None if force else current_record(stamp, inputs, outputs))
+
+    for st in table:
+        advance()
+        if st.kind == "runs":
+            _runs_turn(st, ctx, echo, ahead, "sign_matrix" in out.stale)
+        else:
+            d = decided[st.name]
+            assert d is not None, st.name
+            ctx.facts[st.name] = _study_turn(st, d, ctx, echo)
+            if st.after is not None:
+                st.after(ctx, ctx.facts[st.name], echo)
+        done.append(st.name)
+    unclaimed = 0 if dry_run else ctx.executor.unclaimed()
+    if unclaimed:  # a prefetched config that no study asked for: computed for nothing
+        echo(f"warning: {unclaimed} points handed to the workers ahead were not asked for by "
+             f"any study")
+    return out
+
+
+def _side(stage: Stage, ctx: Context) -> list[Path]:
+    """A side stage's outputs (what its side job runs; it prints nothing)."""
+    return stage.run(ctx, lambda line: None)
+
+
+def _hand(configs: Mapping[str, dict[str, Any]] | int, ctx: Context) -> int:
+    """Hand the missing points of ``configs`` to the executor ahead (an int: already handed,
+    that many); how many were handed."""
+    if isinstance(configs, int):
+        return configs
+    from repro.runs.executors import prefetch_points
+
+    return prefetch_points(configs, ctx.store, ctx.executor, force=ctx.force)
+
+
+def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, Any]:
+    """A stamped stage's turn: run it unless its stamp is current (then print what it
+    printed); the dry run says which. Returns the stage's facts (recorded with the stamp)."""
+    from repro.studies.cache import mark_current
+
+    out = ctx.out
+    if ctx.dry_run:
+        if d.record is not None:
+            echo(f"up to date  {st.title}")
+            ctx.stamps[st.name] = d.record.fingerprint
+            return d.record.facts
+        echo(f"stale       {st.title}: {d.reason}")
+        out.stale[st.name] = d.reason or "stale"
+        ctx.stamps[st.name] = "stale"
+        return {}
+    echo(f"\n== {st.title} ==")
+    if d.record is not None:
+        for line in d.record.summary:
+            echo(line)
+        echo(f"up to date: {', '.join(d.record.outputs or map(str, d.outputs))} "
+             f"(--force recomputes)")
+        out.reused.append(st.name)
+        ctx.stamps[st.name] = d.record.fingerprint
+        return d.record.facts
+    printed: list[str] = []
+
+    def tee(line: str) -> None:
+        printed.append(line)
+        echo(line)
+
+    start = time.perf_counter()
+    written = d.job() if d.job is not None else st.run(ctx, tee)
+    found = st.facts(ctx) if st.facts is not None else {}
+    ctx.stamps[st.name] = mark_current(d.stamp, d.inputs, written, printed, found)
+    out.written.extend(written)
+    out.rerun.append(st.name)
+    out.timings[st.name] = time.perf_counter() - start
+    echo("wrote " + ", ".join(str(p) for p in written)
+         + f" ({out.timings[st.name]:.1f} s)")
+    return found
+
+
+def _runs_turn(st: Stage, ctx: Context, echo: Echo, ahead: list[int],
+               signs_stale: bool) -> None:
+    """The experiments' turn: compute what is not stored (the store decides per run, by its
+    key); what the later stages read of them is their keys (``ctx.stored``). A dry run
+    counts the stored ones (unknown while the sign matrix that keys them is not identified
+    here: nothing is identified in a dry run)."""
+    from repro.runs.experiment import experiment_configs, run_experiments
+
+    if ctx.dry_run:
+        if signs_stale:
+            echo(f"stale       {st.title}: the sign matrix their runs are keyed by is not "
+                 f"identified here")
+            ctx.stored = {e.name: ["unknown: the sign matrix is not identified"]
+                          for e in ctx.experiments}
+            return
+        keys = {e.name: {label: ctx.store.key_for(c)
+                         for label, c in experiment_configs(e, ctx.signs()).items()}
+                for e in ctx.experiments}
+        unique = {k for by in keys.values() for k in by.values()}
+        have = sum(ctx.store.path_for(k).exists() for k in unique)
+        echo(f"{'up to date' if have == len(unique) else 'stale':<11} {st.title}: {have} of "
+             f"{len(unique)} runs stored")
+        ctx.stored = {n: sorted(f"{label}={k}" for label, k in by.items())
+                      for n, by in keys.items()}
+        return
+    echo(f"\n== {st.title} ==")
+    if ahead[0]:
+        echo(f"{ahead[0]} points of this and later studies handed to the workers at once")
+        ahead[0] = 0
+    runs = run_experiments(ctx.experiments, ctx.store, ctx.executor, force=ctx.force,
+                           retry_failed=ctx.retry_failed, progress=ctx.progress("experiments"))
+    echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
+         f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
+    ctx.out.runs_computed += len(runs.computed)
+    stored: dict[str, list[str]] = {e.name: [] for e in ctx.experiments}
+    for label, run in runs.runs.items():
+        name, _, own = label.partition("/")
+        stored[name].append(f"{own}={run.key}")
+    ctx.stored = {n: sorted(v) for n, v in stored.items()}
+
+
+# --------------------------------------------------------------------------------------------
+# Design rules
+
+
+def design_warnings(params: Params) -> list[str]:
+    """A ``warning:`` line for each designed quantity of ``params`` that no longer meets its
+    design rule (:func:`repro.studies.trajectory_design.design_rule_violations`: the
+    durations of ``repro trajectories --design``)."""
+    from repro.studies.trajectory_design import design_rule_violations
+
+    return [f"warning: {v}" for v in design_rule_violations(params)]
+
+
+# --------------------------------------------------------------------------------------------
+# The table
+
+
+def _claims_file() -> Path:
+    from repro.analysis.claims import CLAIMS_FILE
+
+    return Path(CLAIMS_FILE)
+
+
+_SWEEP_FILE = EXPERIMENTS_DIR / "sweep.toml"
+_UNITS_FILE = EXPERIMENTS_DIR / "units.toml"
+_MONTECARLO_FILE = EXPERIMENTS_DIR / "montecarlo.toml"
+_SENSITIVITY_FILE = EXPERIMENTS_DIR / "sensitivity.toml"
+
+
+def _experiment_files(ctx: Context) -> list[Path]:
+    return [e.path for e in ctx.experiments]
+
+
+def _placement_outputs(ctx: Context) -> list[Path]:
+    return [ctx.data_dir / "placement.csv", ctx.data_dir / "placement.txt",
+            ctx.fig_dir / "placement.png"]
+
+
+def _sign_reads(ctx: Context) -> dict[str, Any]:
+    """What the sign study reads: the plant's parameters the identification depends on
+    (:func:`repro.identify.signs.identification_inputs`) and eq. 15, which it compares with."""
+    from repro.identify.signs import identification_inputs
+
+    return {"identification": identification_inputs(ctx.params),
+            "paper_sign_matrix": ctx.params.to_dict()["damper"]["paper_sign_matrix"]}
+
+
+def _excitation_reads(ctx: Context) -> dict[str, Any]:
+    """The excitation study's motions: T1-fast at each profile and move time of its file."""
+    from repro.studies.excitation import load_excitation_spec
+
+    spec = load_excitation_spec()
+    fast = spec.params.trajectories.t1_fast_move_time
+    motions = [(spec.params.replace(**{"trajectories.profile": profile,
+                                       "trajectories.t1_fast_move_time": factor * fast}),
+                "T1-fast") for profile in spec.profiles for factor in spec.factors]
+    return reads_of_motions(spec.params, motions)
+
+
+def _excitation_outputs(ctx: Context) -> list[Path]:
+    from repro.studies.excitation import TABLE_NAME
+
+    return [ctx.data_dir / TABLE_NAME, ctx.fig_dir / "excitation.png"]
+
+
+def _sweep_reads(ctx: Context) -> dict[str, Any]:
+    from repro.studies.sweep import load_sweep_spec
+
+    spec = load_sweep_spec()
+    return reads_of_motions(spec.params, [(spec.params, t) for t in spec.trajectories])
+
+
+def _montecarlo_reads(ctx: Context) -> dict[str, Any]:
+    from repro.studies.montecarlo import load_montecarlo_spec
+
+    spec = load_montecarlo_spec()
+    return reads_of_motions(spec.params, [(spec.params, spec.trajectory)])
+
+
+def _contest_reads(ctx: Context) -> dict[str, Any]:
+    """The contest's motions: each condition's trajectory on its parameters, and the motion
+    variants (shapers, profiles) in the conditions they are run in."""
+    from repro.studies.contest import load_contest_spec
+
+    spec = load_contest_spec()
+    motions = [(c.params, c.trajectory) for c in spec.conditions]
+    motions += [(c.params.replace(**m.overrides), c.trajectory) for m in spec.motions
+                for c in spec.conditions if c.name in spec.motions_in]
+    return reads_of_motions(spec.params, motions)
+
+
+def _contest_outputs(ctx: Context) -> list[Path]:
+    from repro.studies import contest
+
+    return [ctx.data_dir / contest.POINTS_TABLE, ctx.data_dir / contest.GRIDS_TABLE,
+            ctx.data_dir / contest.READINGS_TABLE, ctx.data_dir / contest.TRANSFER_TABLE,
+            ctx.data_dir / contest.CLAIMS_TABLE, ctx.data_dir / contest.MOTIONS_TABLE,
+            ctx.data_dir / contest.ROBUSTNESS_TABLE, ctx.fig_dir / "contest.png"]
+
+
+def _units_reads(ctx: Context) -> dict[str, Any]:
+    """The units study's motions: its two trajectories, and the runs of Figs. 7 and 9 it
+    rescales."""
+    from repro.runs.experiment import load_experiment
+    from repro.studies.units import load_units_spec
+
+    spec = load_units_spec()
+    motions = [(spec.params, spec.best_trajectory), (spec.params, spec.larger_trajectory)]
+    for name in ("fig7", "fig9"):
+        e = load_experiment(name)
+        motions += [(e.params, t) for t in sorted({r.trajectory for r in e.runs})]
+    return reads_of_motions(spec.params, motions)
+
+
+def _sensitivity_reads(ctx: Context) -> dict[str, Any]:
+    from repro.studies.sensitivity import load_sensitivity_spec
+
+    spec = load_sensitivity_spec()
+    return reads_of_motions(spec.params, [(spec.params, spec.trajectory)])
+
+
+def _figures_reads(ctx: Context) -> dict[str, Any]:
+    """Fig. 6 draws every trajectory of the parameters; Figs. 7-10 read stored runs."""
+    from repro.loop.trajectories import TRAJECTORY_NAMES
+
+    return reads_of_motions(ctx.params, [(ctx.params, n) for n in TRAJECTORY_NAMES])
+
+
+def _experiments_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.runs.experiment import experiments_configs
+
+    return experiments_configs(ctx.experiments, ctx.signs())
+
+
+def _excitation_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.studies.excitation import excitation_configs, load_excitation_spec
+
+    return excitation_configs(load_excitation_spec())
+
+
+def _sweep_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.studies.sweep import load_sweep_spec, sweep_configs
+
+    return sweep_configs(load_sweep_spec(), ctx.signs())
+
+
+def _contest_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.studies.contest import first_round_configs, load_contest_spec
+
+    return first_round_configs(load_contest_spec(), ctx.signs())
+
+
+def _units_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.studies.units import first_stage_configs, load_units_spec
+
+    return first_stage_configs(load_units_spec(), ctx.signs())
+
+
+def _units_second_stage(ctx: Context) -> int:
+    """The units study's second stage depends on its first (prefetched, done by the time the
+    Monte Carlo is): its points go to the workers then, to be computed while this process
+    works on the contest (with --force the first stage would be computed twice: then the
+    study runs both in its turn)."""
+    from repro.studies.units import load_units_spec, prefetch_second_stage
+
+    return prefetch_second_stage(load_units_spec(), ctx.store, ctx.executor)
+
+
+def _claims_run(ctx: Context, say: Echo) -> list[Path]:
+    from repro.analysis.claims import check_claims, claims_table
+    from repro.fileio import atomic_write_text
+    from repro.studies.excitation import undamped_lines
+
+    for line in undamped_lines(ctx.store):
+        say(line)
+    results, rows = check_claims(ctx.store)
+    table = claims_table(rows)
+    say(table)
+    ctx.facts["claims"] = dict(passed=sum(r.verdict == "pass" for r in results),
+                               total=len(results),
+                               unsure=sum(r.verdict == "inconclusive" for r in results))
+    return [atomic_write_text(ctx.data_dir / "claims.txt", table + "\n")]
+
+
+def _claims_after(ctx: Context, verdicts: dict[str, Any], echo: Echo) -> None:
+    out = ctx.out
+    out.claims_passed, out.claims_total = verdicts.get("passed", 0), verdicts.get("total", 0)
+    if not ctx.dry_run:
+        echo(f"{out.claims_passed} of {out.claims_total} claims pass"
+             + (f", {verdicts['unsure']} inconclusive (within the sensors' noise)"
+                if verdicts.get("unsure") else ""))
+
+
+def _study(fn: Callable[..., list[Path]]) -> Callable[[Context, Echo], list[Path]]:
+    """A study's ``run`` from one of the ``_*_study(store, executor, force, progress,
+    data_dir, fig_dir, echo)`` functions below."""
+    return lambda ctx, say: fn(ctx.store, ctx.executor, ctx.force, ctx.progress, ctx.data_dir,
+                               ctx.fig_dir, say)
+
+
+#: The pipeline, in the order of the stages' turns (see the module docstring).
+STAGES: tuple[Stage, ...] = (
+    Stage("placement", "sensor placement (section IV.A)",
+          lambda ctx, say: _placement_study(ctx.params, ctx.data_dir, ctx.fig_dir),
+          outputs=_placement_outputs,
+          reads=lambda ctx: reads_without_trajectories(ctx.params), side=True),
+    Stage("sign_matrix", "sign matrix (eq. 14), identified",
+          lambda ctx, say: _sign_study(ctx.params, ctx.store, ctx.data_dir, ctx.fig_dir, say),
+          outputs=lambda ctx: [ctx.data_dir / "sign_matrix.json",
+                               ctx.fig_dir / "sign_identification.png"],
+          reads=_sign_reads),
+    Stage("experiments", "experiments", _none, needs=("sign_matrix",), kind="runs",
+          prefetch=(Prefetch(_experiments_prefetch),)),
+    Stage("excitation",
+          "excitation: residual vibration against move time, rigid-body control only",
+          _study(_excitation_study),
+          files=lambda ctx: [EXPERIMENTS_DIR / "excitation.toml"],
+          outputs=_excitation_outputs, reads=_excitation_reads, needs=("sign_matrix",),
+          prefetch=(Prefetch(_excitation_prefetch),)),
+    Stage("claims", "the paper's claims", _claims_run,
+          files=lambda ctx: [_claims_file(), *_experiment_files(ctx)],
+          reads=lambda ctx: reads_without_trajectories(ctx.params), runs=("*",),
+          needs=("experiments",), facts=lambda ctx: dict(ctx.facts.get("claims", {})),
+          after=_claims_after),
+    Stage("sweep_pd", "beyond the paper: PD gain sweep (T1-fast)",
+          _study(_sweep_study),
+          files=lambda ctx: [_SWEEP_FILE, _claims_file()],
+          outputs=lambda ctx: [ctx.data_dir / "sweep_pd_T1-fast.csv",
+                               ctx.fig_dir / "sweep_pd_T1-fast.png"],
+          reads=_sweep_reads, needs=("sign_matrix",), prefetch=(Prefetch(_sweep_prefetch),)),
+    Stage("montecarlo", "beyond the paper: robustness Monte Carlo",
+          _study(_montecarlo_study),
+          files=lambda ctx: [_MONTECARLO_FILE, _SWEEP_FILE, _claims_file()],
+          outputs=lambda ctx: [ctx.data_dir / "montecarlo_summary.csv",
+                               ctx.fig_dir / "montecarlo.png"],
+          reads=_montecarlo_reads, needs=("sign_matrix",)),
+    Stage("contest", "beyond the paper: one fair contest between dampers",
+          _study(_contest_study),
+          files=lambda ctx: [EXPERIMENTS_DIR / "contest.toml", _claims_file()],
+          outputs=_contest_outputs, reads=_contest_reads, needs=("sign_matrix",),
+          prefetch=(Prefetch(_contest_prefetch),)),
+    Stage("units", "beyond the paper: the units of the PD gains",
+          _study(_units_study),
+          files=lambda ctx: [_UNITS_FILE, _claims_file(), EXPERIMENTS_DIR / "fig7.toml",
+                             EXPERIMENTS_DIR / "fig9.toml"],
+          outputs=lambda ctx: [ctx.data_dir / "units_study.csv",
+                               ctx.fig_dir / "units_study.png"],
+          reads=_units_reads, needs=("sign_matrix",),
+          prefetch=(Prefetch(_units_prefetch),
+                    Prefetch(_units_second_stage, after=("montecarlo",), with_force=False,
+                             say="\n{n} points of the units study's second stage handed to "
+                                 "the workers"))),
+    Stage("sensitivity", "beyond the paper: claim sensitivity map",
+          _study(_sensitivity_study),
+          files=lambda ctx: [_SENSITIVITY_FILE, _SWEEP_FILE, _claims_file()],
+          outputs=lambda ctx: [ctx.data_dir / "sensitivity.csv",
+                               ctx.data_dir / "sensitivity_summary.txt"],
+          reads=_sensitivity_reads, needs=("sign_matrix",),
+          enabled=lambda ctx: ctx.sensitivity),
+    # Figs. 6-10 and the animation read only stored runs and print nothing: they are drawn on
+    # the side worker while this process goes on with the studies, and their turns come
+    # before the report's (with -j 1 or on Dask they are drawn then, in this process)
+    Stage("figures", "figures",
+          lambda ctx, say: _figures(ctx.params, ctx.store, ctx.fig_dir),
+          files=_experiment_files, reads=_figures_reads, runs=("*",),
+          needs=("experiments",), side=True),
+    Stage("animation", "Fig. 8 animated (NN beside rigid-body control)",
+          lambda ctx, say: _animation(ctx.store, ctx.fig_dir),
+          files=lambda ctx: [EXPERIMENTS_DIR / "fig8.toml"],
+          outputs=lambda ctx: [ctx.fig_dir / f"{ANIMATION}.mp4",
+                               ctx.fig_dir / f"{ANIMATION}.png"],
+          reads=_no_reads, runs=("fig8",), needs=("experiments",), side=True),
+    # the report reads every study's tables and figures: its stamp holds their stamps, the
+    # runs' keys, where it links to and the environment it records
+    Stage("report", "report",
+          lambda ctx, say: [_write_report(ctx.report, ctx.store, ctx.fig_dir)],
+          files=lambda ctx: [BASE_FILE, _claims_file(), *_experiment_files(ctx)],
+          outputs=lambda ctx: [ctx.report], runs=("*",), needs=("*",)),
+)

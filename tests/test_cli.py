@@ -211,7 +211,7 @@ def test_a_stale_stamp_says_which_input_changed(tmp_path):
     mark_current(stamp, inputs, [out])
     assert stale_reason(stamp, inputs, [out]) is None
     assert stale_reason(stamp, {**inputs, "params": {"a": 2}}) == \
-        "changed since it ran: the parameters"
+        "changed since it ran: the parameters (a)"
     files = {**inputs["files"], "sweep.toml": "abd"}
     assert stale_reason(stamp, {**inputs, "files": files}) == "changed since it ran: sweep.toml"
     out.write_text("y\n")

@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 
 # The one place naming the key's implementation (re-point here if the package moves).
 from repro.control.registry import damper_names
+from repro.loop.trajectories import trajectory_reads
 from repro.model.params import BASE_FILE, Params, ParamsError, load_params
 from repro.provenance import SIMULATION_PACKAGES, code_version
 from repro.runs.experiment import load_experiment, run_config
@@ -81,6 +82,14 @@ def _leaves(params: Params) -> list[tuple[str, tuple[int, ...]]]:
 
 
 LEAVES = _leaves(BASE_PARAMS)
+#: The trajectories entries the run's motion reads: the only ones of the group in its key.
+READ = set(trajectory_reads(BASE_PARAMS, SPEC.trajectory)[1])
+#: The leaves the run's key holds: every other group's, and the read trajectories entries.
+KEYED = [(d, i) for d, i in LEAVES
+         if not d.startswith("trajectories.") or d.partition(".")[2] in READ]
+#: The trajectories entries the run's motion does not read (T1-fast's: T2's, T1-slow's, the
+#: design rules'): changing one leaves its key (the set read depends only on values read).
+UNREAD = [leaf for leaf in LEAVES if leaf not in KEYED]
 CHOICES = {f"{g.name}.{f.name}": f.metadata["choices"]
            for g in dataclasses.fields(Params) if g.name in BASE_PARAMS.to_dict()
            for f in dataclasses.fields(type(getattr(BASE_PARAMS, g.name)))}
@@ -129,8 +138,8 @@ def changed(params: Params, dotted: str, idx: tuple[int, ...], how: str, size: f
 GENERAL_LAYOUT = BASE_PARAMS.replace(**{"sensors.estimator": "newton"})
 
 
-@pytest.mark.parametrize("dotted, idx", LEAVES, ids=[f"{d}{list(i) if i else ''}"
-                                                   for d, i in LEAVES])
+@pytest.mark.parametrize("dotted, idx", KEYED, ids=[f"{d}{list(i) if i else ''}"
+                                                  for d, i in KEYED])
 def test_every_parameter_changes_the_key(dotted, idx):
     """Each leaf in turn, changed a little (the direction that keeps the set valid)."""
     base, base_key = BASE_PARAMS, BASE_KEY
@@ -145,13 +154,49 @@ def test_every_parameter_changes_the_key(dotted, idx):
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.filter_too_much])
-@given(leaf=st.sampled_from(LEAVES), how=st.sampled_from(["ulp", "up", "down"]),
+@given(leaf=st.sampled_from(KEYED), how=st.sampled_from(["ulp", "up", "down"]),
        size=st.floats(1e-9, 0.5))
 def test_any_single_parameter_change_changes_the_key(leaf, how, size):
     dotted, idx = leaf
     p = changed(BASE_PARAMS, dotted, idx, how, size)
     assume(p is not None and p.to_dict() != BASE_PARAMS.to_dict())
     assert key_of(p) != BASE_KEY, (dotted, idx, how, size)
+
+
+@pytest.mark.parametrize("dotted, idx", UNREAD, ids=[f"{d}{list(i) if i else ''}"
+                                                   for d, i in UNREAD])
+def test_a_trajectories_entry_the_motion_does_not_read_leaves_the_key(dotted, idx):
+    """A T1-fast run is keyed by its resolved motion, not the whole trajectories group: T2's
+    radius, T1-slow's move time, the design rules do not recompute it."""
+    p = changed(BASE_PARAMS, dotted, idx, "up", 1e-3) or changed(BASE_PARAMS, dotted, idx,
+                                                                  "down", 1e-3)
+    assert p is not None, f"no valid change of {dotted}{idx}"
+    assert key_of(p) == BASE_KEY, f"{dotted}{list(idx)} changes a {SPEC.trajectory} run's key"
+
+
+def test_t2_radius_keys_the_t2_runs_only():
+    assert "trajectories.t2_radius" in {d for d, _ in UNREAD}  # SPEC is a T1 run
+    p = BASE_PARAMS.replace(**{"trajectories.t2_radius": 0.09})
+    t2 = dataclasses.replace(SPEC, trajectory="T2")
+    assert key_of(p, t2) != key_of(BASE_PARAMS, t2)
+    assert key_of(p) == BASE_KEY
+
+
+def test_a_config_refuses_to_read_an_entry_it_does_not_hold():
+    """What a run's config leaves out of the trajectories group is an error when read, never
+    a default (the run would otherwise depend on a number its key does not hold)."""
+    from repro.loop.execute import build_run
+
+    config = run_config(EXPERIMENT, SPEC, SIGNS)
+    assert set(config["params"]["trajectories"]) == READ
+    assert "t2_radius" not in READ
+    parts = build_run(config)
+    assert parts.params.trajectories.t1_fast_move_time == BASE_PARAMS.trajectories \
+        .t1_fast_move_time
+    with pytest.raises(ParamsError, match="trajectories.t2_radius: not stored"):
+        _ = parts.params.trajectories.t2_radius
+    # the partial group round-trips (a contained damper's worker rebuilds it from to_dict)
+    assert parts.params.to_dict()["trajectories"] == config["params"]["trajectories"]
 
 
 def _run_field_change(field: str, draw: float):

@@ -170,11 +170,18 @@ def identification_key(params: Params, code: str | None = None) -> str:
     """sha256 (hex) of what the identified matrix depends on: the parameter groups of
     :data:`_IDENTIFICATION_GROUPS`, ``damper.identify_*``, and the code
     (``code``: :func:`identification_code_version`, computed if not given)."""
-    full = params.to_dict()
-    key = {g: full[g] for g in _IDENTIFICATION_GROUPS}
-    key["damper"] = {k: v for k, v in full["damper"].items() if k.startswith("identify_")}
+    key = identification_inputs(params)
     key["code"] = code if code is not None else identification_code_version()
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
+
+
+def identification_inputs(params: Params) -> dict[str, Any]:
+    """The parameters an identification reads: the groups of :data:`_IDENTIFICATION_GROUPS`
+    (the plant, its servo and the integrator) and ``damper.identify_*``, as plain data."""
+    full = params.to_dict()
+    key: dict[str, Any] = {g: full[g] for g in _IDENTIFICATION_GROUPS}
+    key["damper"] = {k: v for k, v in full["damper"].items() if k.startswith("identify_")}
+    return key
 
 
 class SignMatrices:

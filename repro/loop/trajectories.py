@@ -29,10 +29,11 @@ durations are designed from the arm's torque limits by ``repro trajectories --de
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -364,12 +365,14 @@ def t1(params: Params, speed: str) -> SegmentPath:
     ``trajectories.t1_move`` (rad), dwell ``t1_dwell`` s, back, each move taking
     ``t1_slow_move_time`` or ``t1_fast_move_time`` s with the time law ``profile``."""
     tr = params.trajectories
-    times = {"slow": tr.t1_slow_move_time, "fast": tr.t1_fast_move_time}
+    # only the speed's own duration is read (trajectory_reads: a T1-fast run's key does not
+    # hold T1-slow's move time)
+    times = {"slow": lambda: tr.t1_slow_move_time, "fast": lambda: tr.t1_fast_move_time}
     if speed not in times:
         raise ValueError(f"T1 speed must be 'slow' or 'fast', got {speed!r}")
     rest = np.array(params.arm.rest_pose, dtype=float)
     far = rest + np.asarray(tr.t1_move, dtype=float)
-    move_time, jerk = ruckig_timing(params, times[speed])
+    move_time, jerk = ruckig_timing(params, times[speed]())
     if tr.t1_dwell > 0.0:
         path = SegmentPath(np.array([rest, far, far, rest]),
                            np.array([move_time, tr.t1_dwell, move_time]), tr.profile,
@@ -564,6 +567,41 @@ def make_trajectory(params: Params, name: str) -> Trajectory:
     if name == "hold":
         return Hold(np.array(params.arm.rest_pose, dtype=float))
     raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORY_NAMES)})")
+
+
+class _ReadingView:
+    """A ``trajectories`` group that records the entries read through it (their names), and
+    refuses reads once closed (a trajectory object that read its group later would make the
+    record incomplete)."""
+
+    def __init__(self, group: Any) -> None:
+        self._group = group
+        self.read: set[str] = set()
+        self.closed = False
+
+    def __getattr__(self, name: str) -> Any:
+        if self.closed:
+            raise RuntimeError(f"trajectories.{name} read after the trajectory was built: "
+                               f"make_trajectory must read its parameters while building")
+        value = getattr(self._group, name)
+        self.read.add(name)
+        return value
+
+
+def trajectory_reads(params: Params, name: str) -> tuple[Trajectory, dict[str, Any]]:
+    """The trajectory ``name`` (:func:`make_trajectory`) and the ``trajectories`` entries it
+    read while being built, ``{entry: plain value}``: all a run's motion depends on of the
+    group (with ``arm``, which the config holds whole). What is read depends on the values
+    (``ruckig_jerk_time`` only for the ruckig profile, the shaper's entries only with a
+    shaper): the entries that decide those branches are read too, so equal records mean equal
+    motions."""
+    view = _ReadingView(params.trajectories)
+    motion = make_trajectory(dataclasses.replace(params, trajectories=view), name)
+    view.closed = True
+    group = params.trajectories
+    values = {k: getattr(group, k) for k in sorted(view.read)}
+    return motion, {k: v.tolist() if isinstance(v, np.ndarray) else v
+                    for k, v in values.items()}
 
 
 def shaped(params: Params, motion: Trajectory) -> Trajectory:

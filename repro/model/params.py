@@ -93,6 +93,22 @@ class ParamsError(ValueError):
     """A parameter file is missing, malformed or holds an invalid value (one-line message)."""
 
 
+class _NotStored:
+    """The value of an entry a run's config does not hold (:data:`NOT_STORED`)."""
+
+    def __repr__(self) -> str:
+        return "NOT_STORED"
+
+
+#: The value of a ``trajectories`` entry left out of a run's config (the config holds only the
+#: entries its trajectory reads, :func:`repro.runs.experiment.run_config`): reading it is a
+#: :class:`ParamsError`, never a default.
+NOT_STORED = _NotStored()
+#: The groups a config's parameters (:func:`load_params_from_dict`) may hold in part: what is
+#: missing is :data:`NOT_STORED`.
+PARTIAL_GROUPS = frozenset({"trajectories"})
+
+
 def _spec(unit: str, doc: str, shape: tuple[int, ...] = (), kind: str = "float",
           min: float | None = None, max: float | None = None, positive: bool = False,
           choices: tuple[str, ...] = ()) -> Any:
@@ -413,6 +429,14 @@ class Trajectories:
     shaper_tolerance: float = _spec("-", "EI shaper: residual vibration allowed at the design "
                                     "frequency (V)", positive=True, max=0.3)
 
+    def __getattribute__(self, name: str) -> Any:
+        value = object.__getattribute__(self, name)
+        if value is NOT_STORED:
+            raise ParamsError(f"trajectories.{name}: not stored in this run's config (a run "
+                              f"holds only the trajectories entries its trajectory reads: "
+                              f"repro.runs.experiment.run_config)")
+        return value
+
 
 @dataclass(frozen=True)
 class Params:
@@ -451,8 +475,9 @@ class Params:
             sources[name] = "override"
         # the unchanged groups were validated when this set was built, and are immutable
         # (frozen, read-only arrays): they are shared, and only the changed ones are checked
-        groups = {g: (_build_group(g, cls, raw, sources, "override") if g in raw
-                      else getattr(self, g)) for g, cls in _GROUP_TYPES.items()}
+        # (a run config's partial group stays partial: what it did not hold is still missing)
+        groups = {g: (_build_group(g, cls, raw, sources, "override", g in PARTIAL_GROUPS)
+                      if g in raw else getattr(self, g)) for g, cls in _GROUP_TYPES.items()}
         params = Params(**groups, sources=sources, files=self.files)
         # the identification pulses' check builds the arm's dynamics: only when its inputs
         # changed (what identification_pulses reads: arm, gravity, controller, the pulse)
@@ -462,7 +487,8 @@ class Params:
         return params
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
-        """Plain nested dict of values (lists for arrays), JSON-serialisable."""
+        """Plain nested dict of values (lists for arrays), JSON-serialisable (a run config's
+        partial group without the entries it does not hold)."""
         return {g.name: _group_dict(getattr(self, g.name)) for g in _groups()}
 
     def rows(self) -> list[dict[str, Any]]:
@@ -472,6 +498,8 @@ class Params:
             obj = getattr(self, g.name)
             for f in dataclasses.fields(g.type_cls):
                 name = f"{g.name}.{f.name}"
+                if _stored(obj, f.name) is NOT_STORED:
+                    continue
                 out.append({"name": name, "value": _to_plain(getattr(obj, f.name)),
                             "unit": f.metadata["unit"], "source": self.sources.get(name, ""),
                             "doc": f.metadata["doc"]})
@@ -666,9 +694,16 @@ def _short(value: Any, width: int = 60) -> str:
     return text if len(text) <= width else text[: width - 3] + "..."
 
 
+def _stored(group: Any, name: str) -> Any:
+    """A group's entry as it is held (:data:`NOT_STORED` too, without the error)."""
+    return object.__getattribute__(group, name)
+
+
 def _group_dict(group: Any) -> dict[str, Any]:
-    """One group's values as plain data (lists for arrays), in field order."""
-    return {f.name: _to_plain(getattr(group, f.name)) for f in dataclasses.fields(group)}
+    """One group's values as plain data (lists for arrays), in field order; the entries a
+    partial group does not hold left out."""
+    return {f.name: _to_plain(v) for f in dataclasses.fields(group)
+            if (v := _stored(group, f.name)) is not NOT_STORED}
 
 
 @functools.cache
@@ -676,11 +711,16 @@ def _field_names(cls: type) -> frozenset[str]:
     return frozenset(f.name for f in dataclasses.fields(cls))
 
 
-def _build_group(gname: str, cls: type, values: dict, sources: dict, where: str) -> Any:
-    """Group ``gname`` of a parameter set from plain ``values``, every value checked."""
+def _build_group(gname: str, cls: type, values: dict, sources: dict, where: str,
+                 partial: bool = False) -> Any:
+    """Group ``gname`` of a parameter set from plain ``values``, every value checked
+    (``partial``: a missing value is :data:`NOT_STORED`, an error only when read)."""
     kwargs = {}
     for f in dataclasses.fields(cls):
         name = f"{gname}.{f.name}"
+        if partial and f.name not in values.get(gname, {}):
+            kwargs[f.name] = NOT_STORED
+            continue
         if f.name not in values.get(gname, {}):
             raise ParamsError(f"{where}: {name}: missing (no value in this file or the "
                               f"files it inherits)")
@@ -689,8 +729,9 @@ def _build_group(gname: str, cls: type, values: dict, sources: dict, where: str)
     return cls(**kwargs)
 
 
-def _build(values: dict, sources: dict, where: str, files: tuple[str, ...]) -> Params:
-    groups = {gname: _build_group(gname, cls, values, sources, where)
+def _build(values: dict, sources: dict, where: str, files: tuple[str, ...],
+           partial: frozenset[str] = frozenset()) -> Params:
+    groups = {gname: _build_group(gname, cls, values, sources, where, gname in partial)
               for gname, cls in _GROUP_TYPES.items()}
     params = Params(**groups, sources=sources, files=files)
     _check_relations(params, where)
@@ -819,8 +860,10 @@ def load_params(path: str | Path | None = None) -> Params:
 
 def load_params_from_dict(values: dict[str, dict[str, Any]],
                           sources: dict[str, str] | None = None) -> Params:
-    """Validate a plain nested dict of values (the form of :meth:`Params.to_dict`)."""
-    return _build(values, dict(sources or {}), "config", ())
+    """Validate a plain nested dict of values (the form of :meth:`Params.to_dict`); a group of
+    :data:`PARTIAL_GROUPS` may hold only some entries (a run config's ``trajectories``: those
+    its trajectory reads), reading one it does not hold is a :class:`ParamsError`."""
+    return _build(values, dict(sources or {}), "config", (), PARTIAL_GROUPS)
 
 
 def units() -> dict[str, str]:

@@ -346,8 +346,10 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
                damper_budget: float | None = None) -> dict[str, Any]:
     """The plain-dict configuration of a run: everything
     :func:`repro.loop.execute.execute_run` needs, and what the store hashes: the resolved
-    parameters with the run's gains and seed, the run, and the design-time numbers its damper
-    takes (``design``: the sign matrix of eq. 14 with its provenance, resolved by ``signs``,
+    parameters with the run's gains and seed (of ``trajectories`` only the entries the run's
+    trajectory reads, :func:`repro.loop.trajectories.trajectory_reads`), the run, and the
+    design-time numbers its damper takes (``design``: the sign matrix of eq. 14 with its
+    provenance, resolved by ``signs``,
     and for a user's damper class the sha256 of the file defining it). A user's damper file
     is named in ``run.damper`` relative to the experiment file (the key's part); where it is
     now, and ``damper_budget`` (s, the contained damper's time budget, default
@@ -362,7 +364,7 @@ def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None 
 
 def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None,
                 damper_budget: float | None) -> dict[str, Any]:
-    from repro.loop.trajectories import make_trajectory
+    from repro.loop.trajectories import trajectory_reads
     from repro.model.sensors import RopeSensors
 
     changes: dict[str, Any] = {"damper.kdp": run.kdp, "damper.kdv": run.kdv,
@@ -370,12 +372,14 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
     if run.nn_seed is not None:
         changes["nn.seed"] = run.nn_seed
     params = experiment.params.replace(**changes)
-    motion = make_trajectory(params, run.trajectory)
+    # the run is keyed by its resolved motion: of the trajectories group only the entries its
+    # trajectory reads (a T1 run holds no t2_*; execute.build_run refuses to read the others)
+    motion, reads = trajectory_reads(params, run.trajectory)
     # the layout against the estimator (eq. 12 needs the paper's form): one line naming the
     # file before any run, not a failed run per label
     RopeSensors.from_params(params)
     config: dict[str, Any] = {
-        "params": params.to_dict(),
+        "params": {**params.to_dict(), "trajectories": reads},
         "run": {"label": run.label,
                 "damper": relative_damper_name(run.damper, experiment.path.parent),
                 "kdp": run.kdp, "kdv": run.kdv,

@@ -131,6 +131,9 @@ def input_parts(config: Mapping[str, Any]) -> dict[str, str]:
     for k, v in config.items():
         if k == "files" and isinstance(v, Mapping):
             parts.update({f"files/{name}": config_hash({name: d}) for name, d in v.items()})
+        elif k == "params" and isinstance(v, Mapping) and v:
+            # one part per parameter group (or entry) the stage reads: "which changed" names it
+            parts.update({f"params/{g}": config_hash({g: x}) for g, x in v.items()})
         else:
             parts[k] = config_hash({k: v})
     return parts
@@ -153,8 +156,11 @@ def stale_reason(stamp: Path, config: Mapping[str, Any],
         changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
         if not before or not changed:  # an older stamp, or only the code version differs
             return ("its inputs or the package's code changed since it ran")
+        groups = [k[len("params/"):] for k in changed if k.startswith("params/")]
         words = [_PART_WORDS.get(k, k[len("files/"):] if k.startswith("files/") else k)
-                 for k in changed]
+                 for k in changed if not k.startswith("params/")]
+        if groups:
+            words.insert(0, f"the parameters ({', '.join(groups)})")
         return f"changed since it ran: {', '.join(words)}"
     missing = [str(p) for p in (*record.outputs, *outputs) if not Path(p).exists()]
     if missing:

@@ -156,3 +156,56 @@ def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
             raise ParamsError(f"{path}: trajectories.{key}: expected one line, found {n}")
     # a read-only parameter file is the user's "do not change": refused, one line, exit 2
     return atomic_write_text(path, head + sep + table + tail, refuse_read_only=True)
+
+
+#: The designed durations' source begins with this (a hand-set value is no designed one).
+DESIGNED_SOURCE = "repro trajectories --design"
+_CHECKED: dict[str, list[str]] = {}  # design_rule_violations' answers by their inputs' text
+
+
+def design_rule_violations(params: Params) -> list[str]:
+    """The designed durations (those whose source is :data:`DESIGNED_SOURCE`) that no longer
+    meet their rule after an edit, one sentence each naming the rule and the number that
+    would: T1-fast and T2 the shortest within ``design_torque_fraction`` of the torque limits
+    (over it at the value, or under it still :data:`RESOLUTION` shorter), T1-slow
+    ``slow_factor`` times T1-fast. Four peak-torque evaluations, memoised on the inputs."""
+    import json
+
+    full = params.to_dict()
+    designed = [n for n, key in KEYS.items()
+                if params.sources.get(f"trajectories.{key}", "").startswith(DESIGNED_SOURCE)]
+    memo = json.dumps([designed, full["trajectories"], full["arm"], full["gravity"]],
+                      sort_keys=True)
+    if memo in _CHECKED:
+        return list(_CHECKED[memo])
+    tr = params.trajectories
+    frac = tr.design_torque_fraction
+    pct = f"{100 * frac:g} %"
+    out = []
+    for name in ("T1-fast", "T2"):
+        if name not in designed:
+            continue
+        key = KEYS[name]
+        value = float(getattr(tr, key))
+        rule = (f"{name}: trajectories.{key} = {value:g} s no longer meets its design rule "
+                f"(the shortest {'move' if name != 'T2' else 'traversal'} of the "
+                f"{tr.profile} profile within {pct} of the torque limits on joints 2 and 3, "
+                f"trajectories.design_torque_fraction)")
+        at = _fraction(params, name, value)
+        if at > frac:
+            out.append(f"{rule}: its peak is {100 * at:.1f} %; repro trajectories --design "
+                       f"--write redesigns it")
+        elif value - RESOLUTION > 0 and _fraction(params, name, value - RESOLUTION) <= frac:
+            out.append(f"{rule}: {value - RESOLUTION:g} s also keeps within it (peak "
+                       f"{100 * at:.1f} % at {value:g} s); repro trajectories --design --write "
+                       f"redesigns it")
+    if "T1-slow" in designed:
+        fast = float(tr.t1_fast_move_time)
+        slow = round(math.ceil(tr.slow_factor * fast / RESOLUTION - 1e-9) * RESOLUTION, 6)
+        if abs(float(tr.t1_slow_move_time) - slow) > 0.5 * RESOLUTION:
+            out.append(f"T1-slow: trajectories.t1_slow_move_time = {tr.t1_slow_move_time:g} s "
+                       f"no longer meets its design rule (trajectories.slow_factor = "
+                       f"{tr.slow_factor:g} x trajectories.t1_fast_move_time = {slow:g} s); "
+                       f"repro trajectories --design --write redesigns it")
+    _CHECKED[memo] = out
+    return list(out)
