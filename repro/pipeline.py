@@ -53,6 +53,7 @@ class Reproduction:
     timings: dict[str, float] = field(default_factory=dict)  # s, wall time of each study run
     stale: dict[str, str] = field(default_factory=dict)  # dry run: stale stage -> why
     rerun: list[str] = field(default_factory=list)  # the stages run (not reused)
+    restored: list[str] = field(default_factory=list)  # reused from the stages' archive
     runs_computed: int = 0  # the experiments' runs computed (not stored before)
     warnings: list[str] = field(default_factory=list)  # design rules no longer met
 
@@ -394,6 +395,7 @@ class _Decision:
     record: StudyRecord | None
     reason: str | None = None
     job: Callable[[], list[Path]] | None = None
+    restored: bool = False  # the record's outputs put back from the stage's archive
 
 
 def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
@@ -468,17 +470,32 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
                     echo(pf.say.format(n=n))
 
     def decide(st: Stage) -> _Decision:
-        from repro.studies.cache import current_record, read_record, stale_reason
+        from repro.studies.cache import (
+            archived_record,
+            current_record,
+            read_record,
+            restore_outputs,
+            stale_reason,
+        )
 
         inputs = stage_inputs(st, ctx)
         stamp = ctx.data_dir / f"{st.name}.key"
         outputs = list(st.outputs(ctx))
         if dry_run:  # the same decision, in words, with no warning
             why = stale_reason(stamp, inputs, outputs)
-            return _Decision(stamp, inputs, outputs, read_record(stamp) if why is None else None,
-                             why)
-        return _Decision(stamp, inputs, outputs,
-                         None if force else current_record(stamp, inputs, outputs))
+            if why is None:
+                return _Decision(stamp, inputs, outputs, read_record(stamp))
+            kept = archived_record(stamp, inputs)  # an edit reverted: restored, not rerun
+            return _Decision(stamp, inputs, outputs, kept, why, restored=kept is not None)
+        if force:
+            return _Decision(stamp, inputs, outputs, None)
+        record = current_record(stamp, inputs, outputs)
+        if record is not None:
+            return _Decision(stamp, inputs, outputs, record)
+        record = restore_outputs(stamp, inputs)
+        if record is not None and not all(Path(p).exists() for p in outputs):
+            record = None  # an archive of another layout: the stage runs
+        return _Decision(stamp, inputs, outputs, record, restored=record is not None)
 
     for st in table:
         advance()
@@ -516,12 +533,14 @@ def _hand(configs: Mapping[str, dict[str, Any]] | int, ctx: Context) -> int:
 def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, Any]:
     """A stamped stage's turn: run it unless its stamp is current (then print what it
     printed); the dry run says which. Returns the stage's facts (recorded with the stamp)."""
-    from repro.studies.cache import mark_current
+    from repro.studies.cache import archive_outputs, mark_current
 
     out = ctx.out
     if ctx.dry_run:
         if d.record is not None:
-            echo(f"up to date  {st.title}")
+            echo(f"up to date  {st.title}" + (" (its outputs of these inputs are kept from an "
+                                              "earlier run: reproduce restores them)"
+                                              if d.restored else ""))
             ctx.stamps[st.name] = d.record.fingerprint
             return d.record.facts
         echo(f"stale       {st.title}: {d.reason}")
@@ -532,9 +551,12 @@ def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, 
     if d.record is not None:
         for line in d.record.summary:
             echo(line)
-        echo(f"up to date: {', '.join(d.record.outputs or map(str, d.outputs))} "
+        echo(("restored (outputs of these inputs kept from an earlier run)" if d.restored
+              else "up to date") + f": {', '.join(d.record.outputs or map(str, d.outputs))} "
              f"(--force recomputes)")
         out.reused.append(st.name)
+        if d.restored:
+            out.restored.append(st.name)
         ctx.stamps[st.name] = d.record.fingerprint
         return d.record.facts
     printed: list[str] = []
@@ -547,6 +569,7 @@ def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, 
     written = d.job() if d.job is not None else st.run(ctx, tee)
     found = st.facts(ctx) if st.facts is not None else {}
     ctx.stamps[st.name] = mark_current(d.stamp, d.inputs, written, printed, found)
+    archive_outputs(d.stamp)
     out.written.extend(written)
     out.rerun.append(st.name)
     out.timings[st.name] = time.perf_counter() - start
@@ -610,7 +633,8 @@ def design_warnings(params: Params) -> list[str]:
 
 
 # --------------------------------------------------------------------------------------------
-# The table
+# The table (the studies' motions are taken on the pipeline's parameters, ``ctx.params``:
+# every study file reads base.toml, ``params = "base.toml"``, with its own overrides)
 
 
 def _claims_file() -> Path:
@@ -647,12 +671,12 @@ def _excitation_reads(ctx: Context) -> dict[str, Any]:
     """The excitation study's motions: T1-fast at each profile and move time of its file."""
     from repro.studies.excitation import load_excitation_spec
 
-    spec = load_excitation_spec()
-    fast = spec.params.trajectories.t1_fast_move_time
-    motions = [(spec.params.replace(**{"trajectories.profile": profile,
-                                       "trajectories.t1_fast_move_time": factor * fast}),
+    spec, p = load_excitation_spec(), ctx.params
+    fast = p.trajectories.t1_fast_move_time
+    motions = [(p.replace(**{"trajectories.profile": profile,
+                             "trajectories.t1_fast_move_time": factor * fast}),
                 "T1-fast") for profile in spec.profiles for factor in spec.factors]
-    return reads_of_motions(spec.params, motions)
+    return reads_of_motions(p, motions)
 
 
 def _excitation_outputs(ctx: Context) -> list[Path]:
@@ -665,14 +689,14 @@ def _sweep_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.sweep import load_sweep_spec
 
     spec = load_sweep_spec()
-    return reads_of_motions(spec.params, [(spec.params, t) for t in spec.trajectories])
+    return reads_of_motions(ctx.params, [(ctx.params, t) for t in spec.trajectories])
 
 
 def _montecarlo_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.montecarlo import load_montecarlo_spec
 
     spec = load_montecarlo_spec()
-    return reads_of_motions(spec.params, [(spec.params, spec.trajectory)])
+    return reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)])
 
 
 def _contest_reads(ctx: Context) -> dict[str, Any]:
@@ -680,11 +704,11 @@ def _contest_reads(ctx: Context) -> dict[str, Any]:
     variants (shapers, profiles) in the conditions they are run in."""
     from repro.studies.contest import load_contest_spec
 
-    spec = load_contest_spec()
-    motions = [(c.params, c.trajectory) for c in spec.conditions]
-    motions += [(c.params.replace(**m.overrides), c.trajectory) for m in spec.motions
+    spec, p = load_contest_spec(), ctx.params
+    motions = [(p.replace(**c.overrides), c.trajectory) for c in spec.conditions]
+    motions += [(p.replace(**{**c.overrides, **m.overrides}), c.trajectory) for m in spec.motions
                 for c in spec.conditions if c.name in spec.motions_in]
-    return reads_of_motions(spec.params, motions)
+    return reads_of_motions(p, motions)
 
 
 def _contest_outputs(ctx: Context) -> list[Path]:
@@ -702,19 +726,19 @@ def _units_reads(ctx: Context) -> dict[str, Any]:
     from repro.runs.experiment import load_experiment
     from repro.studies.units import load_units_spec
 
-    spec = load_units_spec()
-    motions = [(spec.params, spec.best_trajectory), (spec.params, spec.larger_trajectory)]
+    spec, p = load_units_spec(), ctx.params
+    motions = [(p, spec.best_trajectory), (p, spec.larger_trajectory)]
     for name in ("fig7", "fig9"):
         e = load_experiment(name)
-        motions += [(e.params, t) for t in sorted({r.trajectory for r in e.runs})]
-    return reads_of_motions(spec.params, motions)
+        motions += [(p, t) for t in sorted({r.trajectory for r in e.runs})]
+    return reads_of_motions(p, motions)
 
 
 def _sensitivity_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.sensitivity import load_sensitivity_spec
 
     spec = load_sensitivity_spec()
-    return reads_of_motions(spec.params, [(spec.params, spec.trajectory)])
+    return reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)])
 
 
 def _figures_reads(ctx: Context) -> dict[str, Any]:

@@ -13,6 +13,10 @@ cm-deg``) makes the study stale with a ``warning:`` line naming the file: the st
 recomputed, never replayed over different data. A command that writes such a variant calls
 :func:`invalidate_stamps` after writing, which marks the stamps listing those files stale
 (with a note, and without the warning).
+
+The pipeline also keeps the last :data:`ARCHIVE_VERSIONS` versions of each stage's outputs
+under the hash of their inputs (:func:`archive_outputs`): an edit that is reverted restores
+them (:func:`restore_outputs`) instead of running the stage again.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from repro.fileio import atomic_write_text
+from repro.fileio import atomic_write_bytes, atomic_write_text
 from repro.runs.store import code_version, config_hash
 
 #: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale).
@@ -213,3 +217,70 @@ def invalidate_stamps(stamp_dir: str | Path, written: Iterable[str | Path]) -> l
             atomic_write_text(stamp, json.dumps(data, indent=1) + "\n")
             marked.append(stamp)
     return marked
+
+
+#: Versions of a stage's outputs kept besides the current one (:func:`archive_outputs`).
+ARCHIVE_VERSIONS = 3
+#: Folder (beside the stamps) holding earlier versions of the stages' outputs.
+ARCHIVE_DIR = ".stage-archive"
+
+
+def _archive_folder(stamp: Path, key: str) -> Path:
+    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
+    return Path(stamp).parent / ARCHIVE_DIR / Path(stamp).stem / digest
+
+
+def archive_outputs(stamp: Path) -> Path | None:
+    """Keep a copy of the outputs a current stamp records, under the hash of its inputs (so
+    that an edit that is reverted restores them instead of recomputing, as the run store keeps
+    runs by key); at most :data:`ARCHIVE_VERSIONS` versions per stamp, the oldest dropped.
+    Returns the version's folder (None if the stamp is not readable)."""
+    import shutil
+
+    record = read_record(stamp)
+    if record is None:
+        return None
+    folder = _archive_folder(stamp, record.key)
+    tmp = folder.with_name(folder.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for i, path in enumerate(record.outputs):
+        shutil.copyfile(path, tmp / f"{i}")
+    shutil.copyfile(stamp, tmp / "stamp.json")
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.rename(folder)  # whole or not at all
+    versions = sorted((p for p in folder.parent.iterdir() if not p.name.endswith(".tmp")),
+                      key=lambda p: p.stat().st_mtime_ns)
+    for old in versions[:-ARCHIVE_VERSIONS]:
+        shutil.rmtree(old, ignore_errors=True)
+    return folder
+
+
+def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
+    """The record of an archived version of the stamp's outputs made from ``config`` with
+    the present code, if one is kept whole (every file with the bytes recorded); else None."""
+    folder = _archive_folder(stamp, study_key(config))
+    record = read_record(folder / "stamp.json")
+    if record is None or record.key != study_key(config):
+        return None
+    for i, path in enumerate(record.outputs):
+        try:
+            if file_digest(folder / f"{i}") != record.digests[path]:
+                return None
+        except OSError:
+            return None
+    return record
+
+
+def restore_outputs(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
+    """Put back the archived outputs made from ``config`` (:func:`archived_record`) where
+    they were written, and their stamp; the record, or None if no such version is kept."""
+    record = archived_record(stamp, config)
+    if record is None:
+        return None
+    folder = _archive_folder(stamp, record.key)
+    for i, path in enumerate(record.outputs):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(Path(path), (folder / f"{i}").read_bytes())
+    atomic_write_bytes(Path(stamp), (folder / "stamp.json").read_bytes())
+    return record

@@ -1,0 +1,146 @@
+"""Editing one number recomputes exactly the runs and stages that read it (issue 24): runs are
+keyed by the trajectories entries their motion reads, and the pipeline's stages
+(:data:`repro.pipeline.STAGES`, here a small table of the same kind) by the parameters they
+read. On a small experiment: a T1-fast run and a T2 run, and a stage reading each."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from repro.model.params import BASE_FILE, load_params
+from repro.pipeline import STAGES, Stage, reads_of_motions, reproduce
+from repro.runs.experiment import load_experiment, run_experiments
+from repro.runs.store import RunStore
+
+RADIUS = "t2_radius = { value = 0.1,"
+
+
+def _setup(tmp_path: Path) -> Path:
+    """A folder with base.toml and two one-run experiments (T1-fast and T2, 0.5 s each)."""
+    exp = tmp_path / "experiments"
+    exp.mkdir()
+    shutil.copy(BASE_FILE, exp / "base.toml")
+    assert RADIUS in (exp / "base.toml").read_text()
+    for name, traj in (("t1", "T1-fast"), ("t2", "T2")):
+        (exp / f"{name}.toml").write_text(
+            'inherits = "base.toml"\n[experiment]\n'
+            f'title = "{name}"\ntrajectory = "{traj}"\n'
+            'duration = { value = 0.5, unit = "s", source = "test: short" }\n'
+            '[[runs]]\nlabel = "kd0"\ndamper = "none"\n')
+    return exp
+
+
+def _edit(exp: Path, old: str, new: str) -> None:
+    base = exp / "base.toml"
+    text = base.read_text()
+    assert old in text
+    base.write_text(text.replace(old, new))
+
+
+def _stage(name: str, experiment: str, trajectory: str) -> Stage:
+    """A study stage that reads one experiment's runs and one motion, and writes one file."""
+    def run(ctx, say):
+        path = ctx.data_dir / f"{name}.txt"
+        path.write_text(" ".join(ctx.stored[experiment]) + "\n")
+        return [path]
+
+    return Stage(name, name, run, reads=lambda ctx: reads_of_motions(
+                     ctx.params, [(ctx.params, trajectory)]),
+                 runs=(experiment,), needs=("experiments",))
+
+
+def _experiments_stage() -> Stage:
+    return next(st for st in STAGES if st.kind == "runs")
+
+
+def test_a_t2_edit_recomputes_only_the_t2_run(tmp_path):
+    """The store's part: after trajectories.t2_radius changes, the T1 run keeps its key (it
+    is reused) and only the T2 run is computed; reverting computes nothing."""
+    exp = _setup(tmp_path)
+    store = RunStore(tmp_path / "data")
+
+    def computed() -> list[str]:
+        experiments = [load_experiment(exp / f"{n}.toml") for n in ("t1", "t2")]
+        return sorted(run_experiments(experiments, store).computed)
+
+    assert computed() == ["t1/kd0", "t2/kd0"]
+    _edit(exp, RADIUS, "t2_radius = { value = 0.09,")
+    assert computed() == ["t2/kd0"]
+    _edit(exp, "t2_radius = { value = 0.09,", RADIUS)
+    assert computed() == []
+
+
+def test_a_t2_edit_reruns_only_the_stages_that_read_t2(tmp_path):
+    """The pipeline's part, through reproduce() on a small table: the edit reruns the T2
+    stage (its run recomputed) and leaves the T1 stage up to date; repro status says so
+    first; reverting reruns nothing and computes nothing; the design rule T2's duration no
+    longer meets is a warning line naming it."""
+    exp = _setup(tmp_path)
+    table = [_experiments_stage(), _stage("t1_study", "t1", "T1-fast"),
+             _stage("t2_study", "t2", "T2")]
+    where = dict(data_dir=tmp_path / "data", fig_dir=tmp_path / "figs",
+                 report=tmp_path / "R.md", stages=table,
+                 experiments=[exp / "t1.toml", exp / "t2.toml"],
+                 params_file=exp / "base.toml")
+    lines: list[str] = []
+    first = reproduce(**where, echo=lines.append)
+    assert first.runs_computed == 2 and first.rerun == ["t1_study", "t2_study"]
+    assert first.warnings == []
+    again = reproduce(**where, echo=lines.append)
+    assert again.runs_computed == 0 and again.rerun == [] and len(again.reused) == 2
+
+    _edit(exp, RADIUS, "t2_radius = { value = 0.09,")
+    lines.clear()
+    status = reproduce(**where, echo=lines.append, dry_run=True)
+    assert list(status.stale) == ["t2_study"]
+    assert "trajectories" in status.stale["t2_study"]
+    assert any("experiments: 1 of 2 runs stored" in x for x in lines)
+    edited = reproduce(**where, echo=lines.append)
+    assert edited.runs_computed == 1 and edited.rerun == ["t2_study"]
+    assert edited.reused == ["t1_study"]
+    # a smaller circle: T2's designed duration is no longer the shortest within 90 %
+    assert len(edited.warnings) == 1
+    assert edited.warnings[0].startswith("warning: T2: trajectories.t2_duration")
+    assert "design rule" in edited.warnings[0]
+
+    _edit(exp, "t2_radius = { value = 0.09,", RADIUS)
+    back = reproduce(**where, echo=lines.append)
+    assert back.runs_computed == 0 and back.rerun == [] and back.warnings == []
+
+
+def test_a_plant_edit_reruns_every_stage(tmp_path):
+    """The other direction: a parameter every run reads (the platform's mass) changes every
+    run's key and reruns both stages."""
+    exp = _setup(tmp_path)
+    table = [_experiments_stage(), _stage("t1_study", "t1", "T1-fast"),
+             _stage("t2_study", "t2", "T2")]
+    where = dict(data_dir=tmp_path / "data", fig_dir=tmp_path / "figs",
+                 report=tmp_path / "R.md", stages=table,
+                 experiments=[exp / "t1.toml", exp / "t2.toml"],
+                 params_file=exp / "base.toml")
+    reproduce(**where, echo=lambda line: None)
+    mass = f"mass = {{ value = {load_params().platform.mass!r},"
+    _edit(exp, mass, "mass = { value = 30.5,")
+    done = reproduce(**where, echo=lambda line: None)
+    assert done.runs_computed == 2 and done.rerun == ["t1_study", "t2_study"]
+
+
+@pytest.mark.parametrize("name", ["excitation", "sweep_pd", "montecarlo", "contest", "units",
+                                  "sensitivity", "figures"])
+def test_the_pipeline_stages_that_run_t1_only_ignore_t2_entries(name):
+    """The declared stages' parameter inputs: T2's radius enters those whose motions include
+    T2 (the contest's T2 conditions, the units study's T2 grid, Fig. 6), and no other."""
+    from repro.pipeline import Context
+
+    st = next(s for s in STAGES if s.name == name)
+    ctx = Context(data_dir=Path("unused"), fig_dir=Path("unused"), report=Path("unused"),
+                  executor=None, store=None, params=load_params(), force=False,  # type: ignore
+                  retry_failed=False, progress=lambda label: None, dry_run=True,
+                  sensitivity=True, experiments=[])
+    before = st.reads(ctx)
+    ctx.params = ctx.params.replace(**{"trajectories.t2_radius": 0.09})
+    reads_t2 = name in ("contest", "units", "figures")
+    assert (st.reads(ctx) != before) == reads_t2
