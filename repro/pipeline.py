@@ -161,6 +161,10 @@ def _none(ctx: Context) -> list[Path]:
     return []
 
 
+def _no_run(ctx: Context, say: Echo) -> list[Path]:
+    return []
+
+
 def _no_reads(ctx: Context) -> dict[str, Any]:
     return {}
 
@@ -178,7 +182,8 @@ class Stage:
     inputs), the stages decided and done before it is decided (``needs``; ``"*"``: every
     earlier stage, whose stamps become inputs), whether it runs beside the others (``side``:
     prints and simulates nothing), its points handed ahead (``prefetch``), the facts recorded
-    with its stamp (``facts``) and when it is part of the pipeline (``enabled``).
+    with its stamp (``facts``), when it is part of the pipeline (``enabled``), what it does
+    after its turn (``after``) and, for a side stage, its work as a picklable job (``job``).
     ``kind = "runs"``: the experiments' runs (no stamp: the store decides per run)."""
 
     name: str
@@ -195,6 +200,14 @@ class Stage:
     enabled: Callable[[Context], bool] = lambda ctx: True
     kind: str = "study"
     after: Callable[[Context, dict[str, Any], Echo], None] | None = None
+    # a side stage's work as a module-level function and its picklable arguments (what a
+    # pool's worker runs); None: ``run`` in this process at the stage's turn
+    job: Callable[[Context], tuple[Callable[..., list[Path]], tuple[Any, ...]]] | None = None
+
+
+def _call(job: tuple[Callable[..., list[Path]], tuple[Any, ...]]) -> list[Path]:
+    fn, args = job
+    return fn(*args)
 
 
 def stage_inputs(stage: Stage, ctx: Context) -> dict[str, Any]:
@@ -450,9 +463,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
             if st.name not in decided and ready(st, i):
                 decided[st.name] = None if st.kind == "runs" else decide(st)
                 d = decided[st.name]
-                if d is not None and d.record is None and st.side and not dry_run:
-                    future = ctx.executor.side_job(_side, st, ctx)
-                    d.job = future.result
+                if (d is not None and d.record is None and st.side and st.job is not None
+                        and not dry_run):
+                    fn, args = st.job(ctx)
+                    d.job = ctx.executor.side_job(fn, *args).result
             if dry_run or st.name not in decided or not ctx.executor.prefetches:
                 continue
             d = decided[st.name]
@@ -515,11 +529,6 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     return out
 
 
-def _side(stage: Stage, ctx: Context) -> list[Path]:
-    """A side stage's outputs (what its side job runs; it prints nothing)."""
-    return stage.run(ctx, lambda line: None)
-
-
 def _hand(configs: Mapping[str, dict[str, Any]] | int, ctx: Context) -> int:
     """Hand the missing points of ``configs`` to the executor ahead (an int: already handed,
     that many); how many were handed."""
@@ -566,7 +575,10 @@ def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, 
         echo(line)
 
     start = time.perf_counter()
-    written = d.job() if d.job is not None else st.run(ctx, tee)
+    if d.job is not None:  # started as a side job: its files
+        written = d.job()
+    else:
+        written = st.run(ctx, tee) if st.job is None else _call(st.job(ctx))
     found = st.facts(ctx) if st.facts is not None else {}
     ctx.stamps[st.name] = mark_current(d.stamp, d.inputs, written, printed, found)
     archive_outputs(d.stamp)
@@ -822,8 +834,8 @@ def _study(fn: Callable[..., list[Path]]) -> Callable[[Context, Echo], list[Path
 
 #: The pipeline, in the order of the stages' turns (see the module docstring).
 STAGES: tuple[Stage, ...] = (
-    Stage("placement", "sensor placement (section IV.A)",
-          lambda ctx, say: _placement_study(ctx.params, ctx.data_dir, ctx.fig_dir),
+    Stage("placement", "sensor placement (section IV.A)", _no_run,
+          job=lambda ctx: (_placement_study, (ctx.params, ctx.data_dir, ctx.fig_dir)),
           outputs=_placement_outputs,
           reads=lambda ctx: reads_without_trajectories(ctx.params), side=True),
     Stage("sign_matrix", "sign matrix (eq. 14), identified",
@@ -831,7 +843,7 @@ STAGES: tuple[Stage, ...] = (
           outputs=lambda ctx: [ctx.data_dir / "sign_matrix.json",
                                ctx.fig_dir / "sign_identification.png"],
           reads=_sign_reads),
-    Stage("experiments", "experiments", _none, needs=("sign_matrix",), kind="runs",
+    Stage("experiments", "experiments", _no_run, needs=("sign_matrix",), kind="runs",
           prefetch=(Prefetch(_experiments_prefetch),)),
     Stage("excitation",
           "excitation: residual vibration against move time, rigid-body control only",
@@ -882,12 +894,12 @@ STAGES: tuple[Stage, ...] = (
     # Figs. 6-10 and the animation read only stored runs and print nothing: they are drawn on
     # the side worker while this process goes on with the studies, and their turns come
     # before the report's (with -j 1 or on Dask they are drawn then, in this process)
-    Stage("figures", "figures",
-          lambda ctx, say: _figures(ctx.params, ctx.store, ctx.fig_dir),
+    Stage("figures", "figures", _no_run,
+          job=lambda ctx: (_figures, (ctx.params, ctx.store, ctx.fig_dir)),
           files=_experiment_files, reads=_figures_reads, runs=("*",),
           needs=("experiments",), side=True),
-    Stage("animation", "Fig. 8 animated (NN beside rigid-body control)",
-          lambda ctx, say: _animation(ctx.store, ctx.fig_dir),
+    Stage("animation", "Fig. 8 animated (NN beside rigid-body control)", _no_run,
+          job=lambda ctx: (_animation, (ctx.store, ctx.fig_dir)),
           files=lambda ctx: [EXPERIMENTS_DIR / "fig8.toml"],
           outputs=lambda ctx: [ctx.fig_dir / f"{ANIMATION}.mp4",
                                ctx.fig_dir / f"{ANIMATION}.png"],

@@ -144,3 +144,22 @@ def test_the_pipeline_stages_that_run_t1_only_ignore_t2_entries(name):
     ctx.params = ctx.params.replace(**{"trajectories.t2_radius": 0.09})
     reads_t2 = name in ("contest", "units", "figures")
     assert (st.reads(ctx) != before) == reads_t2
+
+
+def test_the_side_stages_jobs_can_go_to_a_pool_worker(tmp_path):
+    """A side stage's job (a function and its arguments) pickles, so that a process pool's
+    worker can run it (a lambda or the context would not)."""
+    import pickle
+
+    from repro.pipeline import Context
+
+    ctx = Context(data_dir=tmp_path, fig_dir=tmp_path, report=tmp_path / "R.md",
+                  executor=None, store=RunStore(tmp_path), params=load_params(),  # type: ignore
+                  force=False, retry_failed=False, progress=lambda label: None,
+                  dry_run=False, sensitivity=False, experiments=[])
+    side = [st for st in STAGES if st.side]
+    assert {st.name for st in side} == {"placement", "figures", "animation"}
+    for st in side:
+        assert st.job is not None, st.name
+        fn, args = pickle.loads(pickle.dumps(st.job(ctx)))
+        assert callable(fn) and len(args) >= 2
