@@ -834,15 +834,17 @@ def _study(fn: Callable[..., list[Path]]) -> Callable[[Context, Echo], list[Path
 
 #: The pipeline, in the order of the stages' turns (see the module docstring).
 STAGES: tuple[Stage, ...] = (
-    Stage("placement", "sensor placement (section IV.A)", _no_run,
-          job=lambda ctx: (_placement_study, (ctx.params, ctx.data_dir, ctx.fig_dir)),
-          outputs=_placement_outputs,
-          reads=lambda ctx: reads_without_trajectories(ctx.params), side=True),
     Stage("sign_matrix", "sign matrix (eq. 14), identified",
           lambda ctx, say: _sign_study(ctx.params, ctx.store, ctx.data_dir, ctx.fig_dir, say),
           outputs=lambda ctx: [ctx.data_dir / "sign_matrix.json",
                                ctx.fig_dir / "sign_identification.png"],
           reads=_sign_reads),
+    # drawn on a side worker from the walk's start (it needs nothing), its turn after the
+    # sign study's
+    Stage("placement", "sensor placement (section IV.A)", _no_run,
+          job=lambda ctx: (_placement_study, (ctx.params, ctx.data_dir, ctx.fig_dir)),
+          outputs=_placement_outputs,
+          reads=lambda ctx: reads_without_trajectories(ctx.params), side=True),
     Stage("experiments", "experiments", _no_run, needs=("sign_matrix",), kind="runs",
           prefetch=(Prefetch(_experiments_prefetch),)),
     Stage("excitation",
