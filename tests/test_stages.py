@@ -163,3 +163,23 @@ def test_the_side_stages_jobs_can_go_to_a_pool_worker(tmp_path):
         assert st.job is not None, st.name
         fn, args = pickle.loads(pickle.dumps(st.job(ctx)))
         assert callable(fn) and len(args) >= 2
+
+
+def test_an_archived_version_is_restored_only_for_a_reverted_edit(tmp_path):
+    """The stages' archive gives back the outputs of inputs that the stamp no longer holds
+    (an edit reverted), never the outputs of the stamp's own inputs that went missing (those
+    are recomputed, as before)."""
+    from repro.studies.cache import archive_outputs, mark_current, restore_outputs
+
+    out, stamp = tmp_path / "table.csv", tmp_path / "s.key"
+    out.write_text("a\n")
+    mark_current(stamp, {"params": {"x": 1}}, [out])
+    archive_outputs(stamp)
+    out.unlink()
+    assert restore_outputs(stamp, {"params": {"x": 1}}) is None and not out.exists()
+    out.write_text("b\n")
+    mark_current(stamp, {"params": {"x": 2}}, [out])
+    archive_outputs(stamp)
+    record = restore_outputs(stamp, {"params": {"x": 1}})
+    assert record is not None and out.read_text() == "a\n"
+    assert restore_outputs(stamp, {"params": {"x": 3}}) is None

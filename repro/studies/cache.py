@@ -258,7 +258,13 @@ def archive_outputs(stamp: Path) -> Path | None:
 
 def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
     """The record of an archived version of the stamp's outputs made from ``config`` with
-    the present code, if one is kept whole (every file with the bytes recorded); else None."""
+    the present code, if one is kept whole (every file with the bytes recorded) and the stamp
+    records other inputs (an edit reverted); else None. Outputs of the stamp's own inputs
+    that went missing or changed are recomputed, never restored (a damaged, edited or
+    rewritten file: see the module docstring)."""
+    now = read_record(stamp)
+    if now is not None and now.key == study_key(config):
+        return None
     folder = _archive_folder(stamp, study_key(config))
     record = read_record(folder / "stamp.json")
     if record is None or record.key != study_key(config):
