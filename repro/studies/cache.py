@@ -261,10 +261,15 @@ def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | Non
     the present code, if one is kept whole (every file with the bytes recorded) and the stamp
     records other inputs (an edit reverted); else None. Outputs of the stamp's own inputs
     that went missing or changed are recomputed, never restored (a damaged, edited or
-    rewritten file: see the module docstring)."""
+    rewritten file: see the module docstring), nor for a stamp marked stale."""
     now = read_record(stamp)
     if now is not None and now.key == study_key(config):
         return None
+    try:  # a stamp marked stale by a command that wrote a variant: the study runs whole
+        if json.loads(Path(stamp).read_text()).get("stale"):
+            return None
+    except (OSError, ValueError, AttributeError):
+        pass
     folder = _archive_folder(stamp, study_key(config))
     record = read_record(folder / "stamp.json")
     if record is None or record.key != study_key(config):
