@@ -684,10 +684,9 @@ def _excitation_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.excitation import load_excitation_spec
 
     spec, p = load_excitation_spec(), ctx.params
-    fast = p.trajectories.t1_fast_move_time
     motions = [(p.replace(**{"trajectories.profile": profile,
-                             "trajectories.t1_fast_move_time": factor * fast}),
-                "T1-fast") for profile in spec.profiles for factor in spec.factors]
+                             "trajectories.t1_fast_move_time": move_time}),
+                "T1-fast") for profile in spec.profiles for move_time in spec.move_times]
     return reads_of_motions(p, motions)
 
 

@@ -183,3 +183,33 @@ def test_an_archived_version_is_restored_only_for_a_reverted_edit(tmp_path):
     record = restore_outputs(stamp, {"params": {"x": 1}})
     assert record is not None and out.read_text() == "a\n"
     assert restore_outputs(stamp, {"params": {"x": 3}}) is None
+
+
+class _StandInSigns:
+    """A sign matrix for building configs without identifying one (not what is tested)."""
+
+    def resolve(self, params):
+        return {"sign_matrix": [[0.0] * 6] * 6, "sign_source": "test stand-in"}
+
+
+@pytest.mark.parametrize("name", ["excitation", "sweep_pd", "units"])
+def test_a_stages_declared_motions_cover_the_configs_it_runs(name):
+    """Each trajectories record in the configs a stage computes up front (its prefetched
+    points) is one of the records its parameter inputs hold: a stage cannot stay up to date
+    while a motion it runs changed."""
+    import json
+
+    from repro.pipeline import Context
+
+    st = next(s for s in STAGES if s.name == name)
+    ctx = Context(data_dir=Path("unused"), fig_dir=Path("unused"), report=Path("unused"),
+                  executor=None, store=None, params=load_params(), force=False,  # type: ignore
+                  retry_failed=False, progress=lambda label: None, dry_run=True,
+                  sensitivity=False, experiments=[])
+    ctx.signs = lambda: _StandInSigns()  # type: ignore[method-assign]
+    declared = {json.dumps(r, sort_keys=True) for r in st.reads(ctx)["trajectories"]}
+    configs = st.prefetch[0].configs(ctx)
+    assert configs
+    for label, c in configs.items():
+        record = {"trajectory": c["run"]["trajectory"], "reads": c["params"]["trajectories"]}
+        assert json.dumps(record, sort_keys=True) in declared, label
