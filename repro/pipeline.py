@@ -454,9 +454,11 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     handed: set[tuple[str, int]] = set()
     ahead = [0]  # points handed with no line of their own, printed at the next turn
 
+    def finished(names: Sequence[str]) -> bool:  # a stage not in the table counts as done
+        return all(n in done or n not in {x.name for x in table} for n in names)
+
     def ready(st: Stage, i: int) -> bool:
-        wanted = [x.name for x in table[:i]] if "*" in st.needs else st.needs
-        return all(n in done or n not in {x.name for x in table} for n in wanted)
+        return finished([x.name for x in table[:i]] if "*" in st.needs else st.needs)
 
     def advance() -> None:
         for i, st in enumerate(table):
@@ -473,7 +475,7 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
             if d is not None and d.record is not None:
                 continue  # current: its points are not asked for
             for k, pf in enumerate(st.prefetch):
-                if ((st.name, k) in handed or not all(n in done for n in pf.after)
+                if ((st.name, k) in handed or not finished(pf.after)
                         or (force and not pf.with_force)):
                     continue
                 handed.add((st.name, k))
