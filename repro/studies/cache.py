@@ -13,6 +13,10 @@ cm-deg``) makes the study stale with a ``warning:`` line naming the file: the st
 recomputed, never replayed over different data. A command that writes such a variant calls
 :func:`invalidate_stamps` after writing, which marks the stamps listing those files stale
 (with a note, and without the warning).
+
+The pipeline also keeps the last :data:`ARCHIVE_VERSIONS` versions of each stage's outputs
+under the hash of their inputs (:func:`archive_outputs`): an edit that is reverted restores
+them (:func:`restore_outputs`) instead of running the stage again.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from repro.fileio import atomic_write_text
+from repro.fileio import atomic_write_bytes, atomic_write_text
 from repro.runs.store import code_version, config_hash
 
 #: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale).
@@ -131,6 +135,9 @@ def input_parts(config: Mapping[str, Any]) -> dict[str, str]:
     for k, v in config.items():
         if k == "files" and isinstance(v, Mapping):
             parts.update({f"files/{name}": config_hash({name: d}) for name, d in v.items()})
+        elif k == "params" and isinstance(v, Mapping) and v:
+            # one part per parameter group (or entry) the stage reads: "which changed" names it
+            parts.update({f"params/{g}": config_hash({g: x}) for g, x in v.items()})
         else:
             parts[k] = config_hash({k: v})
     return parts
@@ -153,8 +160,11 @@ def stale_reason(stamp: Path, config: Mapping[str, Any],
         changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
         if not before or not changed:  # an older stamp, or only the code version differs
             return ("its inputs or the package's code changed since it ran")
+        groups = [k[len("params/"):] for k in changed if k.startswith("params/")]
         words = [_PART_WORDS.get(k, k[len("files/"):] if k.startswith("files/") else k)
-                 for k in changed]
+                 for k in changed if not k.startswith("params/")]
+        if groups:
+            words.insert(0, f"the parameters ({', '.join(groups)})")
         return f"changed since it ran: {', '.join(words)}"
     missing = [str(p) for p in (*record.outputs, *outputs) if not Path(p).exists()]
     if missing:
@@ -207,3 +217,81 @@ def invalidate_stamps(stamp_dir: str | Path, written: Iterable[str | Path]) -> l
             atomic_write_text(stamp, json.dumps(data, indent=1) + "\n")
             marked.append(stamp)
     return marked
+
+
+#: Versions of a stage's outputs kept besides the current one (:func:`archive_outputs`).
+ARCHIVE_VERSIONS = 3
+#: Folder (beside the stamps) holding earlier versions of the stages' outputs.
+ARCHIVE_DIR = ".stage-archive"
+
+
+def _archive_folder(stamp: Path, key: str) -> Path:
+    digest = hashlib.sha256(key.encode()).hexdigest()[:24]
+    return Path(stamp).parent / ARCHIVE_DIR / Path(stamp).stem / digest
+
+
+def archive_outputs(stamp: Path) -> Path | None:
+    """Keep a copy of the outputs a current stamp records, under the hash of its inputs (so
+    that an edit that is reverted restores them instead of recomputing, as the run store keeps
+    runs by key); at most :data:`ARCHIVE_VERSIONS` versions per stamp, the oldest dropped.
+    Returns the version's folder (None if the stamp is not readable)."""
+    import shutil
+
+    record = read_record(stamp)
+    if record is None:
+        return None
+    folder = _archive_folder(stamp, record.key)
+    tmp = folder.with_name(folder.name + ".tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    for i, path in enumerate(record.outputs):
+        shutil.copyfile(path, tmp / f"{i}")
+    shutil.copyfile(stamp, tmp / "stamp.json")
+    shutil.rmtree(folder, ignore_errors=True)
+    tmp.rename(folder)  # whole or not at all
+    versions = sorted((p for p in folder.parent.iterdir() if not p.name.endswith(".tmp")),
+                      key=lambda p: p.stat().st_mtime_ns)
+    for old in versions[:-ARCHIVE_VERSIONS]:
+        shutil.rmtree(old, ignore_errors=True)
+    return folder
+
+
+def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
+    """The record of an archived version of the stamp's outputs made from ``config`` with
+    the present code, if one is kept whole (every file with the bytes recorded) and the stamp
+    records other inputs (an edit reverted); else None. Outputs of the stamp's own inputs
+    that went missing or changed are recomputed, never restored (a damaged, edited or
+    rewritten file: see the module docstring), nor for a stamp marked stale."""
+    now = read_record(stamp)
+    if now is not None and now.key == study_key(config):
+        return None
+    try:  # a stamp marked stale by a command that wrote a variant: the study runs whole
+        if json.loads(Path(stamp).read_text()).get("stale"):
+            return None
+    except (OSError, ValueError, AttributeError):
+        pass
+    folder = _archive_folder(stamp, study_key(config))
+    record = read_record(folder / "stamp.json")
+    if record is None or record.key != study_key(config):
+        return None
+    for i, path in enumerate(record.outputs):
+        try:
+            if file_digest(folder / f"{i}") != record.digests[path]:
+                return None
+        except OSError:
+            return None
+    return record
+
+
+def restore_outputs(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
+    """Put back the archived outputs made from ``config`` (:func:`archived_record`) where
+    they were written, and their stamp; the record, or None if no such version is kept."""
+    record = archived_record(stamp, config)
+    if record is None:
+        return None
+    folder = _archive_folder(stamp, record.key)
+    for i, path in enumerate(record.outputs):
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(Path(path), (folder / f"{i}").read_bytes())
+    atomic_write_bytes(Path(stamp), (folder / "stamp.json").read_bytes())
+    return record
