@@ -635,7 +635,8 @@ def trajectory_reads(params: Params, name: str) -> tuple[Trajectory, dict[str, A
     shaper): the entries that decide those branches are read too, so equal records mean equal
     motions."""
     view = _ReadingView(params.trajectories)
-    motion = make_trajectory(dataclasses.replace(params, trajectories=view), name)
+    # built afresh, not through make_trajectory's memo: its key would read every entry
+    motion = _make_trajectory(dataclasses.replace(params, trajectories=view), name)
     view.closed = True
     group = params.trajectories
     values = {k: getattr(group, k) for k in sorted(view.read)}

@@ -121,7 +121,10 @@ def group_key(params: Any, name: str) -> tuple[str, bytes]:
     group = getattr(params, name)
     key = getattr(group, _KEY, None)
     if key is None:
-        values = {f.name: _plain(getattr(group, f.name)) for f in dataclasses.fields(group)}
+        # as held (a run config's partial group holds a sentinel where it has no value,
+        # which getattr would refuse)
+        values = {f.name: _plain(object.__getattribute__(group, f.name))
+                  for f in dataclasses.fields(group)}
         key = (name, pickle.dumps(values, 5))
         keep_key(group, key)
     return key
