@@ -95,7 +95,8 @@ def _wait_for(predicate, timeout: float) -> bool:
 def _study_script(tmp_path: Path) -> Path:
     script = tmp_path / "study.py"
     script.write_text(textwrap.dedent(f"""
-        import sys
+        import faulthandler, signal, sys
+        faulthandler.register(signal.SIGUSR1)  # the test asks for the stacks of a hang
         from repro.runs.executors import ProcessExecutor, run_points
         from repro.runs.experiment import experiment_configs, load_experiment
         from repro.runs.store import RunStore
@@ -127,7 +128,15 @@ def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
         time.sleep(1.0)  # points in flight
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
-        proc.wait(timeout=10)  # ends within seconds, not after the points in flight
+        try:
+            proc.wait(timeout=10)  # ends within seconds, not after the points in flight
+        except subprocess.TimeoutExpired:
+            # a hang: fail with where each of the study's threads was
+            proc.send_signal(signal.SIGUSR1)
+            time.sleep(1.0)
+            proc.kill()
+            _, err = proc.communicate(timeout=10)
+            pytest.fail(f"the study did not end within 10 s of Ctrl-C; its threads:\n{err}")
         assert time.monotonic() - start < 10
         assert _wait_for(lambda: not any(_alive(w) for w in workers), 10)
     finally:
