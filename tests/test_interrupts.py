@@ -106,9 +106,13 @@ def _study_script(tmp_path: Path) -> Path:
             c = dict(base, run=dict(base["run"], label=f"p{{i}}", duration=4.0))
             c["params"] = dict(c["params"], sensors=dict(c["params"]["sensors"], seed=100 + i))
             configs[f"p{{i}}"] = c
-        with ProcessExecutor(2) as pool:
-            print("started", flush=True)
-            run_points(configs, RunStore({str(tmp_path / "data")!r}), pool)
+        # the spawned workers import this file as __mp_main__: only the parent runs the study
+        # (without the guard every worker died starting a pool of its own, so the study ran
+        # on a broken pool, its points each retried alone)
+        if __name__ == "__main__":
+            with ProcessExecutor(2) as pool:
+                print("started", flush=True)
+                run_points(configs, RunStore({str(tmp_path / "data")!r}), pool)
     """))
     return script
 
