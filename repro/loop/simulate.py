@@ -170,13 +170,29 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # time, and one vectorised pass costs less than a call per sample (T2's inverse kinematics)
     theta_des[:], theta_dot_des[:], theta_ddot_des = sample(trajectory,
                                                             np.arange(rows) * ts)
-    references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
-                  for k in range(rows)]
+    # The rigid loop's fast path: the default computed torque alone (no damper, no
+    # disturbance, nothing sensed in the loop) calls eq. 2 on plain arrays, the reference's
+    # rows as they are, with no Reference, SampledMeasurement or ControlOutput built per sample
+    # (SampleController's numbers to the bit, tests/test_simulate.py)
+    add_damper = damper is not None or disturbance is not None
+    torque = (controller.torque_function()
+              if default_controller and not add_damper else None)
+    if torque is None:
+        references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
+                      for k in range(rows)]
+        start_reference = references[0]
+    else:
+        reference_rows = list(zip(theta_des, theta_dot_des, theta_ddot_des))
+        start_reference = Reference(*reference_rows[0])
+        # its torques and compute times, appended (an append costs less than a row write;
+        # the torques are fresh arrays) and written into u_c, compute_time after the run
+        torques: list[np.ndarray] = []
+        times: list[float] = []
     theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
     controller.reset()
-    q0 = (start_equilibrium(params, plant.tree, controller, references[0])
+    q0 = (start_equilibrium(params, plant.tree, controller, start_reference)
           if default_controller else closed_loop_equilibrium(plant.tree, controller,
-                                                             references[0]))
+                                                             start_reference))
     delta0 = q0[:N_BASE].tolist()
     controller.reset()
     sensors.reset()
@@ -192,7 +208,6 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # m, m_dot, delta_hat, delta_dot_hat of a sample in one row (one write a sample)
     sensed = np.zeros((rows, 12))
     perf_counter, isfinite = time.perf_counter, math.isfinite
-    add_damper = damper is not None or disturbance is not None
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         qs, qds = q.tolist(), qd.tolist()
@@ -208,8 +223,13 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                 for values in damper_log.values():  # the last state the damper had
                     values[k] = values[k - 1] if k > 0 else 0.0
                 return None
-        ref = references[k]
         start = perf_counter()
+        if torque is not None:
+            u = torque(q[N_BASE:], qd[N_BASE:], *reference_rows[k])
+            times.append(perf_counter() - start)
+            torques.append(u)
+            return u
+        ref = references[k]
         if sense_in_loop:
             readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
             out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, qs[:N_BASE], qds[:N_BASE],
@@ -237,6 +257,9 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
 
     log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample, substeps=substeps)
     n = len(log.t)
+    if torque is not None and torques:
+        u_c[:len(torques)] = torques
+        compute_time[:len(times)] = times
     # the last row of an unstable run was never measured: only rows with readings count
     measured = n - 1 if outcome["reason"] else n
     if sense_in_loop:

@@ -20,7 +20,7 @@ Jacobians; compiled, about 1 us per call); the model is built once per :class:`A
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -289,6 +289,27 @@ def inverse_dynamics(model: ArmModel, q: np.ndarray, qd: np.ndarray,
     if model.coulomb_compensation:
         tau += regularised_coulomb(model.coulomb, model.friction_zone, qd)
     return tau
+
+
+def inverse_dynamics_function(model: ArmModel
+                              ) -> Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
+    """:func:`inverse_dynamics` as a function of (q, qd, qdd) alone (float arrays (6,), rad,
+    rad/s, rad/s^2 -> N m) with the same numbers to the bit: the model's lookups done once and
+    the viscous term formed in a scratch array of its own, for the rigid loop's per-sample call
+    (:func:`repro.loop.simulate.simulate`). The torque returned is a fresh array each call."""
+    rnea_, pin_model, data = pin.rnea, model._pin, model._data
+    viscous, coulomb = model.viscous, model.coulomb_compensation
+    multiply, add = np.multiply, np.add
+    scratch = np.empty(N_JOINTS)
+
+    def inverse_dynamics_(q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        tau = rnea_(pin_model, data, q, qd, qdd)
+        add(tau, multiply(viscous, qd, scratch), tau)  # tau += viscous * qd
+        if coulomb:
+            tau += regularised_coulomb(model.coulomb, model.friction_zone, qd)
+        return tau
+
+    return inverse_dynamics_
 
 
 def rnea(model: ArmModel, q: ArrayLike, qd: ArrayLike, qdd: ArrayLike) -> np.ndarray:
