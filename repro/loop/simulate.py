@@ -18,7 +18,6 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from operator import sub
 
 import numpy as np
 
@@ -182,7 +181,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                       for k in range(rows)]
         start_reference = references[0]
     else:
-        reference_rows = list(zip(theta_des, theta_dot_des, theta_ddot_des))
+        reference_rows = list(zip(theta_des, theta_dot_des, theta_ddot_des, strict=True))
         start_reference = Reference(*reference_rows[0])
         # its torques and compute times, appended (an append costs less than a row write;
         # the torques are fresh arrays) and written into u_c, compute_time after the run
@@ -211,12 +210,17 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
         qs, qds = q.tolist(), qd.tolist()
-        # the bounds on plain floats; only a state outside them (or one whose sum is not
-        # finite) gets the full check, which names the reason (a finite sum has finite terms)
+        # the bounds on plain floats, written out joint by joint (max() over a map costs more);
+        # only a state outside them (or one whose sum is not finite) gets the full check, which
+        # names the reason (a finite sum has finite terms)
         des = theta_des_lists[k]
-        if not (isfinite(sum(qs) + sum(qds)) and abs(qs[0] - z0) <= b0
-                and abs(qs[1] - z1) <= b1 and abs(qs[2] - z2) <= b2
-                and max(map(abs, map(sub, des, qs[N_BASE:]))) <= bound_error):
+        g, a, b, t1, t2, t3, t4, t5, t6 = qs
+        d1, d2, d3, d4, d5, d6 = des
+        if not (isfinite(sum(qs) + sum(qds)) and abs(g - z0) <= b0 and abs(a - z1) <= b1
+                and abs(b - z2) <= b2 and abs(d1 - t1) <= bound_error
+                and abs(d2 - t2) <= bound_error and abs(d3 - t3) <= bound_error
+                and abs(d4 - t4) <= bound_error and abs(d5 - t5) <= bound_error
+                and abs(d6 - t6) <= bound_error):
             reason = _instability(qs, qds, delta0, des, bound_delta, bound_error)
             if reason:
                 outcome["reason"] = f"{reason} at t = {t:.4f} s"
