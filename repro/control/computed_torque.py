@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -50,28 +50,32 @@ class ComputedTorque:
         return inverse_dynamics(self.model, np.asarray(measurement.theta, dtype=float),
                                 np.asarray(measurement.theta_dot, dtype=float), v)
 
-    def torque_function(self) -> Callable[[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                                           np.ndarray], np.ndarray]:
-        """:meth:`step` as a function of plain arrays, for the rigid loop's per-sample call
-        (:func:`repro.loop.simulate.simulate`): ``(theta, theta_dot, theta_des, theta_dot_des,
-        theta_ddot_des)``, float arrays (6,) in rad, rad/s, rad/s^2, to u_c (6,) N m, a fresh
-        array each call. The same operations in the same order as :meth:`step`, so the same
-        numbers to the bit, in scratch arrays of its own (one function per loop: not to be
-        shared between threads) and with the gains as they are now."""
-        subtract, multiply, add = np.subtract, np.multiply, np.add
-        gains = np.concatenate([self.kp, self.kv])  # [Kp Kv]: one multiply for both terms
-        error = np.empty(12)  # [E, E_dot], then [Kp E, Kv E_dot]
-        e, e_dot = error[:6], error[6:]
-        v = np.empty(6)
+    def reference_torque(self, theta_des: Sequence[Sequence[float]],
+                         theta_dot_des: Sequence[Sequence[float]],
+                         theta_ddot_des: Sequence[Sequence[float]]
+                         ) -> Callable[[int, np.ndarray, np.ndarray], np.ndarray]:
+        """:meth:`step` along a reference known ahead, for the rigid loop's per-sample call
+        (:func:`repro.loop.simulate.simulate`): ``torque(k, theta, theta_dot)`` is u_c (6,) N m
+        at sample k of the reference's rows (6 floats each, rad, rad/s, rad/s^2, as
+        ``ndarray.tolist`` gives them) for the encoders ``theta``, ``theta_dot`` (float arrays
+        (6,)), a fresh array each call. v is formed on plain floats, written out joint by
+        joint: numpy's overhead on six numbers costs more than the arithmetic, and the same
+        operations in the same order as :meth:`step` give its numbers to the bit (the tests
+        compare them). The gains are taken as they are now."""
+        (p1, p2, p3, p4, p5, p6), (c1, c2, c3, c4, c5, c6) = self.kp.tolist(), self.kv.tolist()
         inverse_dynamics_ = inverse_dynamics_function(self.model)
+        array = np.array
 
-        def torque(theta: np.ndarray, theta_dot: np.ndarray, theta_des: np.ndarray,
-                   theta_dot_des: np.ndarray, theta_ddot_des: np.ndarray) -> np.ndarray:
-            subtract(theta_des, theta, e)
-            subtract(theta_dot_des, theta_dot, e_dot)
-            multiply(gains, error, error)
-            add(theta_ddot_des, e_dot, v)  # v = theta_dd_des + Kv E_dot + Kp E, as step's
-            add(v, e, v)
+        def torque(k: int, theta: np.ndarray, theta_dot: np.ndarray) -> np.ndarray:
+            t1, t2, t3, t4, t5, t6 = theta.tolist()
+            w1, w2, w3, w4, w5, w6 = theta_dot.tolist()
+            d1, d2, d3, d4, d5, d6 = theta_des[k]
+            s1, s2, s3, s4, s5, s6 = theta_dot_des[k]
+            a1, a2, a3, a4, a5, a6 = theta_ddot_des[k]
+            # v = theta_dd_des + Kv E_dot + Kp E, summed in that order as step's
+            v = array([a1 + c1 * (s1 - w1) + p1 * (d1 - t1), a2 + c2 * (s2 - w2) + p2 * (d2 - t2),
+                       a3 + c3 * (s3 - w3) + p3 * (d3 - t3), a4 + c4 * (s4 - w4) + p4 * (d4 - t4),
+                       a5 + c5 * (s5 - w5) + p5 * (d5 - t5), a6 + c6 * (s6 - w6) + p6 * (d6 - t6)])
             return inverse_dynamics_(theta, theta_dot, v)
 
         return torque

@@ -169,25 +169,25 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # time, and one vectorised pass costs less than a call per sample (T2's inverse kinematics)
     theta_des[:], theta_dot_des[:], theta_ddot_des = sample(trajectory,
                                                             np.arange(rows) * ts)
+    theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
     # The rigid loop's fast path: the default computed torque alone (no damper, no
-    # disturbance, nothing sensed in the loop) calls eq. 2 on plain arrays, the reference's
-    # rows as they are, with no Reference, SampledMeasurement or ControlOutput built per sample
-    # (SampleController's numbers to the bit, tests/test_simulate.py)
+    # disturbance, nothing sensed in the loop) is eq. 2 along the reference's rows
+    # (ComputedTorque.reference_torque), with no Reference, SampledMeasurement or ControlOutput
+    # built per sample; SampleController's numbers to the bit (tests/test_simulate.py)
     add_damper = damper is not None or disturbance is not None
-    torque = (controller.torque_function()
+    torque = (controller.reference_torque(theta_des_lists, theta_dot_des.tolist(),
+                                          theta_ddot_des.tolist())
               if default_controller and not add_damper else None)
     if torque is None:
         references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
                       for k in range(rows)]
         start_reference = references[0]
     else:
-        reference_rows = list(zip(theta_des, theta_dot_des, theta_ddot_des, strict=True))
-        start_reference = Reference(*reference_rows[0])
+        start_reference = Reference(theta_des[0], theta_dot_des[0], theta_ddot_des[0])
         # its torques and compute times, appended (an append costs less than a row write;
         # the torques are fresh arrays) and written into u_c, compute_time after the run
         torques: list[np.ndarray] = []
         times: list[float] = []
-    theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
     controller.reset()
     q0 = (start_equilibrium(params, plant.tree, controller, start_reference)
           if default_controller else closed_loop_equilibrium(plant.tree, controller,
@@ -229,7 +229,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
                 return None
         start = perf_counter()
         if torque is not None:
-            u = torque(q[N_BASE:], qd[N_BASE:], *reference_rows[k])
+            u = torque(k, q[N_BASE:], qd[N_BASE:])
             times.append(perf_counter() - start)
             torques.append(u)
             return u
