@@ -177,3 +177,76 @@ def test_a_measurement_made_by_of_is_the_dataclass_s():
         fast.t = 1.0
     again = pickle.loads(pickle.dumps(fast))
     assert repr(again) == repr(made) and type(again) is SampledMeasurement
+
+
+def _columns(r):
+    """A run's logged numbers by name (compute_time, a wall time, left out)."""
+    names = ("t", "q", "qd", "theta_des", "theta_dot_des", "u_c", "u_d", "u", "m", "m_dot",
+             "delta_hat", "delta_dot_hat")
+    return {name: getattr(r, name) for name in names}
+
+
+def _same_bits(a, b) -> bool:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    return a.shape == b.shape and np.array_equal(a.view(np.int64), b.view(np.int64))
+
+
+def _all_joints_motion(params) -> MinimumJerkMoves:
+    """Moves of all six joints from the rest pose, there and back in 2 s (the bench motion
+    moves joints 2 and 3 only: an error on another joint's torque would pass unseen)."""
+    return MinimumJerkMoves(start=np.array(params.arm.rest_pose),
+                            move=np.array([0.3, -0.2, 0.25, 0.5, -0.4, 0.6]), move_time=1.0,
+                            moves=2)
+
+
+def test_the_rigid_fast_path_gives_sample_controller_s_torques_to_the_bit(params, monkeypatch):
+    """The rigid loop's fast path (the default computed torque, no damper: eq. 2 on plain
+    floats, ComputedTorque.reference_torque) gives, sample by sample, the torque the real-time
+    loop's SampleController gives at the same state (ComputedTorque.step, numpy), to the bit:
+    it fails if either sums v = theta_dd_des + Kv E_dot + Kp E in another order."""
+    from repro.loop.simulate import SampleController
+    from repro.loop.trajectories import sample
+    from repro.model.sensors import RopeSensors
+
+    motion = _all_joints_motion(params)
+    real_step = SampleController.step
+
+    def refused(*args, **kwargs):
+        raise AssertionError("the default rigid loop went through SampleController")
+
+    monkeypatch.setattr(SampleController, "step", refused)
+    fast = simulate(params, motion, 2.0)  # the fast path: SampleController is never called
+    monkeypatch.setattr(SampleController, "step", real_step)
+    assert fast.status == "ok" and np.all(np.ptp(fast.theta, axis=0) > 0.1)  # all joints move
+    theta_ddot_des = sample(motion, fast.t)[2]
+    step = SampleController(ComputedTorque.from_params(params), None,
+                            RopeSensors.from_params(params), False)
+    for k in range(len(fast.t)):
+        ref = Reference(fast.theta_des[k], fast.theta_dot_des[k], theta_ddot_des[k])
+        out = step.step(float(fast.t[k]), fast.theta[k].copy(), fast.theta_dot[k].copy(),
+                        None, None, None, None, ref)
+        assert _same_bits(out.u_c, fast.u_c[k]), k
+    # and the whole run is the general path's (a controller passed in: SampleController)
+    general = simulate(params, motion, 2.0, controller=ComputedTorque.from_params(params))
+    for name, values in _columns(general).items():
+        assert _same_bits(values, getattr(fast, name)), name
+    assert fast.compute_time.shape == general.compute_time.shape
+    assert np.all(fast.compute_time > 0)
+
+
+@pytest.mark.parametrize("changes", [
+    {"controller.coulomb_compensation": "on"},
+    # stopped early by a tight bound: the loop's "unstable" path
+    {"simulation.unstable_joint_error": 0.002},
+], ids=["coulomb", "unstable"])
+def test_the_rigid_fast_path_runs_as_the_general_path(params, changes):
+    p = params.replace(**changes)
+    motion = _all_joints_motion(p)
+    fast = simulate(p, motion, 2.0)
+    general = simulate(p, motion, 2.0, controller=ComputedTorque.from_params(p))
+    assert (fast.status, fast.reason, fast.stop_time) == (general.status, general.reason,
+                                                          general.stop_time)
+    if "simulation.unstable_joint_error" in changes:
+        assert fast.status == "unstable" and len(fast.t) < 129
+    for name, values in _columns(general).items():
+        assert _same_bits(values, getattr(fast, name)), name
