@@ -250,3 +250,32 @@ def test_the_rigid_fast_path_runs_as_the_general_path(params, changes):
         assert fast.status == "unstable" and len(fast.t) < 129
     for name, values in _columns(general).items():
         assert _same_bits(values, getattr(fast, name)), name
+
+
+def test_the_sampled_reference_is_kept_for_a_frozen_trajectory_only(params):
+    """simulate's reference samples are kept per trajectory object when it is a frozen
+    dataclass (its samples are a function of it); any other trajectory is sampled afresh,
+    so one that changes between runs is followed."""
+    from repro.loop.simulate import sampled_reference
+    from repro.model import memo
+
+    motion = _all_joints_motion(params)
+    first = sampled_reference(motion, 65, 1.0 / 64.0)
+    hits = memo.stats()["simulate.references"][0]
+    again = sampled_reference(motion, 65, 1.0 / 64.0)
+    assert memo.stats()["simulate.references"][0] == hits + 1
+    assert all(a is b for a, b in zip(first, again, strict=True))
+
+    class Moving:  # not frozen: its reference may change between runs
+        def __init__(self, offset: float) -> None:
+            self.offset = offset
+
+        def __call__(self, t: float) -> Reference:
+            return Reference(np.array(params.arm.rest_pose) + self.offset, np.zeros(6),
+                             np.zeros(6))
+
+    moving = Moving(0.0)
+    before = simulate(params, moving, 0.25)
+    moving.offset = 0.01
+    after = simulate(params, moving, 0.25)
+    assert np.allclose(after.theta_des - before.theta_des, 0.01, rtol=0, atol=1e-12)

@@ -132,6 +132,32 @@ def start_equilibrium(params: Params, tree: Tree, controller: Controller,
     return q0.copy()
 
 
+#: The reference sampled at a run's instants (arrays and their rows as plain floats) by the
+#: trajectory and the instants: a study's runs share their motion (make_trajectory's memo).
+_REFERENCES = Memo("simulate.references", size=4)
+
+
+def sampled_reference(trajectory: JointTrajectory, rows: int, ts: float
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[list[float]],
+                                 list[list[float]], list[list[float]]]:
+    """theta_des (rad), theta_dot_des (rad/s), theta_ddot_des (rad/s^2) at t_k = k ``ts`` (s),
+    k < ``rows``, each (rows, 6), then the same as rows of plain floats (``ndarray.tolist``).
+    Found once per thread for the same trajectory object if it is a frozen dataclass (its
+    samples are then a function of it; any other is sampled afresh): shared, read them only."""
+    def build() -> tuple:
+        # a known function of time: one vectorised pass costs less than a call per sample
+        arrays = sample(trajectory, np.arange(rows) * ts)
+        return (trajectory, *arrays, *(a.tolist() for a in arrays))
+
+    params_ = getattr(type(trajectory), "__dataclass_params__", None)
+    if params_ is None or not params_.frozen:
+        return build()[1:]
+    kept, *values = _REFERENCES.get((id(trajectory), rows, ts), build)
+    if kept is not trajectory:  # another trajectory at a reused address: not this one's
+        return build()[1:]
+    return tuple(values)  # type: ignore[return-value]
+
+
 def simulate(params: Params, trajectory: JointTrajectory, duration: float,
              controller: Controller | None = None, damper: Damper | None = None,
              sensors: RopeSensors | None = None, substeps: int | None = None,
@@ -165,18 +191,18 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     bound_error = params.simulation.unstable_joint_error
     outcome = {"reason": ""}
 
-    # the reference at every sample instant t_k = k Ts, at once: it is a known function of
-    # time, and one vectorised pass costs less than a call per sample (T2's inverse kinematics)
-    theta_des[:], theta_dot_des[:], theta_ddot_des = sample(trajectory,
-                                                            np.arange(rows) * ts)
-    theta_des_lists = theta_des.tolist()  # for the bounds check: plain floats per sample
+    # the reference at every sample instant t_k = k Ts, at once (the lists: for the bounds
+    # check and the fast path, plain floats per sample); the arrays copied, the run's own
+    (theta_des[:], theta_dot_des[:], theta_ddot_des, theta_des_lists, theta_dot_des_lists,
+     theta_ddot_des_lists) = sampled_reference(trajectory, rows, ts)
+    theta_ddot_des = theta_ddot_des.copy()
     # The rigid loop's fast path: the default computed torque alone (no damper, no
     # disturbance, nothing sensed in the loop) is eq. 2 along the reference's rows
     # (ComputedTorque.reference_torque), with no Reference, SampledMeasurement or ControlOutput
     # built per sample; SampleController's numbers to the bit (tests/test_simulate.py)
     add_damper = damper is not None or disturbance is not None
-    torque = (controller.reference_torque(theta_des_lists, theta_dot_des.tolist(),
-                                          theta_ddot_des.tolist())
+    torque = (controller.reference_torque(theta_des_lists, theta_dot_des_lists,
+                                          theta_ddot_des_lists)
               if default_controller and not add_damper else None)
     if torque is None:
         references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
