@@ -296,7 +296,8 @@ def inverse_dynamics_function(model: ArmModel
     """:func:`inverse_dynamics` as a function of (q, qd, qdd) alone (float arrays (6,), rad,
     rad/s, rad/s^2 -> N m) with the same numbers to the bit: the model's lookups done once and
     the viscous term formed in a scratch array of its own, for the rigid loop's per-sample call
-    (:func:`repro.loop.simulate.simulate`). The torque returned is a fresh array each call."""
+    (:meth:`repro.control.computed_torque.ComputedTorque.reference_torque`; one function per
+    run: not to be shared between threads). The torque returned is a fresh array each call."""
     rnea_, pin_model, data = pin.rnea, model._pin, model._data
     viscous, coulomb = model.viscous, model.coulomb_compensation
     multiply, add = np.multiply, np.add
