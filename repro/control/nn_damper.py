@@ -161,6 +161,23 @@ class NNDamper:
         self._sgn_delta = tuple(tuple(float(v) for v in row) for row in self.sgn_delta)
         self._sgn_delta_dot = tuple(tuple(float(v) for v in row) for row in self.sgn_delta_dot)
         self._rate = nn.eta * sample_time
+        self._compiled = nn.kernel == "compiled"
+        if self._compiled:
+            from repro.control import nn_kernel as kernel
+
+            self._kernel = kernel.damper_step
+            # the kernel's per-run constants in one vector (layout: nn_kernel.C_*)
+            consts = np.zeros(kernel.C_SIZE)
+            consts[kernel.C_SCALE:kernel.C_SCALE + 6] = self._input_scale
+            consts[kernel.C_K1:kernel.C_K1 + 3] = self._k1
+            consts[kernel.C_K2:kernel.C_K2 + 3] = self._k2
+            consts[kernel.C_SGN_D:kernel.C_SGN_D + 6] = np.ravel(self._sgn_delta)
+            consts[kernel.C_SGN_V:kernel.C_SGN_V + 6] = np.ravel(self._sgn_delta_dot)
+            consts[kernel.C_RATE] = self._rate
+            consts[kernel.C_HIDDEN] = nn.hidden
+            consts[kernel.C_TANH] = nn.activation == "tanh"
+            self._consts = consts
+        self._log = np.zeros(2)  # the compiled step's [|w|, J] of the last sample
         self.reset()
 
     def reset(self) -> None:
@@ -169,6 +186,7 @@ class NNDamper:
                            nn.seed, nn.output_init)
         self.reference.reset()
         self._last_cost = 0.0
+        self._log[:] = (self.net.weight_norm(), 0.0)
 
     def cost_gradient_signal(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """delta' K1 SGN(d delta/du) + delta_dot' K2 SGN(d delta_dot/du): (2,)."""
@@ -177,6 +195,11 @@ class NNDamper:
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
         regulated = self.reference.vector(measurement.delta, measurement.delta_dot)
+        if self._compiled:  # the numbers below, in one compiled call (repro.control.nn_kernel)
+            u = np.empty(6)
+            net = self.net
+            self._kernel(regulated, self._consts, net._w, net._grad, u, self._log)
+            return u
         x = self._input_scale * regulated
         # e (:meth:`cost_gradient_signal`) and the cost on plain floats: the same products
         # and sums in numpy's order (SGN's entries are 0 and +-1, so each product is exact)
@@ -194,5 +217,8 @@ class NNDamper:
         return u
 
     def state(self) -> dict[str, float]:
+        if self._compiled:
+            norm, cost = self._log.tolist()
+            return {"nn_weight_norm": norm, "nn_cost": cost}
         return {"nn_weight_norm": self.net.weight_norm(),
                 "nn_cost": self._last_cost}

@@ -245,6 +245,7 @@ def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], pare
                   for k in range(rows)]
     controller = ComputedTorque.from_params(params)
     sensors = RopeSensors.from_params(params)
+    sensors.warm_kernels()  # before the clock starts
     controller.reset()  # as the batch loop: reset, (the plant's equilibrium), reset
     controller.reset()
     sensors.reset()
@@ -443,6 +444,7 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     # batch loop computes it) and the gravity torque of the safe stop
     model_ct = ComputedTorque.from_params(params)
     sensors = RopeSensors.from_params(params)
+    sensors.warm_kernels()  # before the clock starts
     ts = 1.0 / params.simulation.sample_rate
     n_samples = int(round(float(run["duration"]) / ts))
     rows = n_samples + 1

@@ -340,6 +340,9 @@ class NeuralNet:
                              "no torque for any input) or random (Gaussian as the hidden ones)",
                              kind="str", choices=("zero", "random"))
     seed: int = _spec("-", "seed of the initial weights", kind="int", min=0, max=MAX_SEED)
+    kernel: str = _spec("-", "the per-sample arithmetic: compiled (numba, within "
+                        "repro.control.nn_kernel.RUN_TOLERANCE of numpy's) or numpy",
+                        kind="str", choices=("compiled", "numpy"))
 
 
 @dataclass(frozen=True)

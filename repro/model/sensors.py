@@ -550,6 +550,24 @@ class RopeSensors:
         # eq. 9 inverse with its rows reordered to [gamma, alpha, beta]
         inv = np.linalg.inv(design_matrix(self.layout))[[2, 0, 1]]
         self._inv = tuple(tuple(float(v) for v in row) for row in inv)
+        # the compiled kernels (repro.model.sensor_kernel) of the loop's two per-sample calls,
+        # where the configuration has one: measured velocities, the exact estimator
+        from repro.model import sensor_kernel as kernel
+
+        consts = np.zeros(kernel.K_SIZE)
+        consts[kernel.K_SX:kernel.K_SX + 3] = self._sx
+        consts[kernel.K_SZ:kernel.K_SZ + 3] = self._sz
+        consts[kernel.K_OFF:kernel.K_OFF + 3] = self._offset
+        consts[kernel.K_POS_STD] = config.position_noise_std
+        consts[kernel.K_VEL_STD] = config.velocity_noise_std
+        for at, (bits, half, step) in ((kernel.K_POS_ADC, self._position_codes),
+                                       (kernel.K_VEL_ADC, self._velocity_codes)):
+            consts[at:at + 4] = (bits, -half, half - 1, step)
+        self._kernel_consts = consts
+        self._kernel_out = np.empty(6)
+        self._read_kernel = (kernel.read_measured if config.velocity_source == "measured"
+                             else None)
+        self._estimate_kernel = kernel.estimate_exact if config.estimator == "exact" else None
         self.reset()
 
     @classmethod
@@ -560,17 +578,42 @@ class RopeSensors:
     def reset(self) -> None:
         """Restart the noise generator from the seed and clear the differentiator."""
         self._rng = np.random.default_rng(self.seed)
-        # rows of 6 normals drawn ahead from the generator, next row last (:meth:`_read1`)
-        self._noise: list[list[float]] = []
+        # rows of 6 normals drawn ahead from the generator, a block at a time (:meth:`_read1`),
+        # and the index of the next row to use
+        self._noise = np.empty((0, 6))
+        self._noise_next = 0
         self._previous_m: list[float] | None = None
         self._velocity = [0.0, 0.0, 0.0]
+
+    def warm_kernels(self) -> None:
+        """Load (or compile) the compiled kernels now, on scratch numbers, leaving the sensors'
+        state as it is: for a loop on a clock (repro.loop.realtime), whose first sample must
+        not wait for numba."""
+        scratch = np.empty(6)
+        if self._read_kernel is not None:
+            self._read_kernel(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._kernel_consts, np.zeros(6),
+                              scratch)
+        if self._estimate_kernel is not None:
+            self._estimate_kernel(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, self._kernel_consts, scratch)
 
     def _noise_rows(self, n: int) -> np.ndarray:
         """The next ``n`` rows (n, 6) of the noise stream, the rows drawn ahead first: the
         generator's stream is the same whether it is drawn 6 or 6 N normals at a time."""
-        take = min(n, len(self._noise))
-        head = np.array([self._noise.pop() for _ in range(take)], dtype=float).reshape(take, 6)
+        take = min(n, len(self._noise) - self._noise_next)
+        head = self._noise[self._noise_next:self._noise_next + take]
+        self._noise_next += take
         return np.concatenate([head, self._rng.standard_normal((n - take, 6))])
+
+    def _noise_row(self) -> np.ndarray:
+        """The next row (6,) of the noise stream (one a sample, whatever is used), drawn
+        _NOISE_BLOCK rows at a time: one generator call a second of samples, not one a
+        sample."""
+        if self._noise_next == len(self._noise):
+            self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
+            self._noise_next = 0
+        row = self._noise[self._noise_next]
+        self._noise_next += 1
+        return row
 
     def read(self, delta: Any, delta_dot: Any) -> Readings:
         """Sample the sensors at the true deflections ``delta`` (m, rad, rad) and rates."""
@@ -599,13 +642,8 @@ class RopeSensors:
         sx, sz, off = self._sx, self._sz, self._offset
         ca, sa, sb, cb = math.cos(a), math.sin(a), math.sin(b), math.cos(b)
         ca_sb, sa_sb, ca_cb = ca * sb, sa * sb, -ca * cb
-        # One row of 6 normals per sample (positions, then velocities), whatever is used;
-        # drawn 64 rows at a time (one generator call a second of samples, not one a sample)
-        noise = self._noise
-        if not noise:
-            noise += self._rng.standard_normal((_NOISE_BLOCK, 6)).tolist()
-            noise.reverse()
-        n0, n1, n2, n3, n4, n5 = noise.pop()
+        # One row of 6 normals per sample (positions, then velocities), whatever is used
+        n0, n1, n2, n3, n4, n5 = self._noise_row().tolist()
         pos_std = c.position_noise_std
         m = self._convert([g - ca_sb * sx[0] - sa * sz[0] + off[0] + pos_std * n0,
                            g - ca_sb * sx[1] - sa * sz[1] + off[1] + pos_std * n1,
@@ -687,7 +725,23 @@ class RopeSensors:
               delta_dot: list[float]) -> tuple[list[float], list[float]]:
         """The readings (m, m_dot) (m, m/s, as lists) of one sample at the true deflections
         ``delta`` (m, rad, rad) and rates: noise, A/D and the velocity filter, as
-        :meth:`measure1` takes them."""
+        :meth:`measure1` takes them (compiled where the configuration allows: the same
+        numbers, see :mod:`repro.model.sensor_kernel`)."""
+        kernel = self._read_kernel
+        if kernel is not None:
+            if self._noise_next == len(self._noise):  # the next block, as _noise_row draws it
+                self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
+                self._noise_next = 0
+            out = self._kernel_out
+            g, a, b = delta
+            r0, r1, r2 = delta_dot
+            if kernel(g, a, b, r0, r1, r2, self._kernel_consts, self._noise[self._noise_next],
+                      out) == 0:  # else the Python kernel takes the row and raises
+                self._noise_next += 1
+                values = out.tolist()
+                m = values[:3]
+                self._previous_m = m
+                return m, values[3:]
         return self._read1(delta, delta_dot)
 
     def estimate1(self, m: list[float], m_dot: list[float], delta: list[float],
@@ -697,6 +751,14 @@ class RopeSensors:
         deflections, which only that estimator reads)."""
         if self.config.estimator == "true":
             return list(delta), list(delta_dot)
+        kernel = self._estimate_kernel
+        if kernel is not None:
+            out = self._kernel_out
+            m1, m2, m3 = m
+            v1, v2, v3 = m_dot
+            if kernel(m1, m2, m3, v1, v2, v3, self._kernel_consts, out) == 0:
+                values = out.tolist()
+                return values[:3], values[3:]
         return self._estimate1(m, m_dot)
 
     def measure_run(self, delta: np.ndarray, delta_dot: np.ndarray) -> tuple[np.ndarray, ...]:
