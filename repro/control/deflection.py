@@ -32,6 +32,11 @@ class DeflectionReference:
         # discrete first-order high-pass y_k = a (y_k-1 + x_k - x_k-1), a = tau / (tau + Ts)
         tau = 1.0 / (2.0 * math.pi * cutoff_hz)
         self._a = tau / (tau + sample_time)
+        from repro.control import deflection_kernel as kernel  # numba: loaded when used
+
+        self._kernel = kernel.regulated
+        self._consts = np.array([self._a, *self._scale, float(mode == "high-pass")])
+        self._state = np.zeros(kernel.S_SIZE)
         self.reset()
 
     @classmethod
@@ -40,11 +45,9 @@ class DeflectionReference:
                    damper.delta_units)
 
     def reset(self) -> None:
-        # the filter's state as plain floats (6 each): the zero (None until the first call),
-        # the previous input and the high-pass output
-        self._zero: list[float] | None = None
-        self._prev = [0.0] * 6
-        self._out = [0.0] * 6
+        # the filter's state (repro.control.deflection_kernel's layout): the zero (set by the
+        # first call), the previous input and the high-pass output
+        self._state[:] = 0.0
 
     def __call__(self, delta: np.ndarray, delta_dot: np.ndarray) -> tuple[np.ndarray,
                                                                           np.ndarray]:
@@ -55,31 +58,18 @@ class DeflectionReference:
     def vector(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """What :meth:`__call__` returns, as one (6,) array [delta; delta_dot] (the built-in
         dampers' per-sample call: the same numbers without splitting and joining them).
-        Computed on plain floats: numpy's elementwise numbers for [delta; delta_dot] - zero,
-        times the units' scale (initial rest) or the high-pass recursion a ((y + x) - x_prev),
-        without the half a dozen numpy calls a sample."""
-        if (type(delta) is np.ndarray and type(delta_dot) is np.ndarray
+        Compiled (:mod:`repro.control.deflection_kernel`): numpy's elementwise numbers for
+        [delta; delta_dot] - zero, times the units' scale (initial rest) or the high-pass
+        recursion a ((y + x) - x_prev), without the dozen Python operations a sample."""
+        if not (type(delta) is np.ndarray and type(delta_dot) is np.ndarray
                 and delta.shape == delta_dot.shape == (3,) and delta.dtype == np.float64
                 and delta_dot.dtype == np.float64):
-            x = delta.tolist() + delta_dot.tolist()
-        else:
             x = np.concatenate([delta, delta_dot]).astype(float)
             if x.shape != (6,):
                 raise ValueError(f"deflection reference: delta and delta_dot must have 3 "
                                  f"entries each, got shape {x.shape}")
-            x = x.tolist()
-        s0, s1, s2 = self._scale
-        if self._zero is None:
-            # the sensors are zeroed at the initial rest: the static sag is not vibration
-            self._zero = [*x[:3], 0.0, 0.0, 0.0]
-            self._prev = x
-        z = self._zero
-        if self.mode == "initial-rest":
-            return np.array([(x[0] - z[0]) * s0, (x[1] - z[1]) * s1, (x[2] - z[2]) * s2,
-                             (x[3] - z[3]) * s0, (x[4] - z[4]) * s1, (x[5] - z[5]) * s2])
-        a, o, p = self._a, self._out, self._prev
-        o = [a * ((o[0] + x[0]) - p[0]), a * ((o[1] + x[1]) - p[1]),
-             a * ((o[2] + x[2]) - p[2]), a * ((o[3] + x[3]) - p[3]),
-             a * ((o[4] + x[4]) - p[4]), a * ((o[5] + x[5]) - p[5])]
-        self._out, self._prev = o, x
-        return np.array([o[0] * s0, o[1] * s1, o[2] * s2, o[3] * s0, o[4] * s1, o[5] * s2])
+            delta, delta_dot = x[:3], x[3:]
+        # the sensors are zeroed at the initial rest: the static sag is not vibration
+        out = np.empty(6)
+        self._kernel(delta, delta_dot, self._state, self._consts, out)
+        return out
