@@ -58,3 +58,12 @@ def test_any_difference_is_reported(tmp_path, capsys, change):
     assert "1 differ" in out
     if change == "ulp":
         assert "theta1" in out and "2.78e-17" in out
+
+
+def test_dump_overrides_reach_every_config():
+    """--param (e.g. nn.kernel=numpy, the NN's numpy path) sets the parameter in every run."""
+    configs = compare_runs._configs(0.1, {"nn.kernel": "numpy"})
+    assert len(configs) > 20
+    assert {c["params"]["nn"]["kernel"] for c in configs.values()} == {"numpy"}
+    variant = configs["variant/nn-linear"]["params"]
+    assert variant["sensors"]["estimator"] == "linear"  # the variant's own change stays

@@ -54,6 +54,10 @@ def deflections(n: int, seed: int, sensors: RopeSensors) -> list[tuple[list, lis
     return out
 
 
+def bits(values: list[float]) -> bytes:
+    return np.array(values, dtype=float).tobytes()
+
+
 @pytest.mark.parametrize("changes", [
     {}, {"adc_bits": 0}, {"offset": np.array([1e-3, -2e-3, 5e-4])},
     {"position_noise_std": 0.0, "velocity_noise_std": 0.0}, {"adc_bits": 8},
@@ -68,7 +72,8 @@ def test_sensor_kernels_are_the_python_kernels_to_the_bit(params, changes):
     ties = 0
     for d, r in deflections(300, 3, fast):
         m, m_dot = fast.read1(d, r)
-        assert (m, m_dot) == slow._read1(d, r)  # the same noise row, the same numbers
+        # the same noise row, the same numbers (bits: -0.0 is not +0.0 here)
+        assert bits(m + m_dot) == bits(sum(slow._read1(d, r), []))
         step = fast.position_adc.step
         ties += bool(step) and abs(d[0] / step - round(d[0] / step)) == 0.5
         try:
@@ -78,7 +83,7 @@ def test_sensor_kernels_are_the_python_kernels_to_the_bit(params, changes):
                                .replace(")", r"\)") + "$"):
                 fast.estimate1(m, m_dot, d, r)
             continue
-        assert fast.estimate1(m, m_dot, d, r) == expected
+        assert bits(sum(fast.estimate1(m, m_dot, d, r), [])) == bits(sum(expected, []))
     assert ties > 0 or not fast.position_adc.step
     assert fast._previous_m == slow._previous_m and fast._noise_next == slow._noise_next
 
@@ -187,4 +192,4 @@ def test_warming_the_sensor_kernels_changes_no_reading(params):
     warmed, cold = RopeSensors.from_params(params), RopeSensors.from_params(params)
     warmed.warm_kernels()
     for d, r in deflections(70, 5, cold):  # over a noise block's end
-        assert warmed.read1(d, r) == cold.read1(d, r)
+        assert bits(sum(warmed.read1(d, r), [])) == bits(sum(cold.read1(d, r), []))

@@ -24,15 +24,19 @@ from typing import Any
 import numpy as np
 
 
-def _configs(duration: float) -> dict[str, dict[str, Any]]:
-    """Run configs by name: the figure experiments' runs and variants of one of them."""
+def _configs(duration: float, overrides: dict[str, Any] | None = None
+             ) -> dict[str, dict[str, Any]]:
+    """Run configs by name: the figure experiments' runs and variants of one of them, with the
+    parameter ``overrides`` (e.g. {"nn.kernel": "numpy"}) applied to every one."""
     from repro.runs.experiment import experiment_configs, load_experiment, run_config
 
+    overrides = overrides or {}
     configs: dict[str, dict[str, Any]] = {}
     for name in ("fig7", "fig8", "fig9", "fig10"):
         e = load_experiment(name)
-        e = dataclasses.replace(e, runs=tuple(dataclasses.replace(r, duration=duration)
-                                              for r in e.runs))
+        e = dataclasses.replace(e, params=e.params.replace(**overrides),
+                                runs=tuple(dataclasses.replace(r, duration=duration)
+                                           for r in e.runs))
         for label, config in experiment_configs(e).items():
             if ".s" in label and not label.endswith(".s1"):  # one extra network seed is plenty
                 continue
@@ -63,20 +67,22 @@ def _configs(duration: float) -> dict[str, dict[str, Any]]:
         "nn-unstable": ({"damper": "nn"}, {"simulation.unstable_joint_error": 0.02}),
     }
     for name, (run_changes, param_changes) in variants.items():
-        e = dataclasses.replace(base, params=base.params.replace(**param_changes))
+        e = dataclasses.replace(base, params=base.params.replace(**{**overrides,
+                                                                    **param_changes}))
         configs[f"variant/{name}"] = run_config(e, dataclasses.replace(run, label=name,
                                                                        **run_changes))
     return configs
 
 
-def dump(path: str, duration: float) -> None:
-    """Run the configs and write their columns (and status, reason) to ``path`` (.npz)."""
+def dump(path: str, duration: float, overrides: dict[str, Any] | None = None) -> None:
+    """Run the configs (with the parameter ``overrides``) and write their columns (and
+    status, reason) to ``path`` (.npz)."""
     from repro.loop.execute import execute_run
 
     arrays: dict[str, np.ndarray] = {}
     meta: dict[str, Any] = {}
     start = time.perf_counter()
-    for name, config in _configs(duration).items():
+    for name, config in _configs(duration, overrides).items():
         outcome = execute_run(config)
         meta[name] = {"status": outcome.status, "reason": outcome.reason,
                       "columns": sorted(outcome.columns)}
@@ -139,13 +145,23 @@ def main() -> int:
     d = sub.add_parser("dump")
     d.add_argument("path")
     d.add_argument("--duration", type=float, default=2.5, help="s simulated per run")
+    d.add_argument("--param", action="append", default=[], metavar="KEY=VALUE",
+                   help="a parameter for every run, e.g. nn.kernel=numpy (repeatable; the "
+                        "value is read as JSON, else as a string)")
     c = sub.add_parser("compare")
     c.add_argument("old")
     c.add_argument("new")
     c.add_argument("-v", "--verbose", action="store_true")
     args = parser.parse_args()
     if args.command == "dump":
-        dump(args.path, args.duration)
+        overrides = {}
+        for item in args.param:
+            key, _, value = item.partition("=")
+            try:
+                overrides[key] = json.loads(value)
+            except json.JSONDecodeError:
+                overrides[key] = value
+        dump(args.path, args.duration, overrides)
         return 0
     return compare(args.old, args.new, args.verbose)
 

@@ -29,7 +29,8 @@ def _convert(x: float, consts: np.ndarray, at: int) -> float:
     LSB; unchanged with 0 bits."""
     if consts[at] == 0.0:
         return x
-    code = np.rint(x / consts[at + 3])
+    # + 0.0: a code of zero is +0.0, as Python's int 0 is (rint gives -0.0 for -0.3)
+    code = np.rint(x / consts[at + 3]) + 0.0
     return min(max(code, consts[at + 1]), consts[at + 2]) * consts[at + 3]
 
 
