@@ -193,3 +193,20 @@ def test_warming_the_sensor_kernels_changes_no_reading(params):
     warmed.warm_kernels()
     for d, r in deflections(70, 5, cold):  # over a noise block's end
         assert bits(sum(warmed.read1(d, r), [])) == bits(sum(cold.read1(d, r), []))
+
+
+def test_the_compiled_nn_takes_any_measurement_the_numpy_one_takes(params):
+    """Lists or float32 arrays (not what the loop passes) go through the reference's own
+    vector and the compiled damper step: the same torques as the fused call's."""
+    signs = np.sign(np.random.default_rng(4).normal(size=(6, 6)))
+    fused, other = (make_damper(with_nn(params, output_init="random"), "nn", signs)
+                    for _ in range(2))
+    ref = Reference(np.zeros(6), np.zeros(6), np.zeros(6))
+    for k in range(50):
+        delta = np.array([2e-3 * np.sin(k / 5), 1e-3 * np.cos(k / 7), 0.0])
+        rate = np.array([0.01 * np.cos(k / 5), 0.0, 3e-3 * np.sin(k / 3)])
+        u = fused.step(SampledMeasurement(0.0, np.zeros(6), np.zeros(6), delta, rate), ref)
+        v = other.step(SampledMeasurement(0.0, np.zeros(6), np.zeros(6), delta.tolist(),
+                                          rate.tolist()), ref)
+        assert u.tobytes() == v.tobytes()
+        assert fused.state() == other.state()

@@ -279,3 +279,50 @@ def test_the_sampled_reference_is_kept_for_a_frozen_trajectory_only(params):
     moving.offset = 0.01
     after = simulate(params, moving, 0.25)
     assert np.allclose(after.theta_des - before.theta_des, 0.01, rtol=0, atol=1e-12)
+
+
+class _Logging:
+    """A damper that pushes nothing and logs a scalar each sample, and a second one on odd
+    samples only."""
+
+    def reset(self) -> None:
+        self.k = -1
+
+    def step(self, measurement, reference) -> np.ndarray:
+        self.k += 1
+        return np.zeros(6)
+
+    def state(self) -> dict[str, float]:
+        return {"k": float(self.k), **({"odd": 1.0} if self.k % 2 else {})}
+
+
+def test_a_dampers_logged_scalars_are_kept_per_sample_even_when_keys_come_and_go(params):
+    run = simulate(params, bench_motion(params), 0.5, damper=_Logging())
+    n = len(run.t)
+    assert run.damper_state["k"].tolist() == [float(k) for k in range(n)]
+    assert run.damper_state["odd"].tolist() == [float(k % 2) for k in range(n)]
+    # stopped unstable by a tight bound: the stopping sample repeats the last state the damper
+    # had; stopped at the first sample (the rest pose is off the bound already): no state
+    for bound, samples in ((0.01, 8), (1e-6, 1)):
+        tight = params.replace(**{"simulation.unstable_joint_error": bound})
+        stopped = simulate(tight, bench_motion(params), 2.0, damper=_Logging())
+        assert stopped.status == "unstable" and len(stopped.t) == samples
+        k = stopped.damper_state.get("k", np.zeros(0)).tolist()
+        assert k == ([float(i) for i in range(samples - 1)] + [samples - 2.0] if samples > 1
+                     else [])
+
+
+def test_the_shared_reference_is_read_only_and_the_runs_own_copy_is_not(params):
+    """simulate's kept reference samples are shared between runs: a damper writing into its
+    Reference fails (the next run would read what it wrote); the logged theta_des is the
+    run's own array."""
+    class Writer(_Logging):
+        def step(self, measurement, reference):
+            reference.theta[0] += 1.0
+            return np.zeros(6)
+
+    with pytest.raises(ValueError, match="read-only"):
+        simulate(params, bench_motion(params), 0.1, damper=Writer())
+    run = simulate(params, bench_motion(params), 0.1)
+    run.theta_des[0, 0] += 1.0  # the run's own
+    assert simulate(params, bench_motion(params), 0.1).theta_des[0, 0] != run.theta_des[0, 0]

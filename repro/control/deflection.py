@@ -55,15 +55,21 @@ class DeflectionReference:
         y = self.vector(delta, delta_dot)
         return y[:3], y[3:]
 
+    @staticmethod
+    def kernel_takes(delta: object, delta_dot: object) -> bool:
+        """Whether the compiled kernel takes ``delta``, ``delta_dot`` as they are: float
+        arrays (3,)."""
+        return (type(delta) is np.ndarray and type(delta_dot) is np.ndarray
+                and delta.shape == delta_dot.shape == (3,) and delta.dtype == np.float64
+                and delta_dot.dtype == np.float64)
+
     def vector(self, delta: np.ndarray, delta_dot: np.ndarray) -> np.ndarray:
         """What :meth:`__call__` returns, as one (6,) array [delta; delta_dot] (the built-in
         dampers' per-sample call: the same numbers without splitting and joining them).
         Compiled (:mod:`repro.control.deflection_kernel`): numpy's elementwise numbers for
         [delta; delta_dot] - zero, times the units' scale (initial rest) or the high-pass
         recursion a ((y + x) - x_prev), without the dozen Python operations a sample."""
-        if not (type(delta) is np.ndarray and type(delta_dot) is np.ndarray
-                and delta.shape == delta_dot.shape == (3,) and delta.dtype == np.float64
-                and delta_dot.dtype == np.float64):
+        if not self.kernel_takes(delta, delta_dot):
             x = np.concatenate([delta, delta_dot]).astype(float)
             if x.shape != (6,):
                 raise ValueError(f"deflection reference: delta and delta_dot must have 3 "

@@ -165,7 +165,7 @@ class NNDamper:
         if self._compiled:
             from repro.control import nn_kernel as kernel
 
-            self._kernel = kernel.damper_step
+            self._kernel = kernel.sensed_step
             # the kernel's per-run constants in one vector (layout: nn_kernel.C_*)
             consts = np.zeros(kernel.C_SIZE)
             consts[kernel.C_SCALE:kernel.C_SCALE + 6] = self._input_scale
@@ -177,6 +177,7 @@ class NNDamper:
             consts[kernel.C_HIDDEN] = nn.hidden
             consts[kernel.C_TANH] = nn.activation == "tanh"
             self._consts = consts
+            self._damper_kernel = kernel.damper_step
         self._log = np.zeros(2)  # the compiled step's [|w|, J] of the last sample
         self.reset()
 
@@ -194,11 +195,21 @@ class NNDamper:
                 + (self.params.k2 * delta_dot) @ self.sgn_delta_dot)
 
     def step(self, measurement: SampledMeasurement, reference: Reference) -> np.ndarray:
+        if self._compiled:
+            # the numbers below and the deflection reference's in one compiled call
+            # (repro.control.nn_kernel), for the loop's float arrays (3,)
+            delta, rate, ref = measurement.delta, measurement.delta_dot, self.reference
+            if ref.kernel_takes(delta, rate):
+                u = np.empty(6)
+                net = self.net
+                self._kernel(delta, rate, ref._state, ref._consts, self._consts, net._w,
+                             net._grad, u, self._log)
+                return u
         regulated = self.reference.vector(measurement.delta, measurement.delta_dot)
         if self._compiled:  # the numbers below, in one compiled call (repro.control.nn_kernel)
             u = np.empty(6)
             net = self.net
-            self._kernel(regulated, self._consts, net._w, net._grad, u, self._log)
+            self._damper_kernel(regulated, self._consts, net._w, net._grad, u, self._log)
             return u
         x = self._input_scale * regulated
         # e (:meth:`cost_gradient_signal`) and the cost on plain floats: the same products

@@ -22,6 +22,8 @@ import math
 import numpy as np
 from numba import njit
 
+from repro.control.deflection_kernel import regulated as reference_kernel
+
 #: rad: the largest joint-angle difference a run with the compiled kernel may have from the
 #: same run with numpy's (tests/test_nn_kernel.py). The reason: both are the same equations
 #: rounded differently, and a difference below the integrator's own error cannot be told
@@ -90,6 +92,18 @@ def train_step(w: np.ndarray, grad: np.ndarray, x: np.ndarray, e: np.ndarray, ra
             s += w[o_w2 + k * n_hidden + i] * h[i]
         y[k] = s + w[o_b2 + k]
     return y
+
+
+@njit(cache=True, nogil=True)
+def sensed_step(delta: np.ndarray, delta_dot: np.ndarray, ref_state: np.ndarray,
+                ref_consts: np.ndarray, consts: np.ndarray, w: np.ndarray, grad: np.ndarray,
+                u: np.ndarray, log: np.ndarray) -> None:
+    """:func:`damper_step` on the deflection estimate ``delta``, ``delta_dot`` (3 + 3, SI)
+    regulated by the damper's deflection reference (its state and constants,
+    :func:`repro.control.deflection_kernel.regulated`): one call a sample for both."""
+    regulated = np.empty(6)
+    reference_kernel(delta, delta_dot, ref_state, ref_consts, regulated)
+    damper_step(regulated, consts, w, grad, u, log)
 
 
 @njit(cache=True, nogil=True)

@@ -18,6 +18,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from operator import itemgetter
 
 import numpy as np
 
@@ -139,15 +140,20 @@ _REFERENCES = Memo("simulate.references", size=4)
 
 def sampled_reference(trajectory: JointTrajectory, rows: int, ts: float
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[list[float]],
-                                 list[list[float]], list[list[float]]]:
+                                 list[list[float]], list[list[float]], list[Reference]]:
     """theta_des (rad), theta_dot_des (rad/s), theta_ddot_des (rad/s^2) at t_k = k ``ts`` (s),
-    k < ``rows``, each (rows, 6), then the same as rows of plain floats (``ndarray.tolist``).
-    Found once per thread for the same trajectory object if it is a frozen dataclass (its
-    samples are then a function of it; any other is sampled afresh): shared, read them only."""
+    k < ``rows``, each (rows, 6), then the same as rows of plain floats (``ndarray.tolist``),
+    then each instant's :class:`Reference` (views of the arrays' rows). Found once per thread
+    for the same trajectory object if it is a frozen dataclass (its samples are then a function
+    of it; any other is sampled afresh): shared, so the arrays are read-only."""
     def build() -> tuple:
         # a known function of time: one vectorised pass costs less than a call per sample
-        arrays = sample(trajectory, np.arange(rows) * ts)
-        return (trajectory, *arrays, *(a.tolist() for a in arrays))
+        arrays = tuple(np.array(a, dtype=float) for a in sample(trajectory,
+                                                                 np.arange(rows) * ts))
+        for a in arrays:  # the cache's own copies, shared between runs: read-only
+            a.setflags(write=False)
+        references = [Reference.of(*rows_k) for rows_k in zip(*arrays, strict=True)]
+        return (trajectory, *arrays, *(a.tolist() for a in arrays), references)
 
     params_ = getattr(type(trajectory), "__dataclass_params__", None)
     if params_ is None or not params_.frozen:
@@ -193,27 +199,19 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
 
     # the reference at every sample instant t_k = k Ts, at once (the lists: for the bounds
     # check and the fast path, plain floats per sample); the arrays copied, the run's own
-    (theta_des[:], theta_dot_des[:], theta_ddot_des, theta_des_lists, theta_dot_des_lists,
-     theta_ddot_des_lists) = sampled_reference(trajectory, rows, ts)
-    theta_ddot_des = theta_ddot_des.copy()
+    (theta_des[:], theta_dot_des[:], _, theta_des_lists, theta_dot_des_lists,
+     theta_ddot_des_lists, references) = sampled_reference(trajectory, rows, ts)
     # The rigid loop's fast path: the default computed torque alone (no damper, no
     # disturbance, nothing sensed in the loop) is eq. 2 along the reference's rows
     # (ComputedTorque.reference_torque), with no Reference, SampledMeasurement or ControlOutput
     # built per sample; SampleController's numbers to the bit (tests/test_simulate.py)
     add_damper = damper is not None or disturbance is not None
-    torque = (controller.reference_torque(theta_des_lists, theta_dot_des_lists,
-                                          theta_ddot_des_lists)
-              if default_controller and not add_damper else None)
-    if torque is None:
-        references = [Reference(theta_des[k], theta_dot_des[k], theta_ddot_des[k])
-                      for k in range(rows)]
-        start_reference = references[0]
-    else:
-        start_reference = Reference(theta_des[0], theta_dot_des[0], theta_ddot_des[0])
-        # its torques and compute times, appended (an append costs less than a row write;
-        # the torques are fresh arrays) and written into u_c, compute_time after the run
-        torques: list[np.ndarray] = []
-        times: list[float] = []
+    # (with a damper, SampleController takes the same function for eq. 2)
+    reference_torque = (controller.reference_torque(theta_des_lists, theta_dot_des_lists,
+                                                    theta_ddot_des_lists)
+                        if default_controller else None)
+    torque = reference_torque if not add_damper else None
+    start_reference = references[0]
     controller.reset()
     q0 = (start_equilibrium(params, plant.tree, controller, start_reference)
           if default_controller else closed_loop_equilibrium(plant.tree, controller,
@@ -227,11 +225,17 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # joints only): they are then read after the run from the logged deflections, all samples
     # at once, with the same numbers (RopeSensors.measure_run).
     sense_in_loop = senses_in_loop(controller, damper)
-    step = SampleController(controller, damper, sensors, sense_in_loop)
+    step = SampleController(controller, damper, sensors, sense_in_loop, reference_torque)
 
     (z0, z1, z2), (b0, b1, b2) = delta0, bound_delta
-    # m, m_dot, delta_hat, delta_dot_hat of a sample in one row (one write a sample)
-    sensed = np.zeros((rows, 12))
+    # what a sample gives, appended (an append costs less than a row write; the torques are
+    # fresh arrays) and written into the run's arrays after it: u_c, the compute times, the
+    # damper's torques and logged scalars, and m, m_dot, delta_hat, delta_dot_hat in one row
+    torques: list[np.ndarray] = []
+    times: list[float] = []
+    damper_torques: list[np.ndarray | None] = []
+    states: list[dict[str, float]] = []
+    sensed_rows: list[list[float]] = []
     perf_counter, isfinite = time.perf_counter, math.isfinite
 
     def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
@@ -250,8 +254,6 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
             reason = _instability(qs, qds, delta0, des, bound_delta, bound_error)
             if reason:
                 outcome["reason"] = f"{reason} at t = {t:.4f} s"
-                for values in damper_log.values():  # the last state the damper had
-                    values[k] = values[k - 1] if k > 0 else 0.0
                 return None
         start = perf_counter()
         if torque is not None:
@@ -261,38 +263,51 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
             return u
         ref = references[k]
         if sense_in_loop:
-            readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
-            out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, qs[:N_BASE], qds[:N_BASE],
-                            ref)
-            sensed[k] = readings[0] + readings[1] + out.delta_hat + out.delta_dot_hat
+            delta, delta_dot = [g, a, b], qds[:N_BASE]
+            readings = sensors.read1(delta, delta_dot)
+            out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, delta, delta_dot, ref, k)
+            sensed_rows.append(readings[0] + readings[1] + out.delta_hat + out.delta_dot_hat)
         else:
-            out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, None, None, ref)
-        u = out.u_c
-        if out.u_d is not None:
-            u_d[k] = out.u_d
-        compute_time[k] = perf_counter() - start
-        u_c[k] = u
+            out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, None, None, ref, k)
+        u, ud = out.u_c, out.u_d
+        times.append(perf_counter() - start)
+        torques.append(u)
         if damper is not None:
-            for key, value in step.state().items():
-                values = damper_log.get(key)
-                if values is None:
-                    values = damper_log[key] = np.zeros(rows)
-                values[k] = value
+            damper_torques.append(ud)
+            states.append(step.state())
         if not add_damper:
             return u  # u_d = 0 (a torque of -0.0 would read +0.0 with the zero added)
-        total = u + u_d[k]
+        total = u + ud if ud is not None else u + 0.0  # + 0.0: u_d's zero row, as added
         if disturbance is not None:
             total = total + disturbance(t)
         return total
 
     log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample, substeps=substeps)
     n = len(log.t)
-    if torque is not None and torques:
-        u_c[:len(torques)] = torques
-        compute_time[:len(times)] = times
+    done = len(torques)  # samples with a torque: n, or n - 1 for a run stopped unstable
+    if done:
+        u_c[:done] = torques
+        compute_time[:done] = times
+    if damper is not None:
+        if done and damper_torques[0] is not None:
+            u_d[:done] = damper_torques
+        keys = list(states[0]) if states else []
+        if not all(len(state) == len(keys) for state in states):  # keys that come and go
+            keys = list(dict.fromkeys(key for state in states for key in state))
+        for key in keys:
+            values = damper_log[key] = np.zeros(rows)
+            try:  # the same keys in every sample (the built-in dampers): one pass in C
+                values[:done] = np.fromiter(map(itemgetter(key), states), float, done)
+            except KeyError:
+                values[:done] = [state.get(key, 0.0) for state in states]
+            if done < n and done:  # the stopping sample: the last state the damper had
+                values[done] = values[done - 1]
     # the last row of an unstable run was never measured: only rows with readings count
     measured = n - 1 if outcome["reason"] else n
     if sense_in_loop:
+        sensed = np.zeros((rows, 12))
+        if sensed_rows:  # none if the run stopped at its first sample
+            sensed[:len(sensed_rows)] = sensed_rows
         m, m_dot, delta_hat, delta_dot_hat = (np.ascontiguousarray(sensed[:, i:i + 3])
                                               for i in range(0, 12, 3))
     else:
@@ -336,20 +351,27 @@ class SampleController:
     hold, saturation) is the caller's: the plant's."""
 
     def __init__(self, controller: Controller, damper: Damper | None, sensors: RopeSensors,
-                 sense_in_loop: bool) -> None:
+                 sense_in_loop: bool,
+                 reference_torque: Callable[[int, np.ndarray, np.ndarray], np.ndarray]
+                 | None = None) -> None:
         self.controller = controller
         self.damper = damper
         self.sensors = sensors
         self.sense_in_loop = sense_in_loop
+        # the controller's step along the run's reference rows, where the caller has it
+        # (ComputedTorque.reference_torque: the same numbers, without numpy's overhead)
+        self._reference_torque = reference_torque
         self._zeros3 = np.zeros(3)
 
     def step(self, t: float, theta: np.ndarray, theta_dot: np.ndarray,
              m: list[float] | None, m_dot: list[float] | None, delta: list[float] | None,
-             delta_dot: list[float] | None, ref: Reference) -> ControlOutput:
+             delta_dot: list[float] | None, ref: Reference, k: int | None = None
+             ) -> ControlOutput:
         """One sample at time ``t`` (s): joint encoders ``theta`` (6,) rad and ``theta_dot``
         rad/s, rope readings ``m`` (3) m and ``m_dot`` m/s (ignored when the loop does not
         sense), the true deflections ``delta``, ``delta_dot`` (read only by the ``true``
-        estimator) and the reference of the sample."""
+        estimator) and the reference of the sample, ``ref``, which is row ``k`` of the
+        reference the controller side was given (``reference_torque``), if it was."""
         if self.sense_in_loop:
             estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
             meas = SampledMeasurement.of(t, theta, theta_dot, np.array(estimate),
@@ -357,7 +379,9 @@ class SampleController:
         else:
             estimate = rate_estimate = None
             meas = SampledMeasurement.of(t, theta, theta_dot, self._zeros3, self._zeros3)
-        u = self.controller.step(meas, ref)
+        torque = self._reference_torque
+        u = (torque(k, theta, theta_dot) if torque is not None and k is not None
+             else self.controller.step(meas, ref))
         u_d = (_damper_output(self.damper.step(meas, ref), t) if self.damper is not None
                else None)
         return ControlOutput(u, u_d, estimate, rate_estimate)

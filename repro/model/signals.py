@@ -43,6 +43,14 @@ class Reference:
     theta_dot: np.ndarray     # (6,) rad/s
     theta_ddot: np.ndarray    # (6,) rad/s^2
 
+    @classmethod
+    def of(cls, theta: np.ndarray, theta_dot: np.ndarray, theta_ddot: np.ndarray) -> Reference:
+        """``cls(theta, theta_dot, theta_ddot)`` at half the cost (a run makes one a sample;
+        see :meth:`SampledMeasurement.of`)."""
+        r = object.__new__(cls)
+        r.__dict__.update(theta=theta, theta_dot=theta_dot, theta_ddot=theta_ddot)
+        return r
+
 
 #: The timing signals of a real-time run (:mod:`repro.loop.realtime`), one per sample, as
 #: (name, unit, description): the run store lists them with the other signals.
