@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import io
 import json
 import math
 import warnings
@@ -33,16 +34,18 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import TYPE_CHECKING, Any, BinaryIO
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from repro.fileio import atomic_write
 from repro.model.signals import TIMING_SIGNALS
 from repro.provenance import code_version, git_commit, package_versions
+
+if TYPE_CHECKING:  # pandas only in annotations: a worker encoding runs does not import it
+    import pandas as pd
 
 #: Default data directory (relative to the working directory).
 DEFAULT_ROOT = Path("data")
@@ -178,8 +181,14 @@ def canonical_json(config: Mapping[str, Any]) -> str:
     """The config (without its :data:`UNHASHED` keys) as canonical JSON: sorted keys, no
     spaces, floats by ``repr`` (exact: the shortest string that reads back to the same
     double)."""
-    return json.dumps(_plain(hashed_config(config)), sort_keys=True, separators=(",", ":"),
-                      allow_nan=False, ensure_ascii=True)
+    return _canonical_plain(_plain(hashed_config(config)))
+
+
+def _canonical_plain(plain: Any) -> str:
+    """:func:`canonical_json` of a config already made plain (:func:`_plain` of its
+    :func:`hashed_config`)."""
+    return json.dumps(plain, sort_keys=True, separators=(",", ":"), allow_nan=False,
+                      ensure_ascii=True)
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
@@ -350,6 +359,91 @@ def _write_parquet(table: pa.Table, f: BinaryIO) -> None:
     pq.write_table(table, f, compression="zstd", use_dictionary=False, write_statistics=False)
 
 
+@dataclass(frozen=True)
+class EncodedRun:
+    """A run file made outside the store (:func:`encode_run`, in a worker process): its key,
+    its metadata as written into it, and the file's bytes (:meth:`RunStore.put_encoded`
+    writes them)."""
+
+    key: str
+    metadata: dict[str, Any]
+    data: bytes
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """The file's columns (read back from :attr:`data`)."""
+        table = pq.read_table(pa.BufferReader(self.data))
+        return {name: table.column(name).to_numpy() for name in table.column_names}
+
+
+def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code: str, *,
+              status: str = "ok", reason: str = "", wall_time: float = float("nan"),
+              label: str = "", facts: Mapping[str, Any] | None = None,
+              chash: str | None = None) -> tuple[str, dict[str, Any], pa.Table]:
+    """A run's key, metadata (with its content checksum) and Arrow table, as a run file
+    holds them (arguments: :meth:`RunStore.put_run`; ``code`` the code version of the key).
+    :class:`StoreError` for bad columns or status."""
+    if status not in STATUSES:
+        raise StoreError(f"status must be one of {', '.join(STATUSES)}, got {status!r}")
+    if status != "ok" and not reason:
+        raise StoreError(f"a run with status {status!r} needs a reason")
+    unknown = sorted(set(columns) - set(SIGNALS))
+    if unknown:
+        raise StoreError(f"unknown column(s) {', '.join(unknown)} (the known signals are "
+                         f"listed in repro.runs.store.SIGNALS)")
+    if "t" not in columns:
+        raise StoreError("a run needs a time column 't'")
+    arrays = {}
+    for name in SIGNALS:  # file order = SIGNALS order, whatever the caller's order
+        if name not in columns:
+            continue
+        arr = np.asarray(columns[name], dtype=np.float64)
+        if arr.ndim != 1:
+            raise StoreError(f"column {name!r}: expected a 1-D array, got shape {arr.shape}")
+        arrays[name] = arr
+    lengths = {len(a) for a in arrays.values()}
+    if len(lengths) != 1:
+        raise StoreError(f"columns differ in length: "
+                         f"{ {n: len(a) for n, a in arrays.items()} }")
+    plain = _plain(hashed_config(config))
+    if chash is None:  # the config made plain once, for its hash and for the metadata
+        chash = hashlib.sha256(_canonical_plain(plain).encode()).hexdigest()
+    key = run_key(chash, code)
+    meta = {
+        "format": FORMAT_VERSION,
+        "key": key,
+        "label": label,
+        "config": plain,
+        "config_hash": chash,
+        "code_version": code,
+        "status": status,
+        "reason": reason,
+        "finished": datetime.now(UTC).isoformat(timespec="seconds"),
+        "wall_time": float(wall_time),
+        "versions": package_versions(),
+        "git_commit": git_commit(),
+        "units": {n: SIGNALS[n] for n in arrays},
+        "facts": _plain(dict(facts or {}), "facts"),
+    }
+    meta["checksum"] = content_checksum(meta, arrays)
+    fields = [pa.field(n, pa.float64(), metadata={b"unit": SIGNALS[n].encode(),
+                                                  b"doc": SIGNAL_DOCS[n].encode()})
+              for n in arrays]
+    schema = pa.schema(fields, metadata={METADATA_KEY: json.dumps(meta).encode()})
+    table = pa.Table.from_arrays([pa.array(a) for a in arrays.values()], schema=schema)
+    return key, meta, table
+
+
+def encode_run(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code: str,
+               **kwargs: Any) -> EncodedRun:
+    """The run file :meth:`RunStore.put_run` would write (the same :func:`run_table`, the same
+    :func:`_write_parquet`), as bytes: a worker process encodes its run and the client only
+    writes the file (:meth:`RunStore.put_encoded`). Arguments: :func:`run_table`."""
+    key, meta, table = run_table(config, columns, code, **kwargs)
+    buffer = io.BytesIO()
+    _write_parquet(table, buffer)
+    return EncodedRun(key, meta, buffer.getvalue())
+
+
 class RunStore:
     """Parquet run files under ``root`` (default ``data/``), keyed by config and code.
 
@@ -371,14 +465,15 @@ class RunStore:
             raise StoreError(f"invalid run key {key!r}")
         return self.root / f"{key}.parquet"
 
-    def get(self, config: Mapping[str, Any]) -> StoredRun | None:
-        """The stored run of ``config`` with this code version, or None (a cache miss).
+    def get(self, config: Mapping[str, Any], chash: str | None = None) -> StoredRun | None:
+        """The stored run of ``config`` with this code version, or None (a cache miss);
+        ``chash`` its :func:`config_hash` if the caller has it already.
 
         The file's own config hash and code version must match; an unreadable or damaged file
         (checksum mismatch, see the module docstring) is a miss with a warning naming it, so the
         run is recomputed and the file replaced.
         """
-        chash = config_hash(config)
+        chash = chash if chash is not None else config_hash(config)
         path = self.path_for(run_key(chash, self.code_version))
         if not path.exists():
             return None
@@ -398,7 +493,8 @@ class RunStore:
 
     def put_run(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
                 status: str = "ok", reason: str = "", wall_time: float = float("nan"),
-                label: str = "", facts: Mapping[str, Any] | None = None) -> StoredRun:
+                label: str = "", facts: Mapping[str, Any] | None = None,
+                chash: str | None = None) -> StoredRun:
         """Store one run atomically and return it (its metadata as written; its frame is read
         from the file, checksums verified, when first used: the runner does not read every
         run straight back).
@@ -407,56 +503,30 @@ class RunStore:
         (converted to float64; NaN and inf are kept, e.g. for an unstable run). ``status`` one of
         :data:`STATUSES`, ``reason`` why if not "ok"; ``wall_time`` s spent computing the run;
         ``label`` a free name shown by :meth:`list_runs`; ``facts`` model quantities of the run
-        its readers need (:class:`repro.loop.execute.RunOutcome`).
+        its readers need (:class:`repro.loop.execute.RunOutcome`); ``chash`` the config's
+        :func:`config_hash` if the caller has it already (not computed again).
+        The file is what :func:`encode_run` makes (one implementation).
         """
-        if status not in STATUSES:
-            raise StoreError(f"status must be one of {', '.join(STATUSES)}, got {status!r}")
-        if status != "ok" and not reason:
-            raise StoreError(f"a run with status {status!r} needs a reason")
-        unknown = sorted(set(columns) - set(SIGNALS))
-        if unknown:
-            raise StoreError(f"unknown column(s) {', '.join(unknown)} (the known signals are "
-                             f"listed in repro.runs.store.SIGNALS)")
-        if "t" not in columns:
-            raise StoreError("a run needs a time column 't'")
-        arrays = {}
-        for name in SIGNALS:  # file order = SIGNALS order, whatever the caller's order
-            if name not in columns:
-                continue
-            arr = np.asarray(columns[name], dtype=np.float64)
-            if arr.ndim != 1:
-                raise StoreError(f"column {name!r}: expected a 1-D array, got shape {arr.shape}")
-            arrays[name] = arr
-        lengths = {len(a) for a in arrays.values()}
-        if len(lengths) != 1:
-            raise StoreError(f"columns differ in length: "
-                             f"{ {n: len(a) for n, a in arrays.items()} }")
-        chash = config_hash(config)
-        key = run_key(chash, self.code_version)
-        meta = {
-            "format": FORMAT_VERSION,
-            "key": key,
-            "label": label,
-            "config": _plain(hashed_config(config)),
-            "config_hash": chash,
-            "code_version": self.code_version,
-            "status": status,
-            "reason": reason,
-            "finished": datetime.now(UTC).isoformat(timespec="seconds"),
-            "wall_time": float(wall_time),
-            "versions": package_versions(),
-            "git_commit": git_commit(),
-            "units": {n: SIGNALS[n] for n in arrays},
-            "facts": _plain(dict(facts or {}), "facts"),
-        }
-        meta["checksum"] = content_checksum(meta, arrays)
-        fields = [pa.field(n, pa.float64(), metadata={b"unit": SIGNALS[n].encode(),
-                                                      b"doc": SIGNAL_DOCS[n].encode()})
-                  for n in arrays]
-        schema = pa.schema(fields, metadata={METADATA_KEY: json.dumps(meta).encode()})
-        table = pa.Table.from_arrays([pa.array(a) for a in arrays.values()], schema=schema)
+        key, meta, table = run_table(config, columns, self.code_version, status=status,
+                                     reason=reason, wall_time=wall_time, label=label,
+                                     facts=facts, chash=chash)
         # the temporary file is hidden and ends in .tmp, so listings never see it
         path = atomic_write(self.path_for(key), lambda f: _write_parquet(table, f))
+        return StoredRun(path, meta)  # read back and verified when first used
+
+    def put_encoded(self, encoded: EncodedRun) -> StoredRun:
+        """Store a run file another process encoded (:func:`encode_run`, e.g. a worker)
+        atomically, as :meth:`put_run` stores one, and return it. Only its key, code version
+        and status are checked here (the caller checks the key is the one it asked for)."""
+        meta = encoded.metadata
+        if meta.get("key") != encoded.key or meta.get("code_version") != self.code_version:
+            raise StoreError(f"encoded run {encoded.key!r}: not of this store's code version "
+                             f"{self.code_version[:12]}")
+        status = meta.get("status")
+        if status not in STATUSES or (status != "ok" and not meta.get("reason")):
+            raise StoreError(f"encoded run {encoded.key!r}: bad status {status!r}")
+        data = encoded.data
+        path = atomic_write(self.path_for(encoded.key), lambda f: f.write(data))
         return StoredRun(path, meta)  # read back and verified when first used
 
     def put(self, config: Mapping[str, Any], columns: Mapping[str, np.ndarray],
