@@ -3,7 +3,8 @@ cluster; and the resumable runner that stores every point as it completes.
 
 A *point* is one closed-loop run given by its plain-dict config (:func:`repro.runs.experiment.
 run_config`). Workers receive only that dict, build the model themselves
-(:func:`repro.runs.experiment.execute_run`) and send back the columns; the store
+(:func:`repro.runs.experiment.execute_run`) and send back the columns, or on a process pool the
+run file already encoded (:func:`repro.runs.task.run_encoded`); the store
 (:class:`repro.runs.store.RunStore`) is written only by the client process, one atomic file per
 point as soon as it arrives, a point handed to the workers ahead of its study
 (:func:`prefetch_points`) included. So a study killed at any moment (even by SIGKILL) loses at
@@ -39,6 +40,7 @@ a worker whose code differs from the client's returns results that are refused, 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import functools
 import os
 import signal
@@ -57,7 +59,7 @@ from typing import Any
 import numpy as np
 
 from repro.loop.execute import RunOutcome
-from repro.runs.store import RunStore, StoredRun
+from repro.runs.store import RunStore, StoredRun, config_hash, run_key
 from repro.runs.task import (  # noqa: F401 - run_task, TaskResult, ... are used from here too
     PARENT_POLL,
     Task,
@@ -65,6 +67,7 @@ from repro.runs.task import (  # noqa: F401 - run_task, TaskResult, ... are used
     TaskResult,
     _exit_with_parent,
     _worker_code_version,
+    run_encoded,
     run_task,
 )
 
@@ -76,6 +79,9 @@ Config = Mapping[str, Any]
 Item = tuple[str, Config]
 #: Stores a point's result as it arrives: (config, result) -> the stored run, or None.
 Keep = Callable[[Config, "TaskResult | TaskFailure"], "StoredRun | None"]
+#: The label a point's run is stored under, by run key (what a worker that encodes the run
+#: file needs, see :func:`repro.runs.task.run_encoded`).
+Labels = Mapping[str, str]
 
 
 @contextlib.contextmanager
@@ -147,9 +153,12 @@ class Executor:
         """Stop at once: cancel what is queued, end the workers, wait for nothing."""
         self.close()
 
-    def map(self, items: Iterable[Item], task: Task = run_task
+    def map(self, items: Iterable[Item], task: Task = run_task, labels: Labels | None = None
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
-        """Run ``task`` on every (key, config); yield (key, result) as each completes."""
+        """Run ``task`` on every (key, config); yield (key, result) as each completes.
+        ``labels``: the label each key's run will be stored under, for an executor whose
+        workers encode the run files (the process pool: :func:`repro.runs.task.run_encoded`);
+        the others ignore it."""
         raise NotImplementedError
 
     def side_job(self, fn: Callable[..., Any], *args: Any) -> Future | DeferredJob:
@@ -159,13 +168,13 @@ class Executor:
         return DeferredJob(fn, args)
 
     def prefetch(self, items: Iterable[Item], task: Task = run_task,
-                 keep: Keep | None = None) -> int:
+                 keep: Keep | None = None, labels: Labels | None = None) -> int:
         """Start computing points that a later :meth:`map` will ask for (the same key and
         task), so that workers are busy while this process does other work; returns how many
         were started. ``keep(config, result)``, if given, stores a point's result as soon as it
         arrives (and returns the stored run, or None if it leaves the result to the map's
-        caller); the map then yields the result with that run as its ``stored``. Here: none
-        (a serial executor has no spare workers)."""
+        caller); the map then yields the result with that run as its ``stored``; ``labels`` as
+        in :meth:`map`. Here: none (a serial executor has no spare workers)."""
         return 0
 
     def unclaimed(self) -> int:
@@ -192,7 +201,7 @@ class SerialExecutor(Executor):
 
     name = "serial"
 
-    def map(self, items: Iterable[Item], task: Task = run_task
+    def map(self, items: Iterable[Item], task: Task = run_task, labels: Labels | None = None
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
         for key, config in items:
             with _interrupt_flag() as interrupted:
@@ -330,10 +339,20 @@ class ProcessExecutor(Executor):
                 with contextlib.suppress(Exception):
                     process.join(timeout=5)
 
-    def _isolated(self, config: Config, task: Task) -> TaskResult | TaskFailure:
+    @staticmethod
+    def _submit(pool: ProcessPoolExecutor, task: Task, config: Config,
+                label: str | None) -> Future:
+        """``task(config)`` on ``pool``; with a ``label``, the worker also encodes the run file
+        (:func:`repro.runs.task.run_encoded`), so this process only writes it."""
+        if label is None:
+            return pool.submit(task, dict(config))
+        return pool.submit(run_encoded, task, label, dict(config))
+
+    def _isolated(self, config: Config, task: Task,
+                  label: str | None = None) -> TaskResult | TaskFailure:
         pool = self._new_pool(1)
         try:
-            return pool.submit(task, dict(config)).result()
+            return self._submit(pool, task, config, label).result()
         except BrokenProcessPool:
             return TaskFailure("worker process died while computing this point alone "
                                "(e.g. a crash inside the simulator)")
@@ -351,17 +370,18 @@ class ProcessExecutor(Executor):
         return self._side_pool.submit(fn, *args)
 
     def prefetch(self, items: Iterable[Item], task: Task = run_task,
-                 keep: Keep | None = None) -> int:
+                 keep: Keep | None = None, labels: Labels | None = None) -> int:
         """Queue the points on the pool now (in this order); a later :meth:`map` with the
         same task takes their results instead of computing them again; ``keep`` stores each
-        result as it arrives (:meth:`Executor.prefetch`)."""
+        result as it arrives (:meth:`Executor.prefetch`); a point with a label in ``labels``
+        comes back with its run file encoded under it."""
         started = 0
         for key, config in items:
             if (key, task) in self._ahead:
                 continue
             if self._pool is None:
                 self._pool = self._new_pool(self.jobs)
-            future = self._pool.submit(task, dict(config))
+            future = self._submit(self._pool, task, config, (labels or {}).get(key))
             keeper = _Keeper(config, keep)
             future.add_done_callback(keeper)
             self._ahead[key, task] = (future, keeper)
@@ -374,15 +394,16 @@ class ProcessExecutor(Executor):
     def has_ahead(self, key: str, task: Task = run_task) -> bool:
         return (key, task) in self._ahead
 
-    def map(self, items: Iterable[Item], task: Task = run_task
+    def map(self, items: Iterable[Item], task: Task = run_task, labels: Labels | None = None
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        labels = labels or {}
         queue: deque[Item] = deque(items)
         suspects: deque[Item] = deque()
         window = 2 * self.jobs
         while queue or suspects:
             if suspects:
                 key, config = suspects.popleft()
-                yield key, self._isolated(config, task)
+                yield key, self._isolated(config, task, labels.get(key))
                 continue
             if self._pool is None:
                 self._pool = self._new_pool(self.jobs)
@@ -408,7 +429,8 @@ class ProcessExecutor(Executor):
                         prefetched[future] = keeper
                         inflight[future] = (key, config)
                     else:
-                        inflight[self._pool.submit(task, dict(config))] = (key, config)
+                        future = self._submit(self._pool, task, config, labels.get(key))
+                        inflight[future] = (key, config)
                 done, _ = wait(inflight, return_when=FIRST_COMPLETED)
                 for future in done:
                     key, config = inflight.pop(future)
@@ -486,8 +508,10 @@ class DaskExecutor(Executor):
     def describe(self) -> str:
         return f"dask at {self.address} ({self.workers} worker threads)"
 
-    def map(self, items: Iterable[Item], task: Task = run_task
+    def map(self, items: Iterable[Item], task: Task = run_task, labels: Labels | None = None
             ) -> Iterator[tuple[str, TaskResult | TaskFailure]]:
+        # the results come back as columns: the client encodes the run files (a cluster's
+        # workers may have other package versions, whose names the files would carry)
         from distributed import as_completed
         from distributed.scheduler import KilledWorker
 
@@ -689,20 +713,21 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
     report = PointsReport(runs={}, executor=executor.describe())
     todo: dict[str, list[str]] = {}
     first: dict[str, Config] = {}
-    ahead = executor.unclaimed() > 0
+    hashes: dict[str, str] = {}  # key -> config hash (computed once a point)
     for label, config in configs.items():
-        key = store.key_for(config) if ahead else None
+        chash = config_hash(config)
+        key = run_key(chash, store.code_version)
         # a point handed ahead is claimed even if its run is stored already (stored as it
         # arrived): it was computed for this study, now
-        claim = key is not None and executor.has_ahead(key, task)
-        hit = None if force or claim else store.get(config)
+        claim = executor.has_ahead(key, task)
+        hit = None if force or claim else store.get(config, chash)
         if hit is not None and not (retry_failed and hit.status == "failed"):
             report.runs[label] = hit
             report.cached.append(label)
             continue
-        key = key if key is not None else store.key_for(config)
         todo.setdefault(key, []).append(label)
         first.setdefault(key, config)
+        hashes.setdefault(key, chash)
     state = ProgressState(total=len(report.runs) + len(todo), done=len(report.runs),
                           cached=len(report.runs))
     for label, stored in report.runs.items():
@@ -714,7 +739,9 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
     if progress:
         progress(state)
     items = [(key, first[key]) for key in todo]
-    for key, result in executor.map(items, task):
+    # a point's run is stored under its first label (a pool's workers encode it so)
+    names = {key: labels[0] for key, labels in todo.items()}
+    for key, result in executor.map(items, task, names):
         labels = todo[key]
         config = first[key]
         stored = result.stored if isinstance(result, TaskResult) else None
@@ -730,7 +757,7 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
                 if progress:
                     progress(state)
                 continue
-            stored = _store(store, config, result, labels[0])
+            stored = _store(store, config, result, labels[0], key, hashes[key])
         for label in labels:
             report.runs[label] = stored
         report.computed.extend(labels)
@@ -758,18 +785,35 @@ def _checked(result: TaskResult | TaskFailure, store: RunStore) -> TaskResult | 
 
 
 def _store(store: RunStore, config: Config, result: TaskResult | TaskFailure,
-           label: str) -> StoredRun:
-    """Store a point's result (a recorded failure as a "failed" run) and return the run."""
+           label: str, key: str | None = None, chash: str | None = None) -> StoredRun:
+    """Store a point's result (a recorded failure as a "failed" run) and return the run.
+    ``key`` and ``chash``: the point's run key and config hash if known (not computed again).
+    A run file the worker encoded (:func:`repro.runs.task.run_encoded`) is written as it is
+    if it is the run asked for (its key and config hash those of ``config`` with the store's
+    code version, its label ``label``); else (a point computed ahead for another label, say)
+    its columns are stored afresh, as if they had come back alone."""
     if isinstance(result, TaskFailure):
         outcome = RunOutcome({"t": np.zeros(0)}, "failed", result.reason, float("nan"))
     else:
         outcome = result.outcome
+        encoded = result.encoded
+        if encoded is not None:
+            if chash is None:
+                chash = config_hash(config)
+            if key is None:
+                key = run_key(chash, store.code_version)
+            meta = encoded.metadata
+            if (encoded.key == key and meta.get("config_hash") == chash
+                    and meta.get("label") == label):
+                return store.put_encoded(encoded)
+            outcome = dataclasses.replace(outcome, columns=encoded.columns())
     return store.put_run(config, outcome.columns, status=outcome.status, reason=outcome.reason,
-                         wall_time=outcome.wall_time, label=label, facts=outcome.facts)
+                         wall_time=outcome.wall_time, label=label, facts=outcome.facts,
+                         chash=chash)
 
 
 def _keep_ahead(store: RunStore, label: str, config: Config,
-                result: TaskResult | TaskFailure) -> StoredRun | None:
+                result: TaskResult | TaskFailure, key: str | None = None) -> StoredRun | None:
     """Store a point computed ahead as soon as it arrives (:func:`prefetch_points`), if it is
     "ok" or "unstable" and of ``store``'s code version; None (its study's :func:`run_points`
     stores it, as before) for the rest: a failed point may be an interrupt the simulator
@@ -778,7 +822,7 @@ def _keep_ahead(store: RunStore, label: str, config: Config,
     result = _checked(result, store)
     if not isinstance(result, TaskResult) or result.outcome.status not in ("ok", "unstable"):
         return None
-    return _store(store, config, result, label)
+    return _store(store, config, result, label, key)
 
 
 def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
@@ -807,7 +851,9 @@ def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Ex
     handed = 0
     for key, config in items.items():  # one keep per point: it stores under the point's label
         handed += executor.prefetch([(key, config)],
-                                    keep=functools.partial(_keep_ahead, store, labels[key]))
+                                    keep=functools.partial(_keep_ahead, store, labels[key],
+                                                           key=key),
+                                    labels={key: labels[key]})
     return handed
 
 

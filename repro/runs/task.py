@@ -1,13 +1,14 @@
 """What a worker process runs: one point from its plain-dict config (:func:`run_task`), and
 the pool's initializer that ends a worker whose parent is gone.
 
-Kept apart from :mod:`repro.runs.executors` so that a worker imports only the simulation: not
-the run store, pandas or pyarrow, which only the client process uses (each worker saves their
-import, about a second here).
+Kept apart from :mod:`repro.runs.executors` so that a worker imports only the simulation and,
+when it encodes its runs' files (:func:`run_encoded`, the process pool's points), the run
+store's encoder with pyarrow: never pandas, which only the client process uses.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import socket
@@ -32,6 +33,9 @@ class TaskResult:
     #: the run this result was stored as when it arrived (a point computed ahead, see
     #: :meth:`repro.runs.executors.ProcessExecutor.prefetch`), else None: its study stores it
     stored: Any = None
+    #: the run file the worker encoded (:class:`repro.runs.store.EncodedRun`, see
+    #: :func:`run_encoded`; the outcome's columns are then left out), else None
+    encoded: Any = None
 
 
 @dataclass
@@ -59,6 +63,31 @@ def run_task(config: Config) -> TaskResult:
 
 
 Task = Callable[[Config], TaskResult]
+
+
+def run_encoded(task: Task, label: str, config: Config) -> TaskResult | Any:
+    """``task(config)`` in a worker, and its run file encoded there as the store would write
+    it under ``label`` (:func:`repro.runs.store.encode_run`, with the worker's code version:
+    the client refuses a result of another version and only writes the bytes), so the client
+    spends no time on the metadata, checksums and Parquet encoding. The outcome's columns
+    are then dropped (they are in the file: not sent twice). What cannot be encoded (a bad
+    column, a status without a reason, a result that is no :class:`TaskResult`) is returned
+    as the task gave it: the client stores it, or reports what is wrong, as before."""
+    result = task(config)
+    if not isinstance(result, TaskResult) or result.encoded is not None:
+        return result
+    from repro.runs.store import encode_run
+
+    outcome = result.outcome
+    try:
+        result.encoded = encode_run(config, outcome.columns, result.code_version,
+                                    status=outcome.status, reason=outcome.reason,
+                                    wall_time=outcome.wall_time, label=label,
+                                    facts=outcome.facts)
+    except Exception:  # noqa: BLE001 - the client stores it the old way and raises there
+        return result
+    result.outcome = dataclasses.replace(outcome, columns={})
+    return result
 
 
 #: s between a worker's checks that the process that started it is still alive.
