@@ -3,8 +3,9 @@
 A write goes to a hidden temporary file beside its target, named
 ``.<target name>.<pid>@<host>.<8 hex>.tmp`` (the writer's process id and host name), and is
 renamed over the target when complete. A writer killed mid-write leaves its temporary file
-behind; :func:`remove_stale_tmp` (called after every write, and by ``make clean``) removes such
-files once they are certainly abandoned, never a live writer's (see :func:`is_stale_tmp`).
+behind; :func:`remove_stale_tmp` (called after a write, at most once a second per directory and
+process, and by ``make clean``) removes such files once they are certainly abandoned, never a
+live writer's (see :func:`is_stale_tmp`).
 """
 
 from __future__ import annotations
@@ -30,6 +31,14 @@ STALE_TMP_AGE = 3600.0
 #: the writer's pid is in the name, so a dead pid means nobody will rename the file; the few
 #: seconds only keep clear of clock and file-system timestamp granularity.
 DEAD_WRITER_AGE = 2.0
+
+#: s between two sweeps of a directory for stale temporary files after writes into it (per
+#: process). A sweep reads the whole directory (1.6 ms for a store of 5000 runs, more than the
+#: write of a run itself), and a dead writer's file is stale only DEAD_WRITER_AGE after it was
+#: last written: sweeping more often than this removes nothing sooner.
+SWEEP_INTERVAL = DEAD_WRITER_AGE / 2
+#: when this process last swept a directory (time.monotonic(), by directory)
+_last_sweep: dict[str, float] = {}
 
 #: Our temporary files (not anyone else's .tmp files): target, pid, optional host, token.
 _TMP_NAME = re.compile(r"^\.(?P<target>.+)\.(?P<pid>\d+)(?:@(?P<host>[A-Za-z0-9-]+))?"
@@ -95,6 +104,18 @@ def remove_stale_tmp(directory: str | Path) -> list[Path]:
     return removed
 
 
+def _sweep_after_write(directory: Path) -> None:
+    """:func:`remove_stale_tmp` on ``directory`` unless this process swept it less than
+    :data:`SWEEP_INTERVAL` ago."""
+    now = time.monotonic()
+    key = os.fspath(directory)
+    last = _last_sweep.get(key)
+    if last is not None and now - last < SWEEP_INTERVAL:
+        return
+    _last_sweep[key] = now
+    remove_stale_tmp(directory)
+
+
 def fsync_dir(directory: Path) -> None:
     """Make a rename in ``directory`` durable (POSIX); a no-op where that is impossible."""
     try:
@@ -125,7 +146,8 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
     """Call ``write(f)`` on a new hidden temporary file beside ``path``, flush and fsync it, then
     rename it over ``path`` (atomic on POSIX). On any error, or if the process is killed, no
     partial file is ever at ``path``; an interrupted write leaves only a hidden ``.tmp`` file,
-    removed as stale by a later write in the same directory (:func:`remove_stale_tmp`).
+    removed as stale by a later write in the same directory (:func:`remove_stale_tmp`; a
+    process sweeps a directory at most every :data:`SWEEP_INTERVAL` s).
 
     An ``OSError`` (read-only directory, full disk, ...) is re-raised naming ``path``. With
     ``refuse_read_only``, a read-only ``path`` (:func:`is_read_only`) is a ``PermissionError``
@@ -162,7 +184,7 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
             raise type(e)(e.errno, e.strerror, str(path)) from e
         raise
     fsync_dir(path.parent)
-    remove_stale_tmp(path.parent)
+    _sweep_after_write(path.parent)
     return path
 
 
