@@ -399,7 +399,7 @@ def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code
         arr = np.asarray(columns[name], dtype=np.float64)
         if arr.ndim != 1:
             raise StoreError(f"column {name!r}: expected a 1-D array, got shape {arr.shape}")
-        arrays[name] = arr
+        arrays[name] = np.ascontiguousarray(arr)  # the Arrow column's buffer, below
     lengths = {len(a) for a in arrays.values()}
     if len(lengths) != 1:
         raise StoreError(f"columns differ in length: "
@@ -429,7 +429,11 @@ def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code
                                                   b"doc": SIGNAL_DOCS[n].encode()})
               for n in arrays]
     schema = pa.schema(fields, metadata={METADATA_KEY: json.dumps(meta).encode()})
-    table = pa.Table.from_arrays([pa.array(a) for a in arrays.values()], schema=schema)
+    # each column wraps its array's buffer, as pa.array(a) would copy it (the same values, no
+    # validity bitmap: NaN is a value); pa.array imports pandas, which a worker never needs
+    table = pa.Table.from_arrays([pa.Array.from_buffers(pa.float64(), len(a),
+                                                        [None, pa.py_buffer(a)])
+                                  for a in arrays.values()], schema=schema)
     return key, meta, table
 
 
