@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import copy
 import os
+import subprocess
+import sys
 from datetime import datetime
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -161,3 +164,23 @@ def test_an_encoded_run_of_another_code_version_is_refused(tmp_path):
     with pytest.raises(StoreError, match="code version"):
         RunStore(tmp_path, code="0" * 64).put_encoded(encoded)
     assert not list(tmp_path.glob("*.parquet"))
+
+
+def test_a_worker_encoding_its_run_imports_pyarrow_but_not_pandas():
+    """What a pool's worker imports to encode a run: the store's encoder and pyarrow, never
+    pandas (about 0.1 s more a worker to start, and memory, for nothing it uses)."""
+    script = ("import sys, numpy as np\n"
+              "from repro.runs.task import run_encoded, TaskResult, _worker_code_version\n"
+              "from repro.loop.execute import RunOutcome\n"
+              "def task(config):\n"
+              "    return TaskResult(RunOutcome({'t': np.arange(3.0)}, 'ok', '', 0.0),\n"
+              "                      _worker_code_version(), 'w')\n"
+              "r = run_encoded(task, 'x', {'run': {'label': 'x'}})\n"
+              "assert r.encoded is not None and 'pyarrow' in sys.modules\n"
+              "print('pandas' in sys.modules)\n")
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(root),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         env=env, cwd=root, check=True).stdout
+    assert out.strip() == "False"
