@@ -813,7 +813,8 @@ def _store(store: RunStore, config: Config, result: TaskResult | TaskFailure,
 
 
 def _keep_ahead(store: RunStore, label: str, config: Config,
-                result: TaskResult | TaskFailure, key: str | None = None) -> StoredRun | None:
+                result: TaskResult | TaskFailure, key: str | None = None,
+                chash: str | None = None) -> StoredRun | None:
     """Store a point computed ahead as soon as it arrives (:func:`prefetch_points`), if it is
     "ok" or "unstable" and of ``store``'s code version; None (its study's :func:`run_points`
     stores it, as before) for the rest: a failed point may be an interrupt the simulator
@@ -822,7 +823,7 @@ def _keep_ahead(store: RunStore, label: str, config: Config,
     result = _checked(result, store)
     if not isinstance(result, TaskResult) or result.outcome.status not in ("ok", "unstable"):
         return None
-    return _store(store, config, result, label, key)
+    return _store(store, config, result, label, key, chash)
 
 
 def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
@@ -841,18 +842,21 @@ def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Ex
         return 0
     items: dict[str, Config] = {}
     labels: dict[str, str] = {}
+    hashes: dict[str, str] = {}
     for label, config in configs.items():
-        key = store.key_for(config)
+        chash = config_hash(config)
+        key = run_key(chash, store.code_version)
         if force or not store.path_for(key).exists():
             items.setdefault(key, config)
             labels.setdefault(key, label)
+            hashes.setdefault(key, chash)
     if not items:
         return 0
     handed = 0
     for key, config in items.items():  # one keep per point: it stores under the point's label
         handed += executor.prefetch([(key, config)],
                                     keep=functools.partial(_keep_ahead, store, labels[key],
-                                                           key=key),
+                                                           key=key, chash=hashes[key]),
                                     labels={key: labels[key]})
     return handed
 
