@@ -355,8 +355,12 @@ def _write_parquet(table: pa.Table, f: BinaryIO) -> None:
     """Write ``table`` to the open file ``f`` (a seam for the interrupted-write test). No
     dictionary encoding (a continuous signal has no repeated values to gain from it: Arrow
     tries it and falls back) and no column statistics (every reader reads whole columns):
-    12 -> 4 ms a run here, and reading back 10 -> 6 ms."""
-    pq.write_table(table, f, compression="zstd", use_dictionary=False, write_statistics=False)
+    12 -> 4 ms a run here, and reading back 10 -> 6 ms. Snappy (Parquet's default codec):
+    sampled float signals compress only about 1.4x whatever the codec (a contest run: 340 kB
+    raw, 224 kB zstd, 243 kB snappy), and zstd's 8 % smaller file cost twice the CPU to
+    write (3.0 against 1.4 ms a run, in every worker) and 1.5x to read (3.4 against 2.3 ms,
+    in every study): issue 25. The codec does not enter the content checksum."""
+    pq.write_table(table, f, compression="snappy", use_dictionary=False, write_statistics=False)
 
 
 @dataclass(frozen=True)
