@@ -210,3 +210,46 @@ def test_the_compiled_nn_takes_any_measurement_the_numpy_one_takes(params):
                                           rate.tolist()), ref)
         assert u.tobytes() == v.tobytes()
         assert fused.state() == other.state()
+
+
+@pytest.mark.parametrize("changes", [{}, {"estimator": "true"}, {"estimator": "linear"},
+                                     {"velocity_source": "differentiated"}])
+def test_sense1_is_read1_then_estimate1_to_the_bit(params, changes):
+    """The batch loop's one call per sample (the fused kernel where the configuration has
+    one) gives read1's readings and estimate1's estimate, and leaves the stream alike."""
+    config = params.replace(**{f"sensors.{k}": v for k, v in changes.items()})
+    fused, split = RopeSensors.from_params(config), RopeSensors.from_params(config)
+    assert (fused._measure_kernel is not None) == (changes == {})
+    for d, r in deflections(150, 6, fused):
+        m, m_dot = split.read1(d, r)
+        try:
+            expected = m + m_dot + sum(split.estimate1(m, m_dot, d, r), [])
+        except EstimationError as e:
+            with pytest.raises(EstimationError, match=str(e)[:20].replace("(", r"\(")):
+                fused.sense1(d, r)
+            continue
+        assert fused.sense1(d, r).tobytes() == bits(expected)
+    assert fused._previous_m == split._previous_m and fused._noise_next == split._noise_next
+
+
+def test_sense1_raises_what_the_python_kernels_raise_and_keeps_the_stream(params):
+    """A non-finite deflection: read1's error, no noise row taken. Readings no pose gives
+    (an offset pushes (m3 - m1)/Sz1 past 1 at a 1.5 rad tilt, no A/D to clip it): the read is
+    done, so its noise row is taken, and estimate1's error is raised."""
+    config = params.replace(**{"sensors.adc_bits": 0,
+                               "sensors.offset": np.array([-0.01, 0.0, 0.0])})
+    fused, split = RopeSensors.from_params(config), RopeSensors.from_params(config)
+    with pytest.raises(SensorError, match="non-finite deflections"):
+        fused.sense1([float("nan"), 0.0, 0.0], [0.0] * 3)
+    with pytest.raises(SensorError):
+        split.read1([float("nan"), 0.0, 0.0], [0.0] * 3)
+    tilted = [0.0, 1.5, 0.0]
+    with pytest.raises(EstimationError, match=r"\(m3 - m1\)/Sz1 = 1.01"):
+        fused.sense1(tilted, [0.0] * 3)
+    m, m_dot = split.read1(tilted, [0.0] * 3)
+    with pytest.raises(EstimationError, match=r"\(m3 - m1\)/Sz1 = 1.01"):
+        split.estimate1(m, m_dot, tilted, [0.0] * 3)
+    d, r = [1e-3, 2e-3, -1e-3], [0.01, 0.0, 0.02]
+    m, m_dot = split.read1(d, r)
+    assert fused.sense1(d, r)[:6].tobytes() == bits(m + m_dot)
+    assert fused._previous_m == split._previous_m

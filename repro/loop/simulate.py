@@ -264,9 +264,10 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
         ref = references[k]
         if sense_in_loop:
             delta, delta_dot = [g, a, b], qds[:N_BASE]
-            readings = sensors.read1(delta, delta_dot)
-            out = step.step(t, q[N_BASE:], qd[N_BASE:], *readings, delta, delta_dot, ref, k)
-            sensed_rows.append(readings[0] + readings[1] + out.delta_hat + out.delta_dot_hat)
+            row = sensors.sense1(delta, delta_dot)  # the readings and their estimate
+            out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, delta, delta_dot, ref, k,
+                            row)
+            sensed_rows.append(row)
         else:
             out = step.step(t, q[N_BASE:], qd[N_BASE:], None, None, None, None, ref, k)
         u, ud = out.u_c, out.u_d
@@ -335,12 +336,13 @@ def senses_in_loop(controller: Controller, damper: Damper | None) -> bool:
 class ControlOutput:
     """What the controller side gives for one sample: u_c (6,) N m (eq. 2), u_d (6,) N m (the
     damper's, None without a damper) and the deflection estimate it used (3 floats each, m,
-    rad, rad and their rates; None when nothing reads the sensors in the loop)."""
+    rad, rad and their rates, as lists or arrays (3,); None when nothing reads the sensors in
+    the loop)."""
 
     u_c: np.ndarray
     u_d: np.ndarray | None
-    delta_hat: list[float] | None
-    delta_dot_hat: list[float] | None
+    delta_hat: list[float] | np.ndarray | None
+    delta_dot_hat: list[float] | np.ndarray | None
 
 
 class SampleController:
@@ -365,17 +367,23 @@ class SampleController:
 
     def step(self, t: float, theta: np.ndarray, theta_dot: np.ndarray,
              m: list[float] | None, m_dot: list[float] | None, delta: list[float] | None,
-             delta_dot: list[float] | None, ref: Reference, k: int | None = None
-             ) -> ControlOutput:
+             delta_dot: list[float] | None, ref: Reference, k: int | None = None,
+             sensed: np.ndarray | None = None) -> ControlOutput:
         """One sample at time ``t`` (s): joint encoders ``theta`` (6,) rad and ``theta_dot``
         rad/s, rope readings ``m`` (3) m and ``m_dot`` m/s (ignored when the loop does not
         sense), the true deflections ``delta``, ``delta_dot`` (read only by the ``true``
         estimator) and the reference of the sample, ``ref``, which is row ``k`` of the
-        reference the controller side was given (``reference_torque``), if it was."""
+        reference the controller side was given (``reference_torque``), if it was.
+        ``sensed``, if given, is the sample's readings and estimate already made
+        (:meth:`RopeSensors.sense1`, (12,)): the estimate is then taken from it (as views)."""
         if self.sense_in_loop:
-            estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
-            meas = SampledMeasurement.of(t, theta, theta_dot, np.array(estimate),
-                                         np.array(rate_estimate))
+            if sensed is not None:
+                estimate, rate_estimate = sensed[6:9], sensed[9:12]
+                meas = SampledMeasurement.of(t, theta, theta_dot, estimate, rate_estimate)
+            else:
+                estimate, rate_estimate = self.sensors.estimate1(m, m_dot, delta, delta_dot)
+                meas = SampledMeasurement.of(t, theta, theta_dot, np.array(estimate),
+                                             np.array(rate_estimate))
         else:
             estimate = rate_estimate = None
             meas = SampledMeasurement.of(t, theta, theta_dot, self._zeros3, self._zeros3)

@@ -97,3 +97,16 @@ def estimate_exact(m1: float, m2: float, m3: float, v1: float, v2: float, v3: fl
     out[0], out[1], out[2] = m3, alpha, beta
     out[3], out[4], out[5] = x0 / det, x1 / det, x2 / det
     return 0
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def measure_exact(g: float, a: float, b: float, r0: float, r1: float, r2: float,
+                  consts: np.ndarray, noise: np.ndarray, out: np.ndarray) -> int:
+    """:func:`read_measured` then :func:`estimate_exact` in one call: [m, m_dot, delta_hat,
+    delta_dot_hat] (12,) into ``out``; 1 if the read failed (nothing is valid), 2 or more if
+    the estimate failed (the readings in ``out[:6]`` are valid)."""
+    status = read_measured(g, a, b, r0, r1, r2, consts, noise, out)
+    if status != 0:
+        return status
+    status = estimate_exact(out[0], out[1], out[2], out[3], out[4], out[5], consts, out[6:])
+    return 0 if status == 0 else status + 1

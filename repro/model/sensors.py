@@ -568,6 +568,8 @@ class RopeSensors:
         self._read_kernel = (kernel.read_measured if config.velocity_source == "measured"
                              else None)
         self._estimate_kernel = kernel.estimate_exact if config.estimator == "exact" else None
+        self._measure_kernel = (kernel.measure_exact if self._read_kernel is not None
+                                and self._estimate_kernel is not None else None)
         self.reset()
 
     @classmethod
@@ -720,6 +722,29 @@ class RopeSensors:
         side and the controller's (:mod:`repro.loop.realtime`)."""
         m, m_dot = self._read1(delta, delta_dot)
         return (m, m_dot, *self.estimate1(m, m_dot, delta, delta_dot))
+
+    def sense1(self, delta: list[float], delta_dot: list[float]) -> np.ndarray:
+        """:meth:`read1` then :meth:`estimate1` (the batch loop's both halves in one call,
+        compiled where the configuration allows): [m, m_dot, delta_hat, delta_dot_hat] as one
+        fresh array (12,), the same numbers."""
+        kernel = self._measure_kernel
+        if kernel is not None:
+            if self._noise_next == len(self._noise):  # the next block, as _noise_row draws it
+                self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
+                self._noise_next = 0
+            out = np.empty(12)
+            g, a, b = delta
+            r0, r1, r2 = delta_dot
+            status = kernel(g, a, b, r0, r1, r2, self._kernel_consts,
+                            self._noise[self._noise_next], out)
+            if status == 0:
+                self._noise_next += 1
+                self._previous_m = out[:3].tolist()
+                return out
+            # the Python kernels raise with their messages: the read's (taking its noise row
+            # as the kernel would), or, the read done, the estimate's
+        m, m_dot = self.read1(delta, delta_dot)
+        return np.array(m + m_dot + sum(self.estimate1(m, m_dot, delta, delta_dot), []))
 
     def read1(self, delta: list[float],
               delta_dot: list[float]) -> tuple[list[float], list[float]]:
