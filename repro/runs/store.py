@@ -25,6 +25,7 @@ missing run (a warning names it) and the run is recomputed and replaced.
 from __future__ import annotations
 
 import contextlib
+import functools
 import hashlib
 import io
 import json
@@ -379,6 +380,14 @@ class EncodedRun:
         return {name: table.column(name).to_numpy() for name in table.column_names}
 
 
+@functools.cache
+def _signal_field(name: str) -> pa.Field:
+    """The Arrow field of signal ``name``: float64 with its unit and doc (made once: a run
+    file has some 70 of them, and each costs a few us to build)."""
+    return pa.field(name, pa.float64(), metadata={b"unit": SIGNALS[name].encode(),
+                                                  b"doc": SIGNAL_DOCS[name].encode()})
+
+
 def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code: str, *,
               status: str = "ok", reason: str = "", wall_time: float = float("nan"),
               label: str = "", facts: Mapping[str, Any] | None = None,
@@ -429,9 +438,7 @@ def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code
         "facts": _plain(dict(facts or {}), "facts"),
     }
     meta["checksum"] = content_checksum(meta, arrays)
-    fields = [pa.field(n, pa.float64(), metadata={b"unit": SIGNALS[n].encode(),
-                                                  b"doc": SIGNAL_DOCS[n].encode()})
-              for n in arrays]
+    fields = [_signal_field(n) for n in arrays]
     schema = pa.schema(fields, metadata={METADATA_KEY: json.dumps(meta).encode()})
     # each column wraps its array's buffer, as pa.array(a) would copy it (the same values, no
     # validity bitmap: NaN is a value); pa.array imports pandas, which a worker never needs
