@@ -25,7 +25,7 @@ from numba import njit
 from repro.control.deflection_kernel import regulated as reference_kernel
 
 #: rad: the largest joint-angle difference a run with the compiled kernel may have from the
-#: same run with numpy's (tests/test_nn_kernel.py). The reason: both are the same equations
+#: same run with numpy's (tests/test_compiled_kernels.py). The reason: both are the same equations
 #: rounded differently, and a difference below the integrator's own error cannot be told
 #: apart from it; 1e-9 rad is over 1000 times below that error on the bench motion (the loop
 #: against a 4x finer step: about 4e-5 rad with the NN, 2e-7 rad without, repro bench), and

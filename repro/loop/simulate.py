@@ -233,7 +233,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
     # damper's torques and logged scalars, and m, m_dot, delta_hat, delta_dot_hat in one row
     torques: list[np.ndarray] = []
     times: list[float] = []
-    damper_torques: list[np.ndarray | None] = []
+    damper_torques: list[np.ndarray] = []
     states: list[dict[str, float]] = []
     sensed_rows: list[list[float]] = []
     perf_counter, isfinite = time.perf_counter, math.isfinite
@@ -290,7 +290,7 @@ def simulate(params: Params, trajectory: JointTrajectory, duration: float,
         u_c[:done] = torques
         compute_time[:done] = times
     if damper is not None:
-        if done and damper_torques[0] is not None:
+        if done:
             u_d[:done] = damper_torques
         keys = list(states[0]) if states else []
         if not all(len(state) == len(keys) for state in states):  # keys that come and go

@@ -416,9 +416,11 @@ class Readings:
     delta_dot: np.ndarray
 
 
-# Single-sample kernels on plain floats for the 64 Hz loop: numpy's per-call overhead on
-# 3-vectors would dominate a closed loop that must run much faster than real time. They
-# compute the same equations as the vectorised functions above (the tests compare them).
+# Single-sample kernels on plain floats: numpy's per-call overhead on 3-vectors would dominate
+# a closed loop that must run much faster than real time. They compute the same equations as
+# the vectorised functions above (the tests compare them). The 64 Hz loop runs their compiled
+# twins (repro.model.sensor_kernel, the same numbers) where the configuration has one; these
+# serve the other configurations and raise the errors with their messages.
 
 
 def _z1(sx: tuple[float, ...], sz: tuple[float, ...], g: float, a: float,
@@ -606,14 +608,18 @@ class RopeSensors:
         self._noise_next += take
         return np.concatenate([head, self._rng.standard_normal((n - take, 6))])
 
-    def _noise_row(self) -> np.ndarray:
-        """The next row (6,) of the noise stream (one a sample, whatever is used), drawn
-        _NOISE_BLOCK rows at a time: one generator call a second of samples, not one a
-        sample."""
+    def _next_noise_row(self) -> np.ndarray:
+        """The next row (6,) of the noise stream, not yet taken (the caller advances
+        ``_noise_next`` once it uses it): drawn _NOISE_BLOCK rows at a time, one generator
+        call a second of samples, not one a sample."""
         if self._noise_next == len(self._noise):
             self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
             self._noise_next = 0
-        row = self._noise[self._noise_next]
+        return self._noise[self._noise_next]
+
+    def _noise_row(self) -> np.ndarray:
+        """The next row (6,) of the noise stream, taken (one a sample, whatever is used)."""
+        row = self._next_noise_row()
         self._noise_next += 1
         return row
 
@@ -729,14 +735,11 @@ class RopeSensors:
         fresh array (12,), the same numbers."""
         kernel = self._measure_kernel
         if kernel is not None:
-            if self._noise_next == len(self._noise):  # the next block, as _noise_row draws it
-                self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
-                self._noise_next = 0
             out = np.empty(12)
             g, a, b = delta
             r0, r1, r2 = delta_dot
-            status = kernel(g, a, b, r0, r1, r2, self._kernel_consts,
-                            self._noise[self._noise_next], out)
+            status = kernel(g, a, b, r0, r1, r2, self._kernel_consts, self._next_noise_row(),
+                            out)
             if status == 0:
                 self._noise_next += 1
                 self._previous_m = out[:3].tolist()
@@ -754,13 +757,10 @@ class RopeSensors:
         numbers, see :mod:`repro.model.sensor_kernel`)."""
         kernel = self._read_kernel
         if kernel is not None:
-            if self._noise_next == len(self._noise):  # the next block, as _noise_row draws it
-                self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6))
-                self._noise_next = 0
             out = self._kernel_out
             g, a, b = delta
             r0, r1, r2 = delta_dot
-            if kernel(g, a, b, r0, r1, r2, self._kernel_consts, self._noise[self._noise_next],
+            if kernel(g, a, b, r0, r1, r2, self._kernel_consts, self._next_noise_row(),
                       out) == 0:  # else the Python kernel takes the row and raises
                 self._noise_next += 1
                 values = out.tolist()

@@ -194,7 +194,12 @@ def _canonical_plain(plain: Any) -> str:
 
 def config_hash(config: Mapping[str, Any]) -> str:
     """sha256 (hex) of :func:`canonical_json`. Note 1 and 1.0 differ, as do 0.0 and -0.0."""
-    return hashlib.sha256(canonical_json(config).encode()).hexdigest()
+    return _plain_hash(_plain(hashed_config(config)))
+
+
+def _plain_hash(plain: Any) -> str:
+    """:func:`config_hash` of a config already made plain."""
+    return hashlib.sha256(_canonical_plain(plain).encode()).hexdigest()
 
 
 def run_key(config_hash_: str, code_version_: str) -> str:
@@ -419,7 +424,7 @@ def run_table(config: Mapping[str, Any], columns: Mapping[str, np.ndarray], code
                          f"{ {n: len(a) for n, a in arrays.items()} }")
     plain = _plain(hashed_config(config))
     if chash is None:  # the config made plain once, for its hash and for the metadata
-        chash = hashlib.sha256(_canonical_plain(plain).encode()).hexdigest()
+        chash = _plain_hash(plain)
     key = run_key(chash, code)
     meta = {
         "format": FORMAT_VERSION,
