@@ -88,13 +88,15 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
               "each damper with the rope sensors in the loop.")
 @click.option("--sweep", is_flag=True, help="Instead: the contest's throughput, runs per "
               "second of its first round's runs on 1 and 2 workers against the loop alone.")
-@click.option("--points", default=12, show_default=True, type=click.IntRange(min=1, max=1000),
-              help="With --sweep: contest runs per timed round.")
+@click.option("--points", type=click.IntRange(min=1, max=1000),
+              help="With --sweep: contest runs per timed round (default: the condition's "
+              "whole first round, the size of batch the contest hands its workers most of its "
+              "runs in; a small round times its last runs' wait for each other more often).")
 @click.option("--duration", type=DURATION,
               help="With --sweep: simulated s per run (default: the contest condition's).")
 @friendly_errors
 def bench_cmd(param_file: Path | None, runs: int, substeps: int | None,
-              dampers: tuple[str, ...], sweep: bool, points: int,
+              dampers: tuple[str, ...], sweep: bool, points: int | None,
               duration: float | None) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
     joint-2/3 bench motion) and compare it with a run at a 4x finer step and with the plant

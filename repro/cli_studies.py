@@ -492,7 +492,8 @@ def echo_bench_sweep(points: int = 8, repeats: int = 3, workers: tuple[int, ...]
                f"workers)")
 
 
-def echo_contest_throughput(points: int = 12, rounds: int = 3, duration: float | None = None,
+def echo_contest_throughput(points: int | None = None, rounds: int = 3,
+                            duration: float | None = None,
                             workers: tuple[int, ...] = (1, 2), condition: str | None = None
                             ) -> None:
     """Print the contest's throughput (``repro bench --sweep``): runs per second of its first
@@ -503,6 +504,7 @@ def echo_contest_throughput(points: int = 12, rounds: int = 3, duration: float |
 
     configs = contest_configs(duration, condition)
     first = next(iter(configs.values()))
+    points = len(configs) if points is None else min(points, len(configs))
     click.echo(f"bench --sweep: {points} contest runs per round ({len(configs)} in its first "
                f"round in one condition, taken in turn), {first['run']['duration']:g} s "
                f"each, {rounds} rounds, warm workers, results stored", err=True)

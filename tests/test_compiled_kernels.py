@@ -1,7 +1,8 @@
 """The compiled per-sample kernels (issue 25) against the Python/numpy code they replace.
 
 The rope sensors' kernels (repro.model.sensor_kernel) must give the Python kernels' numbers to
-the bit and raise the same errors; the neural damper's (repro.control.nn_kernel) rounds its dot
+the bit and raise the same errors, the tree's forward kinematics (repro.model.tree_kernel)
+Pinocchio's to the bit; the neural damper's (repro.control.nn_kernel) rounds its dot
 products and tanh differently from numpy, and must stay within the stated per-step rounding and
 the stated run tolerance, whose reason (far below the integrator's own error) is checked too.
 """
@@ -9,6 +10,7 @@ the stated run tolerance, whose reason (far below the integrator's own error) is
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -19,7 +21,7 @@ from repro.control.registry import make_damper
 from repro.loop.simulate import simulate
 from repro.loop.trajectories import bench_motion
 from repro.model.params import load_params
-from repro.model.plant import ExudynPlant
+from repro.model.plant import ExudynPlant, Tree, build_tree
 from repro.model.sensors import EstimationError, RopeSensors, SensorError
 from repro.model.signals import Reference, SampledMeasurement
 
@@ -253,3 +255,65 @@ def test_sense1_raises_what_the_python_kernels_raise_and_keeps_the_stream(params
     m, m_dot = split.read1(d, r)
     assert fused.sense1(d, r)[:6].tobytes() == bits(m + m_dot)
     assert fused._previous_m == split._previous_m
+
+
+# ------------------------------------------------------------------ the tree's end points
+
+
+def tree_poses(n: int, seed: int, deflected: bool) -> np.ndarray:
+    """Joint rows of the plant's tree: arm angles over the joints' whole turn, the platform at
+    rest or deflected by some ten times its static sag."""
+    rng = np.random.default_rng(seed)
+    qs = np.zeros((n, 9))
+    qs[:, 3:] = rng.uniform(-math.pi, math.pi, (n, 6))
+    if deflected:
+        qs[:, :3] = rng.normal(size=(n, 3)) * [0.05, 0.05, 0.05]
+    return qs
+
+
+@pytest.mark.parametrize("deflected", [False, True])
+@pytest.mark.parametrize("changes", [{}, {"dh_alpha": np.array([1.2, -0.3, 0.7, 2.0, -1.1,
+                                                                0.4])}])
+def test_tree_points_are_pinocchios_to_the_bit(params, deflected, changes):
+    """Tree.points_world (compiled) against Pinocchio's forwardKinematics row by row
+    (Tree.point_world) for every joint frame: the same bits, signed zeros included, on the
+    plant's tree and on one with general DH twists (every rotation entry nonzero)."""
+    p = dataclasses.replace(params, arm=dataclasses.replace(params.arm, **changes))
+    tree = build_tree(p)
+    qs = tree_poses(400, 3, deflected)
+    local = np.array([0.013, -0.02, 0.0437])
+    for link in range(tree.n):
+        fast = tree.points_world(qs, link, local)
+        slow = np.array([tree.point_world(q, link, local) for q in qs])
+        assert fast.tobytes() == slow.tobytes(), f"link {link}"
+
+
+def test_tree_points_on_random_placements_are_pinocchios_to_the_bit():
+    """A tree of random placements (every product inexact, every joint kind, each joint its
+    own random frame): the kernel's rounding is still Pinocchio's, frame by frame."""
+    rng = np.random.default_rng(5)
+
+    def rotation() -> np.ndarray:
+        q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+        q = q * np.sign(np.diag(r))
+        return q if np.linalg.det(q) > 0 else q * [-1.0, 1.0, 1.0]  # a rotation, no mirror
+
+    joints = ("Pz", "Ry", "Rx", "Rz", "Rz", "Rx", "Ry")
+    n = len(joints)
+    tree = Tree(joints=joints, rotations=np.array([rotation() for _ in range(n)]),
+                offsets=rng.normal(size=(n, 3)) * 0.5, masses=np.ones(n),
+                coms=np.zeros((n, 3)), inertias=np.array([np.eye(3)] * n),
+                gravity=np.array([0.0, 0.0, -9.81]), stiffness=np.zeros(n),
+                damping=np.zeros(n))
+    qs = rng.uniform(-3.0, 3.0, (500, n))
+    local = np.array([0.3, -0.1, 0.2])
+    for link in range(n):
+        fast = tree.points_world(qs, link, local)
+        slow = np.array([tree.point_world(q, link, local) for q in qs])
+        assert fast.tobytes() == slow.tobytes(), f"link {link}"
+
+
+def test_tree_points_refuse_a_link_outside_the_tree(params):
+    tree = build_tree(params)
+    with pytest.raises(IndexError, match="link 9 out of range"):
+        tree.points_world(np.zeros((2, 9)), 9, np.zeros(3))

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from repro.model import tree_kernel
 from repro.model.memo import Memo, params_key
 from repro.model.params import Params
 from repro.model.puma import link_side_motors, regularised_coulomb
@@ -104,6 +105,7 @@ class Tree:
     friction_zone: np.ndarray | None = None  # (n,) rad/s, Coulomb regularisation zone
     _pin: Any = field(init=False, repr=False, compare=False)
     _data: Any = field(init=False, repr=False, compare=False)
+    _placements: Any = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.joints)
@@ -125,6 +127,12 @@ class Tree:
         model.armature = np.array(self.armature)
         object.__setattr__(self, "_pin", model)
         object.__setattr__(self, "_data", model.createData())
+        # the joints' kinds and placements as the compiled forward kinematics reads them
+        placements = [model.jointPlacements[i + 1] for i in range(n)]
+        object.__setattr__(self, "_placements", (
+            np.array([tree_kernel.KINDS[kind] for kind in self.joints], dtype=np.int64),
+            np.ascontiguousarray([pl.rotation for pl in placements], dtype=float),
+            np.ascontiguousarray([pl.translation for pl in placements], dtype=float)))
 
     @property
     def n(self) -> int:
@@ -181,16 +189,15 @@ class Tree:
 
     def points_world(self, qs: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
         """World positions (N, 3) m of a point given in joint frame ``link`` at each row of
-        ``qs`` (N, n): :meth:`point_world` row by row (the same numbers), without its per-call
-        conversions."""
-        model, data = self._pin, self._data
-        local = np.asarray(local, dtype=float)
-        rows = np.asarray(qs, dtype=float).reshape(-1, self.n)
-        out = np.empty((len(rows), 3))
-        for i, q in enumerate(rows):
-            pin.forwardKinematics(model, data, q)
-            out[i] = data.oMi[link + 1].act(local)
-        return out
+        ``qs`` (N, n): :meth:`point_world` for every row at once, compiled
+        (:func:`repro.model.tree_kernel.points_world`: Pinocchio's numbers to the bit on the
+        plant's tree)."""
+        if not 0 <= link < self.n:
+            raise IndexError(f"link {link} out of range for a tree of {self.n} joints")
+        rows = np.ascontiguousarray(np.asarray(qs, dtype=float).reshape(-1, self.n))
+        local = np.ascontiguousarray(np.asarray(local, dtype=float).reshape(3))
+        kinds, rotations, translations = self._placements
+        return tree_kernel.points_world(rows, kinds, rotations, translations, link, local)
 
     @property
     def total_mass(self) -> float:

@@ -251,12 +251,19 @@ def dampers_in_turn(configs: dict[str, dict]) -> dict[str, dict]:
 
 
 def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = (1, 2),
-                           points: int = 12, rounds: int = 3,
+                           points: int | None = None, rounds: int = 3,
                            progress: Callable[[str], None] | None = None) -> ContestThroughput:
     """Time ``rounds`` rounds of ``points`` runs of ``configs`` (taken in order, a new chunk
-    each round, wrapping around) on a process pool of each size in ``workers`` (1 is always
-    timed), the pools' rounds in turn, results stored into a scratch store as the contest
-    stores them; before each round, its runs' closed loop alone in this process."""
+    each round, wrapping around; default: all of them every round) on a process pool of each
+    size in ``workers`` (1 is always timed), the pools' rounds in turn, results stored into a
+    scratch store as the contest stores them; before each round, its runs' closed loop alone
+    in this process.
+
+    Why all of them by default: the contest hands its runs to the workers in batches (a
+    cold ``make reproduce``: 951 runs in 8 batches of 5 to 512, 937 of them in batches of 40 or
+    more), and a batch's last runs wait for each other (a worker idles while the other ends
+    its last run): a round of a dozen runs (six a worker) pays that wait once every six runs,
+    the contest once every hundred or more."""
     from repro.runs.executors import ProcessExecutor, run_points
     from repro.runs.store import RunStore
 
@@ -264,7 +271,8 @@ def run_contest_throughput(configs: dict[str, dict], workers: tuple[int, ...] = 
         raise ValueError("contest throughput: no configs to run")
     workers = tuple(sorted({1, *workers}))
     keys = list(configs)
-    points = min(points, len(keys))  # a run twice in one round would be computed once
+    # a run twice in one round would be computed once
+    points = len(keys) if points is None else min(points, len(keys))
 
     def chunk(i: int) -> dict[str, dict]:
         return {keys[(i * points + j) % len(keys)]: configs[keys[(i * points + j) % len(keys)]]
