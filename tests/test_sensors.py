@@ -385,7 +385,8 @@ def test_measure_run_is_bit_identical_to_sample_by_sample(estimator, velocity_so
     at_once = s.measure_run(delta, delta_dot)
     for a, b in zip(one_by_one, at_once, strict=True):
         assert a.shape == b.shape == (400, 3)
-        assert np.array_equal(a, b)  # bit for bit: same noise draws, same operations
+        # bit for bit (signed zeros too): same noise draws, same operations
+        assert a.tobytes() == b.tobytes()
     # the readings do vary (quantised vibration, not a constant)
     assert len(np.unique(at_once[0][:, 0])) > 20
     # and the generator is left where the per-sample reads leave it
@@ -396,6 +397,49 @@ def test_measure_run_is_bit_identical_to_sample_by_sample(estimator, velocity_so
     for d, dd in zip(delta[:10], delta_dot[:10], strict=True):
         s.measure(d, dd)
     assert np.array_equal(s.measure(delta[10], delta_dot[10])[0].m, after_run[0].m)
+
+
+@pytest.mark.parametrize("changes", [{}, {"adc_bits": 0}, {"offset": [1e-3, -2e-3, 5e-4]}])
+def test_measure_run_compiled_is_the_vectorised_numpy_to_the_bit(changes):
+    """The default configuration's measure_run (the loop's compiled kernel row by row) and
+    the numpy path it replaced (still the path of the other estimators and of a failure),
+    fed the same noise rows: the same bits, and the same sensor state after."""
+    t = np.arange(700) / 64.0
+    delta = np.column_stack([-0.016 + 0.004 * np.sin(15 * t), 0.01 * np.sin(17 * t + 0.3),
+                             -0.008 * np.cos(21 * t)])
+    delta_dot = np.column_stack([0.06 * np.cos(15 * t), 0.17 * np.cos(17 * t + 0.3),
+                                 0.17 * np.sin(21 * t)])
+    s = RopeSensors.from_params(sensors_config(**changes))
+    assert s._measure_run_kernel is not None
+    compiled = s.measure_run(delta, delta_dot)
+    after = s.measure(delta[0], delta[0] * 0.0)[0].m
+    s.reset()
+    numpy_path = s._measure_run_numpy(delta, delta_dot, s._noise_rows(len(delta)))
+    assert np.array_equal(s.measure(delta[0], delta[0] * 0.0)[0].m, after)
+    for a, b in zip(compiled, numpy_path, strict=True):
+        assert a.shape == b.shape == (700, 3)
+        assert a.tobytes() == b.tobytes()
+
+
+@pytest.mark.parametrize("estimator", ["exact", "linear"])
+def test_measure_run_reads_a_zero_code_as_plus_zero_as_the_loop(estimator):
+    """Readings that round to code 0 from below (noise off, tiny negative positions and
+    rates): +0.0 in measure_run, as in the per-sample kernels (Python's int 0), on the compiled
+    path (exact) and the numpy path (linear), not numpy's rint's -0.0."""
+    s = RopeSensors.from_params(sensors_config(estimator=estimator, position_noise_std=0.0,
+                                               velocity_noise_std=0.0))
+    n = 20
+    delta = np.zeros((n, 3))
+    delta[:, 0] = -1e-12 * np.arange(1, n + 1)  # gamma: m_i = gamma exactly (alpha = beta = 0)
+    delta_dot = np.zeros((n, 3))
+    delta_dot[:, 0] = -1e-12
+    rows = [s.measure(d, dd) for d, dd in zip(delta, delta_dot, strict=True)]
+    s.reset()
+    at_once = s.measure_run(delta, delta_dot)
+    one_by_one = [np.array([r[0].m for r in rows]), np.array([r[0].m_dot for r in rows])]
+    for a, b in zip(one_by_one, at_once[:2], strict=True):
+        assert np.all(a == 0.0) and not np.any(np.signbit(a))
+        assert a.tobytes() == b.tobytes()
 
 
 def test_measure_run_rejects_what_measure_rejects():

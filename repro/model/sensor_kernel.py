@@ -110,3 +110,17 @@ def measure_exact(g: float, a: float, b: float, r0: float, r1: float, r2: float,
         return status
     status = estimate_exact(out[0], out[1], out[2], out[3], out[4], out[5], consts, out[6:])
     return 0 if status == 0 else status + 1
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def measure_exact_run(delta: np.ndarray, delta_dot: np.ndarray, consts: np.ndarray,
+                      noise: np.ndarray, out: np.ndarray) -> int:
+    """:func:`measure_exact` row by row over a run: true deflections ``delta`` (N, 3) and
+    rates (N, 3), noise rows (N, 6), [m, m_dot, delta_hat, delta_dot_hat] into ``out``
+    (N, 12); -1 if every row succeeded, else the index of the first that did not."""
+    for k in range(delta.shape[0]):
+        status = measure_exact(delta[k, 0], delta[k, 1], delta[k, 2], delta_dot[k, 0],
+                               delta_dot[k, 1], delta_dot[k, 2], consts, noise[k], out[k])
+        if status != 0:
+            return k
+    return -1

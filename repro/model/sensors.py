@@ -472,11 +472,13 @@ def _asin_many(arg: np.ndarray, what: str) -> np.ndarray:
 
 
 def _convert_many(x: np.ndarray, adc: Adc) -> np.ndarray:
-    """:meth:`RopeSensors._convert` on (N, 3) readings (round half to even, then clip)."""
+    """:meth:`RopeSensors._convert` on (N, 3) readings (round half to even, then clip), to
+    the bit: + 0.0 makes a code of zero +0.0, as Python's int 0 is (rint gives -0.0 for
+    -0.3, and -0.0 times the LSB stays -0.0)."""
     if adc.bits == 0:
         return x
     half = 2 ** (adc.bits - 1)
-    return np.clip(np.rint(x / adc.step), -half, half - 1) * adc.step
+    return (np.clip(np.rint(x / adc.step), -half, half - 1) + 0.0) * adc.step
 
 
 def _solve_many(a_: np.ndarray, b_: np.ndarray, sx: tuple[float, ...], sz: tuple[float, ...],
@@ -572,6 +574,8 @@ class RopeSensors:
         self._estimate_kernel = kernel.estimate_exact if config.estimator == "exact" else None
         self._measure_kernel = (kernel.measure_exact if self._read_kernel is not None
                                 and self._estimate_kernel is not None else None)
+        self._measure_run_kernel = (kernel.measure_exact_run if self._measure_kernel is not None
+                                    else None)
         self.reset()
 
     @classmethod
@@ -804,11 +808,29 @@ class RopeSensors:
             return tuple(out)
         if not (np.all(np.isfinite(delta)) and np.all(np.isfinite(delta_dot))):
             raise SensorError("read: non-finite deflections in the run")
+        noise = self._noise_rows(n)
+        if self._measure_run_kernel is not None:
+            # the loop's compiled kernel row by row (its numbers are the Python kernels', and
+            # those are the vectorised ones below: the tests check both); a row it cannot
+            # read or estimate leaves it to the numpy path, which raises with the reason
+            out = np.empty((n, 12))
+            if self._measure_run_kernel(np.ascontiguousarray(delta),
+                                        np.ascontiguousarray(delta_dot), self._kernel_consts,
+                                        noise, out) < 0:
+                self._previous_m = out[-1, :3].tolist()
+                return tuple(np.ascontiguousarray(out[:, i:i + 3]) for i in range(0, 12, 3))
+        return self._measure_run_numpy(delta, delta_dot, noise)
+
+    def _measure_run_numpy(self, delta: np.ndarray, delta_dot: np.ndarray,
+                           noise: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`measure_run` vectorised with numpy, the run's noise rows ``noise`` (N, 6)
+        drawn (any configuration but a velocity filter or Newton's estimate)."""
+        n = len(delta)
+        c = self.config
         sx, sz, off = self._sx, self._sz, self._offset
         g, a, b = delta[:, 0], delta[:, 1], delta[:, 2]
         ca, sa, sb, cb = _map(math.cos, a), _map(math.sin, a), _map(math.sin, b), _map(math.cos, b)
         ca_sb = ca * sb
-        noise = self._noise_rows(n)
         z = np.empty((n, 3))
         zdot = np.empty((n, 3))
         for i in range(3):  # the order of _z1, _jac1 and read's sum
