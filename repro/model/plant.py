@@ -190,8 +190,8 @@ class Tree:
     def points_world(self, qs: np.ndarray, link: int, local: np.ndarray) -> np.ndarray:
         """World positions (N, 3) m of a point given in joint frame ``link`` at each row of
         ``qs`` (N, n): :meth:`point_world` for every row at once, compiled
-        (:func:`repro.model.tree_kernel.points_world`: Pinocchio's numbers to the bit on the
-        plant's tree)."""
+        (:func:`repro.model.tree_kernel.points_world`: Pinocchio's arithmetic, its numbers to
+        the bit)."""
         if not 0 <= link < self.n:
             raise IndexError(f"link {link} out of range for a tree of {self.n} joints")
         rows = np.ascontiguousarray(np.asarray(qs, dtype=float).reshape(-1, self.n))

@@ -6,8 +6,8 @@ run instead of one Python call a row (0.74 -> 0.12 ms for a contest run's 513 ro
 The arithmetic is Pinocchio's (4.x), step for step, so the numbers are its numbers to the bit
 (``tests/test_compiled_kernels.py``: the plant's tree, one with general DH twists and one of
 random placements, every joint frame, signed zeros included): joint i's placement times its
-motion (a revolute joint's cos and sin mix two of the placement's columns, the first into
-column k+1 after its axis k, and column k+2 is then the cross product k x (k+1); a prismatic
+motion (a revolute joint about axis k: column k+1 is c P_k+1 + s P_k+2 of the placement's,
+column k+2 then the cross product of columns k and k+1, axes counted modulo 3; a prismatic
 joint's coordinate moves the translation along the placement's z), the parent's frame times
 that (R = R_p R_i, t = t_p + R_p t_i), and at the end R p + t. The sums of three products are
 taken as Eigen takes them in its 3 x 3 products: rows 1 and 2 as one SIMD pair,
