@@ -366,16 +366,23 @@ def test_every_sensor_parameter_has_an_explicit_source():
 # ------------------------------------------------------------ a whole run's readings at once
 
 
+def platform_vibration(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` samples (64 Hz) of deflections (m, rad, rad) and rates of the platform's size:
+    the static sag plus three sines."""
+    t = np.arange(n) / 64.0
+    delta = np.column_stack([-0.016 + 0.004 * np.sin(15 * t), 0.01 * np.sin(17 * t + 0.3),
+                             -0.008 * np.cos(21 * t)])
+    delta_dot = np.column_stack([0.06 * np.cos(15 * t), 0.17 * np.cos(17 * t + 0.3),
+                                 0.17 * np.sin(21 * t)])
+    return delta, delta_dot
+
+
 @pytest.mark.parametrize("estimator, velocity_source", [
     ("exact", "measured"), ("linear", "measured"), ("true", "measured"), ("newton", "measured"),
     ("exact", "differentiated")])
 def test_measure_run_is_bit_identical_to_sample_by_sample(estimator, velocity_source):
     # vibration of the platform's size, with noise and quantisation on (the defaults)
-    t = np.arange(400) / 64.0
-    delta = np.column_stack([-0.016 + 0.004 * np.sin(15 * t), 0.01 * np.sin(17 * t + 0.3),
-                             -0.008 * np.cos(21 * t)])
-    delta_dot = np.column_stack([0.06 * np.cos(15 * t), 0.17 * np.cos(17 * t + 0.3),
-                                 0.17 * np.sin(21 * t)])
+    delta, delta_dot = platform_vibration(400)
     s = RopeSensors.from_params(sensors_config(estimator=estimator,
                                                velocity_source=velocity_source))
     rows = [s.measure(d, dd) for d, dd in zip(delta, delta_dot, strict=True)]
@@ -404,11 +411,7 @@ def test_measure_run_compiled_is_the_vectorised_numpy_to_the_bit(changes):
     """The default configuration's measure_run (the loop's compiled kernel row by row) and
     the numpy path it replaced (still the path of the other estimators and of a failure),
     fed the same noise rows: the same bits, and the same sensor state after."""
-    t = np.arange(700) / 64.0
-    delta = np.column_stack([-0.016 + 0.004 * np.sin(15 * t), 0.01 * np.sin(17 * t + 0.3),
-                             -0.008 * np.cos(21 * t)])
-    delta_dot = np.column_stack([0.06 * np.cos(15 * t), 0.17 * np.cos(17 * t + 0.3),
-                                 0.17 * np.sin(21 * t)])
+    delta, delta_dot = platform_vibration(700)
     s = RopeSensors.from_params(sensors_config(**changes))
     assert s._measure_run_kernel is not None
     compiled = s.measure_run(delta, delta_dot)
