@@ -333,10 +333,18 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @click.option("--per-decade", type=PER_DECADE,
               help="Grid points per decade of every tunable parameter (default: the study "
                    "file's, 1).")
-@click.option("--grid-seeds", type=click.IntRange(min=1, max=100),
-              help="Network seeds at every grid point of a seeded damper (default 5).")
-@click.option("--front-seeds", type=click.IntRange(min=1, max=100),
-              help="Network seeds at the points on its front (default 10).")
+@click.option("--realisations", type=click.IntRange(min=1, max=100),
+              help="Realisations (sensor-noise seed i, network seed i) every evaluated point "
+                   "runs on (default: the study file's, 5).")
+@click.option("--holdout", type=click.IntRange(min=1, max=100),
+              help="Fresh realisations each chosen point is read on (default: the study "
+                   "file's, 10).")
+@click.option("--refine-rounds", type=click.IntRange(min=0, max=12),
+              help="Cap on the search's refinement rounds, the same for every damper "
+                   "(default: the study file's, 5; 0: the grid alone).")
+@click.option("--check/--no-check", default=None,
+              help="Run the convergence check: one more round at doubled effort after the "
+                   "search (default: the study file's, on).")
 @click.option("--motions/--no-motions", default=True,
               help="Also run the study file's motion variants (input shapers, the ruckig "
                    "profile) with every damper at its tuned point (default: on).")
@@ -352,22 +360,26 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @executor_options
 @_study_errors
 def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
-                dampers: tuple[str, ...], per_decade: int | None, grid_seeds: int | None,
-                front_seeds: int | None, motions: bool, added: tuple[str, ...],
+                dampers: tuple[str, ...], per_decade: int | None, realisations: int | None,
+                holdout: int | None, refine_rounds: int | None, check: bool | None,
+                motions: bool, added: tuple[str, ...],
                 robustness_plants: int | None, data_dir: Path, fig_dir: Path, force: bool,
                 retry_failed: bool, jobs: int, address: str | None) -> None:
     """One fair contest between dampers: each damper's declared tunable parameters tuned by
-    the same rule (a log grid of one density per decade over its ranges, extended upwards
-    until instability bounds it, seeded dampers over several seeds), its front of residual
-    vibration against dynamic joint-2/3 error in each operating condition, every damper read
-    at the same tracking-error budgets (x rigid-body control's), the tuned points run in the
-    other conditions (transfer) and the claims that compare dampers judged per condition.
-    Tables data/contest_*.csv, figure figures/contest.png."""
+    the same search (a log grid over its ranges, extended upwards until instability bounds
+    it, then refined around each reading until no reading moves beyond its interval), every
+    point on the same realisations of the sensor noise (and network seeds), its front of
+    residual vibration against dynamic joint-2/3 error in each operating condition, every
+    damper read at the same tracking-error budgets (x rigid-body control's) on fresh
+    realisations the search never saw, with 90 % intervals; the tuned points run in the
+    other conditions (transfer) and the claims that compare dampers judged per condition,
+    paired: holds, fails or tie. Tables data/contest_*.csv, figure figures/contest.png."""
     from repro.figures.contest import draw_contest, draw_motions
     from repro.runs.store import RunStore
     from repro.studies.contest import (
         ADDED_TABLE,
         CONTEST_FILE,
+        convergence_lines,
         load_contest_spec,
         place_runs,
         placed_lines,
@@ -378,12 +390,15 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
     )
 
     spec = load_contest_spec(study_file or CONTEST_FILE, per_decade=per_decade,
-                             grid_seeds=grid_seeds, front_seeds=front_seeds,
+                             realisations=realisations, holdout=holdout,
+                             refine_rounds=refine_rounds, check=check,
                              conditions=conditions or None, dampers=dampers or None,
                              with_motions=motions, robustness_plants=robustness_plants)
     click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
-               f"decade, budgets {', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
+               f"decade, at most {spec.refine_rounds} refinement rounds, "
+               f"{spec.realisations} realisations a point, {spec.holdout} held out, budgets "
+               f"{', '.join(f'{b:g}x' for b in spec.budgets)}", err=True)
     with open_executor(jobs, address) as executor:
         click.echo(f"computing on {executor.describe()}", err=True)
         store = RunStore(data_dir)
@@ -399,6 +414,8 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         sys.exit(1)
     for line in summary_lines(result.readings, result.transfer, result.claims,
                               result.motions, result.robustness):
+        click.echo(line)
+    for line in convergence_lines(result.convergence) if spec.check else []:
         click.echo(line)
     extra = []
     if placed is not None:

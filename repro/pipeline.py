@@ -353,6 +353,7 @@ def _contest_study(store: RunStore, executor: Executor, force: bool, progress: P
                    data_dir: Path, fig_dir: Path, echo: Echo) -> list[Path]:
     from repro.figures.contest import draw_contest, draw_motions
     from repro.studies.contest import (
+        convergence_lines,
         points_table,
         run_contest,
         summary_lines,
@@ -364,6 +365,8 @@ def _contest_study(store: RunStore, executor: Executor, force: bool, progress: P
     echo(f"{result.computed} runs computed, {result.cached} stored before")
     for line in summary_lines(result.readings, result.transfer, result.claims,
                               result.motions):
+        echo(line)
+    for line in convergence_lines(result.convergence):
         echo(line)
     return (write_contest_tables(result, data_dir)
             + draw_contest(points_table(result), result.spec.budgets, fig_dir)
@@ -749,12 +752,9 @@ def _contest_reads(ctx: Context) -> dict[str, Any]:
 
 
 def _contest_outputs(ctx: Context) -> list[Path]:
-    from repro.studies import contest
+    from repro.studies.contest import TABLES
 
-    return [ctx.data_dir / contest.POINTS_TABLE, ctx.data_dir / contest.GRIDS_TABLE,
-            ctx.data_dir / contest.READINGS_TABLE, ctx.data_dir / contest.TRANSFER_TABLE,
-            ctx.data_dir / contest.CLAIMS_TABLE, ctx.data_dir / contest.MOTIONS_TABLE,
-            ctx.data_dir / contest.ROBUSTNESS_TABLE, ctx.fig_dir / "contest.png"]
+    return [ctx.data_dir / t for t in TABLES.values()] + [ctx.fig_dir / "contest.png"]
 
 
 def _units_reads(ctx: Context) -> dict[str, Any]:

@@ -1021,76 +1021,96 @@ def _contest_tables(data_dir: Path | None) -> dict[str, pd.DataFrame] | None:
         raise ValueError(str(e)) from None
 
 
+def _verdict_counts(counts: pd.DataFrame, cid: str, b: float, nn: str = "tuned") -> str:
+    """``holds in h, fails in f and ties in t of n`` of one claim (from ``claim_counts``)."""
+    row = counts[(counts.claim == cid) & (counts.nn == nn) & (counts.budget == b)]
+    if not len(row):
+        return "was not judged"
+    r = row.iloc[0]
+    parts = [f"{label} in {int(r[col])}" for col, label in
+             (("holds", "holds"), ("fails", "fails"), ("ties", "ties")) if r[col]]
+    if r.undecided:
+        parts.append(f"cannot be judged in {int(r.undecided)}")
+    if not parts:
+        return f"was judged in none of {int(r.conditions)}"
+    text = parts[0] if len(parts) == 1 else ", ".join(parts[:-1]) + " and " + parts[-1]
+    return f"{text} of {int(r.conditions)}"
+
+
+def contest_verdict_numbers(tables: Mapping[str, pd.DataFrame]) -> dict[str, Any]:
+    """Every number of the report's first paragraph, from the contest's tables (so that a test
+    can recompute each one): conditions, budgets, held-out realisations, the conditions where
+    the tuned NN's whole interval is below the just-visible 0.8 of rigid-body control's, the
+    claims' counts, and each damper's span of held-out median ratios at the first budget."""
+    from repro.studies.contest import VISIBLE_REDUCTION, claim_counts
+
+    readings, claims = tables["readings"], tables["claims"]
+    names = list(dict.fromkeys(readings.condition))
+    budgets = sorted(readings.budget.unique())
+    at0 = readings[readings.budget == budgets[0]]
+    nn0 = at0[at0.damper == "nn"]
+    counts = claim_counts(claims)
+    spans = {}
+    for d in dict.fromkeys(at0.damper):
+        x = at0[at0.damper == d].vibration_ratio.dropna()
+        spans[d] = (float(x.min()), float(x.max()), len(x)) if len(x) else None
+    return {"conditions": names, "budgets": budgets,
+            "holdout": int(nn0.realisations.max()) if len(nn0) else 0,
+            "visible": int((nn0.vibration_ratio_hi < VISIBLE_REDUCTION).sum()),
+            "counts": counts, "spans": spans}
+
+
 def contest_verdict(data_dir: Path | None) -> str:
-    """The report's first paragraph: in plain words, which of the claims that compare dampers
-    hold in how many of the contest's conditions (from its tables; empty without them)."""
+    """The report's first paragraph (issue 32 item 5, about 120 words): in plain words what
+    holds, fails and ties, from the contest's tables (empty without them)."""
     try:
         tables = _contest_tables(data_dir)
     except ValueError:
         return ""
     if tables is None or tables["claims"].empty:
         return ""
-    from repro.studies.contest import claim_counts
+    x = contest_verdict_numbers(tables)
+    n, (b0, b1), counts = len(x["conditions"]), (x["budgets"][0], x["budgets"][-1]), x["counts"]
 
-    counts = claim_counts(tables["claims"])
-    readings = tables["readings"]
-    names = list(dict.fromkeys(readings.condition))
-    n = len(names)
-    budgets = sorted(readings.budget.unique())
-    b0, b1 = budgets[0], budgets[-1]
-
-    def k(cid: str, b: float, nn: str = "tuned") -> str:
-        row = counts[(counts.claim == cid) & (counts.nn == nn) & (counts.budget == b)]
-        if not len(row):
-            return "(not judged)"
-        r = row.iloc[0]
-        undecided = f", undecided in {r.undecided}" if r.undecided else ""
-        return f"{r.holds} of {r.conditions}{undecided}"
-
-    at0 = readings[readings.budget == b0]
-    nn0 = at0[at0.damper == "nn"].vibration_ratio
-    less = int((nn0 < 1).sum())
-
-    def span(damper: str) -> str:
-        x = at0[at0.damper == damper].vibration_ratio.dropna()
-        if not len(x):
-            return None
-        return f"{x.min():.2f}-{x.max():.2f}"
-
-    def bound(damper: str) -> str:
-        x = span(damper)
-        return f"leaves {x}" if x else "has no point that tracks as well as rigid-body control"
+    def span(d: str) -> str:
+        sp = x["spans"].get(d)
+        if sp is None:
+            return "no reading within it"
+        lo, hi, k = sp
+        return (f"{lo:.2f}-{hi:.2f}" if lo != hi else f"{lo:.2f}") + (
+            f" (in {k} of {n})" if k < n else "")
 
     return (
-        "**In plain words.** Tuned by the same rule as every other damper and read at the "
-        f"same tracking error in {n} operating conditions ({'; '.join(names)}), the paper's "
-        f"online NN damper leaves less residual vibration than rigid-body control in {less} "
-        f"of {n} and at most half of it in {k('nn-damps-vs-rigid', b0)}; the paper's Fig. 8 "
-        "claim that the base's oscillations are damped out (at least halved on both sensors) "
-        f"holds in {k('fig8-damped-rms', b0)}. Against the PD tuned by the same rule it "
-        f"leaves less vibration in {k('nn-beats-best-pd', b0)} conditions when neither may "
-        f"track worse than rigid-body control ({b0:g}x budget) and in "
-        f"{k('nn-beats-best-pd', b1)} when both may give up half as much again ({b1:g}x); "
-        "the reductions by a fifth against it that the paper's Fig. 9 shows hold in "
-        f"{k('fig9-reduced-after', b0)} after the motion and {k('fig9-reduced-during', b0)} "
-        f"during it, and Fig. 10's end-point improvement in {k('fig10-endpoint', b0)} "
-        f"({k('fig10-endpoint', b1)} at {b1:g}x). At its calibrated gains (the untuned, "
-        "paper-faithful point) the NN halves rigid-body control's vibration in "
-        f"{k('nn-damps-vs-rigid', b0, 'calibrated')} and beats the tuned PD in "
-        f"{k('nn-beats-best-pd', b0, 'calibrated')}. For scale, at the {b0:g}x budget the "
-        f"PD leaves {span('pd') or 'n/a'} of rigid-body control's vibration, the tuned NN "
-        f"{span('nn') or 'n/a'}, the all-information bound (a full-state LQR, which also "
-        f"knows the joints' exact errors) {span('lqr') or 'n/a'}; of the same-information "
-        f"bounds, which see what the PD and NN see, the best static gain {bound('sof')} and "
-        f"the LQG {bound('lqg')}. Where a claim holds in "
-        "some conditions and not in others it is a property of the condition as much as of "
-        "the damper: the contest's section below has every verdict per condition and the "
-        "transfer of tuned gains between conditions.")
+        "**In plain words.** Every damper was tuned by one search until its readings stopped "
+        f"moving, then read on {x['holdout']} noise realisations the search never saw, in {n} "
+        f"conditions, tracking no worse than rigid-body control ({b0:g}x) or at {b1:g}x its "
+        "error; intervals are 90 %. The tuned NN visibly reduces rigid-body control's "
+        f"vibration (by a fifth or more) in {x['visible']} of {n} conditions; the paper's "
+        "claim that it halves it "
+        f"{_verdict_counts(counts, 'fig8-damped-rms', b0)}. \"NN beats the best PD\" "
+        f"{_verdict_counts(counts, 'nn-beats-best-pd', b0)} at {b0:g}x and "
+        f"{_verdict_counts(counts, 'nn-beats-best-pd', b1)} at {b1:g}x. At {b0:g}x, "
+        f"the ratios to rigid-body control's vibration are: PD {span('pd')}, NN {span('nn')}, "
+        f"best static gain {span('sof')}, LQG {span('lqg')}, LQR with all information "
+        f"{span('lqr')}.")
+
+
+def _reading_cell(r: Any) -> str:
+    """A readings table cell: held-out median [interval] @ point, error ratio, marks."""
+    marks = [m for m, on in (("at the edge", bool(r.at_edge)),
+                             ("outside the budget", not bool(r.within_budget)),
+                             ("not converged", not bool(r.converged))) if on]
+    member = f" ({r.member}'s)" if isinstance(r.member, str) and r.member else ""
+    flag = " **beats its bound**" if isinstance(r.beats_bound, str) and r.beats_bound else ""
+    return (f"{r.vibration_ratio:.2f} [{r.vibration_ratio_lo:.2f}-{r.vibration_ratio_hi:.2f}] "
+            f"@ {r.point}{member}, err {r.error_ratio:.2f}x"
+            + (f" ({', '.join(marks)})" if marks else "") + flag)
 
 
 def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) -> str:
-    """The contest of issue 22 (:mod:`repro.studies.contest`), from its tables: the rule, the
-    readings at each budget, the transfer, the claims per condition, the figure."""
+    """The contest of issues 22 and 32 (:mod:`repro.studies.contest`), from its tables: the
+    rule, the held-out readings at each budget with intervals, the search's effort and
+    convergence, the transfer, the claims per condition, the convergence check, the figure."""
     from repro.figures.contest import FIGURE_NAME
 
     try:
@@ -1100,7 +1120,6 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
     if tables is None:
         return _not_run(CONTEST_COMMAND, "`contest_readings.csv` in the data directory")
     readings, transfer, claims = tables["readings"], tables["transfer"], tables["claims"]
-    points = tables["points"]
     dampers = list(dict.fromkeys(readings.damper))
     rows = []
     for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
@@ -1108,55 +1127,76 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
         cells = [cond, f"{b:g}x ({_mrad(r0.rigid_error_rad)})", _mm(r0.rigid_vibration_m)]
         for d in dampers:
             x = grp[grp.damper == d]
-            if not len(x) or not isinstance(x.iloc[0].point, str) or not x.iloc[0].point \
-                    or math.isnan(x.iloc[0].vibration_ratio):
-                cells.append("none within")
-                continue
-            r = x.iloc[0]
-            spread = ""
-            if r.seeds > 1:
-                spread = (f" (median of {int(r.seeds)} seeds, p10-p90 "
-                          f"{r.vibration_p10_m / r.rigid_vibration_m:.2f}-"
-                          f"{r.vibration_p90_m / r.rigid_vibration_m:.2f})")
-            cells.append(f"{r.vibration_ratio:.2f}{spread} @ {r.point}, err "
-                         f"{r.error_ratio:.2f}x")
+            ok = len(x) and isinstance(x.iloc[0].point, str) and x.iloc[0].point \
+                and not math.isnan(x.iloc[0].vibration_ratio)
+            cells.append(_reading_cell(x.iloc[0]) if ok else "none within")
         rows.append(cells)
-    grid = points[points.role == "grid"]
-    cost = [[d, int(len(grid[grid.damper == d])), int(grid[grid.damper == d].seeds.sum()),
-             int(grid[(grid.damper == d) & grid.stable.astype(bool)].shape[0]),
-             int(grid[(grid.damper == d) & grid.on_front.astype(bool)].shape[0])]
-            for d in dict.fromkeys(grid.damper)]
+    flags = [f"[{r.condition}] {r.damper} at {r.budget:g}x: {r.beats_bound}"
+             for r in readings.itertuples() if isinstance(r.beats_bound, str) and r.beats_bound]
     conds = list(dict.fromkeys(readings.condition))
     b0 = float(readings.budget.min())
-    trows = []
-    if len(transfer):
-        first = transfer[transfer.budget == b0]
-        for (d, src), grp in first.groupby(["damper", "tuned_in"], sort=False):
-            cells = [d, src, str(grp.point.iloc[0])]
-            for dst in conds:
-                x = grp[grp.run_in == dst]
-                if not len(x):
-                    cells.append("")
-                    continue
-                r = x.iloc[0]
-                there = "unstable" if math.isnan(r.vibration_ratio) else \
-                    f"{r.vibration_ratio:.2f}" + ("" if r.within_budget else "*")
-                own = "-" if math.isnan(r.own_vibration_ratio) else \
-                    f"{r.own_vibration_ratio:.2f}"
-                cells.append(f"{there} ({own})")
-            trows.append(cells)
-    crows = []
-    if len(claims):
-        for (cid, b, nn), grp in claims.groupby(["claim", "budget", "nn"], sort=False):
-            verdicts = "; ".join(f"{r.condition}: {r.verdict}" for r in grp.itertuples())
-            holds = int((grp.verdict == "pass").sum())
-            crows.append([cid, f"{b:g}x", nn, f"{holds} of {len(grp)}", verdicts])
     png = figures_dir / f"{FIGURE_NAME}.png"
-    motions = tables.get("motions", pd.DataFrame())
-    return "\n\n".join([*_contest_body(readings, rows, dampers, cost, trows, conds, b0,
-                                        transfer, crows, png, report_dir),
-                         *_motions_part(motions, figures_dir, report_dir),
+    return "\n\n".join([*_contest_body(readings, rows, dampers, _search_rows(tables["grids"]),
+                                        _transfer_rows(transfer, conds, b0), conds, b0,
+                                        transfer, _claim_rows(claims), flags,
+                                        tables.get("convergence", pd.DataFrame()), png,
+                                        report_dir),
+                         *_motions_part(tables.get("motions", pd.DataFrame()), figures_dir,
+                                        report_dir),
                          *_robustness_part(tables.get("robustness", pd.DataFrame()))])
+
+
+def _search_rows(grids: pd.DataFrame) -> list[list[Any]]:
+    """Per damper over the conditions: points evaluated, runs, refinement rounds, searches
+    converged, the largest last change."""
+    if grids is None or grids.empty:
+        return []
+    per = grids.drop_duplicates(["condition", "damper"])
+    out = []
+    for d, g in per.groupby("damper", sort=False):
+        out.append([d, int(g.evaluations.sum()), int(g.runs.sum()),
+                    "-".join(f"{int(x)}" for x in (g.rounds.min(), g.rounds.max()))
+                    if g.rounds.min() != g.rounds.max() else f"{int(g.rounds.min())}",
+                    f"{int(g.converged.astype(bool).sum())} of {len(g)}",
+                    f"{g.last_change.max():.3f}" if g.last_change.notna().any() else "-"])
+    return out
+
+
+def _transfer_rows(transfer: pd.DataFrame, conds: list[str], b0: float) -> list[list[str]]:
+    trows: list[list[str]] = []
+    if transfer is None or transfer.empty:
+        return trows
+    first = transfer[transfer.budget == b0]
+    for (d, src), grp in first.groupby(["damper", "tuned_in"], sort=False):
+        cells = [d, src, str(grp.point.iloc[0])]
+        for dst in conds:
+            x = grp[grp.run_in == dst]
+            if not len(x):
+                cells.append("")
+                continue
+            r = x.iloc[0]
+            there = "unstable" if math.isnan(r.vibration_ratio) else \
+                f"{r.vibration_ratio:.2f}" + ("" if r.within_budget else "*")
+            own = "-" if math.isnan(r.own_vibration_ratio) else f"{r.own_vibration_ratio:.2f}"
+            cells.append(f"{there} ({own})")
+        trows.append(cells)
+    return trows
+
+
+def _claim_rows(claims: pd.DataFrame) -> list[list[str]]:
+    crows: list[list[str]] = []
+    if claims is None or claims.empty:
+        return crows
+    for (cid, b, nn), grp in claims.groupby(["claim", "budget", "nn"], sort=False):
+        per = "; ".join(
+            f"{r.condition}: {r.verdict}" + (
+                f" {r.value:.2f} [{r.value_lo:.2f}-{r.value_hi:.2f}] {r.op} {r.threshold:g}"
+                if isinstance(r.op, str) and r.op and math.isfinite(r.value) else "")
+            for r in grp.itertuples())
+        holds = int((grp.verdict == "holds").sum())
+        ties = int((grp.verdict == "tie").sum())
+        crows.append([cid, f"{b:g}x", nn, f"{holds} of {len(grp)}", f"{ties}", per])
+    return crows
 
 
 def _robustness_part(robustness: pd.DataFrame) -> list[str]:
@@ -1218,55 +1258,66 @@ def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) ->
 
 
 def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[str],
-                  cost: list[list[Any]], trows: list[list[str]], conds: list[str], b0: float,
-                  transfer: pd.DataFrame, crows: list[list[str]], png: Path,
-                  report_dir: Path) -> list[str]:
-    from repro.studies.contest import carry_over_lines
+                  search: list[list[Any]], trows: list[list[str]], conds: list[str], b0: float,
+                  transfer: pd.DataFrame, crows: list[list[str]], flags: list[str],
+                  convergence: pd.DataFrame, png: Path, report_dir: Path) -> list[str]:
+    from repro.studies.contest import carry_over_lines, convergence_lines
 
     return [
         "The verdict on the paper's central claim must come from the dampers, not from how "
         "each was set up. Every damper declares its tunable parameters and their ranges "
         "(`repro.control.registry`: PD K_dp, K_dv; NN eta K1, eta K2; the bounds rho), and one "
-        "rule tunes all of them in every condition (stated with its reason in "
-        "`experiments/contest.toml`): a log grid of one density per decade, extended upwards "
-        "until instability bounds it, the NN over 5 network seeds at every grid point and 10 "
-        "at the points on its front (a point is stable only if every seed is). Each damper's "
-        "front is the Pareto set of residual vibration (sensors 2 and 3 after the motion, "
-        "noise floor removed) against dynamic joint-2/3 error (RMS of E - E(0)); each is read "
-        "at the same budgets: the least vibration among its points whose error is at most "
-        "the budget times rigid-body control's in that condition. Every damper gets the same "
-        "deflection signal (the 1 Hz high-passed estimate of eq. 12). The bounds are named "
-        "by what they know: two same-information bounds, which see only the deflection "
-        "estimate and its rate as the PD and NN do, designed on the loop linearised about the "
-        "rest pose for the LQR's cost (`sof`, the best static 2 x 6 gain, a superset of eq. "
-        "13's form; `lqg`, a Kalman filter and the LQR's gain, a dynamic one), and the "
-        "all-information bound (`lqr`, which also feeds back the exact errors of all six "
-        "joints and so is a better joint servo too). They are optimal on their linear model; "
-        "on the moving, nonlinear loop they are read like every other damper, and a bound "
-        "that a damper beats there says what its model leaves out.",
-        f"Readings: per damper its {metric_name('vibration_ratio')} (the NN's a median over "
-        f"its seeds, with p10-p90), at the point named, and err = its "
-        f"{metric_name('error_ratio')}:",
+        "search tunes all of them in every condition (stated with its reason in "
+        "`experiments/contest.toml`): a log grid of one point per decade, extended upwards "
+        "until instability bounds it, then refinement rounds around each budget's reading (a "
+        "pattern search in log space whose step halves every round) until a round moves no "
+        "reading beyond its own interval, at most the same number of rounds for every damper. "
+        "Every evaluated point runs on the same realisations (sensor-noise seed i, and network "
+        "seed i for the NN), so dampers meet identical noise and every ratio to rigid-body "
+        "control is paired realisation by realisation. Each damper's front is the Pareto set "
+        "of median residual vibration (sensors 2 and 3 after the motion, noise floor removed) "
+        "against median dynamic joint-2/3 error (RMS of E - E(0)); it is read at each budget "
+        "(the least vibration within the budget times rigid-body control's error), and that "
+        "point is read again on fresh realisations the search never saw: the held-out median "
+        "with its 90 % order-statistic interval is the reading. The bounds are named by what "
+        "they know: the best static gain on the same signal (`sof`, whose family holds its "
+        "linear-optimal gains and the PD's own points), the LQG on the same signal (`lqg`, a "
+        "Kalman filter and the LQR's gain on the rest pose's linear model), and the full-state "
+        "LQR with all information (`lqr`, which also feeds back the exact errors of all six "
+        "joints, with the initial-rest deflection reference it was designed for). A damper "
+        "that beats a bound there is flagged, with the reason the bound's model allows it.",
+        f"Readings: per damper its held-out {metric_name('vibration_ratio')}, median [90 % "
+        "interval], at the point named, and err = its held-out "
+        f"{metric_name('error_ratio')}; 'at the edge' where the budget lies inside the error's "
+        "interval, 'outside the budget' where the held-out median error exceeds it:",
         _table(["condition", f"budget (rigid's {metric_name('dynamic_error')})",
                 f"rigid's {metric_name('residual_vibration')}", *dampers], rows),
-        "Grids (over all conditions): points, runs, stable points, points on the front:",
-        _table(["damper", "points", "runs", "stable", "on front"], cost),
+        ("Bounds beaten:\n" + "\n".join(f"- {f}" for f in flags)) if flags
+        else "- No damper beats one of its bounds beyond its interval.",
+        "The search, over all conditions: points evaluated, runs, refinement rounds, searches "
+        "converged (a round moved no reading beyond its interval), the largest change of a "
+        "reading in the last round:",
+        _table(["damper", "points", "runs", "rounds", "converged", "last change"], search)
+        if search else "- No search table.",
+        "\n".join(f"- {line}" for line in convergence_lines(convergence)),
         f"Transfer at the {b0:g}x budget: the point each damper is read at in one condition "
-        f"(a row), run in every condition (a column): its {metric_name('vibration_ratio')} "
-        "there, * where it "
-        "tracks worse than the budget there, and in brackets the damper's own reading there "
-        "(every budget in `contest_transfer.csv`):",
+        f"(a row), run in every condition (a column) on the held-out realisations: its "
+        f"{metric_name('vibration_ratio')} there, * where it tracks worse than the budget "
+        "there, and in brackets the damper's own reading there (every budget in "
+        "`contest_transfer.csv`):",
         _table(["damper", "tuned in", "point", *conds], trows)
         if trows else "- No transfer runs.",
         "\n".join(f"- {line}" for line in carry_over_lines(transfer)) or "- No transfer.",
-        "The claims that compare dampers, judged in every condition at every budget (their "
-        "criteria in `experiments/claims.toml`; the NN tuned = its reading at the budget, "
-        "calibrated = base.toml's gains):",
-        _table(["claim", "budget", "NN", "holds in", "per condition"], crows)
-        if crows else "- No claims judged.",
-        _figure(png, "The contest: each damper's front in each condition, the bounds, rigid-body "
-                "control, the NN's calibrated point and the budgets.", report_dir,
-                CONTEST_COMMAND),
+        "The claims that compare dampers, judged in every condition at every budget on the "
+        "held-out realisations, paired (their criteria in `experiments/claims.toml`; the NN "
+        "tuned = its reading at the budget, calibrated = base.toml's gains): holds where the "
+        "claim's statistic's whole 90 % interval meets the threshold, fails where the whole "
+        "interval misses it, tie otherwise:",
+        _table(["claim", "budget", "NN", "holds in", "ties", "per condition: median "
+                "[interval]"], crows) if crows else "- No claims judged.",
+        _figure(png, "The contest: each damper's front in each condition (medians and 90 % "
+                "intervals over the search's realisations), rigid-body control, the NN's "
+                "calibrated point and the budgets.", report_dir, CONTEST_COMMAND),
     ]
 
 

@@ -78,7 +78,23 @@ def test_bench_prints_real_time_factor_and_error():
     assert errs[0] <= 1e-6
 
 
-def test_reproduce_runs_everything_then_reuses_the_store(tmp_path):
+@pytest.fixture
+def light_contest(monkeypatch):
+    """The shipped contest with its search cut short (one condition, one refinement round, no
+    convergence check): the pipeline's mechanics are what the reproduce test checks; `make
+    reproduce` runs the whole contest and the contest's own tests check its search."""
+    import functools
+
+    import repro.studies.contest as ct
+    import repro.studies.contest.run as ct_run
+
+    light = functools.partial(ct.load_contest_spec, conditions=("T1-fast, Kp 100",),
+                              refine_rounds=1, check=False, holdout=5)
+    monkeypatch.setattr(ct, "load_contest_spec", light)
+    monkeypatch.setattr(ct_run, "load_contest_spec", light)
+
+
+def test_reproduce_runs_everything_then_reuses_the_store(tmp_path, light_contest):
     data, figs = tmp_path / "data", tmp_path / "figures"
     report = tmp_path / "REPORT.md"
     r = run("reproduce", "--data-dir", str(data), "--fig-dir", str(figs), "--report", str(report),

@@ -1,13 +1,13 @@
-"""The contest of issue 22: the tuning rule's grid and extension, fronts and readings at a
-budget, the claims per condition, and a tiny contest end to end (stored, re-read, drawn,
-reported)."""
+"""The contest of issues 22 and 32: the tuning rule's grid, extension and refinement, fronts
+and readings at a budget on paired realisations, the held-out readings, the claims per
+condition, and a tiny contest end to end (stored, re-read, drawn, reported)."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import os
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -34,10 +34,14 @@ def test_axis_values_are_anchored_at_powers_of_ten_with_zero_and_extensions():
         assert len(axis_values(_tunable(1.0, 100.0, zero=False), d)) == 2 * d + 1
 
 
-def _point(label: str, vib: float, err: float, stable: bool = True, **values: float) -> Point:
-    seeds = 5
-    return Point("c", "pd", label, values, seeds, seeds if stable else seeds - 1, vib, vib, vib,
-                 err, err, err)
+def _point(label: str, vib: float, err: float, stable: bool = True, n: int = 5,
+           **values: float) -> Point:
+    """A point whose every realisation reads ``vib`` and ``err`` (ratios to rigid-body
+    control's); one realisation unstable if not ``stable``."""
+    statuses = ("ok",) * (n - 1) + ("ok" if stable else "unstable",)
+    v = np.full(n, vib)
+    e = np.full(n, err)
+    return Point("c", "pd", label, values, tuple(range(n)), statuses, v, e, v, e)
 
 
 def test_pareto_keeps_the_points_no_other_beats_on_both():
@@ -98,7 +102,10 @@ def test_the_shipped_study_file_names_its_conditions_with_reasons():
     gains = {tuple(c.params.controller.kp) for c in spec.conditions}
     assert len(gains) >= 2
     assert all(c.why for c in spec.conditions)
-    assert spec.grid_seeds >= 5 and spec.front_seeds >= 10
+    # issue 32: R >= 5 paired realisations at every point, fresh ones for the readings
+    assert spec.realisations >= 5 and spec.holdout >= spec.realisations
+    assert spec.refine_rounds >= 1 and spec.check
+    assert spec.members("sof") == ("pd",)
     assert set(spec.claims) >= {"fig8-damped-rms", "fig9-reduced-after", "fig9-reduced-during",
                                 "fig10-endpoint", "nn-beats-best-pd", "nn-damps-vs-rigid"}
 
@@ -130,11 +137,12 @@ TINY = """
 dampers = ["pd", "nn"]
 per_decade = 1
 max_extensions = 1
-grid_seeds = 2
-front_seeds = 3
+realisations = 2
+holdout = 3
+refine_rounds = 1
+check = false
 budgets = [1.0, 1.5]
 deflection_reference = "high-pass"
-front_rounds = 2
 motions_in = ["short T1"]
 [contest.claims]
 nn-damps-vs-rigid = "rigid"
@@ -182,45 +190,57 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     store = RunStore(tmp_path / "data")
     result = ct.run_contest(spec, store)
     assert result.computed > 0
+    search, held = spec.search_realisations, spec.holdout_realisations
+    assert not set(search) & set(held)
     for cond in spec.conditions:
         rigid = result.rigid[cond.name]
         assert rigid.stable and rigid.vibration > 0 and rigid.error > 0
+        assert rigid.realisations == search
+        assert result.rigid_holdout[cond.name].realisations == held
         for d in spec.dampers:
             pts = result.points[(cond.name, d)]
-            # the declared point, then extensions while stable (at most max_extensions)
-            values = sorted({p.values[next(iter(p.values))] for p in pts})
-            assert values[0] == 1000.0 and len(values) <= 1 + spec.max_extensions
+            # every searched point on the search's realisations, paired with rigid's
+            assert all(p.realisations == search for p in pts)
+            for p in pts:
+                if p.stable:
+                    np.testing.assert_array_equal(p.vibration_ratios,
+                                                  p.vibrations / rigid.vibrations)
             for b in spec.budgets:
+                chosen = result.chosen.get((cond.name, d, b))
+                if chosen is None:
+                    continue
+                # the search's reading is the least median vibration ratio within the budget
+                within = [q for q in pts if q.stable and q.error_ratio <= b]
+                assert chosen.vibration_ratio == min(q.vibration_ratio for q in within)
+                # the reading is that point on the held-out realisations
                 p = result.read(cond.name, d, b)
-                if p is not None:
-                    assert p.stable and p.error <= b * rigid.error
-                    # the reading is the least vibration within the budget
-                    within = [q for q in pts if q.stable and q.error <= b * rigid.error]
-                    assert p.vibration == min(q.vibration for q in within)
-        # the NN's front points have front_seeds seeds, the other grid points grid_seeds
-        front = {p.label for p in result.front(cond.name, "nn")}
-        for p in result.points[(cond.name, "nn")]:
-            assert p.seeds == (spec.front_seeds if p.label in front else spec.grid_seeds)
-        assert result.calibrated[cond.name].seeds == spec.front_seeds
+                assert p.values == chosen.values and p.realisations == held
+        assert result.calibrated[cond.name].realisations == held
     # readings: every damper and the calibrated NN at every budget in every condition
     r = result.readings
     assert len(r) == len(spec.conditions) * len(spec.budgets) * (len(spec.dampers) + 1)
     ok = r.dropna(subset=["vibration_ratio"])
     assert (ok.vibration_ratio > 0).all()
+    assert (ok.vibration_ratio_lo <= ok.vibration_ratio).all()
+    assert (ok.vibration_ratio <= ok.vibration_ratio_hi).all()
+    assert {"at_edge", "converged", "evaluations", "search_vibration_ratio"} <= set(r.columns)
     # transfer: each read point run in every condition, its own row included
     t = result.transfer
     assert len(t) and set(t.run_in) == {c.name for c in spec.conditions}
     same = t[t.tuned_in == t.run_in]
     assert (same.vibration_ratio.round(12) == same.own_vibration_ratio.round(12)).all()
     # a point carries over to its own condition; elsewhere only within the budget there
-    assert same.carries_over.all()
+    assert same[same.within_budget].carries_over.all()
     assert not (t.carries_over & ~t.within_budget).any()
     # claims: each judged in each condition at each budget for both NN points
     c = result.claims
     assert len(c) == len(spec.conditions) * len(spec.budgets) * 2 * len(spec.claims)
-    assert set(c.verdict) <= {"pass", "fail", "inconclusive", "n/a"}
+    assert set(c.verdict) <= set(ct.VERDICTS)
+    judged = c[c.verdict != "n/a"]
+    assert len(judged) and (judged.realisations == spec.holdout).all()
     counts = ct.claim_counts(c)
-    assert (counts.holds + counts.fails + counts.undecided == counts.conditions).all()
+    assert (counts.holds + counts.fails + counts.ties + counts.undecided
+            == counts.conditions).all()
     # the motion variants: rigid and every damper's tuned point on the designed and the
     # shaped motion; the shaper's added time is in the move time
     m = result.motions
@@ -247,7 +267,7 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert "Readings" in text and "short T1, stiff" in text and "holds in" in text
     assert "### Shaping the motion" in text and "| short T1 | ZV |" in text
     verdict = contest_verdict(tmp_path / "data")
-    assert verdict.startswith("**In plain words.**") and "of 2" in verdict
+    assert verdict.startswith("**In plain words.**")
     # a second contest reads the stored runs: nothing computed
     again = ct.run_contest(spec, store)
     assert again.computed == 0
@@ -264,8 +284,9 @@ def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_regis
     spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
     store = RunStore(tmp_path / "data")
     configs = ct.first_round_configs(spec, stored_signs(store))
-    # per condition: rigid, the calibrated NN's seeds, the PD's point, the NN's point's seeds
-    per = 1 + spec.front_seeds + 1 + spec.grid_seeds
+    # per condition: rigid on the search's and the held-out realisations, the calibrated NN
+    # held out, the PD's point and the NN's on the search's
+    per = spec.realisations + spec.holdout + spec.holdout + 2 * spec.realisations
     assert len(configs) == per * len(spec.conditions)
     keys = {store.key_for(c) for c in configs.values()}
     assert len(keys) == len(configs)
@@ -295,27 +316,30 @@ def test_the_pd_grid_of_the_first_condition_is_the_sweeps_own_runs():
     assert rigid == sweep_configs["T1-fast/none"]
 
 
-def test_grid_claims_are_inconclusive_when_the_seeds_disagree(tmp_path):
+def _synthetic_point(damper: str, amps: list[float]) -> Point:
     from tests.synthetic_runs import run
 
-    claim = next(c for c in ct.load_claims() if c.id == "nn-beats-best-pd")
-    ref_run = run("pd", amp=3e-4)
-    ref = ct.aggregate("c", "pd", "pd", {}, [ref_run], [ct.measure(ref_run)])
-    # 3 of 5 seeds below the PD, 2 well above: the median passes but only 60 % agree
-    amps = [1e-4, 1.2e-4, 1.5e-4, 6e-4, 8e-4]
-    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate(amps)]
-    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
-    verdict, ratio, note = ct._grid_verdict(claim, nn, ref, "pd")
-    assert verdict == "inconclusive" and "agree" in note and ratio < 1
-    # all five below: pass
-    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate([1e-4] * 5)]
-    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
-    assert ct._grid_verdict(claim, nn, ref, "pd")[0] == "pass"
-    # all five above: fail
-    nn_runs = [run(f"nn.s{i}", damper="nn", amp=a) for i, a in enumerate([6e-4] * 5)]
-    nn = ct.aggregate("c", "nn", "nn", {}, nn_runs, [ct.measure(r) for r in nn_runs])
-    assert ct._grid_verdict(claim, nn, ref, "pd")[0] == "fail"
-    assert math.isfinite(ratio)
+    runs = [run(ct.realisation_label(damper, i), damper=damper, amp=a)
+            for i, a in enumerate(amps)]
+    return ct.aggregate("c", damper, damper, {}, range(len(amps)), runs,
+                        [ct.measure(r) for r in runs])
+
+
+def test_nn_against_the_pd_is_judged_paired_holds_fails_or_tie():
+    """nn-beats-best-pd on paired realisations: the interval of the median of NN_i / PD_i
+    decides: below 1 throughout holds, above throughout fails, across 1 is a tie."""
+    from repro.analysis.claims import load_claims
+
+    claim = next(c for c in load_claims() if c.id == "nn-beats-best-pd")
+    ref = _synthetic_point("pd", [3e-4] * 5)
+    verdict, iv, op, _, thr = ct.judge_pair(claim, _synthetic_point("nn", [1e-4] * 5), ref,
+                                            "pd")
+    assert (verdict, op, thr) == ("holds", "<", 1.0) and iv.hi < 1
+    assert ct.judge_pair(claim, _synthetic_point("nn", [6e-4] * 5), ref, "pd")[0] == "fails"
+    # 3 of 5 below the PD, 2 above: the median is below, its interval is not
+    mixed = _synthetic_point("nn", [1e-4, 1.2e-4, 1.5e-4, 6e-4, 8e-4])
+    verdict, iv, *_ = ct.judge_pair(claim, mixed, ref, "pd")
+    assert verdict == "tie" and iv.median < 1 < iv.hi
 
 
 def test_a_contest_on_a_dask_cluster_reads_the_same(tmp_path, tiny_registry):
@@ -357,7 +381,8 @@ def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_regi
     assert spec.dampers[1] == f"{damper.resolve()}:ModalDamper"
     result = ct.run_contest(spec, RunStore(tmp_path / "data"))
     (pts,) = [v for (c, d), v in result.points.items() if d == spec.dampers[1]]
-    assert len(pts) == 1 and pts[0].label == "ModalDamper" and pts[0].seeds == 1
+    assert len(pts) == 1 and pts[0].label == "ModalDamper"
+    assert pts[0].seeds == spec.realisations
     r = result.readings
     assert set(r.damper) >= {"pd", spec.dampers[1]}
 

@@ -99,7 +99,8 @@ def test_the_contest_tunes_a_users_declared_keyword(tmp_path, monkeypatch):
     study = tmp_path / "contest.toml"
     study.write_text(f'params = "{BASE_FILE}"\n[contest]\ndampers = ["pd", '
                      f'"gain_damper.py:GainDamper"]\nper_decade = 1\nmax_extensions = 0\n'
-                     f'grid_seeds = 1\nfront_seeds = 1\nbudgets = [1.5]\nfront_rounds = 1\n'
+                     f'realisations = 1\nholdout = 1\nrefine_rounds = 0\ncheck = false\n'
+                     f'budgets = [1.5]\n'
                      f'[[conditions]]\nname = "short"\ntrajectory = "T1-fast"\n'
                      f'duration = 3.0\n')
     spec = ct.load_contest_spec(study)

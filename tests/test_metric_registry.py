@@ -199,11 +199,13 @@ def test_every_printed_metric_name_is_registered(runs):
     lines += list(_run_row("fig7:kd0", runs["none"]))
     readings = pd.DataFrame([{"condition": "c", "budget": 1.5, "rigid_error_rad": 1e-3,
                               "rigid_vibration_m": 2e-4, "damper": d, "point": "p",
-                              "vibration_ratio": 0.8, "error_ratio": 1.1, "seeds": n,
-                              "vibration_p10_m": 1e-4, "vibration_p90_m": 3e-4}
-                             for d, n in (("pd", 1), ("nn", 5))])
+                              "vibration_ratio": 0.8, "vibration_ratio_lo": 0.7,
+                              "vibration_ratio_hi": 0.9, "error_ratio": 1.1,
+                              "error_ratio_lo": 1.0, "error_ratio_hi": 1.2, "realisations": n,
+                              "within_budget": True, "at_edge": False, "converged": True}
+                             for d, n in (("pd", 5), ("nn", 5))])
     contest = ct.summary_lines(readings, pd.DataFrame(), pd.DataFrame())
-    assert reg.seeds_text(5) in contest[-1] and reg.seeds_text(1) not in contest[-2]
+    assert "0.80 [0.70-0.90]" in contest[-1]
     lines += contest[2:]
     lines += ct.placed_lines(pd.DataFrame([{"run": "fig8:nn", "condition": "c",
                                             "status": "ok", "vibration_ratio": 0.9,

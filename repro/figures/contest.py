@@ -20,11 +20,12 @@ FIGURE_NAME = "contest"
 #: How each contender is drawn, and its name on the figure: what it is and what it knows.
 STYLES = {
     "pd": ("tab:green", "o", "PD of eq. 13 (deflection estimate and its rate)"),
-    "nn": ("tab:red", "D", "NN of section III.A, seed medians, p10-p90 (same information)"),
+    "nn": ("tab:red", "D", "NN of section III.A (same information)"),
     "lqg": ("tab:purple", "v", "same-information bound: LQG on the deflection estimate"),
     "sof": ("tab:olive", "<", "same-information bound, static: optimal gain on the deflection "
             "estimate"),
-    "lqr": ("tab:blue", "s", "all-information bound: full-state LQR (exact joint errors too)"),
+    "lqr": ("tab:blue", "s", "all information: full-state LQR (exact joint errors too, "
+            "initial-rest reference)"),
 }
 
 
@@ -35,8 +36,9 @@ def _style(damper: str) -> tuple[str, str, str]:
 def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | Path,
                  formats: tuple[str, ...] = FORMATS) -> list[Path]:
     """Save ``<out_dir>/contest.<fmt>``: one panel per condition (x: dynamic error, mrad, log;
-    y: vibration over rigid-body control's, log), every damper's stable points faint, its
-    front drawn through, the budgets as dashed verticals."""
+    y: vibration over rigid-body control's, paired by realisation, log), every damper's stable
+    points faint, its front drawn through with each point's median and 90 % interval over the
+    search's realisations, the budgets as dashed verticals."""
     conditions = list(dict.fromkeys(points.condition))
     n = len(conditions)
     cols = 2 if n > 1 else 1
@@ -52,30 +54,25 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
             grid = here[(here.role == "grid") & here.stable.astype(bool)]
             for damper, pts in grid.groupby("damper", sort=False):
                 color, marker, name = _style(str(damper))
-                ax.scatter(1e3 * pts.dynamic_error_rad, pts.vibration_m / v0, s=9,
+                ax.scatter(1e3 * pts.dynamic_error_rad, pts.vibration_ratio, s=9,
                            color=color, alpha=0.25, marker=marker, linewidths=0)
                 front = pts[pts.on_front.astype(bool)].sort_values("dynamic_error_rad")
-                x, y = 1e3 * front.dynamic_error_rad, front.vibration_m / v0
-                if (front.seeds > 1).any():
-                    ax.errorbar(x, y, fmt=f"{marker}-", color=color, ms=4, lw=1.0,
-                                capsize=2, label=name if i == 0 else None,
-                                xerr=[x - 1e3 * front.dynamic_error_p10_rad,
-                                      1e3 * front.dynamic_error_p90_rad - x],
-                                yerr=[y - front.vibration_p10_m / v0,
-                                      front.vibration_p90_m / v0 - y])
-                else:
-                    ax.plot(x, y, f"{marker}-", color=color, ms=4, lw=1.0,
-                            label=name if i == 0 else None)
+                x, y = 1e3 * front.dynamic_error_rad, front.vibration_ratio
+                ax.errorbar(x, y, fmt=f"{marker}-", color=color, ms=4, lw=1.0,
+                            capsize=2, label=name if i == 0 else None,
+                            xerr=[x - 1e3 * front.dynamic_error_lo_rad,
+                                  1e3 * front.dynamic_error_hi_rad - x],
+                            yerr=[y - front.vibration_ratio_lo, front.vibration_ratio_hi - y])
             cal = here[here.role == "calibrated"]
             if len(cal) and bool(cal.iloc[0].stable):
                 c = cal.iloc[0]
-                x, y = 1e3 * c.dynamic_error_rad, c.vibration_m / v0
-                ax.errorbar([x], [y], xerr=[[x - 1e3 * c.dynamic_error_p10_rad],
-                                            [1e3 * c.dynamic_error_p90_rad - x]],
-                            yerr=[[y - c.vibration_p10_m / v0], [c.vibration_p90_m / v0 - y]],
+                x, y = 1e3 * c.dynamic_error_rad, c.vibration_ratio
+                ax.errorbar([x], [y], xerr=[[x - 1e3 * c.dynamic_error_lo_rad],
+                                            [1e3 * c.dynamic_error_hi_rad - x]],
+                            yerr=[[y - c.vibration_ratio_lo], [c.vibration_ratio_hi - y]],
                             fmt="*", color="k", ms=9, capsize=2, zorder=6,
-                            label=("NN at its calibrated gains (untuned, paper-faithful)"
-                                   if i == 0 else None))
+                            label=("NN at its calibrated gains (untuned, paper-faithful, "
+                                   "held out)" if i == 0 else None))
             ax.scatter([1e3 * e0], [1.0], marker="s", s=40, color="k", zorder=5,
                        label="rigid-body control only" if i == 0 else None)
             for b in budgets:

@@ -398,19 +398,35 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
         config["runtime"] = {"damper": run.damper}
         if damper_budget is not None:
             config["runtime"]["damper_budget"] = float(damper_budget)
-    if "lqr_gain" in kind.design:
+    if kind.design:
+        config.setdefault("design", {}).update(resolve_designs(params, kind.design))
+    return config
+
+
+#: The seeds a design-time resolution never reads (the noise's and the network's: the designs
+#: use the noise's size, never its draws), set to 0 before a design so that one design, cached
+#: by its parameters' content, serves every realisation of a point.
+DESIGN_FREE_SEEDS = {"sensors.seed": 0, "nn.seed": 0}
+
+
+def resolve_designs(params: Params, keys: tuple[str, ...]) -> dict[str, Any]:
+    """The run config's ``design`` entries of ``keys`` (``lqr_gain``, ``lqg_controller``,
+    ``sof_gain``) for ``params``, designed on ``params`` with :data:`DESIGN_FREE_SEEDS`."""
+    params = params.replace(**DESIGN_FREE_SEEDS)
+    out: dict[str, Any] = {}
+    if "lqr_gain" in keys:
         from repro.identify.lqr_design import resolve_lqr
 
-        config.setdefault("design", {}).update(resolve_lqr(params))
-    if "lqg_controller" in kind.design:
+        out.update(resolve_lqr(params))
+    if "lqg_controller" in keys:
         from repro.identify.lqg_design import resolve_lqg
 
-        config.setdefault("design", {}).update(resolve_lqg(params))
-    if "sof_gain" in kind.design:
+        out.update(resolve_lqg(params))
+    if "sof_gain" in keys:
         from repro.identify.sof_design import resolve_sof
 
-        config.setdefault("design", {}).update(resolve_sof(params))
-    return config
+        out.update(resolve_sof(params))
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,0 +1,276 @@
+"""Running the contest: the search (grid, extension, refinement until the readings stop
+moving), the held-out readings, the transfer between conditions, the motion variants and the
+claims, every run through the one runner (:func:`repro.runs.executors.run_points`), so that a
+contest that is interrupted resumes and one already run is re-read."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import pandas as pd
+
+from repro.control.registry import DamperKind, damper_kind
+from repro.identify.signs import SignMatrices
+from repro.runs.executors import Executor, ProgressState
+from repro.runs.experiment import stored_signs
+from repro.runs.store import RunStore
+from repro.studies.contest.configs import CALIBRATED
+from repro.studies.contest.motions import run_motions, run_robustness
+from repro.studies.contest.points import Point, reading
+from repro.studies.contest.result import CARRY_OVER, ContestResult
+from repro.studies.contest.runner import Points, Runner
+from repro.studies.contest.search import (
+    Axis,
+    extend,
+    moved,
+    neighbours,
+    search_points,
+    settled,
+    step_decades,
+)
+from repro.studies.contest.spec import Condition, ContestSpec, load_contest_spec
+from repro.studies.contest.tables import convergence_table, readings_table
+from repro.studies.contest.verdicts import judge_claims
+
+
+def first_round_configs(spec: ContestSpec, signs: SignMatrices) -> dict[str, dict[str, Any]]:
+    """The configs of the contest's first round (every declared grid and rigid-body control on
+    the search's realisations, rigid-body control and the NN's calibrated point on the
+    held-out ones): what ``repro reproduce`` hands to its workers ahead of the contest's
+    turn."""
+    pts = Points(spec, signs, None)
+    configs: dict[str, dict[str, Any]] = {}
+    for cond in spec.conditions:
+        configs.update(_reference_configs(pts, spec, cond))
+        for d in spec.dampers:
+            kind = damper_kind(d)
+            for values in search_points(kind, Axis.initial(kind, spec.per_decade)):
+                configs.update(pts.configs(cond, d, values, spec.search_realisations))
+    return configs
+
+
+def _reference_configs(pts: Points, spec: ContestSpec, cond: Condition
+                       ) -> dict[str, dict[str, Any]]:
+    out = pts.rigid_configs(cond, spec.search_realisations + spec.holdout_realisations)
+    if "nn" in spec.dampers:
+        out.update(pts.configs(cond, "nn", {}, spec.holdout_realisations, CALIBRATED))
+    return out
+
+
+class Search:
+    """The search of every damper in every condition (:mod:`repro.studies.contest.search`)."""
+
+    def __init__(self, spec: ContestSpec, pts: Points, say: Callable[[str], None]) -> None:
+        self.spec, self.pts, self.say = spec, pts, say
+        self.kinds: dict[str, DamperKind] = {d: pts.kind(d) for d in spec.dampers}
+        self.axes = {(c.name, d): Axis.initial(self.kinds[d], spec.per_decade)
+                     for c in spec.conditions for d in spec.dampers}
+
+    def own_points(self, cond: Condition, d: str) -> list[Point]:
+        r = self.spec.search_realisations
+        return [self.pts.point(cond, d, v, r)
+                for v in search_points(self.kinds[d], self.axes[(cond.name, d)])]
+
+    def family(self, cond: Condition, d: str) -> list[Point]:
+        """``d``'s points and its family members' (``spec.members``)."""
+        out = self.own_points(cond, d)
+        for m in self.spec.members(d):
+            out += self.own_points(cond, m)
+        return out
+
+    def configs(self) -> dict[str, dict[str, Any]]:
+        out: dict[str, dict[str, Any]] = {}
+        r = self.spec.search_realisations
+        for cond in self.spec.conditions:
+            out.update(_reference_configs(self.pts, self.spec, cond))
+            for d in self.spec.dampers:
+                for v in search_points(self.kinds[d], self.axes[(cond.name, d)]):
+                    out.update(self.pts.configs(cond, d, v, r))
+        return out
+
+    def readings(self, cond: Condition, d: str) -> dict[float, Point | None]:
+        fam = self.family(cond, d)
+        return {b: reading(fam, b) for b in self.spec.budgets}
+
+    def grid(self) -> None:
+        """The grids, extended upwards while stable at their largest values."""
+        rounds = 0
+        while True:
+            rounds += 1
+            self.pts.runner.ensure(self.configs())
+            grew = False
+            for cond in self.spec.conditions:
+                for d in self.spec.dampers:
+                    grew |= extend(self.axes[(cond.name, d)], self.kinds[d],
+                                   self.own_points(cond, d), self.spec.per_decade,
+                                   self.spec.max_extensions)
+            if not grew:
+                return
+            self.say(f"contest: round {rounds}: grids extended where their largest values "
+                     f"were stable")
+
+    def refine_round(self, round_k: int, width: int = 1,
+                     only: Iterable[tuple[str, str]] | None = None
+                     ) -> dict[tuple[str, str], tuple[bool, float]]:
+        """One refinement round around every budget's reading of each (condition, damper) in
+        ``only`` (default: all not converged); returns per pair (whether a further round could
+        still move a reading beyond its interval, the largest change of a reading)."""
+        todo = list(only) if only is not None else [
+            k for k, a in self.axes.items() if not a.converged]
+        before = {(c, d): self.readings(self.spec.condition(c), d) for c, d in todo}
+        step = step_decades(self.spec.per_decade, round_k)
+        for c, d in todo:
+            for p in before[(c, d)].values():
+                if p is None or p.damper != d:   # a member's point: its own search refines it
+                    continue
+                known = {tuple(sorted(v.items())) for v in
+                         search_points(self.kinds[d], self.axes[(c, d)])}
+                for v in neighbours(self.kinds[d], p.values, step, width):
+                    if tuple(sorted(v.items())) not in known:
+                        self.axes[(c, d)].refined.append(v)
+                        known.add(tuple(sorted(v.items())))
+        self.pts.runner.ensure(self.configs())
+        out = {}
+        for c, d in todo:
+            cond = self.spec.condition(c)
+            after = self.readings(cond, d)
+            moves = [moved(before[(c, d)][b], after[b]) for b in self.spec.budgets]
+            quiet = not any(m for m, _ in moves) and all(
+                self._settled(cond, d, before[(c, d)][b], p, b, step, width)
+                for b, p in after.items())
+            out[(c, d)] = (not quiet, max((x for _, x in moves), default=0.0))
+        return out
+
+    def _settled(self, cond: Condition, d: str, centre: Point | None, p: Point | None,
+                 b: float, step: float, width: int) -> bool:
+        """Whether reading ``p`` of ``d`` at ``b`` cannot move beyond its interval in a further
+        round (:func:`repro.studies.contest.search.settled`): only if the round kept the
+        reading at the ``centre`` it searched around (whose pattern it evaluated); a member's
+        point is settled by its own damper's search."""
+        if p is None or p.damper != d:
+            return True
+        if centre is None or centre.values != p.values:
+            return False
+        pattern = [self.pts.point(cond, d, v, self.spec.search_realisations)
+                   for v in neighbours(self.kinds[d], p.values, step, width)]
+        return settled(p, pattern, b)
+
+    def refine(self) -> None:
+        """Rounds until no reading of a (condition, damper) moves beyond its interval, at most
+        ``refine_rounds`` (the same cap for every damper)."""
+        for k in range(1, self.spec.refine_rounds + 1):
+            if all(a.converged for a in self.axes.values()):
+                return
+            for key, (mv, change) in self.refine_round(k).items():
+                axis = self.axes[key]
+                axis.rounds, axis.last_change, axis.converged = k, change, not mv
+            left = sum(not a.converged for a in self.axes.values())
+            self.say(f"contest: refinement round {k}: {left} of {len(self.axes)} searches "
+                     f"still moving")
+
+    def check(self) -> dict[tuple[str, str, float], Point | None]:
+        """The convergence check: one more round at doubled effort (the next step, and two
+        steps each way on every parameter instead of one) for every damper in every
+        condition; returns the readings it gives (the search's own stay as they were)."""
+        saved = {k: list(a.refined) for k, a in self.axes.items()}
+        k = max(a.rounds for a in self.axes.values()) + 1
+        result = self.refine_round(k, width=2, only=list(self.axes))
+        out = {}
+        for (c, d), (mv, change) in result.items():
+            axis = self.axes[(c, d)]
+            axis.check_moved, axis.check_change = mv, change
+            for b, p in self.readings(self.spec.condition(c), d).items():
+                out[(c, d, b)] = p
+        for key, refined in saved.items():   # the check's points are not the search's
+            self.axes[key].refined = refined
+        return out
+
+
+def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
+                executor: Executor | None = None, *, force: bool = False,
+                retry_failed: bool = False,
+                progress: Callable[[ProgressState], None] | None = None,
+                echo: Callable[[str], None] | None = None) -> ContestResult:
+    """Run (what is not stored of) the contest and read it (see the package docstring)."""
+    spec = spec if spec is not None else load_contest_spec()
+    store = store if store is not None else RunStore()
+    say = echo or (lambda line: None)
+    runner = Runner(store, executor, force, retry_failed, progress)
+    pts = Points(spec, stored_signs(store), runner)
+    search = Search(spec, pts, say)
+    search.grid()
+    search.refine()
+    points = {(c.name, d): search.family(c, d) for c in spec.conditions for d in spec.dampers}
+    chosen = {(c.name, d, b): p for c in spec.conditions for d in spec.dampers
+              for b, p in search.readings(c, d).items() if p is not None}
+    result = ContestResult(spec, points, {}, {}, {}, search.axes, chosen=chosen)
+    check = search.check() if spec.check else {}
+    result.check_chosen = {k: p for k, p in check.items() if p is not None}
+    _hold_out(result, pts)
+    result.readings = readings_table(result)
+    result.transfer = _transfer(result, pts)
+    result.motions = run_motions(result, pts)
+    result.robustness = run_robustness(result, pts)
+    result.claims = judge_claims(result)
+    result.convergence = convergence_table(result)
+    result.computed, result.cached = runner.computed, runner.cached
+    result.total = len(runner.runs)
+    result.failed = sum(r.status == "failed" for r in runner.runs.values())
+    return result
+
+
+def _hold_out(result: ContestResult, pts: Points) -> None:
+    """Every chosen point (and the check's) run on the held-out realisations, with rigid-body
+    control and the NN's calibrated point there."""
+    spec = result.spec
+    held = spec.holdout_realisations
+    configs: dict[str, dict[str, Any]] = {}
+    for cond in spec.conditions:
+        configs.update(_reference_configs(pts, spec, cond))
+    for (c, _, _), p in [*result.chosen.items(), *result.check_chosen.items()]:
+        configs.update(pts.configs(spec.condition(c), p.damper, p.values, held))
+    pts.runner.ensure(configs)
+    for cond in spec.conditions:
+        result.rigid[cond.name] = pts.rigid(cond, spec.search_realisations)
+        result.rigid_holdout[cond.name] = pts.rigid(cond, held)
+        if "nn" in spec.dampers:
+            result.calibrated[cond.name] = pts.point(cond, "nn", {}, held, CALIBRATED)
+    for name, src in (("held", result.chosen), ("check_held", result.check_chosen)):
+        getattr(result, name).update({
+            k: pts.point(spec.condition(k[0]), p.damper, p.values, held)
+            for k, p in src.items()})
+
+
+def _transfer(result: ContestResult, pts: Points) -> pd.DataFrame:
+    """Each damper's chosen point in one condition run in the others, on the search's
+    realisations (the point was not chosen there, so they carry no winner's curse; in its own
+    condition the row is its held-out reading)."""
+    spec = result.spec
+    real = spec.search_realisations
+    configs: dict[str, dict[str, Any]] = {}
+    for (src, _, _), p in result.chosen.items():
+        for dst in spec.conditions:
+            if dst.name != src:
+                configs.update(pts.configs(dst, p.damper, p.values, real))
+    pts.runner.ensure(configs)
+    rows = []
+    for (src, d, b), p in result.chosen.items():
+        for dst in spec.conditions:
+            q = result.held[(src, d, b)] if dst.name == src else pts.point(
+                dst, p.damper, p.values, real)
+            own = result.read(dst.name, d, b)
+            iv, ie = q.interval("vibration_ratio"), q.interval("error_ratio")
+            within = bool(q.stable and q.error_ratio <= b)
+            rows.append({
+                "damper": d, "budget": b, "tuned_in": src, "run_in": dst.name,
+                "point": p.label, "realisations": q.seeds, "stable_seeds": q.stable_seeds,
+                "vibration_ratio": q.vibration_ratio, "vibration_ratio_lo": iv.lo,
+                "vibration_ratio_hi": iv.hi, "error_ratio": q.error_ratio,
+                "error_ratio_lo": ie.lo, "error_ratio_hi": ie.hi, "within_budget": within,
+                "own_point": own.label if own else "",
+                "own_vibration_ratio": own.vibration_ratio if own else math.nan,
+                "carries_over": bool(within and own is not None and own.stable
+                                     and CARRY_OVER * q.vibration_ratio <= own.vibration_ratio)})
+    return pd.DataFrame(rows)

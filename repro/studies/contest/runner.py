@@ -1,0 +1,100 @@
+"""The contest's runs: configs built once, run through the one runner
+(:func:`repro.runs.executors.run_points`) and kept with their measures, and a point's runs
+gathered and paired with rigid-body control's (:class:`Points`)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+from repro.control.registry import DamperKind, damper_kind
+from repro.identify.signs import SignMatrices
+from repro.runs.executors import Executor, ProgressState, run_points
+from repro.runs.store import RunStore, StoredRun
+from repro.studies.contest.configs import point_config
+from repro.studies.contest.points import Measure, Point, aggregate, measure
+from repro.studies.contest.search import point_label, realisation_label
+from repro.studies.contest.spec import Condition, ContestSpec
+
+
+class Runner:
+    """Runs configs through the one runner, keeping every stored run and its measure by key,
+    so that each round asks only for what is new."""
+
+    def __init__(self, store: RunStore, executor: Executor | None, force: bool,
+                 retry_failed: bool, progress: Callable[[ProgressState], None] | None) -> None:
+        self.store, self.executor = store, executor
+        self.force, self.retry_failed, self.progress = force, retry_failed, progress
+        self.runs: dict[str, StoredRun] = {}
+        self.measures: dict[str, Measure] = {}
+        self.computed = self.cached = 0
+
+    def ensure(self, configs: Mapping[str, dict[str, Any]]) -> None:
+        todo = {k: c for k, c in configs.items() if k not in self.runs}
+        if not todo:
+            return
+        report = run_points(todo, self.store, self.executor, force=self.force,
+                            retry_failed=self.retry_failed, progress=self.progress)
+        report.raise_if_lost("contest")
+        self.computed += len(report.computed)
+        self.cached += len(report.cached)
+        for k, run in report.runs.items():
+            self.runs[k] = run
+            self.measures[k] = measure(run)
+
+
+def run_key(cond: Condition, label: str, realisation: int) -> str:
+    """A run's key in the contest: ``<condition>/<label>[.s<i>]``."""
+    return f"{cond.name}/{realisation_label(label, realisation)}"
+
+
+class Points:
+    """Configs and points of one contest: a point is a damper at some values in a condition
+    on a set of realisations, paired with rigid-body control on the same ones. Configs are
+    built once (a config takes milliseconds: parameters, trajectory check, the bounds'
+    designs, and every round asks for the earlier rounds' points again)."""
+
+    def __init__(self, spec: ContestSpec, signs: SignMatrices, runner: Runner | None) -> None:
+        self.spec, self.signs, self.runner = spec, signs, runner
+        self.cache: dict[str, dict[str, Any]] = {}
+        self.kinds: dict[str, DamperKind] = {}
+
+    def kind(self, damper: str) -> DamperKind:
+        if damper not in self.kinds:
+            self.kinds[damper] = damper_kind(damper)
+        return self.kinds[damper]
+
+    def label(self, damper: str, values: Mapping[str, float]) -> str:
+        return "none" if damper == "none" else point_label(damper, self.kind(damper), values)
+
+    def configs(self, cond: Condition, damper: str, values: Mapping[str, float],
+                realisations: Iterable[int], label: str | None = None
+                ) -> dict[str, dict[str, Any]]:
+        label = label or self.label(damper, values)
+        out = {}
+        for i in realisations:
+            key = run_key(cond, label, i)
+            if key not in self.cache:
+                self.cache[key] = point_config(self.spec, cond, damper, values, i, self.signs,
+                                               label=label)
+            out[key] = self.cache[key]
+        return out
+
+    def rigid_configs(self, cond: Condition, realisations: Iterable[int]
+                      ) -> dict[str, dict[str, Any]]:
+        return self.configs(cond, "none", {}, realisations, "none")
+
+    def point(self, cond: Condition, damper: str, values: Mapping[str, float],
+              realisations: Sequence[int], label: str | None = None) -> Point:
+        """The point's stored runs (``ensure``d before) paired with rigid-body control's."""
+        assert self.runner is not None
+        label = label or self.label(damper, values)
+        keys = list(self.configs(cond, damper, values, realisations, label))
+        rigid = [self.runner.measures[k] for k in self.rigid_configs(cond, realisations)]
+        return aggregate(cond.name, damper, label, values, realisations,
+                         [self.runner.runs[k] for k in keys],
+                         [self.runner.measures[k] for k in keys],
+                         None if damper == "none" else rigid)
+
+    def rigid(self, cond: Condition, realisations: Sequence[int]) -> Point:
+        return self.point(cond, "none", {}, realisations, "none")

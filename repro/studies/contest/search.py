@@ -1,0 +1,185 @@
+"""The tuning rule's search (issue 32 item 1), the same for every damper: a log grid as the
+start, extended upwards while stable, then refined where each reading is decided.
+
+- :func:`axis_values`: ``per_decade`` points per decade of each declared range, anchored at the
+  powers of ten, plus 0 where the damper declares the term can be off; :func:`extend` adds grid
+  steps upwards while a point at a parameter's largest value is stable (instability, not a
+  designer's guess, ends a range).
+- :func:`neighbours`: a refinement round is a pattern search in log space (a compass search,
+  Torczon 1997): around the point each budget reads, each parameter one step down and one step
+  up with the others held, the step halving every round (round k: 1 / (per_decade 2^k)
+  decades); a round that improves a reading re-centres the next on it. A step that crosses
+  into instability is tried like any other, so the rounds close in on the edge of the stable
+  region where a reading sits on it.
+- :func:`moved` and :func:`improvement_bound`: the stopping rule. The search of a damper in a
+  condition stops after a round that moves none of its readings beyond that reading's own
+  interval (the new median inside the old interval) *and* in which no further round could: with
+  the vibration locally convex in the log parameters, the reading x is the best of its pattern
+  at step h, and on each side a convex function stays above the line through x and the
+  opposite neighbour, so nothing within [x - h, x + h] reads better than f(x) - max over the
+  pattern's points within the budget of (f(neighbour) - f(x)). When that bound is within the
+  reading's interval (f(x) - its lower end), a further round cannot move it beyond its
+  interval. (One quiet round alone is no evidence: a pattern can straddle an optimum it
+  misses.) ``refine_rounds`` caps the rounds, the same for every damper.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+
+from repro.analysis.grid import gain_label
+from repro.control.registry import DamperKind, Tunable
+from repro.studies.contest.points import Point
+
+
+def axis_values(t: Tunable, per_decade: int, extensions: int = 0) -> tuple[float, ...]:
+    """The grid of one tunable: ``per_decade`` points per decade anchored at the powers of ten,
+    from its range's low to its high end plus ``extensions`` steps beyond, 3 significant digits
+    (exact labels), preceded by 0 if the damper declares the term can be off."""
+    lo = math.ceil(math.log10(t.low) * per_decade - 1e-9)
+    hi = math.floor(math.log10(t.high) * per_decade + 1e-9) + extensions
+    values = sorted({_round(10 ** (k / per_decade)) for k in range(lo, hi + 1)})
+    return tuple(([0.0] if t.zero else []) + values)
+
+
+def _round(x: float) -> float:
+    """3 significant digits: the labels' precision (a 1/32-decade step is 7.5 %)."""
+    return float(f"{x:.3g}")
+
+
+def point_label(damper: str, kind: DamperKind, point: Mapping[str, float]) -> str:
+    """The run label of a point: the PD sweep's ``kdp<p>-kdv<v>`` for the PD (its runs are the
+    sweep's), else ``<damper>-<name><value>...`` (``nn-k11000-k210``)."""
+    if damper == "pd":
+        return gain_label(point.get("damper.kdp", 0.0), point.get("damper.kdv", 0.0))
+    parts = [f"{t.key.rpartition('.')[2]}{point[t.key]:g}" for t in kind.tunables]
+    return "-".join([short_name(damper), *parts])
+
+
+def short_name(damper: str) -> str:
+    """A damper's name in labels (a user's class path by its class name)."""
+    return damper.rpartition(":")[2] if ":" in damper else damper
+
+
+def realisation_label(label: str, i: int) -> str:
+    """The label of realisation i of a point (0: the parameter set's seeds), as the
+    experiments name their seeds (``nn``, ``nn.s1``, ...)."""
+    return label if i == 0 else f"{label}.s{i}"
+
+
+@dataclass
+class Axis:
+    """The state of one damper's search in one condition: each tunable's grid values and how
+    many extension steps it took, whether instability bounded it, the points the refinement
+    added, and its rounds."""
+
+    values: dict[str, tuple[float, ...]]
+    extensions: dict[str, int]
+    bounded: dict[str, bool]
+    refined: list[dict[str, float]] = field(default_factory=list)
+    rounds: int = 0            # refinement rounds run
+    converged: bool = False    # the last round moved no reading beyond its interval
+    last_change: float = math.nan   # largest |move| of a reading's median ratio, last round
+    check_change: float = math.nan  # the convergence check's, if it ran
+    check_moved: bool = False       # the check moved a reading beyond its interval
+
+    @classmethod
+    def initial(cls, kind: DamperKind, per_decade: int) -> Axis:
+        return cls({t.key: axis_values(t, per_decade) for t in kind.tunables},
+                   {t.key: 0 for t in kind.tunables}, {t.key: False for t in kind.tunables})
+
+
+def extend(axis: Axis, kind: DamperKind, points: Iterable[Point], per_decade: int,
+           max_extensions: int) -> bool:
+    """The rule's extension step: every tunable whose largest value has a stable point gets
+    one more grid step (at most ``max_extensions`` in all); one whose largest value has none is
+    bounded by instability. Returns whether the grid grew."""
+    points = list(points)
+    grew = False
+    for t in kind.tunables:
+        top = axis.values[t.key][-1]
+        if not any(p.stable for p in points if p.values.get(t.key) == top):
+            axis.bounded[t.key] = True
+        elif axis.extensions[t.key] < max_extensions:
+            axis.extensions[t.key] += 1
+            axis.values[t.key] = axis_values(t, per_decade, axis.extensions[t.key])
+            axis.bounded[t.key] = False
+            grew = True
+    return grew
+
+
+def grid_points(kind: DamperKind, axis: Axis) -> list[dict[str, float]]:
+    """Every point of a grid (the all-zero point, rigid-body control, left out)."""
+    keys = [t.key for t in kind.tunables]
+    out = []
+    for combo in itertools.product(*(axis.values[k] for k in keys)):
+        if keys and all(x == 0 for x in combo):
+            continue
+        out.append(dict(zip(keys, combo, strict=True)))
+    return out or [{}]
+
+
+def search_points(kind: DamperKind, axis: Axis) -> list[dict[str, float]]:
+    """The grid's points and then the refinement's, each once."""
+    out, seen = [], set()
+    for p in grid_points(kind, axis) + list(axis.refined):
+        key = tuple(sorted(p.items()))
+        if key not in seen:
+            seen.add(key)
+            out.append(p)
+    return out
+
+
+def step_decades(per_decade: int, round_k: int) -> float:
+    """The pattern's step in round k >= 1: half the grid's spacing, halved every round."""
+    return 1.0 / (per_decade * 2 ** round_k)
+
+
+def neighbours(kind: DamperKind, centre: Mapping[str, float], step: float,
+               width: int = 1) -> list[dict[str, float]]:
+    """The compass pattern around ``centre`` (the positive spanning set +-e_i of a generalised
+    pattern search, Torczon 1997): each positive parameter alone moved by 1 .. ``width`` steps
+    of ``step`` decades down and up, the others held (a zero stays zero: below a declared
+    range's low end a term does nothing measurable, which is 0), 3 significant digits; 2 n
+    width points for n parameters."""
+    out = []
+    for t in kind.tunables:
+        x = float(centre[t.key])
+        if x <= 0:
+            continue
+        for j in (*range(-width, 0), *range(1, width + 1)):
+            value = _round(x * 10 ** (j * step))
+            p = {**centre, t.key: value}
+            if value != x and p not in out:
+                out.append(p)
+    return out
+
+
+def moved(before: Point | None, after: Point | None) -> tuple[bool, float]:
+    """(whether a reading moved beyond its own interval, the move of its median ratio): a
+    reading that appears (nothing was within the budget before) moved by an unknown amount."""
+    if after is None:
+        return False, 0.0
+    if before is None:
+        return True, math.inf
+    change = abs(after.vibration_ratio - before.vibration_ratio)
+    return not before.interval("vibration_ratio").contains(after.vibration_ratio), change
+
+
+def improvement_bound(centre: Point, pattern: Iterable[Point], budget: float) -> float:
+    """The most a further refinement round around ``centre`` could lower its median vibration
+    ratio (module docstring): the largest rise from ``centre`` to a point of its ``pattern``
+    within ``budget``; inf if none is (nothing bounds the improvement)."""
+    feasible = [q for q in pattern if q.stable and q.error_ratio <= budget]
+    if not feasible:
+        return math.inf
+    return max(0.0, max(q.vibration_ratio - centre.vibration_ratio for q in feasible))
+
+
+def settled(centre: Point, pattern: Iterable[Point], budget: float) -> bool:
+    """Whether no further round can move ``centre``'s reading beyond its interval."""
+    iv = centre.interval("vibration_ratio")
+    return improvement_bound(centre, pattern, budget) <= centre.vibration_ratio - iv.lo
