@@ -388,19 +388,11 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
         except ValueError as e:
             raise click.BadParameter(f"{e} or bench", param_hint="--trajectory") from None
     signs = sign_matrix(p) if damper_kind(damper).uses_sign_matrix else None
-    design = None
-    if "lqr_gain" in damper_kind(damper).design:
-        from repro.identify.lqr_design import resolve_lqr
+    from repro.runs.experiment import resolve_designs
 
-        design = resolve_lqr(p)
-    if "lqg_controller" in damper_kind(damper).design:
-        from repro.identify.lqg_design import resolve_lqg
-
-        design = {**(design or {}), **resolve_lqg(p)}
-    if "sof_gain" in damper_kind(damper).design:
-        from repro.identify.sof_design import resolve_sof
-
-        design = {**(design or {}), **resolve_sof(p)}
+    keys = damper_kind(damper).design
+    design = resolve_designs(p, keys, None if trajectory == "bench" else trajectory) \
+        if keys else None
     r = simulate(p, motion, duration or p.bench.duration,
                  damper=make_damper(p, damper, signs, design))
     end = getattr(motion, "motion_time", 0.0)

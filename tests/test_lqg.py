@@ -236,3 +236,64 @@ def test_short_t1_fast_run(params) -> None:
     assert r.status == "ok", r.reason
     assert np.all(r.u_d[:, [0, 3, 4, 5]] == 0.0)
     assert np.all(np.max(np.abs(r.u_d[:, [1, 2]]), axis=0) > 1e-3)
+
+
+# ---------------------------------------------------------------------------------------------
+# The motion's excitation of the base (issue 32 item 3)
+
+
+def test_the_motions_excitation_is_the_base_rows_of_inverse_dynamics(params):
+    """An independent implementation: Pinocchio's recursive Newton-Euler algorithm (RNEA) gives
+    M q_dd + C q_d - gravity in one pass; its base rows along the reference, the base held at
+    rest, have the standard deviation motion_excitation computes from CRBA and the Coriolis
+    and gravity terms separately. A run at rest has none."""
+    import pinocchio as pin
+
+    from repro.identify.lqg_design import motion_excitation
+    from repro.loop.trajectories import make_trajectory, sample
+    from repro.model.plant import N_BASE, build_tree
+
+    for name in ("T1-fast", "T2"):
+        got = motion_excitation(params, name)
+        motion = make_trajectory(params, name)
+        ts = 1.0 / params.simulation.sample_rate
+        t = np.arange(0.0, motion.motion_time + ts / 2, ts)
+        th, thd, thdd = sample(motion, t)
+        tree = build_tree(params)
+        z = np.zeros((len(t), N_BASE))
+        f = np.array([pin.rnea(tree._pin, tree._data, q, qd, qdd)[:N_BASE] for q, qd, qdd in
+                      zip(np.hstack([z, th]), np.hstack([z, thd]), np.hstack([z, thdd]),
+                          strict=True)])
+        np.testing.assert_allclose(got, f.std(axis=0), rtol=1e-9)
+        # the vertical force is the arm's weight shifting and accelerating: newtons, not zero
+        assert got[0] > 1.0 and np.all(got > 0)
+    assert np.array_equal(motion_excitation(params, "hold"), np.zeros(3))
+    assert np.array_equal(motion_excitation(params, None), np.zeros(3))
+
+
+def test_with_the_motions_excitation_the_lqg_beats_every_static_gain_on_its_model(params,
+                                                                                  loop):
+    """The LQG is the optimal linear controller of its model: with the motion's excitation in
+    it, its expected cost is below the best static output feedback's (sof, itself below every
+    PD of its start grid) and below every PD of eq. 13's form, at every weight."""
+    from repro.identify.lqg_design import motion_excitation
+    from repro.identify.sof_design import design_sof, pd_gain
+
+    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+    for name in ("T1-fast", "T2"):
+        excitation = motion_excitation(params, name)
+        for rho in (0.1, 10.0, 100.0):
+            d = design_lqg(params, rho=rho, loop=loop, excitation=excitation)
+            md = d.model
+            assert md.g.shape[1] == 9 and md.w_cov.shape == (9, 9)
+            lqg = expected_cost(md, d.controller)
+            sof = expected_cost(md, LinearController.static(
+                design_sof(params, rho=rho, loop=loop, excitation=excitation).gain))
+            pds = [expected_cost(md, LinearController.static(pd_gain(sign * rows, kp, kv)))
+                   for sign in (1.0, -1.0) for kp in (0.0, 10.0, 100.0, 1e3, 1e4)
+                   for kv in (0.0, 1.0, 10.0, 100.0)]
+            assert lqg < sof <= min(pds) + 1e-9 * abs(min(pds)), (name, rho)
+    # the source says what the model holds
+    text = resolve_lqg(params, "T1-fast")["lqg_source"]
+    assert "excitation of the base (std" in text
+    assert "none (no motion)" in resolve_lqg(params)["lqg_source"]

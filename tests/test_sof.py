@@ -153,7 +153,13 @@ def test_registry_and_run_config(params) -> None:
     assert "sign_matrix" not in design and "static output feedback" in design["sof_source"]
     damper = make_damper(params, "sof", design=design)
     assert isinstance(damper, SOFDamper)
-    np.testing.assert_allclose(damper.gain, design_sof(params).gain, rtol=1e-12)
+    # designed on the LQG's model with the run's motion's excitation of the base (issue 32)
+    from repro.identify.lqg_design import motion_excitation
+
+    np.testing.assert_allclose(
+        damper.gain, design_sof(params, excitation=motion_excitation(params, "T1-fast")).gain,
+        rtol=1e-12)
+    assert not np.allclose(damper.gain, design_sof(params).gain, rtol=1e-3)
     other = params.replace(**{"damper.deflection_reference": "initial-rest"})
     with pytest.raises(ValueError, match="deflection reference"):
         make_damper(other, "sof", design=design)

@@ -15,6 +15,17 @@ The design model (:func:`design_model`), about the rest pose:
   s[k+1] = a s[k] + a (a - 1) C z[k] and y[k] = s[k] + a C z[k] + v[k], so the model's y IS the
   high-passed signal (s = 0 at the start at rest, as the filter's first output is 0).
 
+The motion's excitation of the base (:func:`motion_excitation`, issue 32 item 3): the arm's
+motion along the run's reference pushes on the platform, which a model about a pose at rest
+does not contain; a filter that knows only joint-torque noise explains that base motion as
+torques on the joints and invents joint errors that the gain's servo terms then fight. The
+model therefore adds white generalised forces on the three base coordinates (through the
+loop's own input matrix of base forces, :attr:`repro.identify.lqr_design.LinearLoop.b_base`),
+sized from the motion: per base coordinate, the standard deviation over the motion of the
+generalised force that holding the base at rest takes while the arm follows the reference
+(M(q) qdd - gravity - Coriolis forces, base rows, q = [0, theta_d]). The numbers are the
+motion's, not tuned; a run at rest (``hold``) gets none.
+
 Measurement noise (:func:`estimate_noise_covariance`): each rope reading's error is Gaussian
 noise plus uniform quantisation (:func:`repro.model.sensors.effective_noise_std`), mapped to
 delta and delta_dot by the estimator of eq. 12 linearised at rest (A^-1 of eq. 9). Through the
@@ -44,6 +55,7 @@ import scipy.linalg
 from repro.control.lqg_damper import MEASURED_STATES
 from repro.identify.lqr_design import LinearLoop, dlqr, linearise, weights
 from repro.model.params import Params
+from repro.model.plant import N_BASE, build_tree
 from repro.model.sensors import Adc, Layout, design_matrix, effective_noise_std
 
 
@@ -113,26 +125,59 @@ class LqgModel:
         return self.a.shape[0]
 
 
+def motion_excitation(params: Params, trajectory: str | None) -> np.ndarray:
+    """(3,) N, N m, N m: the motion's excitation of the base coordinates [gamma, alpha, beta]
+    (module docstring): the standard deviation over the motion of ``trajectory`` (sampled at
+    the loop's rate) of the generalised force that holds the base at rest while the arm
+    follows the reference; zeros for no trajectory or ``hold``."""
+    if trajectory is None or trajectory == "hold":
+        return np.zeros(N_BASE)
+    from repro.loop.trajectories import make_trajectory, sample
+
+    motion = make_trajectory(params, trajectory)
+    ts = 1.0 / params.simulation.sample_rate
+    times = np.arange(0.0, motion.motion_time + ts / 2, ts)
+    theta, theta_dot, theta_ddot = sample(motion, times)
+    tree = build_tree(params)
+    zero = np.zeros(N_BASE)
+    forces = np.empty((len(times), N_BASE))
+    for k in range(len(times)):
+        q = np.concatenate([zero, theta[k]])
+        qd = np.concatenate([zero, theta_dot[k]])
+        qdd = np.concatenate([zero, theta_ddot[k]])
+        f = tree.mass_matrix(q) @ qdd - tree.gravity_forces(q) - tree.velocity_forces(q, qd)
+        forces[k] = f[:N_BASE]
+    return forces.std(axis=0)
+
+
 def design_model(params: Params, rho: float | None = None,
-                 loop: LinearLoop | None = None) -> LqgModel:
+                 loop: LinearLoop | None = None,
+                 excitation: np.ndarray | None = None) -> LqgModel:
     """The LQG's design model of ``params`` (see the module docstring); ``rho`` overrides
-    ``lqr.rho`` in the cost, ``loop`` reuses a :func:`linearise` result."""
+    ``lqr.rho`` in the cost, ``loop`` reuses a :func:`linearise` result, ``excitation`` (3,)
+    N, N m, N m: the motion's white forces on the base coordinates (:func:`motion_excitation`;
+    None: none)."""
     loop = loop if loop is not None else linearise(params)
     q18, r = weights(params, rho)
     n18 = loop.a.shape[0]
     c18 = np.zeros((len(MEASURED_STATES), n18))
     c18[np.arange(len(MEASURED_STATES)), list(MEASURED_STATES)] = 1.0
-    w_cov = np.diag(np.asarray(params.lqg.joint_torque_noise_std, dtype=float) ** 2)
+    torque_var = np.asarray(params.lqg.joint_torque_noise_std, dtype=float) ** 2
+    if excitation is not None and np.any(np.asarray(excitation) > 0):
+        g18 = np.hstack([loop.b_arm, loop.b_base])
+        w_cov = np.diag(np.concatenate([torque_var, np.asarray(excitation, dtype=float) ** 2]))
+    else:
+        g18, w_cov = loop.b_arm, np.diag(torque_var)
     v_x = estimate_noise_covariance(params)
     mode = params.damper.deflection_reference
     if mode == "initial-rest":
-        return LqgModel(a=loop.a, b=loop.b, g=loop.b_arm, c=c18, w_cov=w_cov, v_cov=v_x,
+        return LqgModel(a=loop.a, b=loop.b, g=g18, c=c18, w_cov=w_cov, v_cov=v_x,
                         q=q18, r=r, mode=mode, highpass=0.0, loop=loop)
     hp = highpass_coefficient(params.damper.highpass_cutoff, loop.ts)
     nf = c18.shape[0]
     a = np.block([[loop.a, np.zeros((n18, nf))], [hp * (hp - 1.0) * c18, hp * np.eye(nf)]])
     b = np.vstack([loop.b, np.zeros((nf, loop.b.shape[1]))])
-    g = np.vstack([loop.b_arm, np.zeros((nf, loop.b_arm.shape[1]))])
+    g = np.vstack([g18, np.zeros((nf, g18.shape[1]))])
     c = np.hstack([hp * c18, np.eye(nf)])
     q = scipy.linalg.block_diag(q18, np.zeros((nf, nf)))
     return LqgModel(a=a, b=b, g=g, c=c, w_cov=w_cov, v_cov=highpass_noise_gain(hp) * v_x,
@@ -228,10 +273,12 @@ def expected_cost(model: LqgModel, ctrl: LinearController) -> float:
 
 
 def design_lqg(params: Params, rho: float | None = None,
-               loop: LinearLoop | None = None) -> LqgDesign:
+               loop: LinearLoop | None = None,
+               excitation: np.ndarray | None = None) -> LqgDesign:
     """The LQG of ``params`` about the rest pose: ``control.dlqr`` with the LQR's weights
-    (``rho`` overrides ``lqr.rho``) and ``control.dlqe`` with the model's noise."""
-    model = design_model(params, rho, loop)
+    (``rho`` overrides ``lqr.rho``) and ``control.dlqe`` with the model's noise (the motion's
+    ``excitation`` of the base included, :func:`design_model`)."""
+    model = design_model(params, rho, loop, excitation)
     k, _ = dlqr(model.a, model.b, model.q, model.r)
     p, m, big_l = kalman(model.a, model.g, model.c, model.w_cov, model.v_cov)
     partial = LqgDesign(gain=k, kalman_gain=m, predictor_gain=big_l, covariance=p, model=model,
@@ -241,11 +288,13 @@ def design_lqg(params: Params, rho: float | None = None,
                      closed_poles=poles, open_poles=partial.open_poles)
 
 
-def resolve_lqg(params: Params) -> dict[str, Any]:
+def resolve_lqg(params: Params, trajectory: str | None = None) -> dict[str, Any]:
     """``{"lqg_controller": {...}, "lqg_source": text}`` for a run's ``config["design"]``: the
     design model's a, b, c (plain lists), the LQR gain K and the Kalman gain M of
-    :class:`repro.control.lqg_damper.LQGDamper`, with the deflection reference they assume."""
-    d = design_lqg(params)
+    :class:`repro.control.lqg_damper.LQGDamper`, with the deflection reference they assume;
+    the model holds the excitation of the run's ``trajectory`` (:func:`motion_excitation`)."""
+    excitation = motion_excitation(params, trajectory)
+    d = design_lqg(params, excitation=excitation)
     md = d.model
     ctrl = {"a": md.a.tolist(), "b": md.b.tolist(), "c": md.c.tolist(),
             "gain": d.gain.tolist(), "kalman_gain": d.kalman_gain.tolist(),
@@ -253,5 +302,13 @@ def resolve_lqg(params: Params) -> dict[str, Any]:
     return {"lqg_controller": ctrl,
             "lqg_source": (f"discrete LQG (control.dlqe + control.dlqr, zoh at "
                            f"{1 / md.loop.ts:g} Hz) about the rest pose on the {md.mode} "
-                           f"deflection estimate, rho = {params.lqr.rho:g}, closed-loop "
+                           f"deflection estimate, rho = {params.lqr.rho:g}, the motion's "
+                           f"excitation of the base {_forces_text(excitation)}, closed-loop "
                            f"spectral radius {d.spectral_radius:.4f}")}
+
+
+def _forces_text(excitation: np.ndarray) -> str:
+    if not np.any(excitation > 0):
+        return "none (no motion)"
+    return (f"(std over {('gamma', 'alpha', 'beta')}) {excitation[0]:.3g} N, "
+            f"{excitation[1]:.3g} N m, {excitation[2]:.3g} N m")

@@ -48,6 +48,8 @@ class LinearLoop:
     q0: np.ndarray     # (9,) m, rad
     ts: float          # s
     b_arm: np.ndarray | None = None  # (18, 6) per N m on joints 1-6 (a torque disturbance's B)
+    b_base: np.ndarray | None = None  # (18, 3) per N, N m on gamma, alpha, beta (a force on
+    #                                    the base coordinates: the motion's excitation's B)
 
 
 def _state_transform() -> np.ndarray:
@@ -110,11 +112,15 @@ def linearise(params: Params, pose: np.ndarray | None = None) -> LinearLoop:
     ts = 1.0 / params.simulation.sample_rate
     sampled = control.c2d(control.ss(a, b, np.eye(2 * n), 0.0), ts, method="zoh")
     ad, bd = np.asarray(sampled.A), np.asarray(sampled.B)
+    # generalised forces on the three base coordinates, discretised on their own (so that the
+    # joint torques' numbers stay those of the design without them)
+    base = np.vstack([np.zeros((n, N_BASE)), m_inv[:, :N_BASE]])
+    bb = np.asarray(control.c2d(control.ss(a, base, np.eye(2 * n), 0.0), ts, method="zoh").B)
     # u = u_c + u_d, both held over the sample: u_c[k] = u_c0 + F x[k]
     a_cl = ad + bd @ _controller_jacobian(ct, pose, ref)
     t = _state_transform()
     return LinearLoop(a=t @ a_cl @ t, b=t @ bd[:, list(INPUT_JOINTS)], pose=pose, q0=q0, ts=ts,
-                      b_arm=t @ bd)
+                      b_arm=t @ bd, b_base=t @ bb)
 
 
 def weights(params: Params, rho: float | None = None) -> tuple[np.ndarray, np.ndarray]:

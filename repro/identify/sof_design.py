@@ -126,10 +126,13 @@ def _scales(model: LqgModel) -> tuple[np.ndarray, np.ndarray]:
 
 
 def design_sof(params: Params, rho: float | None = None,
-               loop: LinearLoop | None = None) -> SofDesign:
+               loop: LinearLoop | None = None,
+               excitation: np.ndarray | None = None) -> SofDesign:
     """The optimal static output feedback of ``params`` (module docstring); ``rho`` overrides
-    ``lqr.rho``, ``loop`` reuses a linearisation. ValueError if no start is stable."""
-    model = design_model(params, rho, loop)
+    ``lqr.rho``, ``loop`` reuses a linearisation, ``excitation`` is the motion's on the base
+    (the LQG's model's, :func:`repro.identify.lqg_design.motion_excitation`). ValueError if no
+    start is stable."""
+    model = design_model(params, rho, loop, excitation)
     rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
     zero = np.zeros((2, model.c.shape[0]))
     zero_cost = cost(model, zero)
@@ -179,8 +182,10 @@ _CACHE: dict[str, str] = {}
 _CACHE_SIZE = 256
 
 
-def _resolve(params: Params) -> dict[str, Any]:
-    d = design_sof(params)
+def _resolve(params: Params, trajectory: str | None) -> dict[str, Any]:
+    from repro.identify.lqg_design import motion_excitation
+
+    d = design_sof(params, excitation=motion_excitation(params, trajectory))
     md = d.model
     status = "converged" if d.converged else f"not converged ({d.message})"
     return {"sof_gain": {"gain": d.gain.tolist(), "deflection_reference": md.mode,
@@ -194,15 +199,16 @@ def _resolve(params: Params) -> dict[str, Any]:
                            f"closed-loop spectral radius {d.spectral_radius:.4f}")}
 
 
-def resolve_sof(params: Params) -> dict[str, Any]:
+def resolve_sof(params: Params, trajectory: str | None = None) -> dict[str, Any]:
     """``{"sof_gain": {...}, "sof_source": text}`` for a run's ``config["design"]``: the gain F
     (plain lists, SI) of :class:`repro.control.sof_damper.SOFDamper` and the deflection
     reference it assumes. Cached by the parameters' content (a contest resolves the same design
-    for every run at one weight)."""
-    text = json.dumps(params.to_dict(), sort_keys=True, default=str)
+    for every run at one weight); its model holds the excitation of the run's ``trajectory``
+    as the LQG's does."""
+    text = json.dumps([params.to_dict(), trajectory], sort_keys=True, default=str)
     key = hashlib.sha256(text.encode()).hexdigest()
     if key not in _CACHE:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = json.dumps(_resolve(params))
+        _CACHE[key] = json.dumps(_resolve(params, trajectory))
     return json.loads(_CACHE[key])

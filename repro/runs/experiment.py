@@ -399,7 +399,8 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
         if damper_budget is not None:
             config["runtime"]["damper_budget"] = float(damper_budget)
     if kind.design:
-        config.setdefault("design", {}).update(resolve_designs(params, kind.design))
+        config.setdefault("design", {}).update(resolve_designs(params, kind.design,
+                                                               run.trajectory))
     return config
 
 
@@ -409,9 +410,12 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
 DESIGN_FREE_SEEDS = {"sensors.seed": 0, "nn.seed": 0}
 
 
-def resolve_designs(params: Params, keys: tuple[str, ...]) -> dict[str, Any]:
+def resolve_designs(params: Params, keys: tuple[str, ...],
+                    trajectory: str | None = None) -> dict[str, Any]:
     """The run config's ``design`` entries of ``keys`` (``lqr_gain``, ``lqg_controller``,
-    ``sof_gain``) for ``params``, designed on ``params`` with :data:`DESIGN_FREE_SEEDS`."""
+    ``sof_gain``) for ``params``, designed on ``params`` with :data:`DESIGN_FREE_SEEDS`; the
+    same-information designs' models hold the excitation of the run's ``trajectory``
+    (:func:`repro.identify.lqg_design.motion_excitation`)."""
     params = params.replace(**DESIGN_FREE_SEEDS)
     out: dict[str, Any] = {}
     if "lqr_gain" in keys:
@@ -421,11 +425,11 @@ def resolve_designs(params: Params, keys: tuple[str, ...]) -> dict[str, Any]:
     if "lqg_controller" in keys:
         from repro.identify.lqg_design import resolve_lqg
 
-        out.update(resolve_lqg(params))
+        out.update(resolve_lqg(params, trajectory))
     if "sof_gain" in keys:
         from repro.identify.sof_design import resolve_sof
 
-        out.update(resolve_sof(params))
+        out.update(resolve_sof(params, trajectory))
     return out
 
 

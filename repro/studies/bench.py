@@ -144,21 +144,10 @@ def damper_design(params: Params, kind: str | None) -> dict:
 
     if kind is None:
         return {}
-    wanted = damper_kind(kind).design
-    design: dict = {}
-    if "lqr_gain" in wanted:
-        from repro.identify.lqr_design import resolve_lqr
+    from repro.runs.experiment import resolve_designs
 
-        design.update(resolve_lqr(params))
-    if "lqg_controller" in wanted:
-        from repro.identify.lqg_design import resolve_lqg
-
-        design.update(resolve_lqg(params))
-    if "sof_gain" in wanted:
-        from repro.identify.sof_design import resolve_sof
-
-        design.update(resolve_sof(params))
-    return design
+    # the bench's motion is no named trajectory: the designs' models hold no excitation
+    return resolve_designs(params, damper_kind(kind).design)
 
 
 def replay_plant(plant: ExudynPlant, q0: np.ndarray,
