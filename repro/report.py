@@ -1054,7 +1054,10 @@ def contest_verdict_numbers(tables: Mapping[str, pd.DataFrame]) -> dict[str, Any
     for d in dict.fromkeys(at0.damper):
         x = at0[at0.damper == d].vibration_ratio.dropna()
         spans[d] = (float(x.min()), float(x.max()), len(x)) if len(x) else None
-    return {"conditions": names, "budgets": budgets,
+    grids = tables.get("grids", pd.DataFrame())
+    per = grids.drop_duplicates(["condition", "damper"]) if len(grids) else grids
+    return {"conditions": names, "budgets": budgets, "searches": len(per),
+            "converged": int(per.converged.astype(bool).sum()) if len(per) else 0,
             "holdout": int(nn0.realisations.max()) if len(nn0) else 0,
             "visible": int((nn0.vibration_ratio_hi < VISIBLE_REDUCTION).sum()),
             "counts": counts, "spans": spans}
@@ -1080,19 +1083,19 @@ def contest_verdict(data_dir: Path | None) -> str:
         return (f"{lo:.2f}-{hi:.2f}" if lo != hi else f"{lo:.2f}") + (
             f" (in {k} of {n})" if k < n else "")
 
+    searches = (f" ({x['converged']} of {x['searches']} searches converged)"
+                if x["searches"] else "")
     return (
-        "**In plain words.** Every damper was tuned by one search until its readings stopped "
-        f"moving, then read on {x['holdout']} noise realisations the search never saw, in {n} "
-        f"conditions, tracking no worse than rigid-body control ({b0:g}x) or at {b1:g}x its "
-        "error; intervals are 90 %. The tuned NN visibly reduces rigid-body control's "
-        f"vibration (by a fifth or more) in {x['visible']} of {n} conditions; the paper's "
-        "claim that it halves it "
+        f"**In plain words.** Each damper was tuned by the same search{searches} and read on "
+        f"{x['holdout']} fresh noise realisations in {n} conditions, at {b0:g}x and {b1:g}x "
+        "rigid-body control's tracking error, with 90 % intervals. The tuned NN cuts "
+        "rigid-body control's vibration by a fifth or more in "
+        f"{x['visible']} of {n} conditions; the paper's claim that it halves it "
         f"{_verdict_counts(counts, 'fig8-damped-rms', b0)}. \"NN beats the best PD\" "
-        f"{_verdict_counts(counts, 'nn-beats-best-pd', b0)} at {b0:g}x and "
+        f"{_verdict_counts(counts, 'nn-beats-best-pd', b0)} at {b0:g}x, "
         f"{_verdict_counts(counts, 'nn-beats-best-pd', b1)} at {b1:g}x. At {b0:g}x, "
-        f"the ratios to rigid-body control's vibration are: PD {span('pd')}, NN {span('nn')}, "
-        f"best static gain {span('sof')}, LQG {span('lqg')}, LQR with all information "
-        f"{span('lqr')}.")
+        f"vibration over rigid-body control's: PD {span('pd')}, NN {span('nn')}, best static "
+        f"gain {span('sof')}, LQG {span('lqg')}, all-information LQR {span('lqr')}.")
 
 
 def _reading_cell(r: Any) -> str:
@@ -1131,12 +1134,14 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
                 and not math.isnan(x.iloc[0].vibration_ratio)
             cells.append(_reading_cell(x.iloc[0]) if ok else "none within")
         rows.append(cells)
+    windows = _window_rows(readings, dampers)
     flags = [f"[{r.condition}] {r.damper} at {r.budget:g}x: {r.beats_bound}"
              for r in readings.itertuples() if isinstance(r.beats_bound, str) and r.beats_bound]
     conds = list(dict.fromkeys(readings.condition))
     b0 = float(readings.budget.min())
     png = figures_dir / f"{FIGURE_NAME}.png"
     return "\n\n".join([*_contest_body(readings, rows, dampers, _search_rows(tables["grids"]),
+                                        windows, _window_cut(readings, data_dir),
                                         _transfer_rows(transfer, conds, b0), conds, b0,
                                         transfer, _claim_rows(claims), flags,
                                         tables.get("convergence", pd.DataFrame()), png,
@@ -1144,6 +1149,60 @@ def contest_section(data_dir: Path | None, figures_dir: Path, report_dir: Path) 
                          *_motions_part(tables.get("motions", pd.DataFrame()), figures_dir,
                                         report_dir),
                          *_robustness_part(tables.get("robustness", pd.DataFrame()))])
+
+
+def _window_rows(readings: pd.DataFrame, dampers: list[str]) -> list[list[str]]:
+    """Per condition and budget, each damper's held-out window ratios (issue 32 item 4):
+    vibration during the motion, post-motion error, end-point error, over rigid-body
+    control's."""
+    from repro.studies.contest.tables import WINDOWS
+
+    if not all(f"{w}_ratio" in readings.columns for w in WINDOWS):
+        return []
+    rows = []
+    for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
+        cells = [cond, f"{b:g}x"]
+        for d in dampers:
+            x = grp[grp.damper == d]
+            if not len(x) or math.isnan(x.iloc[0].motion_vibration_ratio):
+                cells.append("-")
+                continue
+            r = x.iloc[0]
+            cells.append(" / ".join(f"{r[f'{w}_ratio']:.2f}" for w in WINDOWS))
+        rows.append(cells)
+    return rows
+
+
+def _window_cut(readings: pd.DataFrame, data_dir: Path | None) -> str:
+    """Whether the residual window holds 3 decay time constants of the slowest mode, from the
+    readings (each condition's window) and ``resonance.csv`` (the rest pose's identified modes);
+    the cut stated where it does not."""
+    if "residual_window_s" not in readings.columns:
+        return ""
+    spans = readings.groupby("condition", sort=False).residual_window_s.first()
+    path = Path(data_dir) / "resonance.csv" if data_dir is not None else None
+    if path is None or not path.is_file():
+        return (f"- The residual window (the motion's end to the run's end) is "
+                f"{spans.min():.2f}-{spans.max():.2f} s; the modes' decay times are not "
+                "identified here (`repro resonance`).")
+    modes = pd.read_csv(path)
+    rest = modes[(modes.record == "pulse") & (modes.pose == "rest")].dropna(
+        subset=["identified_zeta"])
+    if not len(rest):
+        return ""
+    tau = 1.0 / (rest.identified_zeta * 2 * math.pi * rest.identified_hz)
+    slow = rest.loc[tau.idxmax()]
+    t_max = float(tau.max())
+    held = spans / t_max
+    verdict = ("holds at least 3 of them in every condition" if (held >= 3).all() else
+               f"holds {held.min():.1f}-{held.max():.1f} of them, fewer than 3: the readings "
+               "cut the decay of rigid-body control's vibration short, and a damper's ratio "
+               "is read over the same cut")
+    return (f"- The residual window (the motion's end to the run's end) is "
+            f"{spans.min():.2f}-{spans.max():.2f} s; the slowest-decaying mode identified at "
+            f"rest (mode {int(slow['mode'])}, {slow.identified_hz:.2f} Hz, zeta "
+            f"{slow.identified_zeta:.4f}, `repro resonance`) has a decay time constant "
+            f"1 / (zeta 2 pi f) = {t_max:.2f} s; the window {verdict}.")
 
 
 def _search_rows(grids: pd.DataFrame) -> list[list[Any]]:
@@ -1258,7 +1317,8 @@ def _motions_part(motions: pd.DataFrame, figures_dir: Path, report_dir: Path) ->
 
 
 def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[str],
-                  search: list[list[Any]], trows: list[list[str]], conds: list[str], b0: float,
+                  search: list[list[Any]], windows: list[list[str]], window_cut: str,
+                  trows: list[list[str]], conds: list[str], b0: float,
                   transfer: pd.DataFrame, crows: list[list[str]], flags: list[str],
                   convergence: pd.DataFrame, png: Path, report_dir: Path) -> list[str]:
     from repro.studies.contest import carry_over_lines, convergence_lines
@@ -1292,6 +1352,13 @@ def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[s
         "interval, 'outside the budget' where the held-out median error exceeds it:",
         _table(["condition", f"budget (rigid's {metric_name('dynamic_error')})",
                 f"rigid's {metric_name('residual_vibration')}", *dampers], rows),
+        "Windows beside the whole-run error, each over rigid-body control's on the same "
+        f"held-out realisation (median): {metric_name('motion_vibration')} / "
+        f"{metric_name('post_motion_error')} / {metric_name('endpoint_error')}, so that "
+        "tracking worse and moving the arm to damp the base can be told apart:",
+        _table(["condition", "budget", *dampers], windows) if windows
+        else "- No window readings.",
+        window_cut or "- The residual window is not in the readings.",
         ("Bounds beaten:\n" + "\n".join(f"- {f}" for f in flags)) if flags
         else "- No damper beats one of its bounds beyond its interval.",
         "The search, over all conditions: points evaluated, runs, refinement rounds, searches "
@@ -1299,7 +1366,8 @@ def _contest_body(readings: pd.DataFrame, rows: list[list[str]], dampers: list[s
         "reading in the last round:",
         _table(["damper", "points", "runs", "rounds", "converged", "last change"], search)
         if search else "- No search table.",
-        "\n".join(f"- {line}" for line in convergence_lines(convergence)),
+        "\n".join(f"  - {line.strip()}" if line.startswith("  ") else f"- {line}"
+                  for line in convergence_lines(convergence)),
         f"Transfer at the {b0:g}x budget: the point each damper is read at in one condition "
         f"(a row), run in every condition (a column) on the held-out realisations: its "
         f"{metric_name('vibration_ratio')} there, * where it tracks worse than the budget "

@@ -73,6 +73,18 @@ def _dynamic_error(run: StoredRun) -> float:
     return mt.dynamic_joint_error_rms(run)
 
 
+def _motion_vibration(run: StoredRun) -> float:
+    return mt.motion_vibration(run)
+
+
+def _post_motion_error(run: StoredRun) -> float:
+    return mt.dynamic_joint_error_rms(run, (2, 3), run.motion_time, math.inf)
+
+
+def _endpoint_error(run: StoredRun) -> float:
+    return mt.endpoint_error_rms(run, 0.0, math.inf)
+
+
 def _noise_floor(run: StoredRun) -> float:
     return mt.reading_noise_rms(run.config)
 
@@ -146,6 +158,21 @@ REGISTRY: dict[str, Metric] = {m.key: m for m in (
            "offset removed)", "the whole run", "joints 2 and 3",
            "noise-free (joint encoders)", "rad", "mrad", 1e3, "contest, frontier",
            _dynamic_error),
+    Metric("motion_vibration", "vibration m2+m3 during the motion (noise removed)",
+           "sqrt(max((o2^2 + o3^2) / 2 - noise^2, 0)), o_i the RMS of m_i high-passed at 1 Hz "
+           "(zero-phase Butterworth, over the whole run)", "the run's start to the motion's "
+           "end", _ROPES, _NOISE_REMOVED, _M, "mm", 1e3, "contest (readings)",
+           _motion_vibration),
+    Metric("post_motion_error", "dynamic joint-2/3 error after the motion",
+           "RMS of E - E(0) over joints 2 and 3 (the start pose's static offset removed)",
+           "the motion's end to the run's end", "joints 2 and 3",
+           "noise-free (joint encoders)", "rad", "mrad", 1e3, "contest (readings)",
+           _post_motion_error),
+    Metric("endpoint_error", "X-Z end-point error over the run",
+           "RMS of the X-Z distance between the desired end point and the true one shifted by "
+           "its offset at t = 0", "the whole run", "the end point (x_ee, z_ee)",
+           "noise-free (the simulated end point)", _M, "mm", 1e3, "contest (readings)",
+           _endpoint_error),
     Metric("joint_error_each", "RMS joint error over the run",
            "RMS of E = theta_des - theta per joint", "the whole run", "each joint 1 .. 6",
            "noise-free (joint encoders)", "rad", "mrad", 1e3, "simulate"),
@@ -224,6 +251,12 @@ TABLE_COLUMNS: dict[str, str] = {
                        "contest_motions.csv, contest_robustness.csv, contest_added.csv)",
     "error_ratio": "error_ratio (contest_readings.csv, contest_transfer.csv, "
                    "contest_motions.csv, contest_added.csv)",
+    "motion_vibration": "motion_vibration_ratio (contest_readings.csv, over rigid-body "
+                        "control's on the same realisation)",
+    "post_motion_error": "post_motion_error_ratio (contest_readings.csv, over rigid-body "
+                         "control's on the same realisation)",
+    "endpoint_error": "endpoint_error_ratio (contest_readings.csv, over rigid-body control's "
+                      "on the same realisation)",
     "peak_damper_torque": "peak_ud2_Nm, peak_ud3_Nm (frontier.csv)",
     "shaper_residual": "V_mode<k>, V_mode<k>_worst_over_poses (shapers.csv)",
 }

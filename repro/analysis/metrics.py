@@ -93,6 +93,17 @@ def residual_vibration(run: StoredRun, start: float, stop: float,
     return (combined, *r)
 
 
+def motion_vibration(run: StoredRun, cutoff: float = 1.0,
+                     columns: tuple[str, ...] = VIBRATION_SENSORS) -> float:
+    """Vibration during the motion (m): the RMS over [0, motion_time] of each of ``columns``
+    high-passed at ``cutoff`` Hz (:func:`oscillation_rms`: the motion's quasi-static sag
+    removed, the oscillation kept), combined in quadrature with the noise floor removed in
+    quadrature (clipped at 0), as :func:`residual_vibration` combines its window's."""
+    r = [oscillation_rms(run, c, 0.0, run.motion_time, cutoff) for c in columns]
+    floor = reading_noise_rms(run.config)
+    return math.sqrt(max(sum(v * v for v in r) / len(r) - floor**2, 0.0))
+
+
 def highpass(x: np.ndarray, sample_rate: float, cutoff: float, order: int = 2) -> np.ndarray:
     """Zero-phase Butterworth high-pass (``cutoff`` Hz) of ``x`` sampled at ``sample_rate`` Hz:
     removes the quasi-static, pose-dependent sag so that only oscillation remains."""

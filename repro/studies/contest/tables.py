@@ -8,9 +8,11 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 import pandas as pd
 
 from repro.analysis.intervals import median_interval, paired_ratios
+from repro.analysis.metric_registry import measure as measure_metric
 from repro.control.registry import damper_kind
 from repro.fileio import atomic_write_text
 from repro.studies.contest.points import Point, pareto
@@ -42,8 +44,9 @@ BOUNDS = {
                   "gains and the PD's own points: a PD below it is a held-out reading below a "
                   "search's, the winner's curse of a search on few realisations"),
     "lqg": ("pd", "sof", "nn", "optimal only on its design model: the rest pose linearised, "
-                               "Gaussian noise, and the motion as noise; the plant moves "
-                               "away from the pose and the NN adapts online"),
+                               "Gaussian noise, the motion's excitation as white forces; "
+                               "the loop moves away from that pose, and its excitation "
+                               "follows the motion (the NN also adapts online)"),
     "lqr": ("pd", "sof", "nn", "lqg", "optimal only on the rest pose's linear model, and "
                                       "its reference is initial-rest, not the high-pass"),
 }
@@ -132,6 +135,26 @@ def beats_bound(result: ContestResult, cond: str, damper: str, b: float) -> str:
     return "; ".join(out)
 
 
+#: The windows read beside the whole-run dynamic error (issue 32 item 4), so that "tracks
+#: worse" and "moves the arm to damp the base" can be told apart: metrics of the registry,
+#: each a median over the held-out realisations of the ratio to rigid-body control's.
+WINDOWS = ("motion_vibration", "post_motion_error", "endpoint_error")
+
+
+def window_ratios(p: Point | None, rigid: Point) -> dict[str, float]:
+    """``<metric>_ratio`` of each of :data:`WINDOWS`: the median over ``p``'s realisations of
+    its metric over rigid-body control's on the same realisation (NaN if ``p`` is unstable)."""
+    out = {}
+    for key in WINDOWS:
+        if p is None or not p.stable or p.realisations != rigid.realisations:
+            out[f"{key}_ratio"] = math.nan
+            continue
+        mine = [measure_metric(key, r) for r in p.runs]
+        theirs = [measure_metric(key, r) for r in rigid.runs]
+        out[f"{key}_ratio"] = float(np.median(paired_ratios(mine, theirs)))
+    return out
+
+
 def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point | None,
                  search: Point | None, axis: Any) -> dict[str, Any]:
     r0 = result.rigid_holdout[cond]
@@ -148,6 +171,9 @@ def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point
         "evaluations": len(search_points(damper_kind(name), axis)) if axis else 0,
         "rounds": axis.rounds if axis else 0, "converged": bool(axis.converged) if axis else True,
         "beats_bound": beats_bound(result, cond, name, b) if axis else "",
+        **window_ratios(p, r0),
+        "residual_window_s": float(r0.runs[0].end_time - r0.runs[0].motion_time)
+        if r0.runs else math.nan,
         "rigid_vibration_m": r0.vibration, "rigid_error_rad": r0.error}
 
 
