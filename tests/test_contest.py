@@ -5,6 +5,7 @@ condition, and a tiny contest end to end (stored, re-read, drawn, reported)."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 
 import numpy as np
@@ -134,13 +135,14 @@ def test_a_bad_study_file_is_one_line_naming_the_key(tmp_path, body, message):
 
 TINY = """
 [contest]
-dampers = ["pd", "nn"]
+dampers = ["pd", "nn", "sof"]
 per_decade = 1
 max_extensions = 1
 realisations = 2
 holdout = 3
 refine_rounds = 1
-check = false
+check = true
+contains = { sof = ["pd"] }
 budgets = [1.0, 1.5]
 deflection_reference = "high-pass"
 motions_in = ["short T1"]
@@ -177,8 +179,11 @@ def tiny_registry(monkeypatch):
         Tunable("damper.kdp", "K_dp", 1000.0, 1000.0, "N m/m", False, "test"),))
     nn_kind = dataclasses.replace(registry.DAMPERS["nn"], tunables=(
         Tunable("nn.k1", "eta K1", 1000.0, 1000.0, "-", False, "test"),))
+    sof_kind = dataclasses.replace(registry.DAMPERS["sof"], tunables=(
+        Tunable("lqr.rho", "rho", 10.0, 10.0, "-", False, "test"),))
     monkeypatch.setitem(registry.DAMPERS, "pd", pd_kind)
     monkeypatch.setitem(registry.DAMPERS, "nn", nn_kind)
+    monkeypatch.setitem(registry.DAMPERS, "sof", sof_kind)
 
 
 def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
@@ -216,6 +221,32 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
                 p = result.read(cond.name, d, b)
                 assert p.values == chosen.values and p.realisations == held
         assert result.calibrated[cond.name].realisations == held
+        # the sof's family holds the PD's points: its search reads no worse by construction,
+        # and where it reads a PD point its held-out reading is the PD's own runs
+        assert any(p.damper == "pd" for p in result.points[(cond.name, "sof")])
+        for b in spec.budgets:
+            s, p = result.chosen.get((cond.name, "sof", b)), result.chosen.get((cond.name, "pd",
+                                                                                b))
+            if p is not None:
+                assert s is not None and s.vibration_ratio <= p.vibration_ratio
+                if s.damper == "pd":
+                    np.testing.assert_array_equal(result.read(cond.name, "sof", b).vibrations,
+                                                  result.read(cond.name, "pd", b).vibrations)
+    # the convergence check: one row per reading and per claim, each saying whether it moved
+    conv = result.convergence
+    assert set(conv.kind) == {"reading", "verdict"}
+    assert len(conv[conv.kind == "reading"]) == len(result.held)
+    assert conv.moved.dtype == bool and ct.convergence_lines(conv)[0].startswith(
+        "convergence check")
+    # the check ran for every search, and its points stay out of the search's own
+    for (c, d), axis in result.axes.items():
+        assert not math.isnan(axis.check_change)
+        searched = {p.label for p in result.points[(c, d)]}
+        for b in spec.budgets:
+            q = result.check_chosen.get((c, d, b))
+            p = result.chosen.get((c, d, b))
+            if q is not None and q.label not in searched and p is not None:
+                assert p.label in searched
     # readings: every damper and the calibrated NN at every budget in every condition
     r = result.readings
     assert len(r) == len(spec.conditions) * len(spec.budgets) * (len(spec.dampers) + 1)
@@ -257,7 +288,9 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert all(p.exists() for p in paths)
     tables = ct.read_contest_tables(tmp_path / "data")
     assert len(tables["readings"]) == len(r)
-    assert set(tables["grids"].damper) == {"pd", "nn"}
+    assert set(tables["grids"].damper) == {"pd", "nn", "sof"}
+    assert {"motion_vibration_ratio", "post_motion_error_ratio", "endpoint_error_ratio",
+            "residual_window_s"} <= set(tables["readings"].columns)
     figs = draw_contest(ct.points_table(result), spec.budgets, tmp_path / "figures")
     assert figs[0].stat().st_size > 0
     from repro.figures.contest import draw_motions
@@ -285,8 +318,8 @@ def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_regis
     store = RunStore(tmp_path / "data")
     configs = ct.first_round_configs(spec, stored_signs(store))
     # per condition: rigid on the search's and the held-out realisations, the calibrated NN
-    # held out, the PD's point and the NN's on the search's
-    per = spec.realisations + spec.holdout + spec.holdout + 2 * spec.realisations
+    # held out, the PD's, the NN's and the sof's point on the search's
+    per = spec.realisations + spec.holdout + spec.holdout + 3 * spec.realisations
     assert len(configs) == per * len(spec.conditions)
     keys = {store.key_for(c) for c in configs.values()}
     assert len(keys) == len(configs)

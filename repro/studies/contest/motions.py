@@ -35,16 +35,19 @@ def motion_condition(cond: Condition, motion: Motion) -> Condition:
                      deflection_reference=cond.deflection_reference)
 
 
-def run_motions(result: ContestResult, pts: Points) -> pd.DataFrame:
-    """The motions table: per condition, motion and damper the move time, the vibration over
-    the unshaped motion's rigid-body control (paired by realisation, median and interval) and
-    the error over the same motion's rigid-body control (these are readings, not verdicts)."""
+Plan = list[tuple[Condition, Condition, str, Point | None]]
+
+
+def _motion_plan(result: ContestResult, pts: Points
+                 ) -> tuple[Plan, dict[str, dict[str, Any]]]:
+    """The motion variants' runs: (base condition, varied condition, damper, its chosen point
+    or None for rigid-body control) and their configs."""
     spec = result.spec
-    if not spec.motions or not spec.motions_in:
-        return pd.DataFrame()
     b0, real = spec.budgets[0], spec.search_realisations
-    plan: list[tuple[Condition, Condition, str, Point | None]] = []
+    plan: Plan = []
     configs: dict[str, dict[str, Any]] = {}
+    if not spec.motions or not spec.motions_in:
+        return plan, configs
     for name in spec.motions_in:
         base = spec.condition(name)
         for motion in (DESIGNED, *spec.motions):
@@ -56,6 +59,23 @@ def run_motions(result: ContestResult, pts: Points) -> pd.DataFrame:
                 if p is not None:
                     plan.append((base, cond, d, p))
                     configs.update(pts.configs(cond, p.damper, p.values, real))
+    return plan, configs
+
+
+def motion_configs(result: ContestResult, pts: Points) -> dict[str, dict[str, Any]]:
+    """The configs :func:`run_motions` runs (to hand to the workers ahead of it)."""
+    return _motion_plan(result, pts)[1]
+
+
+def run_motions(result: ContestResult, pts: Points) -> pd.DataFrame:
+    """The motions table: per condition, motion and damper the move time, the vibration over
+    the unshaped motion's rigid-body control (paired by realisation, median and interval) and
+    the error over the same motion's rigid-body control (these are readings, not verdicts)."""
+    spec = result.spec
+    if not spec.motions or not spec.motions_in:
+        return pd.DataFrame()
+    b0, real = spec.budgets[0], spec.search_realisations
+    plan, configs = _motion_plan(result, pts)
     pts.runner.ensure(configs)
     rows = []
     for base, cond, d, p in plan:
@@ -90,8 +110,41 @@ def run_robustness(result: ContestResult, pts: Points) -> pd.DataFrame:
     spec = result.spec
     if spec.robustness_plants < 1 or not spec.motions or not spec.motions_in:
         return pd.DataFrame()
+    plan, configs = _robustness_plan(result, pts)
+    pts.runner.ensure(configs)
+    rigid: dict[tuple[str, int], Point] = {}
+    for cname, i, mname, cond, d, _ in plan:
+        if d == "none" and mname == DESIGNED.name:
+            rigid[(cname, i)] = pts.rigid(cond, (0,))
+    rows = []
+    for cname, i, mname, cond, d, values in plan:
+        q = pts.point(cond, d, values, (0,))
+        r0 = rigid[(cname, i)]
+        ok = q.stable and r0.stable
+        rows.append({"condition": cname, "plant": i, "motion": mname, "damper": d,
+                     "point": q.label if d != "none" else "",
+                     "move_time_s": float(q.runs[0].motion_time),
+                     "vibration_m": q.vibration if q.stable else math.nan,
+                     "vibration_ratio": q.vibration / r0.vibration if ok else math.nan,
+                     "stable": q.stable})
+    return pd.DataFrame(rows)
+
+
+def robustness_configs(result: ContestResult, pts: Points) -> dict[str, dict[str, Any]]:
+    """The configs :func:`run_robustness` runs (to hand to the workers ahead of it)."""
+    spec = result.spec
+    if spec.robustness_plants < 1 or not spec.motions or not spec.motions_in:
+        return {}
+    return _robustness_plan(result, pts)[1]
+
+
+def _robustness_plan(result: ContestResult, pts: Points
+                     ) -> tuple[list[tuple[Any, ...]], dict[str, dict[str, Any]]]:
+    """The perturbed plants' runs (condition, plant, motion, varied condition, damper,
+    values) and their configs."""
     from repro.studies.montecarlo import draw_sample, load_montecarlo_spec, perturbed_params
 
+    spec = result.spec
     mc = load_montecarlo_spec()
     b0 = spec.budgets[0]
     dampers = [d for d in spec.dampers if not damper_kind(d).design]
@@ -113,23 +166,7 @@ def run_robustness(result: ContestResult, pts: Points) -> pd.DataFrame:
                 for d, values in entries:
                     configs.update(pts.configs(cond, d, values, (0,)))
                     plan.append((base.name, i, motion.name, cond, d, values))
-    pts.runner.ensure(configs)
-    rigid: dict[tuple[str, int], Point] = {}
-    for cname, i, mname, cond, d, _ in plan:
-        if d == "none" and mname == DESIGNED.name:
-            rigid[(cname, i)] = pts.rigid(cond, (0,))
-    rows = []
-    for cname, i, mname, cond, d, values in plan:
-        q = pts.point(cond, d, values, (0,))
-        r0 = rigid[(cname, i)]
-        ok = q.stable and r0.stable
-        rows.append({"condition": cname, "plant": i, "motion": mname, "damper": d,
-                     "point": q.label if d != "none" else "",
-                     "move_time_s": float(q.runs[0].motion_time),
-                     "vibration_m": q.vibration if q.stable else math.nan,
-                     "vibration_ratio": q.vibration / r0.vibration if ok else math.nan,
-                     "stable": q.stable})
-    return pd.DataFrame(rows)
+    return plan, configs
 
 
 def robustness_lines(robustness: pd.DataFrame) -> list[str]:

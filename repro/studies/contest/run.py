@@ -6,7 +6,8 @@ contest that is interrupted resumes and one already run is re-read."""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import pandas as pd
@@ -17,7 +18,12 @@ from repro.runs.executors import Executor, ProgressState
 from repro.runs.experiment import stored_signs
 from repro.runs.store import RunStore
 from repro.studies.contest.configs import CALIBRATED
-from repro.studies.contest.motions import run_motions, run_robustness
+from repro.studies.contest.motions import (
+    motion_configs,
+    robustness_configs,
+    run_motions,
+    run_robustness,
+)
 from repro.studies.contest.points import Point, reading
 from repro.studies.contest.result import CARRY_OVER, ContestResult
 from repro.studies.contest.runner import Points, Runner
@@ -111,12 +117,11 @@ class Search:
             self.say(f"contest: round {rounds}: grids extended where their largest values "
                      f"were stable")
 
-    def refine_round(self, round_k: int, width: int = 1,
-                     only: Iterable[tuple[str, str]] | None = None
-                     ) -> dict[tuple[str, str], tuple[bool, float]]:
-        """One refinement round around every budget's reading of each (condition, damper) in
-        ``only`` (default: all not converged); returns per pair (whether a further round could
-        still move a reading beyond its interval, the largest change of a reading)."""
+    def propose(self, round_k: int, width: int = 1,
+                only: Iterable[tuple[str, str]] | None = None) -> Round:
+        """Add a refinement round's pattern around every budget's reading of each (condition,
+        damper) in ``only`` (default: all not converged) to the search's points; the round is
+        assessed (:meth:`assess`) once its runs are stored."""
         todo = list(only) if only is not None else [
             k for k, a in self.axes.items() if not a.converged]
         before = {(c, d): self.readings(self.spec.condition(c), d) for c, d in todo}
@@ -131,17 +136,29 @@ class Search:
                     if tuple(sorted(v.items())) not in known:
                         self.axes[(c, d)].refined.append(v)
                         known.add(tuple(sorted(v.items())))
-        self.pts.runner.ensure(self.configs())
+        return Round(todo, before, step, width)
+
+    def assess(self, rnd: Round) -> dict[tuple[str, str], tuple[bool, float]]:
+        """Per (condition, damper) of a round: whether a further round could still move a
+        reading beyond its interval, and the largest change of a reading."""
         out = {}
-        for c, d in todo:
+        for c, d in rnd.todo:
             cond = self.spec.condition(c)
             after = self.readings(cond, d)
-            moves = [moved(before[(c, d)][b], after[b]) for b in self.spec.budgets]
+            moves = [moved(rnd.before[(c, d)][b], after[b]) for b in self.spec.budgets]
             quiet = not any(m for m, _ in moves) and all(
-                self._settled(cond, d, before[(c, d)][b], p, b, step, width)
+                self._settled(cond, d, rnd.before[(c, d)][b], p, b, rnd.step, rnd.width)
                 for b, p in after.items())
             out[(c, d)] = (not quiet, max((x for _, x in moves), default=0.0))
         return out
+
+    def refine_round(self, round_k: int, width: int = 1,
+                     only: Iterable[tuple[str, str]] | None = None
+                     ) -> dict[tuple[str, str], tuple[bool, float]]:
+        """One refinement round (:meth:`propose`, its runs, :meth:`assess`)."""
+        rnd = self.propose(round_k, width, only)
+        self.pts.runner.ensure(self.configs())
+        return self.assess(rnd)
 
     def _settled(self, cond: Condition, d: str, centre: Point | None, p: Point | None,
                  b: float, step: float, width: int) -> bool:
@@ -170,22 +187,43 @@ class Search:
             self.say(f"contest: refinement round {k}: {left} of {len(self.axes)} searches "
                      f"still moving")
 
-    def check(self) -> dict[tuple[str, str, float], Point | None]:
-        """The convergence check: one more round at doubled effort (the next step, and two
+    def propose_check(self) -> Round:
+        """The convergence check's round: one more at doubled effort (the next step, and two
         steps each way on every parameter instead of one) for every damper in every
-        condition; returns the readings it gives (the search's own stay as they were)."""
-        saved = {k: list(a.refined) for k, a in self.axes.items()}
+        condition, its points kept apart from the search's (:meth:`finish_check`)."""
+        self._saved = {k: list(a.refined) for k, a in self.axes.items()}
         k = max(a.rounds for a in self.axes.values()) + 1
-        result = self.refine_round(k, width=2, only=list(self.axes))
+        return self.propose(k, width=2, only=list(self.axes))
+
+    def finish_check(self, rnd: Round) -> dict[tuple[str, str, float], Point | None]:
+        """The readings the check's round gives, its points then taken out of the search."""
         out = {}
-        for (c, d), (mv, change) in result.items():
+        for (c, d), (mv, change) in self.assess(rnd).items():
             axis = self.axes[(c, d)]
             axis.check_moved, axis.check_change = mv, change
             for b, p in self.readings(self.spec.condition(c), d).items():
                 out[(c, d, b)] = p
-        for key, refined in saved.items():   # the check's points are not the search's
+        for key, refined in self._saved.items():   # the check's points are not the search's
             self.axes[key].refined = refined
         return out
+
+    def check(self) -> dict[tuple[str, str, float], Point | None]:
+        """The convergence check whole (:meth:`propose_check`, its runs, :meth:`finish_check`);
+        the search's own readings stay as they were."""
+        rnd = self.propose_check()
+        self.pts.runner.ensure(self.configs())
+        return self.finish_check(rnd)
+
+
+@dataclass
+class Round:
+    """A refinement round: the (condition, damper) pairs it refines, their readings before
+    it, its step (decades) and pattern width."""
+
+    todo: list[tuple[str, str]]
+    before: dict[tuple[str, str], dict[float, Point | None]]
+    step: float
+    width: int
 
 
 def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
@@ -206,7 +244,17 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
     chosen = {(c.name, d, b): p for c in spec.conditions for d in spec.dampers
               for b, p in search.readings(c, d).items() if p is not None}
     result = ContestResult(spec, points, {}, {}, {}, search.axes, chosen=chosen)
-    check = search.check() if spec.check else {}
+    # one batch for the workers: the check's round and every run that depends only on the
+    # search's chosen points (held out, transfer, motions, plants); then the check's own
+    # chosen points held out
+    rnd = search.propose_check() if spec.check else None
+    pending = search.configs() if rnd is not None else {}
+    pending.update(_holdout_configs(pts, spec, result.chosen))
+    pending.update(_transfer_configs(result, pts))
+    pending.update(motion_configs(result, pts))
+    pending.update(robustness_configs(result, pts))
+    runner.ensure(pending)
+    check = search.finish_check(rnd) if rnd is not None else {}
     result.check_chosen = {k: p for k, p in check.items() if p is not None}
     _hold_out(result, pts)
     result.readings = readings_table(result)
@@ -226,12 +274,7 @@ def _hold_out(result: ContestResult, pts: Points) -> None:
     control and the NN's calibrated point there."""
     spec = result.spec
     held = spec.holdout_realisations
-    configs: dict[str, dict[str, Any]] = {}
-    for cond in spec.conditions:
-        configs.update(_reference_configs(pts, spec, cond))
-    for (c, _, _), p in [*result.chosen.items(), *result.check_chosen.items()]:
-        configs.update(pts.configs(spec.condition(c), p.damper, p.values, held))
-    pts.runner.ensure(configs)
+    pts.runner.ensure(_holdout_configs(pts, spec, {**result.chosen, **result.check_chosen}))
     for cond in spec.conditions:
         result.rigid[cond.name] = pts.rigid(cond, spec.search_realisations)
         result.rigid_holdout[cond.name] = pts.rigid(cond, held)
@@ -243,20 +286,46 @@ def _hold_out(result: ContestResult, pts: Points) -> None:
             for k, p in src.items()})
 
 
-def _transfer(result: ContestResult, pts: Points) -> pd.DataFrame:
-    """Each damper's chosen point in one condition run in the others, on the search's
-    realisations (the point was not chosen there, so they carry no winner's curse; in its own
-    condition the row is its held-out reading)."""
-    spec = result.spec
-    real = spec.search_realisations
+def _holdout_configs(pts: Points, spec: ContestSpec,
+                     chosen: Mapping[tuple[str, str, float], Point]
+                     ) -> dict[str, dict[str, Any]]:
+    """The held-out runs of the ``chosen`` points, of rigid-body control and of the NN's
+    calibrated point."""
+    held = spec.holdout_realisations
     configs: dict[str, dict[str, Any]] = {}
-    for (src, _, _), p in result.chosen.items():
+    for cond in spec.conditions:
+        configs.update(_reference_configs(pts, spec, cond))
+    for (c, _, _), p in chosen.items():
+        configs.update(pts.configs(spec.condition(c), p.damper, p.values, held))
+    return configs
+
+
+def _transferred(result: ContestResult) -> dict[tuple[str, str, float], Point]:
+    """The chosen points the transfer runs elsewhere: those of the first budget, the one the
+    report reads (the claims and the motion variants read it first too)."""
+    b0 = result.spec.budgets[0]
+    return {k: p for k, p in result.chosen.items() if k[2] == b0}
+
+
+def _transfer_configs(result: ContestResult, pts: Points) -> dict[str, dict[str, Any]]:
+    spec = result.spec
+    configs: dict[str, dict[str, Any]] = {}
+    for (src, _, _), p in _transferred(result).items():
         for dst in spec.conditions:
             if dst.name != src:
-                configs.update(pts.configs(dst, p.damper, p.values, real))
-    pts.runner.ensure(configs)
+                configs.update(pts.configs(dst, p.damper, p.values, spec.search_realisations))
+    return configs
+
+
+def _transfer(result: ContestResult, pts: Points) -> pd.DataFrame:
+    """Each damper's chosen point at the first budget in one condition run in the others, on
+    the search's realisations (the point was not chosen there, so they carry no winner's
+    curse; in its own condition the row is its held-out reading)."""
+    spec = result.spec
+    real = spec.search_realisations
+    pts.runner.ensure(_transfer_configs(result, pts))
     rows = []
-    for (src, d, b), p in result.chosen.items():
+    for (src, d, b), p in _transferred(result).items():
         for dst in spec.conditions:
             q = result.held[(src, d, b)] if dst.name == src else pts.point(
                 dst, p.damper, p.values, real)
