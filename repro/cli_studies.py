@@ -367,7 +367,8 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                 retry_failed: bool, jobs: int, address: str | None) -> None:
     """One fair contest between dampers: each damper's declared tunable parameters tuned by
     the same search (a log grid over its ranges, extended upwards until instability bounds
-    it, then refined around each reading until no reading moves beyond its interval), every
+    it, then refined around each reading until no reading can move beyond its interval, at
+    most --refine-rounds rounds), every
     point on the same realisations of the sensor noise (and network seeds), its front of
     residual vibration against dynamic joint-2/3 error in each operating condition, every
     damper read at the same tracking-error budgets (x rigid-body control's) on fresh
