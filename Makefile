@@ -11,9 +11,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $(STAMP)
 
+# Two passes (pyproject.toml, [tool.pytest]): the suite but its timing tests on TEST_WORKERS
+# parallel workers (auto: one per CPU), then the timing tests alone and serially.
+TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "not timing"
+	$(BIN)/python -m pytest -q -m timing
 
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce

@@ -27,6 +27,10 @@ from repro.runs.experiment import (
 )
 from repro.runs.store import RunStore
 
+#: timing tests (a damper's time budget and each command's time bound are wall-clock):
+#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
+pytestmark = pytest.mark.timing
+
 #: s a hanging damper may take (the budget override); the tests end within a bound of it.
 BUDGET = 2.0
 #: s any one command of these tests must end within (a hang would otherwise block the suite).

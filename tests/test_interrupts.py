@@ -26,6 +26,10 @@ from repro.runs.executors import SerialExecutor, probe_scheduler, run_points
 from repro.runs.experiment import experiment_configs, load_experiment
 from repro.runs.store import RunStore
 
+#: timing tests (a signal's effect is awaited on the wall clock):
+#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
+pytestmark = pytest.mark.timing
+
 REPO = Path(__file__).resolve().parent.parent
 PYTHON = sys.executable
 

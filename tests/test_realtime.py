@@ -26,6 +26,10 @@ from repro.runs.experiment import load_experiment, run_config
 from repro.runs.realtime import realtime_config, run_realtime_stored
 from repro.runs.store import SIGNALS, RunStore
 
+#: timing tests (the real-time loop is paced by the wall clock):
+#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
+pytestmark = pytest.mark.timing
+
 HERE = Path(__file__).resolve().parent
 #: wall seconds per simulated second in the agreement tests: twice the margins of real time
 SLOW = RealtimeSettings(time_scale=2.0)

@@ -14,9 +14,15 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
+
 from repro.runs.executors import ProcessExecutor, prefetch_points, run_points
 from repro.runs.experiment import experiment_configs, load_experiment
 from repro.runs.store import RunStore
+
+#: timing tests (the kills land at wall-clock instants between a run's points):
+#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
+pytestmark = pytest.mark.timing
 
 REPO = Path(__file__).resolve().parent.parent
 #: points handed ahead in each round (the reproduce's experiments and sweeps, in small)
