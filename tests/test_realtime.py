@@ -63,13 +63,13 @@ def test_batch_and_realtime_agree_where_no_deadline_is_missed(damper):
     batch = execute_run(config)
     assert batch.status == "ok"
     rt = result_columns(out.result)
-    assert set(rt) == set(batch.columns)
     upto = _first_miss(out.timing)
     why = f"{out.result.status} {out.result.reason} {out.summary}"
     # a run without a miss is ok; one with a miss (a loaded machine) is compared up to it
     assert out.result.status == "ok" or upto < len(rt["t"]), why
     if upto == 0:
         pytest.skip(f"the first sample missed its deadline on this machine: {why}")
+    assert set(rt) == set(batch.columns), why
     for name, values in batch.columns.items():
         assert np.array_equal(values[:upto], rt[name][:upto], equal_nan=True), (name, why)
     if upto == len(batch.columns["t"]):

@@ -81,7 +81,8 @@ SAFE_STOP_TIME = 0.5
 #: s the plant waits for the controller process to start (spawn, imports, building the damper
 #: and the trajectory) and say hello: generous, a loaded machine takes seconds.
 STARTUP_TIMEOUT = 120.0
-#: s between the hello and the first release, so both sides start on the clock ready.
+#: s between the plant's first sample (its set-up done, the hello received) and its release, so
+#: both sides start on the clock ready.
 START_LEAD = 0.05
 #: s the controller waits for a message before it concludes the plant is gone and exits.
 PLANT_SILENCE = 10.0
@@ -546,9 +547,15 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
             return True
 
         release_ns = np.zeros(rows, dtype=np.int64)
-        t0 = time.monotonic_ns() + int(START_LEAD * 1e9)
+        # the clock starts at the plant's first sample, not before its set-up: building and
+        # initialising the multibody system the first time in a process takes a few tenths of
+        # a second, which would otherwise make sample 0 late and the controller look lost
+        clock = {"t0": 0}
 
         def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
+            if k == 0:
+                clock["t0"] = time.monotonic_ns() + int(START_LEAD * 1e9)
+            t0 = clock["t0"]
             qs, qds = q.tolist(), qd.tolist()
             reason = _instability(qs, qds, delta0, theta_des_lists[k], bound_delta,
                                   bound_error)
