@@ -27,10 +27,6 @@ from repro.runs.experiment import (
 )
 from repro.runs.store import RunStore
 
-#: timing tests (a damper's time budget and each command's time bound are wall-clock):
-#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
-pytestmark = pytest.mark.timing
-
 #: s a hanging damper may take (the budget override); the tests end within a bound of it.
 BUDGET = 2.0
 #: s any one command of these tests must end within (a hang would otherwise block the suite).
@@ -115,6 +111,7 @@ def _run(tmp_path: Path, body: str = "        pass", jobs: str = "1", budget: fl
 # time
 
 
+@pytest.mark.timing  # a 2 s budget on the wall clock: run alone (pyproject.toml)
 @pytest.mark.parametrize("jobs", ["1", "2"])
 @pytest.mark.parametrize("body", [
     "        while True:\n            pass",                 # a busy loop in Python
@@ -130,6 +127,7 @@ def test_a_hanging_step_is_a_failed_run_within_its_budget(tmp_path, jobs, body):
     assert time.perf_counter() - start < BUDGET + 60
 
 
+@pytest.mark.timing  # a 2 s budget on the wall clock: run alone (pyproject.toml)
 def test_a_hanging_constructor_is_a_failed_run(tmp_path):
     _damper(tmp_path)
     (tmp_path / "d.py").write_text((tmp_path / "d.py").read_text().replace(
@@ -150,6 +148,7 @@ def test_the_default_budget_follows_the_run_length():
     assert damper_budget(8.0, 3.0) == 3.0
 
 
+@pytest.mark.timing  # a 2 s budget on the wall clock: run alone (pyproject.toml)
 @pytest.mark.parametrize("at_import", [
     "import time\ntime.sleep(1e6)",
     "while True:\n    pass",
