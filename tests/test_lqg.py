@@ -162,6 +162,34 @@ def test_process_noise_is_the_joints_coulomb_friction(params) -> None:
                                rtol=5e-3)
 
 
+def test_the_noise_ratio_scales_the_joint_torque_noise_and_nothing_else(params, loop) -> None:
+    """lqg.noise_ratio multiplies the joints' torque std (its variance by the square), leaves the
+    motion's base forces and the measurement noise as they are, and the filter's a-priori
+    variance of every joint error and rate falls with it (the Riccati solution is monotone in
+    the process noise)."""
+    from repro.identify.lqg_design import motion_excitation
+    from repro.control.lqr_damper import STATE
+
+    assert params.lqg.noise_ratio == 1.0  # base.toml's prior: the Coulomb torque at full size
+    excitation = motion_excitation(params, "T1-fast")
+    std = np.asarray(params.lqg.joint_torque_noise_std)
+    joints = [i for i, n in enumerate(STATE) if n.startswith("e")]
+    assert len(joints) == 12
+    previous = None
+    for ratio in (1.0, 0.3, 0.1):
+        p = params.replace(**{"lqg.noise_ratio": ratio})
+        md = design_model(p, loop=loop, excitation=excitation)
+        np.testing.assert_allclose(np.diag(md.w_cov)[:6], (ratio * std) ** 2, rtol=1e-12)
+        np.testing.assert_array_equal(np.diag(md.w_cov)[6:], excitation**2)
+        np.testing.assert_array_equal(md.v_cov, design_model(params, loop=loop).v_cov)
+        var = np.diag(kalman(md.a, md.g, md.c, md.w_cov, md.v_cov)[0])[joints]
+        if previous is not None:
+            assert np.all(var < previous), ratio
+        previous = var
+    assert "joint-torque noise x 0.1" in resolve_lqg(
+        params.replace(**{"lqg.noise_ratio": 0.1}))["lqg_source"]
+
+
 # ---------------------------------------------------------------------------------------------
 # The closed loop on the linear model
 
@@ -293,6 +321,14 @@ def test_with_the_motions_excitation_the_lqg_beats_every_static_gain_on_its_mode
                    for sign in (1.0, -1.0) for kp in (0.0, 10.0, 100.0, 1e3, 1e4)
                    for kv in (0.0, 1.0, 10.0, 100.0)]
             assert lqg < sof <= min(pds) + 1e-9 * abs(min(pds)), (name, rho)
+    # at the search's other noise ratio too: the LQG is the optimum of the model it is given
+    p = params.replace(**{"lqg.noise_ratio": 0.1})
+    excitation = motion_excitation(p, "T1-fast")
+    for rho in (1.0, 10.0):
+        d = design_lqg(p, rho=rho, loop=loop, excitation=excitation)
+        sof = design_sof(p, rho=rho, loop=loop, excitation=excitation).gain
+        assert expected_cost(d.model, d.controller) < expected_cost(
+            d.model, LinearController.static(sof)), rho
     # the source says what the model holds
     text = resolve_lqg(params, "T1-fast")["lqg_source"]
     assert "excitation of the base (std" in text

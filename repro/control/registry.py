@@ -153,6 +153,15 @@ LQR_TUNABLES = (
             "damps almost nothing, at 1000 u_d on joint 2 reaches its torque limit on T1-fast"),
 )
 
+LQG_TUNABLES = LQR_TUNABLES + (
+    Tunable("lqg.noise_ratio", "w_ratio", 0.1, 1.0, "-", False,
+            "the Kalman filter's joint-torque noise as a multiple of lqg.joint_torque_noise_std "
+            "(the joints' Coulomb torque, the largest torque the model leaves out); high: that "
+            "full size; low: a tenth (1.1 N m on joint 2), a quarter of the computed torque's "
+            "5 % mass and inertia mismatch at T1-fast's peak (about 4 N m on joint 2): a decade "
+            "below the prior, of the order of the smallest torque the model surely leaves out"),
+)
+
 #: The dampers, by name.
 DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("none", None, False, "no damper: rigid-body (computed-torque) control only"),
@@ -164,7 +173,7 @@ DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
                "(params [lqr])", design=("lqr_gain",), tunables=LQR_TUNABLES),
     DamperKind("lqg", _lqg, False, "same-information bound: discrete LQG on the deflection "
                "estimate alone, joints 2 and 3, the LQR's cost (params [lqg], [lqr])",
-               design=("lqg_controller",), tunables=LQR_TUNABLES),
+               design=("lqg_controller",), tunables=LQG_TUNABLES),
     DamperKind("sof", _sof, False, "same-information bound, static: the optimal output "
                "feedback u_d = -F y on the deflection estimate, joints 2 and 3, the LQG's model "
                "and cost (params [lqg], [lqr])", design=("sof_gain",), tunables=LQR_TUNABLES),

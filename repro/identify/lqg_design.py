@@ -8,7 +8,8 @@ The design model (:func:`design_model`), about the rest pose:
 
 * the sampled closed loop of :func:`repro.identify.lqr_design.linearise` (plant + eq. 2, zoh at
   Ts), z[k+1] = A z[k] + B u_d[k] + G w[k], G the loop's input matrix of all six joint torques
-  and w white torque (``lqg.joint_torque_noise_std``, N m, held over a sample);
+  and w white torque (``lqg.noise_ratio`` x ``lqg.joint_torque_noise_std``, N m, held over a
+  sample);
 * ``initial-rest``: the measurement is y = C z + v, C the delta and delta_dot rows of z;
 * ``high-pass``: six filter states s, exactly the damper's discrete filter
   y_k = a (y_k-1 + x_k - x_k-1), a = tau / (tau + Ts), on x = C z: with s_k = a (y_k-1 - x_k-1),
@@ -162,7 +163,8 @@ def design_model(params: Params, rho: float | None = None,
     n18 = loop.a.shape[0]
     c18 = np.zeros((len(MEASURED_STATES), n18))
     c18[np.arange(len(MEASURED_STATES)), list(MEASURED_STATES)] = 1.0
-    torque_var = np.asarray(params.lqg.joint_torque_noise_std, dtype=float) ** 2
+    torque_var = (params.lqg.noise_ratio
+                  * np.asarray(params.lqg.joint_torque_noise_std, dtype=float)) ** 2
     if excitation is not None and np.any(np.asarray(excitation) > 0):
         g18 = np.hstack([loop.b_arm, loop.b_base])
         w_cov = np.diag(np.concatenate([torque_var, np.asarray(excitation, dtype=float) ** 2]))
@@ -302,7 +304,8 @@ def resolve_lqg(params: Params, trajectory: str | None = None) -> dict[str, Any]
     return {"lqg_controller": ctrl,
             "lqg_source": (f"discrete LQG (control.dlqe + control.dlqr, zoh at "
                            f"{1 / md.loop.ts:g} Hz) about the rest pose on the {md.mode} "
-                           f"deflection estimate, rho = {params.lqr.rho:g}, the motion's "
+                           f"deflection estimate, rho = {params.lqr.rho:g}, joint-torque "
+                           f"noise x {params.lqg.noise_ratio:g}, the motion's "
                            f"excitation of the base {_forces_text(excitation)}, closed-loop "
                            f"spectral radius {d.spectral_radius:.4f}")}
 

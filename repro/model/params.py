@@ -378,11 +378,15 @@ class Lqg:
     """The same-information bound (:mod:`repro.identify.lqg_design`): a discrete LQG that sees
     only the deflection estimate (after ``damper.deflection_reference``), with the LQR's cost
     (``[lqr]``). Its Kalman filter's measurement noise comes from ``[sensors]``; its process
-    noise is white torque on the arm's six joints, held over each sample."""
+    noise is white torque on the arm's six joints, held over each sample, of std
+    ``noise_ratio * joint_torque_noise_std``."""
 
     joint_torque_noise_std: np.ndarray = _spec("N m", "std of the white torque disturbance on "
                                                "joints 1-6 in the Kalman filter's model (held "
                                                "over a sample)", shape=(6,), positive=True)
+    noise_ratio: float = _spec("-", "the filter's joint-torque noise as a multiple of "
+                               "joint_torque_noise_std (a tunable of the contest)",
+                               positive=True)
 
 
 @dataclass(frozen=True)
