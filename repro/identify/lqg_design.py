@@ -191,7 +191,10 @@ def kalman(a: np.ndarray, g: np.ndarray, c: np.ndarray, w_cov: np.ndarray,
     """Steady-state Kalman filter of x+ = a x + g w, y = c x + v by ``control.dlqe``:
     (P a-priori covariance, M current-estimator gain P c' (c P c' + V)^-1, L = a M the
     predictor's gain that dlqe returns)."""
-    big_l, p, _ = control.dlqe(a, g, c, w_cov, v_cov)
+    # the process noise as a covariance on the state, symmetrised: G W G' formed inside dlqe
+    # can miss its symmetry check by round-off when W's entries span many decades
+    gwg = g @ w_cov @ g.T
+    big_l, p, _ = control.dlqe(a, np.eye(a.shape[0]), c, (gwg + gwg.T) / 2, v_cov)
     p = np.asarray(p)
     m = np.linalg.solve(c @ p @ c.T + v_cov, c @ p).T
     return p, m, np.asarray(big_l)
