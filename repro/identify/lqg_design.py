@@ -8,7 +8,8 @@ The design model (:func:`design_model`), about the rest pose:
 
 * the sampled closed loop of :func:`repro.identify.lqr_design.linearise` (plant + eq. 2, zoh at
   Ts), z[k+1] = A z[k] + B u_d[k] + G w[k], G the loop's input matrix of all six joint torques
-  and w white torque (``lqg.joint_torque_noise_std``, N m, held over a sample);
+  and w white torque (``lqg.noise_ratio`` x ``lqg.joint_torque_noise_std``, N m, held over a
+  sample);
 * ``initial-rest``: the measurement is y = C z + v, C the delta and delta_dot rows of z;
 * ``high-pass``: six filter states s, exactly the damper's discrete filter
   y_k = a (y_k-1 + x_k - x_k-1), a = tau / (tau + Ts), on x = C z: with s_k = a (y_k-1 - x_k-1),
@@ -162,7 +163,8 @@ def design_model(params: Params, rho: float | None = None,
     n18 = loop.a.shape[0]
     c18 = np.zeros((len(MEASURED_STATES), n18))
     c18[np.arange(len(MEASURED_STATES)), list(MEASURED_STATES)] = 1.0
-    torque_var = np.asarray(params.lqg.joint_torque_noise_std, dtype=float) ** 2
+    torque_var = (params.lqg.noise_ratio
+                  * np.asarray(params.lqg.joint_torque_noise_std, dtype=float)) ** 2
     if excitation is not None and np.any(np.asarray(excitation) > 0):
         g18 = np.hstack([loop.b_arm, loop.b_base])
         w_cov = np.diag(np.concatenate([torque_var, np.asarray(excitation, dtype=float) ** 2]))
@@ -189,7 +191,10 @@ def kalman(a: np.ndarray, g: np.ndarray, c: np.ndarray, w_cov: np.ndarray,
     """Steady-state Kalman filter of x+ = a x + g w, y = c x + v by ``control.dlqe``:
     (P a-priori covariance, M current-estimator gain P c' (c P c' + V)^-1, L = a M the
     predictor's gain that dlqe returns)."""
-    big_l, p, _ = control.dlqe(a, g, c, w_cov, v_cov)
+    # the process noise as a covariance on the state, symmetrised: G W G' formed inside dlqe
+    # can miss its symmetry check by round-off when W's entries span many decades
+    gwg = g @ w_cov @ g.T
+    big_l, p, _ = control.dlqe(a, np.eye(a.shape[0]), c, (gwg + gwg.T) / 2, v_cov)
     p = np.asarray(p)
     m = np.linalg.solve(c @ p @ c.T + v_cov, c @ p).T
     return p, m, np.asarray(big_l)
@@ -302,7 +307,8 @@ def resolve_lqg(params: Params, trajectory: str | None = None) -> dict[str, Any]
     return {"lqg_controller": ctrl,
             "lqg_source": (f"discrete LQG (control.dlqe + control.dlqr, zoh at "
                            f"{1 / md.loop.ts:g} Hz) about the rest pose on the {md.mode} "
-                           f"deflection estimate, rho = {params.lqr.rho:g}, the motion's "
+                           f"deflection estimate, rho = {params.lqr.rho:g}, joint-torque "
+                           f"noise x {params.lqg.noise_ratio:g}, the motion's "
                            f"excitation of the base {_forces_text(excitation)}, closed-loop "
                            f"spectral radius {d.spectral_radius:.4f}")}
 
