@@ -167,8 +167,8 @@ def test_the_noise_ratio_scales_the_joint_torque_noise_and_nothing_else(params, 
     motion's base forces and the measurement noise as they are, and the filter's a-priori
     variance of every joint error and rate falls with it (the Riccati solution is monotone in
     the process noise)."""
-    from repro.identify.lqg_design import motion_excitation
     from repro.control.lqr_damper import STATE
+    from repro.identify.lqg_design import motion_excitation
 
     assert params.lqg.noise_ratio == 1.0  # base.toml's prior: the Coulomb torque at full size
     excitation = motion_excitation(params, "T1-fast")
