@@ -91,7 +91,13 @@ class LiveWindow:
 
 
 def _help() -> str:
-    from repro.loop.realtime import DEADLINE_FRACTION, LOST_AFTER_SAMPLES, SAFE_STOP_TIME
+    from repro.loop.realtime import (
+        DEADLINE_FRACTION,
+        DEGRADED_MISS_SHARE,
+        LOST_AFTER_SAMPLES,
+        SAFE_STOP_TIME,
+        max_consecutive_misses,
+    )
 
     return (
         "Run RUN (EXPERIMENT:LABEL, e.g. fig8:nn; EXPERIMENT may be a file) in real time: the "
@@ -102,7 +108,11 @@ def _help() -> str:
         "release) is not applied: the plant holds the previous one and counts a miss. A "
         f"controller that dies, or is silent for {LOST_AFTER_SAMPLES} samples, is lost: the "
         f"plant applies the safe torque for {SAFE_STOP_TIME:g} s and the run ends as "
-        "\"failed: controller lost\" (exit status 1).\n\n"
+        "\"failed: controller lost\" (exit status 1). A run whose misses exceed "
+        f"{DEGRADED_MISS_SHARE:.0%} of its samples, or that misses more than "
+        f"{max_consecutive_misses(64.0)} in a row at 64 Hz (a quarter of the platform's "
+        "shortest period), is stored and printed as \"degraded: N of M samples missed, K in "
+        "a row\" (exit status 1): it measured the machine, not the damper.\n\n"
         "The run is stored (always recomputed: it measures this machine) with the batch run's "
         "columns, the timing columns rt_* and a timing summary in its metadata; printed: p50, "
         "p99 and max of the controller's compute time, the measurement-to-torque latency and "
@@ -166,6 +176,6 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                f"{s['releases_after_deadline']}")
     click.echo(f"status {stored.status}{': ' + stored.reason if stored.reason else ''}")
     click.echo(f"stored {stored.path} (transport: {TRANSPORT})")
-    if stored.status == "failed":
+    if stored.status in ("failed", "degraded"):
         sys.exit(1)
 

@@ -16,9 +16,13 @@ from repro.cli import main
 from repro.loop.execute import execute_run, result_columns
 from repro.loop.realtime import (
     DEADLINE_FRACTION,
+    DEGRADED_MISS_SHARE,
     TIMING_COLUMNS,
     Faults,
     RealtimeSettings,
+    degraded_reason,
+    longest_miss_run,
+    max_consecutive_misses,
     run_realtime,
 )
 from repro.model.puma import ArmModel, gravity_torques
@@ -85,7 +89,10 @@ def test_a_late_torque_is_not_applied_the_previous_one_is_held():
     config = _config(duration=0.5, damper=f"{HERE / 'rt_dampers.py'}:SlowDamper")
     out = run_realtime(config, RealtimeSettings())
     r, timing = out.result, out.timing
-    assert r.status == "ok", r.reason
+    # 3 or more misses in 33 samples: over the 1 % share, so the run says so
+    assert r.status == "degraded", r.reason
+    assert r.reason.startswith(f"{out.summary['misses']} of {out.summary['samples']} samples "
+                               f"missed, {out.summary['longest_miss_run']} in a row"), r.reason
     miss = timing["rt_miss"].astype(bool)
     assert all(miss[k] for k in rt_dampers.SLOW_SAMPLES)
     assert out.summary["misses"] == int(miss.sum()) >= len(rt_dampers.SLOW_SAMPLES)
@@ -160,7 +167,11 @@ def test_a_dropped_or_duplicated_message_is_detected_by_its_counter(fault, count
     goes on."""
     out = run_realtime(_config(duration=0.5), SLOW, fault)
     s, timing = out.summary, out.timing
-    assert out.result.status == "ok", out.result.reason
+    # the run goes on; its status is what its misses make it (a drop is a miss: 1 of 33)
+    degraded = degraded_reason(s, out.result.params.simulation.sample_rate)
+    assert out.result.status == ("degraded" if degraded else "ok"), out.result.reason
+    if count in ("measurements_lost", "replies_lost"):
+        assert out.result.status == "degraded" and s["misses"] >= 1
     assert s[count] == 1
     others = {"measurements_lost", "measurements_duplicated", "replies_lost",
               "replies_duplicated"} - {count}
@@ -203,8 +214,12 @@ def test_cli_realtime(tmp_path):
         assert "Traceback" not in r.output
     r = runner.invoke(main, ["realtime", "fig8:kd0", "--duration", "0.3", "--live",
                              "--data-dir", str(tmp_path)], env={"DISPLAY": ""})
-    assert r.exit_code == 0, r.output
     assert "latency" in r.output and "misses" in r.output and "stored" in r.output
+    # ok with exit 0, or (a busy machine) degraded with exit 1 and the count said
+    if "status degraded: " in r.output:
+        assert r.exit_code == 1 and "samples missed" in r.output, r.output
+    else:
+        assert r.exit_code == 0 and "status ok" in r.output, r.output
 
 
 def test_terminal_status_and_live_viewer(tmp_path):
@@ -240,3 +255,49 @@ def test_a_controller_error_fails_the_run_with_its_reason_and_the_safe_torque():
         applied = (r.u[k - 1] if k else r.u[k]) if out.timing["rt_miss"][k] else np.clip(
             r.u_c[k] + r.u_d[k], -limit, limit)
         assert np.array_equal(r.u[k], applied), k
+
+
+# ---------------------------------------------------------------------------------------------
+# The status: degraded when the misses exceed their limits (no clock involved)
+
+
+def test_the_longest_run_of_misses_is_counted():
+    assert longest_miss_run(np.array([])) == 0
+    assert longest_miss_run(np.array([0, 0, 0])) == 0
+    assert longest_miss_run(np.array([1, 0, 1, 1, 1, 0, 1, 1])) == 3
+    assert longest_miss_run(np.array([1, 1, 1, 1])) == 4
+
+
+def test_consecutive_misses_a_quarter_of_the_shortest_period():
+    """4 Hz top mode: a quarter period is 62.5 ms, 4 samples at 64 Hz, 8 at 128 Hz."""
+    assert max_consecutive_misses(64.0) == 4
+    assert max_consecutive_misses(128.0) == 8
+    assert max_consecutive_misses(10.0) == 1  # never below one sample
+
+
+def _summary(misses: int, samples: int, row: int, plant: int = 0) -> dict:
+    return {"misses": misses, "samples": samples, "longest_miss_run": row,
+            "releases_after_deadline": plant}
+
+
+@pytest.mark.parametrize(("misses", "samples", "row", "degraded"), [
+    (0, 513, 0, False),
+    (5, 513, 1, False),     # 0.97 %: within 1 %
+    (5, 500, 2, False),     # exactly 1 %: the limit itself is allowed
+    (6, 500, 2, True),      # 1.2 %
+    (4, 513, 4, False),     # 4 in a row: a quarter period at 64 Hz, allowed
+    (5, 1000, 5, True),     # 0.5 %, but 5 in a row
+    (100, 513, 3, True),    # the issue's 20 % stored as "ok"
+])
+def test_a_run_is_degraded_past_the_share_or_the_run_of_misses(misses, samples, row, degraded):
+    assert DEGRADED_MISS_SHARE == 0.01
+    why = degraded_reason(_summary(misses, samples, row), 64.0)
+    assert bool(why) == degraded, why
+    if degraded:
+        assert why.startswith(f"{misses} of {samples} samples missed, {row} in a row")
+
+
+def test_the_plants_late_releases_are_said_apart():
+    why = degraded_reason(_summary(20, 100, 2, plant=7), 64.0)
+    assert "the plant released 7 after their ideal deadline" in why
+    assert "plant" not in degraded_reason(_summary(20, 100, 2), 64.0)

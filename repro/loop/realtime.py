@@ -17,7 +17,10 @@ Two processes:
 **Deadline.** The batch loop applies the torque computed from the measurement at t_k over
 [t_k, t_k+1) (zero-order hold, no computation delay). The real-time loop keeps that timing, so
 that batch and real time are the same run when nothing is late: the torque of sample k must
-reach the plant by its deadline ``t_k + DEADLINE_FRACTION Ts`` (wall clock); the plant then
+reach the plant by its deadline, ``DEADLINE_FRACTION Ts`` after the measurement's actual release
+(wall clock; the release is at ``t_k`` unless the plant itself is late, and a late plant does not
+shorten the controller's time: its late releases are counted apart,
+``releases_after_deadline``); the plant then
 integrates the step [t_k, t_k+1) with it, in the rest of the period, and releases sample k+1
 at t_k+1. A torque that arrives after its deadline is not applied: the plant holds the torque
 it applied over the previous sample (a zero-order hold that was not refreshed; before the first
@@ -75,9 +78,54 @@ LOST_AFTER_SAMPLES = 2
 #: arm neither falls nor is driven; the default) or "hold" (the last applied torque, held).
 SAFE_TORQUES = ("gravity", "hold")
 DEFAULT_SAFE_TORQUE = "gravity"
+#: s a silent controller's process is given to report its end before it is called stalled
+#: (a killed process dies only when the kernel next schedules it: on a busy machine, later
+#: than the two samples' silence); the plant waits at most this once, at the loss.
+ENDED_GRACE = 0.02
 #: s the plant runs on under the safe torque after the controller is lost (or to the run's
 #: end), so the record shows what the arm does while the fault is handled; then the run ends.
 SAFE_STOP_TIME = 0.5
+#: Share of a run's samples whose torque may miss its deadline before the run is "degraded"
+#: (issue 33 item 1's example): even if every held sample lost its damping outright, 1 % of
+#: the samples moves a vibration reading by less than the contest's seed spread of a reading
+#: (about 2-4 %, issue 32), so below it a run still measures the damper, above it the machine.
+DEGRADED_MISS_SHARE = 0.01
+#: Hz, the platform's highest mode on the paper's plant (3.5-4 Hz, `repro resonance`; the
+#: 2.5-4 Hz band of base.toml's lqr.deflection_rate_scale), rounded up.
+PLATFORM_TOP_MODE = 4.0
+
+
+def max_consecutive_misses(sample_rate: float) -> int:
+    """The longest run of consecutive misses a run may hold and stay "ok": a quarter of the
+    platform's shortest period (:data:`PLATFORM_TOP_MODE`) in samples, 4 at 64 Hz. A torque
+    held longer lags the mode it damps by more than 90 degrees: damping turned into stiffness,
+    and past 180 degrees into excitation."""
+    return max(1, math.floor(sample_rate / (4.0 * PLATFORM_TOP_MODE)))
+
+
+def longest_miss_run(miss: np.ndarray) -> int:
+    """The longest run of consecutive 1s (misses) in ``miss`` (0/1 per sample)."""
+    best = run = 0
+    for x in np.asarray(miss) > 0:
+        run = run + 1 if x else 0
+        best = max(best, run)
+    return best
+
+
+def degraded_reason(summary: Mapping[str, Any], sample_rate: float) -> str:
+    """"N of M samples missed, K in a row" when the misses exceed :data:`DEGRADED_MISS_SHARE`
+    of the samples or their longest run exceeds :func:`max_consecutive_misses`; "" otherwise.
+    The plant's own late releases are said apart (their misses are the machine's, not the
+    controller's)."""
+    n, total = summary["misses"], summary["samples"]
+    row = summary["longest_miss_run"]
+    if n <= DEGRADED_MISS_SHARE * total and row <= max_consecutive_misses(sample_rate):
+        return ""
+    plant = summary.get("releases_after_deadline", 0)
+    late = f"; the plant released {plant} after their ideal deadline" if plant else ""
+    return (f"{n} of {total} samples missed, {row} in a row (more than "
+            f"{DEGRADED_MISS_SHARE:.0%} of the samples or "
+            f"{max_consecutive_misses(sample_rate)} in a row){late}")
 #: s the plant waits for the controller process to start (spawn, imports, building the damper
 #: and the trajectory) and say hello: generous, a loaded machine takes seconds.
 STARTUP_TIMEOUT = 120.0
@@ -169,7 +217,8 @@ TIMING_COLUMNS = {name: unit for name, unit, _ in TIMING_SIGNALS}
 @dataclass
 class RealtimeResult:
     """A real-time run: the batch loop's result (:class:`repro.loop.simulate.ClosedLoopResult`,
-    ``status`` "failed" with the reason when the controller was lost), the timing columns of
+    ``status`` "failed" with the reason when the controller was lost, "degraded" when its misses
+    exceed :func:`degraded_reason`'s limits), the timing columns of
     :data:`TIMING_COLUMNS` (each (N+1,)) and their summary (:func:`timing_summary`)."""
 
     result: Any
@@ -195,6 +244,7 @@ def timing_summary(timing: Mapping[str, np.ndarray], counts: Mapping[str, Any]
             "latency_s": _percentiles(np.asarray(timing["rt_latency"])),
             "release_jitter_s": _percentiles(np.asarray(timing["rt_release_jitter"])),
             "misses": int(np.nansum(timing["rt_miss"])),
+            "longest_miss_run": longest_miss_run(np.nan_to_num(timing["rt_miss"])),
             "safe_samples": int(np.nansum(timing["rt_safe"])),
             **dict(counts)}
 
@@ -371,6 +421,16 @@ class _Controller:
         """None while the process runs, else its exit code (-N: killed by signal N)."""
         return self._popen.poll()
 
+    def ended_within(self, seconds: float) -> int | None:
+        """The exit code if the process ends within ``seconds``, else None: a process killed
+        a moment ago on a busy machine dies only once the kernel schedules it."""
+        import subprocess
+
+        try:
+            return self._popen.wait(timeout=seconds)
+        except subprocess.TimeoutExpired:
+            return None
+
     def stderr_tail(self, chars: int = 300) -> str:
         """The end of what the process wrote on stderr, on one line."""
         try:
@@ -474,8 +534,8 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     counts = {"late_replies": 0, "never_answered": 0, "measurements_lost": 0,
               "measurements_duplicated": 0, "replies_lost": 0, "replies_duplicated": 0,
               "controller_skipped": 0, "measurements_undeliverable": 0,
-              # the plant's own lateness: samples released after their deadline had passed
-              # (their misses are the plant's, not the controller's)
+              # the plant's own lateness: samples released after their ideal deadline had
+              # passed (the controller's deadline then runs from the late release)
               "releases_after_deadline": 0}
     events: list[str] = []
     period_ns = int(round(ts * settings.time_scale * 1e9))
@@ -587,9 +647,9 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                         except zmq.Again:
                             counts["measurements_undeliverable"] += 1
                 timing["rt_release_jitter"][k] = (release_ns[k] - ideal) * _NS
-                due = ideal + deadline_ns
-                if release_ns[k] >= due:
-                    counts["releases_after_deadline"] += 1
+                if release_ns[k] >= ideal + deadline_ns:
+                    counts["releases_after_deadline"] += 1  # the plant late, not the controller
+                due = release_ns[k] + deadline_ns  # the controller's time from the release
                 while not on_time and not state["failed"] and not answered[k]:
                     if sock.poll(0):  # waiting already: read it, its arrival is its send time
                         on_time = handle(sock.recv_multipart(), None, k, due)
@@ -609,8 +669,11 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                         _lose(state, k, t, f"controller lost: its process ended (exit code "
                               f"{proc.exitcode}) at t = {t:.4f} s", safe_samples, events)
                     elif silent >= settings.lost_after_samples and k >= 1:
-                        _lose(state, k, t, f"controller lost: no message for "
-                              f"{settings.lost_after_samples} samples at t = {t:.4f} s",
+                        # silent: gone (a kill not yet reaped) or stalled; tell them apart
+                        code = proc.ended_within(ENDED_GRACE)
+                        what = (f"its process ended (exit code {code})" if code is not None
+                                else f"no message for {settings.lost_after_samples} samples")
+                        _lose(state, k, t, f"controller lost: {what} at t = {t:.4f} s",
                               safe_samples, events)
             if state["lost_at"] is not None:
                 timing["rt_safe"][k] = 1.0
@@ -654,10 +717,20 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
         m[measured:], m_dot[measured:] = 0.0, 0.0
         delta_hat[measured:] = delta_dot_hat[measured:] = 0.0
     notes = tuple(sensors.saturation(log.t[:measured], m[:measured], m_dot[:measured]))
+    cut = {name: col[:n] for name, col in timing.items()}
+    counts.update({"samples": n, "deadline_s": settings.deadline_fraction * ts,
+                   "sample_time_s": ts, "time_scale": settings.time_scale,
+                   "safe_torque": settings.safe_torque, "transport": TRANSPORT,
+                   "controller_lost_at_s": (None if state["lost_at"] is None
+                                            else float(state["lost_at"]))})
+    summary = timing_summary(cut, counts)
+    degraded = degraded_reason(summary, params.simulation.sample_rate)
     if state["failed"] or state["lost_at"] is not None:
         status, reason = "failed", "; ".join([state["failed"] or "controller lost", *notes])
     elif unstable:
         status, reason = "unstable", "; ".join([state["reason"], *notes])
+    elif degraded:
+        status, reason = "degraded", "; ".join([degraded, *notes])
     else:
         status, reason = "ok", "; ".join(notes)
     result = ClosedLoopResult(
@@ -667,13 +740,7 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
         damper_state={key: v[:n] for key, v in damper_log.items()},
         compute_time=timing["rt_compute_time"][:n].copy(), status=status, reason=reason,
         stop_time=float(log.t[-1]), params=params, warnings=notes)
-    cut = {name: col[:n] for name, col in timing.items()}
-    counts.update({"samples": n, "deadline_s": settings.deadline_fraction * ts,
-                   "sample_time_s": ts, "time_scale": settings.time_scale,
-                   "safe_torque": settings.safe_torque, "transport": TRANSPORT,
-                   "controller_lost_at_s": (None if state["lost_at"] is None
-                                            else float(state["lost_at"]))})
-    return RealtimeResult(result, cut, timing_summary(cut, counts), settings, events)
+    return RealtimeResult(result, cut, summary, settings, events)
 
 
 def _lose(state: dict[str, Any], k: int, t: float, why: str, safe_samples: int,

@@ -4,7 +4,8 @@ A run is stored as ``<root>/<key>.parquet`` with a time column ``t`` and one flo
 signal of :data:`SIGNALS` (the one place listing signal names and units). Reading it needs
 nothing but ``pandas.read_parquet(path)``. The Parquet schema metadata holds, under the key
 ``repro`` as JSON (see :func:`load`): the full resolved config, its hash, the code version, the
-run status ("ok" / "unstable" / "failed") with its reason and time, the wall time, package
+run status ("ok" / "unstable" / "failed"; "degraded" for a real-time run that missed its
+deadlines too often) with its reason and time, the wall time, package
 versions and the git commit; every column also carries its unit in its field metadata.
 
 Caching: the key combines :func:`config_hash` (the config's content) with :func:`code_version`
@@ -59,7 +60,7 @@ CHECKSUM_COVERS = ("sha256 of each column's values as little-endian float64 byte
                    "and of the canonical JSON (sorted keys, no spaces) of the whole metadata "
                    "but this digest ('metadata')")
 #: Allowed run statuses.
-STATUSES = ("ok", "unstable", "failed")
+STATUSES = ("ok", "unstable", "failed", "degraded")
 
 
 def _signal_table() -> list[tuple[str, str, str]]:
@@ -266,7 +267,8 @@ class StoredRun:
 
     @property
     def status(self) -> str:
-        """"ok", "unstable" or "failed" (:data:`STATUSES`)."""
+        """"ok", "unstable", "failed" or, for a real-time run whose deadlines were missed too
+        often, "degraded" (:data:`STATUSES`)."""
         return self.metadata.get("status", "ok")
 
     @property
