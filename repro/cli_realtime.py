@@ -96,7 +96,6 @@ def _help() -> str:
         DEGRADED_MISS_SHARE,
         LOST_AFTER_SAMPLES,
         SAFE_STOP_TIME,
-        max_consecutive_misses,
     )
 
     return (
@@ -109,10 +108,11 @@ def _help() -> str:
         f"controller that dies, or is silent for {LOST_AFTER_SAMPLES} samples, is lost: the "
         f"plant applies the safe torque for {SAFE_STOP_TIME:g} s and the run ends as "
         "\"failed: controller lost\" (exit status 1). A run whose misses exceed "
-        f"{DEGRADED_MISS_SHARE:.0%} of its samples, or that misses more than "
-        f"{max_consecutive_misses(64.0)} in a row at 64 Hz (a quarter of the platform's "
-        "shortest period), is stored and printed as \"degraded: N of M samples missed, K in "
-        "a row\" (exit status 1): it measured the machine, not the damper.\n\n"
+        f"{DEGRADED_MISS_SHARE:.0%} of its samples, or that misses more than a quarter of "
+        "the platform's shortest period in a row (its highest mode at the start pose: 4 "
+        "samples at 64 Hz at rest), is stored and printed as "
+        "\"degraded: N of M samples missed, K in a row\" (exit status 1): it measured the "
+        "machine, not the damper.\n\n"
         "The run is stored (always recomputed: it measures this machine) with the batch run's "
         "columns, the timing columns rt_* and a timing summary in its metadata; printed: p50, "
         "p99 and max of the controller's compute time, the measurement-to-torque latency and "

@@ -168,7 +168,7 @@ def test_a_dropped_or_duplicated_message_is_detected_by_its_counter(fault, count
     out = run_realtime(_config(duration=0.5), SLOW, fault)
     s, timing = out.summary, out.timing
     # the run goes on; its status is what its misses make it (a drop is a miss: 1 of 33)
-    degraded = degraded_reason(s, out.result.params.simulation.sample_rate)
+    degraded = degraded_reason(s, out.result.params.simulation.sample_rate, 3.95)
     assert out.result.status == ("degraded" if degraded else "ok"), out.result.reason
     if count in ("measurements_lost", "replies_lost"):
         assert out.result.status == "degraded" and s["misses"] >= 1
@@ -269,10 +269,19 @@ def test_the_longest_run_of_misses_is_counted():
 
 
 def test_consecutive_misses_a_quarter_of_the_shortest_period():
-    """4 Hz top mode: a quarter period is 62.5 ms, 4 samples at 64 Hz, 8 at 128 Hz."""
-    assert max_consecutive_misses(64.0) == 4
-    assert max_consecutive_misses(128.0) == 8
-    assert max_consecutive_misses(10.0) == 1  # never below one sample
+    """The top mode at rest (3.95 Hz, as repro resonance identifies it, base.toml's
+    trajectories.shaper_frequencies): a quarter period is 63 ms, 4 samples at 64 Hz, 8 at
+    128 Hz; at exactly 4 Hz 4 samples still fit (62.5 ms = 4 Ts), above not."""
+    from repro.model.plant import build_tree, natural_frequencies
+
+    params = load_experiment("fig8").params
+    top = float(np.max(natural_frequencies(build_tree(params), np.zeros(6))[0]))
+    assert top == pytest.approx(max(params.trajectories.shaper_frequencies), abs=0.01)
+    assert max_consecutive_misses(64.0, top) == 4
+    assert max_consecutive_misses(128.0, top) == 8
+    assert max_consecutive_misses(64.0, 4.0) == 4
+    assert max_consecutive_misses(64.0, 4.1) == 3
+    assert max_consecutive_misses(10.0, top) == 1  # never below one sample
 
 
 def _summary(misses: int, samples: int, row: int, plant: int = 0) -> dict:
@@ -291,13 +300,13 @@ def _summary(misses: int, samples: int, row: int, plant: int = 0) -> dict:
 ])
 def test_a_run_is_degraded_past_the_share_or_the_run_of_misses(misses, samples, row, degraded):
     assert DEGRADED_MISS_SHARE == 0.01
-    why = degraded_reason(_summary(misses, samples, row), 64.0)
+    why = degraded_reason(_summary(misses, samples, row), 64.0, 3.95)
     assert bool(why) == degraded, why
     if degraded:
         assert why.startswith(f"{misses} of {samples} samples missed, {row} in a row")
 
 
 def test_the_plants_late_releases_are_said_apart():
-    why = degraded_reason(_summary(20, 100, 2, plant=7), 64.0)
+    why = degraded_reason(_summary(20, 100, 2, plant=7), 64.0, 3.95)
     assert "the plant released 7 after their ideal deadline" in why
-    assert "plant" not in degraded_reason(_summary(20, 100, 2), 64.0)
+    assert "plant" not in degraded_reason(_summary(20, 100, 2), 64.0, 3.95)

@@ -63,7 +63,7 @@ from typing import Any
 
 import numpy as np
 
-from repro.model.plant import N_BASE
+from repro.model.plant import N_BASE, natural_frequencies
 from repro.model.signals import TIMING_SIGNALS
 
 #: Fraction of the sample period Ts after a sample's release by which its torque must arrive.
@@ -90,17 +90,16 @@ SAFE_STOP_TIME = 0.5
 #: the samples moves a vibration reading by less than the contest's seed spread of a reading
 #: (about 2-4 %, issue 32), so below it a run still measures the damper, above it the machine.
 DEGRADED_MISS_SHARE = 0.01
-#: Hz, the platform's highest mode on the paper's plant (3.5-4 Hz, `repro resonance`; the
-#: 2.5-4 Hz band of base.toml's lqr.deflection_rate_scale), rounded up.
-PLATFORM_TOP_MODE = 4.0
 
 
-def max_consecutive_misses(sample_rate: float) -> int:
+def max_consecutive_misses(sample_rate: float, top_mode: float) -> int:
     """The longest run of consecutive misses a run may hold and stay "ok": a quarter of the
-    platform's shortest period (:data:`PLATFORM_TOP_MODE`) in samples, 4 at 64 Hz. A torque
-    held longer lags the mode it damps by more than 90 degrees: damping turned into stiffness,
-    and past 180 degrees into excitation."""
-    return max(1, math.floor(sample_rate / (4.0 * PLATFORM_TOP_MODE)))
+    platform's shortest period in samples (``top_mode`` Hz, its highest mode at the run's
+    start pose, :func:`repro.model.plant.natural_frequencies`: 3.95 Hz at rest, as
+    ``repro resonance`` identifies it, gives 4 at 64 Hz). A torque held longer lags the mode
+    it damps by more than 90 degrees: damping turned into stiffness, and past 180 degrees into
+    excitation."""
+    return max(1, math.floor(sample_rate / (4.0 * top_mode)))
 
 
 def longest_miss_run(miss: np.ndarray) -> int:
@@ -112,20 +111,21 @@ def longest_miss_run(miss: np.ndarray) -> int:
     return best
 
 
-def degraded_reason(summary: Mapping[str, Any], sample_rate: float) -> str:
+def degraded_reason(summary: Mapping[str, Any], sample_rate: float, top_mode: float) -> str:
     """"N of M samples missed, K in a row" when the misses exceed :data:`DEGRADED_MISS_SHARE`
     of the samples or their longest run exceeds :func:`max_consecutive_misses`; "" otherwise.
     The plant's own late releases are said apart (their misses are the machine's, not the
     controller's)."""
     n, total = summary["misses"], summary["samples"]
     row = summary["longest_miss_run"]
-    if n <= DEGRADED_MISS_SHARE * total and row <= max_consecutive_misses(sample_rate):
+    limit = max_consecutive_misses(sample_rate, top_mode)
+    if n <= DEGRADED_MISS_SHARE * total and row <= limit:
         return ""
     plant = summary.get("releases_after_deadline", 0)
     late = f"; the plant released {plant} after their ideal deadline" if plant else ""
     return (f"{n} of {total} samples missed, {row} in a row (more than "
             f"{DEGRADED_MISS_SHARE:.0%} of the samples or "
-            f"{max_consecutive_misses(sample_rate)} in a row){late}")
+            f"{limit} in a row){late}")
 #: s the plant waits for the controller process to start (spawn, imports, building the damper
 #: and the trajectory) and say hello: generous, a loaded machine takes seconds.
 STARTUP_TIMEOUT = 120.0
@@ -515,6 +515,9 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     q0 = closed_loop_equilibrium(plant.tree, model_ct, ref0)
     rest_torque = model_ct.step(_measurement(q0), ref0)  # holds q0: the hold before sample 0
     delta0 = q0[:N_BASE].tolist()
+    # Hz, the platform's highest mode at the start pose: the degraded status's limit on misses
+    # in a row (set up before the clock starts)
+    top_mode = float(np.max(natural_frequencies(plant.tree, q0[N_BASE:])[0]))
     theta_des_lists = theta_des.tolist()
     bound_delta = params.simulation.unstable_deflection.tolist()
     bound_error = params.simulation.unstable_joint_error
@@ -724,7 +727,7 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                    "controller_lost_at_s": (None if state["lost_at"] is None
                                             else float(state["lost_at"]))})
     summary = timing_summary(cut, counts)
-    degraded = degraded_reason(summary, params.simulation.sample_rate)
+    degraded = degraded_reason(summary, params.simulation.sample_rate, top_mode)
     if state["failed"] or state["lost_at"] is not None:
         status, reason = "failed", "; ".join([state["failed"] or "controller lost", *notes])
     elif unstable:
