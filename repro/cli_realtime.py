@@ -90,6 +90,27 @@ class LiveWindow:
             pass
 
 
+#: The numbers printed for the batch run beside the real-time run's (issue 33 item 1): the
+#: contest's vibration and tracking error (repro.analysis.metric_registry).
+COMPARED = ("residual_vibration", "dynamic_error")
+
+
+def _beside_batch(config: dict[str, Any], stored: Any, store: Any) -> list[dict[str, str]]:
+    """:data:`COMPARED` of the batch run of ``config`` (from the store, or computed and stored
+    now) beside the real-time run's, and their difference."""
+    from repro.analysis.metric_registry import paired_rows
+    from repro.runs.executors import run_points
+
+    batch = run_points({"batch": config}, store).runs["batch"]
+
+    def cell(x: float) -> str:
+        return "n/a" if x != x else f"{x:.4g}"
+
+    return [{"metric": r["metric"], "batch": cell(r["first"]), "real time": cell(r["second"]),
+             "difference": cell(r["difference"])}
+            for r in paired_rows(COMPARED, batch, stored)]
+
+
 def _help() -> str:
     from repro.loop.realtime import (
         DEADLINE_FRACTION,
@@ -116,7 +137,9 @@ def _help() -> str:
         "The run is stored (always recomputed: it measures this machine) with the batch run's "
         "columns, the timing columns rt_* and a timing summary in its metadata; printed: p50, "
         "p99 and max of the controller's compute time, the measurement-to-torque latency and "
-        "the release jitter (ms), and the counts (misses, messages lost or duplicated).")
+        "the release jitter (ms), the counts (misses, messages lost or duplicated), and the "
+        "batch run's residual vibration and dynamic error beside the real-time run's with "
+        "their difference (the batch run from the store, or computed and stored).")
 
 
 @click.command("realtime", help=_help(), short_help="A run with the controller in its own "
@@ -174,6 +197,8 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                f"{s['measurements_duplicated'] + s['replies_duplicated']}, safe samples "
                f"{s['safe_samples']}, releases after their deadline (the plant late) "
                f"{s['releases_after_deadline']}")
+    click.echo(format_table(_beside_batch(config, stored, store),
+                            ["metric", "batch", "real time", "difference"]))
     click.echo(f"status {stored.status}{': ' + stored.reason if stored.reason else ''}")
     click.echo(f"stored {stored.path} (transport: {TRANSPORT})")
     if stored.status in ("failed", "degraded"):

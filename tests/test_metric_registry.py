@@ -315,3 +315,26 @@ def test_an_nn_claim_says_how_many_seeds():
     three = {"fig8": {**one["fig8"], "nn.s1": one["fig8"]["nn"], "nn.s2": one["fig8"]["nn"]}}
     for r in evaluate_claims(claims, three):
         assert "median of 3 seeds" in r.measured() or "3 seeds" in r.measured(), r.id
+
+
+def test_paired_rows_put_two_runs_side_by_side(runs):
+    """The real-time summary's table (issue 33): each metric of both runs in its shown unit and
+    their difference second - first; a run itself gives 0; a failed run gives NaN, an
+    unstable one too, and a degraded real-time run still has its numbers."""
+    keys = ("residual_vibration", "dynamic_error")
+    a, b = runs["none"], runs["nn"]
+    rows = reg.paired_rows(keys, a, b)
+    assert [r["metric"] for r in rows] == [reg.label(k) for k in keys]
+    for key, row in zip(keys, rows, strict=True):
+        m = reg.metric(key)
+        assert row["first"] == pytest.approx(m.factor * reg.measure(key, a), rel=1e-12)
+        assert row["second"] == pytest.approx(m.factor * reg.measure(key, b), rel=1e-12)
+        assert row["difference"] == pytest.approx(row["second"] - row["first"], rel=1e-12)
+    assert all(r["difference"] == 0.0 for r in reg.paired_rows(keys, a, a))
+    assert reg.paired_rows(keys, a, b)[0]["difference"] < 0  # the NN's run vibrates less
+    for status in ("failed", "unstable"):
+        bad = b.replaced(status=status, reason="test")
+        assert all(math.isnan(r["second"]) and math.isnan(r["difference"])
+                   for r in reg.paired_rows(keys, a, bad))
+    degraded = b.replaced(status="degraded", reason="test")
+    assert reg.paired_rows(keys, a, degraded) == rows

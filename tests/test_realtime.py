@@ -220,6 +220,15 @@ def test_cli_realtime(tmp_path):
         assert r.exit_code == 1 and "samples missed" in r.output, r.output
     else:
         assert r.exit_code == 0 and "status ok" in r.output, r.output
+    # the batch run beside it: the same numbers where no sample missed (bit-identical runs);
+    # 0.3 s ends before the motion does, so the residual window is empty: n/a, not a number
+    assert "batch" in r.output and "real time" in r.output and "difference" in r.output
+    error = next(line for line in r.output.splitlines() if line.startswith("dynamic joint"))
+    vibration = next(line for line in r.output.splitlines() if line.startswith("residual vib"))
+    assert vibration.split()[-3:] == ["n/a", "n/a", "n/a"], vibration
+    if "misses 0," in r.output:
+        batch, realtime, difference = error.split()[-3:]
+        assert batch == realtime and float(difference) == 0.0, error
 
 
 def test_terminal_status_and_live_viewer(tmp_path):

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from repro.analysis import metrics as mt
 from repro.runs.store import StoredRun
@@ -292,6 +293,30 @@ def measure(key: str, run: StoredRun) -> float:
         raise ValueError(f"metric {key!r} has no fixed window: it is computed where its "
                          f"window is known ({m.shown_by})")
     return m.compute(run)
+
+
+def paired_rows(keys: tuple[str, ...], first: StoredRun, second: StoredRun
+                ) -> list[dict[str, Any]]:
+    """The metrics ``keys`` of two runs of one config side by side (e.g. a batch run and the
+    same config in real time, issue 33): per metric its label and both values and their
+    difference ``second - first`` in the shown unit (NaN where a run has no value: not "ok"
+    or "degraded", or the metric's window is empty)."""
+    rows = []
+    for key in keys:
+        m = metric(key)
+        a, b = (_value_or_nan(key, r) for r in (first, second))
+        rows.append({"metric": m.label(), "first": m.factor * a, "second": m.factor * b,
+                     "difference": m.factor * (b - a)})
+    return rows
+
+
+def _value_or_nan(key: str, run: StoredRun) -> float:
+    if run.status not in ("ok", "degraded") or not len(run.t):
+        return math.nan
+    try:
+        return float(measure(key, run))
+    except (ValueError, IndexError):  # an empty window (the motion not over by the run's end)
+        return math.nan
 
 
 def seeds_text(n: int) -> str:
