@@ -95,13 +95,14 @@ class LiveWindow:
 COMPARED = ("residual_vibration", "dynamic_error")
 
 
-def _beside_batch(config: dict[str, Any], stored: Any, store: Any) -> list[dict[str, str]]:
+def _beside_batch(config: dict[str, Any], stored: Any, store: Any, label: str
+                  ) -> list[dict[str, str]]:
     """:data:`COMPARED` of the batch run of ``config`` (from the store, or computed and stored
     now) beside the real-time run's, and their difference."""
     from repro.analysis.metric_registry import paired_rows
     from repro.runs.executors import run_points
 
-    batch = run_points({"batch": config}, store).runs["batch"]
+    batch = run_points({label: config}, store).runs[label]
 
     def cell(x: float) -> str:
         return "n/a" if x != x else f"{x:.4g}"
@@ -197,7 +198,7 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                f"{s['measurements_duplicated'] + s['replies_duplicated']}, safe samples "
                f"{s['safe_samples']}, releases after their deadline (the plant late) "
                f"{s['releases_after_deadline']}")
-    click.echo(format_table(_beside_batch(config, stored, store),
+    click.echo(format_table(_beside_batch(config, stored, store, label),
                             ["metric", "batch", "real time", "difference"]))
     click.echo(f"status {stored.status}{': ' + stored.reason if stored.reason else ''}")
     click.echo(f"stored {stored.path} (transport: {TRANSPORT})")

@@ -185,12 +185,16 @@ def test_a_dropped_or_duplicated_message_is_detected_by_its_counter(fault, count
 
 def test_a_realtime_run_is_stored_under_its_own_key(tmp_path):
     """The store keeps the batch columns plus the timing columns, the summary in the
-    metadata, under a key that is not the batch run's; the checksum is verified on read."""
+    metadata, under a key that is not the batch run's; the checksum is verified on read. A
+    second run of the same config is a record of its own: the first is kept, both listed."""
     store = RunStore(tmp_path)
     config = _config(damper="none", duration=0.3)
     stored, out = run_realtime_stored(config, store, SLOW, label="fig8:nn")
-    assert store.key_for(realtime_config(config, SLOW)) == stored.key != store.key_for(config)
-    again = store.get(realtime_config(config, SLOW))
+    started = stored.metadata["config"]["realtime"]["started"]
+    rt = realtime_config(config, SLOW, started)
+    assert store.key_for(rt) == stored.key != store.key_for(config)
+    assert stored.metadata["label"] == f"fig8:nn (realtime {started})"
+    again = store.get(rt)
     assert again is not None
     frame = again.to_pandas()
     assert set(TIMING_COLUMNS) <= set(frame.columns) and all(c in SIGNALS for c in frame)
@@ -199,6 +203,11 @@ def test_a_realtime_run_is_stored_under_its_own_key(tmp_path):
     assert set(summary["latency_s"]) == {"p50", "p99", "max"}
     assert again.metadata["config"]["realtime"]["transport"].startswith("zeromq")
     assert store.get(config) is None  # never mistaken for the batch run
+    second, _ = run_realtime_stored(config, store, SLOW, label="fig8:nn")
+    assert second.key != stored.key and store.get(rt) is not None  # the first one kept
+    listed = {r.key: r.label for r in store.list_runs()}
+    assert listed[stored.key] != listed[second.key]  # each listed with its own start
+    assert all(listed[k].startswith("fig8:nn (realtime 20") for k in (stored.key, second.key))
 
 
 def test_cli_realtime(tmp_path):

@@ -4,8 +4,11 @@
 (:func:`repro.loop.realtime.run_realtime`) runs it; the store keeps it as one Parquet file with
 the batch run's columns plus the timing columns (:data:`repro.model.signals.TIMING_SIGNALS`)
 and the timing summary in its metadata (``facts["realtime"]``). Its config is the batch run's
-with a ``realtime`` entry (the pacing and fault settings), so its key differs from the batch
-run's: a real-time run is never read as the batch run of the same configuration.
+with a ``realtime`` entry (the pacing and fault settings, and the run's start time), so its key
+differs from the batch run's: a real-time run is never read as the batch run of the same
+configuration. The start time (UTC, to the microsecond) makes every real-time run a record of its
+own (issue 33 item 5): a second run of the same configuration, or a killed one, never replaces
+an earlier one, and ``repro runs`` lists each with its start.
 """
 
 from __future__ import annotations
@@ -58,10 +61,18 @@ def resolve_run_name(name: str, duration: float | None, store: RunStore
     return f"{exp.name}:{label}", run_config(exp, spec, stored_signs(store))
 
 
-def realtime_config(config: Mapping[str, Any], settings: RealtimeSettings) -> dict[str, Any]:
-    """The batch ``config`` with its ``realtime`` entry: the config a real-time run is stored
-    under."""
-    return {**config, "realtime": settings.to_dict()}
+def realtime_config(config: Mapping[str, Any], settings: RealtimeSettings,
+                    started: str) -> dict[str, Any]:
+    """The batch ``config`` with its ``realtime`` entry (``settings`` and ``started``, the run's
+    start, UTC ISO 8601): the config a real-time run is stored under."""
+    return {**config, "realtime": {**settings.to_dict(), "started": started}}
+
+
+def start_time() -> str:
+    """Now, UTC, ISO 8601 to the microsecond: a real-time run's ``started``."""
+    from datetime import UTC, datetime
+
+    return datetime.now(UTC).isoformat(timespec="microseconds")
 
 
 def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
@@ -74,6 +85,8 @@ def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
 
     settings = settings if settings is not None else RealtimeSettings()
     batch = {k: v for k, v in config.items() if k != "realtime"}
+    started = start_time()
+    name = f"{label} (realtime {started})" if label else f"realtime {started}"
     start = time.perf_counter()
     try:
         out = run_realtime(batch, settings, faults, observer)
@@ -81,18 +94,18 @@ def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
         raise  # nothing ran: the caller says so, nothing is stored
     except Exception as e:  # noqa: BLE001 - as a batch run: stored as failed with the reason
         reason = " ".join(f"{type(e).__name__}: {e}".split())
-        stored = store.put_run(realtime_config(batch, settings), {"t": []}, status="failed",
-                               reason=reason, wall_time=time.perf_counter() - start,
-                               label=f"{label} (realtime)" if label else "realtime")
+        stored = store.put_run(realtime_config(batch, settings, started), {"t": []},
+                               status="failed", reason=reason,
+                               wall_time=time.perf_counter() - start, label=name)
         raise RealtimeRunFailed(reason, stored) from e
     wall = time.perf_counter() - start
     columns = {**result_columns(out.result), **out.timing}
     facts = {**run_facts(out.result), "realtime": out.summary}
     if out.events:
         facts["realtime_events"] = list(out.events)
-    stored = store.put_run(realtime_config(batch, settings), columns, status=out.result.status,
-                           reason=out.result.reason, wall_time=wall,
-                           label=f"{label} (realtime)" if label else "realtime", facts=facts)
+    stored = store.put_run(realtime_config(batch, settings, started), columns,
+                           status=out.result.status, reason=out.result.reason, wall_time=wall,
+                           label=name, facts=facts)
     return stored, out
 
 
