@@ -90,6 +90,9 @@ class LiveWindow:
             pass
 
 
+#: s a --load process runs past the run's own duration (the set-up before the clock starts:
+#: spawning the controller, building the plant), after which it stops by itself.
+LOAD_MARGIN = 5.0
 #: The numbers printed for the batch run beside the real-time run's (issue 33 item 1): the
 #: contest's vibration and tracking error (repro.analysis.metric_registry).
 COMPARED = ("residual_vibration", "dynamic_error")
@@ -155,9 +158,13 @@ def _help() -> str:
               show_default=True,
               help="What the plant applies when the controller is lost: the controller "
                    "model's gravity torque at the measured joints, or the last torque held.")
+@click.option("--load", "load", type=click.IntRange(0, 64), default=0, show_default=True,
+              help="Run N CPU-bound processes beside the loop for the run's duration (each "
+                   "stops by itself at the run's end plus 5 s, or when this command ends): "
+                   "a measurement under a stated load. The run's facts record N.")
 @data_dir_option("The run store.")
 @friendly_errors
-def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
+def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str, load: int,
                  data_dir: Path) -> None:
     """The command's help is :func:`_help` (its numbers come from repro.loop.realtime)."""
     from repro.loop.realtime import TRANSPORT, ControllerLost, RealtimeSettings
@@ -180,9 +187,13 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
         observer = LiveWindow() if has_display() else TerminalStatus()
     click.echo(f"{label}: {config['run']['duration']:g} s in real time at "
                f"{config['params']['simulation']['sample_rate']:g} Hz ...", err=True)
+    from repro.loop.load import CpuLoad
+
+    seconds = float(config["run"]["duration"]) * settings.time_scale + LOAD_MARGIN
     try:
-        stored, out = run_realtime_stored(config, store, settings, label=label,
-                                          observer=observer)
+        with CpuLoad(load, seconds):
+            stored, out = run_realtime_stored(config, store, settings, label=label,
+                                              observer=observer, load=load)
     except (ControllerLost, RealtimeRunFailed) as e:
         click.echo(f"error: {e}", err=True)
         sys.exit(1)
@@ -191,6 +202,8 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
             observer.close()
     s = out.summary
     click.echo(format_table(timing_rows(s), ["quantity", "p50", "p99", "max"]) + "  (ms)")
+    if load:
+        click.echo(f"load: {load} CPU-bound processes beside the loop")
     click.echo(f"samples {s['samples']}, deadline {s['deadline_s'] * 1e3:.2f} ms after "
                f"release, misses {s['misses']}, late replies {s['late_replies']}, never "
                f"answered {s['never_answered']}, messages lost "

@@ -28,7 +28,7 @@ from repro.loop.realtime import (
 from repro.model.puma import ArmModel, gravity_torques
 from repro.runs.experiment import load_experiment, run_config
 from repro.runs.realtime import realtime_config, run_realtime_stored
-from repro.runs.store import SIGNALS, RunStore
+from repro.runs.store import SIGNALS, RunStore, load
 
 #: timing tests (the real-time loop is paced by the wall clock):
 #: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
@@ -328,3 +328,40 @@ def test_the_plants_late_releases_are_said_apart():
     why = degraded_reason(_summary(20, 100, 2, plant=7), 64.0, 3.95)
     assert "the plant released 7 after their ideal deadline" in why
     assert "plant" not in degraded_reason(_summary(20, 100, 2), 64.0, 3.95)
+
+
+# ---------------------------------------------------------------------------------------------
+# The stated load beside a run (repro realtime --load N)
+
+
+def test_a_load_runs_its_processes_and_ends_them():
+    import time
+
+    from repro.loop.load import CpuLoad
+
+    with CpuLoad(2, 60.0) as cpu:
+        assert cpu.running() == 2
+    assert cpu.running() == 0  # ended at the block's exit, long before its 60 s
+    with CpuLoad(1, 0.2) as cpu:  # and one stops by itself at its time
+        end = time.monotonic() + 30.0
+        while cpu.running() and time.monotonic() < end:
+            time.sleep(0.05)
+        assert cpu.running() == 0
+    for bad in ((-1, 1.0), (65, 1.0), (1, 0.0), (1, float("nan"))):
+        with pytest.raises(ValueError, match="load"):
+            CpuLoad(*bad)
+
+
+def test_cli_realtime_records_its_load(tmp_path):
+    from click.testing import CliRunner
+
+    r = CliRunner().invoke(main, ["realtime", "fig8:kd0", "--duration", "0.3", "--load", "2",
+                                  "--data-dir", str(tmp_path)])
+    assert "load: 2 CPU-bound processes beside the loop" in r.output, r.output
+    runs = [run for run in RunStore(tmp_path).list_runs() if "realtime" in run.label]
+    assert len(runs) == 1
+    _, meta = load(tmp_path / f"{runs[0].key}.parquet")
+    assert meta["facts"]["realtime"]["load_processes"] == 2
+    bad = CliRunner().invoke(main, ["realtime", "fig8:kd0", "--load", "65",
+                                    "--data-dir", str(tmp_path)])
+    assert bad.exit_code == 2 and "Traceback" not in bad.output

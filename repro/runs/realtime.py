@@ -77,10 +77,11 @@ def start_time() -> str:
 
 def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
                         settings: RealtimeSettings | None = None, label: str = "",
-                        faults: Faults | None = None, observer: Observer | None = None
-                        ) -> tuple[StoredRun, RealtimeResult]:
+                        faults: Faults | None = None, observer: Observer | None = None,
+                        load: int = 0) -> tuple[StoredRun, RealtimeResult]:
     """Run the batch ``config`` in real time and store it (always recomputed: a real-time run
-    is a measurement of this machine, not a cached result); the stored run and the result."""
+    is a measurement of this machine, not a cached result); the stored run and the result.
+    ``load``: the CPU-bound processes the caller runs beside it (recorded in the facts)."""
     from repro.loop.execute import result_columns, run_facts
 
     settings = settings if settings is not None else RealtimeSettings()
@@ -100,7 +101,7 @@ def run_realtime_stored(config: Mapping[str, Any], store: RunStore,
         raise RealtimeRunFailed(reason, stored) from e
     wall = time.perf_counter() - start
     columns = {**result_columns(out.result), **out.timing}
-    facts = {**run_facts(out.result), "realtime": out.summary}
+    facts = {**run_facts(out.result), "realtime": {**out.summary, "load_processes": load}}
     if out.events:
         facts["realtime_events"] = list(out.events)
     stored = store.put_run(realtime_config(batch, settings, started), columns,
