@@ -92,15 +92,17 @@ def test_every_resume_after_a_sigkill_keeps_the_points_computed_ahead(tmp_path):
     script, data = _script(tmp_path), tmp_path / "data"
     store = RunStore(data)
     kept = [0]
-    for round_ in range(3):
+    for round_ in range(5):
         _run_and_kill(script, data, 200 + round_)
         kept.append(_kept(store))
-        assert kept[-1] > kept[-2], f"no progress under repeated kills: {kept}"
+        # nothing kept is ever lost; a round may add nothing when its one remaining point is
+        # still in flight beside the study's at the kill (two workers), but not every round
+        assert kept[-1] >= kept[-2], f"a kill lost kept points: {kept}"
         if round_ == 0:  # all but the points in flight when the study's point came back
             assert kept[-1] >= AHEAD - JOBS, kept
         if kept[-1] == AHEAD:
             break
-    assert kept[-1] == AHEAD, kept
+    assert kept[-1] == AHEAD, f"no progress under repeated kills: {kept}"
     # what was kept is a whole, verified run, read back like any other
     for config in _configs(range(100, 100 + AHEAD)).values():
         run = store.get(config)
