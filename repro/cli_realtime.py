@@ -117,6 +117,7 @@ def _beside_batch(config: dict[str, Any], stored: Any, store: Any, label: str
 
 def _help() -> str:
     from repro.loop.realtime import (
+        ALIVE_SILENCE_LIMIT,
         DEADLINE_FRACTION,
         DEGRADED_MISS_SHARE,
         LOST_AFTER_SAMPLES,
@@ -130,7 +131,8 @@ def _help() -> str:
         "and exchange measurements and torques with it over ZeroMQ, once per sample.\n\n"
         f"A torque that misses its deadline ({DEADLINE_FRACTION:g} Ts after the measurement's "
         "release) is not applied: the plant holds the previous one and counts a miss. A "
-        f"controller that dies, or is silent for {LOST_AFTER_SAMPLES} samples, is lost: the "
+        f"controller that dies or is stopped, silent for {LOST_AFTER_SAMPLES} samples, or "
+        f"whose running process is silent for {ALIVE_SILENCE_LIMIT:g} s, is lost: the "
         f"plant applies the safe torque for {SAFE_STOP_TIME:g} s and the run ends as "
         "\"failed: controller lost\" (exit status 1). A run whose misses exceed "
         f"{DEGRADED_MISS_SHARE:.0%} of its samples, or that misses more than a quarter of "

@@ -365,3 +365,70 @@ def test_cli_realtime_records_its_load(tmp_path):
     bad = CliRunner().invoke(main, ["realtime", "fig8:kd0", "--load", "65",
                                     "--data-dir", str(tmp_path)])
     assert bad.exit_code == 2 and "Traceback" not in bad.output
+
+
+# ---------------------------------------------------------------------------------------------
+# Lost or late: the controller's process state decides (no clock involved)
+
+
+class _Proc:
+    def __init__(self, state: str | None, code: int | None = None) -> None:
+        self._state, self._code = state, code
+
+    def state(self) -> str | None:
+        return self._state
+
+    @property
+    def exitcode(self) -> int | None:
+        return self._code
+
+    def ended_within(self, seconds: float) -> int | None:
+        return self._code
+
+
+def test_a_running_silent_controller_is_late_until_its_limit_then_lost():
+    from repro.loop.realtime import ALIVE_SILENCE_LIMIT, _silence
+
+    assert ALIVE_SILENCE_LIMIT == 0.4  # the lowest mode's period (2.5 Hz)
+    ts = 1 / 64
+    for state in ("R", "S", "D"):  # running, waiting, in the kernel: alive
+        assert _silence(_Proc(state), 2, True, 2 * ts, 2) == ""
+        assert _silence(_Proc(state), 25, False, 25 * ts, 2) == ""  # 0.39 s: still late
+        why = _silence(_Proc(state), 26, False, 26 * ts, 2)  # 0.41 s: lost
+        assert why.startswith("no message for 26 samples (0.41 s) while its process runs")
+    stopped = "no message for 2 samples, its process stopped"
+    assert _silence(_Proc("T"), 2, True, 2 * ts, 2) == stopped
+    ended = "its process ended (exit code -9)"
+    assert _silence(_Proc("R", code=-9), 2, True, 2 * ts, 2) == ended
+    assert _silence(_Proc("Z"), 2, True, 2 * ts, 2).startswith("its process ended")
+    assert _silence(_Proc(None), 2, True, 2 * ts, 2) == "no message for 2 samples"
+
+
+def test_the_real_time_policy_is_taken_and_given_back():
+    import os
+
+    from repro.loop import scheduling
+
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
+              os.sched_getaffinity(0))
+    core = sorted(before[2])[-1]
+    s = scheduling.enter(core)
+    try:
+        if s.facts["policy"] == "SCHED_FIFO":  # permitted here (root)
+            assert os.sched_getscheduler(0) == os.SCHED_FIFO
+            assert os.sched_getparam(0).sched_priority == scheduling.PRIORITY
+        else:  # not permitted: the reason is recorded and nothing changed
+            assert "normal policy kept" in s.facts["policy_note"]
+            assert os.sched_getscheduler(0) == before[0]
+        assert os.sched_getaffinity(0) == {core} and s.facts["core"] == core
+        s.freeze_gc()
+        import gc
+
+        assert not gc.isenabled() and s.facts["gc"] == "frozen"
+    finally:
+        s.restore()
+    import gc
+
+    assert gc.isenabled()
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority,
+            os.sched_getaffinity(0)) == before

@@ -30,7 +30,10 @@ deadline's delay; this loop states the computation's timing, it does not model t
 
 **Faults.** The supervisor declares the controller lost when a sample misses its deadline and
 the controller's process has ended, or no message at all came from it for
-``LOST_AFTER_SAMPLES`` consecutive samples (a stalled process): within two samples either way.
+``LOST_AFTER_SAMPLES`` consecutive samples and its process is stopped or gone (its state in
+/proc): within two samples either way. A controller whose process is running but silent (a
+busy machine's, or the host's, scheduling) is late, not lost: its samples are misses with the
+torque held, until ``ALIVE_SILENCE_LIMIT`` of silence makes it lost too.
 From that sample on the plant applies the safe torque (``SAFE_TORQUES``), records it (column
 ``rt_safe``), runs on for ``SAFE_STOP_TIME`` and ends the run as "failed: controller lost ...";
 every sample up to then is kept. Every message carries a counter (measurements: the sample
@@ -63,6 +66,7 @@ from typing import Any
 
 import numpy as np
 
+from repro.loop import scheduling
 from repro.model.plant import N_BASE, natural_frequencies
 from repro.model.signals import TIMING_SIGNALS
 
@@ -78,6 +82,12 @@ LOST_AFTER_SAMPLES = 2
 #: arm neither falls nor is driven; the default) or "hold" (the last applied torque, held).
 SAFE_TORQUES = ("gravity", "hold")
 DEFAULT_SAFE_TORQUE = "gravity"
+#: s (simulated) a controller whose process is still running may be silent before it is lost:
+#: the period of the platform's lowest mode (2.5 Hz, trajectories.shaper_frequencies), a whole
+#: oscillation with the torque held; shorter silences are late samples (misses, the hold),
+#: which the degraded status already reports past a quarter of the shortest period in a row.
+#: A process that ended or is stopped is lost after LOST_AFTER_SAMPLES, as before.
+ALIVE_SILENCE_LIMIT = 0.4
 #: s a silent controller's process is given to report its end before it is called stalled
 #: (a killed process dies only when the kernel next schedules it: on a busy machine, later
 #: than the two samples' silence); the plant waits at most this once, at the loss.
@@ -254,18 +264,22 @@ def timing_summary(timing: Mapping[str, np.ndarray], counts: Mapping[str, Any]
 
 
 def _controller_main(endpoint: str, config: dict[str, Any], faults: dict[str, list[int]],
-                     parent: int) -> None:
-    """The controller process: build the run's controller side, say hello, then answer every
-    measurement (the newest one when several wait) until the stop message or the plant's
-    silence. Any error is sent as one line and ends the process."""
+                     parent: int, core: int | None = None) -> None:
+    """The controller process: its real-time policy on ``core`` (:mod:`repro.loop.scheduling`,
+    before its ZeroMQ context, whose I/O thread inherits it), build the run's controller side,
+    say hello, then answer every measurement (the newest one when several wait) until the stop
+    message or the plant's silence. Any error is sent as one line and ends the process."""
     import zmq
 
+    from repro.loop import scheduling
+
+    sched = scheduling.enter(core)
     ctx = zmq.Context()
     sock = ctx.socket(zmq.PAIR)
     sock.setsockopt(zmq.LINGER, 0)
     sock.connect(endpoint)
     try:
-        _serve(sock, config, faults, parent)
+        _serve(sock, config, faults, parent, sched)
     except Exception as e:  # noqa: BLE001 - the plant records the reason, the run fails
         try:
             sock.send_multipart([b"E", " ".join(f"{type(e).__name__}: {e}".split()).encode()])
@@ -276,8 +290,8 @@ def _controller_main(endpoint: str, config: dict[str, Any], faults: dict[str, li
         ctx.term()
 
 
-def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], parent: int
-           ) -> None:
+def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], parent: int,
+           sched: Any) -> None:
     import zmq
 
     from repro.control.computed_torque import ComputedTorque
@@ -307,7 +321,9 @@ def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], pare
     _warm_up(step, references[0])
     drop = set(faults.get("drop_replies", ()))
     duplicate = set(faults.get("duplicate_replies", ()))
-    sock.send_multipart([b"H", json.dumps({"pid": os.getpid(), "senses": sense}).encode()])
+    sched.freeze_gc()  # built and warmed up: no collection pause from here on
+    sock.send_multipart([b"H", json.dumps({"pid": os.getpid(), "senses": sense,
+                                            "scheduling": sched.facts}).encode()])
     last_k, seq = -1, 0
     missing = duplicated = skipped = 0
     silence_ms = int(PLANT_SILENCE * 1000)
@@ -397,7 +413,7 @@ class _Controller:
     in ``folder`` for the failure's reason."""
 
     def __init__(self, endpoint: str, config: Mapping[str, Any], faults: Faults,
-                 folder: Path) -> None:
+                 folder: Path, core: int | None = None) -> None:
         import subprocess
         import sys
 
@@ -412,7 +428,8 @@ class _Controller:
         assert self._popen.stdin is not None
         with _suppress(BrokenPipeError):
             self._popen.stdin.write(json.dumps({"config": config,
-                                                "faults": faults.controller_side()}).encode())
+                                                "faults": faults.controller_side(),
+                                                "core": core}).encode())
             self._popen.stdin.close()
         self.pid = self._popen.pid
 
@@ -420,6 +437,15 @@ class _Controller:
     def exitcode(self) -> int | None:
         """None while the process runs, else its exit code (-N: killed by signal N)."""
         return self._popen.poll()
+
+    def state(self) -> str | None:
+        """The process's state letter from /proc (R running, S sleeping, T stopped, Z zombie,
+        ...), or None where /proc does not tell."""
+        try:
+            stat = Path(f"/proc/{self.pid}/stat").read_text()
+        except OSError:
+            return None
+        return stat.rpartition(")")[2].split()[0] if ")" in stat else None
 
     def ended_within(self, seconds: float) -> int | None:
         """The exit code if the process ends within ``seconds``, else None: a process killed
@@ -461,6 +487,29 @@ class _Controller:
         self._stderr.close()
         with _suppress():
             self._stderr_path.unlink()
+
+
+def _silence(proc: _Controller, silent: int, first: bool, seconds: float,
+             lost_after: int) -> str:
+    """Why a controller silent for ``silent`` samples (``seconds`` of simulated time) is lost,
+    or "" while it is merely late: its process ended (a kill not yet reaped is given
+    ``ENDED_GRACE`` the first time), stopped (SIGSTOP: state T in /proc), or running but silent
+    past :data:`ALIVE_SILENCE_LIMIT`; a running process below it is late, not lost (a loaded
+    machine's scheduling, or the host's), and its samples are misses with the torque held."""
+    code = proc.ended_within(ENDED_GRACE) if first else proc.exitcode
+    if code is not None:
+        return f"its process ended (exit code {code})"
+    state = proc.state()
+    if state is None:  # no /proc: the rule of two samples alone
+        return f"no message for {lost_after} samples"
+    if state in ("T", "t"):
+        return f"no message for {lost_after} samples, its process stopped"
+    if state in ("Z", "X"):
+        return f"its process ended (state {state})"
+    if seconds >= ALIVE_SILENCE_LIMIT:
+        return (f"no message for {silent} samples ({seconds:.2f} s) while its process runs "
+                f"(state {state})")
+    return ""
 
 
 def _sleep_until(deadline_ns: int) -> None:
@@ -539,7 +588,9 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
               "controller_skipped": 0, "measurements_undeliverable": 0,
               # the plant's own lateness: samples released after their ideal deadline had
               # passed (the controller's deadline then runs from the late release)
-              "releases_after_deadline": 0}
+              "releases_after_deadline": 0,
+              # samples a running controller was silent for, short of ALIVE_SILENCE_LIMIT
+              "controller_late_samples": 0}
     events: list[str] = []
     period_ns = int(round(ts * settings.time_scale * 1e9))
     deadline_ns = int(round(settings.deadline_fraction * ts * settings.time_scale * 1e9))
@@ -547,17 +598,26 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
 
     tmp = tempfile.mkdtemp(prefix="repro-rt-")
     endpoint = f"ipc://{Path(tmp) / 'loop'}"
-    zctx = zmq.Context()
-    sock = zctx.socket(zmq.PAIR)
-    sock.setsockopt(zmq.LINGER, 0)
-    sock.bind(endpoint)
-    proc = _Controller(endpoint, config, faults, Path(tmp))
+    # the plant's real-time policy and core before its ZeroMQ context (its I/O thread inherits
+    # them); the controller starts with the normal policy and takes its own on the other core
+    plant_core, controller_core = scheduling.cores()
+    sched = scheduling.enter(plant_core, reset_on_fork=True)
+    try:
+        zctx = zmq.Context()
+        sock = zctx.socket(zmq.PAIR)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.bind(endpoint)
+        proc = _Controller(endpoint, config, faults, Path(tmp), controller_core)
+    except BaseException:
+        sched.restore()
+        raise
     state: dict[str, Any] = {"reason": "", "failed": "", "lost_at": None, "last_seq": -1,
                              "last_message_k": -1, "prev": np.asarray(rest_torque, float),
                              "end_at": None, "totals": (0, 0, 0)}
     try:
         hello = _wait_hello(sock, proc)
         sense = bool(hello["senses"])
+        scheduling_facts = {"plant": sched.facts, "controller": hello.get("scheduling", {})}
 
         def handle(frames: list[bytes], arrived: int | None, k_now: int, due: int) -> bool:
             """One message from the controller, read during sample ``k_now`` whose deadline is
@@ -672,12 +732,13 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                         _lose(state, k, t, f"controller lost: its process ended (exit code "
                               f"{proc.exitcode}) at t = {t:.4f} s", safe_samples, events)
                     elif silent >= settings.lost_after_samples and k >= 1:
-                        # silent: gone (a kill not yet reaped) or stalled; tell them apart
-                        code = proc.ended_within(ENDED_GRACE)
-                        what = (f"its process ended (exit code {code})" if code is not None
-                                else f"no message for {settings.lost_after_samples} samples")
-                        _lose(state, k, t, f"controller lost: {what} at t = {t:.4f} s",
-                              safe_samples, events)
+                        what = _silence(proc, silent, silent == settings.lost_after_samples,
+                                        silent * ts, settings.lost_after_samples)
+                        if what:
+                            _lose(state, k, t, f"controller lost: {what} at t = {t:.4f} s",
+                                  safe_samples, events)
+                        else:
+                            counts["controller_late_samples"] += 1
             if state["lost_at"] is not None:
                 timing["rt_safe"][k] = 1.0
                 if settings.safe_torque == "gravity":
@@ -694,8 +755,10 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                 observer(k, t, m[k], {name: float(col[k]) for name, col in timing.items()})
             return torque
 
+        sched.freeze_gc()  # set up: no collection pause from the first sample on
         log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample)
     finally:
+        sched.restore()
         _shutdown(sock, proc)
         zctx.term()
         proc.close()
@@ -725,7 +788,8 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                    "sample_time_s": ts, "time_scale": settings.time_scale,
                    "safe_torque": settings.safe_torque, "transport": TRANSPORT,
                    "controller_lost_at_s": (None if state["lost_at"] is None
-                                            else float(state["lost_at"]))})
+                                            else float(state["lost_at"])),
+                   "scheduling": scheduling_facts})
     summary = timing_summary(cut, counts)
     degraded = degraded_reason(summary, params.simulation.sample_rate, top_mode)
     if state["failed"] or state["lost_at"] is not None:
@@ -801,11 +865,11 @@ class _suppress:
 
 def _main(argv: list[str]) -> None:
     """The controller process's entry: ``python -m repro.loop.realtime ENDPOINT PARENT_PID``
-    with ``{"config": ..., "faults": ...}`` as JSON on stdin."""
+    with ``{"config": ..., "faults": ..., "core": ...}`` as JSON on stdin."""
     import sys
 
     data = json.loads(sys.stdin.buffer.read())
-    _controller_main(argv[0], data["config"], data["faults"], int(argv[1]))
+    _controller_main(argv[0], data["config"], data["faults"], int(argv[1]), data.get("core"))
 
 
 if __name__ == "__main__":
