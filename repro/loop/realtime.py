@@ -726,14 +726,24 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                 if not on_time:
                     timing["rt_miss"][k] = 1.0
                     silent = k - max(state["last_message_k"], -1)
+                    what = ""
+                    if not state["failed"] and proc.exitcode is None and k >= 1 and \
+                            silent >= settings.lost_after_samples:
+                        what = _silence(proc, silent, silent == settings.lost_after_samples,
+                                        silent * ts, settings.lost_after_samples)
+                    if not state["failed"] and proc.exitcode is not None:
+                        # an error the controller sent before it ended may still be on its
+                        # way: read what comes within the grace before calling it lost
+                        end = time.monotonic_ns() + int(ENDED_GRACE * 1e9)
+                        while not state["failed"] and sock.poll(
+                                max(0, (end - time.monotonic_ns()) // 1_000_000)):
+                            handle(sock.recv_multipart(), None, k, due)
                     if state["failed"]:
                         _lose(state, k, t, state["failed"], safe_samples, events)
                     elif proc.exitcode is not None:
                         _lose(state, k, t, f"controller lost: its process ended (exit code "
                               f"{proc.exitcode}) at t = {t:.4f} s", safe_samples, events)
                     elif silent >= settings.lost_after_samples and k >= 1:
-                        what = _silence(proc, silent, silent == settings.lost_after_samples,
-                                        silent * ts, settings.lost_after_samples)
                         if what:
                             _lose(state, k, t, f"controller lost: {what} at t = {t:.4f} s",
                                   safe_samples, events)
