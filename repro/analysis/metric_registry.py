@@ -311,12 +311,10 @@ def paired_rows(keys: tuple[str, ...], first: StoredRun, second: StoredRun
 
 
 def _value_or_nan(key: str, run: StoredRun) -> float:
+    # an empty window (the motion not over by the run's end) is NaN by the metric itself
     if run.status not in ("ok", "degraded") or not len(run.t):
         return math.nan
-    try:
-        return float(measure(key, run))
-    except (ValueError, IndexError):  # an empty window (the motion not over by the run's end)
-        return math.nan
+    return float(measure(key, run))
 
 
 def seeds_text(n: int) -> str:

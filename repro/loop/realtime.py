@@ -489,6 +489,33 @@ class _Controller:
             self._stderr_path.unlink()
 
 
+def _miss_verdict(state: Mapping[str, Any], proc: _Controller, silent: int, lost_after: int,
+                  ts: float, t: float, drain: Callable[[], None]) -> str:
+    """Why the controller is gone, seen from a sample (at ``t`` s) that missed its torque after
+    ``silent`` samples without a message: its error (``state["failed"]``, also one still in
+    transit from a process that has ended: ``drain`` reads it), "controller lost: ..." (its
+    process ended, or :func:`_silence` after ``lost_after`` samples), or "" (a miss, the torque
+    held)."""
+    what = ""
+    if not state["failed"] and proc.exitcode is None and silent >= lost_after:
+        what = _silence(proc, silent, silent == lost_after, silent * ts, lost_after)
+    if not state["failed"] and proc.exitcode is not None:
+        drain()
+    if state["failed"]:
+        return state["failed"]
+    if proc.exitcode is not None:
+        what = f"its process ended (exit code {proc.exitcode})"
+    return f"controller lost: {what} at t = {t:.4f} s" if what else ""
+
+
+def _drain(sock: Any, handle: Callable[[list[bytes]], Any], state: Mapping[str, Any]) -> None:
+    """Read what the controller sends within ``ENDED_GRACE`` (an error sent before its
+    process ended may still be on its way), until it has failed."""
+    end = time.monotonic_ns() + int(ENDED_GRACE * 1e9)
+    while not state["failed"] and sock.poll(max(0, (end - time.monotonic_ns()) // 1_000_000)):
+        handle(sock.recv_multipart())
+
+
 def _silence(proc: _Controller, silent: int, first: bool, seconds: float,
              lost_after: int) -> str:
     """Why a controller silent for ``silent`` samples (``seconds`` of simulated time) is lost,
@@ -725,30 +752,14 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
                         on_time = handle(frames, time.monotonic_ns(), k, due)
                 if not on_time:
                     timing["rt_miss"][k] = 1.0
-                    silent = k - max(state["last_message_k"], -1)
-                    what = ""
-                    if not state["failed"] and proc.exitcode is None and k >= 1 and \
-                            silent >= settings.lost_after_samples:
-                        what = _silence(proc, silent, silent == settings.lost_after_samples,
-                                        silent * ts, settings.lost_after_samples)
-                    if not state["failed"] and proc.exitcode is not None:
-                        # an error the controller sent before it ended may still be on its
-                        # way: read what comes within the grace before calling it lost
-                        end = time.monotonic_ns() + int(ENDED_GRACE * 1e9)
-                        while not state["failed"] and sock.poll(
-                                max(0, (end - time.monotonic_ns()) // 1_000_000)):
-                            handle(sock.recv_multipart(), None, k, due)
-                    if state["failed"]:
-                        _lose(state, k, t, state["failed"], safe_samples, events)
-                    elif proc.exitcode is not None:
-                        _lose(state, k, t, f"controller lost: its process ended (exit code "
-                              f"{proc.exitcode}) at t = {t:.4f} s", safe_samples, events)
-                    elif silent >= settings.lost_after_samples and k >= 1:
-                        if what:
-                            _lose(state, k, t, f"controller lost: {what} at t = {t:.4f} s",
-                                  safe_samples, events)
-                        else:
-                            counts["controller_late_samples"] += 1
+                    silent = k - max(state["last_message_k"], -1) if k >= 1 else 0
+                    why = _miss_verdict(state, proc, silent, settings.lost_after_samples, ts, t,
+                                        lambda: _drain(sock, lambda f: handle(f, None, k, due),
+                                                       state))
+                    if why:
+                        _lose(state, k, t, why, safe_samples, events)
+                    elif silent >= settings.lost_after_samples:
+                        counts["controller_late_samples"] += 1
             if state["lost_at"] is not None:
                 timing["rt_safe"][k] = 1.0
                 if settings.safe_torque == "gravity":

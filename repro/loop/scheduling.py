@@ -69,19 +69,14 @@ class Scheduling:
 def _threads() -> list[int]:
     """The process's thread ids (the calling one first), or [0] (the calling thread) where
     /proc does not list them."""
+    import threading
+
     try:
         others = sorted(int(t) for t in os.listdir("/proc/self/task"))
     except OSError:
         return [0]
-    me = threading_id()
+    me = threading.get_native_id()
     return [me, *(t for t in others if t != me)]
-
-
-def threading_id() -> int:
-    """The calling thread's kernel id."""
-    import threading
-
-    return threading.get_native_id()
 
 
 def enter(core: int | None, reset_on_fork: bool = False) -> Scheduling:

@@ -86,25 +86,29 @@ class Point:
              "vibration_ratio": self.vibration_ratios, "error_ratio": self.error_ratios}[what]
         return median_interval(x)
 
+    def _median(self, x: np.ndarray) -> float:
+        """The median over the realisations; NaN for a point that is not stable in all."""
+        return float(np.median(x)) if self.stable else math.nan
+
     @property
     def vibration(self) -> float:
         """Median vibration (m)."""
-        return float(np.median(self.vibrations)) if self.stable else math.nan
+        return self._median(self.vibrations)
 
     @property
     def error(self) -> float:
         """Median dynamic error (rad)."""
-        return float(np.median(self.errors)) if self.stable else math.nan
+        return self._median(self.errors)
 
     @property
     def vibration_ratio(self) -> float:
         """Median over realisations of vibration / rigid-body control's."""
-        return float(np.median(self.vibration_ratios)) if self.stable else math.nan
+        return self._median(self.vibration_ratios)
 
     @property
     def error_ratio(self) -> float:
         """Median over realisations of error / rigid-body control's."""
-        return float(np.median(self.error_ratios)) if self.stable else math.nan
+        return self._median(self.error_ratios)
 
 
 def aggregate(condition: str, damper: str, label: str, values: Mapping[str, float],
