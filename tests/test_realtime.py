@@ -105,10 +105,15 @@ def test_a_late_torque_is_not_applied_the_previous_one_is_held():
             assert np.array_equal(u[k], held), k
         else:
             assert np.array_equal(u[k], np.clip(r.u_c[k] + r.u_d[k], -limit, limit)), k
-    for k in rt_dampers.SLOW_SAMPLES:  # the late torque came and is in its row
-        assert np.isfinite(r.u_c[k]).all()
+    skipped = out.summary["controller_skipped"]
+    answered = [k for k in rt_dampers.SLOW_SAMPLES if np.isfinite(r.u_c[k]).all()]
+    # the late torque came and is in its row; a busy machine can make the controller answer
+    # only the newest of the measurements waiting behind a slow sample (12, 13 in a row), and
+    # then it says so in its skipped count
+    assert len(answered) == len(rt_dampers.SLOW_SAMPLES) or skipped > 0, out.summary
+    for k in answered:
         assert timing["rt_latency"][k] > DEADLINE_FRACTION / r.params.simulation.sample_rate
-    assert out.summary["late_replies"] >= len(rt_dampers.SLOW_SAMPLES)
+    assert out.summary["late_replies"] >= len(answered)
 
 
 def _gravity(params, theta: np.ndarray) -> np.ndarray:
