@@ -31,6 +31,7 @@ from repro.cli_common import (
     fig_dir_option,
     friendly_errors,
     open_executor,
+    report_option,
 )
 from repro.cli_realtime import realtime_cmd
 from repro.control.contain import BUDGET_BASE, BUDGET_ENV, BUDGET_PER_SECOND
@@ -174,8 +175,7 @@ def plant_cmd(param_file: Path | None) -> None:
 
 @main.command("reproduce")
 @executor_options
-@click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
-              show_default=True, help="Where the report is written.")
+@report_option("Where the report is written.")
 @click.option("--sensitivity", is_flag=True,
               help="Also the claim sensitivity map (about 600 runs: minutes).")
 @click.option("--every-experiment-file", is_flag=True,
@@ -205,7 +205,8 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
                                  (only with --sensitivity)
     figures 6-10                 FIG_DIR/fig6.png ... fig10.png and .svg
     Fig. 8 animated              FIG_DIR/animation-fig8.mp4 and .png
-    the report                   --report (REPORT.md)
+    the report                   --report (REPORT.md; DATA_DIR-REPORT.md beside another
+                                 --data-dir)
 
     --force recomputes every run and study; --retry-failed only the runs stored as failed;
     --jobs and --address say where the runs are computed; only the pipeline's experiment
@@ -221,8 +222,7 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
 @main.command("status")
 @data_dir_option()
 @fig_dir_option()
-@click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
-              show_default=True, help="The report whose stamp is checked.")
+@report_option("The report whose stamp is checked.")
 @click.option("--sensitivity", is_flag=True, help="Also the claim sensitivity map's stage.")
 @friendly_errors
 def status_cmd(data_dir: Path, fig_dir: Path, report: Path, sensitivity: bool) -> None:
@@ -563,16 +563,15 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 @main.command("report")
 @data_dir_option("The run store.")
 @fig_dir_option("The figures the report links to.")
-@click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
-              default="REPORT.md", show_default=True, help="The report's path.")
+@report_option("The report's path.", "--out")
 @friendly_errors
-def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
+def report_cmd(data_dir: Path, fig_dir: Path, report: Path) -> None:
     """Write REPORT.md: the reproduction's claims table, figures, assumed parameters,
     deviations and environment, from the stored runs (never simulates)."""
     from repro.report import write_report
     from repro.runs.store import RunStore
 
-    click.echo(f"wrote {write_report(out, RunStore(data_dir), fig_dir)}")
+    click.echo(f"wrote {write_report(report, RunStore(data_dir), fig_dir)}")
 
 
 @main.command("glossary")

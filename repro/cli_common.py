@@ -21,6 +21,7 @@ from repro.model.params import (
     MAX_SUBSTEPS,
     ParamsError,
 )
+from repro.places import DEFAULT_DATA_DIR, figures_dir_for, report_for
 from repro.runs.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
 
 
@@ -131,24 +132,23 @@ REPEATS = click.IntRange(min=1, max=100)
 
 
 #: Where figures go by default: beside the default run store.
-DEFAULT_FIG_DIR = Path("figures")
-DEFAULT_DATA_DIR = Path("data")
-
-
-def figures_dir_for(data_dir: Path | None) -> Path:
-    """The figures' folder when --fig-dir is not given: ``figures`` beside the default store
-    ``data``; for any other --data-dir X a folder ``X-figures`` beside X, so a study written
-    to another store never overwrites the default figures (nor lands inside the store)."""
-    if data_dir is None or Path(data_dir).resolve() == DEFAULT_DATA_DIR.resolve():
-        return DEFAULT_FIG_DIR
-    d = Path(data_dir)
-    if not d.name:  # ".", "/": name it from the resolved path
-        d = d.resolve()
-    return d.with_name(f"{d.name}-figures") if d.name else DEFAULT_FIG_DIR
 
 
 def _fig_dir_default(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
     return value if value is not None else figures_dir_for(ctx.params.get("data_dir"))
+
+
+def _report_default(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
+    return value if value is not None else report_for(ctx.params.get("data_dir"))
+
+
+def report_option(help_text: str, name: str = "--report") -> Callable[..., Any]:
+    """``--report`` (or ``name``): by default REPORT.md, or ``X-REPORT.md`` beside a
+    ``--data-dir X`` (:func:`report_for`)."""
+    return click.option(name, "report", type=click.Path(dir_okay=False, path_type=Path),
+                        default=None, callback=_report_default,
+                        show_default="REPORT.md, or DATA_DIR-REPORT.md beside a --data-dir",
+                        help=help_text)
 
 
 def data_dir_option(help_text: str = "The run store.") -> Callable[..., Any]:

@@ -62,7 +62,7 @@ class Reproduction:
 def study_inputs(name: str, params: Params | Mapping[str, Any],
                  files: Sequence[Path] = ()) -> dict[str, Any]:
     """What a study's outputs depend on: the parameters it reads (a :class:`Params`: all of
-    them; or a mapping, e.g. :func:`reads_without_trajectories`), the contents of ``files``
+    them; or a mapping, e.g. :func:`reads_of_motions`), the contents of ``files``
     (the study's own file, the claims file, ...) and every source file of the package (a
     study's own code decides its tables as much as the simulation's does)."""
     import hashlib
@@ -79,10 +79,29 @@ def study_inputs(name: str, params: Params | Mapping[str, Any],
 # What a stage reads of the parameters
 
 
-def reads_without_trajectories(params: Params) -> dict[str, Any]:
-    """Every parameter group but ``trajectories`` (a stage that runs no motion of its own, or
-    whose motions' entries are added by :func:`reads_of_motions`)."""
-    return {g: v for g, v in params.to_dict().items() if g != "trajectories"}
+def plant_reads(params: Params) -> dict[str, Any]:
+    """The groups every simulation reads whole: all but ``trajectories`` and the dampers'
+    (:data:`repro.control.registry.DAMPER_GROUPS`), whose entries a stage reads as far as its
+    motions (:func:`reads_of_motions`) and its dampers (:func:`reads_of_dampers`) do."""
+    from repro.control.registry import DAMPER_GROUPS
+
+    return {g: v for g, v in params.to_dict().items()
+            if g != "trajectories" and g not in DAMPER_GROUPS}
+
+
+def reads_of_dampers(params: Params, dampers: Sequence[str]) -> dict[str, Any]:
+    """The entries of the dampers' groups a stage that runs ``dampers`` (names) reads: every
+    entry of each built-in damper's :attr:`repro.control.registry.DamperKind.groups` (a
+    user's class: all of them) but those every run sets itself
+    (:data:`repro.runs.experiment.RUN_SET_ENTRIES`), under ``"dampers"``."""
+    from repro.control.registry import DAMPER_GROUPS, DAMPERS
+    from repro.runs.experiment import RUN_SET_ENTRIES
+
+    full = params.to_dict()
+    groups = sorted({g for d in dampers
+                     for g in (DAMPERS[d].groups if d in DAMPERS else DAMPER_GROUPS)})
+    return {"dampers": {g: {k: v for k, v in full[g].items()
+                            if f"{g}.{k}" not in RUN_SET_ENTRIES} for g in groups}}
 
 
 _READS: dict[str, dict[str, Any]] = {}  # trajectory_reads' records by their inputs' text
@@ -104,12 +123,12 @@ def motion_reads(params: Params, name: str) -> dict[str, Any]:
 def reads_of_motions(params: Params, motions: Sequence[tuple[Params, str]]
                      ) -> dict[str, Any]:
     """A stage's parameter inputs when it runs ``motions`` ((parameters, trajectory name)
-    pairs, e.g. a contest condition's overrides): every group of ``params`` but
-    ``trajectories``, and the distinct records of what each motion reads of that group (so
-    an entry no motion reads leaves the stage up to date)."""
+    pairs, e.g. a contest condition's overrides): :func:`plant_reads`, and the distinct
+    records of what each motion reads of ``trajectories`` (so an entry no motion reads leaves
+    the stage up to date)."""
     records = {json.dumps({"trajectory": name, "reads": motion_reads(p, name)},
                           sort_keys=True) for p, name in motions}
-    return {**reads_without_trajectories(params),
+    return {**plant_reads(params),
             "trajectories": [json.loads(r) for r in sorted(records)]}
 
 
@@ -224,9 +243,19 @@ def stage_inputs(stage: Stage, ctx: Context) -> dict[str, Any]:
         from repro.report import environment
 
         inputs["studies"] = dict(sorted(ctx.stamps.items()))
-        inputs["paths"] = [str(ctx.report.resolve()), str(ctx.fig_dir.resolve())]
+        # where it links to, as its links name it: the figures from the report's folder,
+        # and where the report is from the store (a moved project keeps its report)
+        inputs["paths"] = [_relative(ctx.report, ctx.data_dir),
+                           _relative(ctx.fig_dir, ctx.report.parent)]
         inputs["environment"] = environment()
     return inputs
+
+
+def _relative(path: Path, start: Path) -> str:
+    """``path`` relative to ``start`` (POSIX), both resolved."""
+    import os
+
+    return Path(os.path.relpath(Path(path).resolve(), Path(start).resolve())).as_posix()
 
 
 def _write_report(report: str | Path, store: RunStore, fig_dir: Path) -> Path:
@@ -431,7 +460,7 @@ class _Decision:
 
 
 def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
-              report: str | Path = "REPORT.md", executor: Executor | None = None, *,
+              report: str | Path | None = None, executor: Executor | None = None, *,
               force: bool = False, retry_failed: bool = False, sensitivity: bool = False,
               echo: Echo = print,
               progress: Progress | None = None,
@@ -444,7 +473,8 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     of runs (None: silent); ``retry_failed`` recomputes the experiments' runs stored as
     failed; the experiments run are the declared ones (``PIPELINE_EXPERIMENTS``), with
     ``every_experiment_file`` also any other experiment file in ``experiments/`` (or
-    ``experiments``: names or paths); ``params_file``: the parameters the stages read
+    ``experiments``: names or paths); ``report``: default REPORT.md, or beside another
+    ``data_dir`` (:func:`repro.places.report_for`); ``params_file``: the parameters the stages read
     (default ``experiments/base.toml``). ``dry_run`` (``repro status``): compute nothing and
     write nothing, say for each stage whether it is up to date and why not
     (``Reproduction.stale``), and how many of the experiments' runs are stored."""
@@ -454,6 +484,10 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     names = (list(experiments) if experiments is not None
              else pipeline_experiment_names(every_experiment_file))
     params = load_params(params_file)
+    if report is None:
+        from repro.places import report_for
+
+        report = report_for(Path(data_dir))
     ctx = Context(data_dir=Path(data_dir), fig_dir=Path(fig_dir), report=Path(report),
                   executor=executor if executor is not None else SerialExecutor(),
                   store=RunStore(data_dir), params=params, force=force,
@@ -729,14 +763,16 @@ def _sweep_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.sweep import load_sweep_spec
 
     spec = load_sweep_spec()
-    return reads_of_motions(ctx.params, [(ctx.params, t) for t in spec.trajectories])
+    return {**reads_of_motions(ctx.params, [(ctx.params, t) for t in spec.trajectories]),
+            **reads_of_dampers(ctx.params, ("pd", "nn"))}
 
 
 def _montecarlo_reads(ctx: Context) -> dict[str, Any]:
-    from repro.studies.montecarlo import load_montecarlo_spec
+    from repro.studies.montecarlo import CONTROLLERS, load_montecarlo_spec
 
     spec = load_montecarlo_spec()
-    return reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)])
+    return {**reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)]),
+            **reads_of_dampers(ctx.params, tuple(CONTROLLERS))}
 
 
 def _contest_reads(ctx: Context) -> dict[str, Any]:
@@ -748,7 +784,7 @@ def _contest_reads(ctx: Context) -> dict[str, Any]:
     motions = [(p.replace(**c.overrides), c.trajectory) for c in spec.conditions]
     motions += [(p.replace(**{**c.overrides, **m.overrides}), c.trajectory) for m in spec.motions
                 for c in spec.conditions if c.name in spec.motions_in]
-    return reads_of_motions(p, motions)
+    return {**reads_of_motions(p, motions), **reads_of_dampers(p, spec.dampers)}
 
 
 def _contest_outputs(ctx: Context) -> list[Path]:
@@ -768,14 +804,15 @@ def _units_reads(ctx: Context) -> dict[str, Any]:
     for name in ("fig7", "fig9"):
         e = load_experiment(name)
         motions += [(p, t) for t in sorted({r.trajectory for r in e.runs})]
-    return reads_of_motions(p, motions)
+    return {**reads_of_motions(p, motions), **reads_of_dampers(p, ("pd", "nn"))}
 
 
 def _sensitivity_reads(ctx: Context) -> dict[str, Any]:
     from repro.studies.sensitivity import load_sensitivity_spec
 
     spec = load_sensitivity_spec()
-    return reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)])
+    return {**reads_of_motions(ctx.params, [(ctx.params, spec.trajectory)]),
+            **reads_of_dampers(ctx.params, ("pd", "nn"))}
 
 
 def _figures_reads(ctx: Context) -> dict[str, Any]:
@@ -868,15 +905,17 @@ STAGES: tuple[Stage, ...] = (
     # sign study's
     Stage("placement", "sensor placement (section IV.A)", _no_run,
           job=lambda ctx: (_placement_study, (ctx.params, ctx.data_dir, ctx.fig_dir)),
-          outputs=_placement_outputs,
-          reads=lambda ctx: reads_without_trajectories(ctx.params), side=True),
+          outputs=_placement_outputs, reads=lambda ctx: plant_reads(ctx.params), side=True),
     # the platform's modes from the sensors (issue 26): computed in this process while the
     # workers compute the points handed to them; it reads the plant, the poses of every
-    # trajectory and the shapers' design numbers it checks: the whole parameter set
+    # trajectory and the shapers' design numbers it checks (no damper: its pulses are
+    # rigid-body control's, its model's Coulomb law its own choice, modes.FRICTION)
     Stage("resonance", "beyond the paper: the platform's modes from the sensors, and the shapers",
           _study(_resonance_study),
           files=lambda ctx: [EXPERIMENTS_DIR / "resonance.toml"],
-          outputs=_resonance_outputs),
+          outputs=_resonance_outputs,
+          reads=lambda ctx: {**plant_reads(ctx.params),
+                             "trajectories": ctx.params.to_dict()["trajectories"]}),
     Stage("experiments", "experiments", _no_run, needs=("sign_matrix",), kind="runs",
           prefetch=(Prefetch(_experiments_prefetch),)),
     Stage("excitation",
@@ -887,7 +926,7 @@ STAGES: tuple[Stage, ...] = (
           prefetch=(Prefetch(_excitation_prefetch),)),
     Stage("claims", "the paper's claims", _claims_run,
           files=lambda ctx: [_claims_file(), *_experiment_files(ctx)],
-          reads=lambda ctx: reads_without_trajectories(ctx.params), runs=("*",),
+          reads=lambda ctx: plant_reads(ctx.params), runs=("*",),
           needs=("experiments",), facts=lambda ctx: dict(ctx.facts.get("claims", {})),
           after=_claims_after),
     Stage("sweep_pd", "beyond the paper: PD gain sweep (T1-fast)",

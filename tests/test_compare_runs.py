@@ -64,6 +64,8 @@ def test_dump_overrides_reach_every_config():
     """--param (e.g. nn.kernel=numpy, the NN's numpy path) sets the parameter in every run."""
     configs = compare_runs._configs(0.1, {"nn.kernel": "numpy"})
     assert len(configs) > 20
-    assert {c["params"]["nn"]["kernel"] for c in configs.values()} == {"numpy"}
+    # in every run that reads it (only an NN run's config holds the NN's group)
+    held = [c["params"]["nn"]["kernel"] for c in configs.values() if "nn" in c["params"]]
+    assert len(held) > 10 and set(held) == {"numpy"}
     variant = configs["variant/nn-linear"]["params"]
     assert variant["sensors"]["estimator"] == "linear"  # the variant's own change stays

@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "repro"
 #: Layers from the bottom up: a module may import its own layer and those below it. Keys are
 #: paths relative to repro/ (a folder stands for every module in it).
 LAYERS: list[tuple[str, ...]] = [
-    ("__init__.py", "fileio.py", "text.py", "provenance.py"),        # plumbing
+    ("__init__.py", "fileio.py", "text.py", "provenance.py", "places.py"),  # plumbing
     ("model",),                                                      # params, plant, arm, sensors
     ("control",),                                                    # computed torque, dampers
     ("loop",),                                                       # trajectories, closed loop

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from repro.analysis.metric_registry import name as metric_name
+from repro.control.registry import DAMPER_GROUPS
 from repro.model.params import BASE_FILE, ParamsError
 from repro.runs.executors import SerialExecutor
 from repro.runs.store import RunStore
@@ -94,7 +95,9 @@ def test_the_controllers_share_each_perturbed_plant():
     assert len(configs) == 2 * len(CONTROLLERS) and len(draws) == 2
     for i in range(2):
         runs = [configs[f"mc{i}/{c}"] for c in CONTROLLERS]
-        plants = [{k: v for k, v in r["params"].items() if k != "damper"} for r in runs]
+        # the plant: every group but the dampers' (each run holds only its own damper's)
+        plants = [{k: v for k, v in r["params"].items() if k not in DAMPER_GROUPS}
+                  for r in runs]
         assert plants[0] == plants[1] == plants[2]
         assert [r["run"]["damper"] for r in runs] == list(CONTROLLERS)
     pd_cfg = configs["mc0/pd"]

@@ -84,12 +84,34 @@ def _leaves(params: Params) -> list[tuple[str, tuple[int, ...]]]:
 LEAVES = _leaves(BASE_PARAMS)
 #: The trajectories entries the run's motion reads: the only ones of the group in its key.
 READ = set(trajectory_reads(BASE_PARAMS, SPEC.trajectory)[1])
-#: The leaves the run's key holds: every other group's, and the read trajectories entries.
-KEYED = [(d, i) for d, i in LEAVES
-         if not d.startswith("trajectories.") or d.partition(".")[2] in READ]
-#: The trajectories entries the run's motion does not read (T1-fast's: T2's, T1-slow's, the
-#: design rules'): changing one leaves its key (the set read depends only on values read).
-UNREAD = [leaf for leaf in LEAVES if leaf not in KEYED]
+#: What the NN damper of section III.A reads of the dampers' groups, written out (the worked
+#: example the recorded reads must meet): its network's every entry, and of ``damper`` the
+#: deflection reference it regulates (eq. 9/12 after the high-pass) in the gains' units; not
+#: the PD's gains, the sign identification's pulses, the LQR's or LQG's, the benchmark's.
+NN_READS = {"damper": {"deflection_reference", "highpass_cutoff", "delta_units"},
+            "nn": set(BASE_PARAMS.to_dict()["nn"])}
+DAMPER_GROUPS = ("damper", "nn", "lqr", "lqg", "bench")
+#: Entries the run's damper reads through its design's sign matrix (``config["design"]``,
+#: fixed by the stand-in here): their part of the key is the sign matrix's, tested below.
+THROUGH_DESIGN = {"damper.sign_source", "damper.paper_sign_matrix"}
+
+
+def _keyed(dotted: str) -> bool:
+    group, _, name = dotted.partition(".")
+    if group == "trajectories":
+        return name in READ
+    if group in DAMPER_GROUPS:
+        return name in NN_READS.get(group, set())
+    return True
+
+
+#: The leaves the run's key holds: every plant group's, the read trajectories entries and the
+#: entries its damper reads.
+KEYED = [(d, i) for d, i in LEAVES if _keyed(d)]
+#: The entries the run does not read (T1-fast's motion: T2's, T1-slow's, the design rules';
+#: the NN: the other dampers' groups): changing one leaves its key (the set read depends only
+#: on values read).
+UNREAD = [leaf for leaf in LEAVES if leaf not in KEYED and leaf[0] not in THROUGH_DESIGN]
 CHOICES = {f"{g.name}.{f.name}": f.metadata["choices"]
            for g in dataclasses.fields(Params) if g.name in BASE_PARAMS.to_dict()
            for f in dataclasses.fields(type(getattr(BASE_PARAMS, g.name)))}
@@ -165,9 +187,10 @@ def test_any_single_parameter_change_changes_the_key(leaf, how, size):
 
 @pytest.mark.parametrize("dotted, idx", UNREAD, ids=[f"{d}{list(i) if i else ''}"
                                                    for d, i in UNREAD])
-def test_a_trajectories_entry_the_motion_does_not_read_leaves_the_key(dotted, idx):
-    """A T1-fast run is keyed by its resolved motion, not the whole trajectories group: T2's
-    radius, T1-slow's move time, the design rules do not recompute it."""
+def test_an_entry_the_run_does_not_read_leaves_the_key(dotted, idx):
+    """A T1-fast NN run is keyed by its resolved motion and its damper, not the whole
+    trajectories and dampers' groups: T2's radius, T1-slow's move time, the design rules, the
+    LQR's weights, the PD's identification pulses do not recompute it."""
     p = changed(BASE_PARAMS, dotted, idx, "up", 1e-3) or changed(BASE_PARAMS, dotted, idx,
                                                                   "down", 1e-3)
     assert p is not None, f"no valid change of {dotted}{idx}"
@@ -197,6 +220,42 @@ def test_a_config_refuses_to_read_an_entry_it_does_not_hold():
         _ = parts.params.trajectories.t2_radius
     # the partial group round-trips (a contained damper's worker rebuilds it from to_dict)
     assert parts.params.to_dict()["trajectories"] == config["params"]["trajectories"]
+    # and so do the dampers' groups: the NN run holds its own, no other damper's
+    assert {g: set(v) for g, v in config["params"].items() if g in DAMPER_GROUPS} == NN_READS
+    with pytest.raises(ParamsError, match="lqr.rho: not stored"):
+        _ = parts.params.lqr.rho
+    with pytest.raises(ParamsError, match="damper.kdp: not stored"):
+        _ = parts.params.damper.kdp
+
+
+def test_each_damper_holds_only_its_own_groups_entries():
+    """Rigid-body control holds none of the dampers' groups; the PD its gains and deflection
+    reference; the LQR its own reference's choice (lqr.deflection_reference) and the
+    high-pass's cut-off, its gain being in the design; every built-in within the groups its
+    kind declares (what a stage that runs it reads, repro.pipeline.reads_of_dampers)."""
+    from repro.control.registry import DAMPERS
+
+    def held(damper: str) -> dict[str, set[str]]:
+        config = run_config(EXPERIMENT, dataclasses.replace(SPEC, damper=damper), SIGNS)
+        return {g: set(v) for g, v in config["params"].items() if g in DAMPER_GROUPS}
+
+    assert held("none") == {}
+    assert held("pd") == {"damper": {"kdp", "kdv", "deflection_reference", "highpass_cutoff",
+                                     "delta_units"}}
+    assert held("lqr") == {"damper": {"highpass_cutoff", "delta_units",
+                                      "deflection_reference"},
+                           "lqr": {"deflection_reference"}}
+    for name, kind in DAMPERS.items():
+        assert set(held(name)) <= set(kind.groups), name
+
+
+def test_a_pd_run_is_not_recomputed_by_the_nn_or_the_lqr():
+    pd = dataclasses.replace(SPEC, damper="pd")
+    base = key_of(BASE_PARAMS, pd)
+    for dotted, value in (("nn.k2", [12.0] * 3), ("lqr.rho", 2.0), ("lqg.noise_ratio", 0.5),
+                          ("bench.moves", 3), ("damper.identify_pulse_time", 0.1)):
+        assert key_of(BASE_PARAMS.replace(**{dotted: value}), pd) == base, dotted
+    assert key_of(BASE_PARAMS.replace(**{"damper.highpass_cutoff": 0.9}), pd) != base
 
 
 def _run_field_change(field: str, draw: float):

@@ -213,3 +213,95 @@ def test_a_stages_declared_motions_cover_the_configs_it_runs(name):
     for label, c in configs.items():
         record = {"trajectory": c["run"]["trajectory"], "reads": c["params"]["trajectories"]}
         assert json.dumps(record, sort_keys=True) in declared, label
+
+
+def _decision_context(sensitivity: bool = True):
+    from repro.pipeline import Context
+
+    return Context(data_dir=Path("unused"), fig_dir=Path("unused"), report=Path("unused"),
+                   executor=None, store=None, params=load_params(), force=False,  # type: ignore
+                   retry_failed=False, progress=lambda label: None, dry_run=True,
+                   sensitivity=sensitivity, experiments=[])
+
+
+#: The stages whose own runs include the NN damper (the sweep's and the Monte Carlo's NN
+#: reference, the contest's NN, the units study's Fig. 9 NN run, the sensitivity map's NN);
+#: the others read the NN only through the experiments' stored runs, whose keys they hold.
+RUN_THE_NN = {"sweep_pd", "montecarlo", "contest", "units", "sensitivity"}
+
+
+@pytest.mark.parametrize("name", ["placement", "resonance", "excitation", "claims", "sweep_pd",
+                                  "montecarlo", "contest", "units", "sensitivity", "figures"])
+def test_an_nn_edit_reaches_only_the_stages_that_run_the_nn(name):
+    """nn.k2's parameter input (issue 34): in the stages that run the NN, and no other; the
+    PD's base gains (set by every run from its own fields) in none."""
+    st = next(s for s in STAGES if s.name == name)
+    ctx = _decision_context()
+    before = st.reads(ctx)
+    ctx.params = ctx.params.replace(**{"nn.k2": [12.0] * 3})
+    assert (st.reads(ctx) != before) == (name in RUN_THE_NN)
+    ctx.params = load_params().replace(**{"damper.kdp": 5.0})
+    assert st.reads(ctx) == before
+
+
+@pytest.mark.parametrize("name", ["excitation", "sweep_pd", "units"])
+def test_a_stages_declared_dampers_cover_the_configs_it_runs(name):
+    """Each entry of the dampers' groups that a stage's prefetched configs hold is among the
+    entries its parameter inputs hold (or one every run sets itself): a stage cannot stay up
+    to date while an entry its runs read changed."""
+    from repro.control.registry import DAMPER_GROUPS
+    from repro.runs.experiment import RUN_SET_ENTRIES
+
+    st = next(s for s in STAGES if s.name == name)
+    ctx = _decision_context(sensitivity=False)
+    ctx.signs = lambda: _StandInSigns()  # type: ignore[method-assign]
+    declared = st.reads(ctx).get("dampers", {})
+    held = {f"{g}.{k}" for c in st.prefetch[0].configs(ctx).values()
+            for g in DAMPER_GROUPS for k in c["params"].get(g, {})}
+    if name == "excitation":
+        assert held == set()  # rigid-body control only
+    missing = {e for e in held - set(RUN_SET_ENTRIES)
+               if e.partition(".")[2] not in declared.get(e.partition(".")[0], {})}
+    assert not missing, missing
+
+
+def test_a_store_read_from_another_working_folder_keeps_its_stages(tmp_path, monkeypatch):
+    """Stamps hold their outputs' paths relative to their own folder (issue 34): the same
+    store, named by relative paths from its parent and then by absolute ones from elsewhere,
+    reruns nothing; a moved store (with its figures beside it) neither."""
+    exp = _setup(tmp_path)
+    table = [_experiments_stage(), _stage("t1_study", "t1", "T1-fast")]
+
+    def where(root: Path) -> dict:
+        return dict(data_dir=root / "data", fig_dir=root / "figs", report=root / "R.md",
+                    stages=table, experiments=[exp / "t1.toml"],
+                    params_file=exp / "base.toml")
+
+    monkeypatch.chdir(tmp_path)
+    first = reproduce(**where(Path(".")), echo=lambda line: None)
+    assert first.rerun == ["t1_study"]
+    stamp = (tmp_path / "data" / "t1_study.key").read_text()
+    assert '"t1_study.txt"' in stamp and str(tmp_path) not in stamp
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    again = reproduce(**where(tmp_path), echo=lambda line: None)
+    assert again.rerun == [] and again.reused == ["t1_study"]
+    moved = tmp_path / "moved"
+    moved.mkdir()
+    for name in ("data", "figs"):
+        if (tmp_path / name).exists():
+            (tmp_path / name).rename(moved / name)
+    after_move = reproduce(**where(moved), echo=lambda line: None)
+    assert after_move.rerun == [] and after_move.runs_computed == 0
+
+
+def test_a_report_goes_beside_its_data_directory():
+    """The default store's report is the project's REPORT.md; any other store's goes beside
+    that store, named after it (never over the project's report), as its figures do."""
+    from repro.places import figures_dir_for, report_for
+
+    assert report_for(Path("data")) == Path("REPORT.md")
+    assert report_for(Path("/tmp/store")) == Path("/tmp/store-REPORT.md")
+    assert report_for(Path("runs/new")) == Path("runs/new-REPORT.md")
+    assert figures_dir_for(Path("runs/new")) == Path("runs/new-figures")

@@ -54,6 +54,10 @@ DamperFactory = Callable[[Params, float, np.ndarray, DeflectionReference], Dampe
 #: What a damper class must provide (:class:`repro.control.base.Damper`).
 DAMPER_METHODS = ("reset", "step", "state")
 
+#: The groups a run's config holds only as far as its damper reads them (of
+#: :data:`repro.model.params.PARTIAL_GROUPS`, all but ``trajectories``): the dampers'.
+DAMPER_GROUPS = ("damper", "nn", "lqr", "lqg", "bench")
+
 
 @dataclass(frozen=True)
 class Tunable:
@@ -90,6 +94,9 @@ class DamperKind:
     design: tuple[str, ...] = ()
     tunables: tuple[Tunable, ...] = ()
     seeded: bool = False  # its runs depend on a network seed (nn.seed): tuned over seeds
+    #: the groups of :data:`DAMPER_GROUPS` its runs and its design read (a stage that runs it
+    #: reads them: :func:`repro.pipeline.reads_of_dampers`; tested against what is recorded)
+    groups: tuple[str, ...] = ()
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -166,17 +173,20 @@ LQG_TUNABLES = LQR_TUNABLES + (
 DAMPERS: dict[str, DamperKind] = {k.name: k for k in (
     DamperKind("none", None, False, "no damper: rigid-body (computed-torque) control only"),
     DamperKind("pd", _pd, True, "PD damper of eq. 13 with damper.kdp, damper.kdv",
-               tunables=PD_TUNABLES),
+               tunables=PD_TUNABLES, groups=("damper",)),
     DamperKind("nn", _nn, True, "online neural damper of section III.A (params [nn])",
-               tunables=NN_TUNABLES, seeded=True),
+               tunables=NN_TUNABLES, seeded=True, groups=("damper", "nn")),
     DamperKind("lqr", _lqr, False, "optimal linear damper: discrete LQR about the rest pose "
-               "(params [lqr])", design=("lqr_gain",), tunables=LQR_TUNABLES),
+               "(params [lqr])", design=("lqr_gain",), tunables=LQR_TUNABLES,
+               groups=("damper", "lqr")),
     DamperKind("lqg", _lqg, False, "same-information bound: discrete LQG on the deflection "
                "estimate alone, joints 2 and 3, the LQR's cost (params [lqg], [lqr])",
-               design=("lqg_controller",), tunables=LQG_TUNABLES),
+               design=("lqg_controller",), tunables=LQG_TUNABLES,
+               groups=("damper", "lqr", "lqg")),
     DamperKind("sof", _sof, False, "same-information bound, static: the optimal output "
                "feedback u_d = -F y on the deflection estimate, joints 2 and 3, the LQG's model "
-               "and cost (params [lqg], [lqr])", design=("sof_gain",), tunables=LQR_TUNABLES),
+               "and cost (params [lqg], [lqr])", design=("sof_gain",), tunables=LQR_TUNABLES,
+               groups=("damper", "lqr", "lqg")),
 )}
 
 
@@ -303,6 +313,38 @@ def damper_source_sha256(name: str) -> str | None:
     built-in): what the run store keys its runs by besides the config, so an edited damper is
     recomputed."""
     return damper_kind(name).source_sha256
+
+
+_READS: dict[str, dict[str, dict[str, Any]]] = {}  # damper_reads' records by their inputs
+
+
+def damper_reads(params: Params, kind: str, sign_matrix: np.ndarray | None = None,
+                 design: Mapping[str, Any] | None = None) -> dict[str, dict[str, Any]]:
+    """The entries of :data:`DAMPER_GROUPS` a built-in damper ``kind`` reads, by group (what
+    a run's config holds of them, :func:`repro.runs.experiment.run_config`): recorded while
+    it is built and reset (:func:`repro.model.reads.recorded_reads`; "none" reads nothing). A
+    user's class may read anything: every entry. Memoised on the kind and the groups' values."""
+    from repro.model.reads import recorded_reads
+
+    full = params.to_dict()
+    if is_class_path(kind):
+        return {g: full[g] for g in DAMPER_GROUPS}
+    import json
+
+    memo = json.dumps([kind, sorted(design or ()), [full[g] for g in DAMPER_GROUPS]])
+    if memo not in _READS:
+        if len(_READS) >= 256:
+            _READS.pop(next(iter(_READS)))
+
+        def build(view: Params) -> None:
+            damper = make_damper(view, kind, sign_matrix, design)
+            if damper is not None:
+                damper.reset()
+
+        _READS[memo] = recorded_reads(params, DAMPER_GROUPS, build,
+                                      "a damper must read its parameters while it is built "
+                                      "or reset")[1]
+    return _READS[memo]
 
 
 def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None,

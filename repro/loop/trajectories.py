@@ -29,7 +29,6 @@ durations are designed from the arm's torque limits by ``repro trajectories --de
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -608,25 +607,6 @@ def _make_trajectory(params: Params, name: str) -> Trajectory:
     raise ValueError(f"unknown trajectory {name!r} (known: {', '.join(TRAJECTORY_NAMES)})")
 
 
-class _ReadingView:
-    """A ``trajectories`` group that records the entries read through it (their names), and
-    refuses reads once closed (a trajectory object that read its group later would make the
-    record incomplete)."""
-
-    def __init__(self, group: Any) -> None:
-        self._group = group
-        self.read: set[str] = set()
-        self.closed = False
-
-    def __getattr__(self, name: str) -> Any:
-        if self.closed:
-            raise RuntimeError(f"trajectories.{name} read after the trajectory was built: "
-                               f"make_trajectory must read its parameters while building")
-        value = getattr(self._group, name)
-        self.read.add(name)
-        return value
-
-
 def trajectory_reads(params: Params, name: str) -> tuple[Trajectory, dict[str, Any]]:
     """The trajectory ``name`` (:func:`make_trajectory`) and the ``trajectories`` entries it
     read while being built, ``{entry: plain value}``: all a run's motion depends on of the
@@ -634,14 +614,13 @@ def trajectory_reads(params: Params, name: str) -> tuple[Trajectory, dict[str, A
     (``ruckig_jerk_time`` only for the ruckig profile, the shaper's entries only with a
     shaper): the entries that decide those branches are read too, so equal records mean equal
     motions."""
-    view = _ReadingView(params.trajectories)
+    from repro.model.reads import recorded_reads
+
     # built afresh, not through make_trajectory's memo: its key would read every entry
-    motion = _make_trajectory(dataclasses.replace(params, trajectories=view), name)
-    view.closed = True
-    group = params.trajectories
-    values = {k: getattr(group, k) for k in sorted(view.read)}
-    return motion, {k: v.tolist() if isinstance(v, np.ndarray) else v
-                    for k, v in values.items()}
+    motion, reads = recorded_reads(params, ("trajectories",),
+                                   lambda view: _make_trajectory(view, name),
+                                   "make_trajectory must read its parameters while building")
+    return motion, reads.get("trajectories", {})
 
 
 def shaped(params: Params, motion: Trajectory) -> Trajectory:

@@ -103,13 +103,30 @@ class _NotStored:
         return "NOT_STORED"
 
 
-#: The value of a ``trajectories`` entry left out of a run's config (the config holds only the
-#: entries its trajectory reads, :func:`repro.runs.experiment.run_config`): reading it is a
-#: :class:`ParamsError`, never a default.
+#: The value of an entry left out of a run's config (the config holds only the entries its run
+#: reads, :func:`repro.runs.experiment.run_config`): reading it is a :class:`ParamsError`,
+#: never a default.
 NOT_STORED = _NotStored()
-#: The groups a config's parameters (:func:`load_params_from_dict`) may hold in part: what is
-#: missing is :data:`NOT_STORED`.
-PARTIAL_GROUPS = frozenset({"trajectories"})
+#: The groups a run reads only in part (its trajectory some ``trajectories`` entries, its
+#: damper its own group's entries, a rigid run none of the dampers' groups): a config's
+#: parameters (:func:`load_params_from_dict`) may hold them in part, and what is missing is
+#: :data:`NOT_STORED`.
+PARTIAL_GROUPS = frozenset({"trajectories", "damper", "nn", "lqr", "lqg", "bench"})
+
+
+class _PartialGroup:
+    """A group of :data:`PARTIAL_GROUPS`: reading an entry its run's config does not hold is a
+    :class:`ParamsError` naming it (``_name``: the group's name in a parameter file)."""
+
+    _name = ""
+
+    def __getattribute__(self, name: str) -> Any:
+        value = object.__getattribute__(self, name)
+        if value is NOT_STORED:
+            group = object.__getattribute__(self, "_name")
+            raise ParamsError(f"{group}.{name}: not stored in this run's config (a run holds "
+                              f"only the entries it reads: repro.runs.experiment.run_config)")
+        return value
 
 
 def _spec(unit: str, doc: str, shape: tuple[int, ...] = (), kind: str = "float",
@@ -226,7 +243,7 @@ class Simulation:
 
 
 @dataclass(frozen=True)
-class Bench:
+class Bench(_PartialGroup):
     """The benchmark motion of ``repro bench``: minimum-jerk moves of joints 2 and 3."""
 
     move: np.ndarray = _spec("rad", "displacement of each joint from the rest pose at the far end "
@@ -285,7 +302,7 @@ class Sensors:
 
 
 @dataclass(frozen=True)
-class Damper:
+class Damper(_PartialGroup):
     """The PD damper of eq. 13 and the sign matrix of eq. 14/15 (used by the NN damper too)."""
 
     kdp: float = _spec("N m/[delta]", "K_dp of eq. 13, per unit of delta in delta_units", min=0.0)
@@ -319,7 +336,7 @@ class Damper:
 
 
 @dataclass(frozen=True)
-class NeuralNet:
+class NeuralNet(_PartialGroup):
     """The online neural damper of section III.A."""
 
     hidden: int = _spec("-", "hidden neurons (section III.A: 6)", kind="int", positive=True,
@@ -346,7 +363,7 @@ class NeuralNet:
 
 
 @dataclass(frozen=True)
-class Lqr:
+class Lqr(_PartialGroup):
     """The optimal linear damper (issue 13): discrete LQR on the closed loop linearised about a
     pose (:mod:`repro.identify.lqr_design`). Bryson's rule: each weight is 1 / scale^2, the
     scale being the size of that quantity one would accept; ``rho`` trades vibration against
@@ -374,7 +391,7 @@ class Lqr:
 
 
 @dataclass(frozen=True)
-class Lqg:
+class Lqg(_PartialGroup):
     """The same-information bound (:mod:`repro.identify.lqg_design`): a discrete LQG that sees
     only the deflection estimate (after ``damper.deflection_reference``), with the LQR's cost
     (``[lqr]``). Its Kalman filter's measurement noise comes from ``[sensors]``; its process
@@ -390,7 +407,7 @@ class Lqg:
 
 
 @dataclass(frozen=True)
-class Trajectories:
+class Trajectories(_PartialGroup):
     """The experiments' desired motions T1 and T2 (paper section V, Fig. 6; see
     :mod:`repro.loop.trajectories`)."""
 
@@ -438,14 +455,6 @@ class Trajectories:
                                        min=0.0, max=0.9)
     shaper_tolerance: float = _spec("-", "EI shaper: residual vibration allowed at the design "
                                     "frequency (V)", positive=True, max=0.3)
-
-    def __getattribute__(self, name: str) -> Any:
-        value = object.__getattribute__(self, name)
-        if value is NOT_STORED:
-            raise ParamsError(f"trajectories.{name}: not stored in this run's config (a run "
-                              f"holds only the trajectories entries its trajectory reads: "
-                              f"repro.runs.experiment.run_config)")
-        return value
 
 
 @dataclass(frozen=True)
@@ -536,6 +545,8 @@ _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm"
                                  "bench": Bench,
                                  "trajectories": Trajectories, "lqr": Lqr,
                                  "lqg": Lqg}
+for _gname in PARTIAL_GROUPS:  # the name a partial group's missing-entry error gives
+    _GROUP_TYPES[_gname]._name = _gname
 
 
 def _to_plain(v: Any) -> Any:
@@ -769,6 +780,12 @@ def _build(values: dict, sources: dict, where: str, files: tuple[str, ...],
     return params
 
 
+#: The sign identification's entries (repro identify-signs), checked together and against the
+#: arm's torque limits by :func:`_check_relations`.
+_IDENTIFY_ENTRIES = ("identify_pulse_acceleration", "identify_pulse_time", "identify_read_time",
+                     "identify_window")
+
+
 def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
     """Checks that involve more than one value (``pulses``: also the identification pulses
     against the torque limits, which builds the arm's dynamics)."""
@@ -791,15 +808,9 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
     ts = 1.0 / p.simulation.sample_rate
     if not math.isfinite(ts / p.simulation.substeps):
         raise ParamsError(f"{where}: simulation.substeps: invalid step")
-    d = p.damper
-    for key in ("identify_pulse_time", "identify_read_time"):
-        if getattr(d, key) > d.identify_window:
-            raise ParamsError(f"{where}: damper.{key}: {getattr(d, key):g} s is beyond the "
-                              f"recorded response (damper.identify_window = "
-                              f"{d.identify_window:g} s)")
-    if d.identify_read_time < 0.5 * ts:
-        raise ParamsError(f"{where}: damper.identify_read_time: {d.identify_read_time:g} s is "
-                          f"before the first sample after the pulse starts (Ts = {ts:g} s)")
+    identified = all(_stored(p.damper, k) is not NOT_STORED for k in _IDENTIFY_ENTRIES)
+    if identified:  # a run's config holds none of it when what it runs reads none
+        _check_identification(p, where, ts)
     if not pulses:
         return
     if (p.files and where != "override") or where == "config":
@@ -809,6 +820,8 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
         # that such a run is "failed" with the rule, never "ok" unconverged); not a set in
         # the making (Params.replace: a study or test may change the step in a later call)
         _check_step(p, where)
+    if not identified:
+        return
     torques = identification_pulses(p)
     over = np.flatnonzero(torques > a.torque_limit)
     if over.size:
@@ -817,6 +830,18 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
                           f"{j + 1} would be {torques[j]:.4g} N m, beyond its torque limit "
                           f"arm.torque_limit = {a.torque_limit[j]:g} N m")
 
+
+def _check_identification(p: Params, where: str, ts: float) -> None:
+    """The sign identification's times against its recorded window and the first sample."""
+    d = p.damper
+    for key in ("identify_pulse_time", "identify_read_time"):
+        if getattr(d, key) > d.identify_window:
+            raise ParamsError(f"{where}: damper.{key}: {getattr(d, key):g} s is beyond the "
+                              f"recorded response (damper.identify_window = "
+                              f"{d.identify_window:g} s)")
+    if d.identify_read_time < 0.5 * ts:
+        raise ParamsError(f"{where}: damper.identify_read_time: {d.identify_read_time:g} s is "
+                          f"before the first sample after the pulse starts (Ts = {ts:g} s)")
 
 #: The explicit integrators' rule (experiments/base.toml, arm.friction_zone and
 #: simulation.substeps): every joint's stiffest rate lambda (1/s) times the step h = Ts /

@@ -35,11 +35,14 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from repro.control.registry import (
+    DAMPER_GROUPS,
     damper_kind,
     damper_names,
+    damper_reads,
     damper_source_sha256,
     is_class_path,
     relative_damper_name,
@@ -342,6 +345,12 @@ def _number_with_unit(entry: Any, unit: str, at: str) -> float:
 # One run
 
 
+#: The parameters every run's config sets from its own run (:class:`RunSpec`), whatever the
+#: parameter file says: a stage that runs dampers does not read them
+#: (:func:`repro.pipeline.reads_of_dampers`).
+RUN_SET_ENTRIES = ("damper.kdp", "damper.kdv")
+
+
 def run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None = None,
                damper_budget: float | None = None) -> dict[str, Any]:
     """The plain-dict configuration of a run: everything
@@ -401,6 +410,12 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
     if kind.design:
         config.setdefault("design", {}).update(resolve_designs(params, kind.design,
                                                                run.trajectory))
+    # and of the dampers' groups only the entries its damper reads (none for rigid-body
+    # control; every one for a user's class), recorded as it is built from the design above
+    design = config.get("design", {})
+    signs_used = None if "sign_matrix" not in design else np.array(design["sign_matrix"])
+    config["params"] = {**{g: v for g, v in config["params"].items() if g not in DAMPER_GROUPS},
+                        **damper_reads(params, run.damper, signs_used, design)}
     return config
 
 

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,8 +33,10 @@ from typing import Any
 from repro.fileio import atomic_write_bytes, atomic_write_text
 from repro.runs.store import code_version, config_hash
 
-#: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale).
-STAMP_FORMAT = 2
+#: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale; 3: the
+#: outputs' paths relative to the stamp's folder, so a store read from another working folder
+#: or moved with its figures keeps its stages).
+STAMP_FORMAT = 3
 #: Size of the blocks an output file is hashed in (bytes).
 _BLOCK = 1 << 20
 
@@ -71,15 +74,30 @@ class StudyRecord:
         return f"{self.key}-{hashlib.sha256(body.encode()).hexdigest()[:16]}"
 
 
-def read_record(stamp: Path) -> StudyRecord | None:
+def _relative(path: str | Path, folder: Path) -> str:
+    """``path`` as a stamp in ``folder`` records it: relative to that folder (POSIX)."""
+    return Path(os.path.relpath(Path(path).resolve(), Path(folder).resolve())).as_posix()
+
+
+def _located(entry: str, folder: Path) -> str:
+    """A recorded output's path as this process names it: ``entry`` below the stamp's
+    ``folder`` (as that folder is named here)."""
+    return os.path.normpath(os.path.join(folder, entry))
+
+
+def read_record(stamp: Path, folder: Path | None = None) -> StudyRecord | None:
     """The stamp's record, or None if it is missing, unreadable, of an older layout (no output
-    hashes) or marked stale (then the study is stale)."""
+    hashes, paths not relative to the stamp) or marked stale (then the study is stale); the
+    outputs' paths located from ``folder`` (default: the stamp's own; an archived stamp's is
+    the one it was archived from)."""
+    folder = Path(stamp).parent if folder is None else Path(folder)
     try:
         data = json.loads(Path(stamp).read_text())
         if data.get("format") != STAMP_FORMAT or data.get("stale"):
             return None
-        digests = {str(k): str(v) for k, v in dict(data["sha256"]).items()}
-        record = StudyRecord(key=str(data["key"]), outputs=tuple(map(str, data["outputs"])),
+        digests = {_located(str(k), folder): str(v) for k, v in dict(data["sha256"]).items()}
+        record = StudyRecord(key=str(data["key"]),
+                             outputs=tuple(_located(str(p), folder) for p in data["outputs"]),
                              summary=tuple(map(str, data["summary"])),
                              facts=dict(data["facts"]), digests=digests)
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
@@ -189,7 +207,9 @@ def mark_current(stamp: Path, config: Mapping[str, Any], outputs: Sequence[Path]
     key = study_key(config)
     paths = [str(p) for p in outputs]
     digests = {p: file_digest(p) for p in paths}
-    record = {"format": STAMP_FORMAT, "key": key, "outputs": paths, "sha256": digests,
+    folder = Path(stamp).parent
+    record = {"format": STAMP_FORMAT, "key": key, "outputs": [_relative(p, folder) for p in paths],
+              "sha256": {_relative(p, folder): d for p, d in digests.items()},
               "summary": list(summary), "facts": dict(facts or {}),
               "parts": input_parts(config)}
     atomic_write_text(stamp, json.dumps(record, indent=1) + "\n")
@@ -271,7 +291,7 @@ def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | Non
     except (OSError, ValueError, AttributeError):
         pass
     folder = _archive_folder(stamp, study_key(config))
-    record = read_record(folder / "stamp.json")
+    record = read_record(folder / "stamp.json", Path(stamp).parent)
     if record is None or record.key != study_key(config):
         return None
     for i, path in enumerate(record.outputs):

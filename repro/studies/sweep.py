@@ -515,8 +515,10 @@ def read_sweep_tables(data_dir: str | Path, tag: str = "", *,
                                 str(row["key"]))
 
         nn, rigid = ref("nn"), ref("none")
-        config = stored_run_config(data_dir, rigid.key)
-        units = str(config["params"]["damper"].get("delta_units", "SI")) if config else "SI"
+        # the gains' units: the NN's run holds them (it reads them; rigid-body control not)
+        config = stored_run_config(data_dir, nn.key)
+        units = (str(config["params"].get("damper", {}).get("delta_units", "SI")) if config
+                 else "SI")
         r = SweepResult(trajectory=traj, kdp=np.array(sorted(grid.kdp.unique()), float),
                         kdv=np.array(sorted(grid.kdv.unique()), float), table=grid, nn=nn,
                         rigid=rigid, tracking_tolerance=tol, delta_units=units)
