@@ -33,6 +33,7 @@ from repro.cli_common import (
     PER_DECADE,
     RANGE_GAIN,
     REPEATS,
+    SCALE,
     SEED,
     StudyProgress,
     executor_options,
@@ -686,6 +687,60 @@ def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write:
            data_dir)
 
 
+@click.command("linearize", context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--pose", default="rest", show_default=True, metavar="NAME|ANGLES",
+              help="Where to linearise: rest, T1-far, T2-half (repro resonance's poses) or "
+                   "six comma-separated joint angles in rad (e.g. --pose=0,-0.5,0.5,0,0,0).")
+@click.option("--servo", type=click.Choice(("closed", "open")), default="closed",
+              show_default=True, help="The computed-torque servo closed around the plant, or "
+                                      "the plant alone under the equilibrium's torque held.")
+@click.option("--friction", type=click.Choice(("zone", "off")), default="zone",
+              show_default=True, help="The Coulomb law by its slope at rest (zone, as repro "
+                                      "resonance's model) or viscous friction only (off).")
+@click.option("--rates", is_flag=True, help="Also the outputs' rates (gamma_dot ... m3_dot).")
+@click.option("--out", type=click.Path(path_type=Path), metavar="FILE.npz",
+              help="Write A, B, C, D, dt, the pose and the names and units here (numpy .npz; "
+                   "repro.identify.linear_model.load_plant reads it).")
+@click.option("--pulse", "pulse_scale", type=SCALE, default=None, metavar="SCALE",
+              help="Also measure the model against the nonlinear loop: a pulse on joints 2 "
+                   "and 3 of SCALE x repro resonance's (0.01: small enough to be linear).")
+@click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
+              help="Parameter file (default experiments/base.toml).")
+@_study_errors
+def linearize_cmd(pose: str, servo: str, friction: str, rates: bool, out: Path | None,
+                  pulse_scale: float | None, param_file: Path | None) -> None:
+    """The sampled loop (64 Hz, zero-order hold) linearised about a pose as a python-control
+    StateSpace from the dampers' torques u_d2, u_d3 (N m) to the deflections gamma (m), alpha,
+    beta (rad) and the rope readings m1..m3 (m), servo closed (or open): its size, names and
+    modes (natural frequency and damping ratio of the discrete poles); --out writes it,
+    --pulse measures it against a small pulse through the nonlinear loop
+    (repro.identify.linear_model)."""
+    from repro.identify.linear_model import (
+        check_target,
+        linear_plant,
+        match_lines,
+        pulse_match,
+        resolve_pose,
+        save_plant,
+        summary_lines,
+    )
+    from repro.model.params import load_params
+
+    if out is not None:
+        check_target(out)
+    p = load_params(param_file)
+    angles = resolve_pose(p, pose)
+    plant = linear_plant(p, angles, servo=servo, friction=friction, rates=rates)
+    for line in summary_lines(plant, pose):
+        click.echo(line)
+    if pulse_scale is not None:
+        for line in match_lines(pulse_match(p, plant, scale=pulse_scale)):
+            click.echo(line)
+    if out is not None:
+        _wrote([save_plant(plant, out)])
+
+
 #: The commands to register on the main group (``main.add_command``).
 STUDY_COMMANDS = (sweep_group, montecarlo_cmd, sensitivity_cmd, bench_sweep_cmd, frontier_cmd,
-                  contest_cmd, units_cmd, trajectories_cmd, excitation_cmd, resonance_cmd)
+                  contest_cmd, units_cmd, trajectories_cmd, excitation_cmd, resonance_cmd,
+                  linearize_cmd)

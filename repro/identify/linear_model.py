@@ -341,6 +341,8 @@ def check_target(path: str | Path) -> Path:
     folder existing and writable; ParamsError (one line) otherwise, before any work."""
     import os
 
+    from repro.fileio import is_read_only
+
     path = Path(path)
     if path.exists() and not path.is_file():
         raise ParamsError(f"{path}: not a regular file; refusing to write the model there")
@@ -351,7 +353,7 @@ def check_target(path: str | Path) -> Path:
         raise ParamsError(f"{path}: no folder {parent}")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ParamsError(f"{path}: folder {parent} is not writable")
-    if path.exists() and not os.access(path, os.W_OK):
+    if is_read_only(path):
         raise ParamsError(f"{path}: read-only file, not rewritten")
     return path
 
@@ -372,7 +374,7 @@ def save_plant(plant: LinearPlant, path: str | Path) -> Path:
     for key, labels in names.items():
         arrays[key] = np.array(labels, dtype=str)
         arrays[f"{key[:-1]}_units"] = np.array([plant.units[n] for n in labels], dtype=str)
-    return atomic_write(path, lambda f: np.savez(f, **arrays))
+    return atomic_write(path, lambda f: np.savez(f, **arrays), refuse_read_only=True)
 
 
 def load_plant(path: str | Path) -> LinearPlant:
