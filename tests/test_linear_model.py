@@ -4,8 +4,10 @@ its names, shapes and output rows, and the command's file round trip and one-lin
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
+from pathlib import Path
 
 import control
 import numpy as np
@@ -194,3 +196,72 @@ def test_bad_arguments_of_the_function():
         linear_plant(P, friction="stiction")
     with pytest.raises(ParamsError, match="pose"):
         linear_plant(P, np.zeros(5))
+
+
+# ---------------------------------------------------------------------------------------------
+# The example: a damper designed with python-control from the linear model
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "linear_design" / "lqg_damper.py"
+EXAMPLE_CLASS = f"{EXAMPLE}:LinearLqgDamper"
+
+
+def _example():
+    spec = importlib.util.spec_from_file_location("linear_design_example", EXAMPLE)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_example_design_damps_the_models_modes():
+    ex = _example()
+    model, ctrl = ex.design(P, "high-pass")
+    assert model.nstates == 24 and ctrl.ninputs == 6 and ctrl.noutputs == 2
+    closed = control.feedback(model, ctrl, sign=1)
+    assert np.max(np.abs(closed.poles())) < 1.0
+
+    def damping(sys_):  # the damping ratios of the three platform modes (2-4.5 Hz)
+        wn, zeta, poles = control.damp(sys_, doprint=False)
+        keep = (poles.imag > 0) & (wn / (2 * np.pi) > 2.0) & (wn / (2 * np.pi) < 4.5)
+        return np.sort(zeta[keep])[:3]
+
+    # the least damped platform mode: zeta 0.030 on the model (friction off), 0.129 closed
+    assert damping(closed).min() > 2 * damping(model).min(), (damping(closed), damping(model))
+
+
+def test_example_damper_reduces_the_vibration_after_t1_fast():
+    """In the loop (the class itself, in this process): the residual vibration on m2 and m3
+    in the 2 s after T1-fast falls below rigid-body control's (measured 0.70 and 0.53 of it at
+    rho = 1 with the high-pass reference; 0.9 allows for a change of the plant's numbers)."""
+    from repro.control.deflection import DeflectionReference
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import make_trajectory
+
+    ts = 1.0 / P.simulation.sample_rate
+    motion = make_trajectory(P, "T1-fast")
+    damper = _example().LinearLqgDamper(P, ts, None, DeflectionReference.from_params(P.damper,
+                                                                                     ts))
+    rms = []
+    for d in (None, damper):
+        r = simulate(P, motion, motion.motion_time + 2.0, damper=d)
+        assert r.status == "ok", r.reason
+        after = r.t >= motion.motion_time
+        rms.append(np.std(r.m[after, 1:3], axis=0))
+    ratio = rms[1] / rms[0]
+    assert np.all(ratio < 0.9), ratio
+
+
+def test_example_runs_as_a_user_damper():
+    """Through the user-damper machinery the contest uses (its own process, rho a tunable)."""
+    from repro.control.registry import damper_kind, make_damper
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import Hold
+
+    kind = damper_kind(EXAMPLE_CLASS)
+    assert [t.key for t in kind.tunables] == ["damper_args.rho"] and not kind.uses_sign_matrix
+    damper = make_damper(P, EXAMPLE_CLASS, duration=0.5, damper_args={"rho": 2.0})
+    try:
+        r = simulate(P, Hold(np.asarray(P.arm.rest_pose)), 0.5, damper=damper)
+    finally:
+        damper.close()
+    assert r.status == "ok" and np.all(np.isfinite(r.u_d))
+    assert not np.any(r.u_d[:, [0, 3, 4, 5]])
