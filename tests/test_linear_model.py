@@ -41,7 +41,7 @@ P = load_params()
 MODE_TOL = 1e-9
 
 #: Relative RMS error allowed between the linear model's pulse response and the nonlinear
-#: loop's at 1 % of the resonance study's pulse: measured 0.010-0.049 % on the six outputs at
+#: loop's at 1 % of the resonance study's pulse: measured 0.009-0.049 % on the six outputs at
 #: the three named poses (the integrator's error at Ts/3 and the Coulomb law's curvature inside
 #: its zone); 0.5 % is ten times that, and far below the 38-44 % of the full-size pulse, whose
 #: joint rates leave the friction's zone (test_a_large_pulse_is_not_linear).
@@ -265,3 +265,34 @@ def test_example_runs_as_a_user_damper():
         damper.close()
     assert r.status == "ok" and np.all(np.isfinite(r.u_d))
     assert not np.any(r.u_d[:, [0, 3, 4, 5]])
+
+
+# ---------------------------------------------------------------------------------------------
+# README.md's section "The linear model"
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _section() -> str:
+    text = README.read_text()
+    start = text.index("## The linear model")
+    return text[start:text.index("\n## ", start + 1)]
+
+
+def test_readme_example_prints_what_it_says(capsys):
+    section = _section()
+    code = section.split("```python\n")[1].split("```")[0]
+    assert len(code.strip().splitlines()) == 5
+    exec(compile(code, "README.md", "exec"), {})
+    printed = capsys.readouterr().out.strip()
+    assert f"prints `{printed}`" in " ".join(section.split())
+
+
+def test_readme_pulse_numbers_are_measured_now():
+    """The section's range of the relative RMS error over the three poses and both servos."""
+    errors = np.concatenate([pulse_match(P, linear_plant(P, resolve_pose(P, pose), servo=servo)
+                                         ).relative_rms_error()
+                             for pose in ("rest", "T1-far", "T2-half")
+                             for servo in ("closed", "open")])
+    quoted = f"{100 * errors.min():.3f}-{100 * errors.max():.3f} %"
+    assert quoted in " ".join(_section().split()), quoted
