@@ -55,11 +55,10 @@ import numpy as np
 
 from repro.control.computed_torque import ComputedTorque
 from repro.control.lqr_damper import INPUT_JOINTS
-from repro.identify.lqr_design import _controller_jacobian, _plant_jacobians, _state_transform
+from repro.identify.lqr_design import sampled_plant, state_transform
 from repro.identify.modes import FRICTION, Mode, _mode_from_pole
-from repro.loop.simulate import closed_loop_equilibrium
 from repro.model.params import Params, ParamsError
-from repro.model.plant import N_ARM, N_BASE, build_tree
+from repro.model.plant import N_ARM, N_BASE
 from repro.model.sensors import DELTA_NAMES, DELTA_UNITS, Layout, readings_jacobian
 from repro.model.signals import Reference
 
@@ -178,27 +177,14 @@ def linear_plant(params: Params, pose: np.ndarray | None = None, servo: str = "c
         raise ParamsError(f"friction: expected one of {', '.join(FRICTIONS)}, got {friction!r}")
     pose = np.array(params.arm.rest_pose if pose is None else pose, dtype=float)
     _check_pose(params, pose)
-    model = params.replace(**{"lqr.coulomb": friction})
-    tree = build_tree(model)
-    ct = ComputedTorque.from_params(model)
-    ref = Reference(pose, np.zeros(N_ARM), np.zeros(N_ARM))
-    q0 = closed_loop_equilibrium(tree, ct, ref)
-    n = tree.n
-    mass = tree.mass_matrix(q0)
-    m_inv = np.linalg.inv(mass)
-    dq, dqd = _plant_jacobians(model, tree, q0)
-    a = np.block([[np.zeros((n, n)), np.eye(n)], [m_inv @ dq, m_inv @ dqd]])
-    b = np.vstack([np.zeros((n, N_ARM)), m_inv[:, N_BASE:]])  # all six joint torques
-    ts = 1.0 / params.simulation.sample_rate
-    sampled = control.c2d(control.ss(a, b, np.eye(2 * n), 0.0), ts, method="zoh")
-    ad, bd = np.asarray(sampled.A), np.asarray(sampled.B)
-    if servo == "closed":  # u = u_c0 + F x[k] + u_d, held over the sample
-        ad = ad + bd @ _controller_jacobian(ct, pose, ref)
-    t = _state_transform()
+    sp = sampled_plant(params.replace(**{"lqr.coulomb": friction}), pose)
+    ad = sp.ad + sp.bd @ sp.feedback if servo == "closed" else sp.ad  # u = u_c0 + F x + u_d
+    t = state_transform()
+    q0, ts = sp.q0, sp.ts
     c = _output_matrix(params, q0, rates)
     outputs = (*OUTPUTS, *RATE_OUTPUTS) if rates else OUTPUTS
     units = (*OUTPUT_UNITS, *RATE_OUTPUT_UNITS) if rates else OUTPUT_UNITS
-    system = control.ss(t @ ad @ t, t @ bd[:, list(INPUT_JOINTS)], c,
+    system = control.ss(t @ ad @ t, t @ sp.bd[:, list(INPUT_JOINTS)], c,
                         np.zeros((c.shape[0], len(INPUTS))), ts, states=list(STATES),
                         inputs=list(INPUTS), outputs=list(outputs),
                         name=f"repro_{servo}_servo")
@@ -206,7 +192,7 @@ def linear_plant(params: Params, pose: np.ndarray | None = None, servo: str = "c
                        units={**dict(zip(STATES, STATE_UNITS, strict=True)),
                               **dict(zip(INPUTS, INPUT_UNITS, strict=True)),
                               **dict(zip(outputs, units, strict=True))},
-                       mass=mass)
+                       mass=sp.mass)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -52,7 +52,7 @@ class LinearLoop:
     #                                    the base coordinates: the motion's excitation's B)
 
 
-def _state_transform() -> np.ndarray:
+def state_transform() -> np.ndarray:
     """T with z = T [q - q0; qd]: the arm coordinates turn into errors e = theta_des - theta."""
     signs = np.concatenate([np.ones(N_BASE), -np.ones(N_ARM)])
     return np.diag(np.concatenate([signs, signs]))
@@ -96,31 +96,57 @@ def _controller_jacobian(ct: ComputedTorque, theta0: np.ndarray, ref: Reference)
     return out
 
 
-def linearise(params: Params, pose: np.ndarray | None = None) -> LinearLoop:
-    """The sampled closed loop (plant + eq. 2) linearised about holding ``pose`` (rad; default
-    ``arm.rest_pose``, where T1 and T2 start and end); see the module docstring."""
+@dataclass(frozen=True)
+class SampledPlant:
+    """The plant alone linearised about the closed loop's equilibrium at ``pose`` and sampled
+    with a zero-order hold, x = [q - q0; qd] (SI): x[k+1] = ``ad`` x + ``bd`` u + ``bb`` f
+    (u the six joint torques, f generalised forces on gamma, alpha, beta, both deviations from
+    the equilibrium's); eq. 2's sampled feedback is u_c[k] = u_c0 + ``feedback`` x[k]."""
+
+    ad: np.ndarray        # (18, 18)
+    bd: np.ndarray        # (18, 6) per N m on joints 1-6
+    bb: np.ndarray        # (18, 3) per N, N m on the base coordinates
+    feedback: np.ndarray  # (6, 18) d u_c / d x
+    pose: np.ndarray      # (6,) rad, theta_des
+    q0: np.ndarray        # (9,) m, rad
+    mass: np.ndarray      # (9, 9) M(q0), SI
+    ts: float             # s
+
+
+def sampled_plant(params: Params, pose: np.ndarray | None = None) -> SampledPlant:
+    """:class:`SampledPlant` about holding ``pose`` (rad; default ``arm.rest_pose``), the
+    Coulomb law as ``lqr.coulomb`` says (:func:`_plant_jacobians`)."""
     pose = np.array(params.arm.rest_pose if pose is None else pose, dtype=float)
     tree = build_tree(params)
     ct = ComputedTorque.from_params(params)
     ref = Reference(pose, np.zeros(N_ARM), np.zeros(N_ARM))
     q0 = closed_loop_equilibrium(tree, ct, ref)
     n = tree.n
-    m_inv = np.linalg.inv(tree.mass_matrix(q0))
+    mass = tree.mass_matrix(q0)
+    m_inv = np.linalg.inv(mass)
     dq, dqd = _plant_jacobians(params, tree, q0)
     a = np.block([[np.zeros((n, n)), np.eye(n)], [m_inv @ dq, m_inv @ dqd]])
     b = np.vstack([np.zeros((n, N_ARM)), m_inv[:, N_BASE:]])  # all six joint torques
     ts = 1.0 / params.simulation.sample_rate
     sampled = control.c2d(control.ss(a, b, np.eye(2 * n), 0.0), ts, method="zoh")
-    ad, bd = np.asarray(sampled.A), np.asarray(sampled.B)
     # generalised forces on the three base coordinates, discretised on their own (so that the
     # joint torques' numbers stay those of the design without them)
     base = np.vstack([np.zeros((n, N_BASE)), m_inv[:, :N_BASE]])
     bb = np.asarray(control.c2d(control.ss(a, base, np.eye(2 * n), 0.0), ts, method="zoh").B)
+    return SampledPlant(ad=np.asarray(sampled.A), bd=np.asarray(sampled.B), bb=bb,
+                        feedback=_controller_jacobian(ct, pose, ref), pose=pose, q0=q0,
+                        mass=mass, ts=ts)
+
+
+def linearise(params: Params, pose: np.ndarray | None = None) -> LinearLoop:
+    """The sampled closed loop (plant + eq. 2) linearised about holding ``pose`` (rad; default
+    ``arm.rest_pose``, where T1 and T2 start and end); see the module docstring."""
+    sp = sampled_plant(params, pose)
     # u = u_c + u_d, both held over the sample: u_c[k] = u_c0 + F x[k]
-    a_cl = ad + bd @ _controller_jacobian(ct, pose, ref)
-    t = _state_transform()
-    return LinearLoop(a=t @ a_cl @ t, b=t @ bd[:, list(INPUT_JOINTS)], pose=pose, q0=q0, ts=ts,
-                      b_arm=t @ bd, b_base=t @ bb)
+    a_cl = sp.ad + sp.bd @ sp.feedback
+    t = state_transform()
+    return LinearLoop(a=t @ a_cl @ t, b=t @ sp.bd[:, list(INPUT_JOINTS)], pose=sp.pose,
+                      q0=sp.q0, ts=sp.ts, b_arm=t @ sp.bd, b_base=t @ sp.bb)
 
 
 def weights(params: Params, rho: float | None = None) -> tuple[np.ndarray, np.ndarray]:
