@@ -62,8 +62,8 @@ from repro.model.plant import N_ARM, N_BASE
 from repro.model.sensors import DELTA_NAMES, DELTA_UNITS, Layout, readings_jacobian
 from repro.model.signals import Reference
 
-#: Names of the 18 states, in :data:`repro.control.lqr_damper.STATE`'s order.
 _RATE_UNITS = ("m/s", "rad/s", "rad/s")
+#: Names of the 18 states, in :data:`repro.control.lqr_damper.STATE`'s order, and their units.
 STATES = (*DELTA_NAMES, *(f"e{j + 1}" for j in range(N_ARM)),
           *(f"{n}_dot" for n in DELTA_NAMES), *(f"e{j + 1}_dot" for j in range(N_ARM)))
 STATE_UNITS = (*DELTA_UNITS, *("rad",) * N_ARM, *_RATE_UNITS, *("rad/s",) * N_ARM)
@@ -418,6 +418,7 @@ def match_lines(match: PulseMatch) -> list[str]:
             f"{match.torque[1]:.4g} N m on joints 2 / 3 for {match.pulse_time:g} s, "
             f"{match.t[-1]:g} s record, noise-free sensors: relative RMS error "
             "RMS(linear - nonlinear) / RMS(nonlinear)")
-    rows = [f"  {name:5s} {e * 100:8.3f} %   (peak {p:.3g})"
+    units = dict(zip(OUTPUTS, OUTPUT_UNITS, strict=True))
+    rows = [f"  {name:5s} {e * 100:8.3f} %   (peak {p:.3g} {units[name]})"
             for name, e, p in zip(match.outputs, err, peak, strict=True)]
     return [head, *rows]
