@@ -173,6 +173,32 @@ def test_runs_are_bit_identical(params, tree):
     assert np.array_equal(a.q, b.q) and np.array_equal(a.qd, b.qd) and np.array_equal(a.u, b.u)
 
 
+def test_stepper_driven_from_outside_is_the_run_to_the_bit(params, tree):
+    # the same servo, its torque computed here between advance() calls instead of inside run's
+    # callback: the same numbers (run is the stepper's loop), the torques saturated alike
+    q0 = equilibrium(tree, params.arm.rest_pose)
+    plant = ExudynPlant(params)
+    servo = _servo(tree, q0)
+    log = plant.run(q0, np.zeros(tree.n), 32, servo)
+    stepper = plant.stepper(32)
+    q, qd = stepper.start(q0, np.zeros(tree.n))
+    qs, us = [q], []
+    for k in range(32):
+        us.append(stepper.hold(servo(k, k * plant.sample_time, q, qd)))
+        q, qd = stepper.advance()
+        qs.append(q)
+    with pytest.raises(RuntimeError, match="all 32 sample periods"):
+        stepper.advance()
+    stepper.close()
+    stepper.close()  # a second close does nothing
+    assert np.array_equal(np.array(qs), log.q)
+    assert np.array_equal(np.array(us), log.u[:32])
+    big = plant.stepper(1)
+    big.start(q0, np.zeros(tree.n))
+    assert np.array_equal(big.hold(np.full(6, 1e4)), params.arm.torque_limit)
+    big.close()
+
+
 def test_torques_saturate_at_the_motor_limits(params, tree):
     q0 = equilibrium(tree, params.arm.rest_pose)
     log = ExudynPlant(params).run(q0, np.zeros(tree.n), 2, lambda k, t, q, qd: np.full(6, 1e4))

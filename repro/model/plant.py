@@ -610,6 +610,12 @@ class ExudynPlant:
                        "GeneralizedAlpha": exu.DynamicSolverType.GeneralizedAlpha}
         self._solver_type = integrators[params.simulation.integrator]
 
+    def stepper(self, n_samples: int, substeps: int | None = None,
+                on_step: Callable[[float, np.ndarray], None] | None = None) -> PlantStepper:
+        """A :class:`PlantStepper` over ``n_samples`` sample periods of this plant: the plant
+        advanced one sample at a time from outside (what :meth:`run` does in its loop)."""
+        return PlantStepper(self, n_samples, substeps, on_step)
+
     def run(self, q0: np.ndarray, qd0: np.ndarray, n_samples: int,
             on_sample: SampleCallback, substeps: int | None = None,
             on_step: Callable[[float, np.ndarray], None] | None = None) -> SampleLog:
@@ -619,10 +625,8 @@ class ExudynPlant:
         If ``on_sample`` returns None the run stops there: the log ends with that sample (its
         torque row is zero, nothing was applied after it). ``on_step(t_start, torques)``, if
         given, sees the torques Exudyn applies over every integration step (for tests).
+        A :class:`PlantStepper` advances the plant; this is its loop.
         """
-        exu = self._exu
-        mbs = self._mbs
-        substeps = substeps or self.substeps
         ts = self.sample_time
         n = self.n
         t_log = np.arange(n_samples + 1) * ts
@@ -631,89 +635,28 @@ class ExudynPlant:
         q_rows: list[np.ndarray] = []
         qd_rows: list[np.ndarray] = []
         u_log = np.zeros((n_samples + 1, N_ARM))
-        force = np.zeros(n)
-        limit = self.torque_limit
-        low = -limit
-        tree_obj = self._tree_obj
-        node = self._node
-        coord = exu.OutputVariableType.Coordinates
-        coord_t = exu.OutputVariableType.Coordinates_t
-        state = {"stopped": False}
-
-        arm_force = force[N_BASE:]  # the arm joints' entries (a locked arm has none)
-        set_parameter = mbs.SetObjectParameter
-
-        def sample(k: int, q: np.ndarray, qd: np.ndarray) -> bool:
-            q_rows.append(q)
-            qd_rows.append(qd)
-            requested = on_sample(k, k * ts, q, qd)
-            if requested is None:
-                state["stopped"] = True
-                return False
-            if n > N_BASE:
-                # saturated into the force vector: np.clip's numbers without its overhead
-                np.maximum(requested, low, out=arm_force)
-                np.minimum(arm_force, limit, out=arm_force)
-                u_log[k] = arm_force
-                set_parameter(tree_obj, "jointForceVector", force.tolist())
-            else:  # a locked-arm tree has no arm joints to drive
-                u_log[k] = np.minimum(np.maximum(requested, low), limit)
-            return True
-
-        h = ts / substeps
-        s = self._settings
-        s.timeIntegration.solverType = self._solver_type
-        s.timeIntegration.startTime = 0.0
-        s.timeIntegration.endTime = n_samples * ts
-        s.timeIntegration.numberOfSteps = n_samples * substeps  # h = Ts / substeps
-        mbs.systemData.SetODE2Coordinates(list(q0), exu.ConfigurationType.Initial)
-        mbs.systemData.SetODE2Coordinates_t(list(qd0), exu.ConfigurationType.Initial)
-        if on_step is not None:
-            def pre_step(mbs_: object, t_end: float) -> bool:
-                # Exudyn calls this before each step with the time at the step's END
-                on_step(t_end - h, np.array(mbs.GetObjectParameter(tree_obj,
-                                                                   "jointForceVector")))
-                return True
-
-            mbs.SetPreStepUserFunction(pre_step)
-        # One solver for the whole run, advanced sample by sample: Python runs once per sample
-        # (the torque is held constant over the sample's substeps), not once per step
-        solver = (exu.MainSolverImplicitSecondOrder() if self._solver_type
-                  == exu.DynamicSolverType.GeneralizedAlpha else exu.MainSolverExplicit())
-        solver.InitializeSolver(mbs, s)
-        # the solver's iteration settings (a reference: setting its end time here sets the
-        # solver's) and its step method, looked up once
-        iteration, solve_steps = solver.it, solver.SolveSteps
-        # the state: the system's coordinates are the tree node's (the only node with any),
-        # read without the node output's lookup
-        system = mbs.systemData
-        if system.ODE2Size() == n:
-            get_q, get_qd = system.GetODE2Coordinates, system.GetODE2Coordinates_t
-        else:  # pragma: no cover - a system with other coordinates
-            def get_q() -> np.ndarray:
-                return mbs.GetNodeOutput(node, coord)
-
-            def get_qd() -> np.ndarray:
-                return mbs.GetNodeOutput(node, coord_t)
+        stepper = PlantStepper(self, n_samples, substeps, on_step)
+        hold, advance, saturate = stepper.hold, stepper.advance, stepper.saturate
+        q, qd = stepper.start(q0, qd0)
         try:
             for k in range(n_samples):
-                if not sample(k, get_q(), get_qd()):
+                q_rows.append(q)
+                qd_rows.append(qd)
+                requested = on_sample(k, k * ts, q, qd)
+                if requested is None:
                     # the log ends with the stopping sample (its torque row stays zero)
                     return SampleLog(t=t_log[:k + 1], q=_stack(q_rows, n),
                                      qd=_stack(qd_rows, n), u=u_log[:k + 1])
-                # SolveSteps goes on from where the last call ended, at the step size fixed by
-                # InitializeSolver: only its end is set (the runs are the same to the bit as
-                # with it.startTime set too, and the tests count the steps per sample)
-                iteration.endTime = (k + 1) * ts
-                solve_steps(mbs, s)
+                u_log[k] = hold(requested)
+                q, qd = advance()
         finally:
-            solver.FinalizeSolver(mbs, s)
-            if on_step is not None:
-                mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
-        # the final state: sample it without applying its torque
-        sample(n_samples, np.array(get_q()), np.array(get_qd()))
-        if state["stopped"]:
-            u_log[n_samples] = 0.0
+            stepper.close()
+        # the final state: sampled without applying its torque
+        q_rows.append(q)
+        qd_rows.append(qd)
+        requested = on_sample(n_samples, n_samples * ts, q, qd)
+        if requested is not None:
+            u_log[n_samples] = saturate(requested)
         return SampleLog(t=t_log, q=_stack(q_rows, n), qd=_stack(qd_rows, n), u=u_log)
 
     def mass_matrix_and_forces(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray,
@@ -753,6 +696,122 @@ class ExudynPlant:
         mbs.Assemble()
         mbs.systemData.SetODE2Coordinates(list(q), exu.ConfigurationType.Current)
         return np.array(mbs.GetSensorValues(sensor))
+
+
+class PlantStepper:
+    """An :class:`ExudynPlant` advanced one sample at a time from outside: ``start(q0, qd0)``,
+    then per sample ``hold(torques)`` (the 6 arm joint torques, N m, saturated at
+    ``params.arm.torque_limit`` and held over the sample) and ``advance()`` (integrate one
+    sample period Ts), then ``close()``. One Exudyn solver for the whole run, as
+    :meth:`ExudynPlant.run` (which is this object's loop): ``n_samples`` fixes the solver's
+    step h = n_samples Ts / (n_samples substeps), so a stepper over the same number of samples
+    gives that run's numbers to the bit. The plant is the stepper's until ``close``.
+
+    The states it returns are the fresh arrays Exudyn gives, (n,) m, rad and m/s, rad/s."""
+
+    def __init__(self, plant: ExudynPlant, n_samples: int, substeps: int | None = None,
+                 on_step: Callable[[float, np.ndarray], None] | None = None) -> None:
+        if n_samples < 1:
+            raise ValueError(f"a stepper needs at least one sample period, got {n_samples}")
+        self.plant = plant
+        self.n_samples = int(n_samples)
+        self.substeps = substeps or plant.substeps
+        self.sample_time = plant.sample_time
+        self.k = 0  # sample periods integrated so far
+        self._on_step = on_step
+        self._solver: Any = None
+        n = plant.n
+        self._force = np.zeros(n)
+        self._arm_force = self._force[N_BASE:]  # the arm joints' entries (a locked arm: none)
+        self._limit = plant.torque_limit
+        self._low = -plant.torque_limit
+
+    def saturate(self, requested: np.ndarray) -> np.ndarray:
+        """The torques (6,) N m ``requested`` saturated at the plant's limits (a new array)."""
+        return np.minimum(np.maximum(requested, self._low), self._limit)
+
+    def start(self, q0: np.ndarray, qd0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Set the state (q0, qd0) and a fresh solver at t = 0; the state as Exudyn holds it."""
+        plant = self.plant
+        exu, mbs = plant._exu, plant._mbs
+        ts, h = self.sample_time, self.sample_time / self.substeps
+        s = plant._settings
+        s.timeIntegration.solverType = plant._solver_type
+        s.timeIntegration.startTime = 0.0
+        s.timeIntegration.endTime = self.n_samples * ts
+        s.timeIntegration.numberOfSteps = self.n_samples * self.substeps  # h = Ts / substeps
+        mbs.systemData.SetODE2Coordinates(list(q0), exu.ConfigurationType.Initial)
+        mbs.systemData.SetODE2Coordinates_t(list(qd0), exu.ConfigurationType.Initial)
+        tree_obj, on_step = plant._tree_obj, self._on_step
+        if on_step is not None:
+            def pre_step(mbs_: object, t_end: float) -> bool:
+                # Exudyn calls this before each step with the time at the step's END
+                on_step(t_end - h, np.array(mbs.GetObjectParameter(tree_obj,
+                                                                   "jointForceVector")))
+                return True
+
+            mbs.SetPreStepUserFunction(pre_step)
+        # One solver for the whole run, advanced sample by sample: Python runs once per sample
+        # (the torque is held constant over the sample's substeps), not once per step
+        solver = (exu.MainSolverImplicitSecondOrder() if plant._solver_type
+                  == exu.DynamicSolverType.GeneralizedAlpha else exu.MainSolverExplicit())
+        solver.InitializeSolver(mbs, s)
+        self._solver = solver
+        # the solver's iteration settings (a reference: setting its end time here sets the
+        # solver's) and its step method, looked up once
+        self._iteration, self._solve_steps = solver.it, solver.SolveSteps
+        self._set_parameter = mbs.SetObjectParameter
+        # the state: the system's coordinates are the tree node's (the only node with any),
+        # read without the node output's lookup
+        system = mbs.systemData
+        if system.ODE2Size() == plant.n:
+            self._get_q, self._get_qd = system.GetODE2Coordinates, system.GetODE2Coordinates_t
+        else:  # pragma: no cover - a system with other coordinates
+            node = plant._node
+            coord = exu.OutputVariableType.Coordinates
+            coord_t = exu.OutputVariableType.Coordinates_t
+            self._get_q = lambda: mbs.GetNodeOutput(node, coord)
+            self._get_qd = lambda: mbs.GetNodeOutput(node, coord_t)
+        self.k = 0
+        return self._get_q(), self._get_qd()
+
+    def hold(self, requested: np.ndarray) -> np.ndarray:
+        """Hold ``requested`` (6,) N m, saturated, over the next sample; the saturated torques
+        (a new array). A locked-arm tree has no arm joints to drive: only saturated."""
+        if self.plant.n > N_BASE:
+            # saturated into the force vector: np.clip's numbers without its overhead
+            arm = self._arm_force
+            np.maximum(requested, self._low, out=arm)
+            np.minimum(arm, self._limit, out=arm)
+            self._set_parameter(self.plant._tree_obj, "jointForceVector", self._force.tolist())
+            return arm.copy()
+        return self.saturate(requested)
+
+    def advance(self) -> tuple[np.ndarray, np.ndarray]:
+        """Integrate one sample period with the torques held; the state at its end."""
+        if self._solver is None:
+            raise RuntimeError("PlantStepper.advance before start (or after close)")
+        if self.k >= self.n_samples:
+            raise RuntimeError(f"PlantStepper: all {self.n_samples} sample periods done")
+        self.k += 1
+        # SolveSteps goes on from where the last call ended, at the step size fixed by
+        # InitializeSolver: only its end is set (the runs are the same to the bit as with
+        # it.startTime set too, and the tests count the steps per sample)
+        self._iteration.endTime = self.k * self.sample_time
+        self._solve_steps(self.plant._mbs, self.plant._settings)
+        return self._get_q(), self._get_qd()
+
+    def close(self) -> None:
+        """End the solver (the plant is free for another run); again: nothing."""
+        if self._solver is None:
+            return
+        solver, self._solver = self._solver, None
+        mbs = self.plant._mbs
+        try:
+            solver.FinalizeSolver(mbs, self.plant._settings)
+        finally:
+            if self._on_step is not None:
+                mbs.SetPreStepUserFunction(0)  # else each run leaks the closure (about 3 MB)
 
 
 #: Each thread's plants by the values they are built from (:data:`PLANT_GROUPS`), with
