@@ -93,16 +93,39 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
               "whole first round, the size of batch the contest hands its workers most of its "
               "runs in; a small round times its last runs' wait for each other more often).")
 @click.option("--duration", type=DURATION,
-              help="With --sweep: simulated s per run (default: the contest condition's).")
+              help="With --sweep or --env: simulated s per run (default: the contest "
+              "condition's).")
+@click.option("--env", "env", is_flag=True, help="Instead: the Gymnasium environment's CPU "
+              "time per step against the batch loop's per sample, in the same process "
+              "(repro.env.bench; --runs rounds in turn, medians).")
+@click.option("--condition", metavar="NAME", help="With --env: the contest condition "
+              "(default: T1-fast, Kp 100).")
 @friendly_errors
 def bench_cmd(param_file: Path | None, runs: int, substeps: int | None,
               dampers: tuple[str, ...], sweep: bool, points: int | None,
-              duration: float | None) -> None:
+              duration: float | None, env: bool, condition: str | None) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
     joint-2/3 bench motion) and compare it with a run at a 4x finer step and with the plant
     alone (the ceiling), for rigid-body control and each damper."""
     from repro.studies.bench import run_bench
 
+    if env:
+        from repro.env.bench import env_bench_lines, run_env_bench
+        from repro.env.platform_env import DEFAULT_CONDITION
+
+        if sweep or param_file is not None or substeps is not None or dampers:
+            raise click.BadParameter("--env times the contest condition's environment: "
+                                     "only --runs, --duration and --condition apply",
+                                     param_hint="--env")
+        try:
+            b = run_env_bench(condition or DEFAULT_CONDITION, rounds=runs, duration=duration)
+        except ValueError as e:
+            raise click.BadParameter(str(e), param_hint="--condition") from None
+        for line in env_bench_lines(b):
+            click.echo(line)
+        return
+    if condition is not None:
+        raise click.BadParameter("only with --env", param_hint="--condition")
     if sweep:
         from repro.cli_studies import echo_contest_throughput
 

@@ -233,3 +233,28 @@ def test_a_zero_policy_is_rigid_body_control_and_a_bad_file_is_one_line(tmp_path
         LinearPolicy.load(bad)
     with pytest.raises(ValueError, match="weights"):
         LinearPolicy(("delta_hat",), np.zeros((2, 4)), np.ones(3))
+
+
+def test_the_bench_times_every_case_and_reports_the_ratios():
+    from repro.env.bench import env_bench_lines, run_env_bench
+
+    b = run_env_bench(rounds=1, duration=0.25)
+    assert b.samples == 16 and set(b.times) >= {"env", "loop (rigid)"}
+    assert all(len(v) == 1 and v[0] > 0 for v in b.times.values())
+    assert b.ratio("env", "loop (rigid)") == b.times["env"][0] / b.times["loop (rigid)"][0]
+    lines = env_bench_lines(b)
+    assert "load average" in lines[0] and any("env / loop (rigid)" in x for x in lines)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--env", "--condition", "T9"], "no condition 'T9'"),
+    (["--env", "--sweep"], "only --runs, --duration and --condition apply"),
+    (["--condition", "T2, Kp 100"], "only with --env"),
+])
+def test_bench_env_bad_options_are_one_line_errors(args, message):
+    from click.testing import CliRunner
+
+    from repro.cli import main
+
+    r = CliRunner().invoke(main, ["bench", *args])
+    assert r.exit_code == 2 and message in r.output

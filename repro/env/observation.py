@@ -71,6 +71,8 @@ class Observer:
                  theta_dot_des: np.ndarray) -> np.ndarray:
         """The observation (size,) from the deflection estimate (3,), its rate (3,), the
         encoders (6,) and the reference (6,) of one sample; call it once per sample."""
+        if self.names == DEFAULT_OBSERVATION:  # the paper's dampers' view: no more to build
+            return np.concatenate((delta_hat, delta_dot_hat)).astype(float, copy=False)
         parts = {"delta_hat": delta_hat, "delta_dot_hat": delta_dot_hat}
         if self._highpass is not None:
             parts["delta_hp"], parts["delta_dot_hp"] = self._highpass(

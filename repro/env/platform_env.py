@@ -142,6 +142,7 @@ class PlatformEnv(gymnasium.Env):
             raise ValueError(f"duration {self.duration} s: shorter than one sample")
         self.plant = ExudynPlant(p)
         self.observer = Observer(observation, p, self.sample_time)
+        self.sensors = RopeSensors.from_params(p)
         limit = np.asarray(p.arm.torque_limit, dtype=float)[list(DAMPED)]
         self.action_space = spaces.Box(-limit, limit, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, (self.observer.size,),
@@ -155,6 +156,8 @@ class PlatformEnv(gymnasium.Env):
         if not all(v > 0 and math.isfinite(v) for v in self.reward_scales):
             raise ValueError(f"reward_scales {self.reward_scales}: expected two positive "
                              f"numbers (m, rad)")
+        self._limits = (self.action_space.low.tolist(), self.action_space.high.tolist())
+        self._u_d = np.zeros(6)
         self._setup_loop()
         self._stepper = None
 
@@ -174,7 +177,8 @@ class PlatformEnv(gymnasium.Env):
         self._bound_error = p.simulation.unstable_joint_error
         s = p.sensors
         # the readings' noise-free level at the start (the reward's vibration zero)
-        self._m0 = exact_readings(Layout(s.sx, s.sz), self.q0[:N_BASE]) + np.asarray(s.offset)
+        self._m0 = (exact_readings(Layout(s.sx, s.sz), self.q0[:N_BASE])
+                    + np.asarray(s.offset)).tolist()
         motion = self.trajectory.motion_time
         t = np.arange(rows) * ts
         self._in_window = (t >= motion - 1e-9).tolist()  # metrics.window_mask's slack
@@ -195,14 +199,14 @@ class PlatformEnv(gymnasium.Env):
         self.noise_seed = noise_seed
         if self._stepper is not None:
             self._stepper.close()
-        self.sensors = RopeSensors.from_params(self.params, seed=noise_seed)
+        self.sensors.seed = noise_seed  # reset restarts the noise from it
         self.sensors.reset()
         self.observer.reset()
         self._stepper = self.plant.stepper(self.n_samples)
         q, qd = self._stepper.start(self.q0, np.zeros(self.plant.n))
         self.k = 0
         self._log_q, self._log_qd, self._log_m = [q], [qd], []
-        self._e0 = self.theta_des[0, list(DAMPED)] - q[N_BASE:][list(DAMPED)]
+        self._e0 = (self.theta_des[0, list(DAMPED)] - q[N_BASE:][list(DAMPED)]).tolist()
         self._done = False
         obs, reason = self._observe(q, qd)
         info: dict[str, Any] = {"t": 0.0, "noise_seed": noise_seed}
@@ -214,11 +218,12 @@ class PlatformEnv(gymnasium.Env):
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if self._stepper is None or self._done:
             raise RuntimeError("PlatformEnv.step: call reset() first (the episode ended)")
-        low, high = self.action_space.low, self.action_space.high
-        a = np.minimum(np.maximum(np.asarray(action, dtype=float).reshape(2), low), high)
-        u_d = np.zeros(6)
-        u_d[list(DAMPED)] = a
-        self._stepper.hold(self._u_c + u_d)  # u = u_c + u_d, as simulate adds a damper's
+        a2, a3 = np.asarray(action, dtype=float).reshape(2).tolist()
+        (l2, l3), (h2, h3) = self._limits
+        u_d = self._u_d  # zero but on joints 2 and 3: u = u_c + u_d, as simulate adds it
+        u_d[1] = min(max(a2, l2), h2)
+        u_d[2] = min(max(a3, l3), h3)
+        self._stepper.hold(self._u_c + u_d)
         q, qd = self._stepper.advance()
         self.k += 1
         self._log_q.append(q)
@@ -248,29 +253,41 @@ class PlatformEnv(gymnasium.Env):
         """The sample's bounds check (simulate's), readings, u_c and observation."""
         k = self.k
         qs, qds = q.tolist(), qd.tolist()
-        reason = _instability(qs, qds, self._delta0, self._des_lists[k], self._bound_delta,
-                              self._bound_error)
-        if reason:
-            return np.zeros(self.observer.size), reason
+        self._qs = qs
+        if not self._within(qs, qds, self._des_lists[k]):
+            reason = _instability(qs, qds, self._delta0, self._des_lists[k],
+                                  self._bound_delta, self._bound_error)
+            if reason:
+                return np.zeros(self.observer.size), reason
         row = self.sensors.sense1(qs[:N_BASE], qds[:N_BASE])
         self._log_m.append(row[:3])
         theta, theta_dot = q[N_BASE:], qd[N_BASE:]
         self._u_c = self._torque(k, theta, theta_dot)
-        self._row = row
         obs = self.observer(row[6:9], row[9:12], theta, theta_dot, self.theta_des[k],
                             self.theta_dot_des[k])
         return obs, ""
 
+    def _within(self, qs: list[float], qds: list[float], des: list[float]) -> bool:
+        """simulate's fast bounds check on plain floats (False: the full check names why)."""
+        g, a, b, t1, t2, t3, t4, t5, t6 = qs
+        d1, d2, d3, d4, d5, d6 = des
+        (z0, z1, z2), (b0, b1, b2), be = self._delta0, self._bound_delta, self._bound_error
+        return (math.isfinite(sum(qs) + sum(qds)) and abs(g - z0) <= b0
+                and abs(a - z1) <= b1 and abs(b - z2) <= b2 and abs(d1 - t1) <= be
+                and abs(d2 - t2) <= be and abs(d3 - t3) <= be and abs(d4 - t4) <= be
+                and abs(d5 - t5) <= be and abs(d6 - t6) <= be)
+
     def _cost(self, q: np.ndarray) -> float:
         """v_k / (N_w V^2) + e_k / (N E^2) of the module's docstring at the sample reached."""
-        k, row, m0 = self.k, self._row, self._m0
+        k, m0 = self.k, self._m0
         cost = 0.0
         if self._in_window[k]:
-            d2, d3 = row[1] - m0[1], row[2] - m0[2]
+            _, m2, m3 = self._log_m[-1].tolist()
+            d2, d3 = m2 - m0[1], m3 - m0[2]
             cost += self._w_vibration * 0.5 * (d2 * d2 + d3 * d3)
-        e0 = self._e0
-        e2 = self.theta_des[k, 1] - q[N_BASE + 1] - e0[0]
-        e3 = self.theta_des[k, 2] - q[N_BASE + 2] - e0[1]
+        e0, des, qs = self._e0, self._des_lists[k], self._qs
+        e2 = des[1] - qs[N_BASE + 1] - e0[0]
+        e3 = des[2] - qs[N_BASE + 2] - e0[1]
         return float(cost + self._w_error * 0.5 * (e2 * e2 + e3 * e3))
 
     def _finish(self) -> None:
