@@ -12,13 +12,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from repro.control.observation import OBSERVATIONS, Observer
 from repro.control.policy_damper import PolicyDamper
 from repro.env import ENV_ID, UNSTABLE_REWARD, LinearPolicy, PlatformEnv, zero_policy
-from repro.env.observation import OBSERVATIONS, Observer
 from repro.loop.simulate import simulate
 from repro.model.sensors import Layout, RopeSensors, exact_readings
 
-#: s: past T1-fast's motion (it ends at 2.296 s), so the residual window has 45 samples.
+#: s: past T1-fast's motion (it ends at 2.296 s): a residual window of 46 samples at 64 Hz.
 DURATION = 3.0
 #: Fixed reward scales (m, rad) for the tests that do not read them: no rigid run at init.
 SCALES = (1e-3, 1e-2)

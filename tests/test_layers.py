@@ -22,6 +22,7 @@ LAYERS: list[tuple[str, ...]] = [
     ("runs",),                                                       # store, executors, experiments
     ("analysis",),                                                   # metrics, grid, claims
     ("studies",),                                                    # sweep, Monte Carlo, ...
+    ("env",),                                                        # the Gymnasium environment
     ("figures",),                                                    # every plot
     ("report.py", "compare.py", "figure_gates.py"),
     ("pipeline.py",),

@@ -1,8 +1,8 @@
 """A policy as a damper (issue 36 item 3): a saved observation -> action map on joints 2 and 3.
 
-``PolicyDamper(policy="file.json")`` loads a :class:`repro.env.policy.LinearPolicy` and, at
+``PolicyDamper(policy="file.json")`` loads a :class:`repro.control.policy.LinearPolicy` and, at
 every sample, builds the observation it names from its measurement and reference
-(:class:`repro.env.observation.Observer`, the environment's own definition), and returns
+(:class:`repro.control.observation.Observer`, the environment's own definition), and returns
 u_d = [0, a_2, a_3, 0, 0, 0] N m with a = the policy's output clipped at the motors' torque
 limits on joints 2 and 3 (the environment's action space). So a policy trained in
 :class:`repro.env.PlatformEnv` acts in :func:`repro.loop.simulate.simulate` exactly as in the
@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
-from repro.env.observation import Observer
-from repro.env.policy import LinearPolicy
+from repro.control.observation import Observer
+from repro.control.policy import LinearPolicy
 from repro.model.params import Params
 from repro.model.signals import Reference, SampledMeasurement
 

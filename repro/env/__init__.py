@@ -7,7 +7,8 @@
 
 import gymnasium
 
-from repro.env.observation import DEFAULT_OBSERVATION, OBSERVATIONS, Observer
+from repro.control.observation import DEFAULT_OBSERVATION, OBSERVATIONS, Observer
+from repro.control.policy import LinearPolicy, zero_policy
 from repro.env.platform_env import (
     DEFAULT_CONDITION,
     UNSTABLE_REWARD,
@@ -15,7 +16,6 @@ from repro.env.platform_env import (
     condition_params,
     contest_metrics,
 )
-from repro.env.policy import LinearPolicy, zero_policy
 
 #: The environment's registered id (stable: a change to its dynamics or reward gets -v1).
 ENV_ID = "repro/CompliantPuma-v0"

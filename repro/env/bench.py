@@ -65,9 +65,9 @@ def run_env_bench(condition: str = DEFAULT_CONDITION, rounds: int = 5,
     """Time the environment against the batch loop (see the module's docstring)."""
     import gymnasium
 
+    from repro.control.policy import zero_policy
     from repro.control.policy_damper import PolicyDamper
     from repro.env import ENV_ID
-    from repro.env.policy import zero_policy
     from repro.loop.simulate import simulate
 
     env = PlatformEnv(condition=condition, duration=duration)

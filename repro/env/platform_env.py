@@ -43,7 +43,7 @@ import numpy as np
 from gymnasium import spaces
 
 from repro.control.computed_torque import ComputedTorque
-from repro.env.observation import DEFAULT_OBSERVATION, Observer, labels
+from repro.control.observation import DEFAULT_OBSERVATION, Observer, labels
 from repro.loop.simulate import _instability, sampled_reference, simulate, start_equilibrium
 from repro.loop.trajectories import make_trajectory
 from repro.model.params import Params
@@ -119,7 +119,7 @@ class PlatformEnv(gymnasium.Env):
     """The PUMA 560 on its compliant platform under computed torque; the agent is the damper
     on joints 2 and 3 (see the module's docstring for the reward and the episode).
 
-    ``observation``: the names of :data:`repro.env.observation.OBSERVATIONS` (default the
+    ``observation``: the names of :data:`repro.control.observation.OBSERVATIONS` (default the
     deflection estimate and its rate, what the paper's dampers see); ``reward_scales``: (V m,
     E rad), default rigid-body control's metrics in the condition."""
 

@@ -1,7 +1,7 @@
 """A policy saved to a file: observation -> damper torque on joints 2 and 3 (N m).
 
 The file is JSON (``format`` :data:`FORMAT`): the observation's names
-(:mod:`repro.env.observation`), a linear map and its input scale, and how it was made::
+(:mod:`repro.control.observation`), a linear map and its input scale, and how it was made::
 
     {"format": "repro-linear-policy-1", "observation": ["delta_hat", "delta_dot_hat"],
      "scale": [...] (1/unit of each component), "weights": [[...], [...]] (N m, 2 x size),
@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from repro.env.observation import OBSERVATIONS, check_names
+from repro.control.observation import OBSERVATIONS, check_names
 
 FORMAT = "repro-linear-policy-1"
 
