@@ -106,7 +106,8 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None,
               duration: float | None, env: bool, condition: str | None) -> None:
     """Time the closed loop (computed torque at 64 Hz with zero-order hold on the fast
     joint-2/3 bench motion) and compare it with a run at a 4x finer step and with the plant
-    alone (the ceiling), for rigid-body control and each damper."""
+    alone (the ceiling), for rigid-body control and each damper. --env: the Gymnasium
+    environment's step against the batch loop's sample instead."""
     from repro.studies.bench import run_bench
 
     if env:

@@ -258,3 +258,17 @@ def test_bench_env_bad_options_are_one_line_errors(args, message):
 
     r = CliRunner().invoke(main, ["bench", *args])
     assert r.exit_code == 2 and message in r.output
+
+
+def test_the_readme_example_runs_and_is_five_lines():
+    # README.md's "A Gymnasium environment" example, executed as it is printed
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = text[text.index("## A Gymnasium environment"):]
+    code = section[section.index("```python\n") + 10:section.index("```\n", 10)]
+    assert len(code.strip().splitlines()) == 5
+    scope: dict = {}
+    exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - the README's own example
+    assert scope["truncated"] and scope["info"]["status"] == "ok"
+    assert scope["info"]["error_ratio"] == pytest.approx(1.0, rel=1e-12)
