@@ -272,3 +272,42 @@ def test_the_readme_example_runs_and_is_five_lines():
     exec(compile(code, "README.md", "exec"), scope)  # noqa: S102 - the README's own example
     assert scope["truncated"] and scope["info"]["status"] == "ok"
     assert scope["info"]["error_ratio"] == pytest.approx(1.0, rel=1e-12)
+
+
+def test_the_shipped_policy_reads_in_the_env_as_the_readme_quotes_the_contest():
+    # examples/policy/linear_policy.json on the contest's held-out realisations (5 .. 14 of
+    # T1-fast, Kp 100), paired with rigid-body control's on each as the contest pairs them:
+    # the contest's runs are simulate's with the contained PolicyDamper, the env's to the bit
+    # (the tests above), so its reading is the env's; the README quotes it to two digits
+    from pathlib import Path
+
+    from repro.analysis.intervals import median_interval, paired_ratios
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "policy" / "linear_policy.json"
+    policy = LinearPolicy.load(path)
+    e = PlatformEnv(observation=policy.observation)
+    seeds = [e.params.sensors.seed + i for i in range(5, 15)]
+    ran = {name: [_episode(e, act, seed=s)[2] for s in seeds]
+           for name, act in (("policy", lambda k, obs: policy(obs)), ("rigid", None))}
+    e.close()
+    vib, err = (median_interval(paired_ratios([i[key] for i in ran["policy"]],
+                                              [i[key] for i in ran["rigid"]]))
+                for key in ("residual_vibration", "dynamic_error"))
+    assert all(i["status"] == "ok" for i in ran["policy"])
+    assert (f"{vib.median:.2f} [{vib.lo:.2f}-{vib.hi:.2f}]", f"{err.median:.2f}") == (
+        "0.34 [0.34-0.35]", "0.69")
+
+
+def test_the_training_example_says_what_it_needs_without_its_extra(monkeypatch, capsys):
+    # cma is the [rl] extra, not a dependency: without it the example stops in one line
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "examples" / "policy" / "train_linear.py"
+    spec = importlib.util.spec_from_file_location("train_linear", script)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setitem(sys.modules, "cma", None)  # import cma raises ImportError
+    assert module.main(["--generations", "1"]) == 2
+    assert "pip install 'repro[rl]'" in capsys.readouterr().err
