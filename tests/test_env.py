@@ -166,6 +166,11 @@ def test_bad_options_are_one_line_errors():
         PlatformEnv(duration=0.5, observation=("theta",), reward_scales=SCALES)
     with pytest.raises(ValueError, match="reward_scales"):
         PlatformEnv(duration=0.5, reward_scales=(0.0, 1.0))
+    e = PlatformEnv(duration=0.5, reward_scales=SCALES)
+    e.reset(seed=0)
+    with pytest.raises(ValueError, match="non-finite action"):
+        e.step(np.array([np.nan, 0.0]))
+    e.close()
 
 
 def test_observer_entries_by_hand():

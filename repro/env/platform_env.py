@@ -216,9 +216,15 @@ class PlatformEnv(gymnasium.Env):
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One sample: hold u_c + u_d (``action``: u_d on joints 2 and 3, N m, clipped at the
+        limits) over Ts, integrate, read the sensors: (observation, reward, terminated,
+        truncated, info). A step out of the bounds observes zeros (nothing was read)."""
         if self._stepper is None or self._done:
             raise RuntimeError("PlatformEnv.step: call reset() first (the episode ended)")
         a2, a3 = np.asarray(action, dtype=float).reshape(2).tolist()
+        if not math.isfinite(a2 + a3):  # as simulate refuses a damper's (_damper_output)
+            raise ValueError(f"PlatformEnv.step: a non-finite action {[a2, a3]} at t = "
+                             f"{self.k * self.sample_time:.4f} s")
         (l2, l3), (h2, h3) = self._limits
         u_d = self._u_d  # zero but on joints 2 and 3: u = u_c + u_d, as simulate adds it
         u_d[1] = min(max(a2, l2), h2)
