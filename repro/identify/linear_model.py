@@ -200,10 +200,10 @@ def linear_plant(params: Params, pose: np.ndarray | None = None, servo: str = "c
 
 
 def resolve_pose(params: Params, text: str) -> np.ndarray:
-    """(6,) rad: a pose of ``repro resonance`` by name (:data:`repro.studies.resonance.POSES`:
+    """(6,) rad: a pose of ``repro resonance`` by name (:data:`repro.loop.poses.POSES`:
     rest, T1-far, T2-half) or six comma-separated joint angles in rad; ParamsError otherwise
     (also for angles outside the joint limits)."""
-    from repro.studies.resonance import POSES, pose_of
+    from repro.loop.poses import POSES, pose_of
 
     text = text.strip()
     if text in POSES:

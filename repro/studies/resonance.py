@@ -31,6 +31,7 @@ from repro.analysis.metric_registry import name as metric_name
 from repro.fileio import atomic_write_text
 from repro.identify.modes import Mode, identify_modes, match_modes, model_modes, pulse_record
 from repro.loop import shaping
+from repro.loop.poses import POSES, pose_of
 from repro.loop.trajectories import make_trajectory, sample
 from repro.model.params import EXPERIMENTS_DIR, Params, ParamsError
 from repro.studies.study_file import number, read_study_file
@@ -42,7 +43,6 @@ MODES_TABLE = "resonance.csv"
 SHAPERS_TABLE = "shapers.csv"
 CURVES_TABLE = "shaper_curves.csv"
 #: The poses a pulse may be given at.
-POSES = ("rest", "T1-far", "T2-half")
 #: Hz: the sensitivity curves' range and resolution.
 CURVE_RANGE = (1.5, 5.5)
 CURVE_POINTS = 801
@@ -79,20 +79,6 @@ def load_resonance_spec(path: str | Path = RESONANCE_FILE) -> ResonanceSpec:
     f_tol = number(v, "frequency_tolerance", where, minimum=0.0)
     z_tol = number(v, "damping_tolerance", where, minimum=0.0)
     return ResonanceSpec(params, record, tuple(poses), points, order, f_tol, z_tol, path)
-
-
-def pose_of(params: Params, name: str) -> np.ndarray:
-    """(6,) rad: the pose called ``name`` (:data:`POSES`)."""
-    rest = np.array(params.arm.rest_pose, dtype=float)
-    if name == "rest":
-        return rest
-    if name == "T1-far":
-        return rest + np.asarray(params.trajectories.t1_move, dtype=float)
-    if name == "T2-half":
-        plain = params.replace(**{"trajectories.shaper": "none"})
-        t2 = make_trajectory(plain, "T2")
-        return sample(t2, np.array([0.5 * t2.motion_time]))[0][0]
-    raise ValueError(f"unknown pose {name!r} (known: {', '.join(POSES)})")
 
 
 def spread_poses(params: Params, points: int) -> dict[str, np.ndarray]:
