@@ -251,18 +251,23 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
 @friendly_errors
 def status_cmd(data_dir: Path, fig_dir: Path, report: Path, sensitivity: bool) -> None:
     """What repro reproduce would recompute, and why, without computing or writing anything
-    (like make -n): for every stage, "up to date" or "stale" with the reason (never run
-    here, its inputs changed, an output missing or changed since its stamp), and how many of
-    the experiments' runs are stored. Exit status 0 either way; the last line counts the
-    stale stages."""
+    (like make -n): for every stage, "up to date", "stale" with the reason (never run here,
+    its inputs changed, an output missing or changed since its stamp) and the files it
+    rewrites, or "restore" (an edit reverted: reproduce puts back the kept outputs of these
+    inputs, named where they differ from the files there now), and how many of the
+    experiments' runs are stored. Exit status 0 either way; the last line counts the stale
+    stages and those to restore."""
     from repro.pipeline import reproduce
 
     done = reproduce(data_dir, fig_dir, report, sensitivity=sensitivity, echo=click.echo,
                      dry_run=True)
-    n = len(done.stale)
-    click.echo(f"{n} stage{'s' * (n != 1)} stale" + (f" ({', '.join(done.stale)}): repro "
-                                                     f"reproduce recomputes them" if n else
-                                                     ": nothing to do"))
+    n, k = len(done.stale), len(done.restored)
+    parts = [f"{n} stage{'s' * (n != 1)} stale"
+             + (f" ({', '.join(done.stale)}): repro reproduce recomputes them" if n else "")]
+    if k:
+        parts.append(f"{k} to restore ({', '.join(done.restored)}): repro reproduce puts "
+                     f"their kept outputs back")
+    click.echo("; ".join(parts) + ("" if n or k else ": nothing to do"))
 
 
 @main.command("identify-signs",

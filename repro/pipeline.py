@@ -584,6 +584,23 @@ def reproduce(data_dir: str | Path = "data", fig_dir: str | Path = "figures",
     return out
 
 
+def _differing_outputs(d: _Decision) -> list[str]:
+    """The outputs of a restorable stage whose files there now (if any) differ from the kept
+    version's: what reproduce will put back."""
+    from repro.studies.cache import file_digest
+
+    assert d.record is not None
+    out = []
+    for path in d.record.outputs:
+        try:
+            same = file_digest(path) == d.record.digests[path]
+        except OSError:
+            same = False
+        if not same:
+            out.append(path)
+    return out
+
+
 def _hand(configs: Mapping[str, dict[str, Any]] | int, ctx: Context) -> int:
     """Hand the missing points of ``configs`` to the executor ahead (an int: already handed,
     that many); how many were handed."""
@@ -601,23 +618,33 @@ def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, 
 
     out = ctx.out
     if ctx.dry_run:
-        if d.record is not None:
-            echo(f"up to date  {st.title}" + (" (its outputs of these inputs are kept from an "
-                                              "earlier run: reproduce restores them)"
-                                              if d.restored else ""))
+        if d.record is not None and d.restored:
+            # not up to date: the files there now are another version's
+            differ = _differing_outputs(d)
+            echo(f"restore     {st.title}: its outputs of these inputs are kept from an "
+                 f"earlier run; reproduce puts them back"
+                 + (f" ({', '.join(differ)})" if differ else ""))
+            out.restored.append(st.name)
             ctx.stamps[st.name] = d.record.fingerprint
             return d.record.facts
-        echo(f"stale       {st.title}: {d.reason}")
+        if d.record is not None:
+            echo(f"up to date  {st.title}")
+            ctx.stamps[st.name] = d.record.fingerprint
+            return d.record.facts
+        echo(f"stale       {st.title}: {d.reason}"
+             + (f"; rewrites {', '.join(map(str, d.outputs))}" if d.outputs else ""))
         out.stale[st.name] = d.reason or "stale"
         ctx.stamps[st.name] = "stale"
         return {}
     echo(f"\n== {st.title} ==")
     if d.record is not None:
+        if d.record.summary:  # its lines are those of the run that computed it, not this one's
+            echo("(as printed when it was computed:)")
         for line in d.record.summary:
             echo(line)
-        echo(("restored (outputs of these inputs kept from an earlier run)" if d.restored
-              else "up to date") + f": {', '.join(d.record.outputs or map(str, d.outputs))} "
-             f"(--force recomputes)")
+        echo(("restored, nothing computed (outputs of these inputs kept from an earlier run)"
+              if d.restored else "up to date, nothing computed")
+             + f": {', '.join(d.record.outputs or map(str, d.outputs))} (--force recomputes)")
         out.reused.append(st.name)
         if d.restored:
             out.restored.append(st.name)
@@ -663,10 +690,12 @@ def _runs_turn(st: Stage, ctx: Context, echo: Echo, ahead: list[int],
         keys = {e.name: {label: ctx.store.key_for(c)
                          for label, c in experiment_configs(e, ctx.signs()).items()}
                 for e in ctx.experiments}
-        unique = {k for by in keys.values() for k in by.values()}
-        have = sum(ctx.store.path_for(k).exists() for k in unique)
-        echo(f"{'up to date' if have == len(unique) else 'stale':<11} {st.title}: {have} of "
-             f"{len(unique)} runs stored")
+        labels = [k for by in keys.values() for k in by.values()]
+        stored = {k: ctx.store.path_for(k).exists() for k in set(labels)}
+        have = sum(stored[k] for k in labels)
+        # counted as reproduce counts them: per run of the experiments (labels), and distinct
+        echo(f"{'up to date' if have == len(labels) else 'stale':<11} {st.title}: {have} of "
+             f"{len(labels)} runs stored ({sum(stored.values())} of {len(stored)} distinct)")
         ctx.stored = {n: sorted(f"{label}={k}" for label, k in by.items())
                       for n, by in keys.items()}
         return
@@ -676,8 +705,10 @@ def _runs_turn(st: Stage, ctx: Context, echo: Echo, ahead: list[int],
         ahead[0] = 0
     runs = run_experiments(ctx.experiments, ctx.store, ctx.executor, force=ctx.force,
                            retry_failed=ctx.retry_failed, progress=ctx.progress("experiments"))
+    distinct = len({r.key for r in runs.runs.values()})
     echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
-         f"{len(runs.failed)} failed ({runs.elapsed:.1f} s)")
+         f"{len(runs.failed)} failed ({distinct} distinct)"
+         + (f" in {runs.elapsed:.1f} s" if runs.computed else ""))
     ctx.out.runs_computed += len(runs.computed)
     stored: dict[str, list[str]] = {e.name: [] for e in ctx.experiments}
     for label, run in runs.runs.items():

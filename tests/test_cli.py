@@ -131,7 +131,7 @@ def test_reproduce_runs_everything_then_reuses_the_store(tmp_path, light_contest
     assert r.exit_code == 0
     # signs, placement, resonance, figures, animation, excitation, claims, sweep, Monte
     # Carlo, contest, units, report
-    assert r.output.count("up to date:") == 12
+    assert r.output.count("up to date, nothing computed:") == 12
     # a reused study prints what it printed when it ran: the same claims table and verdicts
     claims_section = first.split("== the paper's claims ==")[1].split("\n== ")[0]
     assert claims_section.split("\nwrote ")[0] in r.output

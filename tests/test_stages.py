@@ -305,3 +305,33 @@ def test_a_report_goes_beside_its_data_directory():
     assert report_for(Path("/tmp/store")) == Path("/tmp/store-REPORT.md")
     assert report_for(Path("runs/new")) == Path("runs/new-REPORT.md")
     assert figures_dir_for(Path("runs/new")) == Path("runs/new-figures")
+
+
+def test_status_after_a_revert_names_what_reproduce_puts_back(tmp_path):
+    """`repro status` is exact after a revert (issue 34 item 2): the stage whose kept outputs
+    reproduce will restore is named with the file that differs, not called up to date; after
+    the reproduce that restores it, nothing is left to name."""
+    exp = _setup(tmp_path)
+    table = [_experiments_stage(), _stage("t2_study", "t2", "T2")]
+    where = dict(data_dir=tmp_path / "data", fig_dir=tmp_path / "figs",
+                 report=tmp_path / "R.md", stages=table, experiments=[exp / "t2.toml"],
+                 params_file=exp / "base.toml")
+    quiet = lambda line: None  # noqa: E731
+    reproduce(**where, echo=quiet)
+    output = tmp_path / "data" / "t2_study.txt"
+    original = output.read_text()
+    _edit(exp, RADIUS, "t2_radius = { value = 0.09,")
+    reproduce(**where, echo=quiet)
+    assert output.read_text() != original
+    _edit(exp, "t2_radius = { value = 0.09,", RADIUS)
+    lines: list[str] = []
+    status = reproduce(**where, echo=lines.append, dry_run=True)
+    assert status.stale == {} and status.restored == ["t2_study"]
+    assert any(x.startswith("restore     t2_study") and str(output) in x for x in lines), lines
+    lines.clear()
+    back = reproduce(**where, echo=lines.append)
+    assert back.restored == ["t2_study"] and back.runs_computed == 0
+    assert output.read_text() == original
+    assert any(x.startswith("restored, nothing computed") for x in lines), lines
+    after = reproduce(**where, echo=quiet, dry_run=True)
+    assert after.stale == {} and after.restored == []
