@@ -586,14 +586,17 @@ def glossary_cmd(readme: Path | None) -> None:
     noise handling, unit: repro/analysis/metric_registry.py), or write it into README.md's
     generated block (--write)."""
     from repro.analysis.metric_registry import glossary_markdown, with_glossary
-    from repro.fileio import atomic_write_text
+    from repro.fileio import atomic_write_text, read_for_rewrite
 
     if readme is None:
         click.echo(glossary_markdown())
         return
+    # a regular file (links written through) of at most fileio.MAX_REWRITE_BYTES, or one
+    # error line before anything is read: an OSError is friendly_errors' line
+    text = read_for_rewrite(readme)
     try:
-        text = with_glossary(readme.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
+        text = with_glossary(text)
+    except ValueError as e:
         click.echo(f"error: {readme}: {e}", err=True)
         sys.exit(2)
     click.echo(f"wrote {atomic_write_text(readme, text)}")

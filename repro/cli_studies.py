@@ -647,8 +647,9 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
               default=Path("figures"), show_default=True, help="Where the figure goes.")
 @click.option("--write", is_flag=True,
-              help="Write the identified modes into experiments/base.toml "
-                   "(trajectories.shaper_frequencies, shaper_damping), keeping its comments.")
+              help="Write the identified modes into the parameter file the study reads "
+                   "(its params; experiments/base.toml by default): "
+                   "trajectories.shaper_frequencies, shaper_damping, keeping its comments.")
 @_study_errors
 def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write: bool) -> None:
     """The platform's modes identified from the rope sensors (matrix pencil on free decays
@@ -659,8 +660,9 @@ def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write:
     warning: line where base.toml's shaper design numbers differ from the identification
     beyond the study file's tolerances; --write writes the identified ones there."""
     from repro.figures.shapers import draw_shapers
-    from repro.model.params import BASE_FILE, load_params
+    from repro.model.params import load_params
     from repro.studies.resonance import (
+        DESIGN_KEYS,
         RESONANCE_FILE,
         design_lines,
         load_resonance_spec,
@@ -669,17 +671,22 @@ def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write:
         write_design,
         write_resonance_tables,
     )
+    from repro.studies.trajectory_design import check_design_target
 
     spec = load_resonance_spec(study_file or RESONANCE_FILE)
+    # the file whose modes these are: the study's own parameter file (the last of its chain)
+    target = Path(spec.params.files[-1])
+    if write:  # refused now, not after the minute of identification
+        check_design_target(DESIGN_KEYS, target)
     study = run_resonance(spec)
     if write:  # the lines first: a refused write leaves no table half-updated beside it
         click.echo("[trajectories]")
         for line in design_lines(study):
             click.echo(line)
-        _wrote([write_design(study, BASE_FILE)])
+        _wrote([write_design(study, target)])
         # the check below then reads the file as written
         study = dataclasses.replace(study, spec=dataclasses.replace(
-            study.spec, params=load_params(BASE_FILE)))
+            study.spec, params=load_params(target)))
     for line in resonance_lines(study):
         click.echo(line)
     _wrote([*write_resonance_tables(study, data_dir), *draw_shapers(study, fig_dir)],

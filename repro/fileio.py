@@ -141,6 +141,79 @@ def is_read_only(path: str | Path) -> bool:
     return not mode & 0o222 or not os.access(path, os.W_OK)
 
 
+#: bytes. The largest file a writer reads before rewriting it (``repro glossary --write``'s
+#: README.md, the ``--write`` of ``repro trajectories`` / ``resonance``'s parameter file):
+#: those are hand-edited text files of tens of kB (README.md 60 kB, base.toml 30 kB), so 4 MiB
+#: is over 60 times the largest, and reading that much takes milliseconds; anything larger is
+#: not such a file (a device, a log, a data file named by mistake) and is refused before it
+#: is read, never read to its end.
+MAX_REWRITE_BYTES = 4 * 2**20
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"),
+          (stat.S_ISSOCK, "a socket"))
+
+
+def _kind(mode: int) -> str:
+    """What a non-regular file is, in words (``stat`` mode)."""
+    return next((name for test, name in _KINDS if test(mode)), "not a regular file")
+
+
+def write_target(path: str | Path) -> Path:
+    """The file a write to ``path`` replaces: ``path`` itself, or, for a symbolic link (or a
+    path through linked folders), the link's final target, written through so that the link
+    stays a link. Raises ``OSError`` naming ``path`` (before anything is computed or written)
+    if the target exists and is not a regular file (a device such as ``/dev/full``, a FIFO, a
+    directory, a socket) or is a link to nothing: a rename over a device node would replace
+    the device itself, and a link to nothing says nothing certain about where to write."""
+    path = Path(path)
+    target = Path(os.path.realpath(path))
+    same = target == Path(os.path.abspath(path))  # no link on the way: keep the path as given
+    try:
+        mode = os.stat(target).st_mode
+    except FileNotFoundError:
+        if path.is_symlink():
+            raise OSError(errno.ENOENT, f"a symbolic link to a missing file ({target}): "
+                                        "not written", str(path)) from None
+        return path if same else target
+    except OSError as e:  # e.g. a file where a folder of the path should be
+        raise OSError(e.errno, e.strerror, str(path)) from None
+    if not stat.S_ISREG(mode):
+        raise OSError(errno.EINVAL, f"{_kind(mode)}, not a regular file: not written",
+                      str(path))
+    return path if same else target
+
+
+def read_for_rewrite(path: str | Path, max_bytes: int = MAX_REWRITE_BYTES) -> str:
+    """The UTF-8 text of a file a writer rewrites (e.g. README.md's generated block), read
+    only if it is a regular file (links followed) of at most ``max_bytes``
+    (:data:`MAX_REWRITE_BYTES`); else ``OSError`` naming ``path``, with nothing read. The
+    check is on the opened file itself (``fstat``), so a file swapped meanwhile is caught."""
+    path = Path(path)
+    write_target(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO swapped in: no hang
+    except OSError as e:
+        raise OSError(e.errno, e.strerror, str(path)) from None
+    with os.fdopen(fd, "rb") as f:
+        st = os.fstat(f.fileno())
+        if not stat.S_ISREG(st.st_mode):
+            raise OSError(errno.EINVAL, f"{_kind(st.st_mode)}, not a regular file: not read",
+                          str(path))
+        if st.st_size > max_bytes:
+            raise OSError(errno.EFBIG, f"{st.st_size} bytes, more than the {max_bytes} a "
+                                       "rewritten file may have: not read", str(path))
+        data = f.read(max_bytes + 1)
+    if len(data) > max_bytes:  # grew while read
+        raise OSError(errno.EFBIG, f"more than the {max_bytes} bytes a rewritten file may "
+                                   "have: not read", str(path))
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise OSError(errno.EINVAL, f"not UTF-8 text (byte at offset {e.start})",
+                      str(path)) from None
+
+
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
                  refuse_read_only: bool = False) -> Path:
     """Call ``write(f)`` on a new hidden temporary file beside ``path``, flush and fsync it, then
@@ -148,6 +221,10 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
     partial file is ever at ``path``; an interrupted write leaves only a hidden ``.tmp`` file,
     removed as stale by a later write in the same directory (:func:`remove_stale_tmp`; a
     process sweeps a directory at most every :data:`SWEEP_INTERVAL` s).
+
+    The target is checked first (:func:`write_target`): a symbolic link is written through
+    (its final target is replaced, the link kept), anything but a regular file or nothing
+    (a device such as ``/dev/full``, a FIFO, a directory, a dangling link) is refused.
 
     An ``OSError`` (read-only directory, full disk, ...) is re-raised naming ``path``. With
     ``refuse_read_only``, a read-only ``path`` (:func:`is_read_only`) is a ``PermissionError``
@@ -158,7 +235,7 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
     private), so a new file gets the umask's permissions like any other file; a file that
     replaces one keeps that one's permission bits (as an editor's save does).
     """
-    path = Path(path)
+    path = write_target(path)
     if refuse_read_only and is_read_only(path):
         raise PermissionError(errno.EACCES, "read-only file, not rewritten", str(path))
     tmp = path.parent / f".{path.name}.{os.getpid()}@{_host()}.{secrets.token_hex(4)}.tmp"

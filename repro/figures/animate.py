@@ -39,7 +39,7 @@ from repro.analysis.scene import (
     peak_time,
 )
 from repro.figures.style import new_figure, style
-from repro.fileio import atomic_write, atomic_write_bytes
+from repro.fileio import atomic_write, atomic_write_bytes, write_target
 from repro.model.params import ParamsError
 
 #: Frames per second by default: 20 frames per second is smooth enough for the platform's
@@ -287,6 +287,7 @@ class _Mp4Writer:
         exe = ffmpeg_exe()
         if exe is None:
             raise EncodingError(f"{path}: no ffmpeg binary found (imageio-ffmpeg)")
+        path = write_target(path)  # a link written through; a device or FIFO refused
         self.path = path
         self.tmp = path.parent / f".{path.stem}.{os.getpid()}.tmp{path.suffix}"
         self.log = tempfile.TemporaryFile()

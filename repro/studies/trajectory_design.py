@@ -17,6 +17,7 @@ the fraction.
 
 from __future__ import annotations
 
+import errno
 import math
 import re
 from dataclasses import dataclass
@@ -24,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from repro.fileio import atomic_write_text
+from repro.fileio import atomic_write_text, is_read_only, read_for_rewrite, write_target
 from repro.loop.trajectories import make_trajectory, sample
 from repro.model.params import BASE_FILE, Params, ParamsError
 from repro.model.puma import ArmModel, inverse_dynamics
@@ -137,15 +138,14 @@ def design_lines(params: Params) -> list[str]:
     return [m.toml_line(params.trajectories.profile) for m in design_motions(params)]
 
 
-def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
-    """Replace the designed keys' lines of the ``[trajectories]`` table of ``path`` by
-    ``lines`` (each ``key = {...}``), keeping the file's mode. Raises :class:`ParamsError` if a
-    key is not there, ``PermissionError`` (the file untouched) if ``path`` is read-only."""
-    path = Path(path)
-    text = path.read_text()
+def _with_lines(text: str, lines: list[str], path: Path) -> str:
+    """``text`` with the ``[trajectories]`` lines of ``lines``' keys replaced by ``lines``;
+    :class:`ParamsError` naming ``path`` if the table or one such line is not there."""
     head, sep, rest = text.partition("\n[trajectories]\n")
     if not sep:
-        raise ParamsError(f"{path}: no [trajectories] table")
+        keys = ", ".join(f"trajectories.{line.split(' = ', 1)[0]}" for line in lines)
+        raise ParamsError(f"{path}: no [trajectories] table holding {keys} (their lines "
+                          f"are replaced in place)")
     end = rest.find("\n[")
     table, tail = (rest, "") if end < 0 else (rest[:end], rest[end:])
     for line in lines:
@@ -154,8 +154,29 @@ def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
                            flags=re.M)
         if n != 1:
             raise ParamsError(f"{path}: trajectories.{key}: expected one line, found {n}")
+    return head + sep + table + tail
+
+
+def check_design_target(keys: tuple[str, ...] | list[str], path: str | Path) -> None:
+    """Whether :func:`write_design` of lines for ``keys`` into ``path`` would succeed, checked
+    before anything is computed: a regular file of bounded size (links followed,
+    :func:`repro.fileio.read_for_rewrite`), not read-only, with one line of each key in its
+    ``[trajectories]`` table (an inheriting file without them is refused: the lines belong
+    in the file the values come from). Raises :class:`ParamsError` / ``OSError`` (one line)."""
+    path = Path(path)
+    _with_lines(read_for_rewrite(path), [f"{k} = 0" for k in keys], path)
+    if is_read_only(write_target(path)):
+        raise PermissionError(errno.EACCES, "read-only file, not rewritten", str(path))
+
+
+def write_design(lines: list[str], path: str | Path = BASE_FILE) -> Path:
+    """Replace the designed keys' lines of the ``[trajectories]`` table of ``path`` by
+    ``lines`` (each ``key = {...}``), keeping the file's mode. Raises :class:`ParamsError` if a
+    key is not there, ``PermissionError`` (the file untouched) if ``path`` is read-only."""
+    path = Path(path)
+    text = _with_lines(read_for_rewrite(path), lines, path)  # regular, bounded, links followed
     # a read-only parameter file is the user's "do not change": refused, one line, exit 2
-    return atomic_write_text(path, head + sep + table + tail, refuse_read_only=True)
+    return atomic_write_text(path, text, refuse_read_only=True)
 
 
 #: The designed durations' source begins with this (a hand-set value is no designed one).

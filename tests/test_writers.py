@@ -1,0 +1,176 @@
+"""No writer can hurt the machine or the wrong file, and bad input is refused before any work
+(issue 34): each case ends with one ``error:`` line and a non-zero exit, checked by making the
+work itself fail if it is ever reached."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import stat
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+import repro.fileio as fileio
+from repro.cli import main
+from repro.model.params import BASE_FILE
+
+REPO = Path(__file__).resolve().parent.parent
+
+
+def invoke(*args: object):  # noqa: ANN201 - click's Result
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def error_lines(output: str) -> list[str]:
+    return [line for line in output.splitlines() if line.lower().startswith("error")]
+
+
+def one_error(result, *words: str, code: int = 2) -> str:  # noqa: ANN001
+    """The single error line of a failed command, checked for ``words`` and ``code``."""
+    assert result.exit_code == code, result.output
+    assert "Traceback" not in result.output
+    errors = error_lines(result.output)
+    assert len(errors) == 1, result.output
+    assert all(w in errors[0] for w in words), errors[0]
+    return errors[0]
+
+
+class Reached(AssertionError):
+    """The work a refused input must never reach was reached."""
+
+
+def never(*_args: object, **_kwargs: object) -> None:
+    raise Reached("the work started before the input was refused")
+
+
+# ---------------------------------------------------------------------------------------------
+# 1. Write targets: a regular file or nothing, links written through, bounded size to read
+
+
+def test_a_device_target_is_refused_without_reading_it():
+    # /dev/full reads as endless zeros: before, glossary --write read it to its end (23.8 GB)
+    one_error(invoke("glossary", "--write", "/dev/full"), "/dev/full", "character device")
+    with pytest.raises(OSError, match="character device"):
+        fileio.atomic_write_text("/dev/full", "x")
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)  # still the device, not a file
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "dangling link", "too large"])
+def test_other_bad_targets_are_refused_and_left_alone(tmp_path, kind):
+    target = tmp_path / "README.md"
+    if kind == "fifo":
+        os.mkfifo(target)
+        words = ("FIFO",)
+    elif kind == "directory":
+        target.mkdir()
+        words = ("directory",)
+    elif kind == "dangling link":
+        target.symlink_to(tmp_path / "nothing.md")
+        words = ("link to a missing file",)
+    else:
+        target.write_bytes(b"x" * (fileio.MAX_REWRITE_BYTES + 1))
+        words = (f"{fileio.MAX_REWRITE_BYTES + 1} bytes",)
+    before = os.lstat(target)
+    with pytest.raises(OSError) as info:
+        fileio.read_for_rewrite(target)
+    assert all(w in str(info.value) for w in words)
+    if kind != "too large":
+        with pytest.raises(OSError):
+            fileio.atomic_write_text(target, "x")
+    after = os.lstat(target)
+    assert (after.st_mode, after.st_ino, after.st_size) == (
+        before.st_mode, before.st_ino, before.st_size)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["README.md"]  # no .tmp left
+
+
+def test_a_symlinked_readme_stays_a_link_and_its_target_is_written(tmp_path):
+    real = tmp_path / "docs" / "real.md"
+    real.parent.mkdir()
+    shutil.copyfile(REPO / "README.md", real)
+    link = tmp_path / "README.md"
+    link.symlink_to(Path("docs") / "real.md")  # relative, as a repository would hold it
+    from repro.analysis.metric_registry import GLOSSARY_END, GLOSSARY_START
+
+    text = real.read_text()  # the glossary block emptied: stale
+    head, rest = text.split(GLOSSARY_START)
+    real.write_text(head + GLOSSARY_START + "\n" + GLOSSARY_END + rest.split(GLOSSARY_END)[1])
+    result = invoke("glossary", "--write", link)
+    assert result.exit_code == 0, result.output
+    assert link.is_symlink() and os.readlink(link) == os.path.join("docs", "real.md")
+    assert real.read_text() == (REPO / "README.md").read_text()
+    assert str(real) in result.output  # says which file it wrote
+
+
+def test_atomic_write_through_a_link_replaces_only_the_target(tmp_path):
+    real = tmp_path / "a.txt"
+    real.write_text("old")
+    os.chmod(real, 0o640)
+    link = tmp_path / "b.txt"
+    link.symlink_to(real)
+    assert fileio.atomic_write_text(link, "new") == real
+    assert link.is_symlink() and real.read_text() == "new"
+    assert stat.S_IMODE(real.stat().st_mode) == 0o640
+    assert fileio.atomic_write_text(tmp_path / "c.txt", "fresh") == tmp_path / "c.txt"
+
+
+# ---------------------------------------------------------------------------------------------
+# 2. resonance --write writes the parameter file the study read
+
+
+def _resonance_study_file(tmp_path: Path, params_body: str) -> tuple[Path, Path]:
+    plant = tmp_path / "plant.toml"
+    plant.write_text(params_body)
+    study = tmp_path / "study.toml"
+    text = (REPO / "experiments" / "resonance.toml").read_text()
+    study.write_text(text.replace('params = "base.toml"', 'params = "plant.toml"'))
+    return study, plant
+
+
+def _fake_study(spec):  # noqa: ANN001, ANN202
+    """What the CLI reads of a study when the tables and lines are patched out: the rest
+    pose's identified modes (Hz, -)."""
+    from repro.identify.modes import Mode
+    from repro.studies.resonance import ResonanceStudy
+
+    found = [Mode(2.0, 0.02, 2.4321), Mode(3.0, 0.03, 3.1234), Mode(3.9, 0.01, 3.9876)]
+    return ResonanceStudy(spec, None, None, None, None, (found, found))
+
+
+def test_resonance_write_goes_to_the_study_files_parameters(tmp_path, monkeypatch):
+    import repro.figures.shapers as shapers
+    import repro.studies.resonance as resonance
+
+    base_before = BASE_FILE.read_bytes()
+    study, plant = _resonance_study_file(tmp_path, BASE_FILE.read_text())
+    monkeypatch.setattr(resonance, "run_resonance", _fake_study)
+    monkeypatch.setattr(resonance, "resonance_lines", lambda study: [])
+    monkeypatch.setattr(resonance, "write_resonance_tables", lambda study, d: [])
+    monkeypatch.setattr(shapers, "draw_shapers", lambda study, d: [])
+    result = invoke("resonance", "--study", study, "--write", "--data-dir", tmp_path / "d",
+                    "--fig-dir", tmp_path / "f")
+    assert result.exit_code == 0, result.output
+    assert BASE_FILE.read_bytes() == base_before
+    from repro.model.params import load_params
+    tr = load_params(plant).trajectories
+    assert list(tr.shaper_frequencies) == [2.4321, 3.1234, 3.9876]
+    assert list(tr.shaper_damping) == [0.02, 0.03, 0.01]
+    assert f"wrote {plant}" in result.output
+
+
+def test_resonance_write_to_a_file_without_the_lines_is_refused_up_front(tmp_path,
+                                                                          monkeypatch):
+    import repro.studies.resonance as resonance
+
+    base_before = BASE_FILE.read_bytes()
+    study, plant = _resonance_study_file(tmp_path, f'inherits = "{BASE_FILE}"\n')
+    monkeypatch.setattr(resonance, "run_resonance", never)
+    result = invoke("resonance", "--study", study, "--write")
+    one_error(result, str(plant), "trajectories.shaper_frequencies")
+    assert BASE_FILE.read_bytes() == base_before
+    # a read-only parameter file (the user's "do not change"): refused up front too
+    shutil.copyfile(BASE_FILE, tmp_path / "ro.toml")
+    os.chmod(tmp_path / "ro.toml", 0o444)
+    study.write_text(study.read_text().replace('"plant.toml"', '"ro.toml"'))
+    one_error(invoke("resonance", "--study", study, "--write"), "ro.toml", "read-only")
