@@ -385,6 +385,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         place_runs,
         placed_lines,
         points_table,
+        resolve_added,
         run_contest,
         summary_lines,
         write_contest_tables,
@@ -395,6 +396,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                              refine_rounds=refine_rounds, check=check,
                              conditions=conditions or None, dampers=dampers or None,
                              with_motions=motions, robustness_plants=robustness_plants)
+    resolve_added(added, spec.conditions)  # a bad --add refused now, not after the contest
     click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
                f"decade, at most {spec.refine_rounds} refinement rounds, "

@@ -174,3 +174,24 @@ def test_resonance_write_to_a_file_without_the_lines_is_refused_up_front(tmp_pat
     os.chmod(tmp_path / "ro.toml", 0o444)
     study.write_text(study.read_text().replace('"plant.toml"', '"ro.toml"'))
     one_error(invoke("resonance", "--study", study, "--write"), "ro.toml", "read-only")
+
+
+# ---------------------------------------------------------------------------------------------
+# 3. contest: --add names and --damper duplicates refused before the contest runs
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--add", "fig8"], ["--add 'fig8'", "EXPERIMENT:LABEL"]),
+    (["--add", "fig8:nosuch"], ["--add fig8:nosuch", "no run labelled 'nosuch'"]),
+    (["--add", "nosuch:nn"], ["--add nosuch:nn", "unknown experiment"]),
+    (["--add", ":"], ["--add ':'", "EXPERIMENT:LABEL"]),
+    (["--add", "fig8:"], ["EXPERIMENT:LABEL"]),
+    (["--add", "fig8:nn", "--add", "fig8:nn"], ["--add fig8:nn", "twice"]),
+    (["--damper", "pd", "--damper", "pd"], ["--damper", "'pd'", "twice"]),
+], ids=lambda x: " ".join(x) if isinstance(x, list) and x[0].startswith("--") else "")
+def test_contest_refuses_bad_names_before_it_runs(tmp_path, monkeypatch, argv, words):
+    import repro.studies.contest as contest
+
+    monkeypatch.setattr(contest, "run_contest", never)
+    result = invoke("contest", "--data-dir", tmp_path, "-j", "1", *argv)
+    one_error(result, *words)

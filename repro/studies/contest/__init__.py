@@ -92,6 +92,7 @@ from repro.studies.contest.words import (
     convergence_lines,
     place_runs,
     placed_lines,
+    resolve_added,
     summary_lines,
 )
 
@@ -105,6 +106,7 @@ __all__ = [
     "grid_points", "grids_table", "judge_claims", "judge_pair", "load_contest_spec", "measure",
     "motion_condition", "motion_lines", "moved", "neighbours", "pareto", "place_runs",
     "placed_lines", "point_config", "point_label", "points_table", "read_contest_tables",
-    "reading", "readings_table", "realisation_label", "robustness_lines", "run_contest",
+    "reading", "readings_table", "realisation_label", "resolve_added", "robustness_lines",
+    "run_contest",
     "run_key", "step_decades", "summary_lines", "write_contest_tables",
 ]

@@ -182,8 +182,10 @@ def _dampers(v: dict[str, Any], where: str, path: Path,
     # directory), made absolute as the experiments' runs are
     names = tuple(resolve_damper_name(d) for d in dampers) if dampers else tuple(
         resolve_damper_name(d, Path(path).parent) for d in v.get("dampers", ["pd", "nn"]))
-    if len(set(names)) != len(names):
-        raise ParamsError(f"{where}.dampers: a damper is named twice")
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        given = "--damper" if dampers else f"{where}.dampers"
+        raise ParamsError(f"{given}: {twice[0]!r} is named twice (each damper once)")
     for d in names:
         try:
             kind = damper_kind(d)

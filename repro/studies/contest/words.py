@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -119,30 +120,43 @@ def convergence_lines(convergence: pd.DataFrame) -> list[str]:
     return out
 
 
-def place_runs(result: ContestResult, names: Sequence[str], store: RunStore,
-               executor: Executor | None = None) -> pd.DataFrame:
-    """Experiments' runs named ``EXPERIMENT:LABEL`` placed on the contest's axes (``repro
-    contest --add``): each run (computed if it is not stored) is read in the condition with
-    the same trajectory, duration and computed-torque gains, as the contest reads its points:
-    vibration and error over that condition's rigid-body control (on the realisation with the
-    same sensor-noise seed, else its median over the search's realisations), and whether it is
-    within each budget. A one-line :class:`ParamsError` if a
-    name is bad or no condition matches."""
-    from repro.runs.experiment import load_experiment, run_config, stored_signs
+@dataclass(frozen=True)
+class AddedRun:
+    """An experiment's run named by ``--add EXPERIMENT:LABEL``, with the contest's condition
+    it is read in."""
 
-    rows = []
+    name: str
+    experiment: Any  # repro.runs.experiment.Experiment
+    run: Any         # its RunSpec
+    condition: Any   # the matching Condition
+
+
+def resolve_added(names: Sequence[str], conditions: Sequence[Any]) -> list[AddedRun]:
+    """``--add`` names resolved against the contest's ``conditions`` (cheap: files only), so
+    that a bad one is refused before the contest runs: a one-line :class:`ParamsError` for a
+    name without ``EXPERIMENT:LABEL``, an empty part, a name given twice, an unknown
+    experiment or label, or a run no condition matches (trajectory, duration and
+    computed-torque gains)."""
+    from repro.runs.experiment import load_experiment
+
+    out: list[AddedRun] = []
     for name in names:
-        if ":" not in name:
-            raise ParamsError(f"--add {name}: expected EXPERIMENT:LABEL (e.g. fig8:nn)")
-        exp_name, label = name.rsplit(":", 1)
-        exp = load_experiment(exp_name)
+        exp_name, sep, label = name.rpartition(":")
+        if not sep or not exp_name or not label:
+            raise ParamsError(f"--add {name!r}: expected EXPERIMENT:LABEL (e.g. fig8:nn)")
+        if name in [a.name for a in out]:
+            raise ParamsError(f"--add {name}: given twice")
+        try:
+            exp = load_experiment(exp_name)
+        except ParamsError as err:
+            raise ParamsError(f"--add {name}: {err}") from None
         try:
             spec = exp.run(label)
         except KeyError:
             raise ParamsError(f"--add {name}: experiment {exp.name} has no run labelled "
                               f"{label!r}") from None
         c = exp.params.controller
-        match = [cond for cond in result.spec.conditions
+        match = [cond for cond in conditions
                  if cond.trajectory == spec.trajectory and cond.duration == spec.duration
                  and np.array_equal(cond.params.controller.kp, c.kp)
                  and np.array_equal(cond.params.controller.kv, c.kv)]
@@ -150,9 +164,26 @@ def place_runs(result: ContestResult, names: Sequence[str], store: RunStore,
             raise ParamsError(f"--add {name}: no condition of the contest has its trajectory "
                               f"({spec.trajectory}), duration ({spec.duration:g} s) and "
                               f"computed-torque gains")
-        cond = match[0]
-        report = run_points({name: run_config(exp, spec, stored_signs(store))}, store,
-                            executor)
+        out.append(AddedRun(name, exp, spec, match[0]))
+    return out
+
+
+def place_runs(result: ContestResult, names: Sequence[str], store: RunStore,
+               executor: Executor | None = None) -> pd.DataFrame:
+    """Experiments' runs named ``EXPERIMENT:LABEL`` placed on the contest's axes (``repro
+    contest --add``): each run (computed if it is not stored) is read in the condition with
+    the same trajectory, duration and computed-torque gains, as the contest reads its points:
+    vibration and error over that condition's rigid-body control (on the realisation with the
+    same sensor-noise seed, else its median over the search's realisations), and whether it is
+    within each budget. A one-line :class:`ParamsError` if a name is bad or no condition
+    matches (:func:`resolve_added`, which the command calls before the contest runs)."""
+    from repro.runs.experiment import run_config, stored_signs
+
+    rows = []
+    for added in resolve_added(names, result.spec.conditions):
+        name, cond = added.name, added.condition
+        report = run_points({name: run_config(added.experiment, added.run,
+                                              stored_signs(store))}, store, executor)
         report.raise_if_lost("run")
         run = report.runs[name]
         m = measure(run)
