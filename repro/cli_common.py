@@ -98,8 +98,32 @@ MAX_GAIN = 1.0e7
 #: always contains 0 anyway. With MAX_GAIN this bounds a range to 10 decades.
 MIN_RANGE_GAIN = 1.0e-3
 
-#: s: a simulated duration (0, repro.model.params.MAX_DURATION].
-DURATION = FiniteFloatRange(min=0.0, min_open=True, max=MAX_DURATION)
+#: s. The shortest simulated duration a command takes: one sample of the paper's 64 Hz loop
+#: (section IV.B; base.toml simulation.sample_rate). A run shorter than one sample has no
+#: sample to measure (every metric's window is seconds long): a typo (ms for s), not a run.
+MIN_DURATION = 1.0 / 64.0
+
+
+class Duration(FiniteFloatRange):
+    """A simulated duration in s: finite, at least :data:`MIN_DURATION` (one sample), at most
+    :data:`repro.model.params.MAX_DURATION`; every command's ``--duration``."""
+
+    name = "duration"
+
+    def __init__(self) -> None:
+        super().__init__(min=0.0, min_open=True, max=MAX_DURATION)
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        rv = super().convert(value, param, ctx)
+        if rv < MIN_DURATION:
+            self.fail(f"{rv:g} s is less than one sample ({MIN_DURATION:g} s at the 64 Hz "
+                      f"loop).", param, ctx)
+        return rv
+
+
+#: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
+DURATION = Duration()
 #: A damper gain (eq. 13), 0 .. MAX_GAIN.
 GAIN = FiniteFloatRange(min=0.0, max=MAX_GAIN)
 #: One end of a swept, log-spaced gain range.

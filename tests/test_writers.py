@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 import repro.fileio as fileio
 from repro.cli import main
-from repro.model.params import BASE_FILE
+from repro.model.params import BASE_FILE, ParamsError
 
 REPO = Path(__file__).resolve().parent.parent
 
@@ -195,3 +195,36 @@ def test_contest_refuses_bad_names_before_it_runs(tmp_path, monkeypatch, argv, w
     monkeypatch.setattr(contest, "run_contest", never)
     result = invoke("contest", "--data-dir", tmp_path, "-j", "1", *argv)
     one_error(result, *words)
+
+
+# ---------------------------------------------------------------------------------------------
+# 4. Durations below one sample (1/64 s at the 64 Hz loop), refused by every command
+
+
+#: Every command with a --duration (and what else it needs to parse).
+DURATION_COMMANDS = [["simulate"], ["bench", "--sweep"], ["sweep", "pd-gains"], ["montecarlo"],
+                     ["sensitivity"], ["frontier"], ["bench-sweep"],
+                     ["realtime", "fig7:kdp8"]]
+
+
+@pytest.mark.parametrize("command", DURATION_COMMANDS, ids=" ".join)
+@pytest.mark.parametrize("duration", ["0.001", "0.0078", "1e-300"])
+def test_durations_below_one_sample_are_refused_everywhere(command, duration):
+    one_error(invoke(*command, "--duration", duration), "--duration", "less than one sample")
+
+
+def test_one_sample_is_the_shortest_duration():
+    from repro.cli_common import DURATION, MIN_DURATION
+
+    assert MIN_DURATION == 1 / 64  # s, one sample of the 64 Hz loop (base.toml)
+    assert DURATION.convert("0.015625", None, None) == MIN_DURATION
+    with pytest.raises(Exception, match="less than one sample"):
+        DURATION.convert("0.0156", None, None)
+
+
+def test_realtime_checks_the_sample_of_the_experiments_own_rate(tmp_path):
+    from repro.runs.realtime import resolve_run_name
+    from repro.runs.store import RunStore
+
+    with pytest.raises(ParamsError, match="less than one sample"):
+        resolve_run_name("fig7:kdp8", 0.0078, RunStore(tmp_path))

@@ -57,6 +57,10 @@ def resolve_run_name(name: str, duration: float | None, store: RunStore
     if duration is not None:
         if not 0.0 < duration <= MAX_DURATION:
             raise ParamsError(f"--duration: expected 0 < S <= {MAX_DURATION:g} s")
+        ts = 1.0 / exp.params.simulation.sample_rate
+        if round(duration / ts) < 1:  # as repro simulate: no sample to run
+            raise ParamsError(f"--duration: {duration:g} s is less than one sample "
+                              f"(Ts = {ts:g} s)")
         spec = dataclasses.replace(spec, duration=float(duration))
     return f"{exp.name}:{label}", run_config(exp, spec, stored_signs(store))
 
