@@ -454,7 +454,7 @@ def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: 
 
 
 @main.command("runs")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @friendly_errors
 def runs_cmd(data_dir: Path) -> None:
     """List the stored runs: label, status, duration, wall time and key numbers."""
@@ -542,7 +542,7 @@ def _register_studies() -> None:
 
 
 @main.command("check")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @click.option("--claims", "claims_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Claims file (default experiments/claims.toml).")
 @friendly_errors
@@ -561,7 +561,7 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 
 
 @main.command("report")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @fig_dir_option("The figures the report links to.")
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
               default="REPORT.md", show_default=True, help="The report's path.")
@@ -606,7 +606,7 @@ def glossary_cmd(readme: Path | None) -> None:
 @click.argument("figure", type=click.IntRange(7, 10))
 @click.argument("csv_files", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @fig_dir_option("Where the overlay figure goes.")
 @friendly_errors
 def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_dir: Path) -> None:

@@ -120,7 +120,7 @@ def _kb(n: int) -> str:
               help="Also write a still frame (PNG) beside the video.")
 @click.option("--poster-time", type=float,
               help="Time (s) of the poster frame (default: the largest sensor change).")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @fig_dir_option("Where the default output goes.")
 @friendly_errors
 def animate_cmd(runs: tuple[str, ...], out: Path | None, fmt: str | None, fps: float | None,

@@ -175,9 +175,13 @@ def _fig_dir_default(ctx: click.Context, param: click.Parameter, value: Path | N
     return value if value is not None else figures_dir_for(ctx.params.get("data_dir"))
 
 
-def data_dir_option(help_text: str = "The run store.") -> Callable[..., Any]:
-    """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it)."""
-    return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+def data_dir_option(help_text: str = "The run store.", *,
+                    must_exist: bool = False) -> Callable[..., Any]:
+    """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it);
+    ``must_exist`` for a command that only reads the store (a missing folder is a typo: one
+    line and exit 2, never an empty listing with exit 0)."""
+    return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path,
+                                                      exists=must_exist),
                         default=str(DEFAULT_DATA_DIR), show_default=True, is_eager=True,
                         help=help_text)
 

@@ -371,6 +371,7 @@ def test_cli_bad_input_is_one_line_and_exit_2(fig_store, args, message):
 
 
 def test_cli_missing_run_and_unwritable_output_exit_2(fig_store, tmp_path):
+    (tmp_path / "nothing").mkdir()  # an empty store (a missing one is refused: issue 34)
     r = invoke("fig8:kd0", "--data-dir", str(tmp_path / "nothing"))
     assert r.exit_code == 2
     assert r.output.strip().splitlines() == [

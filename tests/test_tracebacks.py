@@ -169,6 +169,7 @@ def test_a_folder_does_not_shadow_an_experiment(tmp_path, monkeypatch) -> None:
     assert _resolve("fig7") == EXPERIMENTS_DIR / "fig7.toml"
     assert load_experiment("fig7").path == EXPERIMENTS_DIR / "fig7.toml"
     # the experiment is found (its run is just not stored here), not the folder
+    (tmp_path / "data").mkdir()  # an empty store (a missing one is refused: issue 34)
     line = invoke("animate", "fig7:kd0", "--data-dir", str(tmp_path / "data"))
     assert "not stored" in line and "directory" not in line
 

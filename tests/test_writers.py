@@ -228,3 +228,21 @@ def test_realtime_checks_the_sample_of_the_experiments_own_rate(tmp_path):
 
     with pytest.raises(ParamsError, match="less than one sample"):
         resolve_run_name("fig7:kdp8", 0.0078, RunStore(tmp_path))
+
+
+# ---------------------------------------------------------------------------------------------
+# 5. A command that only reads the store needs its --data-dir to exist
+
+
+@pytest.mark.parametrize("command", [["runs"], ["check"], ["report"],
+                                     ["compare", "8", REPO / "README.md"],
+                                     ["animate", "fig8:nn"]], ids=lambda c: str(c[0]))
+def test_read_commands_refuse_a_missing_data_dir(tmp_path, command):
+    missing = tmp_path / "no-such-store"
+    one_error(invoke(*command, "--data-dir", missing), "--data-dir", "does not exist")
+    assert not missing.exists()  # and nothing created there
+
+
+def test_runs_on_an_empty_store_still_lists_nothing(tmp_path):
+    result = invoke("runs", "--data-dir", tmp_path)
+    assert result.exit_code == 0 and "no runs stored" in result.output
