@@ -246,3 +246,146 @@ def test_read_commands_refuse_a_missing_data_dir(tmp_path, command):
 def test_runs_on_an_empty_store_still_lists_nothing(tmp_path):
     result = invoke("runs", "--data-dir", tmp_path)
     assert result.exit_code == 0 and "no runs stored" in result.output
+
+
+# ---------------------------------------------------------------------------------------------
+# 6. A user damper's tunables and damper_args: finite, capped, what its constructor takes
+
+USER_DAMPER = '''
+import numpy as np
+
+
+class Mine:
+    """zero torque, one keyword"""
+
+    uses_sign_matrix = False
+    tunables = {TUNABLES}
+
+    def __init__(self, params, sample_time, sign_matrix, reference, gain=1.0{EXTRA}):
+        self.gain = gain
+
+    def reset(self):
+        pass
+
+    def step(self, measurement, reference):
+        return np.zeros(6)
+
+    def state(self):
+        return {{}}
+'''
+
+
+def _user_damper(tmp_path: Path, tunables: str = "{}", extra: str = "",
+                 args: str = "") -> Path:
+    """An experiment file with one run of a user's damper (file ``mine.py``)."""
+    (tmp_path / "mine.py").write_text(USER_DAMPER.replace("{TUNABLES}", tunables)
+                                      .replace("{EXTRA}", extra).replace("{{}}", "{}"))
+    path = tmp_path / "exp.toml"
+    path.write_text(f'inherits = "{BASE_FILE}"\n[experiment]\nfigure = 0\ntitle = "t"\n'
+                    f'trajectory = "hold"\nduration = {{ value = 0.5, unit = "s", '
+                    f'source = "test" }}\n[[runs]]\nlabel = "a"\ndamper = "mine.py:Mine"\n'
+                    f'{args}')
+    return path
+
+
+def _range(rng: str) -> str:
+    return f'{{"gain": {{"range": {rng}, "unit": "-", "why": "test"}}}}'
+
+
+BAD_TUNABLES = [
+    (_range("[1e-300, 1e300]"), "600 decades"),
+    (_range("[1, float('inf')]"), "finite"),
+    (_range("[1, 10**400]"), "finite"),
+    (_range("[0, 10]"), "0 < low <= high"),
+    (_range("[10, 1]"), "0 < low <= high"),
+    (_range("[True, False]"), "two numbers"),
+    ('{"nosuch": {"range": [1, 10]}}', "does not take 'nosuch'"),
+    ('{"sample_time": {"range": [1, 10]}}', "does not take 'sample_time'"),
+]
+
+
+@pytest.mark.parametrize("tunables, words", BAD_TUNABLES, ids=[w for _, w in BAD_TUNABLES])
+def test_bad_tunables_are_one_line_naming_the_file_and_key(tmp_path, monkeypatch, tunables,
+                                                           words):
+    import repro.runs.executors as executors
+
+    exp = _user_damper(tmp_path, tunables)
+    monkeypatch.setattr(executors, "run_points", never)
+    for command in (["params", exp], ["run", exp, "--data-dir", tmp_path / "d", "-j", "1"]):
+        line = one_error(invoke(*command), words)
+        assert "mine.py" in line and "tunables[" in line, line
+
+
+def test_the_widest_allowed_tunable_range_loads():
+    from repro.control.damper_worker import MAX_TUNABLE_DECADES, _finite_range
+
+    assert _finite_range([1e-5, 1e5], "x") == (1e-5, 1e5)
+    assert MAX_TUNABLE_DECADES == 10.0
+    with pytest.raises(Exception, match="10.0 decades|10 decades"):
+        _finite_range([1e-5, 1.01e5], "x")
+
+
+BAD_ARGS = [
+    ("damper_args = { nosuch = 1.0 }\n", "", "does not take 'nosuch'"),
+    ("damper_args = { sample_time = 0.1 }\n", "", "does not take 'sample_time'"),
+    ("damper_args = { gain = " + "9" * 401 + " }\n", "", "finite number"),
+    ("damper_args = { gain = 9007199254740993 }\n", "", "finite number"),  # 2**53 + 1
+]
+
+
+@pytest.mark.parametrize("args, extra, words", BAD_ARGS, ids=[w for *_, w in BAD_ARGS])
+def test_bad_damper_args_are_one_line_naming_the_file_and_key(tmp_path, monkeypatch, args,
+                                                              extra, words):
+    import repro.runs.executors as executors
+
+    exp = _user_damper(tmp_path, args=args, extra=extra)
+    monkeypatch.setattr(executors, "run_points", never)
+    line = one_error(invoke("params", exp), words)
+    assert str(exp) in line and "damper_args." in line, line
+
+
+def test_damper_args_a_constructor_takes_load(tmp_path):
+    from repro.runs.experiment import load_experiment
+
+    exp = load_experiment(_user_damper(tmp_path, args="damper_args = { gain = 2.5 }\n"))
+    assert exp.runs[0].damper_args == (("gain", 2.5),)
+    # **kwargs takes any keyword (but never one it is built with)
+    exp = load_experiment(_user_damper(tmp_path, extra=", **rest",
+                                       args="damper_args = { other = 1 }\n"))
+    assert exp.runs[0].damper_args == (("other", 1),)
+    with pytest.raises(ParamsError, match="does not take 'reference'"):
+        load_experiment(_user_damper(tmp_path, extra=", **rest",
+                                     args="damper_args = { reference = 1 }\n"))
+
+
+def test_a_constructor_without_the_build_keywords_is_refused(tmp_path):
+    from repro.runs.experiment import load_experiment
+
+    path = _user_damper(tmp_path)
+    src = (tmp_path / "mine.py").read_text()
+    (tmp_path / "mine.py").write_text(src.replace("sample_time, sign_matrix, reference",
+                                                  "ts, sign_matrix, reference"))
+    with pytest.raises(ParamsError, match="cannot take the keyword argument sample_time"):
+        load_experiment(path)
+
+
+def test_the_contest_refuses_a_grid_beyond_its_cap(tmp_path, monkeypatch):
+    import repro.studies.contest as contest
+    from repro.studies.contest.spec import MAX_GRID_POINTS
+
+    tun = ('{"gain": {"range": [1e-5, 1e5], "unit": "-", "why": "t"}, '
+           '"k2": {"range": [1e-5, 1e5], "unit": "-", "why": "t"}}')
+    _user_damper(tmp_path, tun, extra=", k2=1.0")
+    study = tmp_path / "contest.toml"
+    study.write_text((REPO / "experiments" / "contest.toml").read_text().replace(
+        'params = "base.toml"', f'params = "{BASE_FILE}"'))
+    monkeypatch.setattr(contest, "run_contest", never)
+    # 10 decades at 20 a decade: 201 x 201 = 40401 points
+    line = one_error(invoke("contest", "--study", study, "--damper", tmp_path / "mine.py:Mine",
+                            "--per-decade", "20", "--data-dir", tmp_path / "d"),
+                     "201 x", "40401 points", str(MAX_GRID_POINTS))
+    assert "mine.py:Mine" in line
+    # at 1 a decade the same damper is 11 x 11 = 121 points: accepted
+    spec = contest.load_contest_spec(study, dampers=[f"{tmp_path / 'mine.py'}:Mine"],
+                                     per_decade=1)
+    assert len(spec.dampers) == 1

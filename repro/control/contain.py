@@ -254,7 +254,7 @@ def probe_damper(name: str) -> dict[str, Any]:
     finally:
         proc.close()
     return {k: answer.get(k) for k in ("uses_sign_matrix", "description", "source_file",
-                                       "sha256", "tunables")}
+                                       "sha256", "tunables", "keywords")}
 
 
 class ContainedDamper:

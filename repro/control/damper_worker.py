@@ -13,7 +13,7 @@ Requests (one JSON object a line) and their answers (``{"ok": true, ...}`` or
 ``KeyboardInterrupt`` included, is such an error, never the end of this process)::
 
     {"op": "load", "name": "/abs/file.py:Class" | "module:Class", "sys_path": [...]}
-        -> uses_sign_matrix, description, source_file, sha256
+        -> uses_sign_matrix, description, source_file, sha256, tunables, keywords
     {"op": "build", "params": {...}, "sample_time": Ts, "sign_matrix": [[...]] | null}
     {"op": "reset"}
     {"op": "step", "t": t, "m": [theta(6), theta_dot(6), delta(3), delta_dot(3)],
@@ -41,6 +41,14 @@ from typing import Any
 
 #: s between checks that the parent process is still alive.
 PARENT_POLL = 0.5
+#: The keywords every damper class is built with (the op "build" below); a ``damper_args``
+#: entry or a tunable cannot be one of them.
+BUILD_KEYWORDS = ("params", "sample_time", "sign_matrix", "reference")
+#: Decades a declared tunable's range may span: 10, as the command line's swept gains
+#: (repro.cli_common.MIN_RANGE_GAIN to MAX_GAIN). The built-ins span at most 5 (lqr.rho, 0.01
+#: to 1000); at the contest's finest 20 points a decade 10 decades are 201 grid values a
+#: tunable, and a range of [1e-300, 1e300] (12,000 values at 20 a decade) is a typo.
+MAX_TUNABLE_DECADES = 10.0
 
 
 def _one_line(e: BaseException) -> str:
@@ -103,15 +111,44 @@ def _load(name: str, sys_path: list[str]) -> tuple[type, dict[str, Any]]:
     if not isinstance(uses, bool):
         raise _Failure(f"damper {name!r}: {cls_name}.uses_sign_matrix must be True or False")
     doc = str(cls.__doc__ or "").strip().splitlines()
+    keywords = _constructor_keywords(cls, name)
     return cls, {"uses_sign_matrix": uses,
                  "description": doc[0] if doc else f"user damper {cls_name}",
                  "source_file": source, "sha256": sha,
-                 "tunables": _declared_tunables(cls, name)}
+                 "tunables": _declared_tunables(cls, name, keywords),
+                 "keywords": keywords}
 
 
-def _declared_tunables(cls: type, name: str) -> dict[str, dict[str, Any]]:
+def _constructor_keywords(cls: type, name: str) -> list[str] | None:
+    """The keyword arguments ``cls(...)`` takes besides :data:`BUILD_KEYWORDS` (sorted), or
+    None if it takes any (``**kwargs``) or its signature cannot be read; :class:`_Failure` if
+    it cannot take the build keywords themselves (every run would fail at construction)."""
+    import inspect
+
+    try:
+        sig = inspect.signature(cls)
+    except (TypeError, ValueError):  # a C extension's class: found out when built
+        return None
+    params = sig.parameters.values()
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
+        return None
+    by_keyword = {p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
+                                                       inspect.Parameter.KEYWORD_ONLY)}
+    missing = [k for k in BUILD_KEYWORDS if k not in by_keyword]
+    if missing:
+        raise _Failure(f"damper {name!r}: {cls.__name__}({sig}) cannot take the keyword "
+                       f"argument{'s' if len(missing) > 1 else ''} {', '.join(missing)} it is "
+                       f"built with ({', '.join(BUILD_KEYWORDS)}, then its damper_args)")
+    return sorted(by_keyword - set(BUILD_KEYWORDS))
+
+
+def _declared_tunables(cls: type, name: str,
+                       keywords: list[str] | None = None) -> dict[str, dict[str, Any]]:
     """The class's ``tunables``: keyword -> {"range": [low, high], "unit": str, "zero": bool,
-    "why": str} (what the contest tunes it over), checked to plain JSON values."""
+    "why": str} (what the contest tunes it over, on a log grid), checked to plain JSON values:
+    a keyword the constructor takes (``keywords``, None: any) and not a build keyword, a range
+    of two finite numbers (not booleans) with 0 < low <= high spanning at most
+    :data:`MAX_TUNABLE_DECADES` decades."""
     raw = getattr(cls, "tunables", {}) or {}
     if not isinstance(raw, dict):
         raise _Failure(f"damper {name!r}: tunables must be a dict of keyword -> "
@@ -121,14 +158,39 @@ def _declared_tunables(cls: type, name: str) -> dict[str, dict[str, Any]]:
         rng = entry.get("range") if isinstance(entry, dict) else None
         if (not isinstance(key, str) or not key.isidentifier()
                 or not isinstance(rng, list | tuple) or len(rng) != 2
-                or not all(isinstance(v, int | float) and v > 0 for v in rng)
-                or rng[0] > rng[1]):
+                or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                           for v in rng)):
             raise _Failure(f"damper {name!r}: tunables[{key!r}] needs a keyword name and "
-                           f"'range': [low, high] with 0 < low <= high")
-        out[key] = {"range": [float(rng[0]), float(rng[1])],
+                           f"'range': [low, high] of two numbers with 0 < low <= high")
+        low, high = _finite_range(rng, f"damper {name!r}: tunables[{key!r}]")
+        if key in BUILD_KEYWORDS or (keywords is not None and key not in keywords):
+            taken = ", ".join(keywords or []) or "none besides the build keywords"
+            raise _Failure(f"damper {name!r}: tunables[{key!r}]: {cls.__name__}'s constructor "
+                           f"does not take {key!r} as a damper argument (it takes: {taken})")
+        out[key] = {"range": [low, high],
                     "unit": str(entry.get("unit", "-")), "zero": bool(entry.get("zero", False)),
                     "why": str(entry.get("why", ""))}
     return out
+
+
+def _finite_range(rng: Any, where: str) -> tuple[float, float]:
+    """A tunable's ``[low, high]`` as floats: finite, 0 < low <= high (it is log-spaced), at
+    most :data:`MAX_TUNABLE_DECADES` decades; :class:`_Failure` naming ``where`` otherwise."""
+    try:
+        low, high = float(rng[0]), float(rng[1])
+    except OverflowError:  # an integer beyond float's range
+        low = high = math.inf
+    if not (math.isfinite(low) and math.isfinite(high)):
+        raise _Failure(f"{where}: 'range' must be finite numbers, got [{rng[0]!r:.30}, "
+                       f"{rng[1]!r:.30}]")
+    if not 0 < low <= high:
+        raise _Failure(f"{where}: 'range' needs 0 < low <= high (a log-spaced grid), got "
+                       f"[{low:g}, {high:g}]")
+    decades = math.log10(high) - math.log10(low)  # high / low may overflow
+    if decades > MAX_TUNABLE_DECADES:
+        raise _Failure(f"{where}: 'range' [{low:g}, {high:g}] spans {decades:.3g} decades, "
+                       f"more than {MAX_TUNABLE_DECADES:g}")
+    return low, high
 
 
 def _read_only(values: list[float]) -> Any:

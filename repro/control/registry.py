@@ -90,6 +90,9 @@ class DamperKind:
     design: tuple[str, ...] = ()
     tunables: tuple[Tunable, ...] = ()
     seeded: bool = False  # its runs depend on a network seed (nn.seed): tuned over seeds
+    #: a user's class: the keyword arguments (damper_args) its constructor takes; None: any
+    #: (``**kwargs``, or a built-in, which takes none from a run)
+    keywords: frozenset[str] | None = None
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -281,7 +284,8 @@ def _custom_kind(name: str) -> DamperKind:
     kind = DamperKind(name, _contained_build(name), bool(info.get("uses_sign_matrix")),
                       str(info.get("description") or f"user damper {cls_name}"),
                       Path(source) if source else None, info.get("sha256"),
-                      tunables=tunables)
+                      tunables=tunables, keywords=None if info.get("keywords") is None
+                      else frozenset(info["keywords"]))
     _CHECKED[key] = kind
     return kind
 

@@ -309,15 +309,36 @@ def _damper_args(entry: Any, damper: str, at: str) -> tuple[tuple[str, Any], ...
     if entry and not is_class_path(damper):
         raise ParamsError(f"{at}: only a user's damper class takes keyword arguments "
                           f"(a built-in's numbers are parameters: damper.kdp, nn.k1, ...)")
+    from repro.control.damper_worker import BUILD_KEYWORDS
+    from repro.control.registry import damper_kind
+
+    takes = damper_kind(damper).keywords if entry else None  # None: any keyword
     out = []
     for key, value in sorted(entry.items()):
         ok = isinstance(value, bool | str) or (isinstance(value, int | float)
-                                               and math.isfinite(value))
+                                               and _finite_number(value))
         if not key.isidentifier() or not ok:
-            raise ParamsError(f"{at}.{key}: expected a keyword name and a finite number, a "
-                              f"boolean or a string, got {value!r:.40}")
+            raise ParamsError(f"{at}.{key}: expected a keyword name and a finite number "
+                              f"(an integer of at most {MAX_ARG_INT:.3g} in size), a boolean "
+                              f"or a string, got {value!r:.40}")
+        if key in BUILD_KEYWORDS or (takes is not None and key not in takes):
+            listed = ", ".join(sorted(takes or ())) or "none"
+            raise ParamsError(f"{at}.{key}: the class of {damper} does not take {key!r} as a "
+                              f"damper argument (its constructor's own keywords: {listed})")
         out.append((key, value))
     return tuple(out)
+
+
+#: Largest integer magnitude in ``damper_args``: 2**53, the last of the integers a float (and
+#: a JSON reader that reads numbers as floats, as the run key's readers may) holds exactly.
+MAX_ARG_INT = 2**53
+
+
+def _finite_number(value: int | float) -> bool:
+    """A finite float, or an integer float holds exactly (no OverflowError on a huge one)."""
+    if isinstance(value, int):
+        return abs(value) <= MAX_ARG_INT
+    return math.isfinite(value)
 
 
 def _number_with_unit(entry: Any, unit: str, at: str) -> float:

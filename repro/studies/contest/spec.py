@@ -4,6 +4,7 @@ variants, dampers, the tuning rule's numbers and the claims it judges; errors ar
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -22,6 +23,12 @@ MAX_REALISATIONS = 100
 DEFAULTS = {"realisations": 5, "holdout": 10, "refine_rounds": 5}
 #: The cap on refinement rounds (each halves the step: 12 rounds are 1/4096 of a decade).
 MAX_ROUNDS = 12
+#: The cap on a damper's first grid in a condition (the product of its tunables' axis
+#: lengths). The built-ins' largest at the finest 20 a decade is the PD's 62 x 62 = 3844 (the
+#: LQG's 101 x 21 = 2121); each point runs `realisations` (5) runs of ~1 s of computing, so
+#: 10,000 points are ~14 h on one core before the search refines: a larger grid is a typo (a
+#: user's range of many decades, too many tunables), refused before anything runs.
+MAX_GRID_POINTS = 10_000
 
 
 @dataclass(frozen=True)
@@ -197,6 +204,21 @@ def _dampers(v: dict[str, Any], where: str, path: Path,
     return names
 
 
+def _check_grids(dampers: Sequence[str], per_decade: int, where: str) -> None:
+    """Every damper's first grid at ``per_decade`` at most :data:`MAX_GRID_POINTS` points."""
+    from repro.studies.contest.search import axis_values
+
+    for d in dampers:
+        tunables = damper_kind(d).tunables
+        sizes = [len(axis_values(t, per_decade)) for t in tunables]
+        if math.prod(sizes) > MAX_GRID_POINTS:
+            axes = " x ".join(f"{t.symbol} {n}" for t, n in zip(tunables, sizes, strict=True))
+            raise ParamsError(f"{where}.dampers: {d}: its grid at {per_decade} a decade is "
+                              f"{axes} = {math.prod(sizes)} points, more than "
+                              f"{MAX_GRID_POINTS} (fewer tunables, narrower ranges or a "
+                              f"smaller per_decade)")
+
+
 def _rule_numbers(v: dict[str, Any], where: str) -> dict[str, Any]:
     """The tuning rule's numbers and the budgets, checked."""
     budgets = v.get("budgets", [1.0, 1.5])
@@ -251,6 +273,7 @@ def load_contest_spec(path: str | Path = CONTEST_FILE, *, per_decade: int | None
         motions_in = tuple(c for c in motions_in if c not in unknown)
         if conditions is None:
             raise ParamsError(f"{where}.motions_in: no condition {unknown[0]!r}")
+    _check_grids(names_d, _count(v, "per_decade", where, per_decade, 1, 20, 1), where)
     plants = robustness_plants if robustness_plants is not None else int(
         number(v, "robustness_plants", where, 0, True)) if "robustness_plants" in v else 0
     return ContestSpec(
