@@ -68,6 +68,15 @@ PANELS = ("a", "b")
 #: reproduced run is at most 600 s at 64 Hz, 38 401 samples), while the spectrum's 8x
 #: zero-padded FFT stays within about 100 MB. Times a microsecond apart would need millions.
 MAX_RESAMPLED = 2**18
+#: s. Shortest span of a digitized time curve: one period of the platform's lowest mode
+#: (2.5 Hz, the reproduced figures' slowest oscillation: MAX_SHIFT's reason), over which a
+#: dominant frequency and an amplitude can be read at all; a shorter curve's scores say
+#: nothing (a 1e-300 s span gave a "frequency" of 7.8e298 Hz).
+MIN_TIME_SPAN = 0.4
+#: m. Smallest extent (bounding box diagonal) of a digitized Fig. 10 path: 1 mm, under a
+#: pixel of any digitization of the paper's figure (its axes span tenths of a metre: T2's
+#: circle); points closer together than that are one point, not a path to score.
+MIN_PATH_EXTENT = 1e-3
 #: Largest block (elements) of the point-to-path distance matrix of Fig. 10 held at once.
 _DISTANCE_BLOCK = 2**22
 
@@ -192,12 +201,21 @@ def read_digitized(path: str | Path, figure: int) -> Digitized:
         if repeated.size:
             raise CompareError(f"{path}: t_s = {x[repeated[0]]:g} s appears more than once "
                                f"(a time series needs one value per time)")
+        if x[-1] - x[0] < MIN_TIME_SPAN:
+            raise CompareError(f"{path}: its time span {x[-1] - x[0]:.3g} s is shorter than "
+                               f"{MIN_TIME_SPAN:g} s (one period of the platform's lowest "
+                               f"mode): nothing to score")
         n = mt.uniform_length(x)
         if n > MAX_RESAMPLED:
             step = float(np.median(np.diff(x)))
             raise CompareError(f"{path}: its median time step {step:.3g} s over a span of "
                                f"{x[-1] - x[0]:.4g} s would resample to {n} samples (at most "
                                f"{MAX_RESAMPLED}): digitize it with times further apart")
+    else:  # a path: more than one point
+        extent = math.hypot(np.ptp(x), np.ptp(y))
+        if not extent >= MIN_PATH_EXTENT:
+            raise CompareError(f"{path}: its points span {extent:.3g} m (less than "
+                               f"{MIN_PATH_EXTENT * 1e3:g} mm): a point, not a path to score")
     return Digitized(path, panel, line, x, y)
 
 

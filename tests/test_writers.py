@@ -389,3 +389,59 @@ def test_the_contest_refuses_a_grid_beyond_its_cap(tmp_path, monkeypatch):
     spec = contest.load_contest_spec(study, dampers=[f"{tmp_path / 'mine.py'}:Mine"],
                                      per_decade=1)
     assert len(spec.dampers) == 1
+
+
+# ---------------------------------------------------------------------------------------------
+# 7. compare: spans and paths too small to score
+
+
+@pytest.fixture
+def figure_store(tmp_path):  # noqa: ANN201
+    import synthetic_runs as syn
+
+    from repro.runs.store import RunStore
+
+    store = RunStore(tmp_path / "data")
+    syn.store_figure_runs(store)
+    return store
+
+
+def _digitized(tmp_path: Path, name: str, header: str, xs, ys) -> Path:  # noqa: ANN001
+    path = tmp_path / name
+    rows = "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in zip(xs, ys, strict=True))
+    path.write_text(header + "\n" + rows)
+    return path
+
+
+@pytest.mark.parametrize("figure, name, header, xs, ys, words", [
+    ("8", "fig8_a_nn.csv", "t_s,value_mm", [0.0, 1e-300], [0.1, 0.2], "time span"),
+    ("8", "fig8_a_nn.csv", "t_s,value_mm", [1.0, 1.2, 1.39], [0.1, 0.2, 0.1], "time span"),
+    ("10", "fig10_b_desired.csv", "x_m,z_m", [0.5] * 20, [0.3] * 20, "not a path"),
+    ("10", "fig10_b_desired.csv", "x_m,z_m", [0.5, 0.5 + 5e-4], [0.3, 0.3 + 5e-4],
+     "not a path"),
+])
+def test_compare_refuses_what_cannot_be_scored(tmp_path, figure_store, figure, name, header,
+                                               xs, ys, words):
+    path = _digitized(tmp_path, name, header, xs, ys)
+    one_error(invoke("compare", figure, path, "--data-dir", figure_store.root, "--fig-dir",
+                     tmp_path / "figs"), words, name)
+    assert not (tmp_path / "figs").exists()
+
+
+def test_compare_scores_the_shortest_span_and_path_it_allows(tmp_path, figure_store):
+    import numpy as np
+
+    from repro.compare import MIN_PATH_EXTENT, MIN_TIME_SPAN
+
+    t = np.linspace(1.0, 1.0 + 1.001 * MIN_TIME_SPAN, 30)
+    path = _digitized(tmp_path, "fig8_a_nn.csv", "t_s,value_mm", t, 0.1 * np.sin(t))
+    result = invoke("compare", "8", path, "--data-dir", figure_store.root, "--fig-dir",
+                    tmp_path / "figs")
+    assert result.exit_code == 0, result.output
+    phi = np.linspace(0.0, np.pi, 20)
+    r = 0.6 * MIN_PATH_EXTENT  # the half circle's box diagonal: hypot(2 r, r) = 1.34 mm
+    path = _digitized(tmp_path, "fig10_b_desired.csv", "x_m,z_m", 0.5 + r * np.cos(phi),
+                      0.3 + r * np.sin(phi))
+    result = invoke("compare", "10", path, "--data-dir", figure_store.root, "--fig-dir",
+                    tmp_path / "figs")
+    assert result.exit_code == 0, result.output
