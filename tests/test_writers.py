@@ -445,3 +445,53 @@ def test_compare_scores_the_shortest_span_and_path_it_allows(tmp_path, figure_st
     result = invoke("compare", "10", path, "--data-dir", figure_store.root, "--fig-dir",
                     tmp_path / "figs")
     assert result.exit_code == 0, result.output
+
+
+# ---------------------------------------------------------------------------------------------
+# 8. The step rule names the file and key at fault
+
+
+def _chain(tmp_path: Path, mid: str, top: str = "") -> Path:
+    """top.toml inherits mid.toml, which inherits base.toml."""
+    (tmp_path / "mid.toml").write_text(f'inherits = "{BASE_FILE}"\n{mid}')
+    path = tmp_path / "top.toml"
+    path.write_text(f'inherits = "mid.toml"\n{top}')
+    return path
+
+
+@pytest.mark.parametrize("mid, top, key, where", [
+    ("[arm]\nfriction_zone = 1e-9\n", "", "arm.friction_zone", "mid.toml"),
+    ("", "[arm]\nmotor_viscous = [1e6, 1e6, 1e6, 1e6, 1e6, 1e6]\n", "arm.motor_viscous",
+     "top.toml"),
+    ("", "[arm]\nmotor_coulomb_positive = [1e6, 1e6, 1e6, 1e6, 1e6, 1e6]\n",
+     "arm.motor_coulomb_positive", "top.toml"),
+    ("[arm]\nmotor_inertia = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]\n", "", "arm.motor_inertia",
+     "mid.toml"),
+    ("[platform]\nmass = 1e-6\n", "", "platform.mass", "mid.toml"),
+    ("", "[platform]\nstiffness = [1e15, 1e15, 1e15]\n", "platform.stiffness", "top.toml"),
+    ("", "[arm]\nmotor_coulomb_negative = [-1e6, -1e6, -1e6, -1e6, -1e6, -1e6]\n",
+     "arm.motor_coulomb_negative", "top.toml"),
+    ("", "[simulation]\nsubsteps = 1\n", "simulation.substeps", "top.toml"),
+])
+def test_the_step_rule_blames_the_file_and_key_at_fault(tmp_path, mid, top, key, where):
+    path = _chain(tmp_path, mid, top)
+    line = one_error(invoke("params", path), "lambda h <= 0.75", f"at fault: {key} (")
+    assert f"{key} ({tmp_path / where})" in line
+    assert "base.toml, arm.friction_zone" not in line  # the old blanket blame
+
+
+def test_the_step_rule_in_base_toml_alone_names_base_toml(tmp_path, monkeypatch):
+    import repro.model.params as params
+
+    monkeypatch.setattr(params, "STEP_RULE", 0.1)  # the shipped values then break it
+    with pytest.raises(ParamsError, match="at fault: arm[.][a-z_]+ \\(") as info:
+        params.load_params(BASE_FILE)
+    assert str(BASE_FILE.resolve()) in str(info.value)
+
+
+def test_a_derived_sets_step_rule_names_the_override():
+    from repro.model.params import load_params, load_params_from_dict
+
+    derived = load_params().replace(**{"arm.friction_zone": 1e-9})
+    with pytest.raises(ParamsError, match="at fault: arm.friction_zone \\(in the run's"):
+        load_params_from_dict(derived.to_dict())

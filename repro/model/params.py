@@ -581,8 +581,10 @@ _PARSED: dict[bytes, dict[str, Any]] = {}
 _read_toml = read_toml
 
 
-def _collect(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict, dict, tuple[str, ...]]:
-    """Read ``path`` and its ``inherits`` chain. Returns raw values, sources and file list."""
+def _collect(path: Path, chain: tuple[Path, ...] = (),
+             origins: dict[str, str] | None = None) -> tuple[dict, dict, tuple[str, ...]]:
+    """Read ``path`` and its ``inherits`` chain. Returns raw values, sources and file list;
+    fills ``origins`` (if given) with the file each dotted name's value comes from."""
     path = path.resolve()
     if path in chain:
         raise ParamsError(f"{path}: inherits: circular inheritance")
@@ -594,7 +596,7 @@ def _collect(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict, dict, tupl
     if parent is not None:
         if not isinstance(parent, str):
             raise ParamsError(f"{path}: inherits: must be a file name (string)")
-        values, sources, files = _collect(path.parent / parent, chain + (path,))
+        values, sources, files = _collect(path.parent / parent, chain + (path,), origins)
     files = files + (str(path),)
     for gname, gdata in data.items():
         if gname in RESERVED_KEYS:
@@ -626,6 +628,8 @@ def _collect(path: Path, chain: tuple[Path, ...] = ()) -> tuple[dict, dict, tupl
                 value, source = entry, str(path)
             values.setdefault(gname, {})[key] = value
             sources[name] = source
+            if origins is not None:
+                origins[name] = str(path)
     return values, sources, files
 
 
@@ -746,7 +750,8 @@ _GROUPS = Memo("params.groups", size=64)
 
 
 def _build(values: dict, sources: dict, where: str, files: tuple[str, ...],
-           partial: frozenset[str] = frozenset()) -> Params:
+           partial: frozenset[str] = frozenset(),
+           origins: dict[str, str] | None = None) -> Params:
     groups = {}
     for gname, cls in _GROUP_TYPES.items():
         raw = values.get(gname)
@@ -765,13 +770,15 @@ def _build(values: dict, sources: dict, where: str, files: tuple[str, ...],
 
         groups[gname] = _GROUPS.get(key, build)
     params = Params(**groups, sources=sources, files=files)
-    _check_relations(params, where)
+    _check_relations(params, where, origins=origins)
     return params
 
 
-def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
+def _check_relations(p: Params, where: str, pulses: bool = True,
+                     origins: dict[str, str] | None = None) -> None:
     """Checks that involve more than one value (``pulses``: also the identification pulses
-    against the torque limits, which builds the arm's dynamics)."""
+    against the torque limits, which builds the arm's dynamics; ``origins``: the file of each
+    value, for the step rule's message)."""
     a = p.arm
     if np.any(a.joint_lower >= a.joint_upper):
         raise ParamsError(f"{where}: arm.joint_lower: must be below arm.joint_upper")
@@ -808,7 +815,7 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
         # Carlo's perturbed plants, a sweep's points, an experiment's per-run overrides, so
         # that such a run is "failed" with the rule, never "ok" unconverged); not a set in
         # the making (Params.replace: a study or test may change the step in a later call)
-        _check_step(p, where)
+        _check_step(p, where, origins)
     torques = identification_pulses(p)
     over = np.flatnonzero(torques > a.torque_limit)
     if over.size:
@@ -819,9 +826,9 @@ def _check_relations(p: Params, where: str, pulses: bool = True) -> None:
 
 
 #: The explicit integrators' rule (experiments/base.toml, arm.friction_zone and
-#: simulation.substeps): every joint's stiffest rate lambda (1/s) times the step h = Ts /
-#: substeps at most this, so that RK44 resolves the friction's decay (and is far inside its
-#: stability bound, |lambda| h < 2.78 on the real axis).
+#: simulation.substeps, whose sources state it): every joint's stiffest rate lambda (1/s)
+#: times the step h = Ts / substeps at most this, so that RK44 resolves the friction's decay
+#: (and is far inside its stability bound, |lambda| h < 2.78 on the real axis).
 STEP_RULE = 0.75
 
 
@@ -850,9 +857,10 @@ def stiffest_rates(p: Params) -> tuple[np.ndarray, tuple[str, ...]]:
     return np.nan_to_num(np.concatenate([base, arm]), nan=np.inf), names
 
 
-def _check_step(p: Params, where: str) -> None:
+def _check_step(p: Params, where: str, origins: dict[str, str] | None = None) -> None:
     """The explicit step's rule :data:`STEP_RULE` on every joint's stiffest rate; one line
-    naming the rule, the joint and the substeps that would meet it otherwise."""
+    naming the rule, the joint, the file and key at fault (:func:`_step_blame`) and the
+    substeps that would meet it otherwise."""
     if p.simulation.integrator == "GeneralizedAlpha":  # implicit: no such bound
         return
     ts = 1.0 / p.simulation.sample_rate
@@ -864,13 +872,62 @@ def _check_step(p: Params, where: str) -> None:
         return
     need = math.ceil(lam * ts / STEP_RULE) if math.isfinite(lam) else math.inf
     fix = (f"simulation.substeps >= {need} meets it" if need <= MAX_SUBSTEPS else
-           f"no substeps up to {MAX_SUBSTEPS} meet it: check arm.friction_zone, the "
-           f"motors' inertia and friction, the joint's mass")
-    raise ParamsError(f"{where}: the explicit step's rule lambda h <= {STEP_RULE:g} "
-                      f"(experiments/base.toml, arm.friction_zone) fails on {names[worst]}: "
-                      f"its stiffest rate lambda = {lam:.3g} 1/s (friction and damping "
-                      f"slope, or spring, on its inertia at the rest pose) with h = "
-                      f"{h * 1e3:.3g} ms gives lambda h = {lam * h:.3g}; {fix}")
+           f"no substeps up to {MAX_SUBSTEPS} meet it")
+    raise ParamsError(f"{where}: the explicit step's rule lambda h <= {STEP_RULE:g} fails on "
+                      f"{names[worst]}: its stiffest rate lambda = {lam:.3g} 1/s (friction and "
+                      f"damping slope, or spring, on its inertia at the rest pose) with h = "
+                      f"{h * 1e3:.3g} ms gives lambda h = {lam * h:.3g}; at fault: "
+                      f"{_step_blame(p, worst, origins)}; {fix}")
+
+
+def _step_inputs(p: Params, worst: int) -> list[str]:
+    """The dotted names that set joint ``worst``'s stiffest rate (:func:`stiffest_rates`'
+    order: gamma, alpha, beta, then joints 1-6), the larger term's first: for the platform
+    the spring and its damping over the mass or inertia; for an arm joint the friction term
+    that dominates (viscous B G^2, or Coulomb Tc G^2 / zone), then the gear ratio and the
+    joint's inertia (armature, links)."""
+    if worst < 3:
+        body = "platform.mass" if worst == 0 else "platform.inertia"
+        return ["platform.stiffness", "platform.damping_ratio", body]
+    from repro.model.puma import link_side_motors
+
+    j = worst - 3
+    m = link_side_motors(p)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        coulomb = float(m["coulomb"][j] / m["zone"][j])
+    viscous = float(m["viscous"][j])
+    friction = ["arm.motor_coulomb_positive", "arm.motor_coulomb_negative",
+                "arm.friction_zone"]
+    first = friction + ["arm.motor_viscous"] if not coulomb <= viscous else [
+        "arm.motor_viscous", *friction]
+    return [*first, "arm.gear_ratio", "arm.motor_inertia", "arm.mass", "arm.inertia"]
+
+
+def _dotted(p: Params, name: str) -> Any:
+    """The value of dotted ``name`` in ``p``."""
+    group, _, key = name.partition(".")
+    return getattr(getattr(p, group), key)
+
+
+def _step_blame(p: Params, worst: int, origins: dict[str, str] | None) -> str:
+    """The step rule's culprits in words: of the values that set the failing rate
+    (:func:`_step_inputs`) and the step (substeps, sample rate), those not taken from
+    ``experiments/base.toml`` (what the user's file, or an override, changed), each with its
+    file; if all are base.toml's, the rate's dominant one there. Without ``origins`` (a run's
+    config) those whose values differ from base.toml's."""
+    keys = _step_inputs(p, worst) + ["simulation.substeps", "simulation.sample_rate"]  # h
+    if origins is None:  # a run's config: what differs from base.toml's values
+        try:
+            base_p = load_params(BASE_FILE)
+        except ParamsError:
+            base_p = None
+        changed = [k for k in keys if base_p is not None and not np.array_equal(
+            _dotted(p, k), _dotted(base_p, k))]
+        return ", ".join(changed or keys[:1]) + " (in the run's parameters)"
+    base = str(BASE_FILE.resolve())
+    changed = [k for k in keys if origins.get(k, base) != base]
+    chosen = changed or keys[:1]
+    return ", ".join(f"{k} ({origins.get(k, base)})" for k in chosen)
 
 
 def identification_pulses(p: Params, scale: float = 1.0) -> np.ndarray:
@@ -888,8 +945,9 @@ def load_params(path: str | Path | None = None) -> Params:
     type, unit and bound (``repro.runs.experiment.check_file`` checks a file whole: its
     trajectories and experiment tables too)."""
     path = Path(path) if path is not None else BASE_FILE
-    values, sources, files = _collect(path)
-    return _build(values, sources, str(path), files)
+    origins: dict[str, str] = {}
+    values, sources, files = _collect(path, origins=origins)
+    return _build(values, sources, str(path), files, origins=origins)
 
 
 def load_params_from_dict(values: dict[str, dict[str, Any]],
