@@ -45,12 +45,15 @@ _TMP_NAME = re.compile(r"^\.(?P<target>.+)\.(?P<pid>\d+)(?:@(?P<host>[A-Za-z0-9-
                        r"\.(?P<token>[0-9a-f]{8})\.tmp$")
 
 
-def _host() -> str:
+def host_name() -> str:
     """This host's name as it appears in temporary file names (letters, digits, -)."""
     return re.sub(r"[^A-Za-z0-9-]", "-", socket.gethostname())[:63] or "unknown"
 
 
-def _pid_running(pid: int) -> bool:
+_host = host_name  # the name tests and older callers use
+
+
+def pid_running(pid: int) -> bool:
     """Whether a process ``pid`` exists on this host (another user's counts as running)."""
     if pid <= 0:
         return True  # not a real writer's pid: leave the decision to the file's age
@@ -80,8 +83,8 @@ def is_stale_tmp(path: Path, now: float | None = None) -> bool:
         return False
     if age > STALE_TMP_AGE:
         return True
-    local = m.group("host") in (None, _host())
-    return local and age > DEAD_WRITER_AGE and not _pid_running(int(m.group("pid")))
+    local = m.group("host") in (None, host_name())
+    return local and age > DEAD_WRITER_AGE and not pid_running(int(m.group("pid")))
 
 
 def remove_stale_tmp(directory: str | Path) -> list[Path]:
@@ -238,7 +241,7 @@ def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
     path = write_target(path)
     if refuse_read_only and is_read_only(path):
         raise PermissionError(errno.EACCES, "read-only file, not rewritten", str(path))
-    tmp = path.parent / f".{path.name}.{os.getpid()}@{_host()}.{secrets.token_hex(4)}.tmp"
+    tmp = path.parent / f".{path.name}.{os.getpid()}@{host_name()}.{secrets.token_hex(4)}.tmp"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(tmp, "xb") as f:

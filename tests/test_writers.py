@@ -495,3 +495,71 @@ def test_a_derived_sets_step_rule_names_the_override():
     derived = load_params().replace(**{"arm.friction_zone": 1e-9})
     with pytest.raises(ParamsError, match="at fault: arm.friction_zone \\(in the run's"):
         load_params_from_dict(derived.to_dict())
+
+
+# ---------------------------------------------------------------------------------------------
+# 9. The stages' archive leaves no temporary folder behind
+
+
+def _stamped(tmp_path: Path, x: int) -> Path:
+    from repro.studies.cache import mark_current
+
+    out, stamp = tmp_path / "table.csv", tmp_path / "contest.key"
+    out.write_text(f"{x}\n")
+    mark_current(stamp, {"params": {"x": x}}, [out])
+    return stamp
+
+
+def _dead_pid() -> int:
+    import subprocess
+    import sys
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    return child.pid
+
+
+def test_a_full_disk_while_archiving_leaves_no_temporary_folder(tmp_path, monkeypatch):
+    import errno
+
+    from repro.studies.cache import ARCHIVE_DIR, archive_outputs, restore_outputs
+
+    stamp = _stamped(tmp_path, 1)
+    real = shutil.copyfile
+    calls = []
+
+    def full(src, dst, **kw):  # noqa: ANN001, ANN003, ANN202
+        calls.append(dst)
+        if len(calls) == 2:  # the stamp's copy, after the output's
+            raise OSError(errno.ENOSPC, "No space left on device", str(dst))
+        return real(src, dst, **kw)
+
+    monkeypatch.setattr(shutil, "copyfile", full)
+    with pytest.raises(OSError, match="No space"):
+        archive_outputs(stamp)
+    archive = tmp_path / ARCHIVE_DIR / "contest"
+    assert len(calls) == 2 and list(archive.iterdir()) == []  # nothing half-kept
+    monkeypatch.setattr(shutil, "copyfile", real)
+    folder = archive_outputs(stamp)  # the next good run: one whole version
+    assert [p.name for p in archive.iterdir()] == [folder.name]
+    _stamped(tmp_path, 2)
+    assert restore_outputs(stamp, {"params": {"x": 1}}) is not None
+    assert (tmp_path / "table.csv").read_text() == "1\n"
+
+
+def test_stale_archive_folders_go_and_a_live_writers_stays(tmp_path):
+    from repro.fileio import host_name
+    from repro.studies.cache import ARCHIVE_DIR, archive_outputs
+
+    archive = tmp_path / ARCHIVE_DIR / "contest"
+    archive.mkdir(parents=True)
+    legacy = archive / "0123456789abcdef01234567.tmp"  # as the old code named them
+    dead = archive / f"0123456789abcdef01234568.{_dead_pid()}@{host_name()}.tmp"
+    live = archive / f"0123456789abcdef01234569.{os.getpid()}@{host_name()}.tmp"
+    other = archive / "0123456789abcdef0123456a.1@some-other-host.tmp"  # cannot tell: kept
+    for d in (legacy, dead, live, other):
+        d.mkdir()
+        (d / "0").write_text("partial")
+    folder = archive_outputs(_stamped(tmp_path, 1))
+    assert sorted(p.name for p in archive.iterdir()) == sorted([folder.name, live.name,
+                                                                other.name])

@@ -23,13 +23,14 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from repro.fileio import atomic_write_bytes, atomic_write_text
+from repro.fileio import atomic_write_bytes, atomic_write_text, host_name, pid_running
 from repro.runs.store import code_version, config_hash
 
 #: Stamp layout (2: the outputs' sha256 recorded; a stamp without them is stale).
@@ -234,26 +235,59 @@ def archive_outputs(stamp: Path) -> Path | None:
     """Keep a copy of the outputs a current stamp records, under the hash of its inputs (so
     that an edit that is reverted restores them instead of recomputing, as the run store keeps
     runs by key); at most :data:`ARCHIVE_VERSIONS` versions per stamp, the oldest dropped.
-    Returns the version's folder (None if the stamp is not readable)."""
+    Returns the version's folder (None if the stamp is not readable).
+
+    The copy is made in a temporary folder ``<hash>.<pid>@<host>.tmp`` renamed when whole; on
+    any error (a full disk) it is removed before the error goes on, and temporary folders of
+    writers that no longer run (:func:`_stale_archive_tmp`) are removed by the next archive."""
     import shutil
 
     record = read_record(stamp)
     if record is None:
         return None
     folder = _archive_folder(stamp, record.key)
-    tmp = folder.with_name(folder.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    for i, path in enumerate(record.outputs):
-        shutil.copyfile(path, tmp / f"{i}")
-    shutil.copyfile(stamp, tmp / "stamp.json")
-    shutil.rmtree(folder, ignore_errors=True)
-    tmp.rename(folder)  # whole or not at all
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    for old in folder.parent.glob("*.tmp"):
+        if _stale_archive_tmp(old):
+            shutil.rmtree(old, ignore_errors=True)
+    tmp = folder.with_name(f"{folder.name}.{os.getpid()}@{host_name()}.tmp")
+    try:
+        tmp.mkdir()
+        for i, path in enumerate(record.outputs):
+            shutil.copyfile(path, tmp / f"{i}")
+        shutil.copyfile(stamp, tmp / "stamp.json")
+        shutil.rmtree(folder, ignore_errors=True)
+        tmp.rename(folder)  # whole or not at all
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
     versions = sorted((p for p in folder.parent.iterdir() if not p.name.endswith(".tmp")),
                       key=lambda p: p.stat().st_mtime_ns)
     for old in versions[:-ARCHIVE_VERSIONS]:
         shutil.rmtree(old, ignore_errors=True)
     return folder
+
+
+def _stale_archive_tmp(path: Path) -> bool:
+    """Whether ``path`` is an abandoned temporary archive folder: named without a writer
+    (``<hash>.tmp``, as before writers were named: no live writer uses that name), older than
+    :data:`repro.fileio.STALE_TMP_AGE`, or written on this host by a process that no longer
+    runs."""
+    import time
+
+    from repro.fileio import STALE_TMP_AGE
+
+    writer = path.name[:-len(".tmp")].partition(".")[2]  # "<pid>@<host>" or ""
+    pid, _, host = writer.partition("@")
+    if not pid.isdigit():
+        return True
+    try:
+        age = time.time() - path.stat().st_mtime
+    except OSError:
+        return False
+    if age > STALE_TMP_AGE:
+        return True
+    return host == host_name() and not pid_running(int(pid))
 
 
 def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
