@@ -220,7 +220,7 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
 
 @main.command("status")
 @data_dir_option()
-@fig_dir_option()
+@fig_dir_option(writes=False)
 @click.option("--report", type=click.Path(dir_okay=False, path_type=Path), default="REPORT.md",
               show_default=True, help="The report whose stamp is checked.")
 @click.option("--sensitivity", is_flag=True, help="Also the claim sensitivity map's stage.")
@@ -245,7 +245,7 @@ def status_cmd(data_dir: Path, fig_dir: Path, report: Path, sensitivity: bool) -
               short_help="Identify the sign matrix (eq 14) by pulsing the joints.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@data_dir_option("Where sign_matrix.json is written.")
+@data_dir_option("Where sign_matrix.json is written.", writes=True)
 @fig_dir_option("Where the evidence figure is written.")
 @click.option("--pulse-scale", type=SCALE, default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
@@ -508,7 +508,7 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
 def _figure_command(n: int) -> click.Command:
     @click.command(f"fig{n}", short_help=f"Draw Fig {n} from stored runs (runs what is missing).")
-    @data_dir_option("The run store.")
+    @data_dir_option("The run store.", writes=True)
     @fig_dir_option("Where the figure goes.")
     @click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
                   help="Runs computed in parallel, if any are missing.")
@@ -562,7 +562,7 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 
 @main.command("report")
 @data_dir_option("The run store.", must_exist=True)
-@fig_dir_option("The figures the report links to.")
+@fig_dir_option("The figures the report links to.", writes=False)
 @click.option("--out", "out", type=click.Path(dir_okay=False, path_type=Path),
               default="REPORT.md", show_default=True, help="The report's path.")
 @friendly_errors
@@ -632,7 +632,7 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
 @click.option("--seed", type=SEED,
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
-@data_dir_option("Where placement.csv and placement.txt are written.")
+@data_dir_option("Where placement.csv and placement.txt are written.", writes=True)
 @fig_dir_option("Where placement.png is written.")
 @friendly_errors
 def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None,

@@ -121,7 +121,7 @@ def _kb(n: int) -> str:
 @click.option("--poster-time", type=float,
               help="Time (s) of the poster frame (default: the largest sensor change).")
 @data_dir_option("The run store.", must_exist=True)
-@fig_dir_option("Where the default output goes.")
+@fig_dir_option("Where the default output goes.", writes=False)  # -o may be elsewhere
 @friendly_errors
 def animate_cmd(runs: tuple[str, ...], out: Path | None, fmt: str | None, fps: float | None,
                 magnification: float | None, duration: float | None, sensors: tuple[str, ...],

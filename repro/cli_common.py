@@ -171,26 +171,49 @@ def figures_dir_for(data_dir: Path | None) -> Path:
     return d.with_name(f"{d.name}-figures") if d.name else DEFAULT_FIG_DIR
 
 
+def writable_dir(ctx: click.Context | None, param: click.Parameter | None,
+                 value: Path | None) -> Path | None:
+    """Click callback: an output folder checked writable while the command line is read,
+    before any work (:func:`repro.fileio.check_writable_dir`); one ``Error:`` line, exit 2."""
+    from repro.fileio import check_writable_dir
+
+    if value is None:
+        return None
+    try:
+        check_writable_dir(value)
+    except OSError as e:
+        raise click.BadParameter(f"{e.filename}: {e.strerror}", ctx, param) from None
+    return value
+
+
 def _fig_dir_default(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
     return value if value is not None else figures_dir_for(ctx.params.get("data_dir"))
 
 
-def data_dir_option(help_text: str = "The run store.", *,
-                    must_exist: bool = False) -> Callable[..., Any]:
+def _writable_fig_dir(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
+    return writable_dir(ctx, param, _fig_dir_default(ctx, param, value))
+
+
+def data_dir_option(help_text: str = "The run store.", *, must_exist: bool = False,
+                    writes: bool = False) -> Callable[..., Any]:
     """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it);
     ``must_exist`` for a command that only reads the store (a missing folder is a typo: one
-    line and exit 2, never an empty listing with exit 0)."""
+    line and exit 2, never an empty listing with exit 0); ``writes`` for one that stores in
+    it (checked writable before any work, :func:`writable_dir`)."""
     return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path,
                                                       exists=must_exist),
                         default=str(DEFAULT_DATA_DIR), show_default=True, is_eager=True,
-                        help=help_text)
+                        callback=writable_dir if writes else None, help=help_text)
 
 
-def fig_dir_option(help_text: str = "Where figures go.") -> Callable[..., Any]:
+def fig_dir_option(help_text: str = "Where figures go.", *,
+                   writes: bool = True) -> Callable[..., Any]:
     """``--fig-dir``; by default ``figures``, or ``X-figures`` beside a ``--data-dir X``
-    (:func:`figures_dir_for`)."""
+    (:func:`figures_dir_for`); if the command ``writes`` there, checked writable before any
+    work (:func:`writable_dir`)."""
     return click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default=None, callback=_fig_dir_default,
+                        default=None,
+                        callback=_writable_fig_dir if writes else _fig_dir_default,
                         show_default="figures, or DATA_DIR-figures beside a --data-dir",
                         help=help_text)
 
@@ -208,7 +231,7 @@ def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     func = click.option("--force", is_flag=True,
                         help="Recompute every point, even if stored.")(func)
     func = fig_dir_option()(func)
-    func = data_dir_option("The run store and the study's tables.")(func)
+    func = data_dir_option("The run store and the study's tables.", writes=True)(func)
     return func
 
 

@@ -164,7 +164,7 @@ def _help() -> str:
               help="Run N CPU-bound processes beside the loop for the run's duration (each "
                    "stops by itself at the run's end plus 5 s, or when this command ends): "
                    "a measurement under a stated load. The run's facts record N.")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", writes=True)
 @friendly_errors
 def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str, load: int,
                  data_dir: Path) -> None:

@@ -38,6 +38,7 @@ from repro.cli_common import (
     executor_options,
     one_line_errors,
     open_executor,
+    writable_dir,
 )
 from repro.text import format_table
 
@@ -645,9 +646,11 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
 @click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Study file (default experiments/resonance.toml).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("data"), show_default=True, help="Where the tables go.")
+              default=Path("data"), show_default=True, callback=writable_dir,
+              help="Where the tables go.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("figures"), show_default=True, help="Where the figure goes.")
+              default=Path("figures"), show_default=True, callback=writable_dir,
+              help="Where the figure goes.")
 @click.option("--write", is_flag=True,
               help="Write the identified modes into the parameter file the study reads "
                    "(its params; experiments/base.toml by default): "

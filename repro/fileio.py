@@ -217,6 +217,34 @@ def read_for_rewrite(path: str | Path, max_bytes: int = MAX_REWRITE_BYTES) -> st
                       str(path)) from None
 
 
+def check_writable_dir(path: str | Path) -> Path:
+    """Check, before any work, that files can be written into the folder ``path`` (made on
+    the first write if missing): its nearest existing folder must be a folder, not read-only
+    by its mode bits (:func:`is_read_only`: ``chmod a-w``, which does not stop root), and
+    take a new file: a hidden probe file (named as :func:`atomic_write`'s temporary files, so
+    a killed probe's is swept as stale) is created and removed, which a read-only file
+    system or a folder this user may not write refuses, also for root. Raises ``OSError``
+    naming ``path``; returns it. Not checked: free space (a probe needs none)."""
+    path = Path(path)
+    existing = path
+    while not os.path.lexists(existing) and existing != existing.parent:
+        existing = existing.parent
+    if not existing.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, f"{existing} is not a folder", str(path))
+    if is_read_only(existing):
+        raise PermissionError(errno.EACCES, f"cannot write into {existing} (read-only)",
+                              str(path))
+    probe = existing / f".write-probe.{os.getpid()}@{host_name()}.{secrets.token_hex(4)}.tmp"
+    try:
+        with open(probe, "xb"):
+            pass
+        os.unlink(probe)
+    except OSError as e:
+        raise type(e)(e.errno, f"cannot write into {existing} ({e.strerror or e})",
+                      str(path)) from None
+    return path
+
+
 def atomic_write(path: str | Path, write: Callable[[BinaryIO], None], *,
                  refuse_read_only: bool = False) -> Path:
     """Call ``write(f)`` on a new hidden temporary file beside ``path``, flush and fsync it, then

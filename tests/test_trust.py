@@ -218,9 +218,21 @@ def test_animate_refuses_a_run_file_swapped_under_a_key(tmp_path):
 # Studies whose every point failed
 
 
-def test_a_sweep_whose_every_point_failed_exits_1_and_writes_nothing(tmp_path):
+def _every_run_fails(monkeypatch) -> None:  # noqa: ANN001
+    """Every simulation raises (in this process: -j 1). Before issue 34 a duration under one
+    sample did this; such a duration is now refused up front."""
+    import repro.loop.simulate as simulate
+
+    def fail(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise RuntimeError("test: this point fails")
+
+    monkeypatch.setattr(simulate, "simulate", fail)
+
+
+def test_a_sweep_whose_every_point_failed_exits_1_and_writes_nothing(tmp_path, monkeypatch):
+    _every_run_fails(monkeypatch)
     data, figs = tmp_path / "data", tmp_path / "figs"
-    r = _run("sweep", "pd-gains", "--duration", "1e-9", "--kdp-range", "1", "10",
+    r = _run("sweep", "pd-gains", "--duration", "0.25", "--kdp-range", "1", "10",
              "--kdv-range", "1", "10", "--data-dir", str(data), "--fig-dir", str(figs),
              "-j", "1")
     assert r.exit_code == 1, r.output
@@ -228,8 +240,9 @@ def test_a_sweep_whose_every_point_failed_exits_1_and_writes_nothing(tmp_path):
     assert not list(data.glob("*.csv")) and not figs.exists()
 
 
-def test_a_montecarlo_whose_every_point_failed_exits_1(tmp_path):
-    r = _run("montecarlo", "--duration", "1e-9", "--samples", "1", "--kdp", "1", "--kdv", "0",
+def test_a_montecarlo_whose_every_point_failed_exits_1(tmp_path, monkeypatch):
+    _every_run_fails(monkeypatch)
+    r = _run("montecarlo", "--duration", "0.25", "--samples", "1", "--kdp", "1", "--kdv", "0",
              "--data-dir", str(tmp_path / "data"), "--fig-dir", str(tmp_path / "figs"),
              "-j", "1")
     assert r.exit_code == 1, r.output

@@ -563,3 +563,76 @@ def test_stale_archive_folders_go_and_a_live_writers_stays(tmp_path):
     folder = archive_outputs(_stamped(tmp_path, 1))
     assert sorted(p.name for p in archive.iterdir()) == sorted([folder.name, live.name,
                                                                 other.name])
+
+
+# ---------------------------------------------------------------------------------------------
+# 10. Every command that stores checks its folders are writable before any work
+
+#: Commands that store runs or tables in --data-dir (and what else they need to parse).
+STORING = [["run", "fig7"], ["fig7"], ["sweep", "pd-gains"], ["montecarlo"], ["sensitivity"],
+           ["frontier"], ["contest"], ["units"], ["excitation"], ["resonance"],
+           ["realtime", "fig7:kdp8"], ["identify-signs"], ["placement"], ["reproduce"]]
+
+
+def _unwritable(tmp_path: Path, how: str, monkeypatch) -> tuple[Path, Path]:  # noqa: ANN001
+    """A store path that cannot be written, and the folder the error must name. We run as
+    root, whom chmod a-w does not stop: the mode bits are checked (fileio.is_read_only), and
+    a read-only file system is simulated by the probe file's creation failing with EROFS."""
+    import errno
+
+    if how == "file-in-place":
+        (tmp_path / "blocker").write_text("")
+        return tmp_path / "blocker" / "store", tmp_path / "blocker"
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    if how == "chmod":
+        folder.chmod(0o555)
+        return folder / "store", folder
+    real = open
+
+    def ro_open(file, mode="r", *args, **kwargs):  # noqa: ANN001, ANN202
+        if any(c in mode for c in "wxa+"):
+            raise OSError(errno.EROFS, "Read-only file system", str(file))
+        return real(file, mode, *args, **kwargs)
+
+    monkeypatch.setattr(fileio, "open", ro_open, raising=False)
+    return folder, folder
+
+
+@pytest.mark.parametrize("how", ["file-in-place", "chmod", "read-only-fs"])
+@pytest.mark.parametrize("command", STORING, ids=" ".join)
+def test_storing_commands_refuse_an_unwritable_store_before_any_work(tmp_path, monkeypatch,
+                                                                     command, how):
+    from repro.cli import main as group
+
+    store, named = _unwritable(tmp_path, how, monkeypatch)
+    cmd = group.commands[command[0]]
+    if command[0] == "sweep":
+        cmd = cmd.commands[command[1]]
+    monkeypatch.setattr(cmd, "callback", never)  # the command's body: never entered
+    line = one_error(invoke(*command, "--data-dir", store), "--data-dir", str(named))
+    assert "not a folder" in line or "read-only" in line.lower(), line
+    assert not store.exists() or store == named
+
+
+@pytest.mark.parametrize("command", [["fig7"], ["sweep", "pd-gains"], ["compare", "8",
+                                     REPO / "README.md"], ["resonance"]],
+                         ids=lambda c: " ".join(map(str, c[:2])))
+def test_figure_folders_are_checked_too(tmp_path, monkeypatch, command):
+    from repro.cli import main as group
+
+    (tmp_path / "blocker").write_text("")
+    cmd = group.commands[command[0]]
+    if command[0] == "sweep":
+        cmd = cmd.commands[command[1]]
+    monkeypatch.setattr(cmd, "callback", never)
+    extra = ["--data-dir", tmp_path] if command[0] == "compare" else []
+    one_error(invoke(*command, *extra, "--fig-dir", tmp_path / "blocker" / "figs"),
+              "--fig-dir", "not a folder")
+
+
+def test_the_probe_leaves_nothing_and_accepts_a_missing_folder(tmp_path):
+    assert fileio.check_writable_dir(tmp_path / "new" / "store") == tmp_path / "new" / "store"
+    assert list(tmp_path.iterdir()) == []  # no folder made, no probe file left
+    assert fileio.check_writable_dir(tmp_path) == tmp_path
+    assert list(tmp_path.iterdir()) == []
