@@ -84,8 +84,10 @@ def draw(lines: Iterable[str], out: Path | None = None) -> int:
             last = now
             redraw()
     redraw()
-    if out is not None:
-        fig.savefig(out)
+    if out is not None:  # through the checked writer: a regular file, links written through
+        from repro.fileio import atomic_write
+
+        atomic_write(out, lambda f: fig.savefig(f, format=out.suffix.lstrip(".") or "png"))
     else:
         plt.show()  # the run is over: the window stays until closed
     plt.close(fig)
