@@ -569,9 +569,11 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 def report_cmd(data_dir: Path, fig_dir: Path, out: Path) -> None:
     """Write REPORT.md: the reproduction's claims table, figures, assumed parameters,
     deviations and environment, from the stored runs (never simulates)."""
+    from repro.fileio import check_writable_dir, write_target
     from repro.report import write_report
     from repro.runs.store import RunStore
 
+    check_writable_dir(write_target(out).parent)  # before the store is read: one line
     click.echo(f"wrote {write_report(out, RunStore(data_dir), fig_dir)}")
 
 

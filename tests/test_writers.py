@@ -636,3 +636,14 @@ def test_the_probe_leaves_nothing_and_accepts_a_missing_folder(tmp_path):
     assert list(tmp_path.iterdir()) == []  # no folder made, no probe file left
     assert fileio.check_writable_dir(tmp_path) == tmp_path
     assert list(tmp_path.iterdir()) == []
+
+
+def test_report_checks_its_target_before_reading_the_store(tmp_path, monkeypatch):
+    import repro.report as report
+
+    monkeypatch.setattr(report, "write_report", never)
+    (tmp_path / "data").mkdir()
+    for out, words in (("/dev/full", "character device"),
+                       (tmp_path / "blocker" / "REPORT.md", "Not a directory")):
+        (tmp_path / "blocker").write_text("")
+        one_error(invoke("report", "--data-dir", tmp_path / "data", "--out", out), words)
