@@ -132,14 +132,18 @@ def test_write_round_trips_and_the_check_warns_when_off(tmp_path, short_study):
 
 
 def test_resonance_write_command(tmp_path, monkeypatch, short_study):
-    import repro.model.params as params_module
     import repro.studies.resonance as resonance_module
+    from repro.studies.resonance import RESONANCE_FILE
 
     copy = _base_copy(tmp_path, 0o600, "[2.0, 3.0, 4.0]")
-    monkeypatch.setattr(params_module, "BASE_FILE", copy)
+    # the study file's own params = "base.toml", beside it: the copy (--write writes the
+    # parameter file the study reads, issue 34)
+    study = tmp_path / "resonance.toml"
+    study.write_text(RESONANCE_FILE.read_text())
     monkeypatch.setattr(resonance_module, "run_resonance",
                         lambda spec: _with_params(short_study, copy))
-    where = ["--data-dir", str(tmp_path / "data"), "--fig-dir", str(tmp_path / "figs")]
+    where = ["--study", str(study), "--data-dir", str(tmp_path / "data"), "--fig-dir",
+             str(tmp_path / "figs")]
     r = CliRunner().invoke(main, ["resonance", *where])
     assert r.exit_code == 0, r.output
     assert sum(x.startswith("warning: trajectories.shaper_frequencies[") for x in
