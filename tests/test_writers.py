@@ -647,3 +647,23 @@ def test_report_checks_its_target_before_reading_the_store(tmp_path, monkeypatch
                        (tmp_path / "blocker" / "REPORT.md", "Not a directory")):
         (tmp_path / "blocker").write_text("")
         one_error(invoke("report", "--data-dir", tmp_path / "data", "--out", out), words)
+
+
+def test_files_with_durations_below_one_sample_are_refused(tmp_path):
+    exp = tmp_path / "exp.toml"
+    exp.write_text(f'inherits = "{BASE_FILE}"\n[experiment]\nfigure = 0\ntitle = "t"\n'
+                   f'trajectory = "hold"\nduration = {{ value = 0.01, unit = "s", '
+                   f'source = "test" }}\n[[runs]]\nlabel = "a"\ndamper = "none"\n')
+    one_error(invoke("params", exp), "experiment.duration", "less than one sample")
+    study = tmp_path / "contest.toml"
+    text = (REPO / "experiments" / "contest.toml").read_text().replace(
+        'params = "base.toml"', f'params = "{BASE_FILE}"')
+    import re
+
+    text, n = re.subn(r"^duration = .*$", "duration = 0.01", text, count=1, flags=re.M)
+    assert n == 1
+    study.write_text(text)
+    from repro.studies.contest import load_contest_spec
+
+    with pytest.raises(ParamsError, match=r"conditions.*duration: 0.01 s is less than one"):
+        load_contest_spec(study)

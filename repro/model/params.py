@@ -930,6 +930,15 @@ def _step_blame(p: Params, worst: int, origins: dict[str, str] | None) -> str:
     return ", ".join(f"{k} ({origins.get(k, base)})" for k in chosen)
 
 
+def check_one_sample(duration: float, p: Params, where: str) -> None:
+    """A run's duration (s) must hold at least one sample of ``p``'s loop (1 / sample_rate;
+    1/64 s in base.toml): a shorter run has nothing to measure. One-line :class:`ParamsError`
+    naming ``where`` otherwise."""
+    ts = 1.0 / p.simulation.sample_rate
+    if duration * p.simulation.sample_rate < 1.0 - 1e-9:  # margin: float rounding
+        raise ParamsError(f"{where}: {duration:g} s is less than one sample (Ts = {ts:g} s)")
+
+
 def identification_pulses(p: Params, scale: float = 1.0) -> np.ndarray:
     """Torques (N m) of the sign identification's pulses (repro identify-signs): M_jj(rest) of
     the controller's arm model times ``damper.identify_pulse_acceleration`` times ``scale``."""

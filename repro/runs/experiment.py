@@ -53,6 +53,7 @@ from repro.model.params import (
     MAX_SEED,
     Params,
     ParamsError,
+    check_one_sample,
     load_params,
     read_toml,
 )
@@ -228,6 +229,7 @@ def experiment_from_tables(path: Path, data: Mapping[str, Any], params: Params) 
         raise ParamsError(f"{where}: experiment.duration: {duration:g} s is beyond the "
                           f"{MAX_DURATION:g} s a run may simulate "
                           f"(repro.model.params.MAX_DURATION)")
+    check_one_sample(duration, params, f"{where}: experiment.duration")
     runs_data = data.get("runs")
     if not isinstance(runs_data, list) or not runs_data:
         raise ParamsError(f"{where}: runs: expected at least one [[runs]] table")

@@ -26,7 +26,7 @@ from repro.loop.realtime import (
     RealtimeSettings,
     run_realtime,
 )
-from repro.model.params import MAX_DURATION, ParamsError
+from repro.model.params import MAX_DURATION, ParamsError, check_one_sample
 from repro.runs.store import RunStore, StoredRun
 
 
@@ -57,10 +57,7 @@ def resolve_run_name(name: str, duration: float | None, store: RunStore
     if duration is not None:
         if not 0.0 < duration <= MAX_DURATION:
             raise ParamsError(f"--duration: expected 0 < S <= {MAX_DURATION:g} s")
-        ts = 1.0 / exp.params.simulation.sample_rate
-        if round(duration / ts) < 1:  # as repro simulate: no sample to run
-            raise ParamsError(f"--duration: {duration:g} s is less than one sample "
-                              f"(Ts = {ts:g} s)")
+        check_one_sample(duration, exp.params, "--duration")  # at the experiment's rate
         spec = dataclasses.replace(spec, duration=float(duration))
     return f"{exp.name}:{label}", run_config(exp, spec, stored_signs(store))
 

@@ -12,7 +12,13 @@ from pathlib import Path
 from typing import Any
 
 from repro.control.registry import damper_kind, resolve_damper_name
-from repro.model.params import EXPERIMENTS_DIR, MAX_DURATION, Params, ParamsError
+from repro.model.params import (
+    EXPERIMENTS_DIR,
+    MAX_DURATION,
+    Params,
+    ParamsError,
+    check_one_sample,
+)
 from repro.studies.study_file import number, read_study_file
 
 #: The contest's study file.
@@ -141,8 +147,9 @@ def _condition(e: Any, at: str, params: Params) -> Condition:
         cparams = params.replace(**overrides) if overrides else params
     except ParamsError as err:
         raise ParamsError(f"{at}.overrides: {err}") from None
-    return Condition(name=name, trajectory=traj, duration=_duration(e.get("duration"),
-                                                                     f"{at}.duration"),
+    duration = _duration(e.get("duration"), f"{at}.duration")
+    check_one_sample(duration, cparams, f"{at}.duration")
+    return Condition(name=name, trajectory=traj, duration=duration,
                      overrides=dict(overrides), params=cparams, why=str(e.get("why", "")),
                      deflection_reference=cref)
 
