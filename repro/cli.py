@@ -245,7 +245,7 @@ def reproduce_cmd(data_dir: Path, fig_dir: Path, force: bool, retry_failed: bool
 
 @main.command("status")
 @data_dir_option()
-@fig_dir_option()
+@fig_dir_option(writes=False)
 @report_option("The report whose stamp is checked.")
 @click.option("--sensitivity", is_flag=True, help="Also the claim sensitivity map's stage.")
 @friendly_errors
@@ -274,7 +274,7 @@ def status_cmd(data_dir: Path, fig_dir: Path, report: Path, sensitivity: bool) -
               short_help="Identify the sign matrix (eq 14) by pulsing the joints.")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@data_dir_option("Where sign_matrix.json is written.")
+@data_dir_option("Where sign_matrix.json is written.", writes=True)
 @fig_dir_option("Where the evidence figure is written.")
 @click.option("--pulse-scale", type=SCALE, default=1.0,
               show_default=True, help="Multiply the identification pulses by this.")
@@ -483,7 +483,7 @@ def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: 
 
 
 @main.command("runs")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @friendly_errors
 def runs_cmd(data_dir: Path) -> None:
     """List the stored runs: label, status, duration, wall time and key numbers."""
@@ -537,7 +537,7 @@ def fig6_cmd(fig_dir: Path, param_file: Path | None = None) -> None:
 
 def _figure_command(n: int) -> click.Command:
     @click.command(f"fig{n}", short_help=f"Draw Fig {n} from stored runs (runs what is missing).")
-    @data_dir_option("The run store.")
+    @data_dir_option("The run store.", writes=True)
     @fig_dir_option("Where the figure goes.")
     @click.option("--jobs", "-j", default=1, show_default=True, type=JOBS,
                   help="Runs computed in parallel, if any are missing.")
@@ -571,7 +571,7 @@ def _register_studies() -> None:
 
 
 @main.command("check")
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @click.option("--claims", "claims_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Claims file (default experiments/claims.toml).")
 @friendly_errors
@@ -590,16 +590,18 @@ def check_cmd(data_dir: Path, claims_file: Path | None) -> None:
 
 
 @main.command("report")
-@data_dir_option("The run store.")
-@fig_dir_option("The figures the report links to.")
+@data_dir_option("The run store.", must_exist=True)
+@fig_dir_option("The figures the report links to.", writes=False)
 @report_option("The report's path.", "--out")
 @friendly_errors
 def report_cmd(data_dir: Path, fig_dir: Path, report: Path) -> None:
     """Write REPORT.md: the reproduction's claims table, figures, assumed parameters,
     deviations and environment, from the stored runs (never simulates)."""
+    from repro.fileio import check_writable_dir, write_target
     from repro.report import write_report
     from repro.runs.store import RunStore
 
+    check_writable_dir(write_target(report).parent)  # before the store is read: one line
     click.echo(f"wrote {write_report(report, RunStore(data_dir), fig_dir)}")
 
 
@@ -614,14 +616,17 @@ def glossary_cmd(readme: Path | None) -> None:
     noise handling, unit: repro/analysis/metric_registry.py), or write it into README.md's
     generated block (--write)."""
     from repro.analysis.metric_registry import glossary_markdown, with_glossary
-    from repro.fileio import atomic_write_text
+    from repro.fileio import atomic_write_text, read_for_rewrite
 
     if readme is None:
         click.echo(glossary_markdown())
         return
+    # a regular file (links written through) of at most fileio.MAX_REWRITE_BYTES, or one
+    # error line before anything is read: an OSError is friendly_errors' line
+    text = read_for_rewrite(readme)
     try:
-        text = with_glossary(readme.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as e:
+        text = with_glossary(text)
+    except ValueError as e:
         click.echo(f"error: {readme}: {e}", err=True)
         sys.exit(2)
     click.echo(f"wrote {atomic_write_text(readme, text)}")
@@ -631,7 +636,7 @@ def glossary_cmd(readme: Path | None) -> None:
 @click.argument("figure", type=click.IntRange(7, 10))
 @click.argument("csv_files", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@data_dir_option("The run store.")
+@data_dir_option("The run store.", must_exist=True)
 @fig_dir_option("Where the overlay figure goes.")
 @friendly_errors
 def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_dir: Path) -> None:
@@ -657,7 +662,7 @@ def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_di
               help="Monte Carlo samples per layout (default: sensors.placement_samples).")
 @click.option("--seed", type=SEED,
               help="Seed of the Monte Carlo and the optimiser's starts (default: sensors.seed).")
-@data_dir_option("Where placement.csv and placement.txt are written.")
+@data_dir_option("Where placement.csv and placement.txt are written.", writes=True)
 @fig_dir_option("Where placement.png is written.")
 @friendly_errors
 def placement_cmd(param_file: Path | None, samples: int | None, seed: int | None,

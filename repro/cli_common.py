@@ -99,8 +99,32 @@ MAX_GAIN = 1.0e7
 #: always contains 0 anyway. With MAX_GAIN this bounds a range to 10 decades.
 MIN_RANGE_GAIN = 1.0e-3
 
-#: s: a simulated duration (0, repro.model.params.MAX_DURATION].
-DURATION = FiniteFloatRange(min=0.0, min_open=True, max=MAX_DURATION)
+#: s. The shortest simulated duration a command takes: one sample of the paper's 64 Hz loop
+#: (section IV.B; base.toml simulation.sample_rate). A run shorter than one sample has no
+#: sample to measure (every metric's window is seconds long): a typo (ms for s), not a run.
+MIN_DURATION = 1.0 / 64.0
+
+
+class Duration(FiniteFloatRange):
+    """A simulated duration in s: finite, at least :data:`MIN_DURATION` (one sample), at most
+    :data:`repro.model.params.MAX_DURATION`; every command's ``--duration``."""
+
+    name = "duration"
+
+    def __init__(self) -> None:
+        super().__init__(min=0.0, min_open=True, max=MAX_DURATION)
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> Any:
+        rv = super().convert(value, param, ctx)
+        if rv < MIN_DURATION:
+            self.fail(f"{rv:g} s is less than one sample ({MIN_DURATION:g} s at the 64 Hz "
+                      f"loop).", param, ctx)
+        return rv
+
+
+#: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
+DURATION = Duration()
 #: A damper gain (eq. 13), 0 .. MAX_GAIN.
 GAIN = FiniteFloatRange(min=0.0, max=MAX_GAIN)
 #: One end of a swept, log-spaced gain range.
@@ -134,6 +158,21 @@ REPEATS = click.IntRange(min=1, max=100)
 #: Where figures go by default: beside the default run store.
 
 
+def writable_dir(ctx: click.Context | None, param: click.Parameter | None,
+                 value: Path | None) -> Path | None:
+    """Click callback: an output folder checked writable while the command line is read,
+    before any work (:func:`repro.fileio.check_writable_dir`); one ``Error:`` line, exit 2."""
+    from repro.fileio import check_writable_dir
+
+    if value is None:
+        return None
+    try:
+        check_writable_dir(value)
+    except OSError as e:
+        raise click.BadParameter(f"{e.filename}: {e.strerror}", ctx, param) from None
+    return value
+
+
 def _fig_dir_default(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
     return value if value is not None else figures_dir_for(ctx.params.get("data_dir"))
 
@@ -151,18 +190,30 @@ def report_option(help_text: str, name: str = "--report") -> Callable[..., Any]:
                         help=help_text)
 
 
-def data_dir_option(help_text: str = "The run store.") -> Callable[..., Any]:
-    """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it)."""
-    return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
+def _writable_fig_dir(ctx: click.Context, param: click.Parameter, value: Path | None) -> Path:
+    return writable_dir(ctx, param, _fig_dir_default(ctx, param, value))
+
+
+def data_dir_option(help_text: str = "The run store.", *, must_exist: bool = False,
+                    writes: bool = False) -> Callable[..., Any]:
+    """``--data-dir`` (processed first, so that ``--fig-dir``'s default can follow it);
+    ``must_exist`` for a command that only reads the store (a missing folder is a typo: one
+    line and exit 2, never an empty listing with exit 0); ``writes`` for one that stores in
+    it (checked writable before any work, :func:`writable_dir`)."""
+    return click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path,
+                                                      exists=must_exist),
                         default=str(DEFAULT_DATA_DIR), show_default=True, is_eager=True,
-                        help=help_text)
+                        callback=writable_dir if writes else None, help=help_text)
 
 
-def fig_dir_option(help_text: str = "Where figures go.") -> Callable[..., Any]:
+def fig_dir_option(help_text: str = "Where figures go.", *,
+                   writes: bool = True) -> Callable[..., Any]:
     """``--fig-dir``; by default ``figures``, or ``X-figures`` beside a ``--data-dir X``
-    (:func:`figures_dir_for`)."""
+    (:func:`figures_dir_for`); if the command ``writes`` there, checked writable before any
+    work (:func:`writable_dir`)."""
     return click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-                        default=None, callback=_fig_dir_default,
+                        default=None,
+                        callback=_writable_fig_dir if writes else _fig_dir_default,
                         show_default="figures, or DATA_DIR-figures beside a --data-dir",
                         help=help_text)
 
@@ -180,7 +231,7 @@ def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     func = click.option("--force", is_flag=True,
                         help="Recompute every point, even if stored.")(func)
     func = fig_dir_option()(func)
-    func = data_dir_option("The run store and the study's tables.")(func)
+    func = data_dir_option("The run store and the study's tables.", writes=True)(func)
     return func
 
 

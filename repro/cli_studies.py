@@ -39,6 +39,7 @@ from repro.cli_common import (
     executor_options,
     one_line_errors,
     open_executor,
+    writable_dir,
 )
 from repro.text import format_table
 
@@ -386,6 +387,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         place_runs,
         placed_lines,
         points_table,
+        resolve_added,
         run_contest,
         summary_lines,
         write_contest_tables,
@@ -396,6 +398,7 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                              refine_rounds=refine_rounds, check=check,
                              conditions=conditions or None, dampers=dampers or None,
                              with_motions=motions, robustness_plants=robustness_plants)
+    resolve_added(added, spec.conditions)  # a bad --add refused now, not after the contest
     click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
                f"decade, at most {spec.refine_rounds} refinement rounds, "
@@ -644,12 +647,15 @@ def excitation_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, force
 @click.option("--study", "study_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Study file (default experiments/resonance.toml).")
 @click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("data"), show_default=True, help="Where the tables go.")
+              default=Path("data"), show_default=True, callback=writable_dir,
+              help="Where the tables go.")
 @click.option("--fig-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("figures"), show_default=True, help="Where the figure goes.")
+              default=Path("figures"), show_default=True, callback=writable_dir,
+              help="Where the figure goes.")
 @click.option("--write", is_flag=True,
-              help="Write the identified modes into experiments/base.toml "
-                   "(trajectories.shaper_frequencies, shaper_damping), keeping its comments.")
+              help="Write the identified modes into the parameter file the study reads "
+                   "(its params; experiments/base.toml by default): "
+                   "trajectories.shaper_frequencies, shaper_damping, keeping its comments.")
 @_study_errors
 def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write: bool) -> None:
     """The platform's modes identified from the rope sensors (matrix pencil on free decays
@@ -660,8 +666,9 @@ def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write:
     warning: line where base.toml's shaper design numbers differ from the identification
     beyond the study file's tolerances; --write writes the identified ones there."""
     from repro.figures.shapers import draw_shapers
-    from repro.model.params import BASE_FILE, load_params
+    from repro.model.params import load_params
     from repro.studies.resonance import (
+        DESIGN_KEYS,
         RESONANCE_FILE,
         design_lines,
         load_resonance_spec,
@@ -670,17 +677,22 @@ def resonance_cmd(study_file: Path | None, data_dir: Path, fig_dir: Path, write:
         write_design,
         write_resonance_tables,
     )
+    from repro.studies.trajectory_design import check_design_target
 
     spec = load_resonance_spec(study_file or RESONANCE_FILE)
+    # the file whose modes these are: the study's own parameter file (the last of its chain)
+    target = Path(spec.params.files[-1])
+    if write:  # refused now, not after the minute of identification
+        check_design_target(DESIGN_KEYS, target)
     study = run_resonance(spec)
     if write:  # the lines first: a refused write leaves no table half-updated beside it
         click.echo("[trajectories]")
         for line in design_lines(study):
             click.echo(line)
-        _wrote([write_design(study, BASE_FILE)])
+        _wrote([write_design(study, target)])
         # the check below then reads the file as written
         study = dataclasses.replace(study, spec=dataclasses.replace(
-            study.spec, params=load_params(BASE_FILE)))
+            study.spec, params=load_params(target)))
     for line in resonance_lines(study):
         click.echo(line)
     _wrote([*write_resonance_tables(study, data_dir), *draw_shapers(study, fig_dir)],

@@ -97,6 +97,9 @@ class DamperKind:
     #: the groups of :data:`DAMPER_GROUPS` its runs and its design read (a stage that runs it
     #: reads them: :func:`repro.pipeline.reads_of_dampers`; tested against what is recorded)
     groups: tuple[str, ...] = ()
+    #: a user's class: the keyword arguments (damper_args) its constructor takes; None: any
+    #: (``**kwargs``, or a built-in, which takes none from a run)
+    keywords: frozenset[str] | None = None
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -291,7 +294,8 @@ def _custom_kind(name: str) -> DamperKind:
     kind = DamperKind(name, _contained_build(name), bool(info.get("uses_sign_matrix")),
                       str(info.get("description") or f"user damper {cls_name}"),
                       Path(source) if source else None, info.get("sha256"),
-                      tunables=tunables)
+                      tunables=tunables, keywords=None if info.get("keywords") is None
+                      else frozenset(info["keywords"]))
     _CHECKED[key] = kind
     return kind
 
