@@ -226,11 +226,13 @@ def test_make_executor():
 
 
 def test_process_pool_workers_are_single_threaded():
+    # the client's own setting before the pool (another test in this process may have set it)
+    parent_omp = os.environ.get("OMP_NUM_THREADS")
     with ProcessExecutor(2) as pool:
         results = list(pool.map([("a", {}), ("b", {})], task=env_task))
     for _, env in results:
         assert all(env[k] == "1" for k in THREAD_ENV)
-    assert os.environ.get("OMP_NUM_THREADS") == _PARENT_OMP  # restored in the client
+    assert os.environ.get("OMP_NUM_THREADS") == parent_omp  # restored in the client
 
 
 _PARENT_OMP = os.environ.get("OMP_NUM_THREADS")
