@@ -27,8 +27,9 @@ import numpy as np
 from repro.control.computed_torque import ComputedTorque
 from repro.control.lqr_damper import INPUT_JOINTS
 from repro.loop.simulate import closed_loop_equilibrium
+from repro.model.memo import Memo, params_key
 from repro.model.params import Params
-from repro.model.plant import N_ARM, N_BASE, Tree, build_tree
+from repro.model.plant import N_ARM, N_BASE, PLANT_GROUPS, Tree, build_tree
 from repro.model.signals import Reference, SampledMeasurement
 
 #: Central-difference step of the numerical Jacobians (m, rad, rad/s): small against the
@@ -138,9 +139,25 @@ def sampled_plant(params: Params, pose: np.ndarray | None = None) -> SampledPlan
                         mass=mass, ts=ts)
 
 
+#: The groups the sampled closed loop is built from (the plant's, the sampling rate, eq. 2's
+#: gains and model), besides ``lqr.coulomb`` and the pose: what :func:`linearise` is kept by.
+LOOP_GROUPS = (*PLANT_GROUPS, "controller")
+#: Linearised loops by their inputs: every design of a contest condition (each rho, each
+#: noise ratio, each realisation) shares its condition's loop (about 17 ms to build).
+_LOOPS = Memo("lqr_design.loops", size=16)
+
+
 def linearise(params: Params, pose: np.ndarray | None = None) -> LinearLoop:
     """The sampled closed loop (plant + eq. 2) linearised about holding ``pose`` (rad; default
-    ``arm.rest_pose``, where T1 and T2 start and end); see the module docstring."""
+    ``arm.rest_pose``, where T1 and T2 start and end); see the module docstring. Kept by its
+    inputs (:data:`LOOP_GROUPS`, ``lqr.coulomb``, the pose): the loop is shared, not to be
+    changed by its callers."""
+    pose = np.array(params.arm.rest_pose if pose is None else pose, dtype=float)
+    key = (params_key(params, *LOOP_GROUPS), params.lqr.coulomb, pose.tobytes())
+    return _LOOPS.get(key, lambda: _linearise(params, pose))
+
+
+def _linearise(params: Params, pose: np.ndarray) -> LinearLoop:
     sp = sampled_plant(params, pose)
     # u = u_c + u_d, both held over the sample: u_c[k] = u_c0 + F x[k]
     a_cl = sp.ad + sp.bd @ sp.feedback

@@ -49,6 +49,7 @@ from repro.control.registry import (
     resolve_damper_name,
 )
 from repro.identify.signs import SignMatrices
+from repro.model.memo import Memo, params_key
 from repro.model.params import (
     BASE_FILE,
     EXPERIMENTS_DIR,
@@ -448,13 +449,28 @@ def _run_config(experiment: Experiment, run: RunSpec, signs: SignMatrices | None
 DESIGN_FREE_SEEDS = {"sensors.seed": 0, "nn.seed": 0}
 
 
+#: Designs by their inputs (every group of the parameters with :data:`DESIGN_FREE_SEEDS`, the
+#: keys, the trajectory): the realisations of a point, and a point read again on held-out
+#: realisations, share one design (a discrete Riccati pair takes about 50 ms; a contest makes
+#: thousands of configs of a few hundred designs).
+_DESIGNS = Memo("runs.designs", size=256)
+
+
 def resolve_designs(params: Params, keys: tuple[str, ...],
                     trajectory: str | None = None) -> dict[str, Any]:
     """The run config's ``design`` entries of ``keys`` (``lqr_gain``, ``lqg_controller``,
     ``sof_gain``) for ``params``, designed on ``params`` with :data:`DESIGN_FREE_SEEDS`; the
     same-information designs' models hold the excitation of the run's ``trajectory``
-    (:func:`repro.identify.lqg_design.motion_excitation`)."""
+    (:func:`repro.identify.lqg_design.motion_excitation`). Each caller gets its own copy (a
+    config is the caller's to change)."""
+    import copy
+
     params = params.replace(**DESIGN_FREE_SEEDS)
+    key = (tuple(keys), trajectory, params_key(params, *params.to_dict()))
+    return copy.deepcopy(_DESIGNS.get(key, lambda: _designs(params, keys, trajectory)))
+
+
+def _designs(params: Params, keys: tuple[str, ...], trajectory: str | None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     if "lqr_gain" in keys:
         from repro.identify.lqr_design import resolve_lqr
