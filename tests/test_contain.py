@@ -374,3 +374,29 @@ def test_no_damper_process_outlives_its_run(tmp_path):
         except OSError:
             continue
     assert not left, left
+
+
+@pytest.mark.timing  # sleeps on the wall clock against a budget: run alone (pyproject.toml)
+def test_the_budget_is_the_sum_of_the_calls_not_each_one(tmp_path):
+    """Steps of 0.3 s each against 1 s left of the budget once the damper is built: each call
+    alone fits, their sum does not; the fourth at the latest is over (0.3 x 4 = 1.2 s of
+    sleep alone), and the time charged when it stops is the budget (its own time, summed)."""
+    from types import SimpleNamespace
+
+    from repro.control.contain import ContainedDamper, DamperError
+    from repro.model.params import load_params
+
+    _damper(tmp_path, "        import time\n        time.sleep(0.3)")
+    d = ContainedDamper(f"{tmp_path / 'd.py'}:D", load_params(), 1 / 64, None, LOOSE)
+    try:
+        d.process.budget = d.process.used + 1.0   # s: what is left once it is built
+        z = np.zeros(6)
+        m = SimpleNamespace(t=0.0, theta=z, theta_dot=z, delta=z[:3], delta_dot=z[:3])
+        ref = SimpleNamespace(theta=z, theta_dot=z, theta_ddot=z)
+        d.step(m, ref)                                      # 0.3 s: within what is left
+        with pytest.raises(DamperError, match="damper exceeded"):
+            for _ in range(3):
+                d.step(m, ref)
+        assert d.process.used == pytest.approx(d.process.budget, abs=0.25)
+    finally:
+        d.close()

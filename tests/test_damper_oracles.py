@@ -178,3 +178,30 @@ def test_one_nn_update_with_an_arbitrary_sign_matrix(activation, output_init):
     check_one_update(damper, params.nn, signs, ts, rng.normal(0, 1e-3, 3),
                      rng.normal(0, 1e-2, 3), np.asarray(params.nn.input_scale))
     assert math.isfinite(damper.state()["nn_weight_norm"])
+
+
+def test_the_nn_learns_at_eta_times_its_sample_time():
+    """The update's rate is eta Ts (eq. 16 sampled): eta = 20 at Ts = 1/64 s and eta = 40 at
+    Ts = 1/128 s make the same weights over five samples of the same measurements; eta = 20 at
+    1/128 s moves them half as far on the first update (the output layer's step)."""
+    params = load_params().replace(**{"nn.output_init": "random"})
+    signs = np.zeros((6, 6))
+    signs[list(DAMPED)] = [[1.0, -1.0, 1.0, 1.0, -1.0, 1.0], [-1.0, 1.0, 1.0, -1.0, 1.0, 1.0]]
+    ref = DeflectionReference("initial-rest", 1.0, 1 / 64, "SI")
+
+    def trained(eta: float, ts: float, steps: int) -> dict[str, np.ndarray]:
+        nn = params.replace(**{"nn.eta": eta}).nn
+        d = NNDamper(nn, signs, ref, ts)
+        rng = np.random.default_rng(5)
+        d.step(meas(np.zeros(3), np.zeros(3)), REF)
+        for k in range(steps):
+            d.step(meas(rng.normal(0, 1e-3, 3), rng.normal(0, 1e-2, 3), (k + 1) / 64), REF)
+        return weights_of(d)
+
+    a, b = trained(20.0, 1 / 64, 5), trained(40.0, 1 / 128, 5)
+    for k in a:
+        np.testing.assert_allclose(a[k], b[k], rtol=1e-12, atol=1e-15, err_msg=k)
+    w0 = trained(20.0, 1 / 64, 0)["w2"]
+    full, half = trained(20.0, 1 / 64, 1)["w2"], trained(20.0, 1 / 128, 1)["w2"]
+    np.testing.assert_allclose(half - w0, 0.5 * (full - w0), rtol=1e-9, atol=1e-18)
+    assert np.max(np.abs(full - w0)) > 0

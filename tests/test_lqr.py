@@ -228,3 +228,38 @@ def test_frontier_reading_on_a_synthetic_table() -> None:
     assert s.nn_vibration[0] == pytest.approx(0.7)
     assert s.nn_share == pytest.approx((1.0 - 0.7) / (1.0 - 0.35))
     assert s.pd_share == pytest.approx((1.0 - 0.9) / (1.0 - 0.2))
+
+
+def test_the_frontier_share_at_its_ends() -> None:
+    """A damper's share (V_rigid - V) / (V_rigid - V*): 1 on the frontier, 0 at rigid-body
+    control's vibration, 1/2 half-way (exact in binary); negative above rigid's; NaN where the
+    frontier gains nothing over rigid (no reduction to share) or the damper has no value."""
+    from repro.studies.frontier import _share
+
+    assert _share(1.0, 0.25, 0.25) == 1.0
+    assert _share(1.0, 1.0, 0.25) == 0.0
+    assert _share(1.0, 0.625, 0.25) == 0.5
+    assert _share(1.0, 1.375, 0.25) == -0.5
+    assert math.isnan(_share(1.0, 0.5, 1.0)) and math.isnan(_share(1.0, 0.5, 1.25))
+    assert math.isnan(_share(1.0, math.nan, 0.25))
+    # a property: linear in the damper's vibration between rigid's and the frontier's
+    xs = [1.0 - 0.75 * k / 8 for k in range(9)]
+    assert [_share(1.0, x, 0.25) for x in xs] == [k / 8 for k in range(9)]
+
+
+def test_the_zero_order_hold_is_taken_at_the_loops_sample_time() -> None:
+    """A property of the exact (zero-order-hold) discretisation: one sample at Ts is two at
+    Ts / 2, A(Ts) = A(Ts/2)^2 and B(Ts) = (A(Ts/2) + I) B(Ts/2); and Ts is the loop's
+    1 / simulation.sample_rate (64 Hz: 1/64 s; 128 Hz: 1/128 s)."""
+    from repro.identify.lqr_design import sampled_plant
+
+    base = load_params()
+    assert base.simulation.sample_rate == 64.0
+    one = sampled_plant(base)
+    half = sampled_plant(base.replace(**{"simulation.sample_rate": 128.0}))
+    assert (one.ts, half.ts) == (1 / 64, 1 / 128)
+    scale = np.abs(one.ad).max()
+    np.testing.assert_allclose(half.ad @ half.ad, one.ad, rtol=0, atol=1e-9 * scale)
+    two_b = (half.ad + np.eye(len(half.ad))) @ half.bd
+    np.testing.assert_allclose(two_b, one.bd, rtol=0, atol=1e-9 * np.abs(one.bd).max())
+    assert np.abs(half.ad - one.ad).max() > 1e-3 * scale   # the step matters

@@ -329,3 +329,43 @@ def test_moving_rms_and_sample_rate_at_their_limits():
     assert math.isnan(mt.peak_envelope(short, "m2", 0.0))
     ints = run_of(np.array([0.0, 1.0]), m2=np.array([1, 2]))
     assert ints.column("m2").dtype == np.float64
+
+
+def test_the_noise_floor_is_removed_as_a_variance():
+    """Worked example (u = 2^-13 m, every number exact in binary): m2 and m3 alternate +-7 u
+    and +-u (RMS about the mean exactly 7 u and u over an even count), the readings' noise std
+    is 3 u (``sensors.position_noise_std``, an ideal converter): the residual vibration is
+    sqrt((49 + 1) / 2 - 9) u = 4 u, the noise's variance (not its std) removed. At a floor of
+    5 u the difference is exactly 0; above it the vibration is clipped at 0 (never NaN)."""
+    u = 2.0 ** -13
+    t = grid(2.0)[:-1]                                     # 128 samples: an even count
+    sign = np.where(np.arange(len(t)) % 2 == 0, 1.0, -1.0)
+
+    def run(noise_std: float) -> StoredRun:
+        frame = pd.DataFrame({"t": t, "m2": 7 * u * sign, "m3": -u * sign})   # mean 0
+        config = {"params": {"sensors": {"position_noise_std": noise_std, "adc_bits": 0}}}
+        return StoredRun.from_frame("x", frame, motion_time=0.0, config=config)
+
+    combined, r2, r3 = mt.residual_vibration(run(3 * u), 0.0, math.inf)
+    assert (r2, r3) == (7 * u, u)
+    assert combined == 4 * u
+    assert mt.residual_vibration(run(5 * u), 0.0, math.inf)[0] == 0.0
+    assert mt.residual_vibration(run(6 * u), 0.0, math.inf)[0] == 0.0
+    # a property: no noise, nothing removed (the quadrature mean of the sensors' RMS)
+    assert mt.residual_vibration(run(0.0), 0.0, math.inf)[0] == 5 * u
+
+
+def test_the_excitation_reads_its_residual_in_units_of_the_noise_floor():
+    """The same worked example through the excitation study's reading: the noise-included RMS
+    is 5 u, the floor 3 u (a ratio of 5/3), the noise-removed residual 4 u."""
+    from repro.studies.excitation import vibration_to_noise
+
+    u = 2.0 ** -13
+    t = grid(2.0)[:-1]
+    sign = np.where(np.arange(len(t)) % 2 == 0, 1.0, -1.0)
+    frame = pd.DataFrame({"t": t, "m2": 7 * u * sign, "m3": -u * sign})
+    config = {"params": {"sensors": {"position_noise_std": 3 * u, "adc_bits": 0}}}
+    v = vibration_to_noise(StoredRun.from_frame("x", frame, motion_time=0.0, config=config),
+                           window=10.0)
+    assert (v["noise_m"], v["residual_raw_m"], v["residual_m"]) == (3 * u, 5 * u, 4 * u)
+    assert v["residual_to_noise"] == 5 / 3

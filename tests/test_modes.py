@@ -74,3 +74,37 @@ def test_run_recovers_the_linearised_model_within_one_percent() -> None:
         assert m.natural_frequency == pytest.approx(ref.natural_frequency, rel=0.01)
         assert m.damping == pytest.approx(ref.damping, rel=0.05)
         assert ref.platform_share > 0.9
+
+
+def test_the_identified_frequency_is_the_damped_one() -> None:
+    """A mode's frequency is the damped one, f sqrt(1 - zeta^2), beside its natural frequency
+    f: worked on a noise-free record of one mode at f = 3 Hz, zeta = 0.2 (damped 2.939 Hz,
+    2 % below: far beyond the fit's 1e-8)."""
+    f, zeta = 3.0, 0.2
+    t = np.arange(256) * TS
+    w = 2 * math.pi * f
+    y = np.exp(-zeta * w * t) * np.cos(w * math.sqrt(1 - zeta**2) * t + 0.3)
+    (m,) = identify_modes(np.vstack([y, 0.5 * y]), TS, count=1)
+    assert m.natural_frequency == pytest.approx(f, rel=1e-8)
+    assert m.frequency == pytest.approx(f * math.sqrt(1 - zeta**2), rel=1e-8)
+    assert m.damping == pytest.approx(zeta, rel=1e-6)
+
+
+def test_the_low_frequency_cut_reads_the_damped_frequency() -> None:
+    """A property of every identified mode: frequency = natural frequency x sqrt(1 - zeta^2);
+    and the drift cut (MIN_MODE_FREQUENCY, 0.5 Hz) is on the damped frequency: a mode of
+    natural frequency 0.52 Hz at zeta = 0.29 rings at 0.498 Hz and is left out."""
+    from repro.identify.modes import MIN_MODE_FREQUENCY
+
+    for m in identify_modes(_synthetic(4.0, 0.0), TS):
+        assert m.frequency == pytest.approx(m.natural_frequency * math.sqrt(1 - m.damping**2),
+                                            rel=1e-12)
+    fn, zeta = 0.52, 0.29
+    assert fn * math.sqrt(1 - zeta**2) < MIN_MODE_FREQUENCY < fn
+    t = np.arange(640) * TS
+    w = 2 * math.pi * fn
+    slow = np.exp(-zeta * w * t) * np.cos(w * math.sqrt(1 - zeta**2) * t)
+    w3 = 2 * math.pi * 3.0
+    fast = 0.1 * np.exp(-0.02 * w3 * t) * np.cos(w3 * math.sqrt(1 - 0.02**2) * t)
+    found = identify_modes(np.vstack([slow + fast, slow - fast]), TS, count=3)
+    assert [round(m.natural_frequency, 6) for m in found] == [3.0]

@@ -23,6 +23,7 @@ from repro.loop.realtime import (
     degraded_reason,
     longest_miss_run,
     max_consecutive_misses,
+    reply_on_time,
     run_realtime,
 )
 from repro.model.puma import ArmModel, gravity_torques
@@ -332,6 +333,25 @@ def test_a_run_is_degraded_past_the_share_or_the_run_of_misses(misses, samples, 
     assert bool(why) == degraded, why
     if degraded:
         assert why.startswith(f"{misses} of {samples} samples missed, {row} in a row")
+
+
+def test_a_reply_between_the_deadline_and_the_periods_end_is_late():
+    """Worked example at 64 Hz (Ts = 15.625 ms) with the deadline at 0.75 Ts (11.71875 ms
+    after the release): a reply at 13 ms, before the period ends but after the deadline, is
+    late; at the deadline itself and before it, in time; a reply to the sample before, never.
+    At time_scale 2 the deadline is twice as far (23.4375 ms of wall time)."""
+    ts = 1 / 64
+    settings = RealtimeSettings(deadline_fraction=0.75)
+    assert settings.deadline_ns(ts) == 11_718_750
+    assert RealtimeSettings(deadline_fraction=0.75, time_scale=2.0).deadline_ns(ts) == 23_437_500
+    assert RealtimeSettings(deadline_fraction=1.0).deadline_ns(ts) == 15_625_000
+    release = 7_000_000_000
+    due = release + settings.deadline_ns(ts)
+    assert not reply_on_time(5, 5, release + 13_000_000, due)       # between the two limits
+    assert not reply_on_time(5, 5, due + 1, due)                      # one ns late
+    assert reply_on_time(5, 5, due, due)                              # at the deadline
+    assert reply_on_time(5, 5, release + 1_000_000, due)
+    assert not reply_on_time(4, 5, release + 1_000_000, due)          # the sample before's
 
 
 def test_the_plants_late_releases_are_said_apart():

@@ -435,3 +435,23 @@ def test_numpy_scalars_are_their_values():
     seeds = {STORE.key_for(dict(config, run=dict(config["run"], seed=np.int64(s))))
              for s in (1, 2)}
     assert len(seeds) == 2
+
+
+def test_the_design_group_is_hashed_whole():
+    """The config's ``design`` group is in the canonical JSON the key is the hash of, and any
+    change of it, a matrix entry by a denormal or its source's words, is another key; the
+    design removed, another key too."""
+    import copy
+
+    from repro.runs.store import canonical_json
+
+    config = run_config(EXPERIMENT, SPEC, SIGNS)
+    assert '"design":{"sign_matrix":' in canonical_json(config)
+    base = STORE.key_for(config)
+    tiny = copy.deepcopy(config)
+    tiny["design"]["sign_matrix"][2][3] = 5e-324
+    words = copy.deepcopy(config)
+    words["design"]["sign_source"] = "another stand-in"
+    bare = {k: v for k, v in config.items() if k != "design"}
+    keys = {STORE.key_for(c) for c in (tiny, words, bare)}
+    assert len(keys) == 3 and base not in keys

@@ -335,3 +335,91 @@ def test_status_after_a_revert_names_what_reproduce_puts_back(tmp_path):
     assert any(x.startswith("restored, nothing computed") for x in lines), lines
     after = reproduce(**where, echo=quiet, dry_run=True)
     assert after.stale == {} and after.restored == []
+
+
+def _contest_stage() -> Stage:
+    return next(s for s in STAGES if s.name == "contest")
+
+
+def test_the_contest_stamp_holds_each_declared_motion_variant():
+    """Each motion variant the contest runs (rigid-body control on every variant of every
+    condition of ``motions_in``: the configs of repro.studies.contest.motions) is one of the
+    trajectories records of the contest stage's parameter inputs: a shaper's entry changed
+    cannot leave the contest up to date."""
+    import json
+
+    from repro.studies.contest import load_contest_spec, point_config
+    from repro.studies.contest.motions import motion_condition
+
+    declared = {json.dumps(r, sort_keys=True)
+                for r in _contest_stage().reads(_decision_context())["trajectories"]}
+    spec = load_contest_spec()
+    assert spec.motions and spec.motions_in
+    for name in spec.motions_in:
+        base = spec.condition(name)
+        for motion in spec.motions:
+            c = point_config(spec, motion_condition(base, motion), "none", {}, 0,
+                             _StandInSigns())  # type: ignore[arg-type]
+            record = {"trajectory": c["run"]["trajectory"],
+                      "reads": c["params"]["trajectories"]}
+            assert json.dumps(record, sort_keys=True) in declared, (name, motion.name)
+
+
+def test_an_entry_only_a_motion_variant_reads_reaches_the_contest_only():
+    """trajectories.shaper_tolerance is read by the EI shaper alone (a contest motion variant,
+    no condition's own motion): editing it changes the contest's parameter inputs, and not the
+    sweep's (which runs no shaped motion)."""
+    ctx = _decision_context()
+    contest, sweep = _contest_stage(), next(s for s in STAGES if s.name == "sweep_pd")
+    before = contest.reads(ctx), sweep.reads(ctx)
+    tolerance = ctx.params.to_dict()["trajectories"]["shaper_tolerance"]
+    ctx.params = ctx.params.replace(**{"trajectories.shaper_tolerance": tolerance / 2})
+    assert contest.reads(ctx) != before[0]
+    assert sweep.reads(ctx) == before[1]
+
+
+def test_a_stages_stamp_holds_its_study_files_content(tmp_path, monkeypatch):
+    """The excitation stage's study file, edited in place (same name, one more line): the
+    stage's inputs differ, and the stale stamp names the file as the reason."""
+    import repro.pipeline as pipeline
+    from repro.pipeline import stage_inputs
+    from repro.studies.cache import is_current, mark_current, stale_reason
+
+    shutil.copy(pipeline.EXPERIMENTS_DIR / "excitation.toml", tmp_path / "excitation.toml")
+    monkeypatch.setattr(pipeline, "EXPERIMENTS_DIR", tmp_path)
+    st = next(s for s in STAGES if s.name == "excitation")
+    ctx = _decision_context()
+    before = stage_inputs(st, ctx)
+    assert list(before["files"]) == ["excitation.toml"]
+    stamp = tmp_path / "excitation.key"
+    mark_current(stamp, before)
+    assert is_current(stamp, stage_inputs(st, ctx))
+    with (tmp_path / "excitation.toml").open("a") as f:
+        f.write("# an edit of the study file\n")
+    after = stage_inputs(st, ctx)
+    assert list(after["files"]) == ["excitation.toml"] and after != before
+    assert not is_current(stamp, after)
+    assert "excitation.toml" in stale_reason(stamp, after, [])
+
+
+def test_a_stamps_output_hashes_are_the_files_sha256(tmp_path):
+    """An independent digest: the stamp records each output's sha256 (hashlib on its bytes)
+    and its fingerprint changes with them; an output with one byte changed, the same size, is
+    damaged (the stamp no longer current, with a warning), and the stale reason says so."""
+    import hashlib
+
+    from repro.studies.cache import current_record, mark_current, read_record, stale_reason
+
+    out = tmp_path / "table.csv"
+    out.write_bytes(b"a,b\n1,2\n")
+    stamp = tmp_path / "s.key"
+    fp = mark_current(stamp, {"params": {"x": 1}}, [out])
+    record = read_record(stamp)
+    assert list(record.digests.values()) == [hashlib.sha256(out.read_bytes()).hexdigest()]
+    out.write_bytes(b"a,b\n1,3\n")
+    assert mark_current(tmp_path / "t.key", {"params": {"x": 1}}, [out]) != fp
+    mark_current(stamp, {"params": {"x": 1}}, [out])
+    out.write_bytes(b"a,b\n1,2\n")                         # same size, one byte back
+    with pytest.warns(UserWarning, match="study output changed since its stamp"):
+        assert current_record(stamp, {"params": {"x": 1}}, [out]) is None
+    assert stale_reason(stamp, {"params": {"x": 1}}, []).startswith("output changed")

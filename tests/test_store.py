@@ -242,3 +242,30 @@ def test_a_lookup_reads_the_run_file_once(tmp_path, monkeypatch):
     np.testing.assert_array_equal(hit.column("m1"), columns()["m1"])
     assert hit.with_label("other").to_pandas().equals(hit.to_pandas())
     assert len(reads) == 1
+
+
+def test_a_value_changed_under_its_checksum_is_refused_on_read(tmp_path):
+    """An independent digest: each column's stored checksum is sha256 of its values as
+    little-endian float64 bytes. One value moved by one ulp in a file rewritten with the old
+    metadata (a valid Parquet file): reading it is a StoreError naming the column."""
+    import hashlib
+
+    import pyarrow as pa
+
+    runs = RunStore(tmp_path, code="c")
+    path = runs.put(config(), columns())
+    sums = read_metadata(path)["checksum"]["columns"]
+    for name, values in columns().items():
+        assert sums[name] == hashlib.sha256(np.asarray(values, dtype="<f8").tobytes()
+                                            ).hexdigest(), name
+    load(path)  # intact: reads
+    table = pq.read_table(path)
+    values = table.column("theta2").to_numpy().copy()
+    values[10] = np.nextafter(values[10], np.inf)
+    i = table.column_names.index("theta2")
+    damaged = table.set_column(i, "theta2", pa.array(values)).replace_schema_metadata(
+        table.schema.metadata)
+    pq.write_table(damaged, path)
+    assert read_metadata(path)["checksum"]["columns"] == sums
+    with pytest.raises(StoreError, match="'theta2' does not match its checksum"):
+        load(path)

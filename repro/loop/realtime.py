@@ -197,6 +197,19 @@ class RealtimeSettings:
     def from_dict(cls, data: Mapping[str, Any]) -> RealtimeSettings:
         return cls(**{k: v for k, v in data.items() if k != "transport"})
 
+    def deadline_ns(self, ts: float) -> int:
+        """The controller's time for one sample's torque, wall ns from the measurement's
+        release: ``deadline_fraction`` x ``ts`` (s) at ``time_scale``."""
+        return int(round(self.deadline_fraction * ts * self.time_scale * 1e9))
+
+
+def reply_on_time(k: int, k_now: int, arrival_ns: int, due_ns: int) -> bool:
+    """Whether a reply to sample ``k``, read while the plant serves sample ``k_now``, is that
+    sample's torque in time: the sample served, arrived (wall ns) no later than its deadline
+    ``due_ns`` (release + :meth:`RealtimeSettings.deadline_ns`). A reply after the deadline is
+    late even where it comes before the period ends."""
+    return k == k_now and arrival_ns <= due_ns
+
 
 @dataclass(frozen=True)
 class Faults:
@@ -620,7 +633,7 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
               "controller_late_samples": 0}
     events: list[str] = []
     period_ns = int(round(ts * settings.time_scale * 1e9))
-    deadline_ns = int(round(settings.deadline_fraction * ts * settings.time_scale * 1e9))
+    deadline_ns = settings.deadline_ns(ts)
     safe_samples = int(round(settings.safe_stop_time / ts))
 
     tmp = tempfile.mkdtemp(prefix="repro-rt-")
@@ -691,7 +704,7 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
             delta_hat[k], delta_dot_hat[k] = body[14:17], body[17:20]
             for key, value in json.loads(frames[3]).items():
                 damper_log.setdefault(key, np.full(rows, math.nan))[k] = value
-            if k != k_now or arrival > due:
+            if not reply_on_time(k, k_now, arrival, due):
                 counts["late_replies"] += 1
                 return False
             return True
