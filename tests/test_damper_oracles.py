@@ -205,3 +205,15 @@ def test_the_nn_learns_at_eta_times_its_sample_time():
     full, half = trained(20.0, 1 / 64, 1)["w2"], trained(20.0, 1 / 128, 1)["w2"]
     np.testing.assert_allclose(half - w0, 0.5 * (full - w0), rtol=1e-9, atol=1e-18)
     assert np.max(np.abs(full - w0)) > 0
+
+
+def test_one_nn_update_at_another_sample_rate_is_the_gradient_step_there():
+    """The paper's gradient step (finite differences) at 128 Hz through the factory: the
+    update is eta x (1/128 s) x the gradient; the run's sample time reaches the damper."""
+    params = load_params().replace(**{"damper.sign_source": "paper",
+                                      "damper.deflection_reference": "initial-rest",
+                                      "nn.eta": 50.0, "simulation.sample_rate": 128.0})
+    damper = make_damper(params, "nn", np.array(params.damper.paper_sign_matrix))
+    check_one_update(damper, params.nn, np.array(params.damper.paper_sign_matrix), 1 / 128,
+                     np.array([1.5e-3, -2e-3, 1e-3]), np.array([2e-2, 1e-2, -3e-2]),
+                     np.asarray(params.nn.input_scale))

@@ -20,21 +20,24 @@ CLAIMS = {c.id: c for c in load_claims(evidence="runs")}
 WINDOW = 2.0   # s, fig8-damped-rms's window after the motion (experiments/claims.toml)
 
 
-def _fig8_run(label: str, scale: float, noise_std: float) -> StoredRun:
-    """A Fig. 8 run whose m2 and m3 both read ``scale`` x the synthetic decaying sinusoid, with
-    the readings' noise std ``noise_std`` (m) in its config."""
-    cols = syn.columns(nn=label == "nn")
+def _fig8_run(label: str, scale: float, noise_std: float, motion_time: float = 2.6,
+              trajectory: str = "T1-fast") -> StoredRun:
+    """A run whose m2 and m3 both read ``scale`` x the synthetic decaying sinusoid, with the
+    readings' noise std ``noise_std`` (m) in its config."""
+    cols = syn.columns(nn=label == "nn", motion_time=motion_time)
     osc = cols["m2"] - 0.02
     cols["m2"], cols["m3"] = 0.02 + scale * osc, 0.03 + scale * osc
-    config = syn.config(label, damper="nn" if label == "nn" else "pd")
+    config = syn.config(label, damper="nn" if label == "nn" else "pd", trajectory=trajectory,
+                        motion_time=motion_time)
     config["params"]["sensors"] = {**syn.SENSORS, "position_noise_std": noise_std}
-    return StoredRun.from_frame(label, pd.DataFrame(cols), motion_time=2.6, duration=8.0,
-                                config=config)
+    return StoredRun.from_frame(label, pd.DataFrame(cols), motion_time=motion_time,
+                                duration=8.0, config=config)
 
 
 def _std_at_exactly(level: float) -> float:
-    """The noise std (m) at which kd0's residual RMS in the window is exactly ``level`` times
-    the reading's noise (found by stepping one ulp at a time around rms / level)."""
+    """The noise std (m) at which a run's residual RMS in the window after its motion (2.6 s)
+    is exactly ``level`` times the reading's noise (stepping one ulp at a time around
+    rms / level)."""
     run = _fig8_run("kd0", 1.0, 1.0)
     rms = mt.residual_rms(run, "m2", 2.6, 2.6 + WINDOW)
     std = rms / level
@@ -66,6 +69,24 @@ def test_a_comparison_exactly_at_the_noise_multiple_is_decided():
     # the same decided ratio, not a pass: the NN not damped (ratio 1) fails at the multiple
     undamped = {"fig8": {"kd0": _fig8_run("kd0", 1.0, std), "nn": _fig8_run("nn", 1.0, std)}}
     assert evaluate_claim(claim, undamped).verdict == "fail"
+
+
+def test_the_larger_run_exactly_at_the_multiple_decides_a_greater_than_claim():
+    """speed-degrades (fast / slow residual >= 2, the fast run the larger): the fast run at
+    exactly NOISE_MULTIPLE x the floor, the slow one at a quarter of its amplitude: decided,
+    a pass; a hair below the multiple, inconclusive; the slow run as large, decided, a fail."""
+    claim = CLAIMS["speed-degrades"]
+    std = _std_at_exactly(NOISE_MULTIPLE)
+
+    def fig7(noise_std: float, slow_scale: float) -> dict:
+        return {"fig7": {"kd0": _fig8_run("kd0", 1.0, noise_std),
+                         "kd0-slow": _fig8_run("kd0-slow", slow_scale, noise_std, 5.0,
+                                               "T1-slow")}}
+
+    at = evaluate_claim(claim, fig7(std, 0.25))
+    assert at.noise["m2"] == NOISE_MULTIPLE and at.verdict == "pass"
+    assert evaluate_claim(claim, fig7(std * (1 + 2 ** -30), 0.25)).verdict == "inconclusive"
+    assert evaluate_claim(claim, fig7(std, 1.0)).verdict == "fail"
 
 
 def _seeded(ratios: list[float]) -> dict:

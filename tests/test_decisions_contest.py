@@ -269,3 +269,44 @@ def test_claim_counts_are_k_of_n_per_claim_budget_and_point():
     shuffled = pd.DataFrame(rows).sample(frac=1.0, random_state=3)
     again = claim_counts(shuffled).set_index("budget").sort_index()
     pd.testing.assert_frame_equal(again, counts.sort_index())
+
+
+@pytest.mark.parametrize("ratio", [0.25, 0.5 - 2 ** -20, 0.5, 0.5 + 2 ** -20,
+                                   1.0 - 2 ** -20, 1.0, 1.0 + 2 ** -20, 2.0])
+def test_the_contest_and_the_sweep_judge_a_grid_claim_alike(ratio):
+    """Two implementations of the grid claims, the sweep's (repro.analysis.claims, one run
+    each) and the contest's (paired realisations, an interval of their median): with the NN
+    at ``ratio`` x its reference on every realisation, the sweep's "pass" is the contest's
+    "holds" and its "fail" the contest's "fails", for both claims, around both thresholds."""
+    from test_sweep_claim_verdicts import CLAIMS as SWEEP
+    from test_sweep_claim_verdicts import E, V, pd_grid, point, result
+
+    from repro.analysis.claims import evaluate_claim
+
+    sweep = result(pd_grid(V), point(ratio * V, E), point(V, E))
+    base = [V] * 5
+    for cid, against in (("nn-beats-best-pd", "pd"), ("nn-damps-vs-rigid", "rigid")):
+        mine = evaluate_claim(SWEEP[cid], sweep).verdict
+        theirs = judge_pair(_grid_claim(cid), _run_point("nn", [ratio * x for x in base]),
+                            _run_point("ref", base), against)[0]
+        assert {"pass": "holds", "fail": "fails"}[mine] == theirs, (cid, ratio)
+
+
+def test_claim_counts_against_a_counter():
+    """An independent count (collections.Counter per claim, budget and point) of random
+    verdicts over 7 conditions, 2 claims, 2 budgets, 2 points."""
+    from collections import Counter
+
+    rng = np.random.default_rng(2)
+    rows = [{"claim": c, "budget": b, "nn": n, "condition": f"c{i}",
+             "verdict": str(rng.choice(["holds", "fails", "tie", "n/a"]))}
+            for c in ("x", "y") for b in (1.0, 1.5) for n in ("tuned", "calibrated")
+            for i in range(7)]
+    counts = claim_counts(pd.DataFrame(rows))
+    assert len(counts) == 8
+    for row in counts.to_dict("records"):
+        seen = Counter(r["verdict"] for r in rows if (r["claim"], r["budget"], r["nn"])
+                       == (row["claim"], row["budget"], row["nn"]))
+        assert (row["holds"], row["fails"], row["ties"], row["undecided"]) == (
+            seen["holds"], seen["fails"], seen["tie"], seen["n/a"])
+        assert row["conditions"] == 7

@@ -263,3 +263,27 @@ def test_the_zero_order_hold_is_taken_at_the_loops_sample_time() -> None:
     two_b = (half.ad + np.eye(len(half.ad))) @ half.bd
     np.testing.assert_allclose(two_b, one.bd, rtol=0, atol=1e-9 * np.abs(one.bd).max())
     assert np.abs(half.ad - one.ad).max() > 1e-3 * scale   # the step matters
+
+
+@pytest.mark.parametrize("rate", [32.0, 128.0, 200.0])
+def test_the_design_models_step_is_the_loops(rate) -> None:
+    """The LQR's design model is sampled at the loop's rate: Ts = 1 / simulation.sample_rate
+    in the sampled plant and the closed loop, and the sampled plant's poles mapped back,
+    ln(z) / Ts, are the same continuous poles at every rate (the rate changes the sampling,
+    not the plant)."""
+    from repro.identify.lqr_design import sampled_plant
+
+    base = load_params()
+    p = base.replace(**{"simulation.sample_rate": rate})
+    sp = sampled_plant(p)
+    assert sp.ts == 1 / rate and linearise(p).ts == 1 / rate
+
+    def poles(plant) -> np.ndarray:
+        s = np.log(np.linalg.eigvals(plant.ad).astype(complex)) / plant.ts
+        s = s[np.abs(s.imag) < math.pi / plant.ts * 0.5]   # well inside Nyquist
+        return np.sort_complex(s[np.abs(s) > 1.0])         # the oscillating and damped ones
+
+    ref = poles(sampled_plant(base))
+    mine = poles(sp)
+    assert len(ref) == len(mine) > 0
+    np.testing.assert_allclose(mine, ref, rtol=1e-6)

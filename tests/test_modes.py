@@ -108,3 +108,23 @@ def test_the_low_frequency_cut_reads_the_damped_frequency() -> None:
     fast = 0.1 * np.exp(-0.02 * w3 * t) * np.cos(w3 * math.sqrt(1 - 0.02**2) * t)
     found = identify_modes(np.vstack([slow + fast, slow - fast]), TS, count=3)
     assert [round(m.natural_frequency, 6) for m in found] == [3.0]
+
+
+@pytest.mark.parametrize("zeta", [0.15, 0.25])
+def test_a_mode_is_kept_by_its_damped_frequency_either_side_of_the_cut(zeta) -> None:
+    """Two single-mode records at one damping ratio: natural frequencies 0.5 % either side
+    of the one whose damped frequency is exactly the 0.5 Hz cut; the one ringing below the cut
+    is left out, the one above is kept, its damped frequency above 0.5 Hz."""
+    from repro.identify.modes import MIN_MODE_FREQUENCY
+
+    edge = MIN_MODE_FREQUENCY / math.sqrt(1 - zeta**2)   # Hz, natural at the cut
+    t = np.arange(768) * TS
+    kept = []
+    for fn in (0.995 * edge, 1.005 * edge):
+        w = 2 * math.pi * fn
+        y = np.exp(-zeta * w * t) * np.cos(w * math.sqrt(1 - zeta**2) * t + 0.2)
+        kept.append(identify_modes(np.vstack([y, -0.7 * y]), TS, count=3))
+    assert kept[0] == []
+    (m,) = kept[1]
+    assert m.frequency > MIN_MODE_FREQUENCY and m.natural_frequency == pytest.approx(
+        1.005 * edge, rel=1e-6)

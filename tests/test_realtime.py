@@ -354,6 +354,26 @@ def test_a_reply_between_the_deadline_and_the_periods_end_is_late():
     assert not reply_on_time(4, 5, release + 1_000_000, due)          # the sample before's
 
 
+@pytest.mark.parametrize("fraction, scale", [(0.5, 1.0), (0.75, 1.0), (0.75, 2.0), (1.0, 3.0)])
+def test_a_reply_is_in_time_up_to_its_deadline_and_late_from_one_ns_after(fraction, scale):
+    """A property of the deadline: over every arrival from the release to two periods after,
+    a reply is in time exactly until release + fraction x Ts x time_scale (wall ns, computed
+    here by hand from the numbers), late from one ns after, the period's end included."""
+    ts = 1 / 64
+    period = round(ts * scale * 1e9)
+    limit = round(fraction * ts * scale * 1e9)
+    settings = RealtimeSettings(deadline_fraction=fraction, time_scale=scale)
+    release = 123_456_789
+    due = release + settings.deadline_ns(ts)
+    assert due == release + limit
+    arrivals = release + np.arange(0, 2 * period, 997)
+    on_time = [reply_on_time(3, 3, int(a), due) for a in arrivals]
+    assert on_time == [bool(a <= release + limit) for a in arrivals]
+    assert reply_on_time(3, 3, release + limit, due)
+    assert not reply_on_time(3, 3, release + limit + 1, due)
+    assert reply_on_time(3, 3, release + period, due) is (fraction == 1.0)
+
+
 def test_the_plants_late_releases_are_said_apart():
     why = degraded_reason(_summary(20, 100, 2, plant=7), 64.0, 3.95)
     assert "the plant released 7 after their ideal deadline" in why

@@ -269,3 +269,25 @@ def test_a_value_changed_under_its_checksum_is_refused_on_read(tmp_path):
     assert read_metadata(path)["checksum"]["columns"] == sums
     with pytest.raises(StoreError, match="'theta2' does not match its checksum"):
         load(path)
+
+
+def test_a_damaged_column_is_refused_when_a_stored_run_first_reads_it(tmp_path):
+    """The store's lookup (RunStore.get): every column of the file in turn moved by one ulp
+    at one sample, the old checksums kept, is a miss with a warning naming that column (the
+    run is recomputed, never read); the intact file reads back the values written, bit for
+    bit."""
+    import pyarrow as pa
+
+    runs = RunStore(tmp_path, code="c")
+    path = runs.put(config(), columns())
+    original = pq.read_table(path)
+    for name, values in columns().items():
+        np.testing.assert_array_equal(runs.get(config()).column(name), values)
+    for name in original.column_names:
+        values = original.column(name).to_numpy().copy()
+        values[3] = np.nextafter(values[3], -np.inf)
+        i = original.column_names.index(name)
+        pq.write_table(original.set_column(i, name, pa.array(values)).replace_schema_metadata(
+            original.schema.metadata), path)
+        with pytest.warns(UserWarning, match=f"'{name}' does not match its checksum"):
+            assert runs.get(config()) is None   # a miss: recomputed, never read
