@@ -400,3 +400,29 @@ def test_the_budget_is_the_sum_of_the_calls_not_each_one(tmp_path):
         assert d.process.used == pytest.approx(d.process.budget, abs=0.25)
     finally:
         d.close()
+
+
+@pytest.mark.timing  # sleeps on the wall clock against a budget: run alone (pyproject.toml)
+def test_the_resets_time_counts_against_the_steps(tmp_path):
+    """The budget is one sum over the damper's requests of every kind: 0.6 s left once it is
+    built, a reset of 0.4 s fits, and then a step of 0.4 s (alone within 0.6 s) is over; the
+    error names the step."""
+    from types import SimpleNamespace
+
+    from repro.control.contain import ContainedDamper, DamperError
+    from repro.model.params import load_params
+
+    _damper(tmp_path, "        import time\n        time.sleep(0.4)")
+    (tmp_path / "d.py").write_text((tmp_path / "d.py").read_text().replace(
+        "    def reset(self):\n        pass",
+        "    def reset(self):\n        import time\n        time.sleep(0.4)"))
+    d = ContainedDamper(f"{tmp_path / 'd.py'}:D", load_params(), 1 / 64, None, LOOSE)
+    try:
+        d.process.budget = d.process.used + 0.6   # s left once built
+        d.reset()
+        z = np.zeros(6)
+        m = SimpleNamespace(t=0.0, theta=z, theta_dot=z, delta=z[:3], delta_dot=z[:3])
+        with pytest.raises(DamperError, match="damper exceeded .*step at t = 0.0000 s"):
+            d.step(m, SimpleNamespace(theta=z, theta_dot=z, theta_ddot=z))
+    finally:
+        d.close()

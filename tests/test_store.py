@@ -271,7 +271,7 @@ def test_a_value_changed_under_its_checksum_is_refused_on_read(tmp_path):
         load(path)
 
 
-def test_a_damaged_column_is_refused_when_a_stored_run_first_reads_it(tmp_path):
+def test_a_damaged_column_makes_the_lookup_a_miss_naming_it(tmp_path):
     """The store's lookup (RunStore.get): every column of the file in turn moved by one ulp
     at one sample, the old checksums kept, is a miss with a warning naming that column (the
     run is recomputed, never read); the intact file reads back the values written, bit for
