@@ -242,3 +242,52 @@ def test_a_lookup_reads_the_run_file_once(tmp_path, monkeypatch):
     np.testing.assert_array_equal(hit.column("m1"), columns()["m1"])
     assert hit.with_label("other").to_pandas().equals(hit.to_pandas())
     assert len(reads) == 1
+
+
+def test_a_value_changed_under_its_checksum_is_refused_on_read(tmp_path):
+    """An independent digest: each column's stored checksum is sha256 of its values as
+    little-endian float64 bytes. One value moved by one ulp in a file rewritten with the old
+    metadata (a valid Parquet file): reading it is a StoreError naming the column."""
+    import hashlib
+
+    import pyarrow as pa
+
+    runs = RunStore(tmp_path, code="c")
+    path = runs.put(config(), columns())
+    sums = read_metadata(path)["checksum"]["columns"]
+    for name, values in columns().items():
+        assert sums[name] == hashlib.sha256(np.asarray(values, dtype="<f8").tobytes()
+                                            ).hexdigest(), name
+    load(path)  # intact: reads
+    table = pq.read_table(path)
+    values = table.column("theta2").to_numpy().copy()
+    values[10] = np.nextafter(values[10], np.inf)
+    i = table.column_names.index("theta2")
+    damaged = table.set_column(i, "theta2", pa.array(values)).replace_schema_metadata(
+        table.schema.metadata)
+    pq.write_table(damaged, path)
+    assert read_metadata(path)["checksum"]["columns"] == sums
+    with pytest.raises(StoreError, match="'theta2' does not match its checksum"):
+        load(path)
+
+
+def test_a_damaged_column_makes_the_lookup_a_miss_naming_it(tmp_path):
+    """The store's lookup (RunStore.get): every column of the file in turn moved by one ulp
+    at one sample, the old checksums kept, is a miss with a warning naming that column (the
+    run is recomputed, never read); the intact file reads back the values written, bit for
+    bit."""
+    import pyarrow as pa
+
+    runs = RunStore(tmp_path, code="c")
+    path = runs.put(config(), columns())
+    original = pq.read_table(path)
+    for name, values in columns().items():
+        np.testing.assert_array_equal(runs.get(config()).column(name), values)
+    for name in original.column_names:
+        values = original.column(name).to_numpy().copy()
+        values[3] = np.nextafter(values[3], -np.inf)
+        i = original.column_names.index(name)
+        pq.write_table(original.set_column(i, name, pa.array(values)).replace_schema_metadata(
+            original.schema.metadata), path)
+        with pytest.warns(UserWarning, match=f"'{name}' does not match its checksum"):
+            assert runs.get(config()) is None   # a miss: recomputed, never read
