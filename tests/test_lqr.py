@@ -287,3 +287,32 @@ def test_the_design_models_step_is_the_loops(rate) -> None:
     mine = poles(sp)
     assert len(ref) == len(mine) > 0
     np.testing.assert_allclose(mine, ref, rtol=1e-6)
+
+
+def test_the_linearised_loop_is_kept_by_what_it_is_built_from():
+    """linearise is kept by the plant's groups, eq. 2's, lqr.coulomb and the pose: a design
+    weight does not rebuild it, a plant parameter does (and gives other numbers)."""
+    from repro.identify.lqr_design import linearise
+    from repro.model.params import load_params
+
+    p = load_params()
+    loop = linearise(p)
+    assert linearise(p.replace(**{"lqr.rho": 7.0, "lqg.noise_ratio": 0.3})) is loop
+    heavier = linearise(p.replace(**{"platform.mass": 31.0}))
+    assert heavier is not loop and not np.allclose(heavier.a, loop.a)
+    other_law = "zone" if p.lqr.coulomb == "off" else "off"
+    assert linearise(p.replace(**{"lqr.coulomb": other_law})) is not loop
+
+
+def test_each_config_gets_its_own_copy_of_a_kept_design():
+    from repro.model.params import load_params
+    from repro.runs.experiment import resolve_designs
+
+    p = load_params()
+    first = resolve_designs(p, ("lqr_gain",))
+    second = resolve_designs(p.replace(**{"sensors.seed": 3}), ("lqr_gain",))
+    assert first == second and first["lqr_gain"] is not second["lqr_gain"]
+    first["lqr_gain"][0][0] = 1e9  # a caller's change reaches no other config
+    assert resolve_designs(p, ("lqr_gain",))["lqr_gain"][0][0] != 1e9
+    other = resolve_designs(p.replace(**{"lqr.rho": 10.0}), ("lqr_gain",))
+    assert other["lqr_gain"] != second["lqr_gain"]
