@@ -13,12 +13,12 @@ from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 
 from repro import __version__
 from repro.cli_animate import animate_cmd
 from repro.cli_common import (
     DURATION,
+    FIGURE,
     GAIN,
     JOBS,
     PLACEMENT_SAMPLES,
@@ -293,7 +293,7 @@ def identify_signs_cmd(param_file: Path | None, data_dir: Path, fig_dir: Path,
     ident = identify_signs(p, pulse_scale=pulse_scale)
     header = ["", *SIGNALS]
 
-    def matrix_rows(m: np.ndarray, names: list[str]) -> list[dict[str, Any]]:
+    def matrix_rows(m: Any, names: list[str]) -> list[dict[str, Any]]:
         return [dict(zip(header, [names[i], *(f"{int(v):+d}" for v in row)], strict=True))
                 for i, row in enumerate(m)]
 
@@ -389,6 +389,8 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
                  trajectory: str, duration: float | None) -> None:
     """Run one closed loop (computed torque + optional damper at 64 Hz) and print its key
     numbers: status, residual vibration, joint error and controller time per sample."""
+    import numpy as np
+
     from repro.analysis.metric_registry import label as metric_label
     from repro.analysis.metric_registry import name as metric_name
     from repro.analysis.metrics import rms_about_mean
@@ -633,16 +635,17 @@ def glossary_cmd(readme: Path | None) -> None:
 
 
 @main.command("compare")
-@click.argument("figure", type=click.IntRange(7, 10))
+@click.argument("figure", type=FIGURE)
 @click.argument("csv_files", nargs=-1, required=True,
                 type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @data_dir_option("The run store.", must_exist=True)
 @fig_dir_option("Where the overlay figure goes.")
 @friendly_errors
 def compare_cmd(figure: int, csv_files: tuple[Path, ...], data_dir: Path, fig_dir: Path) -> None:
-    """Overlay digitized curves of the published FIGURE (CSV files; format in
-    repro/compare.py and REPORT.md) on the reproduced ones and score them: RMS difference
-    after alignment, peak amplitude ratio, dominant frequency, decay rate."""
+    """Overlay digitized curves of the published FIGURE (fig7 .. fig10, or 7 .. 10) from
+    CSV files (format in repro/compare.py and REPORT.md) on the reproduced ones and score
+    them: RMS difference after alignment, peak amplitude ratio, dominant frequency, decay
+    rate."""
     from repro.compare import compare_figure
     from repro.figures.results import experiment_name
     from repro.runs.experiment import experiment_runs, load_experiment

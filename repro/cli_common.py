@@ -10,7 +10,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
@@ -22,7 +22,9 @@ from repro.model.params import (
     ParamsError,
 )
 from repro.places import DEFAULT_DATA_DIR, figures_dir_for, report_for
-from repro.runs.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
+
+if TYPE_CHECKING:  # the runner (pyarrow, the simulator) is imported when a command runs
+    from repro.runs.executors import Executor, ProgressState
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
@@ -123,6 +125,31 @@ class Duration(FiniteFloatRange):
         return rv
 
 
+class FigureNumber(click.ParamType):
+    """One of the paper's figures drawn from runs, as every command names it (``fig8``) or by
+    its number alone (``8``): the number, ``low`` .. ``high``."""
+
+    name = "figure"
+
+    def __init__(self, low: int = 7, high: int = 10) -> None:
+        self.low, self.high = low, high
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            n = value
+        else:
+            text = str(value).strip().lower()
+            digits = text[3:] if text.startswith("fig") else text
+            n = int(digits) if digits.isdigit() else -1
+        if not self.low <= n <= self.high:
+            self.fail(f"{value!r} is not one of fig{self.low} .. fig{self.high} (or "
+                      f"{self.low} .. {self.high}).", param, ctx)
+        return n
+
+
+#: The figures drawn from stored runs (Figs. 7-10): ``fig8`` or ``8``.
+FIGURE = FigureNumber()
 #: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
 DURATION = Duration()
 #: A damper gain (eq. 13), 0 .. MAX_GAIN.
@@ -218,6 +245,14 @@ def fig_dir_option(help_text: str = "Where figures go.", *,
                         help=help_text)
 
 
+def default_jobs() -> int:
+    """``--jobs``' default: :func:`repro.runs.executors.default_jobs` (imported when it is
+    needed, so that ``--help`` never loads the runner)."""
+    from repro.runs.executors import default_jobs as cpus
+
+    return cpus()
+
+
 def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     func = click.option("--address", metavar="URL",
                         help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
@@ -237,6 +272,8 @@ def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
 @contextmanager
 def open_executor(jobs: int, address: str | None) -> Iterator[Executor]:
+    from repro.runs.executors import make_executor, warn_notes
+
     try:
         executor = make_executor(jobs, address)
     except RuntimeError as e:  # the dask extra is missing

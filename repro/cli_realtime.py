@@ -14,14 +14,16 @@ import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-import numpy as np
 
 from repro.cli_common import DURATION, data_dir_option, friendly_errors
 from repro.model.params import ParamsError
 from repro.text import format_table
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Terminal status lines per second with --live and no display.
 STATUS_RATE = 4.0
@@ -116,7 +118,7 @@ def _beside_batch(config: dict[str, Any], stored: Any, store: Any, label: str
 
 
 def _help() -> str:
-    from repro.loop.realtime import (
+    from repro.loop.realtime_limits import (
         ALIVE_SILENCE_LIMIT,
         DEADLINE_FRACTION,
         DEGRADED_MISS_SHARE,

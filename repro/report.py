@@ -1529,7 +1529,7 @@ def render_report(inputs: ReportInputs) -> str:
         "repro trajectories --design  # the durations from the torque limits (base.toml lines)\n"
         "repro excitation          # residual vibration against move time, per profile\n"
         "repro report              # this file\n"
-        "repro compare 8 a.csv ... # overlay digitized published curves and score them\n"
+        "repro compare fig8 a.csv ...  # overlay digitized published curves and score them\n"
         "repro sweep pd-gains      # beyond the paper: the PD gain sweep and its claims\n"
         "repro montecarlo          # the robustness Monte Carlo (after the sweep)\n"
         "repro sensitivity         # the claim map over the assumed parameters (slow)\n"

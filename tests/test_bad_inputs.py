@@ -614,3 +614,22 @@ def test_a_stored_clipping_run_keeps_the_warning(tmp_path):
     assert "sensor m2" in stored.metadata["reason"]
     result = invoke("runs", "--data-dir", tmp_path)
     assert "sensor m2" in result.output
+
+
+def test_compare_names_its_figure_as_every_command_does(tmp_path, figure_store):
+    """Issue 34 item 7: ``repro compare fig8`` (as ``repro fig8``, ``repro run fig8``) and
+    ``repro compare 8`` are the same comparison; another figure is one usage line."""
+    from repro.cli_common import FIGURE
+
+    assert [FIGURE.convert(v, None, None) for v in ("fig8", "8", "Fig10", 7)] == [8, 8, 10, 7]
+    outputs = []
+    for name in ("fig8", "8"):
+        result = invoke("compare", name, _good_csv(tmp_path), "--data-dir", figure_store.root,
+                        "--fig-dir", tmp_path / name)
+        assert result.exit_code == 0, result.output
+        outputs.append(result.output.replace(str(tmp_path / name), "FIGS"))
+    assert outputs[0] == outputs[1]
+    for bad in ("fig11", "fig", "eight", "6"):
+        result = invoke("compare", bad, _good_csv(tmp_path), "--data-dir", figure_store.root)
+        assert result.exit_code == 2 and "Traceback" not in result.output
+        assert len(error_lines(result.output)) == 1 and "fig7 .. fig10" in result.output

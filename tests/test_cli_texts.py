@@ -153,3 +153,29 @@ def test_check_prints_every_cell_whole(tmp_path):
         for column in TABLE_COLUMNS:
             for word in str(row[column]).split():
                 assert word in flat, (row["claim"], column, word)
+
+
+def _readme_commands() -> set[str]:
+    """The commands README.md's command table names in its first column (``repro X ...``,
+    and ``repro fig6``, ``repro fig7`` ... ``repro fig10`` in one row)."""
+    text = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    table = text[text.index("| command | what it does |"):]
+    table = table[:table.index("\n\n")]
+    names = set()
+    for row in table.splitlines()[2:]:
+        first = row.split(" | ")[0]
+        names |= set(re.findall(r"`repro ([a-z0-9-]+)", first))
+        if "`repro fig7` ... `repro fig10`" in first:
+            names |= {"fig8", "fig9"}
+    return names
+
+
+def test_every_command_of_repro_help_is_in_the_readme_table():
+    """Issue 34 item 7: the README's command table lists every command ``repro --help``
+    lists (and nothing that is not one)."""
+    ctx = click.Context(main)
+    commands = set(main.list_commands(ctx))
+    listed = _readme_commands()
+    assert sorted(commands - listed) == [], "commands missing from README.md's table"
+    assert sorted(listed - commands) == [], "README.md's table names no such command"
+    assert {"sweep", "montecarlo", "frontier", "units", "sensitivity"} <= listed

@@ -67,39 +67,25 @@ from typing import Any
 import numpy as np
 
 from repro.loop import scheduling
+from repro.loop.realtime_limits import (  # noqa: F401 - the limits are read from here too
+    ALIVE_SILENCE_LIMIT,
+    DEADLINE_FRACTION,
+    DEGRADED_MISS_SHARE,
+    LOST_AFTER_SAMPLES,
+    SAFE_STOP_TIME,
+)
 from repro.model.plant import N_BASE, natural_frequencies
 from repro.model.signals import TIMING_SIGNALS
 
-#: Fraction of the sample period Ts after a sample's release by which its torque must arrive.
-#: The rest of the period (25 %, 3.9 ms at 64 Hz) is the plant's: it integrates the step in
-#: about 0.2 ms here, so the margin covers a loaded two-core machine's scheduling delays.
-DEADLINE_FRACTION = 0.75
-#: Consecutive samples without any message from the controller after which it is lost (the
-#: issue's "within two samples"); a controller whose process has ended is lost at once.
-LOST_AFTER_SAMPLES = 2
 #: What the plant applies once the controller is lost: "gravity" (the controller model's
 #: gravity torque at the measured joint angles, recomputed each sample by the supervisor: the
 #: arm neither falls nor is driven; the default) or "hold" (the last applied torque, held).
 SAFE_TORQUES = ("gravity", "hold")
 DEFAULT_SAFE_TORQUE = "gravity"
-#: s (simulated) a controller whose process is still running may be silent before it is lost:
-#: the period of the platform's lowest mode (2.5 Hz, trajectories.shaper_frequencies), a whole
-#: oscillation with the torque held; shorter silences are late samples (misses, the hold),
-#: which the degraded status already reports past a quarter of the shortest period in a row.
-#: A process that ended or is stopped is lost after LOST_AFTER_SAMPLES, as before.
-ALIVE_SILENCE_LIMIT = 0.4
 #: s a silent controller's process is given to report its end before it is called stalled
 #: (a killed process dies only when the kernel next schedules it: on a busy machine, later
 #: than the two samples' silence); the plant waits at most this once, at the loss.
 ENDED_GRACE = 0.02
-#: s the plant runs on under the safe torque after the controller is lost (or to the run's
-#: end), so the record shows what the arm does while the fault is handled; then the run ends.
-SAFE_STOP_TIME = 0.5
-#: Share of a run's samples whose torque may miss its deadline before the run is "degraded"
-#: (issue 33 item 1's example): even if every held sample lost its damping outright, 1 % of
-#: the samples moves a vibration reading by less than the contest's seed spread of a reading
-#: (about 2-4 %, issue 32), so below it a run still measures the damper, above it the machine.
-DEGRADED_MISS_SHARE = 0.01
 
 
 def max_consecutive_misses(sample_rate: float, top_mode: float) -> int:

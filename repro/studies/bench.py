@@ -21,13 +21,13 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from repro.loop.simulate import simulate
-from repro.loop.trajectories import bench_motion
-from repro.model.params import Params
-from repro.model.plant import ExudynPlant
+if TYPE_CHECKING:  # the loop and the plant are imported when a bench runs (repro bench --help
+    from repro.model.params import Params  # reads CASES alone)
+    from repro.model.plant import ExudynPlant
 
 #: The loops ``run_bench`` times: name -> damper kind (None: computed torque alone). Every
 #: damper but "rigid" reads the rope sensors in the loop; each runs at the parameter file's
@@ -89,6 +89,9 @@ def run_bench(params: Params, runs: int = 5, substeps: int | None = None, refine
     ``runs`` timed runs, then one run at ``refine`` times more steps for the error. The NN case
     needs the ``sign_matrix`` of eq. 14 (default: identified, :class:`SignMatrices`)."""
     from repro.control.registry import damper_kind, make_damper
+    from repro.loop.simulate import simulate
+    from repro.loop.trajectories import bench_motion
+    from repro.model.plant import ExudynPlant
 
     if case not in CASES:
         raise ValueError(f"bench case must be one of {', '.join(CASES)}, got {case!r}")
@@ -317,6 +320,7 @@ def _loop_alone(config: dict) -> float:
     """Wall time (s) of a run's closed loop alone: :func:`simulate` with the plant, the
     trajectory and the damper of its config built beforehand (as :func:`run_bench` times)."""
     from repro.loop.execute import build_run
+    from repro.loop.simulate import simulate
     from repro.model.plant import shared_plant
 
     parts = build_run(config)
