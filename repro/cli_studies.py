@@ -399,7 +399,10 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                              conditions=conditions or None, dampers=dampers or None,
                              with_motions=motions, robustness_plants=robustness_plants)
     resolve_added(added, spec.conditions)  # a bad --add refused now, not after the contest
-    click.echo(f"contest: {', '.join(spec.dampers)} in {len(spec.conditions)} conditions "
+    from repro.control.registry import display_name
+
+    click.echo(f"contest: {', '.join(map(display_name, spec.dampers))} in "
+               f"{len(spec.conditions)} conditions "
                f"({'; '.join(c.name for c in spec.conditions)}), {spec.per_decade} per "
                f"decade, at most {spec.refine_rounds} refinement rounds, "
                f"{spec.realisations} realisations a point, {spec.holdout} held out, budgets "

@@ -1100,13 +1100,15 @@ def contest_verdict(data_dir: Path | None) -> str:
 
 def _reading_cell(r: Any) -> str:
     """A readings table cell: held-out median [interval] @ point, error ratio, marks."""
+    from repro.studies.contest.words import shown_point
+
     marks = [m for m, on in (("at the edge", bool(r.at_edge)),
                              ("outside the budget", not bool(r.within_budget)),
                              ("not converged", not bool(r.converged))) if on]
     member = f" ({r.member}'s)" if isinstance(r.member, str) and r.member else ""
     flag = " **beats its bound**" if isinstance(r.beats_bound, str) and r.beats_bound else ""
     return (f"{r.vibration_ratio:.2f} [{r.vibration_ratio_lo:.2f}-{r.vibration_ratio_hi:.2f}] "
-            f"@ {r.point}{member}, err {r.error_ratio:.2f}x"
+            f"@ {shown_point(r)}{member}, err {r.error_ratio:.2f}x"
             + (f" ({', '.join(marks)})" if marks else "") + flag)
 
 
@@ -1222,12 +1224,14 @@ def _search_rows(grids: pd.DataFrame) -> list[list[Any]]:
 
 
 def _transfer_rows(transfer: pd.DataFrame, conds: list[str], b0: float) -> list[list[str]]:
+    from repro.studies.contest.words import shown_point
+
     trows: list[list[str]] = []
     if transfer is None or transfer.empty:
         return trows
     first = transfer[transfer.budget == b0]
     for (d, src), grp in first.groupby(["damper", "tuned_in"], sort=False):
-        cells = [d, src, str(grp.point.iloc[0])]
+        cells = [d, src, shown_point(grp.iloc[0])]
         for dst in conds:
             x = grp[grp.run_in == dst]
             if not len(x):

@@ -417,7 +417,12 @@ def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_regi
     assert len(pts) == 1 and pts[0].label == "ModalDamper"
     assert pts[0].seeds == spec.realisations
     r = result.readings
-    assert set(r.damper) >= {"pd", spec.dampers[1]}
+    assert set(r.damper) >= {"pd", shown}
+    points = ct.points_table(result)
+    assert shown in set(points.damper) and str(damper.resolve()) not in points.to_csv()
+    lines = ct.summary_lines(result.readings, result.transfer, result.claims)
+    assert any(x.startswith(f"  {shown}") for x in lines)
+    assert not any(str(damper.resolve()) in x for x in lines)
 
 
 def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry):
@@ -426,6 +431,10 @@ def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry
     left out; each plant's ratios are over its own unshaped rigid-body control."""
     from repro.runs.store import RunStore
 
+    # shown by its class and its path from the working folder (issue 34 item 7), in the
+    # console's lines and the tables, never by the absolute path its runs are keyed by
+    shown = registry.display_name(spec.dampers[1])
+    assert shown == f"ModalDamper ({os.path.relpath(damper.resolve())})"
     one = "[[conditions]]".join(TINY.split("[[conditions]]")[:2]) + TINY.split(
         "[[conditions]]")[-1][TINY.split("[[conditions]]")[-1].index("[[motions]]"):]
     spec = ct.load_contest_spec(_study_file(tmp_path, one), robustness_plants=2)

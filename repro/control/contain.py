@@ -239,7 +239,8 @@ class DamperProcess:
 def probe_damper(name: str) -> dict[str, Any]:
     """Import the class ``name`` (``/abs/file.py:Class`` or ``module:Class``) in a process of
     its own and check it (:data:`IMPORT_TIMEOUT` s): its ``uses_sign_matrix``,
-    ``description``, ``source_file`` and ``sha256``; :class:`DamperError` in one line."""
+    ``description``, ``title`` (its ``name`` attribute or class name), ``source_file`` and
+    ``sha256``; :class:`DamperError` in one line."""
     timeout = import_timeout()
     proc = DamperProcess(timeout)
     try:
@@ -254,7 +255,7 @@ def probe_damper(name: str) -> dict[str, Any]:
     finally:
         proc.close()
     return {k: answer.get(k) for k in ("uses_sign_matrix", "description", "source_file",
-                                       "sha256", "tunables", "keywords")}
+                                       "sha256", "tunables", "keywords", "title")}
 
 
 class ContainedDamper:

@@ -13,7 +13,7 @@ Requests (one JSON object a line) and their answers (``{"ok": true, ...}`` or
 ``KeyboardInterrupt`` included, is such an error, never the end of this process)::
 
     {"op": "load", "name": "/abs/file.py:Class" | "module:Class", "sys_path": [...]}
-        -> uses_sign_matrix, description, source_file, sha256, tunables, keywords
+        -> uses_sign_matrix, description, title, source_file, sha256, tunables, keywords
     {"op": "build", "params": {...}, "sample_time": Ts, "sign_matrix": [[...]] | null}
     {"op": "reset"}
     {"op": "step", "t": t, "m": [theta(6), theta_dot(6), delta(3), delta_dot(3)],
@@ -112,8 +112,11 @@ def _load(name: str, sys_path: list[str]) -> tuple[type, dict[str, Any]]:
         raise _Failure(f"damper {name!r}: {cls_name}.uses_sign_matrix must be True or False")
     doc = str(cls.__doc__ or "").strip().splitlines()
     keywords = _constructor_keywords(cls, name)
+    title = getattr(cls, "name", None)  # what people call it: a one-line string, or none
+    title = " ".join(title.split()) if isinstance(title, str) else ""
     return cls, {"uses_sign_matrix": uses,
                  "description": doc[0] if doc else f"user damper {cls_name}",
+                 "title": title or cls_name,
                  "source_file": source, "sha256": sha,
                  "tunables": _declared_tunables(cls, name, keywords),
                  "keywords": keywords}

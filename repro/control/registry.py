@@ -17,7 +17,9 @@ it absolute for the run's config). The class is called with keyword arguments::
 
 and its instances provide ``reset``, ``step`` and ``state`` as above. A class attribute
 ``uses_sign_matrix`` (default True) says whether it needs the sign matrix (None is passed
-otherwise). Its description is the first line of its docstring.
+otherwise). Its description is the first line of its docstring; what the console and the
+contest's tables call it, a class attribute ``name`` (default: its class name,
+:func:`display_name`).
 
 A user's class is foreign code: it is never imported in this process. Checking it
 (:func:`damper_kind`) imports it in a process of its own with a time limit, and a run's damper
@@ -100,6 +102,9 @@ class DamperKind:
     #: a user's class: the keyword arguments (damper_args) its constructor takes; None: any
     #: (``**kwargs``, or a built-in, which takes none from a run)
     keywords: frozenset[str] | None = None
+    #: a user's class: what people call it (its ``name`` attribute, else its class name);
+    #: "" for a built-in (its name)
+    title: str = ""
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
@@ -295,7 +300,8 @@ def _custom_kind(name: str) -> DamperKind:
                       str(info.get("description") or f"user damper {cls_name}"),
                       Path(source) if source else None, info.get("sha256"),
                       tunables=tunables, keywords=None if info.get("keywords") is None
-                      else frozenset(info["keywords"]))
+                      else frozenset(info["keywords"]),
+                      title=str(info.get("title") or cls_name))
     _CHECKED[key] = kind
     return kind
 
@@ -310,6 +316,28 @@ def damper_kind(name: str) -> DamperKind:
         return _custom_kind(name)
     raise ValueError(f"unknown damper {name!r} (known: {', '.join(DAMPERS)}, or "
                      f"'package.module:Class' / 'file.py:Class')")
+
+
+def display_name(name: str, cwd: str | Path | None = None) -> str:
+    """A damper's name for people (the console, the tables' ``damper`` column): a built-in's
+    own name; a user's class by its ``name`` attribute or class name (:attr:`DamperKind.title`)
+    with where it lives, its file relative to the working folder ``cwd`` (default: this
+    process's) or its module: ``MyDamper (examples/my_damper.py)``, ``MyDamper (pkg.mod)``.
+    Never the run's key or label, which keep the class path."""
+    if not is_class_path(name):
+        return name
+    where, cls, is_file = _split(name)
+    try:
+        title = damper_kind(name).title or cls
+    except ValueError:  # the file is gone or broken: its class name still says which
+        title = cls
+    if is_file:
+        try:
+            where = Path(os.path.relpath(where, Path(cwd) if cwd is not None else Path.cwd())
+                         ).as_posix()
+        except ValueError:  # another drive (Windows): the absolute path it is
+            pass
+    return f"{title} ({where})"
 
 
 def damper_source_sha256(name: str) -> str | None:

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
+from matplotlib.lines import Line2D
 from matplotlib.ticker import NullFormatter
 
 from repro.analysis.metric_registry import label
@@ -43,6 +44,7 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
     n = len(conditions)
     cols = 2 if n > 1 else 1
     rows = math.ceil(n / cols)
+    named: set[str] = set()  # each damper in the legend once, from the first panel it is in
     with style():
         fig = new_figure(figsize=(7.5, 3.2 * rows + 0.6))
         axes = fig.subplots(rows, cols, squeeze=False)
@@ -59,10 +61,11 @@ def draw_contest(points: pd.DataFrame, budgets: Sequence[float], out_dir: str | 
                 front = pts[pts.on_front.astype(bool)].sort_values("dynamic_error_rad")
                 x, y = 1e3 * front.dynamic_error_rad, front.vibration_ratio
                 ax.errorbar(x, y, fmt=f"{marker}-", color=color, ms=4, lw=1.0,
-                            capsize=2, label=name if i == 0 else None,
+                            capsize=2, label=None if name in named else name,
                             xerr=[x - 1e3 * front.dynamic_error_lo_rad,
                                   1e3 * front.dynamic_error_hi_rad - x],
                             yerr=[y - front.vibration_ratio_lo, front.vibration_ratio_hi - y])
+                named.add(name)
             cal = here[here.role == "calibrated"]
             if len(cal) and bool(cal.iloc[0].stable):
                 c = cal.iloc[0]
@@ -108,10 +111,13 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
     if motions is None or motions.empty:
         return []
     conditions = list(dict.fromkeys(motions.condition))
+    # one legend entry per damper drawn in any panel: a damper whose points are all hollow
+    # in the first panel (over the budget there), or absent from it, is still named
+    handles: dict[str, Line2D] = {}
     with style():
         fig = new_figure(figsize=(7.5, 3.4))
         axes = fig.subplots(1, len(conditions), squeeze=False)[0]
-        for i, (ax, cond) in enumerate(zip(axes, conditions, strict=True)):
+        for ax, cond in zip(axes, conditions, strict=True):
             here = motions[motions.condition == cond]
             for damper, grp in here.groupby("damper", sort=False):
                 color, marker, name = (("k", "s", "rigid-body control only")
@@ -120,9 +126,12 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
                 inside = grp.within_budget.astype(bool) | (damper == "none")
                 ax.plot(grp.move_time_s, grp.vibration_ratio, ":", color=color, lw=0.8)
                 ax.scatter(grp.move_time_s[inside], grp.vibration_ratio[inside], color=color,
-                           marker=marker, s=22, label=name if i == 0 else None, zorder=4)
+                           marker=marker, s=22, zorder=4)
                 ax.scatter(grp.move_time_s[~inside], grp.vibration_ratio[~inside],
                            facecolors="none", edgecolors=color, marker=marker, s=22, zorder=4)
+                if grp.vibration_ratio.notna().any():
+                    handles.setdefault(name, Line2D([], [], ls="", color=color, marker=marker,
+                                                    ms=5))
             rigid = here[here.damper == "none"]
             for row in rigid.itertuples():
                 ax.annotate(row.motion, (row.move_time_s, row.vibration_ratio), fontsize=6,
@@ -131,7 +140,8 @@ def draw_motions(motions: pd.DataFrame, out_dir: str | Path,
             ax.set_title(cond)
             ax.set_xlabel("move time, the shaper's added time included (s)")
             ax.set_ylabel(label("vibration_ratio"))
-        fig.legend(loc="outside lower center", ncol=2, fontsize=6.5)
+        fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncol=2,
+                   fontsize=6.5)
         fig.suptitle("Shape the motion, damp it, or both: each damper at its tuned point "
                      "(hollow: tracks worse than the budget)", fontsize=8.5)
         return save_figure(fig, out_dir, MOTIONS_FIGURE, formats)

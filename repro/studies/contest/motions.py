@@ -14,7 +14,7 @@ import pandas as pd
 from repro.analysis.intervals import median_interval, paired_ratios
 from repro.analysis.metric_registry import name as metric_name
 from repro.analysis.metric_registry import seeds_text, value_text
-from repro.control.registry import damper_kind
+from repro.control.registry import damper_kind, display_name
 from repro.studies.contest.points import Point
 from repro.studies.contest.spec import Condition, Motion
 
@@ -85,7 +85,7 @@ def run_motions(result: ContestResult, pts: Points) -> pd.DataFrame:
         ok = q.stable and r_here.stable
         rows.append({
             "condition": base.name, "motion": cond.name[len(base.name) + 3:],
-            "move_time_s": float(q.runs[0].motion_time), "damper": d,
+            "move_time_s": float(q.runs[0].motion_time), "damper": display_name(d),
             "point": "" if p is None else p.label, "realisations": q.seeds,
             "stable_seeds": q.stable_seeds,
             "vibration_m": q.vibration if q.stable else math.nan,
@@ -121,7 +121,8 @@ def run_robustness(result: ContestResult, pts: Points) -> pd.DataFrame:
         q = pts.point(cond, d, values, (0,))
         r0 = rigid[(cname, i)]
         ok = q.stable and r0.stable
-        rows.append({"condition": cname, "plant": i, "motion": mname, "damper": d,
+        rows.append({"condition": cname, "plant": i, "motion": mname,
+                     "damper": display_name(d),
                      "point": q.label if d != "none" else "",
                      "move_time_s": float(q.runs[0].motion_time),
                      "vibration_m": q.vibration if q.stable else math.nan,
@@ -169,21 +170,35 @@ def _robustness_plan(result: ContestResult, pts: Points
     return plan, configs
 
 
+#: Fewest values whose 10th and 90th percentiles are order statistics of their own (the
+#: 1st and 9th of 10); below it the spread printed is the range, min-max.
+MIN_FOR_DECILES = 10
+
+
+def spread_text(x: pd.Series) -> str:
+    """The spread of ``x`` in words: ``p10-p90 a-b`` of at least :data:`MIN_FOR_DECILES`
+    values, else ``min-max a-b`` (p10 and p90 of fewer are interpolations between the few)."""
+    if len(x) >= MIN_FOR_DECILES:
+        return f"p10-p90 {x.quantile(0.1):.2f}-{x.quantile(0.9):.2f}"
+    return f"min-max {x.min():.2f}-{x.max():.2f}"
+
+
 def robustness_lines(robustness: pd.DataFrame) -> list[str]:
-    """Per condition, motion and damper: the median and p10-p90 over the perturbed plants of
-    the vibration over each plant's own unshaped rigid-body control, and how many stayed
-    stable."""
+    """Per condition, motion and damper: the median and spread (:func:`spread_text`) over the
+    perturbed plants of the vibration over each plant's own unshaped rigid-body control, and
+    how many stayed stable."""
     if robustness is None or robustness.empty:
         return []
     out = []
     for (cond, motion, d), grp in robustness.groupby(["condition", "motion", "damper"],
                                                      sort=False):
         x = grp.vibration_ratio.dropna()
+        n = len(grp)
         if len(x):
             out.append(f"[{cond}] {motion}, {'rigid' if d == 'none' else d}: "
                        f"{metric_name('vibration_ratio')} median over plants "
-                       f"{x.median():.2f} (p10-p90 {x.quantile(0.1):.2f}-{x.quantile(0.9):.2f})"
-                       f" over {len(grp)} perturbed plants, {int(grp.stable.sum())} stable")
+                       f"{x.median():.2f} ({spread_text(x)}) over {n} perturbed "
+                       f"plant{'s' * (n != 1)}, {int(grp.stable.sum())} stable")
         else:
             out.append(f"[{cond}] {motion}, {d}: unstable on every perturbed plant")
     return out

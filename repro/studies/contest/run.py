@@ -12,7 +12,7 @@ from typing import Any
 
 import pandas as pd
 
-from repro.control.registry import DamperKind, damper_kind
+from repro.control.registry import DamperKind, damper_kind, display_name
 from repro.identify.signs import SignMatrices
 from repro.runs.executors import Executor, ProgressState
 from repro.runs.experiment import stored_signs
@@ -35,6 +35,7 @@ from repro.studies.contest.search import (
     search_points,
     settled,
     step_decades,
+    values_column,
 )
 from repro.studies.contest.spec import Condition, ContestSpec, load_contest_spec
 from repro.studies.contest.tables import convergence_table, readings_table
@@ -333,8 +334,9 @@ def _transfer(result: ContestResult, pts: Points) -> pd.DataFrame:
             iv, ie = q.interval("vibration_ratio"), q.interval("error_ratio")
             within = bool(q.stable and q.error_ratio <= b)
             rows.append({
-                "damper": d, "budget": b, "tuned_in": src, "run_in": dst.name,
-                "point": p.label, "realisations": q.seeds, "stable_seeds": q.stable_seeds,
+                "damper": display_name(d), "budget": b, "tuned_in": src, "run_in": dst.name,
+                "point": p.label, "values": values_column(p.values), "realisations": q.seeds,
+                "stable_seeds": q.stable_seeds,
                 "vibration_ratio": q.vibration_ratio, "vibration_ratio_lo": iv.lo,
                 "vibration_ratio_hi": iv.hi, "error_ratio": q.error_ratio,
                 "error_ratio_lo": ie.lo, "error_ratio_hi": ie.hi, "within_budget": within,

@@ -59,6 +59,42 @@ def point_label(damper: str, kind: DamperKind, point: Mapping[str, float]) -> st
     return "-".join([short_name(damper), *parts])
 
 
+def values_column(values: Mapping[str, float]) -> str:
+    """A point's values as the tables write them: ``nn.k1=1000;nn.k2=10``."""
+    return ";".join(f"{k}={v:g}" for k, v in values.items())
+
+
+def parse_values(text: str) -> dict[str, float]:
+    """:func:`values_column` read back (a table's ``values`` cell; "" is no values)."""
+    out = {}
+    for part in filter(None, str(text or "").split(";")):
+        key, _, value = part.partition("=")
+        out[key] = float(value)
+    return out
+
+
+def _symbol(key: str) -> str:
+    """A tunable's symbol (:attr:`repro.control.registry.Tunable.symbol`), a user's damper's
+    by its keyword (``damper_args.gain``: ``gain``)."""
+    from repro.control.registry import DAMPERS
+
+    for kind in DAMPERS.values():
+        for t in kind.tunables:
+            if t.key == key:
+                return t.symbol
+    return key.rpartition(".")[2]
+
+
+def point_text(values: Mapping[str, float] | str) -> str:
+    """A point for people (the console, the tables' ``point`` column of contest_points.csv):
+    each tunable by its symbol, ``K_dp=4860, K_dv=0``, ``eta K1=1000, eta K2=10``,
+    ``rho=48.6, w_ratio=1.07``; ``values`` a mapping or a ``values`` cell; "" for none. The
+    run label (:func:`point_label`) stays what keys the runs."""
+    if isinstance(values, str):
+        values = parse_values(values)
+    return ", ".join(f"{_symbol(k)}={v:g}" for k, v in values.items())
+
+
 def short_name(damper: str) -> str:
     """A damper's name in labels (a user's class path by its class name)."""
     return damper.rpartition(":")[2] if ":" in damper else damper

@@ -13,10 +13,10 @@ import pandas as pd
 
 from repro.analysis.intervals import median_interval, paired_ratios
 from repro.analysis.metric_registry import measure as measure_metric
-from repro.control.registry import damper_kind
+from repro.control.registry import damper_kind, display_name
 from repro.fileio import atomic_write_text
 from repro.studies.contest.points import Point, pareto
-from repro.studies.contest.search import search_points
+from repro.studies.contest.search import point_text, search_points, values_column
 
 if TYPE_CHECKING:
     from repro.studies.contest.result import ContestResult
@@ -57,7 +57,7 @@ def _bounded_by(damper: str) -> list[tuple[str, str]]:
 
 
 def _values_text(p: Point | None) -> str:
-    return ";".join(f"{k}={v:g}" for k, v in p.values.items()) if p else ""
+    return values_column(p.values) if p else ""
 
 
 def _interval_columns(p: Point | None, prefix: str = "") -> dict[str, float]:
@@ -80,8 +80,9 @@ def points_table(result: ContestResult) -> pd.DataFrame:
     rows = []
 
     def row(p: Point, on_front: bool, role: str) -> dict[str, Any]:
-        return {"condition": p.condition, "damper": p.damper, "role": role, "label": p.label,
-                "values": _values_text(p), "realisations": p.seeds,
+        return {"condition": p.condition, "damper": display_name(p.damper), "role": role,
+                "label": p.label, "point": point_text(p.values), "values": _values_text(p),
+                "realisations": p.seeds,
                 "stable_seeds": p.stable_seeds, "stable": p.stable, **_interval_columns(p),
                 "on_front": on_front}
 
@@ -104,7 +105,7 @@ def grids_table(result: ContestResult) -> pd.DataFrame:
         n = len(search_points(kind, axis))
         for t in kind.tunables or [None]:
             rows.append({
-                "condition": cname, "damper": d, "parameter": t.key if t else "",
+                "condition": cname, "damper": display_name(d), "parameter": t.key if t else "",
                 "symbol": t.symbol if t else "", "unit": t.unit if t else "",
                 "declared": (f"{t.low:g} .. {t.high:g}" + (" and 0" if t.zero else ""))
                 if t else "",
@@ -161,7 +162,8 @@ def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point
     ok = p is not None and p.stable
     ie = p.interval("error_ratio") if ok else None
     return {
-        "condition": cond, "budget": b, "damper": name, "point": p.label if p else "",
+        "condition": cond, "budget": b, "damper": display_name(name),
+        "point": p.label if p else "",
         "member": p.damper if p is not None and p.damper != name.split(" ")[0] else "",
         "values": _values_text(p), "realisations": p.seeds if p else 0,
         **_interval_columns(p if ok else None),
@@ -207,7 +209,7 @@ def convergence_table(result: ContestResult) -> pd.DataFrame:
     for (c, d, b), p in result.held.items():
         q = result.check_held.get((c, d, b), p)
         iv = p.interval("vibration_ratio")
-        rows.append({"kind": "reading", "condition": c, "damper": d, "budget": b,
+        rows.append({"kind": "reading", "condition": c, "damper": display_name(d), "budget": b,
                      "nn": "", "claim": "", "search_point": p.label, "check_point": q.label,
                      "search_value": iv.median, "search_lo": iv.lo, "search_hi": iv.hi,
                      "check_value": q.vibration_ratio,

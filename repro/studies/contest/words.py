@@ -11,14 +11,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from repro.analysis.metric_registry import metric, value_text
 from repro.analysis.metric_registry import name as metric_name
-from repro.analysis.metric_registry import value_text
 from repro.model.params import ParamsError
 from repro.runs.executors import Executor, run_points
 from repro.runs.store import RunStore
 from repro.studies.contest.motions import motion_lines, robustness_lines
 from repro.studies.contest.points import ERROR_METRIC, VIBRATION_METRIC, measure
 from repro.studies.contest.result import CARRY_OVER
+from repro.studies.contest.search import point_text
 from repro.studies.contest.verdicts import claim_counts
 
 if TYPE_CHECKING:
@@ -34,6 +35,15 @@ def interval_text(row: Mapping[str, Any], col: str) -> str:
     return f"{v:.2f} [{lo:.2f}-{hi:.2f}]"
 
 
+def shown_point(row: Mapping[str, Any]) -> str:
+    """A table row's point for people: its values by their symbols (``K_dp=4860, K_dv=0``,
+    :func:`repro.studies.contest.search.point_text`), else its run label (the NN's calibrated
+    point, which has no values of its own)."""
+    values, label = row.get("values"), row.get("point")
+    return (point_text(values) if isinstance(values, str) else "") or (
+        label if isinstance(label, str) else "")
+
+
 def _ratio_text(row: Mapping[str, Any]) -> str:
     if not row.get("point") or not math.isfinite(row.get("vibration_ratio", math.nan)):
         return "no stable point within the budget"
@@ -42,9 +52,18 @@ def _ratio_text(row: Mapping[str, Any]) -> str:
                              ("not converged", not row.get("converged", True))) if on]
     member = f" (a {row['member']} point)" if row.get("member") else ""
     return (f"{metric_name('vibration_ratio')} {interval_text(row, 'vibration_ratio')} at "
-            f"{row['point']}{member}, {metric_name('error_ratio')} "
+            f"{shown_point(row)}{member}, {metric_name('error_ratio')} "
             f"{interval_text(row, 'error_ratio')}"
             + (f" ({', '.join(marks)})" if marks else ""))
+
+
+def budget_text(b: float, rigid_error: float) -> str:
+    """A budget in words with its value: ``budget 1.5x rigid's <dynamic error> = 1.22 mrad``
+    (``rigid_error`` in rad: rigid-body control's dynamic error in the condition)."""
+    m = metric("dynamic_error")
+    v = m.factor * b * rigid_error
+    text = f"{v:.2f}" if math.isfinite(v) else "nan"
+    return f"budget {b:g}x rigid's {m.name} = {text} {m.shown}"
 
 
 def carry_over_lines(transfer: pd.DataFrame) -> list[str]:
@@ -73,20 +92,22 @@ def summary_lines(readings: pd.DataFrame, transfer: pd.DataFrame,
              "each: the median over the held-out realisations [its 90 % interval]"]
     for (cond, b), grp in readings.groupby(["condition", "budget"], sort=False):
         r0 = grp.iloc[0]
-        lines.append(f"[{cond}] budget {b:g}x rigid's {metric_name('dynamic_error')} (rigid: "
+        lines.append(f"[{cond}] {budget_text(b, r0.rigid_error_rad)} (rigid: "
                      f"{value_text('dynamic_error', r0.rigid_error_rad, 2)}; "
                      f"{value_text('residual_vibration', r0.rigid_vibration_m)}):")
         for row in grp.to_dict("records"):
             lines.append(f"  {row['damper']:<16} {_ratio_text(row)}")
             if row.get("beats_bound"):
                 lines.append(f"  {'':<16} flagged: {row['beats_bound']}")
-    if transfer is not None and not transfer.empty:
+    moved = (transfer[transfer.tuned_in != transfer.run_in] if transfer is not None
+             and not transfer.empty else pd.DataFrame())
+    if not moved.empty:  # one condition: nothing moved, no header
         lines.append(f"transfer ({metric_name('vibration_ratio')} in the condition run, the "
                      f"damper's own reading there in brackets; * = outside the budget there):")
-        for row in transfer[transfer.tuned_in != transfer.run_in].to_dict("records"):
+        for row in moved.to_dict("records"):
             mark = "" if row["within_budget"] else " *"
             lines.append(f"  {row['damper']} @ {row['budget']:g}x tuned in {row['tuned_in']} "
-                         f"({row['point']}), run in {row['run_in']}: "
+                         f"({shown_point(row)}), run in {row['run_in']}: "
                          f"{row['vibration_ratio']:.2f}{mark} [{row['own_vibration_ratio']:.2f}]")
     lines += carry_over_lines(transfer)
     lines += motion_lines(motions if motions is not None else pd.DataFrame())
