@@ -292,21 +292,31 @@ def open_executor(jobs: int, address: str | None) -> Iterator[Executor]:
     executor.close()
 
 
-class StudyProgress:
-    """Progress of a study on stderr: counts, failures, rate and ETA. On a terminal one line
-    is rewritten in place; in a log a line is printed at most every ``interval`` s."""
+#: s between two progress lines of a study in a log: with the runner's calls at least every
+#: :data:`repro.runs.executors.PHASE_EVERY` s (0.25) while it reads stored runs, a line comes
+#: at least every 2 s of work.
+PROGRESS_INTERVAL = 1.5
 
-    def __init__(self, label: str, interval: float = 5.0) -> None:
+
+class StudyProgress:
+    """Progress of a study on stderr: counts, failures, rate and ETA, or the phase before the
+    computing (looking up and reading stored runs). On a terminal one line is rewritten in
+    place; in a log a line is printed at most every ``interval`` s."""
+
+    def __init__(self, label: str, interval: float = PROGRESS_INTERVAL,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.label = label
         self.interval = interval
+        self.clock = clock  # s (a test's fake clock)
         self.tty = sys.stderr.isatty()
         self._last = 0.0
         self._shown = False
 
     def __call__(self, state: ProgressState) -> None:
-        now = time.monotonic()
-        final = state.done >= state.total
-        if not (self.tty or final or now - self._last >= self.interval or state.done == 0):
+        now = self.clock()
+        final = not state.phase and state.done >= state.total  # a phase is never the end
+        if not (self.tty or final or now - self._last >= self.interval
+                or (state.done == 0 and not state.phase)):
             return
         self._last = now
         line = f"{self.label}: {state.format()}"

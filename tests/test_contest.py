@@ -186,7 +186,7 @@ def tiny_registry(monkeypatch):
     monkeypatch.setitem(registry.DAMPERS, "sof", sof_kind)
 
 
-def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
+def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry, monkeypatch):
     from repro.figures.contest import draw_contest
     from repro.report import contest_section, contest_verdict
     from repro.runs.store import RunStore
@@ -301,9 +301,19 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert "### Shaping the motion" in text and "| short T1 | ZV |" in text
     verdict = contest_verdict(tmp_path / "data")
     assert verdict.startswith("**In plain words.**")
-    # a second contest reads the stored runs: nothing computed
-    again = ct.run_contest(spec, store)
+    # a second contest reads the stored runs: nothing computed; all the while it says where
+    # it is (issue 34 item 7; a fake clock 1 s on at each reading: every tick is due)
+    from repro.runs import executors
+
+    clock = iter(range(10**9))
+    monkeypatch.setattr(executors, "_clock", lambda: float(next(clock)))
+    states = []
+    again = ct.run_contest(spec, store, progress=states.append)
     assert again.computed == 0
+    phases = {s.phase for s in states}
+    assert {"building run configs", "looking up stored runs", "reading the runs' numbers",
+            "reading the held-out runs' windows"} <= phases
+    assert all(s.done < s.total or not s.total for s in states if s.phase)
     pd.testing.assert_frame_equal(again.readings, result.readings)
     lines = ct.summary_lines(again.readings, again.transfer, again.claims)
     assert any("holds in" in x for x in lines)
@@ -416,6 +426,10 @@ def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_regi
     (pts,) = [v for (c, d), v in result.points.items() if d == spec.dampers[1]]
     assert len(pts) == 1 and pts[0].label == "ModalDamper"
     assert pts[0].seeds == spec.realisations
+    # shown by its class and its path from the working folder (issue 34 item 7), in the
+    # console's lines and the tables, never by the absolute path its runs are keyed by
+    shown = registry.display_name(spec.dampers[1])
+    assert shown == f"ModalDamper ({os.path.relpath(damper.resolve())})"
     r = result.readings
     assert set(r.damper) >= {"pd", shown}
     points = ct.points_table(result)
@@ -431,10 +445,6 @@ def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry
     left out; each plant's ratios are over its own unshaped rigid-body control."""
     from repro.runs.store import RunStore
 
-    # shown by its class and its path from the working folder (issue 34 item 7), in the
-    # console's lines and the tables, never by the absolute path its runs are keyed by
-    shown = registry.display_name(spec.dampers[1])
-    assert shown == f"ModalDamper ({os.path.relpath(damper.resolve())})"
     one = "[[conditions]]".join(TINY.split("[[conditions]]")[:2]) + TINY.split(
         "[[conditions]]")[-1][TINY.split("[[conditions]]")[-1].index("[[motions]]"):]
     spec = ct.load_contest_spec(_study_file(tmp_path, one), robustness_plants=2)

@@ -212,8 +212,8 @@ def test_progress_counts_and_eta():
 def test_progress_callback_sees_every_point(tmp_path):
     seen = []
     configs = _configs(kdp=(0.0, 1.0), with_bad=False)
-    run_points(configs, RunStore(tmp_path), task=_fake,
-               progress=lambda st: seen.append((st.done, st.total, st.message)))
+    run_points(configs, RunStore(tmp_path), task=_fake,  # the lookups' phase aside
+               progress=lambda st: st.phase or seen.append((st.done, st.total, st.message)))
     assert [d for d, _, _ in seen] == list(range(len(configs) + 1))
     assert all(t == len(configs) for _, t, _ in seen)
 
@@ -368,3 +368,40 @@ def test_a_side_job_runs_beside_the_points_and_hands_back_its_result_or_error(tm
         assert len(report.runs) == len(_configs(kdp=(0.0,), with_bad=False))
         with pytest.raises(LookupError, match="not stored"):
             pool.side_job(_failing_job).result(timeout=60)
+
+
+def test_a_cached_study_says_where_it_is_at_least_every_2_s(tmp_path, monkeypatch):
+    """Issue 34 item 7: a study whose runs are all stored spends its time reading them; its
+    progress line still comes at least every 2 s of that work. A fake clock: each lookup of a
+    stored run takes 0.3 s, 40 of them 12 s."""
+    import click
+
+    from repro import cli_common
+    from repro.runs import executors
+    from repro.runs.store import RunStore as Store
+
+    configs = _configs(kdp=tuple(float(k) for k in range(40)), with_bad=False)
+    store = Store(tmp_path)
+    run_points(configs, store, task=_fake)  # stored now: the next pass only reads
+    now = [0.0]
+    get = Store.get
+
+    def slow_get(self, config, chash=None):  # noqa: ANN001, ANN202
+        now[0] += 0.3
+        return get(self, config, chash)
+
+    printed = []
+    monkeypatch.setattr(Store, "get", slow_get)
+    monkeypatch.setattr(executors, "_clock", lambda: now[0])
+    monkeypatch.setattr(cli_common.click, "echo",
+                        lambda text, **kw: printed.append((now[0], click.unstyle(text))))
+    progress = cli_common.StudyProgress("study", clock=lambda: now[0])
+    progress.tty = False  # a log: throttled lines, not one rewritten in place
+    report = run_points(configs, store, task=_fake, progress=progress)
+    assert len(report.cached) == len(configs) and now[0] == pytest.approx(0.3 * len(configs))
+    times = [0.0] + [t for t, _ in printed]
+    assert max(b - a for a, b in zip(times, times[1:], strict=False)) <= 2.0, printed
+    assert now[0] - times[-1] <= 2.0
+    reading = [text for _, text in printed if "looking up stored runs" in text]
+    assert reading and reading[0].startswith("study: looking up stored runs: ")
+    assert printed[-1][1].startswith(f"study: {len(configs)}/{len(configs)} points")

@@ -624,6 +624,9 @@ class ProgressState:
     lost: int = 0
     elapsed: float = 0.0     # s since the computing started
     message: str = ""
+    #: "" while points are computed; else the work before it (e.g. "looking up stored
+    #: runs"): ``done`` of ``total`` of that work so far (:class:`PhaseTicker`)
+    phase: str = ""
 
     @property
     def computed(self) -> int:
@@ -644,7 +647,10 @@ class ProgressState:
 
     def format(self) -> str:
         """E.g. ``12/49 points (5 stored before), 1 failed, 3 unstable, 2.9 points/s,
-        ETA 0:13``."""
+        ETA 0:13``; in a phase ``looking up stored runs: 120/400 points (118 stored)``."""
+        if self.phase:  # a total of 0: not known up front
+            return (f"{self.phase}: {self.done}{f'/{self.total}' if self.total else ''} "
+                    f"points" + (f" ({self.cached} stored)" if self.cached else ""))
         parts = [f"{self.done}/{self.total} points"]
         if self.cached:
             parts[0] += f" ({self.cached} stored before)"
@@ -657,6 +663,34 @@ class ProgressState:
         eta = self.eta
         parts.append("ETA " + (format_duration(eta) if eta == eta else "?"))
         return ", ".join(parts)
+
+
+#: s between two calls of a study's progress during the work before its points are computed
+#: (looking up stored runs, reading them): often enough that the progress line, printed at
+#: most every 1.5 s (:class:`repro.cli_common.StudyProgress`), comes at least every 2 s.
+PHASE_EVERY = 0.25
+#: The clock :class:`PhaseTicker` reads (s; a test's fake clock replaces it).
+_clock = time.monotonic
+
+
+class PhaseTicker:
+    """Progress through work that is not computing points (``phase``, ``total`` items, 0 if
+    not known up front): the study's ``progress`` is called with it at most every
+    :data:`PHASE_EVERY` s, so a cached study that only reads its thousands of stored runs
+    still says where it is."""
+
+    def __init__(self, progress: Callable[[ProgressState], None] | None, phase: str,
+                 total: int) -> None:
+        self.progress, self.phase, self.total = progress, phase, total
+        self.last = _clock()
+
+    def __call__(self, done: int, cached: int = 0) -> None:
+        """``done`` items of the phase so far (``cached``: of them found stored)."""
+        if self.progress is None or _clock() - self.last < PHASE_EVERY:
+            return
+        self.last = _clock()
+        self.progress(ProgressState(total=self.total, done=done, cached=cached,
+                                    phase=self.phase))
 
 
 def format_duration(seconds: float) -> str:
@@ -714,7 +748,9 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
     todo: dict[str, list[str]] = {}
     first: dict[str, Config] = {}
     hashes: dict[str, str] = {}  # key -> config hash (computed once a point)
-    for label, config in configs.items():
+    tick = PhaseTicker(progress, "looking up stored runs", len(configs))
+    for i, (label, config) in enumerate(configs.items()):
+        tick(i, len(report.runs))
         chash = config_hash(config)
         key = run_key(chash, store.code_version)
         # a point handed ahead is claimed even if its run is stored already (stored as it

@@ -258,7 +258,7 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
     check = search.finish_check(rnd) if rnd is not None else {}
     result.check_chosen = {k: p for k, p in check.items() if p is not None}
     _hold_out(result, pts)
-    result.readings = readings_table(result)
+    result.readings = readings_table(result, progress)
     result.transfer = _transfer(result, pts)
     result.motions = run_motions(result, pts)
     result.robustness = run_robustness(result, pts)

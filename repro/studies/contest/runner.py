@@ -9,7 +9,7 @@ from typing import Any
 
 from repro.control.registry import DamperKind, damper_kind
 from repro.identify.signs import SignMatrices
-from repro.runs.executors import Executor, ProgressState, run_points
+from repro.runs.executors import Executor, PhaseTicker, ProgressState, run_points
 from repro.runs.store import RunStore, StoredRun
 from repro.studies.contest.configs import point_config
 from repro.studies.contest.points import Measure, Point, aggregate, measure
@@ -38,7 +38,9 @@ class Runner:
         report.raise_if_lost("contest")
         self.computed += len(report.computed)
         self.cached += len(report.cached)
-        for k, run in report.runs.items():
+        tick = PhaseTicker(self.progress, "reading the runs' numbers", len(report.runs))
+        for i, (k, run) in enumerate(report.runs.items()):
+            tick(i)
             self.runs[k] = run
             self.measures[k] = measure(run)
 
@@ -58,6 +60,9 @@ class Points:
         self.spec, self.signs, self.runner = spec, signs, runner
         self.cache: dict[str, dict[str, Any]] = {}
         self.kinds: dict[str, DamperKind] = {}
+        # thousands of configs at a few ms each: the study's progress hears of them
+        self.tick = PhaseTicker(runner.progress if runner is not None else None,
+                                "building run configs", 0)
 
     def kind(self, damper: str) -> DamperKind:
         if damper not in self.kinds:
@@ -75,6 +80,7 @@ class Points:
         for i in realisations:
             key = run_key(cond, label, i)
             if key not in self.cache:
+                self.tick(len(self.cache))
                 self.cache[key] = point_config(self.spec, cond, damper, values, i, self.signs,
                                                label=label)
             out[key] = self.cache[key]

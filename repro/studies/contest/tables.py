@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -19,6 +20,7 @@ from repro.studies.contest.points import Point, pareto
 from repro.studies.contest.search import point_text, search_points, values_column
 
 if TYPE_CHECKING:
+    from repro.runs.executors import ProgressState
     from repro.studies.contest.result import ContestResult
 
 POINTS_TABLE = "contest_points.csv"
@@ -142,22 +144,34 @@ def beats_bound(result: ContestResult, cond: str, damper: str, b: float) -> str:
 WINDOWS = ("motion_vibration", "post_motion_error", "endpoint_error")
 
 
-def window_ratios(p: Point | None, rigid: Point) -> dict[str, float]:
+def window_ratios(p: Point | None, rigid: Point,
+                  memo: dict[tuple[str, str], float] | None = None) -> dict[str, float]:
     """``<metric>_ratio`` of each of :data:`WINDOWS`: the median over ``p``'s realisations of
-    its metric over rigid-body control's on the same realisation (NaN if ``p`` is unstable)."""
+    its metric over rigid-body control's on the same realisation (NaN if ``p`` is unstable).
+    ``memo``: the metrics already measured, by (metric, run file), kept across calls (rigid's
+    runs are read against every damper at every budget)."""
+    memo = {} if memo is None else memo
+
+    def measured(key: str, run: Any) -> float:
+        k = (key, str(run.path))
+        if k not in memo:
+            memo[k] = measure_metric(key, run)
+        return memo[k]
+
     out = {}
     for key in WINDOWS:
         if p is None or not p.stable or p.realisations != rigid.realisations:
             out[f"{key}_ratio"] = math.nan
             continue
-        mine = [measure_metric(key, r) for r in p.runs]
-        theirs = [measure_metric(key, r) for r in rigid.runs]
+        mine = [measured(key, r) for r in p.runs]
+        theirs = [measured(key, r) for r in rigid.runs]
         out[f"{key}_ratio"] = float(np.median(paired_ratios(mine, theirs)))
     return out
 
 
 def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point | None,
-                 search: Point | None, axis: Any) -> dict[str, Any]:
+                 search: Point | None, axis: Any,
+                 memo: dict[tuple[str, str], float]) -> dict[str, Any]:
     r0 = result.rigid_holdout[cond]
     ok = p is not None and p.stable
     ie = p.interval("error_ratio") if ok else None
@@ -173,27 +187,37 @@ def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point
         "evaluations": len(search_points(damper_kind(name), axis)) if axis else 0,
         "rounds": axis.rounds if axis else 0, "converged": bool(axis.converged) if axis else True,
         "beats_bound": beats_bound(result, cond, name, b) if axis else "",
-        **window_ratios(p, r0),
+        **window_ratios(p, r0, memo),
         "residual_window_s": float(r0.runs[0].end_time - r0.runs[0].motion_time)
         if r0.runs else math.nan,
         "rigid_vibration_m": r0.vibration, "rigid_error_rad": r0.error}
 
 
-def readings_table(result: ContestResult) -> pd.DataFrame:
+def readings_table(result: ContestResult,
+                   progress: Callable[[ProgressState], None] | None = None) -> pd.DataFrame:
     """Each damper (and the NN's calibrated point) read at each budget in each condition: the
     point its search chose, its held-out median ratios with their intervals, whether it is
     within the budget (median error) and at its edge (the budget inside the error's interval),
-    the search's effort and convergence, and the bounds it beats."""
-    rows = []
-    for cond in result.spec.conditions:
-        for b in result.spec.budgets:
-            for d in result.spec.dampers:
+    the search's effort and convergence, and the bounds it beats. ``progress``: the study's,
+    told of the rows as their windows' metrics are read from the runs."""
+    from repro.runs.executors import PhaseTicker
+
+    spec = result.spec
+    per = len(spec.dampers) + 1
+    tick = PhaseTicker(progress, "reading the held-out runs' windows",
+                       len(spec.conditions) * len(spec.budgets) * per)
+    memo: dict[tuple[str, str], float] = {}
+    rows: list[dict[str, Any]] = []
+    for cond in spec.conditions:
+        for b in spec.budgets:
+            for d in spec.dampers:
+                tick(len(rows))
                 rows.append(_reading_row(result, cond.name, b, d, result.read(cond.name, d, b),
                                          result.chosen.get((cond.name, d, b)),
-                                         result.axes[(cond.name, d)]))
+                                         result.axes[(cond.name, d)], memo))
             if cond.name in result.calibrated:
                 rows.append(_reading_row(result, cond.name, b, "nn (calibrated)",
-                                         result.calibrated[cond.name], None, None))
+                                         result.calibrated[cond.name], None, None, memo))
     return pd.DataFrame(rows)
 
 
