@@ -874,7 +874,8 @@ def _sweep_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
 def _contest_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
     from repro.studies.contest import first_round_configs, load_contest_spec
 
-    return first_round_configs(load_contest_spec(), ctx.signs())
+    # built for seconds to minutes (the bounds' designs): said on the contest's progress line
+    return first_round_configs(load_contest_spec(), ctx.signs(), ctx.progress("contest"))
 
 
 def _units_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:

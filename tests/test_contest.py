@@ -320,13 +320,22 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry, monkeypatch):
     assert ct.VIBRATION_METRIC in lines[0]
 
 
-def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_registry):
+def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_registry,
+                                                            monkeypatch):
+    from repro.runs import executors
     from repro.runs.experiment import stored_signs
     from repro.runs.store import RunStore
 
     spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
     store = RunStore(tmp_path / "data")
-    configs = ct.first_round_configs(spec, stored_signs(store))
+    clock = iter(range(10**9))  # 1 s on at each reading: every tick is due
+    monkeypatch.setattr(executors, "_clock", lambda: float(next(clock)))
+    states = []
+    configs = ct.first_round_configs(spec, stored_signs(store), progress=states.append)
+    # built for seconds in repro reproduce ahead of the contest's turn: said as it goes
+    # (issue 34 item 7), each count the configs built before, none the study's end
+    assert {s.phase for s in states} == {"building run configs"}
+    assert [s.done for s in states] == list(range(len(configs)))
     # per condition: rigid on the search's and the held-out realisations, the calibrated NN
     # held out, the PD's, the NN's and the sof's point on the search's
     per = spec.realisations + spec.holdout + spec.holdout + 3 * spec.realisations

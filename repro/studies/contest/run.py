@@ -42,12 +42,14 @@ from repro.studies.contest.tables import convergence_table, readings_table
 from repro.studies.contest.verdicts import judge_claims
 
 
-def first_round_configs(spec: ContestSpec, signs: SignMatrices) -> dict[str, dict[str, Any]]:
+def first_round_configs(spec: ContestSpec, signs: SignMatrices,
+                        progress: Callable[[ProgressState], None] | None = None
+                        ) -> dict[str, dict[str, Any]]:
     """The configs of the contest's first round (every declared grid and rigid-body control on
     the search's realisations, rigid-body control and the NN's calibrated point on the
     held-out ones): what ``repro reproduce`` hands to its workers ahead of the contest's
-    turn."""
-    pts = Points(spec, signs, None)
+    turn. ``progress``: told how many are built (the bounds' designs take seconds)."""
+    pts = Points(spec, signs, None, progress)
     configs: dict[str, dict[str, Any]] = {}
     for cond in spec.conditions:
         configs.update(_reference_configs(pts, spec, cond))

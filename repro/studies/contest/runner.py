@@ -56,13 +56,16 @@ class Points:
     built once (a config takes milliseconds: parameters, trajectory check, the bounds'
     designs, and every round asks for the earlier rounds' points again)."""
 
-    def __init__(self, spec: ContestSpec, signs: SignMatrices, runner: Runner | None) -> None:
+    def __init__(self, spec: ContestSpec, signs: SignMatrices, runner: Runner | None,
+                 progress: Callable[[ProgressState], None] | None = None) -> None:
         self.spec, self.signs, self.runner = spec, signs, runner
         self.cache: dict[str, dict[str, Any]] = {}
         self.kinds: dict[str, DamperKind] = {}
-        # thousands of configs at a few ms each: the study's progress hears of them
-        self.tick = PhaseTicker(runner.progress if runner is not None else None,
-                                "building run configs", 0)
+        # thousands of configs at ms to tens of ms each (the bounds' designs): the study's
+        # progress (``progress``, else the runner's) hears of them
+        if progress is None and runner is not None:
+            progress = runner.progress
+        self.tick = PhaseTicker(progress, "building run configs", 0)
 
     def kind(self, damper: str) -> DamperKind:
         if damper not in self.kinds:
