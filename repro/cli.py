@@ -25,6 +25,8 @@ from repro.cli_common import (
     SCALE,
     SEED,
     SUBSTEPS,
+    LazyChoice,
+    LazyHelpOption,
     StudyProgress,
     data_dir_option,
     executor_options,
@@ -34,11 +36,43 @@ from repro.cli_common import (
     report_option,
 )
 from repro.cli_realtime import realtime_cmd
-from repro.control.contain import BUDGET_BASE, BUDGET_ENV, BUDGET_PER_SECOND
-from repro.control.registry import DAMPERS, damper_kind, damper_names, make_damper
-from repro.model.params import load_params
-from repro.studies.bench import CASES as BENCH_CASES
 from repro.text import format_table
+
+# Every module below the command line is imported when a command runs (or shows its own
+# help), never by ``repro --help`` (issue 34 item 7: it starts in a tenth of a second).
+
+
+def load_params(path: Path | None = None) -> Any:
+    """:func:`repro.model.params.load_params`, imported when a command runs."""
+    from repro.model.params import load_params as load
+
+    return load(path)
+
+
+def _bench_cases() -> tuple[str, ...]:
+    from repro.studies.bench import CASES
+
+    return tuple(CASES)
+
+
+def _damper_names() -> tuple[str, ...]:
+    from repro.control.registry import damper_names
+
+    return damper_names()
+
+
+def _damper_help() -> str:
+    from repro.control.registry import DAMPERS
+
+    return "u_d: " + "; ".join(f"{k.name}: {k.description}" for k in DAMPERS.values()) + "."
+
+
+def _budget_help() -> str:
+    from repro.control.contain import BUDGET_BASE, BUDGET_ENV, BUDGET_PER_SECOND
+
+    return ("s of its own time a user's damper may take in each run (default "
+            f"{BUDGET_BASE:g} s + {BUDGET_PER_SECOND:g} x the run's simulated s; also "
+            f"${BUDGET_ENV}); a damper over it is killed and its run stored failed.")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -84,7 +118,7 @@ def params_cmd(file: Path | None, as_json: bool) -> None:
               help="Timed runs (with --sweep: timed rounds); the median is reported.")
 @click.option("--substeps", type=SUBSTEPS,
               help="Integrator steps per 64 Hz sample (default: the parameter file's).")
-@click.option("--damper", "-d", "dampers", multiple=True, type=click.Choice(tuple(BENCH_CASES)),
+@click.option("--damper", "-d", "dampers", multiple=True, type=LazyChoice(_bench_cases),
               help="Loops to time (repeat; default all): rigid (computed torque alone) and "
               "each damper with the rope sensors in the loop.")
 @click.option("--sweep", is_flag=True, help="Instead: the contest's throughput, runs per "
@@ -138,7 +172,7 @@ def bench_cmd(param_file: Path | None, runs: int, substeps: int | None,
         return
 
     p = load_params(param_file)
-    cases = [c for c in BENCH_CASES if not dampers or c in dampers]
+    cases = [c for c in _bench_cases() if not dampers or c in dampers]
     click.echo(f"bench: {p.bench.duration:g} s simulated per run, {runs} runs per loop",
                err=True)
     targets = {"rigid": 300, "nn": 250}
@@ -373,9 +407,8 @@ def calibrate_nn_cmd(param_file: Path | None, jobs: int) -> None:
 @main.command("simulate")
 @click.option("--params", "param_file", type=click.Path(dir_okay=False, path_type=Path),
               help="Parameter file (default experiments/base.toml).")
-@click.option("--damper", type=click.Choice(damper_names()), default="none",
-              show_default=True, help="u_d: " + "; ".join(
-                  f"{k.name}: {k.description}" for k in DAMPERS.values()) + ".")
+@click.option("--damper", type=LazyChoice(_damper_names), default="none",
+              show_default=True, cls=LazyHelpOption, help_text=_damper_help)
 @click.option("--kdp", type=GAIN, help="K_dp of eq. 13, with --damper pd (default: the "
               "parameter file's).")
 @click.option("--kdv", type=GAIN, help="K_dv of eq. 13, with --damper pd (default: the "
@@ -394,6 +427,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
     from repro.analysis.metric_registry import label as metric_label
     from repro.analysis.metric_registry import name as metric_name
     from repro.analysis.metrics import rms_about_mean
+    from repro.control.registry import damper_kind, make_damper
     from repro.identify.signs import sign_matrix
     from repro.loop.simulate import simulate
     from repro.loop.trajectories import bench_motion, make_trajectory
@@ -449,11 +483,7 @@ def simulate_cmd(param_file: Path | None, damper: str, kdp: float | None, kdv: f
 @click.argument("experiments", nargs=-1, required=True)
 @executor_options
 @click.option("--damper-budget", type=click.FloatRange(min=0.0, min_open=True, max=1e6),
-              metavar="S",
-              help="s of its own time a user's damper may take in each run (default "
-                   f"{BUDGET_BASE:g} s + {BUDGET_PER_SECOND:g} x the run's simulated s; "
-                   f"also ${BUDGET_ENV}); a damper over it is killed and its run stored "
-                   "failed.")
+              metavar="S", cls=LazyHelpOption, help_text=_budget_help)
 @friendly_errors
 def run_cmd(experiments: tuple[str, ...], data_dir: Path, fig_dir: Path, force: bool,
             retry_failed: bool, jobs: int, address: str | None,

@@ -17,7 +17,6 @@ from typing import Any
 import click
 
 from repro.cli_common import data_dir_option, fig_dir_option, friendly_errors
-from repro.model.params import ParamsError
 
 #: Most runs drawn side by side (each takes a 560 px column).
 MAX_RUNS = 4
@@ -30,6 +29,7 @@ def _stored_file(path: Path, name: str) -> Any:
     """The run in ``path``, its columns read and verified against their checksums; a file named
     by a run key (``<20 hex>.parquet``, as the store names them) must hold that key's run
     (:func:`repro.runs.store.check_key`)."""
+    from repro.model.params import ParamsError
     from repro.runs.store import StoredRun, StoreError, check_key, read_metadata
 
     try:
@@ -50,6 +50,7 @@ def resolve_run(name: str, store: Any) -> Any:
 
     Unknown names raise :class:`ParamsError`; a known experiment run that is not stored raises
     ``LookupError`` saying which ``repro run`` computes it."""
+    from repro.model.params import ParamsError
 
     path = Path(name)
     if name.endswith(".parquet") or (path.suffix and path.is_file()):
@@ -133,6 +134,7 @@ def animate_cmd(runs: tuple[str, ...], out: Path | None, fmt: str | None, fps: f
     .parquet run file, or EXPERIMENT:LABEL (run the experiment first: repro run fig8)."""
     from repro.analysis.scene import DEFAULT_SENSORS
     from repro.figures.animate import DEFAULT_FPS, DEFAULT_MAGNIFICATION, render_animation
+    from repro.model.params import ParamsError
     from repro.runs.store import RunStore
 
     if len(runs) > MAX_RUNS:

@@ -7,20 +7,13 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import click
 
-from repro.model.params import (
-    MAX_DURATION,
-    MAX_PLACEMENT_SAMPLES,
-    MAX_SEED,
-    MAX_SUBSTEPS,
-    ParamsError,
-)
 from repro.places import DEFAULT_DATA_DIR, figures_dir_for, report_for
 
 if TYPE_CHECKING:  # the runner (pyarrow, the simulator) is imported when a command runs
@@ -49,6 +42,8 @@ def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Call
     def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(func)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
+            from repro.model.params import ParamsError  # with the command, not at --help
+
             with warnings.catch_warnings():
                 warnings.showwarning = _one_line_warning
                 try:
@@ -79,8 +74,47 @@ friendly_errors = one_line_errors()
 # Option types: click's float accepts "nan" and "inf", and its ranges let NaN through
 
 
-class FiniteFloatRange(click.FloatRange):
-    """:class:`click.FloatRange` that also rejects NaN and infinities."""
+def params_limit(name: str) -> Callable[[], Any]:
+    """A bound of :mod:`repro.model.params` (``MAX_SEED`` ...), read when first needed: the
+    option types are built when ``repro`` starts, and that module's numpy costs 0.15 s of
+    CPU that ``repro --help`` need not spend."""
+
+    def read() -> Any:
+        from repro.model import params
+
+        return getattr(params, name)
+
+    return read
+
+
+class LazyBounds:
+    """A click range whose ``min`` and ``max`` may be callables (:func:`params_limit`),
+    called on first use."""
+
+    @property
+    def min(self) -> Any:
+        return self._min() if callable(self._min) else self._min
+
+    @min.setter
+    def min(self, value: Any) -> None:
+        self._min = value
+
+    @property
+    def max(self) -> Any:
+        return self._max() if callable(self._max) else self._max
+
+    @max.setter
+    def max(self, value: Any) -> None:
+        self._max = value
+
+
+class IntRange(LazyBounds, click.IntRange):
+    """:class:`click.IntRange` with bounds read when first needed (:class:`LazyBounds`)."""
+
+
+class FiniteFloatRange(LazyBounds, click.FloatRange):
+    """:class:`click.FloatRange` that also rejects NaN and infinities (bounds as
+    :class:`LazyBounds`)."""
 
     name = "finite float range"
 
@@ -114,7 +148,7 @@ class Duration(FiniteFloatRange):
     name = "duration"
 
     def __init__(self) -> None:
-        super().__init__(min=0.0, min_open=True, max=MAX_DURATION)
+        super().__init__(min=0.0, min_open=True, max=params_limit("MAX_DURATION"))
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> Any:
@@ -148,6 +182,46 @@ class FigureNumber(click.ParamType):
         return n
 
 
+class LazyChoice(click.Choice):
+    """:class:`click.Choice` whose choices come from ``load()`` when first needed (the
+    damper registry, the bench's cases: modules ``repro --help`` need not import)."""
+
+    def __init__(self, load: Callable[[], Iterable[str]], case_sensitive: bool = True) -> None:
+        self._load: Callable[[], Iterable[str]] | None = load
+        self._loaded: tuple[str, ...] | None = None
+        super().__init__((), case_sensitive)
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        if self._loaded is None and self._load is not None:
+            self._loaded = tuple(self._load())
+        return self._loaded or ()
+
+    @choices.setter
+    def choices(self, value: Iterable[str]) -> None:
+        if getattr(self, "_load", None) is None:
+            self._loaded = tuple(value)
+
+
+class LazyHelpOption(click.Option):
+    """An option whose help text ``help_text()`` makes when help is shown (it names numbers
+    of modules ``repro --help`` need not import): ``click.option(..., cls=LazyHelpOption,
+    help_text=lambda: ...)``."""
+
+    def __init__(self, *args: Any, help_text: Callable[[], str], **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._help_text = help_text
+
+    @property
+    def help(self) -> str | None:
+        make = getattr(self, "_help_text", None)
+        return make() if make is not None else self._help
+
+    @help.setter
+    def help(self, value: str | None) -> None:
+        self._help = value
+
+
 #: The figures drawn from stored runs (Figs. 7-10): ``fig8`` or ``8``.
 FIGURE = FigureNumber()
 #: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
@@ -160,7 +234,7 @@ RANGE_GAIN = FiniteFloatRange(min=MIN_RANGE_GAIN, max=MAX_GAIN)
 #: library bounds the result physically (the torque limits).
 SCALE = FiniteFloatRange(min=0.0, min_open=True)
 #: A random seed: numpy's seed range 0 .. 2**32 - 1 (repro.model.params.MAX_SEED).
-SEED = click.IntRange(min=0, max=MAX_SEED)
+SEED = IntRange(min=0, max=params_limit("MAX_SEED"))
 #: Worker processes: more than any one machine's cores (each worker holds ~130 MB); a Dask
 #: cluster (--address) is the way to go wider.
 JOBS = click.IntRange(min=1, max=256)
@@ -171,9 +245,9 @@ PER_DECADE = click.IntRange(min=1, max=20)
 #: and the size a Dask cluster is for (the README's example has 500).
 MC_SAMPLES = click.IntRange(min=1, max=10_000)
 #: Samples per layout of the placement Monte Carlo (repro.model.params.MAX_PLACEMENT_SAMPLES).
-PLACEMENT_SAMPLES = click.IntRange(min=1, max=MAX_PLACEMENT_SAMPLES)
+PLACEMENT_SAMPLES = IntRange(min=1, max=params_limit("MAX_PLACEMENT_SAMPLES"))
 #: Integrator steps per sample (repro.model.params.MAX_SUBSTEPS).
-SUBSTEPS = click.IntRange(min=1, max=MAX_SUBSTEPS)
+SUBSTEPS = IntRange(min=1, max=params_limit("MAX_SUBSTEPS"))
 #: Timed repeats of a benchmark: the median of 100 is plenty; more is minutes of waiting.
 REPEATS = click.IntRange(min=1, max=100)
 

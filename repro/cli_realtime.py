@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any
 import click
 
 from repro.cli_common import DURATION, data_dir_option, friendly_errors
-from repro.model.params import ParamsError
 from repro.text import format_table
 
 if TYPE_CHECKING:
@@ -172,6 +171,7 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                  data_dir: Path) -> None:
     """The command's help is :func:`_help` (its numbers come from repro.loop.realtime)."""
     from repro.loop.realtime import TRANSPORT, ControllerLost, RealtimeSettings
+    from repro.model.params import ParamsError
     from repro.runs.realtime import (
         RealtimeRunFailed,
         resolve_run_name,

@@ -18,12 +18,12 @@ ROOT = Path(__file__).resolve().parents[1]
 HEAVY = ("numba", "pinocchio", "exudyn", "pandas", "matplotlib", "scipy", "pyarrow", "control")
 
 
-def _loaded_after(code: str) -> list[str]:
-    """The :data:`HEAVY` top-level packages in ``sys.modules`` after ``code`` runs in a fresh
+def _loaded_after(code: str, heavy: tuple[str, ...] = HEAVY) -> list[str]:
+    """The ``heavy`` top-level packages in ``sys.modules`` after ``code`` runs in a fresh
     interpreter with this tree first on the path."""
     script = textwrap.dedent(code) + textwrap.dedent(f"""
         import json, sys
-        print(json.dumps(sorted({{m.split(".")[0] for m in sys.modules}} & {set(HEAVY)!r})))
+        print(json.dumps(sorted({{m.split(".")[0] for m in sys.modules}} & {set(heavy)!r})))
         """)
     out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, capture_output=True,
                          text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
@@ -33,6 +33,22 @@ def _loaded_after(code: str) -> list[str]:
 
 def test_importing_the_cli_loads_no_heavy_library():
     assert _loaded_after("import repro.cli") == []
+
+
+def test_repro_help_loads_not_even_numpy():
+    """``repro --help`` lists the commands: no module of the model, not even numpy (0.15 s of
+    CPU of its own); a command's own --help may read the parameters' limits (numpy)."""
+    loaded = _loaded_after("""
+        import contextlib, io
+        from repro.cli import main
+
+        with contextlib.redirect_stdout(io.StringIO()):
+            try:
+                main(["--help"], prog_name="repro")
+            except SystemExit as e:
+                assert e.code == 0
+        """, heavy=(*HEAVY, "numpy"))
+    assert loaded == []
 
 
 def test_every_help_and_a_usage_error_load_no_heavy_library():
