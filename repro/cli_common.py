@@ -7,22 +7,17 @@ import math
 import sys
 import time
 import warnings
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
 
-from repro.model.params import (
-    MAX_DURATION,
-    MAX_PLACEMENT_SAMPLES,
-    MAX_SEED,
-    MAX_SUBSTEPS,
-    ParamsError,
-)
 from repro.places import DEFAULT_DATA_DIR, figures_dir_for, report_for
-from repro.runs.executors import Executor, ProgressState, default_jobs, make_executor, warn_notes
+
+if TYPE_CHECKING:  # the runner (pyarrow, the simulator) is imported when a command runs
+    from repro.runs.executors import Executor, ProgressState
 
 
 def _one_line_warning(message: Warning | str, category: type[Warning], filename: str,
@@ -47,6 +42,8 @@ def one_line_errors(lookup_exit: int = 2) -> Callable[[Callable[..., Any]], Call
     def decorate(func: Callable[..., Any]) -> Callable[..., Any]:
         @functools.wraps(func)
         def wrapper(*args: Any, **kwargs: Any) -> Any:
+            from repro.model.params import ParamsError  # with the command, not at --help
+
             with warnings.catch_warnings():
                 warnings.showwarning = _one_line_warning
                 try:
@@ -77,8 +74,47 @@ friendly_errors = one_line_errors()
 # Option types: click's float accepts "nan" and "inf", and its ranges let NaN through
 
 
-class FiniteFloatRange(click.FloatRange):
-    """:class:`click.FloatRange` that also rejects NaN and infinities."""
+def params_limit(name: str) -> Callable[[], Any]:
+    """A bound of :mod:`repro.model.params` (``MAX_SEED`` ...), read when first needed: the
+    option types are built when ``repro`` starts, and that module's numpy costs 0.15 s of
+    CPU that ``repro --help`` need not spend."""
+
+    def read() -> Any:
+        from repro.model import params
+
+        return getattr(params, name)
+
+    return read
+
+
+class LazyBounds:
+    """A click range whose ``min`` and ``max`` may be callables (:func:`params_limit`),
+    called on first use."""
+
+    @property
+    def min(self) -> Any:
+        return self._min() if callable(self._min) else self._min
+
+    @min.setter
+    def min(self, value: Any) -> None:
+        self._min = value
+
+    @property
+    def max(self) -> Any:
+        return self._max() if callable(self._max) else self._max
+
+    @max.setter
+    def max(self, value: Any) -> None:
+        self._max = value
+
+
+class IntRange(LazyBounds, click.IntRange):
+    """:class:`click.IntRange` with bounds read when first needed (:class:`LazyBounds`)."""
+
+
+class FiniteFloatRange(LazyBounds, click.FloatRange):
+    """:class:`click.FloatRange` that also rejects NaN and infinities (bounds as
+    :class:`LazyBounds`)."""
 
     name = "finite float range"
 
@@ -112,7 +148,7 @@ class Duration(FiniteFloatRange):
     name = "duration"
 
     def __init__(self) -> None:
-        super().__init__(min=0.0, min_open=True, max=MAX_DURATION)
+        super().__init__(min=0.0, min_open=True, max=params_limit("MAX_DURATION"))
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> Any:
@@ -123,6 +159,71 @@ class Duration(FiniteFloatRange):
         return rv
 
 
+class FigureNumber(click.ParamType):
+    """One of the paper's figures drawn from runs, as every command names it (``fig8``) or by
+    its number alone (``8``): the number, ``low`` .. ``high``."""
+
+    name = "figure"
+
+    def __init__(self, low: int = 7, high: int = 10) -> None:
+        self.low, self.high = low, high
+
+    def convert(self, value: Any, param: click.Parameter | None,
+                ctx: click.Context | None) -> int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            n = value
+        else:
+            text = str(value).strip().lower()
+            digits = text[3:] if text.startswith("fig") else text
+            n = int(digits) if digits.isdigit() else -1
+        if not self.low <= n <= self.high:
+            self.fail(f"{value!r} is not one of fig{self.low} .. fig{self.high} (or "
+                      f"{self.low} .. {self.high}).", param, ctx)
+        return n
+
+
+class LazyChoice(click.Choice):
+    """:class:`click.Choice` whose choices come from ``load()`` when first needed (the
+    damper registry, the bench's cases: modules ``repro --help`` need not import)."""
+
+    def __init__(self, load: Callable[[], Iterable[str]], case_sensitive: bool = True) -> None:
+        self._load: Callable[[], Iterable[str]] | None = load
+        self._loaded: tuple[str, ...] | None = None
+        super().__init__((), case_sensitive)
+
+    @property
+    def choices(self) -> tuple[str, ...]:
+        if self._loaded is None and self._load is not None:
+            self._loaded = tuple(self._load())
+        return self._loaded or ()
+
+    @choices.setter
+    def choices(self, value: Iterable[str]) -> None:
+        if getattr(self, "_load", None) is None:
+            self._loaded = tuple(value)
+
+
+class LazyHelpOption(click.Option):
+    """An option whose help text ``help_text()`` makes when help is shown (it names numbers
+    of modules ``repro --help`` need not import): ``click.option(..., cls=LazyHelpOption,
+    help_text=lambda: ...)``."""
+
+    def __init__(self, *args: Any, help_text: Callable[[], str], **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._help_text = help_text
+
+    @property
+    def help(self) -> str | None:
+        make = getattr(self, "_help_text", None)
+        return make() if make is not None else self._help
+
+    @help.setter
+    def help(self, value: str | None) -> None:
+        self._help = value
+
+
+#: The figures drawn from stored runs (Figs. 7-10): ``fig8`` or ``8``.
+FIGURE = FigureNumber()
 #: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
 DURATION = Duration()
 #: A damper gain (eq. 13), 0 .. MAX_GAIN.
@@ -133,7 +234,7 @@ RANGE_GAIN = FiniteFloatRange(min=MIN_RANGE_GAIN, max=MAX_GAIN)
 #: library bounds the result physically (the torque limits).
 SCALE = FiniteFloatRange(min=0.0, min_open=True)
 #: A random seed: numpy's seed range 0 .. 2**32 - 1 (repro.model.params.MAX_SEED).
-SEED = click.IntRange(min=0, max=MAX_SEED)
+SEED = IntRange(min=0, max=params_limit("MAX_SEED"))
 #: Worker processes: more than any one machine's cores (each worker holds ~130 MB); a Dask
 #: cluster (--address) is the way to go wider.
 JOBS = click.IntRange(min=1, max=256)
@@ -144,9 +245,9 @@ PER_DECADE = click.IntRange(min=1, max=20)
 #: and the size a Dask cluster is for (the README's example has 500).
 MC_SAMPLES = click.IntRange(min=1, max=10_000)
 #: Samples per layout of the placement Monte Carlo (repro.model.params.MAX_PLACEMENT_SAMPLES).
-PLACEMENT_SAMPLES = click.IntRange(min=1, max=MAX_PLACEMENT_SAMPLES)
+PLACEMENT_SAMPLES = IntRange(min=1, max=params_limit("MAX_PLACEMENT_SAMPLES"))
 #: Integrator steps per sample (repro.model.params.MAX_SUBSTEPS).
-SUBSTEPS = click.IntRange(min=1, max=MAX_SUBSTEPS)
+SUBSTEPS = IntRange(min=1, max=params_limit("MAX_SUBSTEPS"))
 #: Timed repeats of a benchmark: the median of 100 is plenty; more is minutes of waiting.
 REPEATS = click.IntRange(min=1, max=100)
 
@@ -218,6 +319,14 @@ def fig_dir_option(help_text: str = "Where figures go.", *,
                         help=help_text)
 
 
+def default_jobs() -> int:
+    """``--jobs``' default: :func:`repro.runs.executors.default_jobs` (imported when it is
+    needed, so that ``--help`` never loads the runner)."""
+    from repro.runs.executors import default_jobs as cpus
+
+    return cpus()
+
+
 def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
     func = click.option("--address", metavar="URL",
                         help="Dask scheduler (tcp://HOST:PORT), or 'local' for a LocalCluster "
@@ -237,6 +346,8 @@ def executor_options(func: Callable[..., Any]) -> Callable[..., Any]:
 
 @contextmanager
 def open_executor(jobs: int, address: str | None) -> Iterator[Executor]:
+    from repro.runs.executors import make_executor, warn_notes
+
     try:
         executor = make_executor(jobs, address)
     except RuntimeError as e:  # the dask extra is missing
@@ -255,21 +366,31 @@ def open_executor(jobs: int, address: str | None) -> Iterator[Executor]:
     executor.close()
 
 
-class StudyProgress:
-    """Progress of a study on stderr: counts, failures, rate and ETA. On a terminal one line
-    is rewritten in place; in a log a line is printed at most every ``interval`` s."""
+#: s between two progress lines of a study in a log: with the runner's calls at least every
+#: :data:`repro.runs.executors.PHASE_EVERY` s (0.25) while it reads stored runs, a line comes
+#: at least every 2 s of work.
+PROGRESS_INTERVAL = 1.5
 
-    def __init__(self, label: str, interval: float = 5.0) -> None:
+
+class StudyProgress:
+    """Progress of a study on stderr: counts, failures, rate and ETA, or the phase before the
+    computing (looking up and reading stored runs). On a terminal one line is rewritten in
+    place; in a log a line is printed at most every ``interval`` s."""
+
+    def __init__(self, label: str, interval: float = PROGRESS_INTERVAL,
+                 clock: Callable[[], float] = time.monotonic) -> None:
         self.label = label
         self.interval = interval
+        self.clock = clock  # s (a test's fake clock)
         self.tty = sys.stderr.isatty()
         self._last = 0.0
         self._shown = False
 
     def __call__(self, state: ProgressState) -> None:
-        now = time.monotonic()
-        final = state.done >= state.total
-        if not (self.tty or final or now - self._last >= self.interval or state.done == 0):
+        now = self.clock()
+        final = not state.phase and state.done >= state.total  # a phase is never the end
+        if not (self.tty or final or now - self._last >= self.interval
+                or (state.done == 0 and not state.phase)):
             return
         self._last = now
         line = f"{self.label}: {state.format()}"

@@ -14,14 +14,15 @@ import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import click
-import numpy as np
 
 from repro.cli_common import DURATION, data_dir_option, friendly_errors
-from repro.model.params import ParamsError
 from repro.text import format_table
+
+if TYPE_CHECKING:
+    import numpy as np
 
 #: Terminal status lines per second with --live and no display.
 STATUS_RATE = 4.0
@@ -116,7 +117,7 @@ def _beside_batch(config: dict[str, Any], stored: Any, store: Any, label: str
 
 
 def _help() -> str:
-    from repro.loop.realtime import (
+    from repro.loop.realtime_limits import (
         ALIVE_SILENCE_LIMIT,
         DEADLINE_FRACTION,
         DEGRADED_MISS_SHARE,
@@ -170,6 +171,7 @@ def realtime_cmd(run: str, duration: float | None, live: bool, safe_torque: str,
                  data_dir: Path) -> None:
     """The command's help is :func:`_help` (its numbers come from repro.loop.realtime)."""
     from repro.loop.realtime import TRANSPORT, ControllerLost, RealtimeSettings
+    from repro.model.params import ParamsError
     from repro.runs.realtime import (
         RealtimeRunFailed,
         resolve_run_name,

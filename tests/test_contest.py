@@ -186,7 +186,7 @@ def tiny_registry(monkeypatch):
     monkeypatch.setitem(registry.DAMPERS, "sof", sof_kind)
 
 
-def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
+def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry, monkeypatch):
     from repro.figures.contest import draw_contest
     from repro.report import contest_section, contest_verdict
     from repro.runs.store import RunStore
@@ -301,22 +301,41 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry):
     assert "### Shaping the motion" in text and "| short T1 | ZV |" in text
     verdict = contest_verdict(tmp_path / "data")
     assert verdict.startswith("**In plain words.**")
-    # a second contest reads the stored runs: nothing computed
-    again = ct.run_contest(spec, store)
+    # a second contest reads the stored runs: nothing computed; all the while it says where
+    # it is (issue 34 item 7; a fake clock 1 s on at each reading: every tick is due)
+    from repro.runs import executors
+
+    clock = iter(range(10**9))
+    monkeypatch.setattr(executors, "_clock", lambda: float(next(clock)))
+    states = []
+    again = ct.run_contest(spec, store, progress=states.append)
     assert again.computed == 0
+    phases = {s.phase for s in states}
+    assert {"building run configs", "looking up stored runs", "reading the runs' numbers",
+            "reading the held-out runs' windows"} <= phases
+    assert all(s.done < s.total or not s.total for s in states if s.phase)
     pd.testing.assert_frame_equal(again.readings, result.readings)
     lines = ct.summary_lines(again.readings, again.transfer, again.claims)
     assert any("holds in" in x for x in lines)
     assert ct.VIBRATION_METRIC in lines[0]
 
 
-def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_registry):
+def test_the_first_round_is_what_the_contest_asks_for_first(tmp_path, tiny_registry,
+                                                            monkeypatch):
+    from repro.runs import executors
     from repro.runs.experiment import stored_signs
     from repro.runs.store import RunStore
 
     spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
     store = RunStore(tmp_path / "data")
-    configs = ct.first_round_configs(spec, stored_signs(store))
+    clock = iter(range(10**9))  # 1 s on at each reading: every tick is due
+    monkeypatch.setattr(executors, "_clock", lambda: float(next(clock)))
+    states = []
+    configs = ct.first_round_configs(spec, stored_signs(store), progress=states.append)
+    # built for seconds in repro reproduce ahead of the contest's turn: said as it goes
+    # (issue 34 item 7), each count the configs built before, none the study's end
+    assert {s.phase for s in states} == {"building run configs"}
+    assert [s.done for s in states] == list(range(len(configs)))
     # per condition: rigid on the search's and the held-out realisations, the calibrated NN
     # held out, the PD's, the NN's and the sof's point on the search's
     per = spec.realisations + spec.holdout + spec.holdout + 3 * spec.realisations
@@ -416,8 +435,17 @@ def test_a_users_damper_runs_in_the_contest_at_its_one_point(tmp_path, tiny_regi
     (pts,) = [v for (c, d), v in result.points.items() if d == spec.dampers[1]]
     assert len(pts) == 1 and pts[0].label == "ModalDamper"
     assert pts[0].seeds == spec.realisations
+    # shown by its class and its path from the working folder (issue 34 item 7), in the
+    # console's lines and the tables, never by the absolute path its runs are keyed by
+    shown = registry.display_name(spec.dampers[1])
+    assert shown == f"ModalDamper ({os.path.relpath(damper.resolve())})"
     r = result.readings
-    assert set(r.damper) >= {"pd", spec.dampers[1]}
+    assert set(r.damper) >= {"pd", shown}
+    points = ct.points_table(result)
+    assert shown in set(points.damper) and str(damper.resolve()) not in points.to_csv()
+    lines = ct.summary_lines(result.readings, result.transfer, result.claims)
+    assert any(x.startswith(f"  {shown}") for x in lines)
+    assert not any(str(damper.resolve()) in x for x in lines)
 
 
 def test_robustness_runs_the_motions_on_perturbed_plants(tmp_path, tiny_registry):

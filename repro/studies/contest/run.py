@@ -12,7 +12,7 @@ from typing import Any
 
 import pandas as pd
 
-from repro.control.registry import DamperKind, damper_kind
+from repro.control.registry import DamperKind, damper_kind, display_name
 from repro.identify.signs import SignMatrices
 from repro.runs.executors import Executor, ProgressState
 from repro.runs.experiment import stored_signs
@@ -35,18 +35,21 @@ from repro.studies.contest.search import (
     search_points,
     settled,
     step_decades,
+    values_column,
 )
 from repro.studies.contest.spec import Condition, ContestSpec, load_contest_spec
 from repro.studies.contest.tables import convergence_table, readings_table
 from repro.studies.contest.verdicts import judge_claims
 
 
-def first_round_configs(spec: ContestSpec, signs: SignMatrices) -> dict[str, dict[str, Any]]:
+def first_round_configs(spec: ContestSpec, signs: SignMatrices,
+                        progress: Callable[[ProgressState], None] | None = None
+                        ) -> dict[str, dict[str, Any]]:
     """The configs of the contest's first round (every declared grid and rigid-body control on
     the search's realisations, rigid-body control and the NN's calibrated point on the
     held-out ones): what ``repro reproduce`` hands to its workers ahead of the contest's
-    turn."""
-    pts = Points(spec, signs, None)
+    turn. ``progress``: told how many are built (the bounds' designs take seconds)."""
+    pts = Points(spec, signs, None, progress)
     configs: dict[str, dict[str, Any]] = {}
     for cond in spec.conditions:
         configs.update(_reference_configs(pts, spec, cond))
@@ -257,7 +260,7 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
     check = search.finish_check(rnd) if rnd is not None else {}
     result.check_chosen = {k: p for k, p in check.items() if p is not None}
     _hold_out(result, pts)
-    result.readings = readings_table(result)
+    result.readings = readings_table(result, progress)
     result.transfer = _transfer(result, pts)
     result.motions = run_motions(result, pts)
     result.robustness = run_robustness(result, pts)
@@ -333,8 +336,9 @@ def _transfer(result: ContestResult, pts: Points) -> pd.DataFrame:
             iv, ie = q.interval("vibration_ratio"), q.interval("error_ratio")
             within = bool(q.stable and q.error_ratio <= b)
             rows.append({
-                "damper": d, "budget": b, "tuned_in": src, "run_in": dst.name,
-                "point": p.label, "realisations": q.seeds, "stable_seeds": q.stable_seeds,
+                "damper": display_name(d), "budget": b, "tuned_in": src, "run_in": dst.name,
+                "point": p.label, "values": values_column(p.values), "realisations": q.seeds,
+                "stable_seeds": q.stable_seeds,
                 "vibration_ratio": q.vibration_ratio, "vibration_ratio_lo": iv.lo,
                 "vibration_ratio_hi": iv.hi, "error_ratio": q.error_ratio,
                 "error_ratio_lo": ie.lo, "error_ratio_hi": ie.hi, "within_budget": within,

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -13,12 +14,13 @@ import pandas as pd
 
 from repro.analysis.intervals import median_interval, paired_ratios
 from repro.analysis.metric_registry import measure as measure_metric
-from repro.control.registry import damper_kind
+from repro.control.registry import damper_kind, display_name
 from repro.fileio import atomic_write_text
 from repro.studies.contest.points import Point, pareto
-from repro.studies.contest.search import search_points
+from repro.studies.contest.search import point_text, search_points, values_column
 
 if TYPE_CHECKING:
+    from repro.runs.executors import ProgressState
     from repro.studies.contest.result import ContestResult
 
 POINTS_TABLE = "contest_points.csv"
@@ -57,7 +59,7 @@ def _bounded_by(damper: str) -> list[tuple[str, str]]:
 
 
 def _values_text(p: Point | None) -> str:
-    return ";".join(f"{k}={v:g}" for k, v in p.values.items()) if p else ""
+    return values_column(p.values) if p else ""
 
 
 def _interval_columns(p: Point | None, prefix: str = "") -> dict[str, float]:
@@ -80,8 +82,9 @@ def points_table(result: ContestResult) -> pd.DataFrame:
     rows = []
 
     def row(p: Point, on_front: bool, role: str) -> dict[str, Any]:
-        return {"condition": p.condition, "damper": p.damper, "role": role, "label": p.label,
-                "values": _values_text(p), "realisations": p.seeds,
+        return {"condition": p.condition, "damper": display_name(p.damper), "role": role,
+                "label": p.label, "point": point_text(p.values), "values": _values_text(p),
+                "realisations": p.seeds,
                 "stable_seeds": p.stable_seeds, "stable": p.stable, **_interval_columns(p),
                 "on_front": on_front}
 
@@ -104,7 +107,7 @@ def grids_table(result: ContestResult) -> pd.DataFrame:
         n = len(search_points(kind, axis))
         for t in kind.tunables or [None]:
             rows.append({
-                "condition": cname, "damper": d, "parameter": t.key if t else "",
+                "condition": cname, "damper": display_name(d), "parameter": t.key if t else "",
                 "symbol": t.symbol if t else "", "unit": t.unit if t else "",
                 "declared": (f"{t.low:g} .. {t.high:g}" + (" and 0" if t.zero else ""))
                 if t else "",
@@ -141,27 +144,40 @@ def beats_bound(result: ContestResult, cond: str, damper: str, b: float) -> str:
 WINDOWS = ("motion_vibration", "post_motion_error", "endpoint_error")
 
 
-def window_ratios(p: Point | None, rigid: Point) -> dict[str, float]:
+def window_ratios(p: Point | None, rigid: Point,
+                  memo: dict[tuple[str, str], float] | None = None) -> dict[str, float]:
     """``<metric>_ratio`` of each of :data:`WINDOWS`: the median over ``p``'s realisations of
-    its metric over rigid-body control's on the same realisation (NaN if ``p`` is unstable)."""
+    its metric over rigid-body control's on the same realisation (NaN if ``p`` is unstable).
+    ``memo``: the metrics already measured, by (metric, run file), kept across calls (rigid's
+    runs are read against every damper at every budget)."""
+    memo = {} if memo is None else memo
+
+    def measured(key: str, run: Any) -> float:
+        k = (key, str(run.path))
+        if k not in memo:
+            memo[k] = measure_metric(key, run)
+        return memo[k]
+
     out = {}
     for key in WINDOWS:
         if p is None or not p.stable or p.realisations != rigid.realisations:
             out[f"{key}_ratio"] = math.nan
             continue
-        mine = [measure_metric(key, r) for r in p.runs]
-        theirs = [measure_metric(key, r) for r in rigid.runs]
+        mine = [measured(key, r) for r in p.runs]
+        theirs = [measured(key, r) for r in rigid.runs]
         out[f"{key}_ratio"] = float(np.median(paired_ratios(mine, theirs)))
     return out
 
 
 def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point | None,
-                 search: Point | None, axis: Any) -> dict[str, Any]:
+                 search: Point | None, axis: Any,
+                 memo: dict[tuple[str, str], float]) -> dict[str, Any]:
     r0 = result.rigid_holdout[cond]
     ok = p is not None and p.stable
     ie = p.interval("error_ratio") if ok else None
     return {
-        "condition": cond, "budget": b, "damper": name, "point": p.label if p else "",
+        "condition": cond, "budget": b, "damper": display_name(name),
+        "point": p.label if p else "",
         "member": p.damper if p is not None and p.damper != name.split(" ")[0] else "",
         "values": _values_text(p), "realisations": p.seeds if p else 0,
         **_interval_columns(p if ok else None),
@@ -171,27 +187,37 @@ def _reading_row(result: ContestResult, cond: str, b: float, name: str, p: Point
         "evaluations": len(search_points(damper_kind(name), axis)) if axis else 0,
         "rounds": axis.rounds if axis else 0, "converged": bool(axis.converged) if axis else True,
         "beats_bound": beats_bound(result, cond, name, b) if axis else "",
-        **window_ratios(p, r0),
+        **window_ratios(p, r0, memo),
         "residual_window_s": float(r0.runs[0].end_time - r0.runs[0].motion_time)
         if r0.runs else math.nan,
         "rigid_vibration_m": r0.vibration, "rigid_error_rad": r0.error}
 
 
-def readings_table(result: ContestResult) -> pd.DataFrame:
+def readings_table(result: ContestResult,
+                   progress: Callable[[ProgressState], None] | None = None) -> pd.DataFrame:
     """Each damper (and the NN's calibrated point) read at each budget in each condition: the
     point its search chose, its held-out median ratios with their intervals, whether it is
     within the budget (median error) and at its edge (the budget inside the error's interval),
-    the search's effort and convergence, and the bounds it beats."""
-    rows = []
-    for cond in result.spec.conditions:
-        for b in result.spec.budgets:
-            for d in result.spec.dampers:
+    the search's effort and convergence, and the bounds it beats. ``progress``: the study's,
+    told of the rows as their windows' metrics are read from the runs."""
+    from repro.runs.executors import PhaseTicker
+
+    spec = result.spec
+    per = len(spec.dampers) + 1
+    tick = PhaseTicker(progress, "reading the held-out runs' windows",
+                       len(spec.conditions) * len(spec.budgets) * per)
+    memo: dict[tuple[str, str], float] = {}
+    rows: list[dict[str, Any]] = []
+    for cond in spec.conditions:
+        for b in spec.budgets:
+            for d in spec.dampers:
+                tick(len(rows))
                 rows.append(_reading_row(result, cond.name, b, d, result.read(cond.name, d, b),
                                          result.chosen.get((cond.name, d, b)),
-                                         result.axes[(cond.name, d)]))
+                                         result.axes[(cond.name, d)], memo))
             if cond.name in result.calibrated:
                 rows.append(_reading_row(result, cond.name, b, "nn (calibrated)",
-                                         result.calibrated[cond.name], None, None))
+                                         result.calibrated[cond.name], None, None, memo))
     return pd.DataFrame(rows)
 
 
@@ -207,7 +233,7 @@ def convergence_table(result: ContestResult) -> pd.DataFrame:
     for (c, d, b), p in result.held.items():
         q = result.check_held.get((c, d, b), p)
         iv = p.interval("vibration_ratio")
-        rows.append({"kind": "reading", "condition": c, "damper": d, "budget": b,
+        rows.append({"kind": "reading", "condition": c, "damper": display_name(d), "budget": b,
                      "nn": "", "claim": "", "search_point": p.label, "check_point": q.label,
                      "search_value": iv.median, "search_lo": iv.lo, "search_hi": iv.hi,
                      "check_value": q.vibration_ratio,
