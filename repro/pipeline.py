@@ -391,7 +391,7 @@ def _contest_study(store: RunStore, executor: Executor, force: bool, progress: P
 
     result = run_contest(store=store, executor=executor, force=force,
                          progress=progress("contest"), echo=echo)
-    echo(f"{result.computed} runs computed, {result.cached} stored before")
+    _now(echo)(f"{result.computed} runs computed, {result.cached} stored before")
     for line in summary_lines(result.readings, result.transfer, result.claims,
                               result.motions):
         echo(line)
@@ -409,8 +409,10 @@ def _units_study(store: RunStore, executor: Executor, force: bool, progress: Pro
 
     result = units_study(store=store, executor=executor, force=force,
                          progress=progress("units"))
-    for line in summary_lines(result):
+    *answer, counts = summary_lines(result)
+    for line in answer:
         echo(line)
+    _now(echo)(counts)
     return [write_units_table(result, data_dir), *draw_units_study(result, fig_dir)]
 
 
@@ -427,6 +429,12 @@ def _resonance_study(store: RunStore, executor: Executor, force: bool, progress:
     for line in resonance_lines(result):
         echo(line)
     return [*write_resonance_tables(result, data_dir), *draw_shapers(result, fig_dir)]
+
+
+def _now(echo: Echo) -> Echo:
+    """Where a stage prints a line about this invocation only (how many runs it computed): to
+    the console, not into its stamp's record, so a reused or restored stage never replays it."""
+    return getattr(echo, "now", echo)
 
 
 def _excitation_study(store: RunStore, executor: Executor, force: bool, progress: Progress,
@@ -656,6 +664,8 @@ def _study_turn(st: Stage, d: _Decision, ctx: Context, echo: Echo) -> dict[str, 
         printed.append(line)
         echo(line)
 
+    tee.now = echo  # type: ignore[attr-defined]  # a line of this invocation only (_now)
+
     start = time.perf_counter()
     if d.job is not None:  # started as a side job: its files
         written = d.job()
@@ -706,9 +716,9 @@ def _runs_turn(st: Stage, ctx: Context, echo: Echo, ahead: list[int],
     runs = run_experiments(ctx.experiments, ctx.store, ctx.executor, force=ctx.force,
                            retry_failed=ctx.retry_failed, progress=ctx.progress("experiments"))
     distinct = len({r.key for r in runs.runs.values()})
+    # (no time: most of them are computed by the workers ahead, while earlier stages run)
     echo(f"{len(runs.computed)} runs computed, {len(runs.cached)} stored before, "
-         f"{len(runs.failed)} failed ({distinct} distinct)"
-         + (f" in {runs.elapsed:.1f} s" if runs.computed else ""))
+         f"{len(runs.failed)} failed ({distinct} distinct)")
     ctx.out.runs_computed += len(runs.computed)
     stored: dict[str, list[str]] = {e.name: [] for e in ctx.experiments}
     for label, run in runs.runs.items():

@@ -423,3 +423,29 @@ def test_a_stamps_output_hashes_are_the_files_sha256(tmp_path):
     with pytest.warns(UserWarning, match="study output changed since its stamp"):
         assert current_record(stamp, {"params": {"x": 1}}, [out]) is None
     assert stale_reason(stamp, {"params": {"x": 1}}, []).startswith("output changed")
+
+
+def test_a_reused_stage_never_replays_a_line_about_its_own_computing(tmp_path):
+    """What a stage says about this invocation (how many runs it computed, through
+    pipeline._now) is printed, not recorded: reused, the stage replays its findings only."""
+    from repro.pipeline import _now
+
+    def run(ctx, say):
+        say("finding: 42")
+        _now(say)("7 runs computed, 0 stored before")
+        path = ctx.data_dir / "s.txt"
+        path.write_text("x\n")
+        return [path]
+
+    exp = _setup(tmp_path)
+    table = [Stage("s", "s", run, reads=lambda ctx: {})]
+    where = dict(data_dir=tmp_path / "data", fig_dir=tmp_path / "figs", report=tmp_path / "R.md",
+                 stages=table, experiments=[exp / "t1.toml"], params_file=exp / "base.toml")
+    first: list[str] = []
+    (tmp_path / "data").mkdir()
+    reproduce(**where, echo=first.append)
+    assert "finding: 42" in first and "7 runs computed, 0 stored before" in first
+    again: list[str] = []
+    reproduce(**where, echo=again.append)
+    assert "finding: 42" in again and not any("runs computed" in x for x in again)
+    assert any(x.startswith("up to date, nothing computed") for x in again)
