@@ -273,6 +273,14 @@ def test_a_controller_error_fails_the_run_with_its_reason_and_the_safe_torque():
     config = _config(duration=0.5, damper=f"{HERE / 'rt_dampers.py'}:NaNDamper")
     out = run_realtime(config, RealtimeSettings(time_scale=2.0, safe_stop_time=0.05))
     r = out.result
+    skipped = out.summary["controller_skipped"]
+    if r.status != "failed" and skipped:
+        # a busy machine made the controller answer only the newest of several measurements
+        # (seen twice in 9 rounds at load 8): if it skipped sample 6, its damper never saw the
+        # sample it fails at, and the run ends as its misses make it, never "ok" with them
+        assert r.status == "degraded" or out.summary["misses"] == 0, r.reason
+        pytest.skip(f"the controller skipped {skipped} samples on this machine: the damper's "
+                    f"error at sample 6 may not have happened ({r.status}: {r.reason})")
     assert r.status == "failed"
     # a user's damper runs contained (repro.control.contain): its check is DamperError's
     assert r.reason.startswith("controller error: "), r.reason
