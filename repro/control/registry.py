@@ -347,7 +347,7 @@ def damper_source_sha256(name: str) -> str | None:
     return damper_kind(name).source_sha256
 
 
-_READS: dict[str, dict[str, dict[str, Any]]] = {}  # damper_reads' records by their inputs
+_READS: dict[tuple, dict[str, dict[str, Any]]] = {}  # damper_reads' records by their inputs
 
 
 def damper_reads(params: Params, kind: str, sign_matrix: np.ndarray | None = None,
@@ -356,14 +356,13 @@ def damper_reads(params: Params, kind: str, sign_matrix: np.ndarray | None = Non
     a run's config holds of them, :func:`repro.runs.experiment.run_config`): recorded while
     it is built and reset (:func:`repro.model.reads.recorded_reads`; "none" reads nothing). A
     user's class may read anything: every entry. Memoised on the kind and the groups' values."""
+    from repro.model.memo import params_key
     from repro.model.reads import recorded_reads
 
-    full = params.to_dict()
     if is_class_path(kind):
+        full = params.to_dict()
         return {g: full[g] for g in DAMPER_GROUPS}
-    import json
-
-    memo = json.dumps([kind, sorted(design or ()), [full[g] for g in DAMPER_GROUPS]])
+    memo = (kind, tuple(sorted(design or ())), params_key(params, *DAMPER_GROUPS))
     if memo not in _READS:
         if len(_READS) >= 256:
             _READS.pop(next(iter(_READS)))

@@ -545,6 +545,8 @@ _GROUP_TYPES: dict[str, type] = {"gravity": Gravity, "platform": Platform, "arm"
                                  "bench": Bench,
                                  "trajectories": Trajectories, "lqr": Lqr,
                                  "lqg": Lqg}
+#: The parameter groups' names, in order (a file's tables, :meth:`Params.to_dict`'s keys).
+GROUP_NAMES = tuple(_GROUP_TYPES)
 for _gname in PARTIAL_GROUPS:  # the name a partial group's missing-entry error gives
     _GROUP_TYPES[_gname]._name = _gname
 

@@ -53,6 +53,7 @@ from repro.model.memo import Memo, params_key
 from repro.model.params import (
     BASE_FILE,
     EXPERIMENTS_DIR,
+    GROUP_NAMES,
     MAX_DURATION,
     MAX_SEED,
     Params,
@@ -466,7 +467,7 @@ def resolve_designs(params: Params, keys: tuple[str, ...],
     import copy
 
     params = params.replace(**DESIGN_FREE_SEEDS)
-    key = (tuple(keys), trajectory, params_key(params, *params.to_dict()))
+    key = (tuple(keys), trajectory, params_key(params, *GROUP_NAMES))
     return copy.deepcopy(_DESIGNS.get(key, lambda: _designs(params, keys, trajectory)))
 
 
