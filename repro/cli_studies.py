@@ -400,6 +400,24 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
                              with_motions=motions, robustness_plants=robustness_plants)
     resolve_added(added, spec.conditions)  # a bad --add refused now, not after the contest
     from repro.control.registry import display_name
+    from repro.studies.contest import memo
+
+    # the memo: the same command on the same inputs and code puts its outputs back (--add's
+    # placements are made afresh each time)
+    inputs = None if force or retry_failed or added else memo.command_inputs(
+        spec, {"conditions": conditions, "dampers": dampers, "per_decade": per_decade,
+               "realisations": realisations, "holdout": holdout,
+               "refine_rounds": refine_rounds, "check": check, "motions": motions,
+               "robustness_plants": robustness_plants}, data_dir, fig_dir)
+    record = memo.recall(data_dir, inputs) if inputs is not None else None
+    if record is not None:
+        click.echo(f"contest: the outputs of an earlier run of this command on the same "
+                   f"inputs and code ({memo.memo_stamp(data_dir).parent}): nothing computed "
+                   f"or reread (--force recomputes)", err=True)
+        for line in record.summary:
+            click.echo(line)
+        _wrote([Path(p) for p in record.outputs], data_dir)
+        return
 
     click.echo(f"contest: {', '.join(map(display_name, spec.dampers))} in "
                f"{len(spec.conditions)} conditions "
@@ -420,21 +438,23 @@ def contest_cmd(study_file: Path | None, conditions: tuple[str, ...],
         click.echo(f"error: every one of the {result.total} runs of the contest failed; "
                    f"nothing written", err=True)
         sys.exit(1)
-    for line in summary_lines(result.readings, result.transfer, result.claims,
-                              result.motions, result.robustness):
-        click.echo(line)
-    for line in convergence_lines(result.convergence) if spec.check else []:
-        click.echo(line)
+    printed = [*summary_lines(result.readings, result.transfer, result.claims,
+                              result.motions, result.robustness),
+               *(convergence_lines(result.convergence) if spec.check else [])]
     extra = []
     if placed is not None:
         from repro.fileio import atomic_write_text
 
-        for line in placed_lines(placed):
-            click.echo(line)
+        printed += placed_lines(placed)
         extra = [atomic_write_text(Path(data_dir) / ADDED_TABLE, placed.to_csv(index=False))]
-    _wrote(write_contest_tables(result, data_dir)
-           + draw_contest(points_table(result), spec.budgets, fig_dir)
-           + draw_motions(result.motions, fig_dir) + extra, data_dir)
+    for line in printed:
+        click.echo(line)
+    written = (write_contest_tables(result, data_dir)
+               + draw_contest(points_table(result), spec.budgets, fig_dir)
+               + draw_motions(result.motions, fig_dir) + extra)
+    _wrote(written, data_dir)
+    if inputs is not None:
+        memo.keep(data_dir, inputs, written, printed)
 
 
 # ---------------------------------------------------------------------------------------------

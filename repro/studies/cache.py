@@ -309,20 +309,24 @@ def _stale_archive_tmp(path: Path) -> bool:
     return host == host_name() and not pid_running(int(pid))
 
 
-def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
+def archived_record(stamp: Path, config: Mapping[str, Any], *,
+                    over_own: bool = False) -> StudyRecord | None:
     """The record of an archived version of the stamp's outputs made from ``config`` with
     the present code, if one is kept whole (every file with the bytes recorded) and the stamp
     records other inputs (an edit reverted); else None. Outputs of the stamp's own inputs
     that went missing or changed are recomputed, never restored (a damaged, edited or
-    rewritten file: see the module docstring), nor for a stamp marked stale."""
-    now = read_record(stamp)
-    if now is not None and now.key == study_key(config):
-        return None
-    try:  # a stamp marked stale by a command that wrote a variant: the study runs whole
-        if json.loads(Path(stamp).read_text()).get("stale"):
+    rewritten file: see the module docstring), nor for a stamp marked stale; ``over_own``:
+    restored in those cases too (the contest command's memo, whose files the pipeline's
+    contest stage may rewrite with other options: its archive holds the memo's own bytes)."""
+    if not over_own:
+        now = read_record(stamp)
+        if now is not None and now.key == study_key(config):
             return None
-    except (OSError, ValueError, AttributeError):
-        pass
+        try:  # a stamp marked stale by a command that wrote a variant: the study runs whole
+            if json.loads(Path(stamp).read_text()).get("stale"):
+                return None
+        except (OSError, ValueError, AttributeError):
+            pass
     folder = _archive_folder(stamp, study_key(config))
     record = read_record(folder / "stamp.json", Path(stamp).parent)
     if record is None or record.key != study_key(config):
@@ -336,10 +340,12 @@ def archived_record(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | Non
     return record
 
 
-def restore_outputs(stamp: Path, config: Mapping[str, Any]) -> StudyRecord | None:
-    """Put back the archived outputs made from ``config`` (:func:`archived_record`) where
-    they were written, and their stamp; the record, or None if no such version is kept."""
-    record = archived_record(stamp, config)
+def restore_outputs(stamp: Path, config: Mapping[str, Any], *,
+                    over_own: bool = False) -> StudyRecord | None:
+    """Put back the archived outputs made from ``config`` (:func:`archived_record`, with
+    ``over_own``) where they were written, and their stamp; the record, or None if no such
+    version is kept."""
+    record = archived_record(stamp, config, over_own=over_own)
     if record is None:
         return None
     folder = _archive_folder(stamp, record.key)

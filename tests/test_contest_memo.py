@@ -1,0 +1,94 @@
+"""The contest command's memo (repro.studies.contest.memo): the same command on the same
+inputs puts back the same bytes and prints the same lines; any change of its inputs, or of an
+output's bytes that the archive cannot put back, runs the contest."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+import repro.studies.contest as ct
+from repro.studies.contest import memo
+from tests.test_contest import TINY, _study_file, tiny_registry  # noqa: F401 (fixture)
+
+OPTIONS = {"conditions": (), "dampers": (), "per_decade": None, "check": None}
+
+
+@pytest.fixture
+def spec(tmp_path):
+    return ct.load_contest_spec(_study_file(tmp_path, TINY))
+
+
+def _outputs(tmp_path, text="a"):
+    data, figs = tmp_path / "data", tmp_path / "figs"
+    data.mkdir(exist_ok=True)
+    figs.mkdir(exist_ok=True)
+    out = [data / "contest_readings.csv", figs / "contest.png"]
+    for i, p in enumerate(out):
+        p.write_text(f"{text}{i}\n")
+    return data, figs, out
+
+
+def test_a_kept_run_is_recalled_with_its_lines(tmp_path, spec):
+    data, figs, out = _outputs(tmp_path)
+    inputs = memo.command_inputs(spec, OPTIONS, data, figs)
+    assert memo.recall(data, inputs) is None  # nothing kept yet
+    memo.keep(data, inputs, out, ["line 1", "line 2"])
+    record = memo.recall(data, inputs)
+    assert record is not None and list(record.summary) == ["line 1", "line 2"]
+    assert sorted(map(str, record.outputs)) == sorted(map(str, out))
+
+
+def test_any_changed_input_is_a_miss(tmp_path, spec):
+    data, figs, out = _outputs(tmp_path)
+    inputs = memo.command_inputs(spec, OPTIONS, data, figs)
+    memo.keep(data, inputs, out, ["x"])
+    assert memo.recall(data, memo.command_inputs(spec, {**OPTIONS, "per_decade": 2},
+                                                 data, figs)) is None
+    edited = spec.__class__(**{**spec.__dict__,
+                               "params": spec.params.replace(**{"nn.k2": [12.0, 12.0, 12.0]})})
+    assert memo.recall(data, memo.command_inputs(edited, OPTIONS, data, figs)) is None
+    assert memo.recall(data, {**inputs, "code": "another"}) is None
+    assert memo.recall(data, memo.command_inputs(spec, OPTIONS, data, tmp_path)) is None
+    assert memo.recall(data, inputs) is not None  # the kept version is still there
+
+
+def test_an_output_rewritten_since_is_put_back_from_the_archive(tmp_path, spec):
+    data, figs, out = _outputs(tmp_path, "kept")
+    inputs = memo.command_inputs(spec, OPTIONS, data, figs)
+    memo.keep(data, inputs, out, ["x"])
+    out[0].write_text("rewritten by reproduce with other options\n")
+    out[1].unlink()
+    assert memo.recall(data, inputs) is not None
+    assert out[0].read_text() == "kept0\n" and out[1].read_text() == "kept1\n"
+
+
+def test_a_damaged_archive_is_never_replayed(tmp_path, spec):
+    data, figs, out = _outputs(tmp_path, "kept")
+    inputs = memo.command_inputs(spec, OPTIONS, data, figs)
+    memo.keep(data, inputs, out, ["x"])
+    out[0].write_text("other bytes\n")
+    for f in (memo.memo_stamp(data).parent / ".stage-archive").rglob("0"):
+        f.write_text("damaged\n")
+    assert memo.recall(data, inputs) is None
+    assert out[0].read_text() == "other bytes\n"  # nothing put back
+
+
+def test_the_same_contest_command_twice_computes_once(tmp_path, tiny_registry):  # noqa: F811
+    from repro.cli import main
+
+    study = _study_file(tmp_path, TINY)
+    args = ["contest", "--study", str(study), "--data-dir", str(tmp_path / "d"),
+            "--fig-dir", str(tmp_path / "f"), "-j", "1", "--no-motions", "--no-check"]
+    first = CliRunner().invoke(main, args)
+    assert first.exit_code == 0, first.output
+    written = {p: p.read_bytes() for p in (tmp_path / "d").glob("contest_*.csv")}
+    assert written
+    second = CliRunner().invoke(main, args)
+    assert second.exit_code == 0, second.output
+    assert "nothing computed or reread" in second.stderr
+    assert "runs computed" not in second.stderr
+    assert second.stdout == first.stdout
+    assert {p: p.read_bytes() for p in written} == written
+    forced = CliRunner().invoke(main, [*args, "--force"])
+    assert forced.exit_code == 0 and "runs computed" in forced.stderr
