@@ -215,7 +215,8 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry, monkeypatch):
                 if chosen is None:
                     continue
                 # the search's reading is the least median vibration ratio within the budget
-                within = [q for q in pts if q.stable and q.error_ratio <= b]
+                within = [q for q in pts
+                          if q.stable and max(q.error_ratios) <= b]  # min-max at R = 2
                 assert chosen.vibration_ratio == min(q.vibration_ratio for q in within)
                 # the reading is that point on the held-out realisations
                 p = result.read(cond.name, d, b)

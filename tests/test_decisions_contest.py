@@ -128,6 +128,18 @@ def test_a_reading_at_exactly_its_budget_and_its_ties():
     assert reading(pts, 1.0 - 2 ** -20) is None
 
 
+def test_a_point_is_read_only_when_its_whole_error_interval_is_within():
+    """The budget reads the interval's upper end (5 realisations: min-max, 93.8 %), not the
+    median: a median at 1.0 with realisations up to 1.02 is within 1.02x, not 1.0x."""
+    edge = _point("edge", 0.25, [0.98, 0.99, 1.0, 1.01, 1.02])
+    safe = _point("safe", 0.5, [0.95, 0.96, 0.97, 0.98, 0.99])
+    assert edge.error_ratio == 1.0 and edge.interval("error_ratio").hi == 1.02
+    assert reading([edge, safe], 1.0).label == "safe"
+    assert reading([edge, safe], 1.02).label == "edge"
+    assert reading([edge, safe], 1.02 - 2 ** -20).label == "safe"
+    assert reading([edge], 1.01) is None
+
+
 def test_a_larger_budget_never_reads_more_vibration():
     """Monotone in the budget, and independent of the points' order."""
     rng = np.random.default_rng(11)

@@ -141,9 +141,16 @@ def pareto(points: Iterable[Point]) -> list[Point]:
 
 def reading(points: Iterable[Point], budget: float) -> Point | None:
     """The point a damper is read at: least median vibration ratio among its stable points
-    whose median error ratio is at most ``budget`` (x rigid-body control's); ties to the
-    smaller error, then the label; None if no point is within."""
-    within = [p for p in points if p.stable and p.error_ratio <= budget]
+    whose error ratio's interval lies within ``budget`` (x rigid-body control's: its upper
+    end at most the budget); ties to the smaller error, then the label; None if no point is
+    within.
+
+    Why the interval's upper end, not the median: a point chosen by its median at the
+    budget's edge is within it on fresh realisations only about half the time (the error's
+    winner's curse, which the held-out reading exposes but cannot undo); a point whose
+    whole interval is within is within on fresh noise with about the interval's confidence
+    (issue 32: held-out errors of 1.0000-1.0011 x at 1.0x were read "outside")."""
+    within = [p for p in points if p.stable and p.interval("error_ratio").hi <= budget]
     if not within:
         return None
     return min(within, key=lambda p: (p.vibration_ratio, p.error_ratio, p.label))
