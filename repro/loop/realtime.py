@@ -291,8 +291,55 @@ def _controller_main(endpoint: str, config: dict[str, Any], faults: dict[str, li
 
 def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], parent: int,
            sched: Any) -> None:
+    """Build the controller side of ``config``, say hello, then answer the newest waiting
+    measurement with its torques until the stop message or :data:`PLANT_SILENCE`."""
     import zmq
 
+    step, references, sense = _controller_side(config)
+    drop = set(faults.get("drop_replies", ()))
+    duplicate = set(faults.get("duplicate_replies", ()))
+    sched.freeze_gc()  # built and warmed up: no collection pause from here on
+    sock.send_multipart([b"H", json.dumps({"pid": os.getpid(), "senses": sense,
+                                            "scheduling": sched.facts}).encode()])
+    inbox = _Inbox()
+    seq = 0
+    silence_ms = int(PLANT_SILENCE * 1000)
+    while True:
+        if not sock.poll(silence_ms) or os.getppid() != parent:
+            return  # the plant is gone
+        stop, newest = inbox.take(sock, zmq)
+        if stop:
+            return
+        if newest is None:
+            continue
+        k, _released, received, payload = newest
+        v = np.frombuffer(payload, dtype=np.float64)
+        t = float(v[0])
+        start = time.perf_counter()
+        out = step.step(t, v[1:7].copy(), v[7:13].copy(), v[13:16].tolist(),
+                        v[16:19].tolist(), v[19:22].tolist(), v[22:25].tolist(),
+                        references[k])
+        compute = time.perf_counter() - start
+        state = step.state()
+        body = _reply_body(out, compute)
+        if k in drop:
+            seq += 1  # the reply is numbered and lost on the way
+            continue
+        for _ in range(2 if k in duplicate else 1):
+            head = _REPLY_HEAD.pack(k, seq, received, time.monotonic_ns(), inbox.missing,
+                                    inbox.duplicated, inbox.skipped)
+            try:  # never blocks: if the plant is gone, the silence ends this process
+                sock.send_multipart([b"R", head, body.tobytes(), json.dumps(state).encode()],
+                                    zmq.NOBLOCK)
+            except zmq.Again:
+                pass
+        seq += 1
+
+
+def _controller_side(config: dict[str, Any]) -> tuple[Any, list[Any], bool]:
+    """The controller process's per-sample code for the run ``config``, as the batch loop
+    builds and resets it (:class:`repro.loop.simulate.SampleController`), warmed up; the
+    reference at every sample instant; whether it senses in the loop."""
     from repro.control.computed_torque import ComputedTorque
     from repro.loop.execute import build_run
     from repro.loop.simulate import SampleController, senses_in_loop
@@ -318,68 +365,60 @@ def _serve(sock: Any, config: dict[str, Any], faults: dict[str, list[int]], pare
     sense = senses_in_loop(controller, parts.damper)
     step = SampleController(controller, parts.damper, sensors, sense)
     _warm_up(step, references[0])
-    drop = set(faults.get("drop_replies", ()))
-    duplicate = set(faults.get("duplicate_replies", ()))
-    sched.freeze_gc()  # built and warmed up: no collection pause from here on
-    sock.send_multipart([b"H", json.dumps({"pid": os.getpid(), "senses": sense,
-                                            "scheduling": sched.facts}).encode()])
-    last_k, seq = -1, 0
-    missing = duplicated = skipped = 0
-    silence_ms = int(PLANT_SILENCE * 1000)
-    while True:
-        if not sock.poll(silence_ms) or os.getppid() != parent:
-            return  # the plant is gone
+    return step, references, sense
+
+
+@dataclass
+class _Inbox:
+    """The controller's side of the measurements' counters: the last sample answered and the
+    cumulative counts of measurements missing (a gap in k), duplicated (a k not newer than
+    the last) and skipped (superseded by a newer one while the controller was busy)."""
+
+    last_k: int = -1
+    missing: int = 0
+    duplicated: int = 0
+    skipped: int = 0
+
+    def take(self, sock: Any, zmq: Any) -> tuple[bool, tuple[int, int, int, bytes] | None]:
+        """Read every waiting message: (True, None) on the stop message, else (False, the
+        newest measurement (k, released ns, received ns, payload) or None). ``zmq``: the
+        module, imported once by the caller (no import per sample)."""
         newest = None
-        while True:  # every waiting message: the newest measurement is answered
+        while True:
             try:
                 frames = sock.recv_multipart(zmq.NOBLOCK)
             except zmq.Again:
                 break
             received = time.monotonic_ns()
             if frames[0] == b"S":
-                return
+                return True, None
             if frames[0] != b"M":
                 continue
             k, released = _MEAS_HEAD.unpack(frames[1])
-            if k <= last_k or (newest is not None and k <= newest[0]):
-                duplicated += 1
+            if k <= self.last_k or (newest is not None and k <= newest[0]):
+                self.duplicated += 1
                 continue
-            gap_from = newest[0] if newest is not None else last_k
-            missing += k - gap_from - 1
+            gap_from = newest[0] if newest is not None else self.last_k
+            self.missing += k - gap_from - 1
             if newest is not None:
-                skipped += 1
+                self.skipped += 1
             newest = (k, released, received, frames[2])
-        if newest is None:
-            continue
-        k, _released, received, payload = newest
-        last_k = k
-        v = np.frombuffer(payload, dtype=np.float64)
-        t = float(v[0])
-        start = time.perf_counter()
-        out = step.step(t, v[1:7].copy(), v[7:13].copy(), v[13:16].tolist(),
-                        v[16:19].tolist(), v[19:22].tolist(), v[22:25].tolist(),
-                        references[k])
-        compute = time.perf_counter() - start
-        state = step.state()
-        body = np.empty(_REPLY_LEN)
-        body[0] = compute
-        body[1:7] = out.u_c
-        body[7:13] = out.u_d if out.u_d is not None else 0.0
-        body[13] = 0.0 if out.u_d is None else 1.0
-        body[14:17] = out.delta_hat if out.delta_hat is not None else math.nan
-        body[17:20] = out.delta_dot_hat if out.delta_dot_hat is not None else math.nan
-        if k in drop:
-            seq += 1  # the reply is numbered and lost on the way
-            continue
-        for _ in range(2 if k in duplicate else 1):
-            head = _REPLY_HEAD.pack(k, seq, received, time.monotonic_ns(), missing, duplicated,
-                                    skipped)
-            try:  # never blocks: if the plant is gone, the silence ends this process
-                sock.send_multipart([b"R", head, body.tobytes(), json.dumps(state).encode()],
-                                    zmq.NOBLOCK)
-            except zmq.Again:
-                pass
-        seq += 1
+        if newest is not None:
+            self.last_k = newest[0]
+        return False, newest
+
+
+def _reply_body(out: Any, compute: float) -> np.ndarray:
+    """The reply's floats: compute time (s), u_c (6), u_d (6; 0 without a damper), has u_d,
+    delta_hat (3), delta_dot_hat (3; NaN where the controller did not estimate)."""
+    body = np.empty(_REPLY_LEN)
+    body[0] = compute
+    body[1:7] = out.u_c
+    body[7:13] = out.u_d if out.u_d is not None else 0.0
+    body[13] = 0.0 if out.u_d is None else 1.0
+    body[14:17] = out.delta_hat if out.delta_hat is not None else math.nan
+    body[17:20] = out.delta_dot_hat if out.delta_dot_hat is not None else math.nan
+    return body
 
 
 def _warm_up(step: Any, ref: Any) -> None:
@@ -558,20 +597,85 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     Returns the batch loop's result (same columns; "failed: controller lost ..." or "failed:
     controller error ..." when it failed) with the timing columns and their summary.
     ``observer(k, t, m, timing)`` is called after every sample (the live view); it runs in the
-    plant's slack and should take well under a millisecond. ``faults``: test hooks."""
-    import zmq
+    plant's slack and should take well under a millisecond. ``faults``: test hooks.
 
-    from repro.control.computed_torque import ComputedTorque
-    from repro.loop.simulate import ClosedLoopResult, _instability, closed_loop_equilibrium
-    from repro.loop.trajectories import make_trajectory, sample
-    from repro.model.params import load_params_from_dict
-    from repro.model.plant import ExudynPlant
-    from repro.model.puma import gravity_torques
-    from repro.model.sensors import RopeSensors
-    from repro.model.signals import Reference
+    The steps: :func:`_set_up` (everything built before the clock starts), the controller
+    process started, :meth:`_PlantLoop.on_sample` at every sample of the plant's run, then
+    :func:`_result` (status, summary, columns)."""
+    # the transport's first import (it reads files) before the set-up, not under the
+    # real-time policy
+    import zmq  # noqa: F401
 
     settings = settings if settings is not None else RealtimeSettings()
     faults = faults if faults is not None else Faults()
+    setup = _set_up(config)
+    record = _Record.empty(setup.rows)
+    tmp = tempfile.mkdtemp(prefix="repro-rt-")
+    endpoint = f"ipc://{Path(tmp) / 'loop'}"
+    # the plant's real-time policy and core before its ZeroMQ context (its I/O thread inherits
+    # them); the controller starts with the normal policy and takes its own on the other core
+    plant_core, controller_core = scheduling.cores()
+    sched = scheduling.enter(plant_core, reset_on_fork=True)
+    try:
+        zctx, sock, proc = _start_controller(endpoint, config, faults, Path(tmp),
+                                             controller_core)
+    except BaseException:
+        sched.restore()
+        raise
+    loop = _PlantLoop(setup, settings, faults, record, sock, proc, observer)
+    try:
+        hello = _wait_hello(sock, proc)
+        sense = bool(hello["senses"])
+        scheduling_facts = {"plant": sched.facts, "controller": hello.get("scheduling", {})}
+        sched.freeze_gc()  # set up: no collection pause from the first sample on
+        log = setup.plant.run(setup.q0, np.zeros(setup.plant.n), setup.n_samples,
+                              loop.on_sample)
+    finally:
+        sched.restore()
+        _shutdown(sock, proc)
+        zctx.term()
+        proc.close()
+        with _suppress():
+            (Path(tmp) / "loop").unlink(missing_ok=True)
+            os.rmdir(tmp)
+    return _result(setup, settings, record, loop.state, log, sense, scheduling_facts)
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """The plant side of a real-time run as built before the clock starts (:func:`_set_up`)."""
+
+    params: Any                # repro.model.params.Params
+    plant: Any                 # repro.model.plant.ExudynPlant
+    model_ct: Any              # the plant side's ComputedTorque: the safe stop's gravity torque
+    sensors: Any               # repro.model.sensors.RopeSensors, warmed and reset
+    ts: float                  # s, the sample time
+    n_samples: int             # sample periods the plant integrates
+    rows: int                  # n_samples + 1: samples, the last one's torque not applied
+    theta_des: np.ndarray      # rad (rows, 6), the reference at the sample instants
+    theta_dot_des: np.ndarray  # rad/s (rows, 6)
+    q0: np.ndarray             # the closed loop's rest state (plant coordinates: m, rad)
+    rest_torque: np.ndarray    # N m (6,), holds q0: the hold before sample 0
+    top_mode: float            # Hz, the platform's highest mode at the start pose
+    # the instability check's arguments as plain floats (repro.loop.simulate._instability)
+    delta0: list[float]        # m, rad: the base's coordinates at rest
+    theta_des_lists: list[list[float]]  # rad, theta_des row by row
+    bound_delta: list[float]   # m, rad, rad
+    bound_error: float         # rad
+
+
+def _set_up(config: Mapping[str, Any]) -> _Setup:
+    """The plant, the plant side's controller model, the sensors, the reference at the sample
+    instants, the rest state and the bounds of the run ``config``: everything done before the
+    clock starts (in the batch loop's order, so its numbers are the batch loop's)."""
+    from repro.control.computed_torque import ComputedTorque
+    from repro.loop.simulate import closed_loop_equilibrium
+    from repro.loop.trajectories import make_trajectory, sample
+    from repro.model.params import load_params_from_dict
+    from repro.model.plant import ExudynPlant
+    from repro.model.sensors import RopeSensors
+    from repro.model.signals import Reference
+
     params = load_params_from_dict(config["params"])
     run = config["run"]
     motion = make_trajectory(params, run["trajectory"])
@@ -597,237 +701,333 @@ def run_realtime(config: Mapping[str, Any], settings: RealtimeSettings | None = 
     bound_delta = params.simulation.unstable_deflection.tolist()
     bound_error = params.simulation.unstable_joint_error
     sensors.reset()
+    return _Setup(params, plant, model_ct, sensors, ts, n_samples, rows, theta_des,
+                  theta_dot_des, q0, rest_torque, top_mode, delta0, theta_des_lists,
+                  bound_delta, bound_error)
 
-    u_c = np.full((rows, 6), math.nan)
-    u_d = np.full((rows, 6), math.nan)
-    m = np.zeros((rows, 3))
-    m_dot = np.zeros((rows, 3))
-    delta_hat = np.full((rows, 3), math.nan)
-    delta_dot_hat = np.full((rows, 3), math.nan)
-    timing = {name: np.full(rows, math.nan) for name in TIMING_COLUMNS}
-    for name in ("rt_miss", "rt_safe", "rt_lost_messages", "rt_duplicate_messages"):
-        timing[name][:] = 0.0
-    damper_log: dict[str, np.ndarray] = {}
-    answered = np.zeros(rows, dtype=bool)   # a reply (on time or late) came for the sample
-    counts = {"late_replies": 0, "never_answered": 0, "measurements_lost": 0,
-              "measurements_duplicated": 0, "replies_lost": 0, "replies_duplicated": 0,
-              "controller_skipped": 0, "measurements_undeliverable": 0,
-              # the plant's own lateness: samples released after their ideal deadline had
-              # passed (the controller's deadline then runs from the late release)
-              "releases_after_deadline": 0,
-              # samples a running controller was silent for, short of ALIVE_SILENCE_LIMIT
-              "controller_late_samples": 0}
-    events: list[str] = []
-    period_ns = int(round(ts * settings.time_scale * 1e9))
-    deadline_ns = settings.deadline_ns(ts)
-    safe_samples = int(round(settings.safe_stop_time / ts))
 
-    tmp = tempfile.mkdtemp(prefix="repro-rt-")
-    endpoint = f"ipc://{Path(tmp) / 'loop'}"
-    # the plant's real-time policy and core before its ZeroMQ context (its I/O thread inherits
-    # them); the controller starts with the normal policy and takes its own on the other core
-    plant_core, controller_core = scheduling.cores()
-    sched = scheduling.enter(plant_core, reset_on_fork=True)
-    try:
-        zctx = zmq.Context()
-        sock = zctx.socket(zmq.PAIR)
-        sock.setsockopt(zmq.LINGER, 0)
-        sock.bind(endpoint)
-        proc = _Controller(endpoint, config, faults, Path(tmp), controller_core)
-    except BaseException:
-        sched.restore()
-        raise
-    state: dict[str, Any] = {"reason": "", "failed": "", "lost_at": None, "last_seq": -1,
-                             "last_message_k": -1, "prev": np.asarray(rest_torque, float),
-                             "end_at": None, "totals": (0, 0, 0)}
-    try:
-        hello = _wait_hello(sock, proc)
-        sense = bool(hello["senses"])
-        scheduling_facts = {"plant": sched.facts, "controller": hello.get("scheduling", {})}
+@dataclass
+class _Record:
+    """What the plant side records, one row per sample (allocated before the clock starts):
+    the controller's replies, the readings, the timing columns and the counts."""
 
-        def handle(frames: list[bytes], arrived: int | None, k_now: int, due: int) -> bool:
-            """One message from the controller, read during sample ``k_now`` whose deadline is
-            ``due`` (ns); True if it is that sample's torque, on time. ``arrived``: when it came
-            (ns), the plant waiting for it; None if it was waiting already when the plant
-            looked (the plant was late itself): its arrival is then taken as its send time
-            (the same monotonic clock), so the plant's lateness is not the controller's."""
-            kind = frames[0]
-            if kind == b"E":
-                state["failed"] = f"controller error: {frames[1].decode(errors='replace')}"
-                return False
-            if kind != b"R":
-                return False
-            k, seq, _recv, sent, missing, duplicated, skipped = _REPLY_HEAD.unpack(frames[1])
-            arrival = arrived if arrived is not None else sent
-            if seq <= state["last_seq"]:
-                counts["replies_duplicated"] += 1
-                timing["rt_duplicate_messages"][k_now] += 1
-                return False
-            if seq > state["last_seq"] + 1:
-                lost = seq - state["last_seq"] - 1
-                counts["replies_lost"] += lost
-                timing["rt_lost_messages"][k_now] += lost
-            state["last_seq"] = seq
-            state["last_message_k"] = k_now
-            old = state["totals"]
-            new_missing, new_dups = missing - old[0], duplicated - old[1]
-            if new_missing:
-                counts["measurements_lost"] += new_missing
-                timing["rt_lost_messages"][k_now] += new_missing
-            if new_dups:
-                counts["measurements_duplicated"] += new_dups
-                timing["rt_duplicate_messages"][k_now] += new_dups
-            counts["controller_skipped"] += skipped - old[2]
-            state["totals"] = (missing, duplicated, skipped)
-            if not 0 <= k < rows or answered[k]:
-                return False
-            body = np.frombuffer(frames[2], dtype=np.float64)
-            answered[k] = True
-            timing["rt_compute_time"][k] = body[0]
-            timing["rt_latency"][k] = (arrival - release_ns[k]) * _NS
-            u_c[k] = body[1:7]
-            u_d[k] = body[7:13]
-            delta_hat[k], delta_dot_hat[k] = body[14:17], body[17:20]
-            for key, value in json.loads(frames[3]).items():
-                damper_log.setdefault(key, np.full(rows, math.nan))[k] = value
-            if not reply_on_time(k, k_now, arrival, due):
-                counts["late_replies"] += 1
-                return False
-            return True
+    u_c: np.ndarray            # N m (rows, 6), the computed torque replied; NaN: no reply
+    u_d: np.ndarray            # N m (rows, 6), the damper's torque replied
+    m: np.ndarray              # m (rows, 3), the ropes' readings
+    m_dot: np.ndarray          # m/s (rows, 3)
+    delta_hat: np.ndarray      # m, rad (rows, 3), the controller's deflection estimate
+    delta_dot_hat: np.ndarray  # m/s, rad/s (rows, 3)
+    timing: dict[str, np.ndarray]       # TIMING_COLUMNS, each (rows,)
+    damper_log: dict[str, np.ndarray]   # the damper's state as replied, each (rows,)
+    answered: np.ndarray       # (rows,) bool: a reply (on time or late) came for the sample
+    release_ns: np.ndarray     # ns (rows,), monotonic: when the sample's measurement was sent
+    counts: dict[str, int]
+    events: list[str]
 
-        release_ns = np.zeros(rows, dtype=np.int64)
+    @classmethod
+    def empty(cls, rows: int) -> _Record:
+        timing = {name: np.full(rows, math.nan) for name in TIMING_COLUMNS}
+        for name in ("rt_miss", "rt_safe", "rt_lost_messages", "rt_duplicate_messages"):
+            timing[name][:] = 0.0
+        counts = {"late_replies": 0, "never_answered": 0, "measurements_lost": 0,
+                  "measurements_duplicated": 0, "replies_lost": 0, "replies_duplicated": 0,
+                  "controller_skipped": 0, "measurements_undeliverable": 0,
+                  # the plant's own lateness: samples released after their ideal deadline had
+                  # passed (the controller's deadline then runs from the late release)
+                  "releases_after_deadline": 0,
+                  # samples a running controller was silent for, short of ALIVE_SILENCE_LIMIT
+                  "controller_late_samples": 0}
+        return cls(u_c=np.full((rows, 6), math.nan), u_d=np.full((rows, 6), math.nan),
+                   m=np.zeros((rows, 3)), m_dot=np.zeros((rows, 3)),
+                   delta_hat=np.full((rows, 3), math.nan),
+                   delta_dot_hat=np.full((rows, 3), math.nan), timing=timing, damper_log={},
+                   answered=np.zeros(rows, dtype=bool),
+                   release_ns=np.zeros(rows, dtype=np.int64), counts=counts, events=[])
+
+
+def _start_controller(endpoint: str, config: Mapping[str, Any], faults: Faults, folder: Path,
+                      core: int | None) -> tuple[Any, Any, _Controller]:
+    """The plant's ZeroMQ context and socket, bound at ``endpoint``, and the controller process
+    started (on ``core``) to connect to it."""
+    import zmq
+
+    zctx = zmq.Context()
+    sock = zctx.socket(zmq.PAIR)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.bind(endpoint)
+    proc = _Controller(endpoint, config, faults, folder, core)
+    return zctx, sock, proc
+
+
+class _PlantLoop:
+    """The plant side's per-sample work (:meth:`on_sample`, the plant's callback) and the
+    supervisor's state: ``state`` holds "reason" (the plant unstable), "failed" (the run's
+    failure), "lost_at" (s, the controller lost), "end_at" (the sample the safe stop ends at),
+    "prev" (N m, the torque applied over the last sample), and the reply counters ("last_seq",
+    "last_message_k", "totals": the controller's cumulative measurement counts)."""
+
+    def __init__(self, setup: _Setup, settings: RealtimeSettings, faults: Faults,
+                 record: _Record, sock: Any, proc: _Controller,
+                 observer: Observer | None) -> None:
+        import zmq
+
+        from repro.loop.simulate import _instability
+        from repro.model.puma import gravity_torques
+
+        self.setup, self.settings, self.faults, self.record = setup, settings, faults, record
+        self.sock, self.proc, self.observer = sock, proc, observer
+        # imported once here: nothing is imported inside the timed loop
+        self._instability, self._gravity = _instability, gravity_torques
+        self._noblock, self._again = zmq.NOBLOCK, zmq.Again
+        self.period_ns = int(round(setup.ts * settings.time_scale * 1e9))
+        self.deadline_ns = settings.deadline_ns(setup.ts)
+        self.safe_samples = int(round(settings.safe_stop_time / setup.ts))
         # the clock starts at the plant's first sample, not before its set-up: building and
-        # initialising the multibody system the first time in a process takes a few tenths of
-        # a second, which would otherwise make sample 0 late and the controller look lost
-        clock = {"t0": 0}
+        # initialising the multibody system the first time in a process takes a few tenths
+        # of a second, which would otherwise make sample 0 late and the controller look lost
+        self.t0 = 0  # ns, monotonic: sample 0's release, set at sample 0
+        self.state: dict[str, Any] = {
+            "reason": "", "failed": "", "lost_at": None, "last_seq": -1, "last_message_k": -1,
+            "prev": np.asarray(setup.rest_torque, float), "end_at": None, "totals": (0, 0, 0)}
 
-        def on_sample(k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
-            if k == 0:
-                clock["t0"] = time.monotonic_ns() + int(START_LEAD * 1e9)
-            t0 = clock["t0"]
-            qs, qds = q.tolist(), qd.tolist()
-            reason = _instability(qs, qds, delta0, theta_des_lists[k], bound_delta,
-                                  bound_error)
-            if reason:
-                state["reason"] = f"{reason} at t = {t:.4f} s"
-                return None
-            if state["end_at"] is not None and k >= state["end_at"]:
-                return None  # the safe stop is over
-            readings = sensors.read1(qs[:N_BASE], qds[:N_BASE])
-            m[k], m_dot[k] = readings
-            ideal = t0 + k * period_ns
-            if state["lost_at"] is None and not state["failed"]:
-                if faults.kill_at == k:
-                    os.kill(proc.pid, signal.SIGKILL)
-                if faults.stop_at == k:
-                    os.kill(proc.pid, signal.SIGSTOP)
-            _sleep_until(ideal)
-            on_time = False
-            if state["lost_at"] is None and not state["failed"]:
-                payload = np.concatenate([[t], q[N_BASE:], qd[N_BASE:], *readings,
-                                          q[:N_BASE], qd[:N_BASE]])
-                message = [b"M", b"", payload.tobytes()]
-                release_ns[k] = time.monotonic_ns()
-                message[1] = _MEAS_HEAD.pack(k, int(release_ns[k]))
-                if k not in faults.drop_measurements:
-                    for _ in range(2 if k in faults.duplicate_measurements else 1):
-                        try:  # never blocks: a peer that is gone is the deadline's business
-                            sock.send_multipart(message, zmq.NOBLOCK)
-                        except zmq.Again:
-                            counts["measurements_undeliverable"] += 1
-                timing["rt_release_jitter"][k] = (release_ns[k] - ideal) * _NS
-                if release_ns[k] >= ideal + deadline_ns:
-                    counts["releases_after_deadline"] += 1  # the plant late, not the controller
-                due = release_ns[k] + deadline_ns  # the controller's time from the release
-                while not on_time and not state["failed"] and not answered[k]:
-                    if sock.poll(0):  # waiting already: read it, its arrival is its send time
-                        on_time = handle(sock.recv_multipart(), None, k, due)
-                        continue
-                    wait_ms = (due - time.monotonic_ns()) / 1e6
-                    if wait_ms <= 0:
-                        break
-                    if sock.poll(max(1, math.ceil(wait_ms))):
-                        frames = sock.recv_multipart()
-                        on_time = handle(frames, time.monotonic_ns(), k, due)
-                if not on_time:
-                    timing["rt_miss"][k] = 1.0
-                    silent = k - max(state["last_message_k"], -1) if k >= 1 else 0
-                    why = _miss_verdict(state, proc, silent, settings.lost_after_samples, ts, t,
-                                        lambda: _drain(sock, lambda f: handle(f, None, k, due),
-                                                       state))
-                    if why:
-                        _lose(state, k, t, why, safe_samples, events)
-                    elif silent >= settings.lost_after_samples:
-                        counts["controller_late_samples"] += 1
-            if state["lost_at"] is not None:
-                timing["rt_safe"][k] = 1.0
-                if settings.safe_torque == "gravity":
-                    torque = gravity_torques(model_ct.model, q[N_BASE:])
-                else:
-                    torque = state["prev"]
-            elif on_time:
-                torque = u_c[k] + u_d[k]
+    def on_sample(self, k: int, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray | None:
+        """Sample ``k`` at ``t`` s (the plant's coordinates ``q``, rates ``qd``): check the
+        bounds, read the sensors, wait for the release instant, send the measurement and wait
+        for its torque within the deadline; the torque (N m) to apply over [t_k, t_k+1), or
+        None to stop the run (unstable, or the safe stop over)."""
+        if k == 0:
+            self.t0 = time.monotonic_ns() + int(START_LEAD * 1e9)
+        s, state, rec = self.setup, self.state, self.record
+        qs, qds = q.tolist(), qd.tolist()
+        reason = self._instability(qs, qds, s.delta0, s.theta_des_lists[k], s.bound_delta,
+                                   s.bound_error)
+        if reason:
+            state["reason"] = f"{reason} at t = {t:.4f} s"
+            return None
+        if state["end_at"] is not None and k >= state["end_at"]:
+            return None  # the safe stop is over
+        readings = s.sensors.read1(qs[:N_BASE], qds[:N_BASE])
+        rec.m[k], rec.m_dot[k] = readings
+        ideal = self.t0 + k * self.period_ns
+        if state["lost_at"] is None and not state["failed"]:
+            if self.faults.kill_at == k:
+                os.kill(self.proc.pid, signal.SIGKILL)
+            if self.faults.stop_at == k:
+                os.kill(self.proc.pid, signal.SIGSTOP)
+        _sleep_until(ideal)
+        on_time = False
+        if state["lost_at"] is None and not state["failed"]:
+            due = self._release(k, t, q, qd, readings, ideal)
+            on_time = self._await_reply(k, due)
+            if not on_time:
+                self._miss(k, t, due)
+        torque = self._torque(k, q, on_time)
+        if self.observer is not None:
+            self.observer(k, t, rec.m[k], {name: float(col[k])
+                                           for name, col in rec.timing.items()})
+        return torque
+
+    def _release(self, k: int, t: float, q: np.ndarray, qd: np.ndarray, readings: Any,
+                 ideal: int) -> Any:
+        """Send sample ``k``'s measurement (due at ``ideal`` ns) and record its release; its
+        deadline (ns, monotonic): the controller's time runs from the actual release."""
+        rec, faults = self.record, self.faults
+        payload = np.concatenate([[t], q[N_BASE:], qd[N_BASE:], *readings,
+                                  q[:N_BASE], qd[:N_BASE]])
+        message = [b"M", b"", payload.tobytes()]
+        rec.release_ns[k] = time.monotonic_ns()
+        message[1] = _MEAS_HEAD.pack(k, int(rec.release_ns[k]))
+        if k not in faults.drop_measurements:
+            for _ in range(2 if k in faults.duplicate_measurements else 1):
+                try:  # never blocks: a peer that is gone is the deadline's business
+                    self.sock.send_multipart(message, self._noblock)
+                except self._again:
+                    rec.counts["measurements_undeliverable"] += 1
+        rec.timing["rt_release_jitter"][k] = (rec.release_ns[k] - ideal) * _NS
+        if rec.release_ns[k] >= ideal + self.deadline_ns:
+            rec.counts["releases_after_deadline"] += 1  # the plant late, not the controller
+        return rec.release_ns[k] + self.deadline_ns
+
+    def _await_reply(self, k: int, due: Any) -> bool:
+        """Read the controller's messages until sample ``k``'s torque came on time (True), the
+        deadline ``due`` (ns) passed, the controller failed or a late reply answered it."""
+        sock, on_time = self.sock, False
+        while not on_time and not self.state["failed"] and not self.record.answered[k]:
+            if sock.poll(0):  # waiting already: read it, its arrival is its send time
+                on_time = self._handle(sock.recv_multipart(), None, k, due)
+                continue
+            wait_ms = (due - time.monotonic_ns()) / 1e6
+            if wait_ms <= 0:
+                break
+            if sock.poll(max(1, math.ceil(wait_ms))):
+                frames = sock.recv_multipart()
+                on_time = self._handle(frames, time.monotonic_ns(), k, due)
+        return on_time
+
+    def _miss(self, k: int, t: float, due: Any) -> None:
+        """Sample ``k`` (at ``t`` s) missed its deadline ``due`` (ns): count it, and declare
+        the controller lost or late (:func:`_miss_verdict`)."""
+        state, settings = self.state, self.settings
+        self.record.timing["rt_miss"][k] = 1.0
+        silent = k - max(state["last_message_k"], -1) if k >= 1 else 0
+        why = _miss_verdict(state, self.proc, silent, settings.lost_after_samples,
+                            self.setup.ts, t,
+                            lambda: _drain(self.sock, lambda f: self._handle(f, None, k, due),
+                                           state))
+        if why:
+            _lose(state, k, t, why, self.safe_samples, self.record.events)
+        elif silent >= settings.lost_after_samples:
+            self.record.counts["controller_late_samples"] += 1
+
+    def _torque(self, k: int, q: np.ndarray, on_time: bool) -> np.ndarray:
+        """The torque (N m) for sample ``k``: the safe torque once the controller is lost, the
+        reply's when on time, else the hold; the applied one (clipped to the plant's limit)
+        is the next hold."""
+        state, rec = self.state, self.record
+        if state["lost_at"] is not None:
+            rec.timing["rt_safe"][k] = 1.0
+            if self.settings.safe_torque == "gravity":
+                torque = self._gravity(self.setup.model_ct.model, q[N_BASE:])
             else:
-                torque = state["prev"]  # the hold: the torque applied over the last sample
-            applied = np.minimum(np.maximum(torque, -plant.torque_limit), plant.torque_limit)
-            state["prev"] = applied
-            if observer is not None:
-                observer(k, t, m[k], {name: float(col[k]) for name, col in timing.items()})
-            return torque
+                torque = state["prev"]
+        elif on_time:
+            torque = rec.u_c[k] + rec.u_d[k]
+        else:
+            torque = state["prev"]  # the hold: the torque applied over the last sample
+        limit = self.setup.plant.torque_limit
+        state["prev"] = np.minimum(np.maximum(torque, -limit), limit)
+        return torque
 
-        sched.freeze_gc()  # set up: no collection pause from the first sample on
-        log = plant.run(q0, np.zeros(plant.n), n_samples, on_sample)
-    finally:
-        sched.restore()
-        _shutdown(sock, proc)
-        zctx.term()
-        proc.close()
-        with _suppress():
-            (Path(tmp) / "loop").unlink(missing_ok=True)
-            os.rmdir(tmp)
+    def _handle(self, frames: list[bytes], arrived: int | None, k_now: int, due: Any) -> bool:
+        """One message from the controller, read during sample ``k_now`` whose deadline is
+        ``due`` (ns); True if it is that sample's torque, on time. ``arrived``: when it came
+        (ns), the plant waiting for it; None if it was waiting already when the plant looked
+        (the plant was late itself): its arrival is then taken as its send time (the same
+        monotonic clock), so the plant's lateness is not the controller's."""
+        kind = frames[0]
+        if kind == b"E":
+            self.state["failed"] = f"controller error: {frames[1].decode(errors='replace')}"
+            return False
+        if kind != b"R":
+            return False
+        k, seq, _recv, sent, missing, duplicated, skipped = _REPLY_HEAD.unpack(frames[1])
+        arrival = arrived if arrived is not None else sent
+        if not self._count(k_now, seq, (missing, duplicated, skipped)):
+            return False
+        rec = self.record
+        if not 0 <= k < self.setup.rows or rec.answered[k]:
+            return False
+        body = np.frombuffer(frames[2], dtype=np.float64)
+        rec.answered[k] = True
+        rec.timing["rt_compute_time"][k] = body[0]
+        rec.timing["rt_latency"][k] = (arrival - rec.release_ns[k]) * _NS
+        rec.u_c[k] = body[1:7]
+        rec.u_d[k] = body[7:13]
+        rec.delta_hat[k], rec.delta_dot_hat[k] = body[14:17], body[17:20]
+        for key, value in json.loads(frames[3]).items():
+            rec.damper_log.setdefault(key, np.full(self.setup.rows, math.nan))[k] = value
+        if not reply_on_time(k, k_now, arrival, due):
+            rec.counts["late_replies"] += 1
+            return False
+        return True
+
+    def _count(self, k_now: int, seq: int, totals: tuple[int, int, int]) -> bool:
+        """Account a reply numbered ``seq`` read during sample ``k_now``, with the controller's
+        cumulative ``totals`` (measurements missing, duplicated, skipped): False if it is a
+        duplicate (discarded), else True, the gaps counted."""
+        state, counts, timing = self.state, self.record.counts, self.record.timing
+        if seq <= state["last_seq"]:
+            counts["replies_duplicated"] += 1
+            timing["rt_duplicate_messages"][k_now] += 1
+            return False
+        if seq > state["last_seq"] + 1:
+            lost = seq - state["last_seq"] - 1
+            counts["replies_lost"] += lost
+            timing["rt_lost_messages"][k_now] += lost
+        state["last_seq"] = seq
+        state["last_message_k"] = k_now
+        old = state["totals"]
+        new_missing, new_dups = totals[0] - old[0], totals[1] - old[1]
+        if new_missing:
+            counts["measurements_lost"] += new_missing
+            timing["rt_lost_messages"][k_now] += new_missing
+        if new_dups:
+            counts["measurements_duplicated"] += new_dups
+            timing["rt_duplicate_messages"][k_now] += new_dups
+        counts["controller_skipped"] += totals[2] - old[2]
+        state["totals"] = totals
+        return True
+
+
+def _result(setup: _Setup, settings: RealtimeSettings, record: _Record,
+            state: Mapping[str, Any], log: Any, sense: bool,
+            scheduling_facts: dict[str, Any]) -> RealtimeResult:
+    """The run's result from the plant's ``log`` and the ``record``: the columns cut to the
+    samples run, the estimates where the loop did not read them, the timing summary and the
+    status (failed, unstable, degraded or ok)."""
+    from repro.loop.simulate import ClosedLoopResult
+
     n = len(log.t)
     unstable = bool(state["reason"])
-    measured = n - 1 if unstable or (state["end_at"] is not None and n < rows) else n
-    counts["never_answered"] = int(np.sum(~answered[:measured] & (timing["rt_safe"][:measured]
-                                                                  == 0)))
-    if not sense:
-        # as the batch loop: nothing read the estimate in the loop; the estimates of the
-        # readings taken, sample by sample (the numbers of RopeSensors.measure_run)
-        for k in range(measured):
-            est, rate = sensors.estimate1(m[k].tolist(), m_dot[k].tolist(),
-                                          log.q[k, :N_BASE].tolist(),
-                                          log.qd[k, :N_BASE].tolist())
-            delta_hat[k], delta_dot_hat[k] = est, rate
-        u_d[~np.isnan(u_c[:, 0])] = 0.0
-    if n > measured:  # the row that stopped the run was never measured
-        m[measured:], m_dot[measured:] = 0.0, 0.0
-        delta_hat[measured:] = delta_dot_hat[measured:] = 0.0
-    notes = tuple(sensors.saturation(log.t[:measured], m[:measured], m_dot[:measured]))
-    cut = {name: col[:n] for name, col in timing.items()}
-    counts.update({"samples": n, "deadline_s": settings.deadline_fraction * ts,
-                   "sample_time_s": ts, "time_scale": settings.time_scale,
+    measured = (n - 1 if unstable or (state["end_at"] is not None and n < setup.rows)
+                else n)
+    rec, counts = record, record.counts
+    counts["never_answered"] = int(np.sum(~rec.answered[:measured]
+                                          & (rec.timing["rt_safe"][:measured] == 0)))
+    _complete(setup, rec, log, measured, n, sense)
+    notes = tuple(setup.sensors.saturation(log.t[:measured], rec.m[:measured],
+                                           rec.m_dot[:measured]))
+    cut = {name: col[:n] for name, col in rec.timing.items()}
+    counts.update({"samples": n, "deadline_s": settings.deadline_fraction * setup.ts,
+                   "sample_time_s": setup.ts, "time_scale": settings.time_scale,
                    "safe_torque": settings.safe_torque, "transport": TRANSPORT,
                    "controller_lost_at_s": (None if state["lost_at"] is None
                                             else float(state["lost_at"])),
                    "scheduling": scheduling_facts})
     summary = timing_summary(cut, counts)
-    degraded = degraded_reason(summary, params.simulation.sample_rate, top_mode)
-    if state["failed"] or state["lost_at"] is not None:
-        status, reason = "failed", "; ".join([state["failed"] or "controller lost", *notes])
-    elif unstable:
-        status, reason = "unstable", "; ".join([state["reason"], *notes])
-    elif degraded:
-        status, reason = "degraded", "; ".join([degraded, *notes])
-    else:
-        status, reason = "ok", "; ".join(notes)
+    degraded = degraded_reason(summary, setup.params.simulation.sample_rate, setup.top_mode)
+    status, reason = _status(state, unstable, degraded, notes)
     result = ClosedLoopResult(
-        t=log.t, q=log.q, qd=log.qd, theta_des=theta_des[:n], theta_dot_des=theta_dot_des[:n],
-        u_c=u_c[:n], u_d=u_d[:n], u=log.u, m=m[:n], m_dot=m_dot[:n], delta_hat=delta_hat[:n],
-        delta_dot_hat=delta_dot_hat[:n],
-        damper_state={key: v[:n] for key, v in damper_log.items()},
-        compute_time=timing["rt_compute_time"][:n].copy(), status=status, reason=reason,
-        stop_time=float(log.t[-1]), params=params, warnings=notes)
-    return RealtimeResult(result, cut, summary, settings, events)
+        t=log.t, q=log.q, qd=log.qd, theta_des=setup.theta_des[:n],
+        theta_dot_des=setup.theta_dot_des[:n], u_c=rec.u_c[:n], u_d=rec.u_d[:n], u=log.u,
+        m=rec.m[:n], m_dot=rec.m_dot[:n], delta_hat=rec.delta_hat[:n],
+        delta_dot_hat=rec.delta_dot_hat[:n],
+        damper_state={key: v[:n] for key, v in rec.damper_log.items()},
+        compute_time=rec.timing["rt_compute_time"][:n].copy(), status=status, reason=reason,
+        stop_time=float(log.t[-1]), params=setup.params, warnings=notes)
+    return RealtimeResult(result, cut, summary, settings, rec.events)
+
+
+def _complete(setup: _Setup, rec: _Record, log: Any, measured: int, n: int,
+              sense: bool) -> None:
+    """Fill what the loop did not: the estimates of a controller that does not sense in the
+    loop (as the batch loop), and the row that stopped the run (never measured)."""
+    if not sense:
+        # as the batch loop: nothing read the estimate in the loop; the estimates of the
+        # readings taken, sample by sample (the numbers of RopeSensors.measure_run)
+        for k in range(measured):
+            est, rate = setup.sensors.estimate1(rec.m[k].tolist(), rec.m_dot[k].tolist(),
+                                                log.q[k, :N_BASE].tolist(),
+                                                log.qd[k, :N_BASE].tolist())
+            rec.delta_hat[k], rec.delta_dot_hat[k] = est, rate
+        rec.u_d[~np.isnan(rec.u_c[:, 0])] = 0.0
+    if n > measured:  # the row that stopped the run was never measured
+        rec.m[measured:], rec.m_dot[measured:] = 0.0, 0.0
+        rec.delta_hat[measured:] = rec.delta_dot_hat[measured:] = 0.0
+
+
+def _status(state: Mapping[str, Any], unstable: bool, degraded: str,
+            notes: tuple[str, ...]) -> tuple[str, str]:
+    """The run's status and reason: failed (the controller lost or in error), unstable,
+    degraded (:func:`degraded_reason`) or ok, in that precedence; the sensors' ``notes``
+    follow the reason."""
+    if state["failed"] or state["lost_at"] is not None:
+        return "failed", "; ".join([state["failed"] or "controller lost", *notes])
+    if unstable:
+        return "unstable", "; ".join([state["reason"], *notes])
+    if degraded:
+        return "degraded", "; ".join([degraded, *notes])
+    return "ok", "; ".join(notes)
 
 
 def _lose(state: dict[str, Any], k: int, t: float, why: str, safe_samples: int,
