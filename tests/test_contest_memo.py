@@ -90,5 +90,83 @@ def test_the_same_contest_command_twice_computes_once(tmp_path, tiny_registry): 
     assert "runs computed" not in second.stderr
     assert second.stdout == first.stdout
     assert {p: p.read_bytes() for p in written} == written
+    # elsewhere (the memo misses): every run's measures recalled, no run file reread
+    from repro.runs.store import RunStore
+
+    def no_read(self, *a, **k):
+        raise AssertionError("a run file was read")
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(RunStore, "get", no_read)
+    try:
+        other = CliRunner().invoke(main, [a if a != str(tmp_path / "f") else str(tmp_path / "g")
+                                          for a in args])
+    finally:
+        mp.undo()
+    assert other.exit_code == 0, other.output
+    assert "0 runs computed" in other.stderr and other.stdout == first.stdout
     forced = CliRunner().invoke(main, [*args, "--force"])
     assert forced.exit_code == 0 and "runs computed" in forced.stderr
+
+
+# ---------------------------------------------------------------------------------------------
+# The measures of stored runs (repro.studies.contest.measures)
+
+
+def _stored(tmp_path, label="r", level=1.0):
+    import numpy as np
+
+    from repro.runs.store import RunStore
+
+    store = RunStore(tmp_path / "store")
+    config = {"run": {"label": label, "motion_time": 1.0, "duration": 2.0},
+              "params": {"x": level}}
+    t = np.linspace(0.0, 2.0, 5)
+    return store, config, store.put_run(config, {"t": t, "theta2": level * t}, label=label)
+
+
+def test_a_measure_is_recalled_while_its_file_is_unchanged(tmp_path):
+    from repro.studies.contest.measures import MeasureCache
+    from repro.studies.contest.points import Measure
+
+    store, config, run = _stored(tmp_path)
+    m = Measure("ok", 0.25, 0.5, 1e-6)
+    MeasureCache(store).put({"r": (run, m)})
+    again = MeasureCache(store)  # read back from its file
+    got = again.get(run.key, config, "r")
+    assert got is not None and got[1] == m
+    assert got[0].end_time == 2.0 and got[0].status == "ok" and got[0].config is config
+    # its data, when asked for, is the file's, verified
+    assert list(got[0].to_pandas()["theta2"]) == list(run.to_pandas()["theta2"])
+    assert MeasureCache(store, enabled=False).get(run.key, config, "r") is None  # --force
+
+
+def test_a_replaced_run_file_is_measured_again(tmp_path):
+    import os
+
+    from repro.studies.contest.measures import MeasureCache
+    from repro.studies.contest.points import Measure
+
+    store, config, run = _stored(tmp_path)
+    MeasureCache(store).put({"r": (run, Measure("ok", 0.25, 0.5, 1e-6))})
+    st = os.stat(run.path)
+    os.utime(run.path, ns=(st.st_atime_ns, st.st_mtime_ns + 1))
+    assert MeasureCache(store).get(run.key, config, "r") is None
+    run.path.unlink()
+    assert MeasureCache(store).get(run.key, config, "r") is None
+
+
+def test_a_line_cut_short_by_a_kill_is_skipped(tmp_path):
+    from repro.studies.contest.measures import MeasureCache
+    from repro.studies.contest.points import Measure
+
+    store, config, run = _stored(tmp_path)
+    _, config2, run2 = _stored(tmp_path, "s", 2.0)
+    cache = MeasureCache(store)
+    cache.put({"r": (run, Measure("ok", 0.25, 0.5, 1e-6)),
+               "s": (run2, Measure("ok", 0.75, 1.5, 1e-6))})
+    text = cache.path.read_text()
+    cache.path.write_text(text[: len(text) - 10])  # the second line cut short
+    again = MeasureCache(store)
+    assert again.get(run.key, config, "r")[1].vibration == 0.25
+    assert again.get(run2.key, config2, "s") is None

@@ -10,8 +10,11 @@ from typing import Any
 from repro.control.registry import DamperKind, damper_kind
 from repro.identify.signs import SignMatrices
 from repro.runs.executors import Executor, PhaseTicker, ProgressState, run_points
-from repro.runs.store import RunStore, StoredRun
+from repro.runs.store import RunStore, StoredRun, config_hash
+from repro.runs.store import run_key as store_key
+from repro.runs.task import run_task
 from repro.studies.contest.configs import point_config
+from repro.studies.contest.measures import MeasureCache
 from repro.studies.contest.points import Measure, Point, aggregate, measure
 from repro.studies.contest.search import point_label, realisation_label
 from repro.studies.contest.spec import Condition, ContestSpec
@@ -27,10 +30,11 @@ class Runner:
         self.force, self.retry_failed, self.progress = force, retry_failed, progress
         self.runs: dict[str, StoredRun] = {}
         self.measures: dict[str, Measure] = {}
+        self.recorded = MeasureCache(store, enabled=not force)
         self.computed = self.cached = 0
 
     def ensure(self, configs: Mapping[str, dict[str, Any]]) -> None:
-        todo = {k: c for k, c in configs.items() if k not in self.runs}
+        todo = self._recalled({k: c for k, c in configs.items() if k not in self.runs})
         if not todo:
             return
         report = run_points(todo, self.store, self.executor, force=self.force,
@@ -39,10 +43,35 @@ class Runner:
         self.computed += len(report.computed)
         self.cached += len(report.cached)
         tick = PhaseTicker(self.progress, "reading the runs' numbers", len(report.runs))
+        measured: dict[str, tuple[StoredRun, Measure]] = {}
         for i, (k, run) in enumerate(report.runs.items()):
             tick(i)
             self.runs[k] = run
             self.measures[k] = measure(run)
+            measured[k] = (run, self.measures[k])
+        self.recorded.put(measured)
+
+    def _recalled(self, todo: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+        """Take the runs whose measures are recorded for their files as they are now
+        (:class:`~repro.studies.contest.measures.MeasureCache`); the configs left to run or
+        read. A point a worker was handed ahead, and a failed run to retry, go to the
+        runner."""
+        if self.force or not todo:
+            return todo
+        rest: dict[str, dict[str, Any]] = {}
+        tick = PhaseTicker(self.progress, "recalling the runs' measures", len(todo))
+        for i, (k, config) in enumerate(todo.items()):
+            tick(i)
+            key = store_key(config_hash(config), self.store.code_version)
+            hit = None
+            if self.executor is None or not self.executor.has_ahead(key, run_task):
+                hit = self.recorded.get(key, config, k)
+            if hit is None or (self.retry_failed and hit[1].status == "failed"):
+                rest[k] = config
+                continue
+            self.runs[k], self.measures[k] = hit
+            self.cached += 1
+        return rest
 
 
 def run_key(cond: Condition, label: str, realisation: int) -> str:
