@@ -882,10 +882,13 @@ def _sweep_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
 
 
 def _contest_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:
+    from repro.runs.experiment import designs_kept_in
     from repro.studies.contest import first_round_configs, load_contest_spec
+    from repro.studies.contest.run import DESIGNS_DIR
 
     # built for seconds to minutes (the bounds' designs): said on the contest's progress line
-    return first_round_configs(load_contest_spec(), ctx.signs(), ctx.progress("contest"))
+    with designs_kept_in(ctx.store.root / DESIGNS_DIR):  # the contest's own, when it runs
+        return first_round_configs(load_contest_spec(), ctx.signs(), ctx.progress("contest"))
 
 
 def _units_prefetch(ctx: Context) -> dict[str, dict[str, Any]]:

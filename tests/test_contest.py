@@ -312,8 +312,10 @@ def test_a_tiny_contest_end_to_end(tmp_path, tiny_registry, monkeypatch):
     again = ct.run_contest(spec, store, progress=states.append)
     assert again.computed == 0
     phases = {s.phase for s in states}
-    assert {"building run configs", "looking up stored runs", "reading the runs' numbers",
+    # the runs' measures recalled by key: no run file looked up or reread to measure it
+    assert {"building run configs", "recalling the runs' measures",
             "reading the held-out runs' windows"} <= phases
+    assert not {"looking up stored runs", "reading the runs' numbers"} & phases
     assert all(s.done < s.total or not s.total for s in states if s.phase)
     pd.testing.assert_frame_equal(again.readings, result.readings)
     lines = ct.summary_lines(again.readings, again.transfer, again.claims)

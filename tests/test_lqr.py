@@ -316,3 +316,33 @@ def test_each_config_gets_its_own_copy_of_a_kept_design():
     assert resolve_designs(p, ("lqr_gain",))["lqr_gain"][0][0] != 1e9
     other = resolve_designs(p.replace(**{"lqr.rho": 10.0}), ("lqr_gain",))
     assert other["lqr_gain"] != second["lqr_gain"]
+
+
+def test_a_design_kept_in_a_folder_is_read_back_in_a_new_process(tmp_path, monkeypatch):
+    """A resumed study designs nothing twice: a design made within designs_kept_in is read
+    from its folder once the process's memory of it is gone; a file cut short is designed
+    again; outside the block nothing is written."""
+    from repro.model import memo
+    from repro.model.params import load_params
+    from repro.runs import experiment
+
+    p = load_params().replace(**{"lqr.rho": 3.0})
+    with memo.disabled():  # nothing from this process's memory
+        with experiment.designs_kept_in(tmp_path):
+            made = experiment.resolve_designs(p, ("lqr_gain",))
+        files = list(tmp_path.glob("*.pkl"))
+        assert len(files) == 1
+        experiment.resolve_designs(p.replace(**{"lqr.rho": 4.0}), ("lqr_gain",))
+        assert len(list(tmp_path.glob("*.pkl"))) == 1  # outside the block: not kept
+
+        def no_design(*a, **k):
+            raise AssertionError("designed again")
+
+        real = experiment._designs
+        monkeypatch.setattr(experiment, "_designs", no_design)
+        with experiment.designs_kept_in(tmp_path):
+            assert experiment.resolve_designs(p, ("lqr_gain",)) == made
+        files[0].write_bytes(files[0].read_bytes()[:20])  # cut short by a kill
+        monkeypatch.setattr(experiment, "_designs", real)
+        with experiment.designs_kept_in(tmp_path):
+            assert experiment.resolve_designs(p, ("lqr_gain",)) == made

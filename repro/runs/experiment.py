@@ -28,9 +28,10 @@ keyed by the config and the code version: an identical request reuses the stored
 
 from __future__ import annotations
 
+import contextlib
 import math
 import tomllib
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
@@ -455,6 +456,51 @@ DESIGN_FREE_SEEDS = {"sensors.seed": 0, "nn.seed": 0}
 #: realisations, share one design (a discrete Riccati pair takes about 50 ms; a contest makes
 #: thousands of configs of a few hundred designs).
 _DESIGNS = Memo("runs.designs", size=256)
+#: The folder designs are also kept in across processes (:func:`designs_kept_in`), or None.
+_DESIGN_DIR: list[Path | None] = [None]
+_CODE: list[str] = []  # the package's source version, hashed once a process
+
+
+@contextlib.contextmanager
+def designs_kept_in(folder: str | Path | None) -> Iterator[None]:
+    """Within the block, keep every design :func:`resolve_designs` makes in ``folder`` too (a
+    study's store's ``.designs``), one pickle per design named by the hash of its inputs and
+    of the package's code, so that a study resumed in a new process (a reproduce killed and
+    run again) designs nothing twice; None: in memory only."""
+    before = _DESIGN_DIR[0]
+    _DESIGN_DIR[0] = Path(folder) if folder is not None else None
+    try:
+        yield
+    finally:
+        _DESIGN_DIR[0] = before
+
+
+def _kept_design(key: tuple, build: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """The design of ``key`` from the design folder, or built (and kept there)."""
+    import hashlib
+    import pickle
+
+    from repro.fileio import atomic_write_bytes
+    from repro.provenance import source_version
+
+    folder = _DESIGN_DIR[0]
+    if folder is None:
+        return build()
+    if not _CODE:  # once a process (the package's files are hashed)
+        _CODE.append(source_version())
+    digest = hashlib.sha256(pickle.dumps((key, _CODE[0]), 5)).hexdigest()[:32]
+    path = folder / f"{digest}.pkl"
+    try:
+        return pickle.loads(path.read_bytes())
+    except (OSError, pickle.UnpicklingError, EOFError, ValueError):
+        pass  # not kept yet (or cut short by a kill): designed now
+    design = build()
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(path, pickle.dumps(design, 5))
+    except OSError:
+        pass  # a read-only or full store: kept in memory only
+    return design
 
 
 def resolve_designs(params: Params, keys: tuple[str, ...],
@@ -468,7 +514,8 @@ def resolve_designs(params: Params, keys: tuple[str, ...],
 
     params = params.replace(**DESIGN_FREE_SEEDS)
     key = (tuple(keys), trajectory, params_key(params, *GROUP_NAMES))
-    return copy.deepcopy(_DESIGNS.get(key, lambda: _designs(params, keys, trajectory)))
+    return copy.deepcopy(_DESIGNS.get(key, lambda: _kept_design(
+        key, lambda: _designs(params, keys, trajectory))))
 
 
 def _designs(params: Params, keys: tuple[str, ...], trajectory: str | None) -> dict[str, Any]:

@@ -90,6 +90,10 @@ class MeasureCache:
                 continue  # a line cut short by a kill
         return rows
 
+    def __len__(self) -> int:
+        """How many runs' measures are recorded."""
+        return len(self._rows)
+
     def get(self, key: str, config: dict[str, Any], label: str
             ) -> tuple[MeasuredRun, Measure] | None:
         """The run of ``key`` (built from ``config``) and its measure, if recorded for its file

@@ -235,8 +235,22 @@ def run_contest(spec: ContestSpec | None = None, store: RunStore | None = None,
                 progress: Callable[[ProgressState], None] | None = None,
                 echo: Callable[[str], None] | None = None) -> ContestResult:
     """Run (what is not stored of) the contest and read it (see the package docstring)."""
+    from repro.runs.experiment import designs_kept_in
+
     spec = spec if spec is not None else load_contest_spec()
     store = store if store is not None else RunStore()
+    with designs_kept_in(store.root / DESIGNS_DIR):
+        return _run_contest(spec, store, executor, force, retry_failed, progress, echo)
+
+
+#: The folder of a store the contest keeps its bounds' designs in (a resumed contest designs
+#: nothing twice: :func:`repro.runs.experiment.designs_kept_in`).
+DESIGNS_DIR = ".designs"
+
+
+def _run_contest(spec: ContestSpec, store: RunStore, executor: Executor | None, force: bool,
+                 retry_failed: bool, progress: Callable[[ProgressState], None] | None,
+                 echo: Callable[[str], None] | None) -> ContestResult:
     say = echo or (lambda line: None)
     runner = Runner(store, executor, force, retry_failed, progress)
     pts = Points(spec, stored_signs(store), runner)

@@ -56,7 +56,7 @@ class Runner:
         (:class:`~repro.studies.contest.measures.MeasureCache`); the configs left to run or
         read. A point a worker was handed ahead, and a failed run to retry, go to the
         runner."""
-        if self.force or not todo:
+        if self.force or not todo or not self.recorded:  # nothing recorded: no key to hash
             return todo
         rest: dict[str, dict[str, Any]] = {}
         tick = PhaseTicker(self.progress, "recalling the runs' measures", len(todo))
