@@ -80,18 +80,24 @@ def test_bench_prints_real_time_factor_and_error():
 
 @pytest.fixture
 def light_contest(monkeypatch):
-    """The shipped contest with its search cut short (one condition, one refinement round, no
-    convergence check): the pipeline's mechanics are what the reproduce test checks; `make
-    reproduce` runs the whole contest and the contest's own tests check its search."""
+    """The shipped contest with its search cut short (one condition, the paper's two dampers
+    and the static-gain bound, one refinement round, no convergence check) and the Monte
+    Carlo on 2 of its plants: the pipeline's mechanics are what the reproduce test checks;
+    `make reproduce` runs the whole studies, and the contest's and the Monte Carlo's own
+    tests check their numbers."""
     import functools
 
     import repro.studies.contest as ct
     import repro.studies.contest.run as ct_run
+    import repro.studies.montecarlo as mc
 
     light = functools.partial(ct.load_contest_spec, conditions=("T1-fast, Kp 100",),
-                              refine_rounds=1, check=False, holdout=5)
+                              dampers=("pd", "nn", "sof"), refine_rounds=1, check=False,
+                              holdout=5)
     monkeypatch.setattr(ct, "load_contest_spec", light)
     monkeypatch.setattr(ct_run, "load_contest_spec", light)
+    monkeypatch.setattr(mc, "load_montecarlo_spec",
+                        functools.partial(mc.load_montecarlo_spec, samples=2))
 
 
 def test_reproduce_runs_everything_then_reuses_the_store(tmp_path, light_contest):
