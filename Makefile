@@ -16,12 +16,15 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # Two passes (pyproject.toml, [tool.pytest]): the suite but its timing tests on TEST_WORKERS
-# parallel workers (auto: one per CPU), then the timing tests alone and serially.
+# parallel workers (auto: one per CPU), then the timing tests alone: the real-time loop's
+# serially on one worker (xdist group "realtime"), the others (containment budgets,
+# interrupts, resume kills: mostly waiting on timeouts) beside them on the other; every one
+# holds with 8 busy processes beside it (issue 33 item 6), far more than one test.
 TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "not timing"
-	$(BIN)/python -m pytest -q -m timing
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m timing
 
 reproduce: $(STAMP)
 	$(BIN)/repro reproduce

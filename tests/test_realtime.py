@@ -31,9 +31,9 @@ from repro.runs.experiment import load_experiment, run_config
 from repro.runs.realtime import realtime_config, run_realtime_stored
 from repro.runs.store import SIGNALS, RunStore, load
 
-#: timing tests (the real-time loop is paced by the wall clock):
-#: `make test` runs them alone, after the parallel pass (pyproject.toml, [tool.pytest])
-pytestmark = pytest.mark.timing
+#: timing tests (the real-time loop is paced by the wall clock): `make test` runs them after
+#: the parallel pass (pyproject.toml, [tool.pytest]), one after the other on one worker
+pytestmark = [pytest.mark.timing, pytest.mark.xdist_group("realtime")]
 
 HERE = Path(__file__).resolve().parent
 #: wall seconds per simulated second in the agreement tests: twice the margins of real time
