@@ -369,3 +369,63 @@ def test_the_excitation_reads_its_residual_in_units_of_the_noise_floor():
                            window=10.0)
     assert (v["noise_m"], v["residual_raw_m"], v["residual_m"]) == (3 * u, 5 * u, 4 * u)
     assert v["residual_to_noise"] == 5 / 3
+
+
+# ---------------------------------------------------------------------------------------------
+# The shape of an oscillation: frequency, decay rate and the uniform grid they resample on
+
+
+def test_uniform_length_counts_the_grid_of_the_median_spacing():
+    """Span over the median spacing, plus one; 0 for fewer than 2 distinct times; order and
+    one odd gap do not change it."""
+    assert mt.uniform_length(np.arange(11) * 0.1) == 11
+    assert mt.uniform_length(np.array([0.3, 0.0, 0.2, 0.1])) == 4
+    # one gap of 3 spacings in 10: the median spacing stays 0.1, the span 1.2 s
+    t = np.concatenate([np.arange(6) * 0.1, 0.8 + np.arange(5) * 0.1])
+    assert mt.uniform_length(t) == 13
+    assert mt.uniform_length(np.array([1.0])) == 0
+    assert mt.uniform_length(np.array([2.0, 2.0, 2.0])) == 0
+    assert mt.uniform_length(np.array([0.0, 0.1, 0.25])) == 3  # 0.25 / 0.125 + 1
+
+
+@pytest.mark.parametrize("f", [1.3, 2.28, 3.54, 7.0])
+def test_dominant_frequency_of_a_sine_and_its_floor(f):
+    """A 20 s sine at f Hz (64 Hz samples) reads f within 0.2 % (Hann window, 8x zero padding,
+    parabolic peak); a larger slow component below fmin is ignored; too few samples: NaN."""
+    t = np.arange(0, 20, 1 / 64)
+    x = np.sin(2 * np.pi * f * t)
+    assert mt.dominant_frequency(t, x) == pytest.approx(f, rel=2e-3)
+    slow = 5.0 * np.sin(2 * np.pi * 0.2 * t)
+    assert mt.dominant_frequency(t, x + slow) == pytest.approx(f, rel=2e-3)
+    assert mt.dominant_frequency(t, x + slow, fmin=0.1) == pytest.approx(0.2, rel=2e-2)
+    # unevenly sampled: resampled first, the same reading
+    keep = np.ones(len(t), bool)
+    keep[5::7] = False
+    assert mt.dominant_frequency(t[keep], x[keep]) == pytest.approx(f, rel=3e-3)
+    assert math.isnan(mt.dominant_frequency(t[:7], x[:7]))
+    assert math.isnan(mt.dominant_frequency(t, x, fmin=100.0))  # above Nyquist: no peak
+
+
+@pytest.mark.parametrize("sigma", [0.2, 0.8, 2.0])
+def test_decay_rate_of_a_damped_sine(sigma):
+    """exp(-sigma t) sin(2 pi 2.5 t) over 10 s reads sigma within 2 %; its tail of noise-free
+    zeros never adds peaks; a constant or too short signal: NaN."""
+    t = np.arange(0, 10, 1 / 256)
+    x = np.exp(-sigma * t) * np.sin(2 * np.pi * 2.5 * t)
+    assert mt.decay_rate(t, x) == pytest.approx(sigma, rel=2e-2)
+    # a lower floor keeps more peaks of the same exponential: the same rate
+    assert mt.decay_rate(t, x, floor=0.05) == pytest.approx(sigma, rel=2e-2)
+    assert math.isnan(mt.decay_rate(t, np.ones_like(t)))
+    assert math.isnan(mt.decay_rate(t[:7], x[:7]))
+
+
+def test_decay_rate_stops_at_the_floor_and_the_noise():
+    """Peaks below the floor (a fraction of the largest) end the fit: a decay to 30 % and then
+    a constant small ripple reads the decay's rate, not the ripple's zero."""
+    t = np.arange(0, 12, 1 / 256)
+    sigma = 0.5
+    env = np.where(t < 6, np.exp(-sigma * t), np.exp(-sigma * 6) * 0.2)
+    x = env * np.sin(2 * np.pi * 2.0 * t)
+    assert mt.decay_rate(t, x, floor=0.1) == pytest.approx(sigma, rel=3e-2)
+    # with a floor above the ripple but below the decay's last peaks: the same
+    assert mt.decay_rate(t, x, floor=0.2) == pytest.approx(sigma, rel=3e-2)
