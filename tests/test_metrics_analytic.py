@@ -443,3 +443,25 @@ def test_dominant_frequency_interpolates_between_its_bins(f):
     assert abs(mt.dominant_frequency(t, x + 3.0) - f) < 1e-5
     assert mt.dominant_frequency(t, x, fmin=32.0) == 32.0
     assert math.isfinite(mt.dominant_frequency(t[:8], x[:8]))
+
+
+def test_vibration_during_the_motion_removes_the_floor_and_ignores_after_it():
+    """Worked example: 10 Hz sines of RMS 7 u and u on m2 and m3 over the motion's 4 s (a 1 Hz
+    high-pass passes them, gain 0.99995), three times larger after it (its filter's leak
+    across the step is 0.2 %): with a noise std of 3 u
+    the vibration during the motion is sqrt((49 + 1) / 2 - 9) u = 4 u; with none 5 u; with
+    6 u clipped at 0."""
+    u = 2.0 ** -13
+    t = np.arange(0.0, 6.0, 1 / 64)
+    big = np.where(t < 4.0, 1.0, 3.0)
+    s = np.sqrt(2.0) * np.sin(2 * np.pi * 10.0 * t)
+
+    def run(noise_std: float) -> StoredRun:
+        frame = pd.DataFrame({"t": t, "m2": 7 * u * big * s,
+                              "m3": u * big * np.sqrt(2.0) * np.cos(2 * np.pi * 10.0 * t)})
+        config = {"params": {"sensors": {"position_noise_std": noise_std, "adc_bits": 0}}}
+        return StoredRun.from_frame("x", frame, motion_time=4.0, config=config)
+
+    assert mt.motion_vibration(run(3 * u)) == pytest.approx(4 * u, rel=5e-3)
+    assert mt.motion_vibration(run(0.0)) == pytest.approx(5 * u, rel=5e-3)
+    assert mt.motion_vibration(run(6 * u)) == 0.0
