@@ -48,9 +48,11 @@ def code_version(packages: tuple[str, ...] = SIMULATION_PACKAGES,
     return h.hexdigest()
 
 
+@functools.lru_cache(maxsize=1)
 def source_version() -> str:
     """sha256 (hex) over every ``.py`` file of the package (studies' caches: a study's own code
-    decides its tables as much as the simulation's does)."""
+    decides its tables as much as the simulation's does); hashed once a process (every stage,
+    design and measure asks for it, and one process runs one version of the code)."""
     h = hashlib.sha256()
     for path in sorted(_PACKAGE_DIR.rglob("*.py")):
         h.update(path.relative_to(_PACKAGE_DIR).as_posix().encode() + b"\0")

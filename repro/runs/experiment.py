@@ -458,7 +458,6 @@ DESIGN_FREE_SEEDS = {"sensors.seed": 0, "nn.seed": 0}
 _DESIGNS = Memo("runs.designs", size=256)
 #: The folder designs are also kept in across processes (:func:`designs_kept_in`), or None.
 _DESIGN_DIR: list[Path | None] = [None]
-_CODE: list[str] = []  # the package's source version, hashed once a process
 
 
 @contextlib.contextmanager
@@ -486,9 +485,7 @@ def _kept_design(key: tuple, build: Callable[[], dict[str, Any]]) -> dict[str, A
     folder = _DESIGN_DIR[0]
     if folder is None:
         return build()
-    if not _CODE:  # once a process (the package's files are hashed)
-        _CODE.append(source_version())
-    digest = hashlib.sha256(pickle.dumps((key, _CODE[0]), 5)).hexdigest()[:32]
+    digest = hashlib.sha256(pickle.dumps((key, source_version()), 5)).hexdigest()[:32]
     path = folder / f"{digest}.pkl"
     try:
         return pickle.loads(path.read_bytes())
