@@ -341,9 +341,10 @@ def frontier_cmd(study_file: Path | None, points: int | None, seeds: int | None,
 @click.option("--holdout", type=click.IntRange(min=1, max=100),
               help="Fresh realisations each chosen point is read on (default: the study "
                    "file's, 10).")
-@click.option("--refine-rounds", type=click.IntRange(min=0, max=12),
+# max: repro.studies.contest.spec.MAX_ROUNDS (tested equal; the CLI imports no study at start)
+@click.option("--refine-rounds", type=click.IntRange(min=0, max=20),
               help="Cap on the search's refinement rounds, the same for every damper "
-                   "(default: the study file's, 5; 0: the grid alone).")
+                   "(default: the study file's, 12; 0: the grid alone).")
 @click.option("--check/--no-check", default=None,
               help="Run the convergence check: one more round at doubled effort after the "
                    "search (default: the study file's, on).")

@@ -209,3 +209,79 @@ def test_the_held_out_realisations_are_ones_the_search_never_saw(tmp_path):
     # the PD meets the NN's noise: the same sensor seed on the same realisation
     pd_config = ct.point_config(spec, cond, "pd", {"damper.kdp": 100.0}, 7, SignMatrices())
     assert pd_config["params"]["sensors"]["seed"] == sensor[7]
+
+
+def test_a_readings_step_is_kept_after_a_real_improvement_and_halved_otherwise():
+    """The compass search's step rule with sufficient decrease (search.next_step)."""
+    assert ct.next_step(0.5, improved=True) == 0.5
+    assert ct.next_step(0.5, improved=False) == 0.25
+    assert ct.next_step(1 / 64, improved=False) == 1 / 128
+
+
+def test_a_poll_of_evaluated_points_only_halves_the_step_at_once():
+    """Around K_dp = 100 at half a decade the pattern is 31.6 and 316; both evaluated, the
+    poll has failed already, so the step halves to a quarter decade (56.2, 178)."""
+    from repro.studies.contest.run import _new_pattern
+
+    kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(KDP,))
+    known = {(("damper.kdp", 31.6),), (("damper.kdp", 316.0),), (("damper.kdp", 100.0),)}
+    step, pattern = _new_pattern(kind, {"damper.kdp": 100.0}, 0.5, 1, known)
+    assert step == 0.25 and pattern == [{"damper.kdp": 56.2}, {"damper.kdp": 178.0}]
+    step, pattern = _new_pattern(kind, {"damper.kdp": 100.0}, 0.25, 1, set())
+    assert step == 0.25 and len(pattern) == 2
+    # below 3 significant digits every neighbour is the centre itself: nothing left to try
+    step, pattern = _new_pattern(kind, {"damper.kdp": 100.0}, 1e-4, 1, set())
+    assert pattern == []
+    p = ct.Point("c", "pd", "p", {}, (0,), ("ok",), np.ones(1), np.ones(1), np.ones(1),
+                 np.ones(1))
+    assert ct.settled(p, [], 1.0)
+
+
+def test_a_noise_sized_slope_does_not_walk_the_reading_away(tmp_path):
+    """Vibration falls by 1e-4 a decade as K_dp goes down (the grid's best is its low end,
+    10), far inside the 5 % spread of a reading: each round's improvement is noise-sized, so
+    the step halves after it and the reading stays within a decade of the grid's best, and
+    the search stops. A step kept after every re-centring would stride half a decade down
+    each round to the cap and never converge."""
+
+    def flat(v):
+        return 0.5 * (1 + 1e-4 * math.log10(v["damper.kdp"])), 0.9, True
+
+    kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(KDP,))
+    spec = _spec(tmp_path, refine_rounds=12)
+    pts = _Synthetic(kind, flat, spread=0.05)
+    search = Search(spec, pts, lambda line: None)
+    search.grid()
+    search.refine()
+    p = search.readings(spec.conditions[0], "pd")[1.0]
+    axis = search.axes[("c", "pd")]
+    assert axis.converged and axis.rounds < 12
+    assert 1.0 < p.values["damper.kdp"] <= 10.0
+
+
+def test_the_clis_cap_on_rounds_is_the_specs():
+    from repro.cli_studies import contest_cmd
+    from repro.studies.contest.spec import MAX_ROUNDS
+
+    option = next(p for p in contest_cmd.params if p.name == "refine_rounds")
+    assert option.type.max == MAX_ROUNDS
+
+
+def test_a_reading_moved_within_its_interval_settles_only_if_twice_the_move_fits():
+    """Centre 0.50 with interval [0.48, 0.52] (room 0.02 below the median); its pattern a
+    neighbour at 0.51 (rise 0.01) and the point the reading moved to. Moved by 0.005: the
+    bound 0.01 and twice the move 0.01 fit in 0.02, settled. Moved by 0.015: twice the move,
+    0.03, does not."""
+
+    def p(median, lo=None, hi=None):
+        x = np.array([lo if lo is not None else median, median, hi if hi is not None else median])
+        e = np.full(3, 0.9)
+        return ct.Point("c", "pd", "p", {}, (0, 1, 2), ("ok",) * 3, x, e, x, e)
+
+    centre = p(0.50, 0.48, 0.52)
+    near, far = p(0.495), p(0.485)
+    assert ct.settled(centre, [p(0.51), near], 1.0, after=near)
+    assert not ct.settled(centre, [p(0.51), far], 1.0, after=far)
+    # kept at the centre: the bound alone decides (0.01 fits; 0.03 does not)
+    assert ct.settled(centre, [p(0.51), p(0.505)], 1.0)
+    assert not ct.settled(centre, [p(0.53), p(0.505)], 1.0)

@@ -8,7 +8,8 @@ parameters and their ranges are each damper's own declaration
 
 - :mod:`.spec`: the study file (conditions, motion variants, dampers, the rule's numbers);
 - :mod:`.search`: the log grid, its extension while stable and the refinement rounds (a
-  pattern search in log space with a halving step) until no reading moves beyond its interval;
+  compass search in log space, each reading's step halved when a round does not improve it
+  beyond its interval) until no reading moves beyond its interval;
 - :mod:`.configs`: a point's run config on realisation i (sensor-noise seed i, network seed i);
 - :mod:`.points`: a point paired with rigid-body control realisation by realisation, its front
   and its reading at a budget;
@@ -52,8 +53,10 @@ from repro.studies.contest.search import (
     grid_points,
     moved,
     neighbours,
+    next_step,
     point_label,
     realisation_label,
+    settled,
     step_decades,
 )
 from repro.studies.contest.spec import (
@@ -104,9 +107,10 @@ __all__ = [
     "ContestResult", "ContestSpec", "Measure", "Motion", "Point", "aggregate", "axis_values",
     "carry_over_lines", "claim_counts", "convergence_lines", "extend", "first_round_configs",
     "grid_points", "grids_table", "judge_claims", "judge_pair", "load_contest_spec", "measure",
-    "motion_condition", "motion_lines", "moved", "neighbours", "pareto", "place_runs",
+    "motion_condition", "motion_lines", "moved", "neighbours", "next_step", "pareto",
+    "place_runs",
     "placed_lines", "point_config", "point_label", "points_table", "read_contest_tables",
     "reading", "readings_table", "realisation_label", "resolve_added", "robustness_lines",
     "run_contest",
-    "run_key", "step_decades", "summary_lines", "write_contest_tables",
+    "run_key", "settled", "step_decades", "summary_lines", "write_contest_tables",
 ]

@@ -32,6 +32,7 @@ from repro.studies.contest.search import (
     extend,
     moved,
     neighbours,
+    next_step,
     search_points,
     settled,
     step_decades,
@@ -120,62 +121,77 @@ class Search:
             self.say(f"contest: round {rounds}: grids extended where their largest values "
                      f"were stable")
 
-    def propose(self, round_k: int, width: int = 1,
-                only: Iterable[tuple[str, str]] | None = None) -> Round:
+    def step(self, c: str, d: str, b: float) -> float:
+        """The next pattern step (decades) of ``d``'s reading at budget ``b`` in condition
+        ``c`` (:func:`repro.studies.contest.search.next_step`)."""
+        return self.axes[(c, d)].steps.get(b, step_decades(self.spec.per_decade))
+
+    def propose(self, width: int = 1, only: Iterable[tuple[str, str]] | None = None) -> Round:
         """Add a refinement round's pattern around every budget's reading of each (condition,
-        damper) in ``only`` (default: all not converged) to the search's points; the round is
-        assessed (:meth:`assess`) once its runs are stored."""
+        damper) in ``only`` (default: all not converged), each at its reading's own step, to
+        the search's points; the round is assessed (:meth:`assess`) once its runs are
+        stored."""
         todo = list(only) if only is not None else [
             k for k, a in self.axes.items() if not a.converged]
         before = {(c, d): self.readings(self.spec.condition(c), d) for c, d in todo}
-        step = step_decades(self.spec.per_decade, round_k)
+        steps = {(c, d, b): self.step(c, d, b) for c, d in todo for b in self.spec.budgets}
         for c, d in todo:
-            for p in before[(c, d)].values():
+            known = {tuple(sorted(v.items())) for v in
+                     search_points(self.kinds[d], self.axes[(c, d)])}
+            for b, p in before[(c, d)].items():
                 if p is None or p.damper != d:   # a member's point: its own search refines it
                     continue
-                known = {tuple(sorted(v.items())) for v in
-                         search_points(self.kinds[d], self.axes[(c, d)])}
-                for v in neighbours(self.kinds[d], p.values, step, width):
-                    if tuple(sorted(v.items())) not in known:
-                        self.axes[(c, d)].refined.append(v)
-                        known.add(tuple(sorted(v.items())))
-        return Round(todo, before, step, width)
+                steps[(c, d, b)], pattern = _new_pattern(self.kinds[d], p.values,
+                                                         steps[(c, d, b)], width, known)
+                for v in pattern:
+                    self.axes[(c, d)].refined.append(v)
+                    known.add(tuple(sorted(v.items())))
+        return Round(todo, before, steps, width)
 
-    def assess(self, rnd: Round) -> dict[tuple[str, str], tuple[bool, float]]:
+    def assess(self, rnd: Round, update_steps: bool = True
+               ) -> dict[tuple[str, str], tuple[bool, float]]:
         """Per (condition, damper) of a round: whether a further round could still move a
-        reading beyond its interval, and the largest change of a reading."""
+        reading beyond its interval, and the largest change of a reading; each reading's next
+        step updated (:func:`repro.studies.contest.search.next_step`) unless not
+        ``update_steps``."""
         out = {}
         for c, d in rnd.todo:
             cond = self.spec.condition(c)
             after = self.readings(cond, d)
             moves = [moved(rnd.before[(c, d)][b], after[b]) for b in self.spec.budgets]
             quiet = not any(m for m, _ in moves) and all(
-                self._settled(cond, d, rnd.before[(c, d)][b], p, b, rnd.step, rnd.width)
+                self._settled(cond, d, rnd.before[(c, d)][b], p, b, rnd.steps[(c, d, b)],
+                              rnd.width)
                 for b, p in after.items())
             out[(c, d)] = (not quiet, max((x for _, x in moves), default=0.0))
+            if update_steps:
+                for b, (m, _) in zip(self.spec.budgets, moves, strict=True):
+                    self.axes[(c, d)].steps[b] = next_step(rnd.steps[(c, d, b)], m)
         return out
 
-    def refine_round(self, round_k: int, width: int = 1,
-                     only: Iterable[tuple[str, str]] | None = None
+    def refine_round(self, width: int = 1, only: Iterable[tuple[str, str]] | None = None
                      ) -> dict[tuple[str, str], tuple[bool, float]]:
         """One refinement round (:meth:`propose`, its runs, :meth:`assess`)."""
-        rnd = self.propose(round_k, width, only)
+        rnd = self.propose(width, only)
         self.pts.runner.ensure(self.configs())
         return self.assess(rnd)
 
     def _settled(self, cond: Condition, d: str, centre: Point | None, p: Point | None,
                  b: float, step: float, width: int) -> bool:
         """Whether reading ``p`` of ``d`` at ``b`` cannot move beyond its interval in a further
-        round (:func:`repro.studies.contest.search.settled`): only if the round kept the
-        reading at the ``centre`` it searched around (whose pattern it evaluated); a member's
-        point is settled by its own damper's search."""
+        round (:func:`repro.studies.contest.search.settled`), judged on the pattern the round
+        evaluated around the reading it started from (``centre``): the reading kept there, or
+        moved within the interval to a point of that pattern; a member's point is settled by
+        its own damper's search."""
         if p is None or p.damper != d:
             return True
-        if centre is None or centre.values != p.values:
+        if centre is None or centre.damper != d:
             return False
-        pattern = [self.pts.point(cond, d, v, self.spec.search_realisations)
-                   for v in neighbours(self.kinds[d], p.values, step, width)]
-        return settled(p, pattern, b)
+        around = neighbours(self.kinds[d], centre.values, step, width)
+        if centre.values != p.values and p.values not in around:
+            return False     # moved to a point another budget's pattern found: not bounded
+        pattern = [self.pts.point(cond, d, v, self.spec.search_realisations) for v in around]
+        return settled(centre, pattern, b, after=p)
 
     def refine(self) -> None:
         """Rounds until no reading of a (condition, damper) moves beyond its interval, at most
@@ -183,7 +199,7 @@ class Search:
         for k in range(1, self.spec.refine_rounds + 1):
             if all(a.converged for a in self.axes.values()):
                 return
-            for key, (mv, change) in self.refine_round(k).items():
+            for key, (mv, change) in self.refine_round().items():
                 axis = self.axes[key]
                 axis.rounds, axis.last_change, axis.converged = k, change, not mv
             left = sum(not a.converged for a in self.axes.values())
@@ -191,20 +207,22 @@ class Search:
                      f"still moving")
 
     def propose_check(self) -> Round:
-        """The convergence check's round: one more at doubled effort (the next step, and two
-        steps each way on every parameter instead of one) for every damper in every
-        condition, its points kept apart from the search's (:meth:`finish_check`)."""
+        """The convergence check's round: one more at doubled effort (each reading's next
+        step, and two steps each way on every parameter instead of one) for every damper in
+        every condition, its points kept apart from the search's (:meth:`finish_check`)."""
         self._saved = {k: list(a.refined) for k, a in self.axes.items()}
-        k = max(a.rounds for a in self.axes.values()) + 1
-        return self.propose(k, width=2, only=list(self.axes))
+        return self.propose(width=2, only=list(self.axes))
 
     def finish_check(self, rnd: Round) -> dict[tuple[str, str, float], Point | None]:
         """The readings the check's round gives, its points then taken out of the search."""
         out = {}
-        for (c, d), (mv, change) in self.assess(rnd).items():
+        for (c, d), (_, change) in self.assess(rnd, update_steps=False).items():
             axis = self.axes[(c, d)]
-            axis.check_moved, axis.check_change = mv, change
-            for b, p in self.readings(self.spec.condition(c), d).items():
+            after = self.readings(self.spec.condition(c), d)
+            # moved beyond an interval (not "could still move": the check is the observation)
+            axis.check_moved = any(moved(rnd.before[(c, d)][b], p)[0] for b, p in after.items())
+            axis.check_change = change
+            for b, p in after.items():
                 out[(c, d, b)] = p
         for key, refined in self._saved.items():   # the check's points are not the search's
             self.axes[key].refined = refined
@@ -218,14 +236,31 @@ class Search:
         return self.finish_check(rnd)
 
 
+def _new_pattern(kind: DamperKind, centre: Mapping[str, float], step: float, width: int,
+                 known: set[tuple[tuple[str, float], ...]]
+                 ) -> tuple[float, list[dict[str, float]]]:
+    """The step a reading's poll takes and its points not yet evaluated: a pattern whose
+    points are all evaluated already is a poll that failed (the reading is the best of them),
+    so the step halves, as after a round (:func:`repro.studies.contest.search.next_step`),
+    until the pattern holds a new point (at most 20 halvings, 1e-6 of the step)."""
+    for _ in range(20):
+        pattern = [v for v in neighbours(kind, centre, step, width)
+                   if tuple(sorted(v.items())) not in known]
+        if pattern or not neighbours(kind, centre, step, width):
+            return step, pattern
+        step = next_step(step, improved=False)
+    return step, []
+
+
 @dataclass
 class Round:
     """A refinement round: the (condition, damper) pairs it refines, their readings before
-    it, its step (decades) and pattern width."""
+    it, each reading's step (decades, by (condition, damper, budget)) and the pattern's
+    width."""
 
     todo: list[tuple[str, str]]
     before: dict[tuple[str, str], dict[float, Point | None]]
-    step: float
+    steps: dict[tuple[str, str, float], float]
     width: int
 
 

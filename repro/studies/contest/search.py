@@ -7,9 +7,14 @@ start, extended upwards while stable, then refined where each reading is decided
   designer's guess, ends a range).
 - :func:`neighbours`: a refinement round is a pattern search in log space (a compass search,
   Torczon 1997): around the point each budget reads, each parameter one step down and one step
-  up with the others held, the step halving every round (round k: 1 / (per_decade 2^k)
-  decades); a round that improves a reading re-centres the next on it. A step that crosses
-  into instability is tried like any other, so the rounds close in on the edge of the stable
+  up with the others held. Each reading keeps its own step (:func:`next_step`, the compass
+  search's rule with sufficient decrease): it starts at half the grid's spacing, stays while
+  a round improves the reading beyond its own interval (a successful poll re-centres the next
+  round on it at the same step, so a reading several steps from its optimum walks there
+  instead of being stranded by a step that shrank on its way) and halves after any other
+  round (an unsuccessful poll, or an improvement within the noise). A poll whose points are
+  all evaluated already has failed: its step halves at once. A step that crosses into
+  instability is tried like any other, so the rounds close in on the edge of the stable
   region where a reading sits on it.
 - :func:`moved` and :func:`improvement_bound`: the stopping rule. The search of a damper in a
   condition stops after a round that moves none of its readings beyond that reading's own
@@ -20,7 +25,10 @@ start, extended upwards while stable, then refined where each reading is decided
   pattern's points within the budget of (f(neighbour) - f(x)). When that bound is within the
   reading's interval (f(x) - its lower end), a further round cannot move it beyond its
   interval. (One quiet round alone is no evidence: a pattern can straddle an optimum it
-  misses.) ``refine_rounds`` caps the rounds, the same for every damper.
+  misses.) A round that moves the reading within its interval to a point of its pattern
+  settles it when, besides, twice the move is within it (:func:`settled`). A step below the
+  parameters' 3 significant digits leaves no new point to try, so it settles too.
+  ``refine_rounds`` caps the rounds, the same for every damper.
 """
 
 from __future__ import annotations
@@ -116,6 +124,7 @@ class Axis:
     extensions: dict[str, int]
     bounded: dict[str, bool]
     refined: list[dict[str, float]] = field(default_factory=list)
+    steps: dict[float, float] = field(default_factory=dict)   # budget -> its next step (dec.)
     rounds: int = 0            # refinement rounds run
     converged: bool = False    # the last round moved no reading beyond its interval
     last_change: float = math.nan   # largest |move| of a reading's median ratio, last round
@@ -169,9 +178,19 @@ def search_points(kind: DamperKind, axis: Axis) -> list[dict[str, float]]:
     return out
 
 
-def step_decades(per_decade: int, round_k: int) -> float:
-    """The pattern's step in round k >= 1: half the grid's spacing, halved every round."""
-    return 1.0 / (per_decade * 2 ** round_k)
+def step_decades(per_decade: int, halvings: int = 1) -> float:
+    """A pattern step (decades) ``halvings`` >= 1 times smaller than the grid's spacing: the
+    first step of every reading is half the spacing (``halvings`` = 1)."""
+    return 1.0 / (per_decade * 2 ** halvings)
+
+
+def next_step(step: float, improved: bool) -> float:
+    """The compass search's step update with sufficient decrease (Kolda, Lewis and Torczon
+    2003, SIAM Review 45(3)): the same step after a round that improved the reading beyond
+    its own interval (:func:`moved`), half of it after any other round. An improvement
+    within the interval is noise-sized: counting it as a success would let a reading walk at
+    a full step down a flat valley for as long as the noise favours it."""
+    return step if improved else step / 2.0
 
 
 def neighbours(kind: DamperKind, centre: Mapping[str, float], step: float,
@@ -215,7 +234,20 @@ def improvement_bound(centre: Point, pattern: Iterable[Point], budget: float) ->
     return max(0.0, max(q.vibration_ratio - centre.vibration_ratio for q in feasible))
 
 
-def settled(centre: Point, pattern: Iterable[Point], budget: float) -> bool:
-    """Whether no further round can move ``centre``'s reading beyond its interval."""
-    iv = centre.interval("vibration_ratio")
-    return improvement_bound(centre, pattern, budget) <= centre.vibration_ratio - iv.lo
+def settled(centre: Point, pattern: Iterable[Point], budget: float,
+            after: Point | None = None) -> bool:
+    """Whether no further round can move the reading that was at ``centre`` (and is at
+    ``after``, default ``centre``, a point of its ``pattern``) beyond ``centre``'s interval.
+    Kept at the centre: the pattern's convexity bound (module docstring) within the interval.
+    Moved within the interval by m to a neighbour: the step halves after such a round
+    (:func:`next_step`), and along the move's direction a convex function falls at most at
+    the move's slope, so the halving steps (h/2 + h/4 + ... = h) can lower it by at most m
+    more; both the bound and 2 m must be within the interval. An empty ``pattern`` (the step
+    is below the 3 significant digits every parameter is given in, so each neighbour rounds
+    to the centre itself) leaves nothing for a further round to try."""
+    pattern = list(pattern)
+    if not pattern:
+        return True
+    room = centre.vibration_ratio - centre.interval("vibration_ratio").lo
+    move = 0.0 if after is None else max(0.0, centre.vibration_ratio - after.vibration_ratio)
+    return max(improvement_bound(centre, pattern, budget), 2.0 * move) <= room

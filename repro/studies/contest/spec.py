@@ -26,9 +26,10 @@ CONTEST_FILE = EXPERIMENTS_DIR / "contest.toml"
 #: The cap on realisations per point (a typo of 5000 would cost hours before any output).
 MAX_REALISATIONS = 100
 #: The rule's numbers where a study file leaves them out (the shipped file's, with its reasons).
-DEFAULTS = {"realisations": 5, "holdout": 10, "refine_rounds": 5}
-#: The cap on refinement rounds (each halves the step: 12 rounds are 1/4096 of a decade).
-MAX_ROUNDS = 12
+DEFAULTS = {"realisations": 5, "holdout": 10, "refine_rounds": 12}
+#: The cap on refinement rounds (a search with no new point to try stops by itself; 20 rounds
+#: of halvings are 1e-6 of a decade, far below the 3 significant digits of a parameter).
+MAX_ROUNDS = 20
 #: The cap on a damper's first grid in a condition (the product of its tunables' axis
 #: lengths). The built-ins' largest at the finest 20 a decade is the PD's 62 x 62 = 3844 (the
 #: LQG's 101 x 21 = 2121); each point runs `realisations` (5) runs of ~1 s of computing, so
