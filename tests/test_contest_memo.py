@@ -170,3 +170,41 @@ def test_a_line_cut_short_by_a_kill_is_skipped(tmp_path):
     again = MeasureCache(store)
     assert again.get(run.key, config, "r")[1].vibration == 0.25
     assert again.get(run2.key, config2, "s") is None
+
+
+def test_runs_measured_in_the_workers_equal_their_files_read_back(tmp_path, tiny_registry):  # noqa: F811
+    """The contest's task measures a run where it is computed (measures.measured_run_task):
+    on a pool of 2, its numbers equal those of the stored file read back and measured here,
+    exactly, and the contest's runner takes them without reading the file."""
+    import math
+
+    from repro.identify.signs import SignMatrices
+    from repro.runs.executors import ProcessExecutor
+    from repro.runs.store import RunStore
+    from repro.studies.contest.measures import MeasuredRun, WorkerMeasure
+    from repro.studies.contest.points import measure
+    from repro.studies.contest.runner import Runner
+
+    spec = ct.load_contest_spec(_study_file(tmp_path, TINY))
+    configs = dict(list(ct.first_round_configs(spec, SignMatrices()).items())[:4])
+    store = RunStore(tmp_path / "data")
+    with ProcessExecutor(2) as pool:
+        runner = Runner(store, pool, False, False, None)
+        runner.ensure(configs)
+    assert runner.computed == len(configs)
+    for label, config in configs.items():
+        run = runner.runs[label]
+        assert isinstance(run, MeasuredRun) and run._frame is None   # its file not read
+        back = store.get(config)                                     # read and verified
+        expected, got = measure(back), runner.measures[label]
+        for a, b in zip((expected.vibration, expected.error, expected.noise_floor),
+                        (got.vibration, got.error, got.noise_floor), strict=True):
+            assert a == b or (math.isnan(a) and math.isnan(b))
+        assert got.status == expected.status and run.end_time == back.end_time
+    # the serial executor gives them too
+    from repro.runs.executors import run_points
+    from repro.studies.contest.measures import measured_run_task
+
+    report = run_points(configs, RunStore(tmp_path / "serial"), task=measured_run_task)
+    assert all(isinstance(report.measures[k], WorkerMeasure) for k in configs)
+    assert [report.measures[k].measure for k in configs] == [runner.measures[k] for k in configs]

@@ -715,6 +715,9 @@ class PointsReport:
     lost: dict[str, str] = field(default_factory=dict)
     elapsed: float = 0.0
     executor: str = ""
+    #: what the task measured of each point computed now, by label (:attr:`TaskResult.
+    #: measures`; a task that measures nothing leaves this empty)
+    measures: dict[str, Any] = field(default_factory=dict)
 
     def all_failed(self) -> bool:
         """True if there are points and every one's stored run is "failed" (a study of them
@@ -796,6 +799,8 @@ def run_points(configs: Mapping[str, Config], store: RunStore,
             stored = _store(store, config, result, labels[0], key, hashes[key])
         for label in labels:
             report.runs[label] = stored
+            if isinstance(result, TaskResult) and result.measures is not None:
+                report.measures[label] = result.measures
         report.computed.extend(labels)
         if stored.status == "failed":
             report.failed.extend(labels)
@@ -863,7 +868,7 @@ def _keep_ahead(store: RunStore, label: str, config: Config,
 
 
 def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Executor, *,
-                    force: bool = False) -> int:
+                    force: bool = False, task: Task = run_task) -> int:
     """Hand the points of ``configs`` that have no run file in ``store`` (all with ``force``)
     to ``executor`` ahead of time (:meth:`Executor.prefetch`), so that its workers compute
     them while this process does other work; returns how many were handed over (0 on an
@@ -873,7 +878,8 @@ def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Ex
 
     A handed point's run is stored as soon as the workers return it ("ok" and "unstable"
     ones; a failed one by the :func:`run_points` that asks for it), so a kill before any
-    study asks for it loses nothing: under repeated kills every resume keeps more."""
+    study asks for it loses nothing: under repeated kills every resume keeps more.
+    ``task``: the one the study's :func:`run_points` will run them with."""
     if not executor.prefetches:
         return 0
     items: dict[str, Config] = {}
@@ -890,7 +896,7 @@ def prefetch_points(configs: Mapping[str, Config], store: RunStore, executor: Ex
         return 0
     handed = 0
     for key, config in items.items():  # one keep per point: it stores under the point's label
-        handed += executor.prefetch([(key, config)],
+        handed += executor.prefetch([(key, config)], task,
                                     keep=functools.partial(_keep_ahead, store, labels[key],
                                                            key=key, chash=hashes[key]),
                                     labels={key: labels[key]})

@@ -36,6 +36,10 @@ class TaskResult:
     #: the run file the worker encoded (:class:`repro.runs.store.EncodedRun`, see
     #: :func:`run_encoded`; the outcome's columns are then left out), else None
     encoded: Any = None
+    #: what a study's own task measured of the outcome where it was computed (e.g. the
+    #: contest's, :func:`repro.studies.contest.measures.measured_run_task`), so that the
+    #: study need not read the stored run back to measure it; else None
+    measures: Any = None
 
 
 @dataclass

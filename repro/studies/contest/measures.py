@@ -13,6 +13,11 @@ time unchanged is not noticed here; it is the next time its data is read
 (:class:`MeasuredRun` reads and verifies it when asked).
 
 The file is one JSON line per run, appended; a line cut short by a kill is skipped.
+
+A run computed for the contest is measured where it was computed (:func:`measured_run_task`,
+the contest's task on every executor): the worker has its columns in memory, so the contest's
+process neither reads its file back nor measures it (about 12 ms a run there, of a cold
+contest's ten thousand).
 """
 
 from __future__ import annotations
@@ -24,10 +29,19 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
-from repro.runs.store import RunStore, StoredRun, read_metadata, verified_table
-from repro.studies.contest.points import Measure
+from repro.runs.store import (
+    SIGNALS,
+    RunStore,
+    StoredRun,
+    hashed_config,
+    read_metadata,
+    verified_table,
+)
+from repro.runs.task import Config, TaskResult, run_task
+from repro.studies.contest.points import Measure, measure
 
 #: The cache's folder in the store.
 MEASURES_DIR = ".measures"
@@ -55,6 +69,41 @@ class MeasuredRun(StoredRun):
             object.__setattr__(self, "_frame", frame)
         assert self._frame is not None
         return self._frame if columns is None else self._frame[columns]
+
+
+@dataclass(frozen=True)
+class WorkerMeasure:
+    """A run's :class:`Measure` and the time of its last sample (s), taken where it was
+    computed (:func:`measured_run_task`)."""
+
+    measure: Measure
+    end_time: float
+
+
+def measure_outcome(config: Config, status: str, reason: str,
+                    columns: dict[str, Any]) -> WorkerMeasure:
+    """The contest's :func:`~repro.studies.contest.points.measure` of a run as the store
+    would give it back: its hashed config, its status and reason, and its columns as float64
+    in the file's order (the same numbers as the file's: Parquet keeps float64 exactly)."""
+    frame = pd.DataFrame({n: np.asarray(columns[n], dtype=np.float64)
+                          for n in SIGNALS if n in columns})
+    run = StoredRun(None, {"status": status, "reason": reason,
+                           "config": hashed_config(config)}, frame)
+    t = frame["t"].to_numpy() if "t" in frame else np.zeros(0)
+    return WorkerMeasure(measure(run), float(t[-1]) if len(t) else math.nan)
+
+
+def measured_run_task(config: Config) -> TaskResult:
+    """The contest's task: :func:`repro.runs.task.run_task`, and the run measured where it
+    was computed (:attr:`TaskResult.measures`, a :class:`WorkerMeasure`; None if measuring
+    failed: the contest then reads the stored run and measures it, and says what is wrong)."""
+    result = run_task(config)
+    out = result.outcome
+    try:
+        result.measures = measure_outcome(config, out.status, out.reason, out.columns)
+    except Exception:  # noqa: BLE001 - the run is stored all the same; read back, measured
+        result.measures = None
+    return result
 
 
 def _stat(path: Path) -> tuple[int, int] | None:

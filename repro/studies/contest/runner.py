@@ -12,9 +12,14 @@ from repro.identify.signs import SignMatrices
 from repro.runs.executors import Executor, PhaseTicker, ProgressState, run_points
 from repro.runs.store import RunStore, StoredRun, config_hash
 from repro.runs.store import run_key as store_key
-from repro.runs.task import run_task
+from repro.runs.task import Task, run_task
 from repro.studies.contest.configs import point_config
-from repro.studies.contest.measures import MeasureCache
+from repro.studies.contest.measures import (
+    MeasureCache,
+    MeasuredRun,
+    WorkerMeasure,
+    measured_run_task,
+)
 from repro.studies.contest.points import Measure, Point, aggregate, measure
 from repro.studies.contest.search import point_label, realisation_label
 from repro.studies.contest.spec import Condition, ContestSpec
@@ -35,10 +40,32 @@ class Runner:
 
     def ensure(self, configs: Mapping[str, dict[str, Any]]) -> None:
         todo = self._recalled({k: c for k, c in configs.items() if k not in self.runs})
-        if not todo:
-            return
+        ahead, rest = self._split_ahead(todo)
+        for group, task in ((ahead, run_task), (rest, measured_run_task)):
+            if group:
+                self._run(group, task)
+
+    def _split_ahead(self, todo: dict[str, dict[str, Any]]
+                     ) -> tuple[dict[str, dict[str, Any]], dict[str, dict[str, Any]]]:
+        """(the points handed to the workers ahead with the plain task, by the reproduce's
+        prefetch or another study's, the rest): the first are taken as they were handed
+        (and measured here), so no point is computed twice under two tasks; the rest run with
+        the contest's own task, measured in the workers."""
+        if self.executor is None or not self.executor.unclaimed():
+            return {}, todo
+        ahead: dict[str, dict[str, Any]] = {}
+        rest: dict[str, dict[str, Any]] = {}
+        for k, config in todo.items():
+            key = store_key(config_hash(config), self.store.code_version)
+            (ahead if self.executor.has_ahead(key, run_task) else rest)[k] = config
+        return ahead, rest
+
+    def _run(self, todo: dict[str, dict[str, Any]], task: Task) -> None:
+        """Run (or read) ``todo`` with ``task`` and keep each run with its measure: the
+        workers' where the task measured it, else read back and measured here."""
         report = run_points(todo, self.store, self.executor, force=self.force,
-                            retry_failed=self.retry_failed, progress=self.progress)
+                            retry_failed=self.retry_failed, progress=self.progress,
+                            task=task)
         report.raise_if_lost("contest")
         self.computed += len(report.computed)
         self.cached += len(report.cached)
@@ -46,8 +73,14 @@ class Runner:
         measured: dict[str, tuple[StoredRun, Measure]] = {}
         for i, (k, run) in enumerate(report.runs.items()):
             tick(i)
+            taken = report.measures.get(k)
+            if isinstance(taken, WorkerMeasure) and run.path is not None:
+                # measured where it was computed: its file is not read back
+                run = MeasuredRun(run.path, run.metadata, recorded_end_time=taken.end_time)
+                self.measures[k] = taken.measure
+            else:
+                self.measures[k] = measure(run)
             self.runs[k] = run
-            self.measures[k] = measure(run)
             measured[k] = (run, self.measures[k])
         self.recorded.put(measured)
 
