@@ -333,3 +333,26 @@ def test_with_the_motions_excitation_the_lqg_beats_every_static_gain_on_its_mode
     text = resolve_lqg(params, "T1-fast")["lqg_source"]
     assert "excitation of the base (std" in text
     assert "none (no motion)" in resolve_lqg(params)["lqg_source"]
+
+
+def test_riccati_solutions_are_kept_by_their_arguments_and_handed_out_as_copies():
+    """dlqr and kalman keep their results by their arguments' bytes (lqr_design.
+    kept_by_arrays): the same arguments give the same numbers as computed afresh, a caller
+    writing into a result does not change the next, and other arguments are solved anew."""
+    import numpy as np
+
+    from repro.identify.lqr_design import dlqr
+
+    a = np.array([[1.0, 0.1], [0.0, 0.95]])
+    b = np.array([[0.0], [0.1]])
+    q, r = np.eye(2), np.array([[0.5]])
+    k1, s1 = dlqr(a, b, q, r)
+    fresh_k, fresh_s = dlqr.__wrapped__(a, b, q, r)
+    np.testing.assert_array_equal(k1, fresh_k)
+    np.testing.assert_array_equal(s1, fresh_s)
+    k1[:] = 0.0                                   # the caller's copy
+    k2, _ = dlqr(a, b, q, r)
+    np.testing.assert_array_equal(k2, fresh_k)
+    k3, _ = dlqr(a, b, q, 2.0 * r)                # another weight: another gain
+    assert not np.allclose(k3, fresh_k)
+    np.testing.assert_array_equal(k3, dlqr.__wrapped__(a, b, q, 2.0 * r)[0])

@@ -54,7 +54,7 @@ import numpy as np
 import scipy.linalg
 
 from repro.control.lqg_damper import MEASURED_STATES
-from repro.identify.lqr_design import LinearLoop, dlqr, linearise, weights
+from repro.identify.lqr_design import LinearLoop, dlqr, kept_by_arrays, linearise, weights
 from repro.model.params import Params
 from repro.model.plant import N_BASE, build_tree
 from repro.model.sensors import Adc, Layout, design_matrix, effective_noise_std
@@ -186,6 +186,7 @@ def design_model(params: Params, rho: float | None = None,
                     q=q, r=r, mode=mode, highpass=hp, loop=loop)
 
 
+@kept_by_arrays
 def kalman(a: np.ndarray, g: np.ndarray, c: np.ndarray, w_cov: np.ndarray,
            v_cov: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Steady-state Kalman filter of x+ = a x + g w, y = c x + v by ``control.dlqe``:

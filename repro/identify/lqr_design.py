@@ -18,6 +18,9 @@ u_d = -K z. The design takes a fraction of a second, so it is not cached on disk
 
 from __future__ import annotations
 
+import functools
+import hashlib
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -189,6 +192,33 @@ class LqrDesign:
         return float(np.max(np.abs(self.closed_poles)))
 
 
+def kept_by_arrays(fn: Callable[..., tuple[np.ndarray, ...]]
+                   ) -> Callable[..., tuple[np.ndarray, ...]]:
+    """``fn`` of arrays, its results kept by its arguments' bytes (copies handed out): a
+    contest designs hundreds of LQGs on one model whose Riccati equations repeat, the
+    controller's for every noise ratio at one rho and the filter's for every rho at one noise
+    ratio (a DARE of the 24-state model takes 20-30 ms here). The same arguments give the same
+    numbers, so keeping them changes none; the oldest go past 512."""
+    kept: dict[bytes, tuple[np.ndarray, ...]] = {}
+
+    @functools.wraps(fn)
+    def wrapper(*arrays: np.ndarray) -> tuple[np.ndarray, ...]:
+        h = hashlib.sha256()
+        for x in arrays:
+            x = np.ascontiguousarray(x, dtype=float)
+            h.update(repr(x.shape).encode())
+            h.update(x.tobytes())
+        key = h.digest()
+        if key not in kept:
+            if len(kept) >= 512:
+                kept.pop(next(iter(kept)))
+            kept[key] = tuple(np.array(y, copy=True) for y in fn(*arrays))
+        return tuple(np.array(y, copy=True) for y in kept[key])
+
+    return wrapper
+
+
+@kept_by_arrays
 def dlqr(a: np.ndarray, b: np.ndarray, q: np.ndarray, r: np.ndarray) -> tuple[np.ndarray,
                                                                             np.ndarray]:
     """python-control's discrete LQR: (K, S) with u = -K x minimising sum x'Qx + u'Ru."""
