@@ -288,3 +288,25 @@ def test_deflection_reference_is_the_numpy_recursion_to_the_bit(mode, units):
         got = ref.vector(x[:3].copy(), x[3:].copy())
         assert got.tobytes() == want.tobytes()
         assert listed.vector(list(x[:3]), list(x[3:])).tobytes() == want.tobytes()
+
+
+def test_the_identifications_code_version_reads_the_simulation_and_signs_py_only(tmp_path):
+    """An edit of another module of repro.identify (the LQR design, say) identifies nothing
+    again, so no PD or NN run is re-keyed; an edit of signs.py or of the simulation does."""
+    import shutil
+
+    import repro.provenance
+    from repro.identify.signs import identification_code_version
+
+    pkg = tmp_path / "repro"
+    shutil.copytree(repro.provenance._PACKAGE_DIR, pkg,
+                    ignore=shutil.ignore_patterns("__pycache__"))
+    before = identification_code_version(pkg)
+    assert before == identification_code_version()          # the copy is the package
+    for name in ("identify/lqr_design.py", "identify/lqg_design.py", "studies/contest/run.py"):
+        (pkg / name).write_text((pkg / name).read_text() + "\n# edited\n")
+    assert identification_code_version(pkg) == before
+    for name in ("identify/signs.py", "model/plant.py"):
+        (pkg / name).write_text((pkg / name).read_text() + "\n# edited\n")
+        assert identification_code_version(pkg) != before
+        before = identification_code_version(pkg)

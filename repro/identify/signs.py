@@ -161,9 +161,16 @@ class _WithExtraTorque:
 _IDENTIFICATION_GROUPS = ("gravity", "platform", "arm", "controller", "simulation")
 
 
-def identification_code_version() -> str:
-    """The version of the code an identification runs: the simulation's and this package's."""
-    return code_version((*SIMULATION_PACKAGES, "identify"))
+def identification_code_version(package_dir: str | Path | None = None) -> str:
+    """The version of the code an identification runs: the simulation's and this module's
+    (it imports nothing else), not the rest of :mod:`repro.identify`, so an edit of the LQR
+    design, say, identifies nothing again and re-keys no damper's run (the identification's
+    key is in every PD and NN run's config). ``package_dir``: a copy of the package (tests)."""
+    root = Path(package_dir) if package_dir is not None else Path(__file__).parents[1]
+    own = (root / "identify" / "signs.py").read_bytes()
+    h = hashlib.sha256(code_version(SIMULATION_PACKAGES, root).encode())
+    h.update(b"identify/signs.py\0" + own)
+    return h.hexdigest()
 
 
 def identification_key(params: Params, code: str | None = None) -> str:
