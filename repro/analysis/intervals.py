@@ -92,7 +92,7 @@ def paired_ratios(a: Sequence[float] | np.ndarray, b: Sequence[float] | np.ndarr
     if a.shape != b.shape:
         raise ValueError(f"paired values need the same realisations: {a.shape} != {b.shape}")
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(b == 0, np.where(a == 0, 1.0, np.inf), a / b)
+        return np.where((b == 0) & ~np.isnan(a), np.where(a == 0, 1.0, np.inf), a / b)
 
 
 def judge(interval: Interval, op: str, threshold: float) -> str:

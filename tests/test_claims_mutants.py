@@ -1,0 +1,264 @@
+"""repro.analysis.claims at its edges (issue 35 item 2: the mutants the other claims tests left
+alive). Worked examples whose numbers are derived by hand in each test, exact thresholds and
+ties on purpose."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from repro.analysis import claims as cl
+from repro.analysis.grid import PointMetrics, SweepResult
+from repro.analysis.metric_registry import name as metric_name
+
+
+def test_a_ratio_of_two_vibrations_and_its_limits():
+    """a / b for b > 0 (3/4 = 0.75); 0 / 0 = 1 (nothing against nothing: no change); a / 0 =
+    inf for a > 0."""
+    assert cl._ratio(3.0, 4.0) == 0.75 and isinstance(cl._ratio(3, 4), float)
+    assert cl._ratio(0.0, 0.0) == 1.0
+    assert cl._ratio(2.0 ** -20, 0.0) == math.inf
+
+
+def test_a_length_in_mm_has_four_decimals():
+    """1.23456e-3 m = 1.2346 mm (rounded half-even at the fifth: 1.23456 -> 1.2346); 0 m =
+    0.0000 mm; NaN prints "nan"."""
+    assert cl.fmt_mm(1.23456e-3) == "1.2346"
+    assert cl.fmt_mm(0.0) == "0.0000"
+    assert cl.fmt_mm(math.nan) == "nan"
+
+
+# ---------------------------------------------------------------------------------------------
+# A grid claim's file entry
+
+GRID_ENTRY = """
+[[claims]]
+id = "g1"
+kind = "nn-vs-rigid"
+figure = 8
+section = "V"
+sentence = "damped out"
+criterion = "NN / rigid at most max_ratio"
+{extra}
+max_ratio = {{ value = {value}, unit = "-", reason = "{reason}" }}
+"""
+
+
+def _grid_file(tmp_path, extra: str = 'trajectory = "T2"', value: str = "0.5",
+               reason: str = "halving") -> str:
+    p = tmp_path / "claims.toml"
+    p.write_text(GRID_ENTRY.format(extra=extra, value=value, reason=reason))
+    return str(p)
+
+
+def test_a_grid_claims_entry_is_read_field_by_field(tmp_path):
+    (c,) = cl.load_claims(_grid_file(tmp_path))
+    assert c == cl.GridClaim(id="g1", kind="nn-vs-rigid", figure=8, section="V",
+                             sentence="damped out", criterion_text="NN / rigid at most max_ratio",
+                             trajectory="T2", thresholds={"max_ratio": 0.5},
+                             reasons={"max_ratio": "halving"})
+    assert isinstance(c.figure, int) and c.why == "max_ratio: halving"
+    # the trajectory may be left out: none named
+    (c,) = cl.load_claims(_grid_file(tmp_path, extra=""))
+    assert c.trajectory == ""
+
+
+def _error(path: str) -> str:
+    with pytest.raises(cl.ClaimsError) as e:
+        cl.load_claims(path)
+    return str(e.value)
+
+
+def test_a_grid_claims_bad_entry_is_one_line_naming_the_key(tmp_path):
+    p = _grid_file(tmp_path)
+    text = open(p).read()
+    (tmp_path / "claims.toml").write_text(text.replace("figure = 8\n", ""))
+    assert _error(p) == f"{p}: claims[0].figure: missing"
+    (tmp_path / "claims.toml").write_text(text.replace('section = "V"', 'zz = 1\naa = 2'))
+    assert _error(p) == f"{p}: claims[0].section: missing"
+    (tmp_path / "claims.toml").write_text(text.replace('section = "V"', 'section = "V"\nzz = 1\n'
+                                                       'aa = 2'))
+    assert _error(p) == f"{p}: claims[0].aa: unknown key"
+
+
+@pytest.mark.parametrize("entry", ['0.5', '{ value = 0.5, unit = "-" }',
+                                   '{ value = 0.5, unit = "-", reason = "" }',
+                                   '{ value = 0.5, unit = "-", reason = 3 }'])
+def test_a_threshold_needs_a_table_with_a_reason(tmp_path, entry):
+    p = _grid_file(tmp_path)
+    text = open(p).read().replace('{ value = 0.5, unit = "-", reason = "halving" }', entry)
+    (tmp_path / "claims.toml").write_text(text)
+    assert _error(p) == f"{p}: claims[0] (g1).max_ratio: expected {{ value, unit, reason }}"
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "true", '"0.5"', "[0.5]"])
+def test_a_thresholds_value_must_be_a_finite_number(tmp_path, value):
+    p = _grid_file(tmp_path, value=value)
+    assert _error(p) == f"{p}: claims[0] (g1).max_ratio.value: expected a number"
+
+
+# ---------------------------------------------------------------------------------------------
+# The grid claims' measurements in words (the numbers worked by hand from each grid)
+
+GRID = {c.id: c for c in cl.load_claims(evidence="grid")}
+V = 2.0 ** -13        # m (0.1220703125 mm)
+E = 2.0 ** -6         # rad
+
+
+def _pm(vib: float, err: float, status: str = "ok", noise: float = 0.0) -> PointMetrics:
+    return PointMetrics(status, "" if status == "ok" else "synthetic", math.nan, math.nan, vib,
+                        noise, err, 8.0, 0.1, "k")
+
+
+def _sweep(grid: dict[tuple[float, float], tuple[str, float, float]],
+           nn: PointMetrics | None = None, rigid: PointMetrics | None = None) -> SweepResult:
+    rows = [{"kdp": p, "kdv": v, "status": s, "reason": "", "vibration_m": vib,
+             "residual_m2_m": math.nan, "residual_m3_m": math.nan, "joint_error_rad": err,
+             "stop_time_s": 8.0, "wall_time_s": 0.1, "key": "k"}
+            for (p, v), (s, vib, err) in grid.items()]
+    return SweepResult("T9", np.array(sorted({p for p, _ in grid})),
+                       np.array(sorted({v for _, v in grid})), pd.DataFrame(rows),
+                       nn or _pm(V / 4, E), rigid or _pm(V, E), 1.5)
+
+
+U = ("unstable", math.nan, 1.0)
+UNSTABLE_THRESHOLD = ("unstable points exist, monotone >= 0.9, growth >= 1.5x, one unstable "
+                      "within 10x the paper's gains")
+
+
+def test_the_instability_claims_words_on_a_three_by_three_grid():
+    """K_dp, K_dv in {0, 1, 2}; unstable at (2, 0), (0, 2), (2, 2) with (2, 1) and (1, 2)
+    stable. Above (2, 0) (K_dp >= 2, K_dv >= 0) lies the stable (2, 1); above (0, 2) the stable
+    (1, 2); above (2, 2) only itself: 1 of 3 monotone (0.33; counting only strictly larger
+    K_dp, or only strictly larger K_dv, would give 2 of 3). The largest stable joint error is
+    3 E at (1, 1), 3x the zero-gain E; all three unstable points lie within 10 x (8, 0.25) =
+    (80, 2.5); the smallest unstable K_dp and K_dv are both 0 and 0."""
+    grid = {(p, v): ("ok", V, E) for p in (0.0, 1.0, 2.0) for v in (0.0, 1.0, 2.0)}
+    grid.update({(2.0, 0.0): U, (0.0, 2.0): U, (2.0, 2.0): U, (1.0, 1.0): ("ok", V, 3 * E)})
+    res = cl.evaluate_claim(GRID["pd-gains-unstable"], _sweep(grid))
+    assert res.measured() == (
+        "3 unstable of 9; 0.33 of them monotone; joint error up to 3.00x the K_d = 0 value at "
+        "K_dp = 1, K_dv = 1; 3 unstable within K_dp <= 80, K_dv <= 2.5; unstable from "
+        "K_dp = 0 / K_dv = 0")
+    assert res.threshold() == UNSTABLE_THRESHOLD
+    assert (res.verdict, res.value, res.trajectory) == ("fail", 3.0, "T9")
+
+
+def test_the_instability_claim_without_unstable_or_without_stable_points():
+    """No unstable point: 0 of 4, the fraction undefined (nan), no "unstable from"; growth
+    2 E / E = 2 at (1, 1). Every point unstable: the growth undefined, no worst point, the
+    verdict n/a."""
+    calm = {(p, v): ("ok", V, E) for p in (0.0, 1.0) for v in (0.0, 1.0)}
+    calm[(1.0, 1.0)] = ("ok", V, 2 * E)
+    res = cl.evaluate_claim(GRID["pd-gains-unstable"], _sweep(calm))
+    assert res.measured() == (
+        "0 unstable of 4; nan of them monotone; joint error up to 2.00x the K_d = 0 value at "
+        "K_dp = 1, K_dv = 1; 0 unstable within K_dp <= 80, K_dv <= 2.5")
+    assert res.verdict == "fail"
+    wild = {(p, v): U for p in (0.0, 1.0) for v in (0.0, 1.0)}
+    res = cl.evaluate_claim(GRID["pd-gains-unstable"], _sweep(wild))
+    assert res.measured() == (
+        "4 unstable of 4; 1.00 of them monotone; joint error up to nanx the K_d = 0 value; "
+        "4 unstable within K_dp <= 80, K_dv <= 2.5; unstable from K_dp = 0 / K_dv = 0")
+    assert res.verdict == "n/a" and math.isnan(res.value)
+
+
+def test_a_zero_joint_error_at_zero_gain_leaves_the_growth_undefined():
+    """E = 0 at K_dp = K_dv = 0: growth = max / 0 is not a number (not inf, which would pass
+    "growth >= 1.5"), so a grid that passes (a) and (c) fails."""
+    grid = {(p, v): ("ok", V, E) for p in (0.0, 1.0) for v in (0.0, 1.0)}
+    grid.update({(0.0, 0.0): ("ok", V, 0.0), (1.0, 1.0): U})
+    res = cl.evaluate_claim(GRID["pd-gains-unstable"], _sweep(grid))
+    assert math.isnan(res.value) and res.verdict == "fail"
+    assert "joint error up to nanx" in res.measured()
+
+
+def test_the_nn_against_the_best_pd_in_words():
+    """Best PD: (1, 1) at V with joint error 1.25 E (within 1.5 x rigid's E; (0, 1) vibrates
+    less but tracks 2 E, beyond). NN V / 4 = 0.0305 mm (0.030517578125) against V = 0.1221 mm
+    (0.1220703125): ratio 0.25; its joint error 1.25 E / E = 1.25x rigid's."""
+    grid = {(p, v): ("ok", 2 * V, E) for p in (0.0, 1.0) for v in (0.0, 1.0)}
+    grid.update({(1.0, 1.0): ("ok", V, 1.25 * E), (0.0, 1.0): ("ok", V / 8, 2 * E)})
+    res = cl.evaluate_claim(GRID["nn-beats-best-pd"], _sweep(grid, nn=_pm(V / 4, 1.25 * E)))
+    assert res.measured() == (
+        f"{metric_name('residual_vibration')}: NN (1 seed) 0.0305 vs best PD 0.1221 mm at "
+        f"K_dp = 1, K_dv = 1 (ratio 0.25); NN {metric_name('joint_error')} 1.25x rigid's")
+    assert res.threshold() == "NN stable, NN joint error <= 1.5x rigid, NN / best PD < 1"
+    assert (res.verdict, res.value, res.trajectory) == ("pass", 0.25, "T9")
+    none = {(0.0, 0.0): U}
+    res = cl.evaluate_claim(GRID["nn-beats-best-pd"], _sweep(none))
+    assert res.measured() == "no stable PD point within the tracking tolerance"
+    assert res.verdict == "n/a" and res.threshold().startswith("NN stable, NN joint error")
+
+
+def test_the_nn_against_rigid_in_words():
+    """NN V / 4 = 0.0305 mm against rigid V = 0.1221 mm: 0.25 <= 0.5."""
+    res = cl.evaluate_claim(GRID["nn-damps-vs-rigid"], _sweep({(0.0, 0.0): ("ok", V, E)}))
+    assert res.measured() == (f"{metric_name('residual_vibration')}: NN (1 seed) 0.0305 vs "
+                              f"rigid 0.1221 mm (ratio 0.25)")
+    assert res.threshold() == "NN stable, NN / rigid <= 0.5"
+    assert (res.verdict, res.value) == ("pass", 0.25)
+
+
+def test_a_grid_comparison_exactly_at_the_noise_multiple_is_decided():
+    """Noise floor f = 2^-14 m, rigid at sqrt(8) f (noise removed): its raw RMS
+    hypot(sqrt(8) f, f) = 3 f, exactly NOISE_MULTIPLE (3) x the floor (checked below in
+    floating point), and the NN below it: decided (pass), not inconclusive; a hair lower
+    rigid: inconclusive."""
+    f = 2.0 ** -14
+    rigid_v = math.sqrt(8.0) * f
+    assert cl.grid_noise_level((rigid_v / 4, rigid_v), f) == cl.NOISE_MULTIPLE
+    nn = _pm(rigid_v / 4, E, noise=f)
+    res = cl.evaluate_claim(GRID["nn-damps-vs-rigid"], _sweep({(0.0, 0.0): ("ok", V, E)}, nn=nn,
+                                                              rigid=_pm(rigid_v, E, noise=f)))
+    assert res.verdict == "pass" and "within the noise" not in res.measured()
+    low = rigid_v * (1 - 2 ** -20)
+    res = cl.evaluate_claim(GRID["nn-damps-vs-rigid"], _sweep({(0.0, 0.0): ("ok", V, E)},
+                                                              nn=_pm(low / 4, E, noise=f),
+                                                              rigid=_pm(low, E, noise=f)))
+    assert res.verdict == "inconclusive"
+    assert res.measured().endswith("(within the noise: larger run 3.00 x noise floor < 3)")
+
+
+def test_the_median_of_no_raw_values_is_empty():
+    assert cl._median_raw([]) == {}
+    assert cl._median_raw([cl.ClaimResult(GRID["nn-damps-vs-rigid"])]) == {}
+
+
+# ---------------------------------------------------------------------------------------------
+# The table
+
+def _claim(**kw) -> cl.Claim:
+    base = dict(id="c1", figure=8, section="V", sentence="damped", experiment="fig8",
+                metric="residual_rms", signals=("m2",), run="kdp8", statistic="ratio",
+                window=cl.Window(0.0, True, 2.0), op="<=", threshold=0.5, why="halving",
+                reference="kd0")
+    return cl.Claim(**{**base, **kw})
+
+
+def test_a_claims_row_carries_every_field_by_name():
+    res = cl.ClaimResult(_claim(), {"m2": 0.25}, {"m2": (1e-4, 4e-4)}, "pass")
+    row = res.row()
+    assert set(row) == {"claim", "figure", "section", "sentence", "criterion", "measured",
+                        "threshold", "verdict", "details", "why"}
+    assert (row["claim"], row["figure"], row["section"], row["sentence"], row["verdict"],
+            row["why"], row["threshold"]) == ("c1", "8", "V", "damped", "pass", "halving",
+                                              "<= 0.5")
+    assert row["measured"] == "m2 0.25"
+
+
+def test_the_claims_table_wraps_long_cells_at_44_characters():
+    """A criterion of 10 words of 4 letters (49 characters) does not fit 44: wrapped, on two
+    lines (9 words = 44 characters, then 1), nothing cut; a 44-character cell fits on one."""
+    words = ["word"] * 10
+    row = {"claim": "c1", "criterion": " ".join(words), "measured": "m", "threshold": "t",
+           "verdict": "pass"}
+    lines = cl.claims_table([row]).splitlines()
+    assert len(lines) == 4 and "..." not in "\n".join(lines)
+    assert lines[2].split() == ["c1", *words[:9], "m", "t", "pass"]
+    assert lines[3].split() == ["word"]
+    fits = {**row, "criterion": "x" * 44}
+    assert len(cl.claims_table([fits]).splitlines()) == 3
