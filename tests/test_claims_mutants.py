@@ -10,7 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import tests.synthetic_runs as syn
 from repro.analysis import claims as cl
+from repro.analysis import metrics as mt
 from repro.analysis.grid import PointMetrics, SweepResult
 from repro.analysis.metric_registry import name as metric_name
 
@@ -262,3 +264,157 @@ def test_the_claims_table_wraps_long_cells_at_44_characters():
     assert lines[3].split() == ["word"]
     fits = {**row, "criterion": "x" * 44}
     assert len(cl.claims_table([fits]).splitlines()) == 3
+
+
+# ---------------------------------------------------------------------------------------------
+# A metric claim in words: its window, criterion, threshold, measurement and details
+
+@pytest.mark.parametrize("window, text", [
+    (cl.Window(0.0, True, 2.0), "[motion end, +2 s]"),
+    (cl.Window(0.5, True, None), "[motion end + 0.5 s, run end]"),
+    (cl.Window(1.0, False, 3.0), "[0 + 1 s, +3 s]"),
+    (cl.Window(0.0, False, None), "[0, run end]"),
+])
+def test_a_windows_text(window, text):
+    assert window.text() == text
+
+
+def test_a_ratio_claims_criterion_on_two_signals_and_on_one():
+    name = metric_name("residual_rms")
+    assert _claim(signals=("m2", "m3")).criterion() == (
+        f"{name} of m2, m3 over [motion end, +2 s]: kdp8 / kd0 <= 0.5 on each")
+    assert _claim(signals=("m2", "m3"), combine="any").criterion().endswith(
+        "kdp8 / kd0 <= 0.5 on at least one")
+    assert _claim().criterion() == f"{name} of m2 over [motion end, +2 s]: kdp8 / kd0 <= 0.5"
+
+
+def test_the_criterion_of_each_metrics_form():
+    osc = _claim(metric="oscillation_rms", cutoff=1.5)
+    assert osc.criterion() == (f"{metric_name('oscillation_rms')} high-passed at 1.5 Hz of m2 "
+                               f"over [motion end, +2 s]: kdp8 / kd0 <= 0.5")
+    settle = _claim(metric="settling_time", statistic="value", reference=None, run="nn",
+                    band_reference="kd0", band_fraction=0.25, band_noise_factor=3.0,
+                    threshold=1.5, signals=("m2", "m3"), combine="any")
+    assert settle.criterion() == (
+        f"{metric_name('settling_time')} of m2, m3 (band max(0.25 x peak envelope of kd0, "
+        f"3 x reading noise)): nn <= 1.5 s on at least one")
+    end = _claim(metric="endpoint_error_rms", signals=("xz",), window=cl.Window(0.0, False))
+    assert end.criterion() == (f"{metric_name('endpoint_error_rms')} over [0, run end]: "
+                               f"kdp8 / kd0 <= 0.5")
+    joints = _claim(metric="dynamic_joint_error_rms", signals=(2, 3), op=">", threshold=1.1)
+    assert joints.criterion() == (f"{metric_name('dynamic_joint_error_rms')} of joint 2, joint 3 "
+                                  f"over [motion end, +2 s]: kdp8 / kd0 > 1.1 on each")
+    # a ratio has no unit, a value its metric's display unit
+    assert (_claim().threshold_text(), settle.threshold_text()) == ("0.5", "1.5 s")
+    assert (_claim().unit, settle.unit) == ("-", "s")
+
+
+def test_the_measured_text_of_a_ratio_a_value_and_the_noise():
+    ratio = _claim(signals=("m2", "m3"))
+    assert cl.ClaimResult(ratio, {"m2": 0.25, "m3": 0.5}, verdict="pass").measured() == (
+        "m2 0.25, m3 0.5")
+    # infinite and undefined statistics print as such; 3 significant digits otherwise
+    assert cl.ClaimResult(ratio, {"m2": math.inf, "m3": -math.inf}).measured() == (
+        "m2 inf, m3 -inf")
+    assert cl.ClaimResult(ratio, {"m2": math.nan, "m3": 1.23456e-4}).measured() == (
+        "m2 nan, m3 0.000123")
+    value = _claim(metric="settling_time", statistic="value", reference=None,
+                   band_reference="kd0")
+    assert cl.ClaimResult(value, {"m2": 1.25}, verdict="fail").measured() == "m2 1.25 s"
+    # inconclusive: the sensors below NOISE_MULTIPLE (3; exactly 3 is above it), in order
+    res = cl.ClaimResult(ratio, {"m2": 0.25, "m3": 0.5}, verdict="inconclusive",
+                         noise={"m2": 2.5, "m3": 1.25, "m1": 3.0})
+    assert res.measured() == ("m2 0.25, m3 0.5 (within the noise: larger run m2 2.50, m3 1.25 "
+                              "x noise floor < 3)")
+    # a note follows the values, or stands alone without them
+    assert cl.ClaimResult(ratio, {"m2": 0.25}, note="why").measured() == "m2 0.25 (why)"
+    assert cl.ClaimResult(ratio, note="no run 'kd0' in fig8").measured() == (
+        "no run 'kd0' in fig8")
+
+
+def test_the_details_are_the_raw_values_in_display_units():
+    ratio = _claim(signals=("m2", "m3"))
+    res = cl.ClaimResult(ratio, raw={"m2": (0.125, 0.5), "m3": (1.5, 3.0)})
+    assert res.details() == "m2: kdp8 0.125 mm, kd0 0.5 mm; m3: kdp8 1.5 mm, kd0 3 mm"
+    res = cl.ClaimResult(ratio, raw={"m2": (0.125, 0.5)}, raw_note="medians over the 3 seeds")
+    assert res.details() == "m2: kdp8 0.125 mm, kd0 0.5 mm (medians over the 3 seeds)"
+    assert cl.ClaimResult(ratio, raw_note="medians over the 3 seeds").details() == ""
+    settle = _claim(metric="settling_time", statistic="value", reference=None,
+                    band_reference="kd0")
+    assert cl.ClaimResult(settle, raw={"m2": (0.75, 1.5)}).details() == (
+        "m2: t_s 0.75 s (band 1.5 mm)")
+    assert cl.ClaimResult(settle, raw={"m2": (0.75,)}).details() == "m2: t_s 0.75 s"
+    joint = _claim(metric="joint_error_rms", statistic="value", reference=None, signals=(2,))
+    assert cl.ClaimResult(joint, raw={"joint 2": (2.5,)}).details() == "joint 2: 2.5 mrad"
+    assert cl.ClaimResult(GRID["nn-damps-vs-rigid"]).details() == ""
+
+
+def test_a_row_names_its_details_and_why():
+    res = cl.ClaimResult(_claim(), {"m2": 0.25}, {"m2": (0.125, 0.5)}, "pass")
+    row = res.row()
+    assert row["details"] == "m2: kdp8 0.125 mm, kd0 0.5 mm" and row["why"] == "halving"
+    assert row["criterion"] == _claim().criterion()
+
+
+# ---------------------------------------------------------------------------------------------
+# The metrics a claim measures, against an independent RMS of the synthetic run's columns
+
+def _rms_of(err: np.ndarray, t: np.ndarray, start: float, stop: float) -> float:
+    keep = (t >= start - 1e-9) & (t <= stop + 1e-9)
+    return float(np.sqrt(np.mean(err[keep] ** 2)))
+
+
+@pytest.mark.parametrize("metric", ["joint_error_rms", "dynamic_joint_error_rms"])
+def test_a_joint_claim_measures_its_joint_over_its_window(metric):
+    """Joint 3 of a synthetic run (error 0.01 rad x envelope x sin(2 pi 1.3 t + 3)) over
+    [motion end + 0.5 s, +1 s] = [3.1, 4.1] s: the RMS of theta_des3 - theta3 there (minus
+    its value at t = 0 for the dynamic error), computed here from the columns."""
+    run = syn.run("nn", joint_err=0.01)
+    claim = _claim(metric=metric, statistic="value", reference=None, run="nn", signals=(3,),
+                   window=cl.Window(0.5, True, 1.0), threshold=1.0)
+    t = run.t
+    err = run.column("theta_des3") - run.column("theta3")
+    if metric == "dynamic_joint_error_rms":
+        err = err - err[0]
+    expected = _rms_of(err, t, 3.1, 4.1)
+    res = cl.evaluate_claim(claim, {"fig8": {"nn": run}})
+    assert res.values["joint 3"] == pytest.approx(expected, rel=1e-12)
+    # not the whole run's, nor from the window's start to the run's end
+    assert abs(expected - _rms_of(err, t, 0.0, 8.0)) > 1e-3 * expected
+    assert abs(expected - _rms_of(err, t, 3.1, 8.0)) > 1e-3 * expected
+
+
+def test_an_oscillation_claim_is_high_passed_at_its_own_cutoff():
+    """The claim's value is the metric at the claim's cutoff (2 Hz here), which differs from
+    the default 1 Hz's on this run (a 2.5 Hz oscillation on slow joint motion)."""
+    run = syn.run("nn")
+    claim = _claim(metric="oscillation_rms", statistic="value", reference=None, run="nn",
+                   cutoff=2.0, window=cl.Window(0.0, False, 2.0), threshold=1.0)
+    value = cl.evaluate_claim(claim, {"fig8": {"nn": run}}).values["m2"]
+    assert value == mt.oscillation_rms(run, "m2", 0.0, 2.0, 2.0)
+    assert value != mt.oscillation_rms(run, "m2", 0.0, 2.0, 1.0)
+
+
+def test_an_unknown_metric_is_an_assertion_naming_it():
+    with pytest.raises(AssertionError, match="no_such_metric"):
+        cl._metric(_claim(metric="no_such_metric"), syn.run("nn"), "m2")
+
+
+def test_check_claims_reads_the_claims_file_it_is_given(tmp_path, monkeypatch):
+    """A file of one metric claim and one grid claim: only the metric claim is checked on the
+    runs (the experiments' runs here stand in for the store)."""
+    p = tmp_path / "claims.toml"
+    text = cl.CLAIMS_FILE.read_text()
+    one = text[text.index("[[claims]]\nid = \"fig8-damped-rms\""):]
+    one = one[:one.index("[[claims]]", 5)]
+    p.write_text(one + GRID_ENTRY.format(extra="", value="0.5", reason="halving"))
+    runs = {"fig8": {"nn": syn.run("nn", amp=1e-4), "kd0": syn.run("kd0", amp=4e-4)}}
+    asked = []
+    monkeypatch.setattr(cl, "experiments_runs",
+                        lambda names, store: asked.append(list(names)) or runs)
+    results, rows = cl.check_claims(None, p)
+    assert asked == [["fig8"]] and [r.id for r in results] == ["fig8-damped-rms"]
+    assert [row["claim"] for row in rows] == ["fig8-damped-rms"]
+    # ratio 1e-4 / 4e-4 = 0.25 on both sensors (their gains cancel): <= 0.5 passes
+    assert results[0].values == pytest.approx({"m2": 0.25, "m3": 0.25}, rel=1e-9)
+    assert rows[0]["verdict"] == "pass"
