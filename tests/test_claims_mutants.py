@@ -418,3 +418,125 @@ def test_check_claims_reads_the_claims_file_it_is_given(tmp_path, monkeypatch):
     # ratio 1e-4 / 4e-4 = 0.25 on both sensors (their gains cancel): <= 0.5 passes
     assert results[0].values == pytest.approx({"m2": 0.25, "m3": 0.25}, rel=1e-9)
     assert rows[0]["verdict"] == "pass"
+
+
+# ---------------------------------------------------------------------------------------------
+# A metric claim's file entry: every field, every default, every error in full
+
+def _toml(v) -> str:
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return f'"{v}"' if isinstance(v, str) else str(v)
+
+
+ENTRY = {"id": "x", "figure": 7, "section": "V", "sentence": "s", "experiment": "fig7",
+         "metric": "residual_rms", "signals": ["m2", 3], "run": "kdp8", "reference": "kd0",
+         "statistic": "ratio", "window": {"start": "motion_end", "length": 2},
+         "op": ">=", "threshold": 1, "why": "w"}
+
+
+def _write(tmp_path, entry: dict | None = None, **changes) -> str:
+    e = {**(entry or ENTRY), **changes}
+    e = {k: v for k, v in e.items() if v is not None}
+    p = tmp_path / "claims.toml"
+    p.write_text("[[claims]]\n" + "\n".join(f"{k} = {_toml(v)}" for k, v in e.items()) + "\n")
+    return str(p)
+
+
+def test_a_metric_claims_entry_and_its_defaults(tmp_path):
+    (c,) = cl.load_claims(_write(tmp_path))
+    assert c == cl.Claim(id="x", figure=7, section="V", sentence="s", experiment="fig7",
+                         metric="residual_rms", signals=("m2", 3), run="kdp8",
+                         statistic="ratio", window=cl.Window(0.0, True, 2.0), op=">=",
+                         threshold=1.0, why="w", reference="kd0")
+    assert (c.combine, c.if_unstable, c.cutoff, c.band_reference, c.band_fraction,
+            c.band_noise_factor) == ("all", "fail", 1.0, None, 0.1, 2.0)
+    assert isinstance(c.threshold, float) and isinstance(c.window.length, float)
+    (c,) = cl.load_claims(_write(tmp_path, combine="any", if_unstable="pass", cutoff=2,
+                                 metric="settling_time", band_reference="kd0",
+                                 band_fraction=0.25, band_noise_factor=3, statistic="value",
+                                 reference=None))
+    assert (c.combine, c.if_unstable, c.cutoff, c.band_reference, c.band_fraction,
+            c.band_noise_factor, c.statistic, c.reference) == (
+        "any", "pass", 2.0, "kd0", 0.25, 3.0, "value", None)
+    # evidence: a file of one metric claim has one "runs" claim and no "grid" one
+    assert len(cl.load_claims(_write(tmp_path), evidence="runs")) == 1
+    assert cl.load_claims(_write(tmp_path), evidence="grid") == []
+
+
+METRIC_KEYS = ("residual_rms, oscillation_rms, settling_time, joint_error_rms, "
+               "dynamic_joint_error_rms, endpoint_error_rms")
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"colour": "red", "brightness": 1}, "claims[0].brightness: unknown key"),
+    ({"figure": None, "why": None}, "claims[0].figure: missing"),
+    ({"why": None}, "claims[0].why: missing"),
+    ({"metric": "peak"}, f"claims[0] (x).metric: unknown metric 'peak' (known: {METRIC_KEYS})"),
+    ({"statistic": "mean"}, "claims[0] (x).statistic: must be 'ratio' or 'value'"),
+    ({"reference": None}, "claims[0] (x).reference: a ratio needs a reference run"),
+    ({"reference": ""}, "claims[0] (x).reference: a ratio needs a reference run"),
+    ({"op": "=="}, "claims[0] (x).op: must be one of <=, <, >=, >"),
+    ({"combine": "most"}, "claims[0] (x).combine: must be 'all' or 'any'"),
+    ({"if_unstable": "n/a"}, "claims[0] (x).if_unstable: must be 'pass' or 'fail'"),
+    ({"signals": []}, "claims[0] (x).signals: expected a non-empty list"),
+    ({"signals": "m2"}, "claims[0] (x).signals: expected a non-empty list"),
+    ({"threshold": True}, "claims[0] (x).threshold: expected a number"),
+    ({"threshold": "0.8"}, "claims[0] (x).threshold: expected a number"),
+    ({"cutoff": "inf"}, "claims[0] (x).cutoff: expected a number"),
+    ({"band_fraction": False}, "claims[0] (x).band_fraction: expected a number"),
+    ({"band_noise_factor": "nan"}, "claims[0] (x).band_noise_factor: expected a number"),
+    ({"metric": "settling_time", "statistic": "value"},
+     "claims[0] (x).band_reference: a settling time needs the run that sets its band"),
+    ({"window": "motion_end"},
+     "claims[0] (x).window: expected { start = ..., length = ... | stop = 'run_end' }"),
+    ({"window": {"length": 2}},
+     "claims[0] (x).window: expected { start = ..., length = ... | stop = 'run_end' }"),
+    ({"window": {"start": True, "length": 2}},
+     "claims[0] (x).window.start: 'motion_end' or a time in s"),
+    ({"window": {"start": 0, "length": 0}}, "claims[0] (x).window.length: a positive time in s"),
+    ({"window": {"start": 0, "length": True}},
+     "claims[0] (x).window.length: a positive time in s"),
+    ({"window": {"start": 0, "length": "2"}},
+     "claims[0] (x).window.length: a positive time in s"),
+    ({"window": {"start": 0, "stop": "end"}},
+     "claims[0] (x).window: needs length (s) or stop = 'run_end'"),
+])
+def test_a_bad_metric_claim_is_one_line_naming_its_key(tmp_path, changes, message):
+    p = _write(tmp_path, **changes)
+    # TOML's own inf/nan where asked: "inf" and "nan" strings are written bare
+    text = open(p).read().replace('"inf"', "inf").replace('"nan"', "nan")
+    open(p, "w").write(text)
+    assert _error(p) == f"{p}: {message}"
+
+
+def test_a_window_from_t_zero_or_the_motions_end_with_an_offset(tmp_path):
+    (c,) = cl.load_claims(_write(tmp_path, window={"start": 1, "stop": "run_end"}))
+    assert c.window == cl.Window(1.0, False, None) and isinstance(c.window.start, float)
+    (c,) = cl.load_claims(_write(tmp_path, window={"start": "motion_end", "offset": 0.5,
+                                                    "stop": "run_end"}))
+    assert c.window == cl.Window(0.5, True, None)
+    (c,) = cl.load_claims(_write(tmp_path, window={"start": "motion_end", "length": 1}))
+    assert c.window == cl.Window(0.0, True, 1.0)
+
+
+def test_a_bad_claims_file_is_one_line(tmp_path):
+    p = tmp_path / "claims.toml"
+    assert _error(str(tmp_path / "none.toml")) == f"{tmp_path / 'none.toml'}: file not found"
+    p.write_text("claims = [")
+    assert _error(str(p)).startswith(f"{p}: invalid TOML (")
+    for body in ("", "claims = []", "claims = 3"):
+        p.write_text(body)
+        assert _error(str(p)) == f"{p}: claims: expected at least one [[claims]] table"
+    p.write_text("claims = [1]")
+    assert _error(str(p)) == f"{p}: claims[0]: expected a table"
+    p.write_text('[[claims]]\nkind = "poll"\n')
+    assert _error(str(p)) == (f"{p}: claims[0].kind: unknown kind 'poll' (known: metric, "
+                              f"gain-instability, nn-vs-best-pd, nn-vs-rigid)")
+    text = open(_write(tmp_path)).read()
+    p.write_text(text + text.replace('id = "x"', 'id = "y"') + text)
+    assert _error(str(p)) == f"{p}: claims: duplicate id 'x'"
