@@ -4,6 +4,7 @@ ties on purpose."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -540,3 +541,83 @@ def test_a_bad_claims_file_is_one_line(tmp_path):
     text = open(_write(tmp_path)).read()
     p.write_text(text + text.replace('id = "x"', 'id = "y"') + text)
     assert _error(str(p)) == f"{p}: claims: duplicate id 'x'"
+
+
+# ---------------------------------------------------------------------------------------------
+# A claim over the NN's network seeds
+
+KD0_AMP = 4e-4   # m: the reference's amplitude; an NN seed at amplitude a reads ratio a / 4e-4
+
+
+def _seeds(amps: dict[str, float | None], duration: float = 8.0) -> dict:
+    """fig8's kd0 and NN seeds ``{label: amplitude}`` (None: the seed's run is unstable)."""
+    runs = {"kd0": syn.run("kd0", amp=KD0_AMP)}
+    for lb, a in amps.items():
+        runs[lb] = (syn.run(lb, damper="nn", status="unstable", stop=4.0) if a is None
+                    else syn.run(lb, damper="nn", amp=a, duration=duration))
+    return {"fig8": runs}
+
+
+def _fig8(**kw) -> cl.Claim:
+    return dataclasses.replace(CLAIMS_RUNS["fig8-damped-rms"], **kw)
+
+
+CLAIMS_RUNS = {c.id: c for c in cl.load_claims(evidence="runs")}
+
+
+def test_the_seeds_of_a_run_in_their_numeric_order():
+    """s1, s2, s10 in that order (not "s10" before "s2"); neither another run whose name ends
+    in digits nor a seed label without a number."""
+    exp = {lb: None for lb in ("nn.s10", "kdp12", "nn.s2", "nn", "nn.s", "nn.sx", "nn.s1")}
+    assert cl._seed_runs(_fig8(), exp) == ["nn", "nn.s1", "nn.s2", "nn.s10"]
+
+
+def test_one_nn_seed_says_so_and_another_damper_does_not():
+    res = cl.evaluate_claim(_fig8(), _seeds({"nn": 1e-4}))
+    assert (res.verdict, res.note) == ("pass", "1 seed")
+    res = cl.evaluate_claim(_fig8(), _seeds({"nn": None}))
+    assert res.verdict == "fail" and res.note.endswith("; an unstable run fails this claim; 1 seed")
+    pd_run = {"fig8": {"kd0": syn.run("kd0", amp=KD0_AMP), "nn": syn.run("nn", amp=1e-4)}}
+    assert cl.evaluate_claim(_fig8(), pd_run).note == ""
+    assert not cl._seeded(syn.run("nn").replaced(config={}))
+
+
+def test_seeds_without_their_first_run_are_not_measured():
+    """nn.s1 stored but not nn itself: the claim's run is missing (n/a), its seeds unused."""
+    res = cl.evaluate_claim(_fig8(), _seeds({"nn.s1": 1e-4}))
+    assert (res.verdict, res.note) == ("n/a", "no run 'nn' in fig8")
+
+
+def test_half_the_seeds_unmeasurable_is_not_applicable_and_fewer_is_judged():
+    """Four seeds, two too short for the window (8 s runs against 3 s ones: the window ends at
+    2.6 + 2 = 4.6 s): 2 of 4 decided is not more than half, n/a; three seeds with one too
+    short: judged (both decided seeds at 0.25: pass, 2/2)."""
+    data = _seeds({"nn": 1e-4, "nn.s1": 1e-4})
+    short = _seeds({"nn.s2": 1e-4, "nn.s3": 1e-4}, duration=3.0)["fig8"]
+    data["fig8"].update({k: v for k, v in short.items() if k != "kd0"})
+    res = cl.evaluate_claim(_fig8(), data)
+    assert (res.verdict, res.note) == ("n/a", "2 of 4 seeds cannot be measured")
+    del data["fig8"]["nn.s3"]
+    res = cl.evaluate_claim(_fig8(), data)
+    assert res.verdict == "pass" and res.values == pytest.approx({"m2": 0.25, "m3": 0.25})
+
+
+@pytest.mark.parametrize("op, threshold, worst", [("<", 0.5, math.inf), ("<=", 0.5, math.inf),
+                                                  (">=", 0.125, -math.inf),
+                                                  (">", 0.125, -math.inf)])
+def test_an_unstable_seed_counts_as_the_worst_value_in_the_median(op, threshold, worst):
+    """Two seeds: one at ratio 0.25, one unstable (the claim fails on it): the median of 0.25
+    and the worst value for the comparison (+inf where smaller is better, -inf where larger
+    is) is that worst value; 1 of 2 seeds passes (0.25 against "< 0.5" or "> 0.125"), so
+    only half agree with the median's fail: inconclusive."""
+    res = cl.evaluate_claim(_fig8(op=op, threshold=threshold), _seeds({"nn": 1e-4,
+                                                                        "nn.s1": None}))
+    assert res.values == {"m2": worst, "m3": worst}
+    assert res.verdict == "inconclusive" and "1/2 seeds pass" in res.note
+
+
+def test_every_seed_unstable_is_the_claims_own_rule_for_an_unstable_run():
+    res = cl.evaluate_claim(_fig8(), _seeds({"nn": None, "nn.s1": None}))
+    assert res.verdict == "fail" and res.values == {} and "0/2 seeds pass" in res.note
+    res = cl.evaluate_claim(_fig8(if_unstable="pass"), _seeds({"nn": None, "nn.s1": None}))
+    assert res.verdict == "pass" and "2/2 seeds pass" in res.note
