@@ -16,6 +16,7 @@ from repro.analysis import claims as cl
 from repro.analysis import metrics as mt
 from repro.analysis.grid import PointMetrics, SweepResult
 from repro.analysis.metric_registry import name as metric_name
+from repro.runs.store import StoredRun
 
 
 def test_a_ratio_of_two_vibrations_and_its_limits():
@@ -621,3 +622,133 @@ def test_every_seed_unstable_is_the_claims_own_rule_for_an_unstable_run():
     assert res.verdict == "fail" and res.values == {} and "0/2 seeds pass" in res.note
     res = cl.evaluate_claim(_fig8(if_unstable="pass"), _seeds({"nn": None, "nn.s1": None}))
     assert res.verdict == "pass" and "2/2 seeds pass" in res.note
+
+
+def _two_sensor_run(label: str, s2: float, s3: float, damper: str = "nn") -> StoredRun:
+    """A synthetic run whose m2 reads ``s2`` and m3 ``s3`` x kd0's decaying sinusoid (the
+    synthetic m3 is 0.7 x m2; here both are scaled from m2's own oscillation)."""
+    cols = syn.columns(nn=damper == "nn")
+    osc = cols["m2"] - 0.02
+    cols["m2"], cols["m3"] = 0.02 + s2 * osc, 0.03 + s3 * osc
+    return StoredRun.from_frame(label, pd.DataFrame(cols), motion_time=2.6, duration=8.0,
+                                config=syn.config(label, damper=damper))
+
+
+def _kd0_and(seeds: dict[str, tuple[float, float]]) -> dict:
+    runs = {"kd0": _two_sensor_run("kd0", 1.0, 1.0, damper="pd")}
+    runs.update({lb: _two_sensor_run(lb, *s) for lb, s in seeds.items()})
+    return {"fig8": runs}
+
+
+def test_the_median_over_seeds_is_combined_over_the_sensors_as_the_claim_says():
+    """Three seeds at m2 0.25, m3 1.0 of kd0 (ratios): "<= 0.5" on each fails (m3), on at
+    least one passes (m2). The spread note: one p10-p90 per sensor, "; "-separated."""
+    data = _kd0_and({"nn": (0.25, 1.0), "nn.s1": (0.25, 1.0), "nn.s2": (0.25, 1.0)})
+    res = cl.evaluate_claim(_fig8(), data)
+    assert res.values == pytest.approx({"m2": 0.25, "m3": 1.0})
+    assert res.verdict == "fail"
+    assert res.note == ("median of 3 seeds; m2 p10-p90 0.25-0.25; m3 p10-p90 1-1; "
+                        "0/3 seeds pass")
+    res = cl.evaluate_claim(_fig8(combine="any"), data)
+    assert res.verdict == "pass" and res.note.endswith("; 3/3 seeds pass")
+
+
+def test_the_seeds_spread_is_their_tenth_to_ninetieth_percentile():
+    """Seeds at 0.25, 0.375, 1.0 (ratios, both sensors): linear interpolation between order
+    statistics puts p10 at 0.2 of the way from 0.25 to 0.375 (0.275) and p90 at 0.8 of the
+    way from 0.375 to 1.0 (0.875). The median 0.375 passes "<= 0.5"; so do 2 of the 3 seeds,
+    fewer than SEED_AGREEMENT (0.8) of them: inconclusive, saying how many agree."""
+    data = _kd0_and({"nn": (1.0, 1.0), "nn.s1": (0.25, 0.25), "nn.s2": (0.375, 0.375)})
+    res = cl.evaluate_claim(_fig8(), data)
+    assert res.values == pytest.approx({"m2": 0.375, "m3": 0.375})
+    assert res.note.startswith("median of 3 seeds; m2 p10-p90 0.275-0.875; "
+                               "m3 p10-p90 0.275-0.875; ")
+    assert res.note.endswith("2/3 seeds pass; only 67% agree with the median's pass")
+    assert res.verdict == "inconclusive"
+
+
+def test_a_median_that_fails_with_a_third_of_the_seeds_passing_is_inconclusive():
+    """Seeds at 0.25, 1.0, 1.0: the median 1.0 fails "<= 0.5"; 2 of 3 agree (0.67 < 0.8)."""
+    data = _kd0_and({"nn": (0.25, 0.25), "nn.s1": (1.0, 1.0), "nn.s2": (1.0, 1.0)})
+    res = cl.evaluate_claim(_fig8(), data)
+    assert res.verdict == "inconclusive"
+    assert res.note.endswith("1/3 seeds pass; only 67% agree with the median's fail")
+
+
+def test_all_seeds_unstable_or_failed_note_no_spread_and_half_is_a_fail():
+    """No seed has a value: no spread ("2 seeds; "), the verdict by the seeds' own verdicts:
+    one unstable run the claim passes on and one failed run: 1 of 2, not more than half, so
+    the verdict is fail, with only half agreeing: inconclusive."""
+    res = cl.evaluate_claim(_fig8(), _seeds({"nn": None, "nn.s1": None}))
+    assert res.note == "2 seeds; 0/2 seeds pass"
+    data = _seeds({"nn": None})
+    data["fig8"]["nn.s1"] = syn.run("nn.s1", damper="nn", status="failed")
+    res = cl.evaluate_claim(_fig8(if_unstable="pass"), data)
+    assert res.note == "2 seeds; 1/2 seeds pass; only 50% agree with the median's fail"
+    assert res.verdict == "inconclusive"
+
+
+# ---------------------------------------------------------------------------------------------
+# One run: what is missing, failed or too short, and the raw values behind the statistic
+
+def test_missing_runs_are_named_together():
+    res = cl.evaluate_claim(_fig8(), {"fig8": {"kdp8": syn.run("kdp8")}})
+    assert (res.verdict, res.note, res.claim) == ("n/a", "no run 'nn', 'kd0' in fig8", _fig8())
+
+
+def test_a_failed_run_fails_the_claim_naming_it():
+    run = syn.run("nn", damper="pd", status="failed")
+    res = cl.evaluate_claim(_fig8(), {"fig8": {"nn": run, "kd0": syn.run("kd0")}})
+    assert (res.verdict, res.note, res.claim) == ("fail", f"nn {run.stop_note}", _fig8())
+    assert run.stop_note.startswith("failed")
+
+
+def test_a_window_ending_within_a_nanosecond_after_the_last_sample_is_measured():
+    """A run of 4.5 s (its last sample at 288 / 64 = 4.5 s exactly) and a window [0, 4.5 s +
+    1 ns]: within the slack, measured; 2 ns: beyond the run (n/a, naming it)."""
+    run, ref = (syn.run(lb, duration=4.5, amp=a) for lb, a in (("nn", 1e-4), ("kd0", 4e-4)))
+    assert run.end_time == 4.5
+    res = cl.evaluate_claim(_fig8(window=cl.Window(0.0, False, 4.5 + 1e-9)),
+                            {"fig8": {"nn": run, "kd0": ref}})
+    assert res.values == pytest.approx({"m2": 0.25, "m3": 0.25})
+    beyond = _fig8(window=cl.Window(0.0, False, 4.5 + 2e-9))
+    res = cl.evaluate_claim(beyond, {"fig8": {"nn": run, "kd0": ref}})
+    assert res.verdict == "n/a" and res.claim is beyond
+    assert res.note == "window ends at 4.5 s, after run nn (t_end = 4.5 s)"
+
+
+def test_the_raw_values_are_each_runs_rms_in_mm():
+    """fig8-damped-rms's window [motion end, +2 s] = [2.6, 4.6] s: each run's m2 RMS about its
+    mean there, computed here from the columns, in mm (x 1000)."""
+    run, ref = syn.run("nn", amp=1e-4), syn.run("kd0", amp=4e-4)
+    res = cl.evaluate_claim(_fig8(), {"fig8": {"nn": run, "kd0": ref}})
+
+    def rms_mm(r: StoredRun) -> float:
+        t, x = r.t, r.column("m2")
+        keep = (t >= 2.6 - 1e-9) & (t <= 4.6 + 1e-9)
+        return 1e3 * float(np.sqrt(np.mean((x[keep] - x[keep].mean()) ** 2)))
+
+    assert res.raw["m2"] == pytest.approx((rms_mm(run), rms_mm(ref)), rel=1e-9)
+    assert res.raw["m2"][1] == pytest.approx(4 * res.raw["m2"][0], rel=1e-9)
+
+
+def test_a_value_claims_raw_is_the_value_alone_and_a_settling_claims_adds_its_band():
+    joint = _claim(metric="joint_error_rms", statistic="value", reference=None, run="nn",
+                   signals=(2,), window=cl.Window(0.0, False, None), threshold=1.0)
+    res = cl.evaluate_claim(joint, {"fig8": {"nn": syn.run("nn")}})
+    assert res.raw["joint 2"] == (res.values["joint 2"],)
+    settle = CLAIMS_RUNS["fig8-damped-quickly"]
+    nn, kd0 = syn.run("nn", damper="nn", amp=1e-4), syn.run("kd0", amp=4e-4)
+    res = cl.evaluate_claim(settle, {"fig8": {"nn": nn, "kd0": kd0}})
+    band = cl.settling_band(settle, nn, kd0, "m2")
+    assert band > 0 and res.raw["m2"] == (res.values["m2"], band * 1e3)
+
+
+def test_a_ratio_over_a_reference_without_vibration_is_not_defined():
+    """The reference reads a constant (amplitude 0): its RMS is 0, the ratio undefined: n/a,
+    with the values and raw values kept."""
+    run, ref = syn.run("nn", amp=1e-4), syn.run("kd0", amp=0.0)
+    res = cl.evaluate_claim(_fig8(), {"fig8": {"nn": run, "kd0": ref}})
+    assert (res.verdict, res.note, res.claim) == ("n/a", "metric not defined on this data",
+                                                  _fig8())
+    assert math.isnan(res.values["m2"]) and res.raw["m2"][1] == 0.0 and res.raw["m2"][0] > 0
