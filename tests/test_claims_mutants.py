@@ -752,3 +752,11 @@ def test_a_ratio_over_a_reference_without_vibration_is_not_defined():
     assert (res.verdict, res.note, res.claim) == ("n/a", "metric not defined on this data",
                                                   _fig8())
     assert math.isnan(res.values["m2"]) and res.raw["m2"][1] == 0.0 and res.raw["m2"][0] > 0
+
+
+def test_a_metric_claim_may_name_its_kind_and_its_parser_wants_a_table(tmp_path):
+    (c,) = cl.load_claims(_write(tmp_path, kind="metric"))
+    assert c.id == "x" and isinstance(c, cl.Claim)
+    with pytest.raises(cl.ClaimsError) as e:
+        cl.CRITERIA["metric"].parse(1, "f: claims[3]")
+    assert str(e.value) == "f: claims[3]: expected a table"
