@@ -760,3 +760,15 @@ def test_a_metric_claim_may_name_its_kind_and_its_parser_wants_a_table(tmp_path)
     with pytest.raises(cl.ClaimsError) as e:
         cl.CRITERIA["metric"].parse(1, "f: claims[3]")
     assert str(e.value) == "f: claims[3]: expected a table"
+
+
+@pytest.mark.parametrize("op, threshold, best", [("<=", 0.5, -math.inf), (">=", 1.5, math.inf)])
+def test_an_unstable_seed_the_claim_passes_on_counts_as_the_best_value(op, threshold, best):
+    """if_unstable = "pass": two seeds, one at ratio 1.0 (failing "<= 0.5", and ">= 1.5"), one
+    unstable (passing): the median of 1.0 and the best value for the comparison (-inf where
+    smaller is better, +inf where larger is) is that best value, a pass; 1 of 2 seeds passes:
+    only half agree, inconclusive."""
+    res = cl.evaluate_claim(_fig8(op=op, threshold=threshold, if_unstable="pass"),
+                            _seeds({"nn": 4e-4, "nn.s1": None}))
+    assert res.values == {"m2": best, "m3": best}
+    assert res.note.endswith("1/2 seeds pass; only 50% agree with the median's pass")
