@@ -99,3 +99,36 @@ def test_judge_is_a_tie_on_no_values_or_a_nan_bound_whatever_the_others(op):
         assert judge(Interval(0.15, lo, hi, 0, 0.9), op, 1.0) == TIE
     for lo, hi in ((math.nan, 0.2), (0.1, math.nan), (math.nan, 6.0), (5.0, math.nan)):
         assert judge(Interval(0.15, lo, hi, 5, 0.9), op, 1.0) == TIE
+
+
+def test_an_interval_reaching_up_to_a_greater_or_equal_threshold_is_a_tie():
+    """">= 0.8" over [0.7, 0.8]: 0.8 itself satisfies it, 0.7 does not: a tie, not a fail."""
+    assert judge(Interval(0.75, 0.7, 0.8, 5, 0.94), ">=", 0.8) == TIE
+
+
+def test_the_errors_say_what_is_wrong():
+    with pytest.raises(ValueError) as e:
+        order_statistic_rank(0)
+    assert str(e.value) == "an interval needs at least one value"
+    with pytest.raises(ValueError) as e:
+        judge(Interval(1.0, 0.5, 1.5, 5, 0.9), "==", 1.0)
+    assert str(e.value) == "unknown comparison '=='"
+
+
+def test_none_counts_as_missing_as_nan_does():
+    """Values are read as floats, so None (a missing reading in a list) is NaN: left out of
+    the median, and NaN in a paired ratio on either side."""
+    iv = median_interval([3.0, None, 1.0, 2.0])
+    assert (iv.n, iv.median, iv.lo, iv.hi) == (3, 2.0, 1.0, 3.0)
+    r = paired_ratios([1.0, None, 3.0], [2.0, 4.0, None])
+    assert r[0] == 0.5 and math.isnan(r[1]) and math.isnan(r[2])
+
+
+def test_paired_ratios_over_zeros_raise_no_warning():
+    """1 / 0 and 0 / 0 are given their meanings (inf and 1) on purpose: no numpy warning."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = paired_ratios([1.0, 0.0, 2.0], [0.0, 0.0, 4.0])
+    np.testing.assert_array_equal(r, [math.inf, 1.0, 0.5])
