@@ -204,10 +204,12 @@ def _contest(dampers=("pd", "nn"), claims=None) -> SimpleNamespace:
     pd_point, tuned = _point([V] * 5, label="pd"), _point([V / 4] * 5, label="nn-t")
     cal = _point([V / 2] * 5, label="nn-cal", error_ratio=1.5)
 
+    readings = {(c, "pd", b): pd_point for c in ("c1", "c2") for b in (1.0, 1.5)}
+    readings.update({("c1", "nn", 1.0): tuned, ("c1", "nn", 1.5): tuned,
+                     ("c2", "nn", 1.5): tuned})
+
     def read(cond: str, damper: str, budget: float) -> Point | None:
-        if damper == "pd":
-            return pd_point
-        return None if (cond, budget) == ("c2", 1.0) else tuned
+        return readings.get((cond, damper, budget))
 
     return SimpleNamespace(
         spec=spec, read=read,
@@ -279,3 +281,41 @@ def test_a_calibrated_point_unstable_in_one_realisation_is_outside_the_budget():
     contest.calibrated["c1"] = _point([V / 2] * 5, ("ok",) * 4 + ("unstable",), label="u")
     rows = _rows(vd.judge_claims(contest))
     assert rows[("c1", 1.5, "calibrated", "nn-damps-vs-rigid")]["note"] == "outside the budget"
+
+
+def test_paired_points_must_have_the_same_realisations(monkeypatch):
+    claim = _metric_claim()
+    _stand_in(monkeypatch, [_res(claim, {"m2": 0.25})] * 3)
+    with pytest.raises(ValueError):
+        vd.metric_claim_values(claim, _point([V] * 3), _point([V] * 2))
+
+
+def test_a_grid_claims_values_over_zeros_raise_no_warning_and_zero_cannot_be_beaten():
+    """A reference without vibration (0) cannot be beaten: inf, even by an NN at 0 (not 0 / 0
+    = NaN, which would drop the realisation); no numpy warning on the way."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = vd.grid_claim_values(_point([0.0, V, V]), _point([0.0, 0.0, 2 * V]))
+    np.testing.assert_array_equal(r, [math.inf, math.inf, 0.5])
+
+
+def test_a_grid_claim_on_one_realisation_reads_its_noise_floor_from_it():
+    """One realisation each, the reference exactly at NOISE_MULTIPLE x the floor f = 2^-14 m
+    (see test_a_grid_claim_exactly_at_the_noise_multiple_is_judged): judged, holds."""
+    f = 2.0 ** -14
+    r = math.sqrt(8.0) * f
+    verdict, iv, *_ = vd.judge_pair(GRID_RIGID, _point([r / 4], noise=f), _point([r], noise=f),
+                                    "rigid")
+    assert (verdict, iv.n, iv.median) == ("holds", 1, 0.25)
+
+
+def test_claim_counts_keep_the_order_the_claims_were_judged_in():
+    """Claim "y" judged before "x", budget 1.5 before 1: the counts in that order, not
+    sorted."""
+    rows = [{"claim": c, "budget": b, "nn": "tuned", "condition": "c1", "verdict": "holds"}
+            for c in ("y", "x") for b in (1.5, 1.0)]
+    counts = vd.claim_counts(pd.DataFrame(rows))
+    assert list(zip(counts.claim, counts.budget, strict=True)) == [
+        ("y", 1.5), ("y", 1.0), ("x", 1.5), ("x", 1.0)]
