@@ -75,14 +75,13 @@ friendly_errors = one_line_errors()
 
 
 def params_limit(name: str) -> Callable[[], Any]:
-    """A bound of :mod:`repro.model.params` (``MAX_SEED`` ...), read when first needed: the
-    option types are built when ``repro`` starts, and that module's numpy costs 0.15 s of
-    CPU that ``repro --help`` need not spend."""
+    """A bound of :mod:`repro.model.limits` (``MAX_SEED`` ...; the parameters' own), read
+    when first needed: the option types are built when ``repro`` starts."""
 
     def read() -> Any:
-        from repro.model import params
+        from repro.model import limits
 
-        return getattr(params, name)
+        return getattr(limits, name)
 
     return read
 
@@ -143,7 +142,7 @@ MIN_DURATION = 1.0 / 64.0
 
 class Duration(FiniteFloatRange):
     """A simulated duration in s: finite, at least :data:`MIN_DURATION` (one sample), at most
-    :data:`repro.model.params.MAX_DURATION`; every command's ``--duration``."""
+    :data:`repro.model.limits.MAX_DURATION`; every command's ``--duration``."""
 
     name = "duration"
 
@@ -224,7 +223,7 @@ class LazyHelpOption(click.Option):
 
 #: The figures drawn from stored runs (Figs. 7-10): ``fig8`` or ``8``.
 FIGURE = FigureNumber()
-#: s: a simulated duration [MIN_DURATION, repro.model.params.MAX_DURATION].
+#: s: a simulated duration [MIN_DURATION, repro.model.limits.MAX_DURATION].
 DURATION = Duration()
 #: A damper gain (eq. 13), 0 .. MAX_GAIN.
 GAIN = FiniteFloatRange(min=0.0, max=MAX_GAIN)
@@ -233,7 +232,7 @@ RANGE_GAIN = FiniteFloatRange(min=MIN_RANGE_GAIN, max=MAX_GAIN)
 #: A multiplier of a physical input (e.g. the identification pulses): finite and > 0; the
 #: library bounds the result physically (the torque limits).
 SCALE = FiniteFloatRange(min=0.0, min_open=True)
-#: A random seed: numpy's seed range 0 .. 2**32 - 1 (repro.model.params.MAX_SEED).
+#: A random seed: numpy's seed range 0 .. 2**32 - 1 (repro.model.limits.MAX_SEED).
 SEED = IntRange(min=0, max=params_limit("MAX_SEED"))
 #: Worker processes: more than any one machine's cores (each worker holds ~130 MB); a Dask
 #: cluster (--address) is the way to go wider.
@@ -244,9 +243,9 @@ PER_DECADE = click.IntRange(min=1, max=20)
 #: Perturbed plants of the Monte Carlo: 3 runs each, so 10000 is 30000 runs, hours on two cores
 #: and the size a Dask cluster is for (the README's example has 500).
 MC_SAMPLES = click.IntRange(min=1, max=10_000)
-#: Samples per layout of the placement Monte Carlo (repro.model.params.MAX_PLACEMENT_SAMPLES).
+#: Samples per layout of the placement Monte Carlo (repro.model.limits.MAX_PLACEMENT_SAMPLES).
 PLACEMENT_SAMPLES = IntRange(min=1, max=params_limit("MAX_PLACEMENT_SAMPLES"))
-#: Integrator steps per sample (repro.model.params.MAX_SUBSTEPS).
+#: Integrator steps per sample (repro.model.limits.MAX_SUBSTEPS).
 SUBSTEPS = IntRange(min=1, max=params_limit("MAX_SUBSTEPS"))
 #: Timed repeats of a benchmark: the median of 100 is plenty; more is minutes of waiting.
 REPEATS = click.IntRange(min=1, max=100)

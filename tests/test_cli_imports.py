@@ -37,7 +37,7 @@ def test_importing_the_cli_loads_no_heavy_library():
 
 def test_repro_help_loads_not_even_numpy():
     """``repro --help`` lists the commands: no module of the model, not even numpy (0.15 s of
-    CPU of its own); a command's own --help may read the parameters' limits (numpy)."""
+    CPU of its own)."""
     loaded = _loaded_after("""
         import contextlib, io
         from repro.cli import main
@@ -86,3 +86,22 @@ def test_every_help_and_a_usage_error_load_no_heavy_library():
 def test_the_check_sees_a_heavy_import():
     """The checker itself: a heavy library imported by the code run is reported."""
     assert "pandas" in _loaded_after("import pandas")
+
+
+def test_the_commands_that_run_a_loop_give_their_help_without_numpy():
+    """``simulate --help`` lists the registered dampers and the duration's range, and
+    ``realtime --help`` its limits: names, descriptions and bounds that live in modules without
+    imports (repro.control.registry builds its dampers' classes only when a damper is made;
+    repro.model.limits holds the bounds), so neither loads numpy (0.15 s of CPU of its own)."""
+    for command in ("simulate", "realtime", "sweep", "contest"):
+        loaded = _loaded_after(f"""
+            import contextlib, io
+            from repro.cli import main
+
+            with contextlib.redirect_stdout(io.StringIO()):
+                try:
+                    main(["{command}", "--help"], prog_name="repro")
+                except SystemExit as e:
+                    assert e.code == 0
+            """, heavy=(*HEAVY, "numpy"))
+        assert loaded == [], command

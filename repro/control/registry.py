@@ -37,21 +37,19 @@ import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+# The dampers' classes, numpy and the parameters are imported where a damper is built: the
+# names and descriptions here are what `repro simulate --help` lists, without them.
+if TYPE_CHECKING:
+    import numpy as np
 
-from repro.control.base import Damper
-from repro.control.deflection import DeflectionReference
-from repro.control.lqg_damper import LQGDamper
-from repro.control.lqr_damper import LQRDamper
-from repro.control.nn_damper import NNDamper
-from repro.control.pd_damper import PDDamper
-from repro.control.sof_damper import SOFDamper
-from repro.model.params import Params
+    from repro.control.base import Damper
+    from repro.control.deflection import DeflectionReference
+    from repro.model.params import Params
 
 #: build(params, sample time s, sign matrix (6, 6), deflection reference) -> damper
-DamperFactory = Callable[[Params, float, np.ndarray, DeflectionReference], Damper]
+DamperFactory = Callable[..., "Damper"]
 
 #: What a damper class must provide (:class:`repro.control.base.Damper`).
 DAMPER_METHODS = ("reset", "step", "state")
@@ -108,15 +106,24 @@ class DamperKind:
 
 
 def _pd(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
+    from repro.control.pd_damper import PDDamper
+
     return PDDamper(params.damper.kdp, params.damper.kdv, signs, ref)
 
 
 def _nn(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference) -> Damper:
+    from repro.control.nn_damper import NNDamper
+
     return NNDamper(params.nn, signs, ref, ts)
 
 
 def _lqr(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
          lqr_gain: Any) -> Damper:
+    import numpy as np
+
+    from repro.control.deflection import DeflectionReference
+    from repro.control.lqr_damper import LQRDamper
+
     # the gain is in SI units (m, rad): the deflections reach it unscaled
     si = DeflectionReference(params.lqr.deflection_reference, params.damper.highpass_cutoff, ts,
                              "SI")
@@ -125,6 +132,9 @@ def _lqr(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference,
 
 def _lqg(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
          lqg_controller: Any) -> Damper:
+    from repro.control.deflection import DeflectionReference
+    from repro.control.lqg_damper import LQGDamper
+
     # the same deflection reference as the PD and NN (damper.*), in SI units as the design is
     si = DeflectionReference(params.damper.deflection_reference, params.damper.highpass_cutoff,
                              ts, "SI")
@@ -133,6 +143,9 @@ def _lqg(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference,
 
 def _sof(params: Params, ts: float, signs: np.ndarray, ref: DeflectionReference, *,
          sof_gain: Any) -> Damper:
+    from repro.control.deflection import DeflectionReference
+    from repro.control.sof_damper import SOFDamper
+
     # as the LQG: the PD's and NN's deflection reference (damper.*), in SI units as the gain is
     si = DeflectionReference(params.damper.deflection_reference, params.damper.highpass_cutoff,
                              ts, "SI")
@@ -391,6 +404,10 @@ def make_damper(params: Params, kind: str, sign_matrix: np.ndarray | None = None
     time budget :func:`repro.control.contain.damper_budget` gives a run of ``duration`` s (or
     ``budget`` s); its caller ends it with ``close()``. If ``design`` has its
     ``damper_source_sha256``, a file with other bytes is refused."""
+    import numpy as np
+
+    from repro.control.deflection import DeflectionReference
+
     if is_class_path(kind):
         from repro.control.contain import ContainedDamper, damper_budget
 
