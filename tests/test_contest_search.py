@@ -64,10 +64,10 @@ def _spec(tmp_path, **changes):
     return dataclasses.replace(ct.load_contest_spec(path), **changes)
 
 
-def _search(tmp_path, front, tunables=(KDP,), **changes):
+def _search(tmp_path, front, tunables=(KDP,), spread=1e-3, **changes):
     kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=tunables)
     spec = _spec(tmp_path, **changes)
-    pts = _Synthetic(kind, front)
+    pts = _Synthetic(kind, front, spread)
     search = Search(spec, pts, lambda line: None)
     search.grid()
     search.refine()
@@ -130,12 +130,7 @@ def test_the_search_stops_when_no_reading_moves_beyond_its_interval(tmp_path):
     def flat(v):
         return 0.5 + 1e-3 * (math.log10(v["damper.kdp"]) - 2.2) ** 2, 0.9, True
 
-    kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(KDP,))
-    spec = _spec(tmp_path, refine_rounds=4)
-    pts = _Synthetic(kind, flat, spread=0.05)
-    search = Search(spec, pts, lambda line: None)
-    search.grid()
-    search.refine()
+    spec, search, _ = _search(tmp_path, flat, spread=0.05, refine_rounds=4)
     axis = search.axes[("c", "pd")]
     assert axis.rounds == 1 and axis.converged
 
@@ -247,12 +242,7 @@ def test_a_noise_sized_slope_does_not_walk_the_reading_away(tmp_path):
     def flat(v):
         return 0.5 * (1 + 1e-4 * math.log10(v["damper.kdp"])), 0.9, True
 
-    kind = dataclasses.replace(registry.DAMPERS["pd"], tunables=(KDP,))
-    spec = _spec(tmp_path, refine_rounds=12)
-    pts = _Synthetic(kind, flat, spread=0.05)
-    search = Search(spec, pts, lambda line: None)
-    search.grid()
-    search.refine()
+    spec, search, _ = _search(tmp_path, flat, spread=0.05, refine_rounds=12)
     p = search.readings(spec.conditions[0], "pd")[1.0]
     axis = search.axes[("c", "pd")]
     assert axis.converged and axis.rounds < 12

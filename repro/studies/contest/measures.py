@@ -96,7 +96,8 @@ def measure_outcome(config: Config, status: str, reason: str,
 def measured_run_task(config: Config) -> TaskResult:
     """The contest's task: :func:`repro.runs.task.run_task`, and the run measured where it
     was computed (:attr:`TaskResult.measures`, a :class:`WorkerMeasure`; None if measuring
-    failed: the contest then reads the stored run and measures it, and says what is wrong)."""
+    failed: the contest then reads the stored run back and measures it itself, where the
+    same error, if it is the run's, is raised with its traceback)."""
     result = run_task(config)
     out = result.outcome
     try:

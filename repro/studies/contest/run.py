@@ -244,9 +244,9 @@ def _new_pattern(kind: DamperKind, centre: Mapping[str, float], step: float, wid
     so the step halves, as after a round (:func:`repro.studies.contest.search.next_step`),
     until the pattern holds a new point (at most 20 halvings, 1e-6 of the step)."""
     for _ in range(20):
-        pattern = [v for v in neighbours(kind, centre, step, width)
-                   if tuple(sorted(v.items())) not in known]
-        if pattern or not neighbours(kind, centre, step, width):
+        around = neighbours(kind, centre, step, width)
+        pattern = [v for v in around if tuple(sorted(v.items())) not in known]
+        if pattern or not around:
             return step, pattern
         step = next_step(step, improved=False)
     return step, []
