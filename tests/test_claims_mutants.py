@@ -380,7 +380,8 @@ def test_a_joint_claim_measures_its_joint_over_its_window(metric):
         err = err - err[0]
     expected = _rms_of(err, t, 3.1, 4.1)
     res = cl.evaluate_claim(claim, {"fig8": {"nn": run}})
-    assert res.values["joint 3"] == pytest.approx(expected, rel=1e-12)
+    # a value claim's number is in the metric's display unit (mrad): 1e3 x the SI RMS
+    assert res.values["joint 3"] == pytest.approx(1e3 * expected, rel=1e-12)
     # not the whole run's, nor from the window's start to the run's end
     assert abs(expected - _rms_of(err, t, 0.0, 8.0)) > 1e-3 * expected
     assert abs(expected - _rms_of(err, t, 3.1, 8.0)) > 1e-3 * expected
@@ -393,8 +394,10 @@ def test_an_oscillation_claim_is_high_passed_at_its_own_cutoff():
     claim = _claim(metric="oscillation_rms", statistic="value", reference=None, run="nn",
                    cutoff=2.0, window=cl.Window(0.0, False, 2.0), threshold=1.0)
     value = cl.evaluate_claim(claim, {"fig8": {"nn": run}}).values["m2"]
-    assert value == mt.oscillation_rms(run, "m2", 0.0, 2.0, 2.0)
-    assert value != mt.oscillation_rms(run, "m2", 0.0, 2.0, 1.0)
+    assert value == pytest.approx(1e3 * mt.oscillation_rms(run, "m2", 0.0, 2.0, 2.0),
+                                  rel=1e-12)  # mm
+    assert value != pytest.approx(1e3 * mt.oscillation_rms(run, "m2", 0.0, 2.0, 1.0),
+                                  rel=1e-6)
 
 
 def test_an_unknown_metric_is_an_assertion_naming_it():
@@ -772,3 +775,27 @@ def test_an_unstable_seed_the_claim_passes_on_counts_as_the_best_value(op, thres
                             _seeds({"nn": 4e-4, "nn.s1": None}))
     assert res.values == {"m2": best, "m3": best}
     assert res.note.endswith("1/2 seeds pass; only 50% agree with the median's pass")
+
+
+@pytest.mark.parametrize(("metric", "signal", "factor"), [
+    ("joint_error_rms", 2, 1e3), ("oscillation_rms", "m2", 1e3), ("residual_rms", "m2", 1e3)])
+def test_a_value_claims_threshold_is_in_the_metrics_display_unit(metric, signal, factor):
+    """A value claim's threshold is written in the metric's display unit (mrad, mm): the run's
+    RMS x (display unit / SI) against it. Thresholds at half and twice the displayed value
+    decide it both ways; the SI value against a display threshold would pass both."""
+    run = syn.run("nn", joint_err=0.01)
+    window = cl.Window(0.0, False, None)
+    probe = _claim(metric=metric, statistic="value", reference=None, run="nn",
+                   signals=(signal,), window=window, threshold=1.0)
+    name = cl._signal_name(signal)
+    si = cl._metric(probe, run, signal)
+    assert si > 0
+    shown = cl.evaluate_claim(probe, {"fig8": {"nn": run}}).values[name]
+    assert shown == pytest.approx(factor * si, rel=1e-12)
+    verdicts = []
+    for threshold in (0.5 * factor * si, 2.0 * factor * si):
+        claim = _claim(metric=metric, statistic="value", reference=None, run="nn",
+                       signals=(signal,), window=window, threshold=threshold, op="<=")
+        verdicts.append(cl.evaluate_claim(claim, {"fig8": {"nn": run}}).verdict)
+    assert verdicts[1] == "pass"
+    assert verdicts[0] == "fail"

@@ -556,8 +556,11 @@ def _metric_claim_one(claim: Claim, runs: Mapping[str, Mapping[str, StoredRun]]
             values[name] = value / ref if ref > 0 else math.nan
             raw[name] = (value * unit_factor, ref * unit_factor)
         else:
-            values[name] = value
-            raw[name] = (value,) if math.isnan(band) else (value, band * 1e3)
+            # in the metric's display unit (Claim.unit), the unit its threshold is written in
+            # (mm, mrad, s): the SI value against a threshold in mm would be 1000x off
+            values[name] = value * unit_factor
+            raw[name] = ((values[name],) if math.isnan(band)
+                         else (values[name], band * 1e3))
     if any(math.isnan(v) for v in values.values()):
         return ClaimResult(claim, values, raw, "n/a", "metric not defined on this data")
     noise = noise_levels(claim, data)
