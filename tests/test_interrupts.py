@@ -87,6 +87,12 @@ def _alive(pid: int) -> bool:
         return False
 
 
+#: s, how long a study's workers may take to end after it did: a worker's watchdog ends it
+#: within a second of its start (repro.runs.task.PARENT_POLL), but a worker still importing
+#: starts only after its imports, tens of seconds on a loaded 2-core machine
+WORKERS_GONE = 60.0
+
+
 def _wait_for(predicate, timeout: float) -> bool:
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -146,7 +152,7 @@ def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
             _, err = proc.communicate(timeout=10)
             pytest.fail(f"the study did not end within 10 s of Ctrl-C; its threads:\n{err}")
         assert time.monotonic() - start < 10
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), 10)
+        assert _wait_for(lambda: not any(_alive(w) for w in workers), WORKERS_GONE)
     finally:
         proc.kill()
 
@@ -156,8 +162,11 @@ def test_a_killed_study_leaves_no_worker_behind(tmp_path):
     try:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-        # each worker's watchdog sees its parent gone within about a second
-        assert _wait_for(lambda: not any(_alive(w) for w in workers), 10), workers
+        # each worker's watchdog sees its parent gone within about a second of starting; but a
+        # worker is started by its initializer only after its imports, which took more than
+        # 10 s with mutation runs beside the suite (load 6 on 2 cores; the resource tracker,
+        # one of `workers`, ends with the last of them): the wait is wide against that
+        assert _wait_for(lambda: not any(_alive(w) for w in workers), WORKERS_GONE), workers
     finally:
         proc.kill()
         for w in _children(proc.pid):
