@@ -127,8 +127,8 @@ def test_commands_print_the_same_number_beside_the_same_name(runs):
                   metric="residual_rms", signals=("m2",), run="none", statistic="value",
                   window=Window(0.0, True, None), op="<=", threshold=1.0, why="w")
     result = evaluate_claim(claim, {"e": {"none": runs["none"]}})
-    assert round(1e3 * result.values["m2"], 4) == table_m2
-    assert point_metrics(runs["none"]).residual_m2 == pytest.approx(result.values["m2"])
+    assert round(result.values["m2"], 4) == table_m2  # a value claim's, in mm
+    assert 1e3 * point_metrics(runs["none"]).residual_m2 == pytest.approx(result.values["m2"])
     assert table_m2 > round(rigid, 4)  # a different number: a different name
     assert reg.name("sensor_residual") != reg.name("residual_vibration")
 
