@@ -238,6 +238,43 @@ def test_process_pool_workers_are_single_threaded():
 _PARENT_OMP = os.environ.get("OMP_NUM_THREADS")
 
 
+def loaded_task(config):
+    """What a worker had loaded before its first point: the simulation, by the fork server."""
+    return {"loaded": "repro.loop.execute" in sys.modules and "exudyn" in sys.modules,
+            "probe": os.environ.get("REPRO_TEST_PROBE")}
+
+
+def test_a_pools_workers_start_warm_with_the_clients_environment(monkeypatch):
+    """Workers forked from the fork server have the simulation loaded before any point (its
+    preload's warm-up run), and see the client's environment at their pool's start, though
+    the server started earlier with another (a first pool here starts it, if none did)."""
+    with ProcessExecutor(1) as pool:
+        list(pool.map([("a", {})], task=loaded_task))
+    monkeypatch.setenv("REPRO_TEST_PROBE", "set after the server started")
+    with ProcessExecutor(2) as pool:
+        results = list(pool.map([("a", {}), ("b", {})], task=loaded_task))
+    assert [r for _, r in results] == [
+        {"loaded": True, "probe": "set after the server started"}] * 2
+
+
+def test_a_worker_knows_its_client_through_a_fork_server():
+    """The watchdog's test: the client is the parent (a spawned worker) or the parent's parent
+    (a worker forked by the client's fork server); any other process is not."""
+    from repro.runs.task import _parent_of, _started_by
+
+    assert _parent_of(os.getpid()) == os.getppid()
+    assert _started_by(os.getppid())                       # this process's parent
+    assert _started_by(_parent_of(os.getppid()))           # and its parent's parent
+    assert not _started_by(os.getpid())                    # not itself
+    child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        assert not _started_by(child.pid)                  # nor a process it started
+    finally:
+        child.kill()
+        child.wait()
+    assert _parent_of(2 ** 22 + 12345) is None             # no such process
+
+
 def env_task(config):
     return {k: os.environ.get(k) for k in THREAD_ENV}
 

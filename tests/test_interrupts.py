@@ -74,9 +74,25 @@ def test_retry_failed_recomputes_only_the_failed_runs(tmp_path):
     assert again.computed == ["bad"] and again.cached == ["good"] and not again.failed
 
 
-def _children(pid: int) -> list[int]:
+def _direct_children(pid: int) -> list[int]:
     out = subprocess.run(["pgrep", "-P", str(pid)], capture_output=True, text=True).stdout
     return [int(p) for p in out.split()]
+
+
+def _children(pid: int) -> list[int]:
+    """Every descendant of ``pid``: the pool's workers are its fork server's children."""
+    kids = _direct_children(pid)
+    return kids + [d for k in kids for d in _children(k)]
+
+
+def _helper(pid: int) -> bool:
+    """Whether ``pid`` is multiprocessing's fork server or resource tracker, not a worker."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmd = f.read()
+    except OSError:
+        return False
+    return b"forkserver" in cmd or b"resource_tracker" in cmd
 
 
 def _alive(pid: int) -> bool:
@@ -132,7 +148,10 @@ def _start_study(tmp_path: Path) -> tuple[subprocess.Popen, list[int]]:
     proc = subprocess.Popen([PYTHON, str(_study_script(tmp_path))], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, cwd=REPO)
     assert proc.stdout.readline().strip() == "started"
-    assert _wait_for(lambda: len(_children(proc.pid)) >= 2, 60)
+    # the two workers, besides the fork server and the resource tracker where they run
+    # (a forked worker's command line is its server's: the helpers are the study's children)
+    assert _wait_for(lambda: len(_children(proc.pid)) - len(
+        [p for p in _direct_children(proc.pid) if _helper(p)]) >= 2, 60)
     return proc, _children(proc.pid)
 
 

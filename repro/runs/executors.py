@@ -13,7 +13,8 @@ most the points in flight, and restarting it recomputes only what is not stored.
 Executors (:func:`make_executor`):
 
 - ``--jobs 1``: :class:`SerialExecutor`, in this process.
-- ``--jobs N`` (default): :class:`ProcessExecutor`, N spawned worker processes. A worker that
+- ``--jobs N`` (default): :class:`ProcessExecutor`, N worker processes (forked from a warm
+  fork server where the platform has one, :func:`worker_context`, else spawned). A worker that
   dies (e.g. a crash inside the simulator) breaks the pool; the points that were in flight are
   then re-run one by one in fresh single-worker pools, so the culprit is recorded as failed and
   the others are computed normally.
@@ -53,7 +54,7 @@ from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass, field
-from multiprocessing import get_context
+from multiprocessing import get_all_start_methods, get_context
 from typing import Any
 
 import numpy as np
@@ -84,10 +85,40 @@ Keep = Callable[[Config, "TaskResult | TaskFailure"], "StoredRun | None"]
 Labels = Mapping[str, str]
 
 
+#: Modules the process pool's fork server imports before it forks any worker
+#: (:func:`worker_context`): the simulation, warmed up by one short run
+#: (:mod:`repro.runs.warm_worker`). A study whose task lives in a module of its own adds it
+#: (:func:`preload_in_workers`) before its first pool.
+WORKER_PRELOAD: list[str] = ["repro.runs.warm_worker"]
+
+
+def preload_in_workers(module: str) -> None:
+    """Have the fork server import ``module`` (a task's) too, if it has not started yet."""
+    if module not in WORKER_PRELOAD:
+        WORKER_PRELOAD.append(module)
+
+
+def worker_context() -> Any:
+    """The multiprocessing context of the process pools: "forkserver" where the platform has
+    it, else "spawn". The fork server is one process per client, started with the first pool
+    (within :func:`single_threaded_env`, so its numerical libraries load single-threaded) and
+    left when the client ends; it imports :data:`WORKER_PRELOAD` once, so each worker forked
+    from it starts warm instead of importing and loading the simulator itself (about 1 s of
+    CPU a worker; the suite and the broken pool's one-point pools start many). A forked
+    worker is given the client's environment and checks the client's liveness as a spawned
+    one does (:func:`repro.runs.task._exit_with_parent`)."""
+    if "forkserver" not in get_all_start_methods():  # pragma: no cover - Windows
+        return get_context("spawn")
+    ctx = get_context("forkserver")
+    ctx.set_forkserver_preload(list(WORKER_PRELOAD))
+    return ctx
+
+
 @contextlib.contextmanager
 def single_threaded_env() -> Iterator[None]:
-    """Set :data:`THREAD_ENV` in ``os.environ`` inside the block (spawned workers inherit it
-    and read it before numpy loads its BLAS); the previous values are restored afterwards."""
+    """Set :data:`THREAD_ENV` in ``os.environ`` inside the block (the workers and the fork
+    server, which starts with the first pool, inherit it and read it before numpy loads its
+    BLAS); the previous values are restored afterwards."""
     old = {k: os.environ.get(k) for k in THREAD_ENV}
     os.environ.update(THREAD_ENV)
     try:
@@ -264,7 +295,8 @@ class _Keeper:
 
 
 class ProcessExecutor(Executor):
-    """A pool of ``jobs`` spawned processes (each imports and builds its own Exudyn system).
+    """A pool of ``jobs`` worker processes (:func:`worker_context`; each builds its own Exudyn
+    systems).
 
     At most ``2 * jobs`` points of a :meth:`map` are handed to the pool at once, so that the
     workers never wait for the client (which stores results between submissions) and, if a
@@ -299,10 +331,11 @@ class ProcessExecutor(Executor):
 
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         with single_threaded_env():
-            pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"),
-                                       initializer=_exit_with_parent, initargs=(os.getpid(),))
+            pool = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context(),
+                                       initializer=_exit_with_parent,
+                                       initargs=(os.getpid(), dict(os.environ)))
             # start the workers now, while the environment is pinned: each submission to a
-            # pool without an idle worker spawns one (they import while this process goes on)
+            # pool without an idle worker starts one (they start while this process goes on)
             for _ in range(workers):
                 pool.submit(os.getpid)
         return pool

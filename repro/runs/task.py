@@ -98,14 +98,40 @@ def run_encoded(task: Task, label: str, config: Config) -> TaskResult | Any:
 PARENT_POLL = 1.0
 
 
-def _exit_with_parent(parent: int) -> None:
-    """Pool initializer: a watchdog thread ends this worker when its parent process is gone
-    (killed with SIGKILL, say), so no worker outlives the study that started it."""
+def _parent_of(pid: int) -> int | None:
+    """The parent process id of ``pid`` from ``/proc`` (Linux), None where it cannot be read."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            stat = f.read()
+    except OSError:
+        return None
+    # "pid (comm) state ppid ...": comm may hold spaces and parentheses, so split after the last
+    return int(stat[stat.rindex(")") + 2:].split()[1])
+
+
+def _started_by(client: int) -> bool:
+    """Whether ``client`` is this process's parent (a spawned worker) or its parent's parent (a
+    worker forked by the client's fork server, :func:`repro.runs.executors.worker_context`).
+    A dead client's children are re-parented at once, even while it is a zombie, so this turns
+    False as soon as the client dies."""
+    parent = os.getppid()
+    return parent == client or _parent_of(parent) == client
+
+
+def _exit_with_parent(parent: int, environ: Mapping[str, str] | None = None) -> None:
+    """Pool initializer: the client's environment ``environ`` at the pool's start (a worker
+    forked by the fork server inherits the server's, from when it started: so a worker sees the
+    client's environment as a spawned one does), and a watchdog thread that ends this worker
+    when the client process ``parent`` is gone (killed with SIGKILL, say), so no worker
+    outlives the study that started it."""
+    if environ is not None:
+        os.environ.clear()
+        os.environ.update(environ)
 
     def watch() -> None:
         while True:
-            time.sleep(PARENT_POLL)
-            if os.getppid() != parent:
+            if not _started_by(parent):
                 os._exit(1)
+            time.sleep(PARENT_POLL)
 
     threading.Thread(target=watch, name="repro-parent-watchdog", daemon=True).start()

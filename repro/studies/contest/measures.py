@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from repro.runs.executors import preload_in_workers
 from repro.runs.store import (
     SIGNALS,
     RunStore,
@@ -45,6 +46,10 @@ from repro.studies.contest.points import Measure, measure
 
 #: The cache's folder in the store.
 MEASURES_DIR = ".measures"
+
+# the contest's task is this module's: a pool's fork server imports it once, so the workers
+# forked from it need not (the contest package's imports: about 1 s of CPU a worker)
+preload_in_workers(__name__)
 
 
 @dataclass(frozen=True, eq=False)
