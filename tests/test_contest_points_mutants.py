@@ -146,6 +146,15 @@ def test_aggregate_pairs_each_realisation_with_rigid_controls():
     assert (p.vibration, p.error) == (2.0, 3.0)
 
 
+def test_a_points_arrays_are_floats_whatever_its_measures_hold():
+    """Measures read as whole numbers (0 m and 1 rad, as a table cell may give them) make
+    float arrays (m, rad), the type every NaN-marked realisation needs: 0 / 1 reads 0.0."""
+    p = aggregate("c", "pd", "p", {}, [0, 1], [], [Measure("ok", 0, 1, 0), Measure("ok", 1, 2, 0)],
+                  [Measure("ok", 1, 1, 0), Measure("ok", 2, 4, 0)])
+    assert p.vibrations.dtype == np.float64 and p.errors.dtype == np.float64
+    assert list(p.vibration_ratios) == [0.0, 0.5] and list(p.error_ratios) == [1.0, 0.5]
+
+
 def test_rigid_control_paired_with_itself_reads_one_and_nan_where_unstable():
     """Without ``rigid`` the point is rigid-body control: its ratios are 1 wherever it ran ok
     (and 1 where it vibrated exactly 0: 0 / 0 read as no change), NaN where it did not."""

@@ -129,6 +129,8 @@ def test_the_residual_is_what_the_fitted_order_leaves_out():
     assert share == pytest.approx(0.0721, abs=1e-4)
     assert matrix_pencil(y, TS, order=2).residual == pytest.approx(share, rel=0.01)
     assert matrix_pencil(y, TS).residual < 1e-10
+    # relative, whatever the unit: the rope readings' 1e-4 m scale reads the same share
+    assert matrix_pencil(1e-4 * y, TS, order=2).residual == pytest.approx(share, rel=0.01)
 
 
 def test_a_record_too_short_for_the_pencil_at_exactly_its_limits():
