@@ -196,6 +196,20 @@ def test_the_dominant_modes_are_the_strongest_ascending_in_frequency():
                                                                                 6.0]
 
 
+def test_the_strongest_is_by_energy_over_the_whole_record():
+    """3 Hz at amplitude 2 and zeta 0.2 against 5 Hz at amplitude 1 and zeta 0.01: the first is
+    larger at the start, the second rings longer; energies ~ amp^2 / (4 zeta w_n Ts), 4 /
+    (4 x 0.2 x 18.85) x 64 = 17 against 1 / (4 x 0.01 x 31.4) x 64 = 51 (to the record's end
+    at 4 s): the strongest single mode is 5 Hz, and with 2 poles allowed only it is fitted."""
+    y = _mode(3.0, 0.2, 2.0) + _mode(5.0, 0.01, 1.0, 1.0)
+    assert abs(y[0]) > 1.5
+    (m,) = identify_modes(y, TS, count=1)
+    assert m.natural_frequency == pytest.approx(5.0, rel=1e-8)
+    assert [round(x.natural_frequency, 9) for x in identify_modes(y, TS, count=2)] == [3.0, 5.0]
+    (only,) = identify_modes(y, TS, max_order=2)
+    assert only.natural_frequency == pytest.approx(5.0, rel=0.05)
+
+
 def test_a_mode_exactly_at_a_limit_is_left_out():
     """The limits are strict: a mode whose damping is exactly ``max_damping`` or whose damped
     frequency is exactly ``min_frequency`` is left out, one an ulp inside is kept."""
@@ -205,6 +219,19 @@ def test_a_mode_exactly_at_a_limit_is_left_out():
     assert dominant_modes(fit, N, max_damping=math.nextafter(m.damping, 1.0)) == [m]
     assert dominant_modes(fit, N, min_frequency=m.frequency) == []
     assert dominant_modes(fit, N, min_frequency=math.nextafter(m.frequency, 0.0)) == [m]
+
+
+def test_an_undamped_pole_is_not_a_decaying_mode():
+    """A fit whose pole pair lies exactly on the unit circle, s = +-i 2 pi 3 (zeta = 0 to the
+    bit, which a noisy record never gives but a fit may be built with): not decaying, left out;
+    the same pair at s = -0.1 +- i 2 pi 3 (zeta = 0.0053) is kept."""
+    w = 2 * math.pi * 3.0
+    for re_s, kept in ((0.0, 0), (-0.1, 1)):
+        poles = np.array([complex(re_s, w), complex(re_s, -w)])
+        fit = md.PencilFit(poles=poles, amplitudes=np.array([[0.5, 0.5]], dtype=complex),
+                           singular_values=np.ones(2), order=2, ts=TS, residual=0.0)
+        assert len(fit.modes(N)) == 1
+        assert len(dominant_modes(fit, N)) == kept
 
 
 def test_heavily_damped_growing_and_slow_modes_are_not_vibration():
@@ -282,25 +309,27 @@ def _fake_simulate(seen: dict, status: str = "ok"):
 
 def test_a_pulse_record_asks_for_the_pulse_and_returns_the_free_decay(monkeypatch):
     """The pulse: the sign identification's torques on joints 2 and 3, joint 3's opposite,
-    for pulse_time = 4 Ts = 0.0625 s exactly, none after; the run lasts pulse_time + duration;
-    the record starts at the sample exactly at pulse_time (k = 4), readings (3, N)."""
+    for pulse_time = 6 Ts = 0.09375 s exactly (not the parameter set's 0.0625 s), none after;
+    the run lasts pulse_time + duration; the record starts at the sample exactly at
+    pulse_time (k = 6), readings (3, N)."""
     import repro.loop.simulate as sim
 
     params = load_params()
     seen: dict = {}
     monkeypatch.setattr(sim, "simulate", _fake_simulate(seen))
     pose = [0.0, 0.5, -0.25, 0.0, 0.0, 0.0]
-    t, m, end = md.pulse_record(params, pose, 0.25, pulse_time=4 * TS)
-    assert end == 0.0625 and seen["duration"] == 0.3125
-    assert t[0] == 0.0625 and len(t) == 16
-    np.testing.assert_array_equal(m, np.vstack([np.arange(4, 20.0), 10 * np.arange(4, 20.0),
-                                                100 * np.arange(4, 20.0)]))
+    assert params.damper.identify_pulse_time != 6 * TS
+    t, m, end = md.pulse_record(params, pose, 0.25, pulse_time=6 * TS)
+    assert end == 0.09375 and seen["duration"] == 0.34375
+    assert t[0] == 0.09375 and len(t) == 14
+    k = np.arange(6, 20.0)
+    np.testing.assert_array_equal(m, np.vstack([k, 10 * k, 100 * k]))
     np.testing.assert_array_equal(seen["trajectory"].theta, pose)
     pulses = identification_pulses(params)
     d = seen["disturbance"]
     np.testing.assert_array_equal(d(0.0), [0.0, pulses[1], -pulses[2], 0.0, 0.0, 0.0])
-    np.testing.assert_array_equal(d(3 * TS), d(0.0))
-    np.testing.assert_array_equal(d(4 * TS), np.zeros(6))
+    np.testing.assert_array_equal(d(5 * TS), d(0.0))
+    np.testing.assert_array_equal(d(6 * TS), np.zeros(6))
     assert pulses[1] > 0 and pulses[2] > 0
     assert seen["params"] is params   # noise kept: the parameter set as it is
 
