@@ -355,14 +355,16 @@ def test_a_pulse_record_without_noise_and_a_failed_run(monkeypatch):
 def test_the_models_modes_are_those_most_in_the_platform():
     """At the rest pose the sampled loop has five oscillating modes: three platform modes at
     2.5-4 Hz with shares above 0.99, and two at the 32 Hz Nyquist line (the servo's, shares
-    0.15 and 5e-6). count = 3: the platform's, ascending; count = 2: the two largest shares;
-    every mode's damped frequency is its natural one x sqrt(1 - zeta^2). Friction "off"
-    moves them (the zone's slope at rest stiffens and damps the joints)."""
+    0.15 and 5e-6: every mode moves the platform a little, the arm and platform being coupled;
+    the share is a ratio of kinetic parts, so it holds for an eigenvector whose own kinetic
+    part is below 1, as one of these is). count = 3: the platform's, ascending; count = 2: the
+    two largest shares; every mode's damped frequency is its natural one x sqrt(1 - zeta^2).
+    Friction "off" moves them (the zone's slope at rest stiffens and damps the joints)."""
     params = load_params()
     every = md.model_modes(params, count=10)
     assert len(every) == 5
     shares = sorted((m.platform_share for m in every), reverse=True)
-    assert shares[2] > 0.99 and shares[3] < 0.2 and all(0.0 <= s <= 1.0 for s in shares)
+    assert shares[2] > 0.99 and shares[3] < 0.2 and all(0.0 < s <= 1.0 for s in shares)
     three = md.model_modes(params)
     assert sorted(m.platform_share for m in three) == sorted(shares[:3])
     assert [m.frequency for m in three] == sorted(m.frequency for m in three)
