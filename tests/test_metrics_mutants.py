@@ -135,9 +135,9 @@ def test_motion_vibration_reads_the_whole_motion_at_its_cutoff():
 
 def test_a_one_sample_envelope_window_is_the_deviation_itself():
     """A window shorter than 1.5 samples rounds to one sample: the envelope is |x - mean| with
-    no undefined entry, and the settling time and peak read that window, not the default's.
-    Worked example at 1 Hz: x = [3, -5, 1, 0, 1] (mean 0); envelope [3, 5, 1, 0, 1]; it stays
-    at or below 1 from t = 2 s; the peak is 5."""
+    no undefined entry. Worked example at 1 Hz: x = [3, -5, 1, 0, 1] (mean 0); envelope
+    [3, 5, 1, 0, 1]; it stays at or below 1 from t = 2 s; the peak is 5. The settling time and
+    the peak read the window they are given, not the default's."""
     t = np.arange(5.0)
     run = run_of(t, m2=np.array([3.0, -5.0, 1.0, 0.0, 1.0]))
     times, env = mt.vibration_envelope(run, "m2", 0.0, window=1.2)
@@ -146,6 +146,11 @@ def test_a_one_sample_envelope_window_is_the_deviation_itself():
     assert mt.peak_envelope(run, "m2", 0.0, window=1.2) == 5.0
     # the default 0.5 s window is half a sample at 1 Hz: also one sample
     assert mt.peak_envelope(run, "m2", 0.0) == 5.0
+    # a 3 s window: entry i covers x[i - 1 .. i + 1], defined at t = 1, 2, 3 s:
+    # sqrt(35 / 3), sqrt(26 / 3), sqrt(2 / 3); above 1 until t = 2 s, so settled from 3 s
+    assert mt.peak_envelope(run, "m2", 0.0, window=3.0) == pytest.approx(math.sqrt(35 / 3),
+                                                                         rel=1e-15)
+    assert mt.settling_time(run, "m2", 0.0, 1.0, window=3.0) == 3.0
 
 
 # ---------------------------------------------------------------------------------------------
