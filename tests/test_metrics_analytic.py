@@ -434,14 +434,15 @@ def test_decay_rate_stops_at_the_floor_and_the_noise():
 @pytest.mark.parametrize("f", [1.3, 2.2813, 3.54, 7.0])
 def test_dominant_frequency_interpolates_between_its_bins(f):
     """The parabolic refinement puts a sine between the zero-padded bins (64/16384 Hz apart
-    for 20 s at 64 Hz) to within 1e-5 Hz, also on an offset (the mean is removed first); the
-    peak in the spectrum's last bin (fmin at Nyquist) is that bin, uninterpolated; 8 samples
-    are enough for a reading."""
+    for 20 s at 64 Hz) to within 1e-5 Hz, also on an offset (the mean is removed first); a
+    Nyquist tone's peak in the spectrum's last bin (fmin at Nyquist) is that bin,
+    uninterpolated; 8 samples are enough for a reading."""
     t = np.arange(0, 20, 1 / 64)
     x = np.sin(2 * np.pi * f * t)
     assert abs(mt.dominant_frequency(t, x) - f) < 1e-5
     assert abs(mt.dominant_frequency(t, x + 3.0) - f) < 1e-5
-    assert mt.dominant_frequency(t, x, fmin=32.0) == 32.0
+    nyquist = np.cos(np.pi * RATE * t)          # (-1)^k: a tone at 32 Hz
+    assert mt.dominant_frequency(t, x + nyquist, fmin=32.0) == 32.0
     assert math.isfinite(mt.dominant_frequency(t[:8], x[:8]))
 
 

@@ -232,6 +232,19 @@ def test_a_flat_spectrum_reads_its_first_bin_at_or_above_fmin(fmin):
     assert got == math.ceil(fmin * 256) / 256
 
 
+def test_the_flank_of_a_slow_component_above_fmin_is_not_a_peak():
+    """A 3 s record of a 0.3 Hz motion 30 times larger than a 2.5 Hz oscillation: the largest
+    bins at or above fmin = 0.5 Hz lie on the flank of the 0.3 Hz peak, but the largest peak
+    there is the oscillation's (the flank read 0.27 Hz, below fmin, before peaks were
+    required). A 3.54 Hz sine has no peak at or above 32 Hz (its Nyquist bin is a trough of
+    the window's leakage): NaN."""
+    t = np.arange(0, 3, 1 / 64)
+    x = 3.0 * np.sin(2 * math.pi * 0.3 * t) + 0.1 * np.sin(2 * math.pi * 2.5 * t)
+    assert mt.dominant_frequency(t, x) == pytest.approx(2.5, rel=1e-3)
+    t = np.arange(0, 20, 1 / 64)
+    assert math.isnan(mt.dominant_frequency(t, np.sin(2 * math.pi * 3.54 * t), fmin=32.0))
+
+
 def test_a_spectrum_peaking_at_zero_reads_zero():
     """A bowl (t - 0.5 s)^2 over 1 s, mean removed and Hann-windowed, has its largest bin at
     0 Hz; with fmin = 0 that bin is the reading, uninterpolated (it has no lower neighbour)."""

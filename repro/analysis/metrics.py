@@ -293,10 +293,12 @@ def _uniform(t: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, floa
 
 
 def dominant_frequency(t: np.ndarray, x: np.ndarray, fmin: float = 0.5) -> float:
-    """Frequency (Hz) of the largest peak above ``fmin`` Hz of the Hann-windowed amplitude
-    spectrum of x (mean removed), refined by parabolic interpolation; x may be unevenly sampled
-    (it is resampled on a uniform grid first). NaN for fewer than 8 samples. ``fmin`` keeps the
-    motion's own slow content (below 1 Hz) out."""
+    """Frequency (Hz) of the largest peak at or above ``fmin`` Hz of the Hann-windowed
+    amplitude spectrum of x (mean removed; zero-padded to 8 times the next power of two of its
+    length), refined by parabolic interpolation; x may be unevenly sampled (it is resampled on
+    a uniform grid first). A peak is a bin at least as large as its two neighbours (ties: the
+    lowest bin). NaN for fewer than 8 samples or no peak. ``fmin`` keeps the motion's own slow
+    content (below 1 Hz) out, its peak and the flank of that peak above ``fmin`` both."""
     if len(t) < 8:
         return math.nan
     grid, y, dt = _uniform(t, x)
@@ -304,7 +306,12 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray, fmin: float = 0.5) -> float
     nfft = 8 * int(2 ** math.ceil(math.log2(len(y))))   # zero padding: finer bins
     spec = np.abs(np.fft.rfft(y, nfft))
     freqs = np.fft.rfftfreq(nfft, dt)
-    valid = np.flatnonzero(freqs >= fmin)
+    # peaks: bins at least as large as both neighbours (the spectrum is even about 0 Hz and
+    # about the Nyquist frequency, so an end bin's other neighbour is its mirror); the largest
+    # bin at or above fmin may instead lie on the flank of a slow component's peak below it
+    left = np.concatenate([spec[1:2], spec[:-1]])
+    right = np.concatenate([spec[1:], spec[-2:-1]])
+    valid = np.flatnonzero((freqs >= fmin) & (spec >= left) & (spec >= right))
     if not len(valid):
         return math.nan
     k = int(valid[np.argmax(spec[valid])])
