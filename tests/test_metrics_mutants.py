@@ -189,14 +189,20 @@ def test_the_resampling_grid_has_uniform_length_samples_from_the_first_time(t):
 def dominant_frequency_by_dtft(t: np.ndarray, x: np.ndarray, fmin: float) -> float:
     """The docstring's recipe with the spectrum summed directly (no FFT): x on its own uniform
     grid (t uniform here), mean removed, Hann-windowed, its amplitude at the bins j / (M dt),
-    M = 8 2^ceil(log2 N) (8x zero padding of the next power of two), the largest bin at or
-    above fmin, and the parabola through it and its neighbours."""
+    M = 8 2^ceil(log2 N) (8x zero padding of the next power of two); the peaks (no neighbour
+    larger, an end bin's mirror its other neighbour); the largest at or above fmin, and the
+    parabola through it and its neighbours (none at the ends)."""
     n, dt = len(t), float(t[1] - t[0])
     y = (x - x.mean()) * np.hanning(n)
     m = 8 * 2 ** math.ceil(math.log2(n))
     j = np.arange(m // 2 + 1)
     spec = np.abs(np.exp(-2j * math.pi * np.outer(j, np.arange(n)) / m) @ y)
-    k = int(np.flatnonzero(j / (m * dt) >= fmin)[np.argmax(spec[j / (m * dt) >= fmin])])
+    last = len(spec) - 1
+    peaks = [i for i in j if j[i] / (m * dt) >= fmin
+             and spec[i] >= spec[abs(i - 1)] and spec[i] >= spec[last - abs(last - i - 1)]]
+    k = max(peaks, key=lambda i: (spec[i], -i))
+    if k in (0, last):
+        return k / (m * dt)
     a, b, c = spec[k - 1], spec[k], spec[k + 1]
     return (k + 0.5 * (a - c) / (a - 2 * b + c)) / (m * dt)
 
@@ -211,6 +217,18 @@ def test_dominant_frequency_is_the_documented_spectrum_peak(n, f):
     got = mt.dominant_frequency(t, x)
     assert got == pytest.approx(dominant_frequency_by_dtft(t, x, 0.5), rel=1e-9)
     assert got == pytest.approx(f, rel=0.05)
+
+
+@pytest.mark.parametrize("seed, fmin", [(2508, 0.5), (1709, 31.5)])
+def test_peaks_next_to_the_spectrums_ends_are_refined_too(seed, fmin):
+    """16 random samples at 64 Hz (128 bins, 0.5 Hz apart) whose largest peak at or above
+    fmin is in bin 1 (0.5 Hz) or in the bin below Nyquist (31.5 Hz): the parabola through the
+    bin and its neighbours refines it, as anywhere inside (the recipe by direct sum)."""
+    t = np.arange(16) / RATE
+    x = np.random.default_rng(seed).normal(size=16)
+    got = mt.dominant_frequency(t, x, fmin=fmin)
+    assert got == pytest.approx(dominant_frequency_by_dtft(t, x, fmin), rel=1e-9)
+    assert abs(got - fmin) < 0.25 and got != fmin
 
 
 def test_dominant_frequency_removes_the_mean_before_the_window():
