@@ -196,6 +196,14 @@ def test_an_ei_the_solver_cannot_meet_is_refused():
         sh.ei(F0, 0.5, 0.3)
 
 
+def test_a_damped_ei_without_a_positive_solution_is_refused():
+    """zeta = 0.4 with V = 0.2: the solver meets the four conditions with an impulse train
+    that is not positive or not ordered in time; a ValueError says so."""
+    with pytest.raises(ValueError, match=r"EI shaper at 2.52 Hz, zeta 0.4: no positive "
+                                         r"solution"):
+        sh.ei(F0, 0.4, 0.2)
+
+
 # ---------------------------------------------------------------------------------------------
 # Design by kind
 # ---------------------------------------------------------------------------------------------
@@ -288,3 +296,15 @@ def test_a_shaped_parabola_sums_the_started_impulses_at_every_time():
     vec = VectorParabola()
     sh.ShapedTrajectory(vec, s).samples([0.1, 0.2])
     assert vec.calls == len(s.times)                       # once per impulse, vectorised
+
+
+def test_an_impulse_train_of_unequal_lengths_is_refused_by_the_shaped_trajectory():
+    """Two times and one amplitude: a ValueError (zip strict), not a silently dropped
+    impulse, from the scalar call and the vectorised samples."""
+    bad = sh.Shaper("bad", np.array([0.0, 0.2]), np.array([1.0]))
+    for base in (Parabola(), VectorParabola()):
+        traj = sh.ShapedTrajectory(base, bad)
+        with pytest.raises(ValueError):
+            traj.samples(np.array([0.5]))
+    with pytest.raises(ValueError):
+        sh.ShapedTrajectory(Parabola(), bad)(0.5)
