@@ -172,8 +172,9 @@ def test_the_undamped_ei_in_closed_form_and_its_band(v):
     s = sh.ei(F0, 0.0, v)
     t = 1 / F0
     np.testing.assert_allclose(s.times, [0, t / 2, t], rtol=1e-15, atol=0)
-    np.testing.assert_allclose(s.amplitudes, [(1 + v) / 4, (1 - v) / 2, (1 + v) / 4],
-                               rtol=1e-15)
+    # the closed form itself, not a solve started from it (that leaves 1 - A_1 - A_3 in the
+    # middle, a rounding off (1 - V) / 2): equal to the last bit for these V
+    np.testing.assert_array_equal(s.amplitudes, [(1 + v) / 4, (1 - v) / 2, (1 + v) / 4])
     x = math.acos(-(1 - v) / (1 + v))
     lo, hi = sh.ei_band(s, F0)
     assert lo == pytest.approx(F0 * x / math.pi, rel=1e-8)
