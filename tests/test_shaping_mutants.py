@@ -192,9 +192,17 @@ def test_the_damped_eis_band_is_its_two_zeros(zeta):
 
 
 def test_an_ei_the_solver_cannot_meet_is_refused():
-    """zeta = 0.5 with V = 0.3: no solution from the start; a ValueError names the mode."""
-    with pytest.raises(ValueError, match=r"EI shaper at 2.52 Hz, zeta 0.5"):
+    """zeta = 0.5 with V = 0.3: the solver stops without progress; zeta = 0.58 with V = 0.25:
+    it reports convergence, but off a root (its conditions met to 0.24). Either way a
+    ValueError names the mode and how far its conditions are from met."""
+    with pytest.raises(ValueError, match=r"EI shaper at 2.52 Hz, zeta 0.5: its conditions "
+                                         r"met to .* only \(need 1e-9; the solver: The "
+                                         r"iteration is not making good progress"):
         sh.ei(F0, 0.5, 0.3)
+    with pytest.raises(ValueError, match=r"EI shaper at 2.52 Hz, zeta 0.58: its conditions "
+                                         r"met to 2.4e-01 only \(need 1e-9; the solver: The "
+                                         r"solution converged"):
+        sh.ei(F0, 0.58, 0.25)
 
 
 def test_a_damped_ei_without_a_positive_solution_is_refused():

@@ -126,8 +126,10 @@ def ei(frequency: float, zeta: float = 0.0, tolerance: float = 0.05) -> Shaper:
 
     start = np.array([a0[0], a0[2], 0.5 * td, td, wl, wh])
     sol, info, ok, msg = fsolve(equations, start, full_output=True, xtol=1e-13)
-    if ok != 1 or np.max(np.abs(equations(sol))) > 1e-9:
-        raise ValueError(f"EI shaper at {frequency:g} Hz, zeta {zeta:g}: {msg}")
+    miss = float(np.max(np.abs(equations(sol))))   # fsolve can converge off a root
+    if ok != 1 or miss > 1e-9:
+        raise ValueError(f"EI shaper at {frequency:g} Hz, zeta {zeta:g}: its conditions met "
+                         f"to {miss:.1e} only (need 1e-9; the solver: {msg.strip()})")
     a1, a3, t2, t3 = sol[:4]
     amps = np.array([a1, 1.0 - a1 - a3, a3])
     if not (np.all(amps > 0) and 0 < t2 < t3):
