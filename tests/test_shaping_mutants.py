@@ -191,6 +191,14 @@ def test_the_damped_eis_band_is_its_two_zeros(zeta):
     assert sh.residual(s, np.array([lo, hi]), zeta).max() < 1e-8
 
 
+@pytest.mark.parametrize("zeta", [0.03, 0.1, 0.2])
+def test_a_damped_ei_meets_its_tolerance_to_rounding(zeta):
+    """The solver runs to xtol = 1e-13: V at the design is the tolerance to 1e-12 (fsolve's
+    default 1.5e-8 leaves up to 4e-10), below the 1e-9 the design's acceptance asks."""
+    s = sh.ei(F0, zeta, 0.05)
+    assert abs(float(sh.residual(s, F0, zeta)) - 0.05) < 1e-12
+
+
 def test_an_ei_the_solver_cannot_meet_is_refused():
     """zeta = 0.5 with V = 0.3: the solver stops without progress; zeta = 0.58 with V = 0.25:
     it reports convergence, but off a root (its conditions met to 0.24). Either way a
