@@ -22,7 +22,7 @@ from click.testing import CliRunner
 
 import repro.loop.execute
 from repro.cli import main
-from repro.runs.executors import SerialExecutor, probe_scheduler, run_points
+from repro.runs.executors import PROBE_TIMEOUT, SerialExecutor, probe_scheduler, run_points
 from repro.runs.experiment import experiment_configs, load_experiment
 from repro.runs.store import RunStore
 
@@ -103,6 +103,11 @@ def _alive(pid: int) -> bool:
         return False
 
 
+#: s a study may take to end after Ctrl-C: about a second here when quiet, but with 8 busy
+#: processes and a mutation run beside it (load 11 on 2 cores) its interpreter was still
+#: collecting garbage 10 s later; a study that waits out its points, or hangs, takes longer
+#: (its 40 points queue behind the two in flight)
+STUDY_ENDS = 30.0
 #: s, how long a study's workers may take to end after it did: a worker's watchdog ends it
 #: within a second of its start (repro.runs.task.PARENT_POLL), but a worker still importing
 #: starts only after its imports, tens of seconds on a loaded 2-core machine
@@ -162,15 +167,16 @@ def test_ctrl_c_during_a_parallel_study_ends_it_and_its_workers(tmp_path):
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
         try:
-            proc.wait(timeout=10)  # ends within seconds, not after the points in flight
+            proc.wait(timeout=STUDY_ENDS)  # it ends: an interrupt is not waited out
         except subprocess.TimeoutExpired:
             # a hang: fail with where each of the study's threads was
             proc.send_signal(signal.SIGUSR1)
             time.sleep(1.0)
             proc.kill()
             _, err = proc.communicate(timeout=10)
-            pytest.fail(f"the study did not end within 10 s of Ctrl-C; its threads:\n{err}")
-        assert time.monotonic() - start < 10
+            pytest.fail(f"the study did not end within {STUDY_ENDS:g} s of Ctrl-C; its "
+                        f"threads:\n{err}")
+        assert time.monotonic() - start < STUDY_ENDS
         assert _wait_for(lambda: not any(_alive(w) for w in workers), WORKERS_GONE)
     finally:
         proc.kill()
@@ -235,6 +241,12 @@ def _closed_port() -> str:
     return f"tcp://127.0.0.1:{port}"
 
 
+#: s a wrong address may take beyond the probe's own timeout (importing distributed, the
+#: command's start): 9.5 s in all at load 11 on 2 cores with the 5 s probe; without the probe
+#: the client waits out distributed's connect timeout (30 s) or hangs
+FAILS_FAST = 12.0
+
+
 @pytest.mark.parametrize("kind", ["closed", "http", "speaks-first"])
 def test_a_wrong_cluster_address_fails_fast_with_one_line(kind, tmp_path):
     if kind == "closed":
@@ -245,11 +257,11 @@ def test_a_wrong_cluster_address_fails_fast_with_one_line(kind, tmp_path):
         start = time.monotonic()
         with pytest.raises((OSError, ValueError)):
             probe_scheduler(address, timeout=3.0)
-        assert time.monotonic() - start < 10
+        assert time.monotonic() - start < 3.0 + FAILS_FAST
         start = time.monotonic()
         r = CliRunner().invoke(main, ["run", "fig7", "--data-dir", str(tmp_path),
                                       "--address", address])
-        assert time.monotonic() - start < 10
+        assert time.monotonic() - start < PROBE_TIMEOUT + FAILS_FAST
         assert r.exit_code == 2 and "Traceback" not in r.output, r.output
         lines = [x for x in r.output.strip().splitlines() if x.startswith("error:")]
         assert len(lines) == 1 and "--address" in lines[0] and address in lines[0], r.output
