@@ -290,9 +290,13 @@ def test_a_controller_error_fails_the_run_with_its_reason_and_the_safe_torque():
     assert r.reason.startswith("controller error: "), r.reason
     assert "damper step returned a non-finite torque at t = 0.0938 s" in r.reason, r.reason
     safe = np.flatnonzero(out.timing["rt_safe"])
-    assert safe[0] == 6 and np.isfinite(r.u).all()
+    # from the error's sample on; or from the next, when the error's report (from the damper's
+    # contained process through the controller's) came after sample 6's deadline, which then
+    # missed and held its torque (seen in a round of the timing pass at load 13)
+    assert safe[0] == 6 or (safe[0] == 7 and out.timing["rt_miss"][6]), (safe[:3], r.reason)
+    assert np.isfinite(r.u).all()
     limit = np.asarray(r.params.arm.torque_limit)
-    for k in range(6):  # before it, every torque on time was applied (a miss held)
+    for k in range(safe[0]):  # before it, every torque on time was applied (a miss held)
         applied = (r.u[k - 1] if k else r.u[k]) if out.timing["rt_miss"][k] else np.clip(
             r.u_c[k] + r.u_d[k], -limit, limit)
         assert np.array_equal(r.u[k], applied), k
