@@ -199,7 +199,8 @@ def test_a_reversed_pulse_reverses_the_records_and_keeps_the_signs_per_N_m(param
     """The response is linear in the small pulse (about 8 mrad of joint motion): pushing each
     joint the other way (pulse_scale -1) reverses its records and leaves the response per N m,
     so the signs, the same to 1 % of each row's largest. (Not the quasi-static signs: joint
-    2's beta shift, 1.8 % of the largest, is second order and falls below the 1 % rule.)"""
+    2's beta shift per N m, 1.8 % of the largest pushed one way, 0.75 % the other: second
+    order, it falls below the 1 % rule.)"""
     back = identify_signs(params, pulse_scale=-1.0)
     assert np.array_equal(back.pulse_torque, -ident.pulse_torque)
     for j in range(6):
@@ -559,3 +560,36 @@ def test_compare_with_paper_lists_joints_2_and_3_entry_by_entry():
     assert [r["agree"] for r in rows] == [True, False] + [True] * 9 + [False]
     assert all(type(r["identified"]) is int and type(r["paper"]) is int
                and type(r["agree"]) is bool for r in rows)
+
+
+def test_a_stored_matrix_of_ints_is_handed_to_the_dampers_as_floats(params, tmp_path,
+                                                                    monkeypatch):
+    """A valid sign file may hold ints (JSON 1, not 1.0): ``matrix`` still gives floats."""
+    calls = _counting(monkeypatch, USED)
+    monkeypatch.setattr(sg, "identification_code_version", lambda: "c")
+    key = identification_key(params, "c")
+    _write(tmp_path / f"{key}.json", key, USED.astype(int).tolist())
+    m = SignMatrices(tmp_path).matrix(params)
+    assert m.dtype == np.float64 and np.array_equal(m, USED) and calls == []
+
+
+def test_remember_keys_by_the_objects_code_version_read_once(params, tmp_path, ident,
+                                                             monkeypatch):
+    calls = []
+    monkeypatch.setattr(sg, "identification_code_version", lambda: calls.append(1) or "c")
+    m = SignMatrices(tmp_path)
+    m.remember(params, ident)
+    m.remember(params, ident)
+    assert calls == [1]
+    assert (tmp_path / f"{identification_key(params, 'c')}.json").exists()
+
+
+def test_a_matrix_edited_under_its_old_checksum_is_refused(tmp_path):
+    """The checksum covers the matrix: one entry changed, the file's old sha256 kept."""
+    rows = [[1] * 6] * 6
+    edited = [[1] * 6] * 5 + [[1, 1, 1, 1, 1, -1]]
+    old = sg._sign_checksum({"key": KEY, "used_signs": rows})
+    path = _write(tmp_path / "f.json", KEY, edited, checksum=old)
+    with pytest.raises(ValueError, match="does not match its checksum"):
+        read_sign_file(path, KEY)
+    assert old != sg._sign_checksum({"key": KEY, "used_signs": edited})
