@@ -272,7 +272,8 @@ def test_a_failed_pulse_run_is_an_error_naming_the_joint(params, monkeypatch):
 
 def test_the_pulse_is_on_its_joint_for_the_pulse_time_only(params, monkeypatch):
     """The disturbance each run gets: joint j's pulse torque at t = 0 and just before the
-    pulse's end (0.0625 s - 1e-9 s), nothing from the end on, nothing on other joints."""
+    pulse's end (0.0625 s - 1e-9 s), nothing from 1e-12 s before the end on (the margin that
+    keeps a sample time a rounding below 0.0625 s out), nothing on other joints."""
     pulses = identification_pulses(params)
     seen = []
 
@@ -289,7 +290,7 @@ def test_the_pulse_is_on_its_joint_for_the_pulse_time_only(params, monkeypatch):
         on[j] = pulses[j]
         for t in (0.0, 0.5 * end, end - 1e-9):
             assert np.array_equal(d(t), on)
-        for t in (end, end + 1.0 / 64.0, 1.0):
+        for t in (end - 1e-12, end, end + 1.0 / 64.0, 1.0):
             assert np.array_equal(d(t), np.zeros(6))
 
 
@@ -492,6 +493,8 @@ def test_a_valid_file_is_read_with_ints_or_floats(tmp_path):
     [[1] * 6] * 5 + [[1, 1, 1, 1, 1, None]],
     [[1] * 6] * 5 + ["111111"],                   # a row that is not a list
     {"a": 1},                                     # not a list
+    5, None,                                      # not a list, and without a length
+    [[1] * 6] * 5 + [1],                          # a row that is a number
     [[1] * 6] * 7,
 ])
 def test_a_file_that_is_not_a_6_by_6_matrix_of_signs_is_refused(tmp_path, matrix):
