@@ -42,8 +42,10 @@ def params():
     return load_params()
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture()
 def ident(params):
+    """Per test (0.3 s), not per module: mutmut maps a test to the functions it reaches, and a
+    module fixture is reached only by the first test that sets it up."""
     return identify_signs(params)
 
 
@@ -596,3 +598,9 @@ def test_a_matrix_edited_under_its_old_checksum_is_refused(tmp_path):
     with pytest.raises(ValueError, match="does not match its checksum"):
         read_sign_file(path, KEY)
     assert old != sg._sign_checksum({"key": KEY, "used_signs": edited})
+
+
+def test_the_checksum_is_of_canonical_json_whatever_the_order_of_entries():
+    rows = [[1] * 6] * 6
+    assert sg._sign_checksum({"used_signs": rows, "key": KEY}) == \
+        sg._sign_checksum({"key": KEY, "used_signs": rows})
