@@ -66,7 +66,7 @@ from repro.runs.task import (  # noqa: F401 - run_task, TaskResult, ... are used
     Task,
     TaskFailure,
     TaskResult,
-    _exit_with_parent,
+    _start_worker,
     _worker_code_version,
     run_encoded,
     run_task,
@@ -106,7 +106,7 @@ def worker_context() -> Any:
     from it starts warm instead of importing and loading the simulator itself (about 1 s of
     CPU a worker; the suite and the broken pool's one-point pools start many). A forked
     worker is given the client's environment and checks the client's liveness as a spawned
-    one does (:func:`repro.runs.task._exit_with_parent`)."""
+    one does (:func:`repro.runs.task._start_worker`)."""
     if "forkserver" not in get_all_start_methods():  # pragma: no cover - Windows
         return get_context("spawn")
     ctx = get_context("forkserver")
@@ -332,7 +332,7 @@ class ProcessExecutor(Executor):
     def _new_pool(self, workers: int) -> ProcessPoolExecutor:
         with single_threaded_env():
             pool = ProcessPoolExecutor(max_workers=workers, mp_context=worker_context(),
-                                       initializer=_exit_with_parent,
+                                       initializer=_start_worker,
                                        initargs=(os.getpid(), dict(os.environ)))
             # start the workers now, while the environment is pinned: each submission to a
             # pool without an idle worker starts one (they start while this process goes on)

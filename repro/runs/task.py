@@ -1,9 +1,12 @@
 """What a worker process runs: one point from its plain-dict config (:func:`run_task`), and
-the pool's initializer that ends a worker whose parent is gone.
+the pool's initializer (:func:`_start_worker`): the client's environment, and a watchdog that
+ends a worker whose client is gone.
 
-Kept apart from :mod:`repro.runs.executors` so that a worker imports only the simulation and,
+Kept apart from :mod:`repro.runs.executors` so that a worker needs only the simulation and,
 when it encodes its runs' files (:func:`run_encoded`, the process pool's points), the run
-store's encoder with pyarrow: never pandas, which only the client process uses.
+store's encoder with pyarrow. A worker forked from the fork server holds whatever the server
+preloaded too (:data:`repro.runs.executors.WORKER_PRELOAD`: the contest's task module brings
+pandas), loaded once in the server, not per worker.
 """
 
 from __future__ import annotations
@@ -118,7 +121,7 @@ def _started_by(client: int) -> bool:
     return parent == client or _parent_of(parent) == client
 
 
-def _exit_with_parent(parent: int, environ: Mapping[str, str] | None = None) -> None:
+def _start_worker(parent: int, environ: Mapping[str, str] | None = None) -> None:
     """Pool initializer: the client's environment ``environ`` at the pool's start (a worker
     forked by the fork server inherits the server's, from when it started: so a worker sees the
     client's environment as a spawned one does), and a watchdog thread that ends this worker
