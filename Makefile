@@ -7,11 +7,15 @@ STAMP  := $(VENV)/.installed
 .PHONY: test reproduce figures bench lint update-baselines clean mutation
 
 # uv installs the same versions as pip, in a quarter of the time on a fresh clone (12 s against
-# 48 s, pip's own cache warm); pip does it where uv cannot be had.
+# 48 s, pip's own cache warm); pip does it where uv cannot be had. Both compile the installed
+# packages' bytecode (uv only when asked): a process that imports the simulation otherwise
+# compiles numpy's, scipy's, pandas' and matplotlib's sources afresh, about 2 s of CPU each
+# time where PYTHONDONTWRITEBYTECODE is set (as on this project's host), and a test run starts
+# hundreds of processes.
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	( $(BIN)/python -m pip install --quiet --disable-pip-version-check uv \
-	  && $(BIN)/uv pip install --quiet --python $(BIN)/python -e '.[dev]' ) \
+	  && $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python -e '.[dev]' ) \
 	|| $(BIN)/python -m pip install --quiet --disable-pip-version-check -e '.[dev]'
 	touch $(STAMP)
 
@@ -21,12 +25,18 @@ $(STAMP): pyproject.toml
 # interrupts, resume kills: mostly waiting on timeouts) beside them on the other; every one
 # holds with 8 busy processes beside it (issue 33 item 6), far more than one test.
 TEST_WORKERS ?= auto
+# The package's own bytecode, compiled where PYTHONDONTWRITEBYTECODE keeps Python from writing
+# it (about 0.15 s of CPU saved in every process that imports the simulation; nothing to do
+# when it is up to date; a source edited later is compiled afresh, as always).
+BYTECODE := PYTHONDONTWRITEBYTECODE= $(BIN)/python -m compileall -q repro
 test: $(STAMP)
+	$(BYTECODE)
 	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal -m "not timing"
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup -m timing
 
 reproduce: $(STAMP)
+	$(BYTECODE)
 	$(BIN)/repro reproduce
 
 figures: $(STAMP)
