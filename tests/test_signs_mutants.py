@@ -236,6 +236,30 @@ def test_a_pulse_at_the_torque_limit_is_allowed_and_one_beyond_it_refused(params
                             f"arm.torque_limit = {pulses[0]:g} N m")
 
 
+def test_a_reversed_pulse_beyond_the_limit_is_refused_and_a_zero_pulse_too(params,
+                                                                          monkeypatch):
+    """The limit bounds the pulse's size, either way: with arm.torque_limit at the pulses,
+    scale -1 is at the limit (reaches the stubbed pulse run) and -1.5 beyond it, named for
+    joint 1 with its negative torque; scale 0 pulses nothing and is refused before any run
+    (its responses per N m would be 0 / 0)."""
+    pulses = identification_pulses(params)
+    at_limit = params.replace(**{"arm.torque_limit": pulses.tolist()})
+
+    def reached(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        raise LookupError("the pulse run was reached")
+
+    monkeypatch.setattr(sg, "simulate", reached)
+    with pytest.raises(LookupError, match="reached"):
+        identify_signs(at_limit, pulse_scale=-1.0)
+    with pytest.raises(ParamsError) as e:
+        identify_signs(at_limit, pulse_scale=-1.5)
+    assert str(e.value) == (f"pulse_scale = -1.5: the pulse on joint 1 would be "
+                            f"{-1.5 * pulses[0]:.4g} N m, beyond its torque limit "
+                            f"arm.torque_limit = {pulses[0]:g} N m")
+    with pytest.raises(ParamsError, match=r"^pulse_scale = 0: a zero pulse identifies nothing$"):
+        identify_signs(params, pulse_scale=0.0)
+
+
 def test_the_first_saturated_joint_is_named_and_a_nan_scale_is_saturated(params):
     """Limits twice the pulses but joint 2's (index 1) and joint 5's at their pulses: at scale
     1.5 those two saturate and the first, joint 2, is named. A NaN scale makes every pulse NaN,

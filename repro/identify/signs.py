@@ -89,9 +89,12 @@ def identify_signs(params: Params, pulse_scale: float = 1.0) -> SignIdentificati
     (M from the controller's model: what an experimenter would know)."""
 
     d = params.damper
+    if pulse_scale == 0.0:  # a zero pulse moves nothing: every response per N m is 0 / 0
+        raise ParamsError("pulse_scale = 0: a zero pulse identifies nothing")
     ct = ComputedTorque.from_params(params)
     pulses = identification_pulses(params, pulse_scale)
-    over = np.flatnonzero(~(pulses <= params.arm.torque_limit))
+    # the pulse's size against the limit, either way (a reversed pulse saturates as well)
+    over = np.flatnonzero(~(np.abs(pulses) <= params.arm.torque_limit))
     if over.size:  # a saturated pulse identifies nothing
         j = int(over[0])
         raise ParamsError(f"pulse_scale = {pulse_scale:g}: the pulse on joint {j + 1} would be "
