@@ -13,7 +13,14 @@ import scipy.linalg
 
 from repro.control.lqr_damper import INPUT_JOINTS, N_STATE, LQRDamper
 from repro.control.registry import damper_kind, make_damper
-from repro.identify.lqr_design import design_lqr, dlqr, linearise, resolve_lqr, spectral_radius
+from repro.identify.lqr_design import (
+    design_lqr,
+    dlqr,
+    linearise,
+    resolve_lqr,
+    spectral_radius,
+    weights,
+)
 from repro.model.params import load_params
 from repro.model.plant import N_BASE
 
@@ -67,6 +74,39 @@ def test_closed_loop_poles_inside_unit_circle(params) -> None:
             # than computed torque's alone (at rho = 0.01 the design is a tracking servo that
             # slows the platform's mode: repro frontier measures more vibration there)
             assert d.spectral_radius < np.max(np.abs(d.open_poles))
+
+
+def test_brysons_weights_on_a_worked_example(params) -> None:
+    """Q = diag(rho / s_delta^2, 1 / s_e^2, rho / s_delta_dot^2, 1 / s_e_dot^2), R =
+    diag(1 / s_u^2) (the module's docstring), on scales chosen here: s_delta 0.5 (all three),
+    s_e 0.1, s_delta_dot 2, s_e_dot 4, s_u 10 N m, rho 8: Q's diagonal 32 (x3), 100 (x6),
+    2 (x3), 1/16 (x6); R's 1/100. rho weighs the deflections only, and R not at all."""
+    p = params.replace(**{"lqr.deflection_scale": [0.5] * 3, "lqr.error_scale": [0.1] * 6,
+                          "lqr.deflection_rate_scale": [2.0] * 3,
+                          "lqr.error_rate_scale": [4.0] * 6, "lqr.torque_scale": [10.0] * 2})
+    q, r = weights(p, rho=8.0)
+    np.testing.assert_allclose(np.diag(q), [32.0] * 3 + [100.0] * 6 + [2.0] * 3 + [0.0625] * 6,
+                               rtol=1e-12)
+    assert np.count_nonzero(q - np.diag(np.diag(q))) == 0
+    np.testing.assert_allclose(r, np.diag([0.01, 0.01]), rtol=1e-12)
+    q1, r1 = weights(p, rho=1.0)
+    np.testing.assert_allclose(np.diag(q)[[0, 1, 2, 9, 10, 11]],
+                               8.0 * np.diag(q1)[[0, 1, 2, 9, 10, 11]], rtol=1e-12)
+    np.testing.assert_array_equal(np.diag(q)[3:9], np.diag(q1)[3:9])
+    np.testing.assert_array_equal(r, r1)
+
+
+def test_the_designs_closed_poles_are_those_of_its_gain(params) -> None:
+    """The poles a design reports are eig(A - B K) of its own gain (u_d = -K z): their
+    largest modulus is :func:`spectral_radius` of the gain on the loop, computed apart, and
+    the open poles are A's alone."""
+    d = design_lqr(params, rho=10.0)
+    assert d.spectral_radius == pytest.approx(spectral_radius(d.loop, d.gain), rel=1e-12)
+    expected = np.linalg.eigvals(d.loop.a - d.loop.b @ d.gain)
+    np.testing.assert_allclose(np.sort_complex(d.closed_poles), np.sort_complex(expected),
+                               rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.max(np.abs(d.open_poles)),
+                               np.max(np.abs(np.linalg.eigvals(d.loop.a))), rtol=1e-12)
 
 
 def test_rest_pose_gain_holds_at_t1_far_pose(params) -> None:
