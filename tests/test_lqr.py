@@ -109,6 +109,18 @@ def test_the_designs_closed_poles_are_those_of_its_gain(params) -> None:
                                np.max(np.abs(np.linalg.eigvals(d.loop.a))), rtol=1e-12)
 
 
+def test_a_design_written_into_leaves_the_next_design_as_it_was(params) -> None:
+    """Two designs of the same loop and weights share one Riccati solution (kept by
+    kept_by_arrays) but not its arrays: zeroing the first design's gain in place leaves the
+    second's gain the first one's numbers, and the closed loop it gives stable."""
+    first = design_lqr(params, rho=3.0)
+    numbers = first.gain.copy()
+    first.gain[:] = 0.0
+    second = design_lqr(params, rho=3.0)
+    np.testing.assert_array_equal(second.gain, numbers)
+    assert spectral_radius(second.loop, second.gain) < 1.0
+
+
 def test_rest_pose_gain_holds_at_t1_far_pose(params) -> None:
     gain = design_lqr(params, rho=1000.0).gain
     far = np.asarray(params.arm.rest_pose) + np.asarray(params.trajectories.t1_move)
