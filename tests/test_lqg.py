@@ -154,6 +154,27 @@ def test_noise_and_gain_shapes(params, loop) -> None:
     assert np.max(np.abs(d.gain[:, 18:])) < 1e-9 * np.max(np.abs(d.gain))
 
 
+def test_the_noise_gain_is_the_loops_own_high_pass_filter_s(params, loop) -> None:
+    """White noise through the loop's own deflection reference (the high-pass the dampers
+    read, repro.control.deflection, compiled) has 2 a^2 / (1 + a) of its variance: the sum of
+    the squares of the filter's impulse response, fed through it sample by sample here, at
+    the design's a (the same coefficient as the filter's)."""
+    from repro.control.deflection import DeflectionReference
+
+    cutoff = params.damper.highpass_cutoff
+    a = highpass_coefficient(cutoff, loop.ts)
+    ref = DeflectionReference("high-pass", cutoff, loop.ts, "SI")
+    zero = np.zeros(3)
+    ref(zero, zero)  # the first sample sets the zero
+    response = []
+    for k in range(4000):
+        x = np.array([1.0, 0.0, 0.0]) if k == 0 else zero
+        response.append(ref(x, zero)[0][0])
+    h = np.array(response)
+    assert h[0] == pytest.approx(a, rel=1e-12)
+    assert np.sum(h**2) == pytest.approx(highpass_noise_gain(a), rel=1e-9)
+
+
 def test_process_noise_is_the_joints_coulomb_friction(params) -> None:
     """lqg.joint_torque_noise_std is the link-side Coulomb level Tc |G| its source says."""
     arm = params.arm
