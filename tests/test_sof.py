@@ -49,6 +49,38 @@ def _stable_gains(params, model, design) -> list[np.ndarray]:
     return gains
 
 
+def test_the_closed_loop_radius_on_a_worked_example() -> None:
+    """max |eig(A - B F C)| on two decoupled states, A = diag(0.5, 0.9), the input and the
+    output on the first: F = 0.2 moves its pole to 0.3 and the radius is the other's, 0.9;
+    F = -0.8 moves it to 1.3, unstable, and the radius is 1.3. The model's cost agrees: finite
+    where the radius is below 1, inf where it is not."""
+    from types import SimpleNamespace
+
+    model = SimpleNamespace(a=np.diag([0.5, 0.9]), b=np.array([[1.0], [0.0]]),
+                            c=np.array([[1.0, 0.0]]))
+    assert closed_loop_radius(model, np.array([[0.2]])) == pytest.approx(0.9, rel=1e-12)
+    assert closed_loop_radius(model, np.array([[-0.8]])) == pytest.approx(1.3, rel=1e-12)
+    assert closed_loop_radius(model, np.array([[0.0]])) == pytest.approx(0.9, rel=1e-12)
+
+
+def test_a_designs_radius_is_its_gains_and_agrees_with_its_cost(params, loop) -> None:
+    """The radius a design reports is max |eig(A - B F C)| of its own gain on its model,
+    computed apart here: below 1, with a finite cost; twice a destabilising PD's gain gives a
+    radius above 1 and an infinite cost."""
+    model = design_model(params, rho=100.0, loop=loop)
+    d = design_sof(params, rho=100.0, loop=loop)
+    a_cl = model.a - model.b @ d.gain @ model.c
+    assert d.spectral_radius == pytest.approx(np.max(np.abs(np.linalg.eigvals(a_cl))),
+                                              rel=1e-12)
+    assert d.spectral_radius < 1.0 and math.isfinite(cost(model, d.gain))
+    rows = np.asarray(params.damper.paper_sign_matrix, dtype=float)[1:3]
+    unstable = next(f for f in (pd_gain(rows, k, 0.0) for k in (1e4, 1e5, 1e6, -1e4, -1e5))
+                    if np.max(np.abs(np.linalg.eigvals(model.a - model.b @ f @ model.c)))
+                    > 1.0)
+    assert closed_loop_radius(model, unstable) > 1.0
+    assert cost(model, unstable) == math.inf
+
+
 @pytest.mark.parametrize("mode", ["high-pass", "initial-rest"])
 def test_cost_is_the_lqg_modules_expected_cost(params, loop, mode) -> None:
     """J of the Lyapunov pair here = repro.identify.lqg_design.expected_cost of the same static
