@@ -49,6 +49,26 @@ def _stable_gains(params, model, design) -> list[np.ndarray]:
     return gains
 
 
+def test_the_pd_gain_is_the_pd_dampers_own_law() -> None:
+    """F of eq. 13 on a worked example, rows 2 and 3 of a sign matrix: K_dp 300 on the three
+    deflections, K_dv 5 on their rates; and -F y is the PD damper's own u_d on joints 2 and 3
+    for the same (delta, delta_dot) in SI units, initial rest (repro.control.pd_damper)."""
+    from repro.control.deflection import DeflectionReference
+    from repro.control.pd_damper import PDDamper
+    from repro.model.signals import SampledMeasurement
+
+    signs = np.array([[0, 0, 0, 0, 0, 0], [1, -1, 0, 1, 0, -1], [0, 1, 1, -1, 1, 0],
+                      [0] * 6, [0] * 6, [0] * 6], dtype=float)
+    f = pd_gain(signs[1:3], 300.0, 5.0)
+    np.testing.assert_array_equal(f, [[300, -300, 0, 5, 0, -5], [0, 300, 300, -5, 5, 0]])
+    delta, delta_dot = np.array([1e-3, -2e-3, 4e-3]), np.array([0.1, -0.3, 0.2])
+    pd = PDDamper(300.0, 5.0, signs, DeflectionReference("initial-rest", 1.0, 1 / 64, "SI"))
+    zero = np.zeros(6)
+    pd.step(SampledMeasurement(0.0, zero, zero, np.zeros(3), np.zeros(3)), None)  # the zero
+    u = pd.step(SampledMeasurement(1 / 64, zero, zero, delta, delta_dot), None)
+    np.testing.assert_allclose(u[1:3], -f @ np.concatenate([delta, delta_dot]), rtol=1e-12)
+
+
 def test_the_closed_loop_radius_on_a_worked_example() -> None:
     """max |eig(A - B F C)| on two decoupled states, A = diag(0.5, 0.9), the input and the
     output on the first: F = 0.2 moves its pole to 0.3 and the radius is the other's, 0.9;
