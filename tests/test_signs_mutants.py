@@ -215,11 +215,14 @@ def test_a_reversed_pulse_reverses_the_records_and_keeps_the_signs_per_N_m(param
     assert np.array_equal(back.matrix, ident.matrix)
 
 
-def test_a_pulse_at_the_torque_limit_is_allowed_and_one_beyond_it_refused(params,
-                                                                          monkeypatch):
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_a_pulse_at_the_torque_limit_is_allowed_and_one_beyond_it_refused(params, monkeypatch,
+                                                                          sign):
     """With arm.torque_limit set to the pulses themselves, scale 1 is at the limit on every
     joint and passes the check (it reaches the first pulse run, stubbed here: the servo's own
-    torque on top would saturate); scale 1.5 exceeds it on all, named for joint 1."""
+    torque on top would saturate); scale 1.5 exceeds it on all, named for joint 1. The limit
+    bounds the pulse's size, either way: a reversed pulse (scale -1, -1.5) is judged alike,
+    named with its negative torque."""
     pulses = identification_pulses(params)
     at_limit = params.replace(**{"arm.torque_limit": pulses.tolist()})
 
@@ -228,34 +231,17 @@ def test_a_pulse_at_the_torque_limit_is_allowed_and_one_beyond_it_refused(params
 
     monkeypatch.setattr(sg, "simulate", reached)
     with pytest.raises(LookupError, match="reached"):
-        identify_signs(at_limit)
+        identify_signs(at_limit, pulse_scale=sign)
     with pytest.raises(ParamsError) as e:
-        identify_signs(at_limit, pulse_scale=1.5)
-    assert str(e.value) == (f"pulse_scale = 1.5: the pulse on joint 1 would be "
-                            f"{1.5 * pulses[0]:.4g} N m, beyond its torque limit "
+        identify_signs(at_limit, pulse_scale=1.5 * sign)
+    assert str(e.value) == (f"pulse_scale = {1.5 * sign:g}: the pulse on joint 1 would be "
+                            f"{1.5 * sign * pulses[0]:.4g} N m, beyond its torque limit "
                             f"arm.torque_limit = {pulses[0]:g} N m")
 
 
-def test_a_reversed_pulse_beyond_the_limit_is_refused_and_a_zero_pulse_too(params,
-                                                                          monkeypatch):
-    """The limit bounds the pulse's size, either way: with arm.torque_limit at the pulses,
-    scale -1 is at the limit (reaches the stubbed pulse run) and -1.5 beyond it, named for
-    joint 1 with its negative torque; scale 0 pulses nothing and is refused before any run
-    (its responses per N m would be 0 / 0)."""
-    pulses = identification_pulses(params)
-    at_limit = params.replace(**{"arm.torque_limit": pulses.tolist()})
-
-    def reached(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
-        raise LookupError("the pulse run was reached")
-
-    monkeypatch.setattr(sg, "simulate", reached)
-    with pytest.raises(LookupError, match="reached"):
-        identify_signs(at_limit, pulse_scale=-1.0)
-    with pytest.raises(ParamsError) as e:
-        identify_signs(at_limit, pulse_scale=-1.5)
-    assert str(e.value) == (f"pulse_scale = -1.5: the pulse on joint 1 would be "
-                            f"{-1.5 * pulses[0]:.4g} N m, beyond its torque limit "
-                            f"arm.torque_limit = {pulses[0]:g} N m")
+def test_a_zero_pulse_is_refused_before_any_run(params) -> None:
+    """Scale 0 pulses nothing: refused before any run (its responses per N m would be
+    0 / 0)."""
     with pytest.raises(ParamsError, match=r"^pulse_scale = 0: a zero pulse identifies nothing$"):
         identify_signs(params, pulse_scale=0.0)
 
